@@ -1,0 +1,61 @@
+"""Array bundles passed to the step kernel, so signatures stay short (one struct per role).
+
+Shapes use W = world count, B = bodies per world, J = joints per world, R = rows per world.
+"""
+
+import warp as wp
+
+from .rows import Row
+
+
+@wp.struct
+class ModelArrays:
+    # Per-world body parameters (W, B).
+    body_inv_mass: wp.array2d(dtype=float)  # [1/kg], 0 for a body welded to the world
+    body_inertia: wp.array2d(dtype=wp.mat33)  # body frame, about the COM [kg m^2]
+    body_inv_inertia: wp.array2d(dtype=wp.mat33)  # inverse of body_inertia, 0 when static
+    body_com: wp.array2d(dtype=wp.vec3)  # COM in the body frame [m]
+    gravity: wp.array(dtype=wp.vec3)  # (W,) [m/s^2]
+    # Joint topology, shared by all worlds (J,).
+    joint_type: wp.array(dtype=int)
+    joint_parent: wp.array(dtype=int)  # -1 is the world
+    joint_child: wp.array(dtype=int)
+    joint_X_p: wp.array(dtype=wp.transform)  # joint frame in the parent body frame
+    joint_X_c: wp.array(dtype=wp.transform)  # joint frame in the child body frame
+    joint_axis: wp.array(dtype=wp.vec3)  # unit axis in the joint frame (hinge, slide)
+    joint_limited: wp.array(dtype=int)
+    joint_lower: wp.array(dtype=float)  # [rad or m], relative to the reference pose
+    joint_upper: wp.array(dtype=float)
+    joint_drive: wp.array(dtype=int)  # 1 when the joint owns a drive row
+    joint_row_start: wp.array(dtype=int)
+    # Per-world joint parameters (W, J).
+    joint_stiffness: wp.array2d(dtype=float)  # passive spring [N m/rad or N/m]
+    joint_spring_ref: wp.array2d(dtype=float)  # spring rest position [rad or m]
+    joint_damping: wp.array2d(dtype=float)  # [N m s/rad or N s/m]
+    joint_armature: wp.array2d(dtype=float)  # added inertia of the DOF [kg m^2 or kg]
+    joint_target_ke: wp.array2d(dtype=float)  # PD drive stiffness toward Control.joint_target_q
+    joint_target_kd: wp.array2d(dtype=float)  # PD drive damping toward Control.joint_target_qd
+    # Row schedule, shared by all worlds (R,).
+    sweep_order: wp.array(dtype=int)  # order in which Gauss-Seidel sweeps visit rows
+    row_weight: wp.array(dtype=float)  # Jacobi averaging weight 1 / (rows on the busier body)
+
+
+@wp.struct
+class ControlArrays:
+    body_f: wp.array2d(dtype=wp.spatial_vector)  # (W, B) world force [N] then torque [N m] at COM
+    joint_f: wp.array2d(dtype=float)  # (W, J) force or torque along a hinge/slide DOF
+    joint_target_q: wp.array2d(dtype=float)  # (W, J) drive position target [rad or m]
+    joint_target_qd: wp.array2d(dtype=float)  # (W, J) drive velocity target [rad/s or m/s]
+
+
+@wp.struct
+class Scratch:
+    rows: wp.array2d(dtype=Row)  # (W, R) prepared rows of the current step
+    lam: wp.array2d(dtype=float)  # (W, R) accumulated impulses, kept for warm start
+    v: wp.array2d(dtype=wp.vec3)  # (W, B) COM velocity being solved [m/s]
+    w: wp.array2d(dtype=wp.vec3)  # (W, B) angular velocity being solved [rad/s]
+    dv: wp.array2d(dtype=wp.vec3)  # (W, B) Jacobi accumulators
+    dw: wp.array2d(dtype=wp.vec3)
+    com: wp.array2d(dtype=wp.vec3)  # (W, B) world COM at the step start [m]
+    inv_inertia: wp.array2d(dtype=wp.mat33)  # (W, B) world inverse inertia at the step start
+    world_flags: wp.array(dtype=int)  # (W,) sticky FLAG_* bits

@@ -1,0 +1,50 @@
+"""Small spatial-math helpers shared by every stage. Quaternions are Warp's (x, y, z, w)."""
+
+import warp as wp
+
+
+@wp.func
+def perp_basis(n: wp.vec3):
+    """Two unit vectors that complete unit vector ``n`` to a right-handed orthonormal basis."""
+    # Branch on the sign of n.z (Duff et al. 2017) so the basis is continuous away from -z.
+    s = wp.where(n[2] >= 0.0, 1.0, -1.0)
+    a = -1.0 / (s + n[2])
+    b = n[0] * n[1] * a
+    t1 = wp.vec3(1.0 + s * n[0] * n[0] * a, s * b, -s * n[0])
+    t2 = wp.vec3(b, s + n[1] * n[1] * a, -n[1])
+    return t1, t2
+
+
+@wp.func
+def quat_integrate(q: wp.quat, omega: wp.vec3, dt: float):
+    """Rotate ``q`` by the world-frame angular velocity ``omega`` [rad/s] held for ``dt`` [s].
+
+    Uses the exact exponential map q' = exp(omega dt / 2) q, then renormalizes so the unit norm
+    cannot drift over long runs.
+    """
+    angle = wp.length(omega) * dt
+    dq = wp.quat_identity()
+    if angle > 1.0e-12:
+        dq = wp.quat_from_axis_angle(omega / wp.length(omega), angle)
+    return wp.normalize(dq * q)
+
+
+@wp.func
+def rotation_error(q_err: wp.quat):
+    """Rotation vector (axis * angle) [rad] of a small relative rotation, shortest way round."""
+    v = wp.vec3(q_err[0], q_err[1], q_err[2])
+    if q_err[3] < 0.0:
+        v = -v
+    return 2.0 * v
+
+
+@wp.func
+def twist_angle(q_rel: wp.quat, axis: wp.vec3):
+    """Angle [rad] in (-pi, pi] of the rotation ``q_rel`` about unit ``axis`` (swing ignored)."""
+    v = wp.vec3(q_rel[0], q_rel[1], q_rel[2])
+    w = q_rel[3]
+    s = wp.dot(v, axis)
+    if w < 0.0:
+        s = -s
+        w = -w
+    return 2.0 * wp.atan2(s, w)

@@ -1,0 +1,124 @@
+"""One velocity-level constraint row: preparation and the projected update.
+
+Every constraint (joint, limit, drive, later contact) becomes rows of the form
+
+    w = J_a . u_a + J_b . u_b        (relative velocity along the row [m/s or rad/s])
+    d_lambda = inv_k (target - w) - imp_scale * lambda
+
+clamped so that lo <= lambda <= hi, where lambda [N s or N m s] is the impulse accumulated over the
+step. ``inv_k = 1 / (J M^-1 J^T + gamma)`` and ``imp_scale = gamma * inv_k`` carry a compliance
+``gamma``: zero for a hard row, 1 / B for an implicit spring-damper row (see ``joint_rows``). All
+three solver sweeps call ``row_delta`` and ``row_apply``; only the order and the moment at which
+the velocity change is applied differ.
+
+Body index -1 is the static world; such a side contributes nothing.
+"""
+
+import warp as wp
+
+
+@wp.struct
+class Row:
+    body_a: int
+    body_b: int
+    # Jacobian of body a and b: linear part (acts on the COM velocity) and angular part.
+    ja_lin: wp.vec3
+    ja_ang: wp.vec3
+    jb_lin: wp.vec3
+    jb_ang: wp.vec3
+    # M^-1 J^T of body a and b, so an impulse d_lambda changes u by d_lambda * m_*.
+    ma_lin: wp.vec3
+    ma_ang: wp.vec3
+    mb_lin: wp.vec3
+    mb_ang: wp.vec3
+    inv_k: float
+    imp_scale: float
+    # Target relative velocity with position bias (solve) and without it (relax pass).
+    target: float
+    target_relax: float
+    lo: float
+    hi: float
+
+
+@wp.func
+def make_row(
+    body_a: int,
+    body_b: int,
+    ja_lin: wp.vec3,
+    ja_ang: wp.vec3,
+    jb_lin: wp.vec3,
+    jb_ang: wp.vec3,
+    inv_mass_a: float,
+    inv_inertia_a: wp.mat33,
+    inv_mass_b: float,
+    inv_inertia_b: wp.mat33,
+    gamma: float,
+    target: float,
+    target_relax: float,
+    lo: float,
+    hi: float,
+):
+    """Build a row from its Jacobian and the bodies' world-frame inverse mass and inertia."""
+    r = Row()
+    r.body_a = body_a
+    r.body_b = body_b
+    r.ja_lin = ja_lin
+    r.ja_ang = ja_ang
+    r.jb_lin = jb_lin
+    r.jb_ang = jb_ang
+    r.ma_lin = ja_lin * inv_mass_a
+    r.ma_ang = inv_inertia_a * ja_ang
+    r.mb_lin = jb_lin * inv_mass_b
+    r.mb_ang = inv_inertia_b * jb_ang
+    k = (
+        wp.dot(ja_lin, r.ma_lin)
+        + wp.dot(ja_ang, r.ma_ang)
+        + wp.dot(jb_lin, r.mb_lin)
+        + wp.dot(jb_ang, r.mb_ang)
+        + gamma
+    )
+    r.inv_k = 0.0
+    r.imp_scale = 0.0
+    # A row between two static sides has no mass to act on; leave it inert instead of dividing by 0.
+    if k > 1.0e-12:
+        r.inv_k = 1.0 / k
+        r.imp_scale = gamma / k
+    r.target = target
+    r.target_relax = target_relax
+    r.lo = lo
+    r.hi = hi
+    return r
+
+
+@wp.func
+def row_velocity(r: Row, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3)):
+    """Relative velocity J u of the row in world ``world``."""
+    s = float(0.0)
+    if r.body_a >= 0:
+        s += wp.dot(r.ja_lin, v[world, r.body_a]) + wp.dot(r.ja_ang, w[world, r.body_a])
+    if r.body_b >= 0:
+        s += wp.dot(r.jb_lin, v[world, r.body_b]) + wp.dot(r.jb_ang, w[world, r.body_b])
+    return s
+
+
+@wp.func
+def row_delta(r: Row, lam: float, jv: float, use_bias: bool, relaxation: float):
+    """Projected impulse change of one row given its current J u and accumulated impulse."""
+    target = r.target_relax
+    if use_bias:
+        target = r.target
+    d = relaxation * (r.inv_k * (target - jv) - r.imp_scale * lam)
+    return wp.clamp(lam + d, r.lo, r.hi) - lam
+
+
+@wp.func
+def row_apply(
+    r: Row, d_lambda: float, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3)
+):
+    """Change the bodies' velocities by M^-1 J^T d_lambda."""
+    if r.body_a >= 0:
+        v[world, r.body_a] = v[world, r.body_a] + r.ma_lin * d_lambda
+        w[world, r.body_a] = w[world, r.body_a] + r.ma_ang * d_lambda
+    if r.body_b >= 0:
+        v[world, r.body_b] = v[world, r.body_b] + r.mb_lin * d_lambda
+        w[world, r.body_b] = w[world, r.body_b] + r.mb_ang * d_lambda

@@ -1,0 +1,114 @@
+"""The fused world-per-thread step kernel and its factory.
+
+One thread runs one whole world through the stage list
+
+    load bodies -> prepare rows (step-start velocities) -> integrate velocities -> warm start
+    -> solve (with bias) -> integrate positions -> relax (without bias) -> store
+
+so a step is one launch, a world never reads another world's memory (its result cannot depend on
+its index or on how many worlds run beside it), and a world's bodies and rows stay in cache for
+the whole step. Within a world the sweep is chosen at compile time:
+
+* Jacobi: every row of a sweep reads the velocities of the sweep start; the impulse changes are
+  accumulated and applied together, each scaled by ``row_weight * relaxation``.
+* colored Gauss-Seidel: rows in color order; rows of one color share no dynamic body, so
+  applying them one after another gives exactly the result of applying them in parallel.
+* sequential projected Gauss-Seidel / SOR: rows in joint order, over-relaxed by ``relaxation``.
+
+``make_step_kernel`` compiles only the joint types, limit and drive code the scene contains.
+"""
+
+import functools
+
+import warp as wp
+
+from .arrays import ControlArrays, ModelArrays, Scratch
+from .constants import JOINT_BASE_ROWS, SCALAR_BASE_ROWS, SCALAR_JOINTS, SOLVER_JACOBI
+from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
+from .joint_rows import joint_scalar_jacobian, prepare_joint, prepare_scalar_rows
+from .solve import sweep_jacobi, sweep_sequential, warm_start_rows
+
+
+@functools.cache
+def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solver: int):
+    """Step kernel specialized to the present joint types (a sorted tuple of JOINT_* ints), to
+    whether any limit or drive row exists, and to the sweep (SOLVER_* int)."""
+    row_types = tuple(t for t in joint_types if JOINT_BASE_ROWS[t] > 0)
+    scalar_types = tuple(t for t in joint_types if t in SCALAR_JOINTS)
+    has_scalar = len(scalar_types) > 0
+
+    sweep = sweep_jacobi if solver == SOLVER_JACOBI else sweep_sequential
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def step(
+        m: ModelArrays,
+        c: ControlArrays,
+        s: Scratch,
+        body_q_in: wp.array2d(dtype=wp.transform),
+        body_qd_in: wp.array2d(dtype=wp.spatial_vector),
+        body_q_out: wp.array2d(dtype=wp.transform),
+        body_qd_out: wp.array2d(dtype=wp.spatial_vector),
+        dt: float,
+        iterations: int,
+        relax_iterations: int,
+        relaxation: float,
+        warm_start: float,
+        bias_rate: float,
+        world_offset: int,
+    ):
+        world = wp.tid() + world_offset
+        body_count = body_q_in.shape[1]
+        joint_count = m.joint_type.shape[0]
+        row_count = s.rows.shape[1]
+
+        for b in range(body_count):
+            load_body(m, s, body_q_in, body_qd_in, world, b)
+
+        # Rows are prepared from the step-start poses and velocities.
+        for j in range(joint_count):
+            jt = m.joint_type[j]
+            for t in range(wp.static(len(row_types))):
+                if jt == wp.static(row_types[t]):
+                    prepare_joint(m, s, body_q_in, world, j, jt, bias_rate)
+            if wp.static(has_limit or has_drive):
+                # Only hinge and slide joints carry limits and drives (the builder checks this).
+                lim = m.joint_limited[j] != 0
+                drv = m.joint_drive[j] != 0
+                if lim or drv:
+                    r = m.joint_row_start[j] + SCALAR_BASE_ROWS
+                    prepare_scalar_rows(m, s, body_q_in, c.joint_target_q, c.joint_target_qd,
+                                        world, j, r, dt, bias_rate, lim, drv)
+
+        for b in range(body_count):
+            integrate_velocity(m, c, s, body_q_in, world, b, dt)
+
+        # Joint forces act through the coordinate's own Jacobian: u += M^-1 J^T (tau dt).
+        if wp.static(has_scalar):
+            for j in range(joint_count):
+                tau = c.joint_f[world, j]
+                if tau != 0.0:
+                    ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q_in, world, j)
+                    a = m.joint_parent[j]
+                    bb = m.joint_child[j]
+                    if a >= 0:
+                        s.v[world, a] = s.v[world, a] + (tau * dt * m.body_inv_mass[world, a]) * ja_lin
+                        s.w[world, a] = s.w[world, a] + (tau * dt) * (s.inv_inertia[world, a] * ja_ang)
+                    s.v[world, bb] = s.v[world, bb] + (tau * dt * m.body_inv_mass[world, bb]) * jb_lin
+                    s.w[world, bb] = s.w[world, bb] + (tau * dt) * (s.inv_inertia[world, bb] * jb_ang)
+
+        if wp.static(len(row_types) > 0):
+            warm_start_rows(s, world, row_count, warm_start)
+            for it in range(iterations):
+                sweep(m, s, world, row_count, body_count, True, relaxation)
+
+        for b in range(body_count):
+            integrate_position(m, s, body_q_in, body_q_out, world, b, dt)
+
+        if wp.static(len(row_types) > 0):
+            for it in range(relax_iterations):
+                sweep(m, s, world, row_count, body_count, False, relaxation)
+
+        for b in range(body_count):
+            store_velocity(s, body_q_out, body_qd_out, world, b)
+
+    return step

@@ -1,0 +1,18 @@
+"""warpphys: a batched rigid-body physics engine in NVIDIA Warp."""
+
+from .builder import Builder
+from .errors import SceneError, SimulationError, WarpphysError
+from .solver import Solver, SolverConfig
+from .types import Control, JointType, Model, SolverType, State
+
+__all__ = [
+    "Builder", "Control", "JointType", "Model", "SceneError", "SimulationError", "Solver",
+    "SolverConfig", "SolverType", "State", "WarpphysError", "load_mjcf",
+]
+
+
+def load_mjcf(*args, **kwargs):
+    """See ``warpphys.mjcf.load_mjcf`` (imported lazily: it needs the mujoco package)."""
+    from .mjcf import load_mjcf as _load
+
+    return _load(*args, **kwargs)

@@ -1,0 +1,351 @@
+"""Builder: collect bodies and joints on the host, then ``finalize`` into a Model replicated over
+``world_count`` worlds. Every input is checked here, so kernels never see a bad value."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .errors import SceneError
+from .kernels import constants as kc
+from .kernels.arrays import ModelArrays
+from .types import Features, JointType, Model, check_inertia
+
+
+def _vec(value, n: int, what: str) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (n,):
+        raise SceneError(f"{what}: expected {n} numbers, got {np.asarray(value).tolist()}")
+    if not np.all(np.isfinite(a)):
+        raise SceneError(f"{what}: value is not finite: {a.tolist()}")
+    return a
+
+
+def _quat(value, what: str) -> np.ndarray:
+    q = _vec(value, 4, what)
+    n = np.linalg.norm(q)
+    if n < 1e-9:
+        raise SceneError(f"{what}: quaternion (x, y, z, w) has zero norm")
+    return q / n
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (x, y, z, w) quaternions (host-side, float64)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ])
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    return np.array([-q[0], -q[1], -q[2], q[3]])
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return quat_mul(quat_mul(q, np.array([v[0], v[1], v[2], 0.0])), quat_conj(q))[:3]
+
+
+def xform_mul(a, b):
+    """Compose transforms given as (p, q): a * b."""
+    return a[0] + quat_rotate(a[1], b[0]), quat_mul(a[1], b[1])
+
+
+def xform_inv(a):
+    qi = quat_conj(a[1])
+    return -quat_rotate(qi, a[0]), qi
+
+
+@dataclass
+class _Body:
+    name: str
+    mass: float
+    inertia: np.ndarray
+    com: np.ndarray
+    pos: np.ndarray
+    quat: np.ndarray
+    lin_vel: np.ndarray
+    ang_vel: np.ndarray
+    static: bool
+
+
+@dataclass
+class _Joint:
+    name: str
+    type: JointType
+    parent: int
+    child: int
+    X_p: tuple
+    X_c: tuple
+    axis: np.ndarray
+    limited: bool
+    lower: float
+    upper: float
+    damping: float
+    armature: float
+    stiffness: float
+    spring_ref: float
+    target_ke: float
+    target_kd: float
+    drive: bool
+
+
+class Builder:
+    """Collects one template world; ``finalize`` replicates it.
+
+    Bodies are free unless a joint attaches them to a parent (or they are ``static``, welded to
+    the world). Each body is the child of at most one joint.
+    """
+
+    def __init__(self):
+        self.bodies: list[_Body] = []
+        self.joints: list[_Joint] = []
+        self.gravity = np.array([0.0, 0.0, -9.81])
+        self.timestep = 0.002
+        self.source = "<builder>"
+
+    # -- bodies ----------------------------------------------------------------------------
+    def add_body(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0), com=(0.0, 0.0, 0.0),
+                 pos=(0.0, 0.0, 0.0), quat=(0.0, 0.0, 0.0, 1.0), lin_vel=(0.0, 0.0, 0.0),
+                 ang_vel=(0.0, 0.0, 0.0), name: str | None = None, static: bool = False) -> int:
+        """Add a rigid body; returns its index.
+
+        Args:
+            mass: [kg], finite and > 0 (ignored for static bodies).
+            inertia: about the COM in the body frame [kg m^2]: 3 principal moments or a 3x3.
+            com: COM in the body frame [m].
+            pos, quat: initial world pose of the body frame; quaternion (x, y, z, w).
+            lin_vel: initial COM velocity [m/s]; ang_vel: angular velocity [rad/s], world frame.
+            static: weld the body to the world (infinite mass, never moves).
+        """
+        name = name or f"body{len(self.bodies)}"
+        what = f"body {name!r}"
+        mass = float(mass)
+        inertia = np.asarray(inertia, dtype=np.float64)
+        if inertia.shape == (3,):
+            inertia = np.diag(inertia)
+        if inertia.shape != (3, 3):
+            raise SceneError(f"{what}: inertia must be 3 principal moments or 3x3, got shape {inertia.shape}")
+        if not static:
+            if not np.isfinite(mass) or mass <= 0.0:
+                raise SceneError(f"{what}: mass must be finite and > 0, got {mass}")
+            check_inertia(inertia[None], what)
+        self.bodies.append(_Body(
+            name=name, mass=mass, inertia=inertia, com=_vec(com, 3, f"{what} com"),
+            pos=_vec(pos, 3, f"{what} pos"), quat=_quat(quat, f"{what} quat"),
+            lin_vel=_vec(lin_vel, 3, f"{what} lin_vel"), ang_vel=_vec(ang_vel, 3, f"{what} ang_vel"),
+            static=bool(static),
+        ))
+        return len(self.bodies) - 1
+
+    # -- joints ----------------------------------------------------------------------------
+    def add_joint(self, type: JointType, parent: int, child: int, child_xform=None, parent_xform=None,
+                  axis=(0.0, 0.0, 1.0), limit=None, damping: float = 0.0, armature: float = 0.0,
+                  stiffness: float = 0.0, spring_ref: float = 0.0, target_ke: float = 0.0,
+                  target_kd: float = 0.0, drive: bool = False, name: str | None = None) -> int:
+        """Join ``child`` to ``parent`` (-1 = world); returns the joint index.
+
+        Args:
+            child_xform: joint frame in the child body frame, (pos, quat xyzw); identity if None.
+            parent_xform: joint frame in the parent frame; if None it is taken from the initial
+                poses so that both frames coincide (joint coordinate 0 at the initial pose).
+            axis: hinge / slide axis in the joint frame (normalized here).
+            limit: (lower, upper) of the hinge angle [rad] or slide offset [m]; None = unlimited.
+                Hinge limits must lie within (-pi, pi].
+            damping [N m s/rad or N s/m], armature [kg m^2 or kg], stiffness [N m/rad or N/m]
+                with rest position ``spring_ref``, and the PD gains ``target_ke`` / ``target_kd``
+                toward Control.joint_target_q / joint_target_qd are solved implicitly in one
+                drive row (hinge and slide). ``drive=True`` keeps the row even when all are 0, so
+                they can be set per world after finalize.
+        """
+        name = name or f"joint{len(self.joints)}"
+        try:
+            type = JointType(type)
+        except ValueError:
+            raise SceneError(f"joint {name!r}: joint type {type!r} is not supported; supported: "
+                             + ", ".join(t.name.lower() for t in JointType)) from None
+        what = f"joint {name!r}"
+        nb = len(self.bodies)
+        if not (0 <= child < nb):
+            raise SceneError(f"{what}: child body index {child} out of range [0, {nb})")
+        if not (-1 <= parent < nb) or parent == child:
+            raise SceneError(f"{what}: parent body index {parent} invalid for child {child}")
+        if self.bodies[child].static:
+            raise SceneError(f"{what}: child body {self.bodies[child].name!r} is static")
+        for other in self.joints:
+            if other.child == child:
+                raise SceneError(
+                    f"{what}: body {self.bodies[child].name!r} already has joint {other.name!r};"
+                    " one joint per body is supported")
+        if child_xform is None:
+            child_xform = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+        X_c = (_vec(child_xform[0], 3, f"{what} child pos"), _quat(child_xform[1], f"{what} child quat"))
+        if parent_xform is None:
+            cb = self.bodies[child]
+            world_joint = xform_mul((cb.pos, cb.quat), X_c)
+            if parent >= 0:
+                pb = self.bodies[parent]
+                X_p = xform_mul(xform_inv((pb.pos, pb.quat)), world_joint)
+            else:
+                X_p = world_joint
+        else:
+            X_p = (_vec(parent_xform[0], 3, f"{what} parent pos"), _quat(parent_xform[1], f"{what} parent quat"))
+        axis = _vec(axis, 3, f"{what} axis")
+        if np.linalg.norm(axis) < 1e-9:
+            raise SceneError(f"{what}: axis has zero length")
+        axis = axis / np.linalg.norm(axis)
+        scalar = type in (JointType.HINGE, JointType.SLIDE)
+        gains = dict(damping=damping, armature=armature, stiffness=stiffness, target_ke=target_ke,
+                     target_kd=target_kd)
+        for k, v in gains.items():
+            if not np.isfinite(v) or v < 0.0:
+                raise SceneError(f"{what}: {k} must be finite and >= 0, got {v}")
+        has_gain = any(v > 0.0 for v in gains.values())
+        if (has_gain or drive) and not scalar:
+            raise SceneError(f"{what}: damping, armature, stiffness and drives are supported on hinge and"
+                             f" slide joints, not {type.name.lower()}")
+        lower, upper = -np.inf, np.inf
+        if limit is not None:
+            if not scalar:
+                raise SceneError(f"{what}: limits are supported on hinge and slide joints, not {type.name.lower()}")
+            lower, upper = float(limit[0]), float(limit[1])
+            if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
+                raise SceneError(f"{what}: limit must be finite with lower < upper, got {limit}")
+            if type == JointType.HINGE and (lower < -np.pi or upper > np.pi):
+                raise SceneError(f"{what}: hinge limit {limit} outside [-pi, pi] (relative to the"
+                                 " reference pose) is not supported")
+        self.joints.append(_Joint(
+            name=name, type=type, parent=int(parent), child=int(child), X_p=X_p, X_c=X_c, axis=axis,
+            limited=limit is not None, lower=lower, upper=upper, damping=float(damping),
+            armature=float(armature), stiffness=float(stiffness), spring_ref=float(spring_ref),
+            target_ke=float(target_ke), target_kd=float(target_kd), drive=bool(drive or has_gain),
+        ))
+        return len(self.joints) - 1
+
+    def add_joint_hinge(self, parent, child, axis=(0.0, 0.0, 1.0), **kw) -> int:
+        return self.add_joint(JointType.HINGE, parent, child, axis=axis, **kw)
+
+    def add_joint_slide(self, parent, child, axis=(1.0, 0.0, 0.0), **kw) -> int:
+        return self.add_joint(JointType.SLIDE, parent, child, axis=axis, **kw)
+
+    def add_joint_ball(self, parent, child, **kw) -> int:
+        return self.add_joint(JointType.BALL, parent, child, **kw)
+
+    def add_joint_fixed(self, parent, child, **kw) -> int:
+        return self.add_joint(JointType.FIXED, parent, child, **kw)
+
+    def add_joint_free(self, child, name=None) -> int:
+        """Mark ``child`` as a floating base (no rows; kept so joint lists match MJCF)."""
+        return self.add_joint(JointType.FREE, -1, child, name=name)
+
+    # -- finalize --------------------------------------------------------------------------
+    def finalize(self, world_count: int = 1, device=None) -> Model:
+        """Replicate the template into ``world_count`` worlds on ``device`` (default: Warp's)."""
+        if int(world_count) < 1:
+            raise SceneError(f"world_count must be >= 1, got {world_count}")
+        if not self.bodies:
+            raise SceneError(f"{self.source}: the scene has no bodies")
+        g = _vec(self.gravity, 3, "gravity")
+        device = wp.get_device(device)
+        W, B, J = int(world_count), len(self.bodies), len(self.joints)
+
+        static = np.array([b.static for b in self.bodies])
+        mass = np.array([0.0 if b.static else b.mass for b in self.bodies])
+        inertia = np.stack([b.inertia for b in self.bodies])
+        inv_mass = np.where(static, 0.0, 1.0 / np.where(static, 1.0, mass))
+        inv_inertia = np.stack([np.zeros((3, 3)) if b.static else np.linalg.inv(b.inertia) for b in self.bodies])
+        com = np.stack([b.com for b in self.bodies])
+
+        # Row layout: base rows of the type, then the limit row, then the drive row.
+        row_start, row_joint, row_bodies = [], [], []
+        for j, jt in enumerate(self.joints):
+            row_start.append(len(row_joint))
+            n = kc.JOINT_BASE_ROWS[int(jt.type)] + int(jt.limited) + int(jt.drive)
+            dyn = tuple(x for x in (jt.parent, jt.child) if x >= 0 and not static[x])
+            row_joint += [j] * n
+            row_bodies += [dyn] * n
+        R = len(row_joint)
+        color, color_count = _color_rows(row_bodies, B)
+        order = np.argsort(color, kind="stable").astype(np.int32) if R else np.zeros(0, np.int32)
+        # Jacobi weight: |A_ij| <= sqrt(A_ii A_jj), so the rows coupled to a row number at most
+        # n_a + n_b - 1 (n = rows on a body) and 1 / max(n_a, n_b) keeps the averaged sweep
+        # below the divergence bound 2 / lambda_max(D^-1 A).
+        rows_on = np.zeros(B, dtype=np.int64)
+        for rb in row_bodies:
+            for x in rb:
+                rows_on[x] += 1
+        weight = np.array([1.0 / max([rows_on[x] for x in rb] + [1]) for rb in row_bodies], dtype=np.float32)
+
+        def per_world(a, dtype):
+            a = np.ascontiguousarray(np.broadcast_to(a, (W,) + a.shape), dtype=np.float32)
+            return wp.array(a, dtype=dtype, device=device)
+
+        def shared(a, dtype):
+            return wp.array(np.asarray(a), dtype=dtype, device=device)
+
+        def xf(t):
+            return np.concatenate([t[0], t[1]])
+
+        jattr = lambda name: np.array([getattr(j, name) for j in self.joints], dtype=np.float32).reshape(J)  # noqa: E731
+        m = ModelArrays()
+        m.body_inv_mass = per_world(inv_mass, float)
+        m.body_inertia = per_world(inertia, wp.mat33)
+        m.body_inv_inertia = per_world(inv_inertia, wp.mat33)
+        m.body_com = per_world(com, wp.vec3)
+        m.gravity = per_world(g, wp.vec3)
+        m.joint_type = shared(np.array([int(j.type) for j in self.joints], np.int32).reshape(J), int)
+        m.joint_parent = shared(np.array([j.parent for j in self.joints], np.int32).reshape(J), int)
+        m.joint_child = shared(np.array([j.child for j in self.joints], np.int32).reshape(J), int)
+        m.joint_X_p = shared(np.array([xf(j.X_p) for j in self.joints], np.float32).reshape(J, 7), wp.transform)
+        m.joint_X_c = shared(np.array([xf(j.X_c) for j in self.joints], np.float32).reshape(J, 7), wp.transform)
+        m.joint_axis = shared(np.array([j.axis for j in self.joints], np.float32).reshape(J, 3), wp.vec3)
+        m.joint_limited = shared(np.array([int(j.limited) for j in self.joints], np.int32).reshape(J), int)
+        m.joint_lower = shared(np.where(np.isfinite(jattr("lower")), jattr("lower"), 0.0).astype(np.float32), float)
+        m.joint_upper = shared(np.where(np.isfinite(jattr("upper")), jattr("upper"), 0.0).astype(np.float32), float)
+        m.joint_drive = shared(np.array([int(j.drive) for j in self.joints], np.int32).reshape(J), int)
+        m.joint_row_start = shared(np.array(row_start, np.int32).reshape(J), int)
+        for name in ("stiffness", "spring_ref", "damping", "armature", "target_ke", "target_kd"):
+            setattr(m, f"joint_{name}", per_world(jattr(name), float))
+        m.sweep_order = shared(order, int)
+        m.row_weight = shared(weight, float)
+
+        features = Features(
+            joint_types=tuple(sorted({int(j.type) for j in self.joints})),
+            has_limit=any(j.limited for j in self.joints),
+            has_drive=any(j.drive for j in self.joints),
+        )
+        body_q0 = np.stack([np.concatenate([b.pos, b.quat]) for b in self.bodies])
+        body_qd0 = np.stack([np.concatenate([b.lin_vel, b.ang_vel]) for b in self.bodies])
+        body_qd0[static] = 0.0
+        return Model(
+            device=device, world_count=W, body_count=B, joint_count=J, row_count=R,
+            body_names=[b.name for b in self.bodies], joint_names=[j.name for j in self.joints],
+            features=features, body_static=static,
+            joint_type_np=np.array([int(j.type) for j in self.joints], np.int32),
+            joint_parent_np=np.array([j.parent for j in self.joints], np.int32),
+            joint_child_np=np.array([j.child for j in self.joints], np.int32),
+            row_joint=np.array(row_joint, np.int32), row_color=color, color_count=color_count,
+            body_q0=body_q0, body_qd0=body_qd0, arrays=m, gravity=m.gravity,
+            body_mass=per_world(mass, float), body_inertia=m.body_inertia, body_com=m.body_com,
+            body_inv_mass=m.body_inv_mass, body_inv_inertia=m.body_inv_inertia,
+            timestep=float(self.timestep), source=self.source,
+        )
+
+
+def _color_rows(row_bodies: list, body_count: int):
+    """Greedy coloring: a row takes the lowest color that none of its dynamic bodies has yet."""
+    used = [set() for _ in range(body_count)]
+    color = np.zeros(len(row_bodies), dtype=np.int32)
+    for r, bodies in enumerate(row_bodies):
+        c = 0
+        while any(c in used[b] for b in bodies):
+            c += 1
+        color[r] = c
+        for b in bodies:
+            used[b].add(c)
+    return color, int(color.max()) + 1 if len(color) else 0

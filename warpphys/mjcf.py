@@ -1,0 +1,222 @@
+"""MJCF import through MuJoCo's own compiler (``mujoco.MjModel``), so masses, inertias, defaults,
+units and frames equal the oracle's. Only the compiled model is read; MuJoCo never steps here.
+
+Mapping: MuJoCo body i (i >= 1) becomes warpphys body i - 1 with the same name. A body with one
+hinge / slide / ball / free joint gets that joint; a body without a joint is welded to its parent
+(static if the parent is the world or static, else a fixed joint). Joint coordinates are measured
+from MuJoCo's qpos0 (the reference pose): q_warpphys = qpos - ref. Quaternions are converted from
+MuJoCo's (w, x, y, z) to (x, y, z, w) here and in ``oracle.py`` only.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+from .builder import Builder
+from .errors import SceneError
+from .types import JointType
+
+
+def _name(m, objtype, i: int, fallback: str) -> str:
+    import mujoco
+
+    n = mujoco.mj_id2name(m, objtype, i)
+    return n if n else fallback
+
+
+def compile_mjcf(source: str, is_xml: bool | None = None):
+    """Compile an MJCF file path (or an XML string) with MuJoCo; SceneError on any failure."""
+    import mujoco
+
+    if is_xml is None:
+        is_xml = source.lstrip().startswith("<")
+    if not is_xml:
+        if not os.path.exists(source):
+            raise SceneError(f"scene file not found: {source}")
+        if os.path.isdir(source):
+            raise SceneError(f"scene path is a directory, not an MJCF file: {source}")
+    try:
+        if is_xml:
+            return mujoco.MjModel.from_xml_string(source)
+        return mujoco.MjModel.from_xml_path(source)
+    except Exception as e:  # mujoco raises ValueError with the compiler's message
+        where = "<xml string>" if is_xml else source
+        msg = " ".join(str(e).split())
+        raise SceneError(f"{where}: MuJoCo could not compile the MJCF: {msg}") from None
+
+
+_JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: JointType.HINGE}
+
+
+def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
+    """Translate a compiled ``mujoco.MjModel`` into a Builder (raises SceneError listing every
+    unsupported element at once)."""
+    import mujoco
+
+    OBJ = mujoco.mjtObj
+    unsupported: list[str] = []
+    if m.ntendon:
+        unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
+    if m.neq:
+        unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
+    if m.nu:
+        unsupported.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
+    if getattr(m, "nflex", 0):
+        unsupported.append(f"flex objects: {m.nflex}")
+    mocap = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_mocapid[i] >= 0]
+    if mocap:
+        unsupported.append("mocap bodies: " + ", ".join(mocap))
+    multi = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_jntnum[i] > 1]
+    if multi:
+        unsupported.append("bodies with more than one joint: " + ", ".join(multi))
+    friction = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
+                if np.any(m.dof_frictionloss[m.jnt_dofadr[j]:m.jnt_dofadr[j] + (6 if m.jnt_type[j] == 0 else 3 if m.jnt_type[j] == 1 else 1)] > 0)]
+    if friction:
+        unsupported.append("joint frictionloss: " + ", ".join(friction))
+    passive_multi = []
+    for j in range(m.njnt):
+        if m.jnt_type[j] in (0, 1):
+            n = 6 if m.jnt_type[j] == 0 else 3
+            sl = slice(m.jnt_dofadr[j], m.jnt_dofadr[j] + n)
+            if np.any(m.dof_damping[sl] > 0) or np.any(m.dof_armature[sl] > 0) or m.jnt_stiffness[j] > 0:
+                passive_multi.append(_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}"))
+    if passive_multi:
+        unsupported.append("damping/armature/stiffness on ball or free joints: " + ", ".join(passive_multi))
+    ball_lim = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt) if m.jnt_type[j] == 1 and m.jnt_limited[j]]
+    if ball_lim:
+        unsupported.append("ball joint range (cone limits): " + ", ".join(ball_lim))
+    hinge_wide = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
+                  if m.jnt_type[j] == 3 and m.jnt_limited[j]
+                  and (m.jnt_range[j, 0] - m.qpos0[m.jnt_qposadr[j]] < -np.pi or m.jnt_range[j, 1] - m.qpos0[m.jnt_qposadr[j]] > np.pi)]
+    if hinge_wide:
+        unsupported.append("hinge ranges wider than +-180 degrees from ref: " + ", ".join(hinge_wide))
+    if unsupported:
+        raise SceneError(f"{source}: unsupported MJCF features: " + "; ".join(unsupported))
+
+    notes = []
+    if m.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
+        notes.append(f"option integrator={mujoco.mjtIntegrator(m.opt.integrator).name} (warpphys uses"
+                     " semi-implicit Euler)")
+    if m.nsensor:
+        notes.append(f"{m.nsensor} sensor(s) ignored")
+    pairs = _collidable_geom_pairs(m)
+    if pairs:
+        shown = ", ".join(f"{a}/{b}" for a, b in pairs[:5]) + (" ..." if len(pairs) > 5 else "")
+        notes.append(f"contacts are not simulated yet; {len(pairs)} colliding geom pair(s) ignored: {shown}")
+    if notes:
+        warnings.warn(f"{source}: " + "; ".join(notes), stacklevel=3)
+
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    b = Builder()
+    b.source = source
+    b.timestep = float(m.opt.timestep)
+    gravity_off = m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    b.gravity = np.zeros(3) if gravity_off else np.array(m.opt.gravity, dtype=np.float64)
+    static = np.zeros(m.nbody, dtype=bool)
+    static[0] = True
+    for i in range(1, m.nbody):
+        name = _name(m, OBJ.mjOBJ_BODY, i, f"body{i}")
+        parent = int(m.body_parentid[i])
+        njnt = int(m.body_jntnum[i])
+        static[i] = njnt == 0 and static[parent]
+        q_wxyz = d.xquat[i]
+        iq = m.body_iquat[i]
+        rot = _quat_wxyz_to_matrix(iq)
+        inertia = rot @ np.diag(m.body_inertia[i]) @ rot.T
+        if not static[i] and (m.body_mass[i] <= 0.0):
+            raise SceneError(f"{source}: body {name!r}: mass must be > 0, got {m.body_mass[i]}")
+        b.add_body(mass=float(m.body_mass[i]) if not static[i] else 0.0, inertia=inertia,
+                   com=m.body_ipos[i], pos=d.xpos[i], quat=(q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]),
+                   name=name, static=bool(static[i]))
+    for i in range(1, m.nbody):
+        if static[i]:
+            continue
+        parent = int(m.body_parentid[i]) - 1
+        parent_arg = -1 if parent < 0 or static[parent + 1] else parent
+        if m.body_jntnum[i] == 0:
+            b.add_joint_fixed(parent_arg, i - 1, name=f"{b.bodies[i - 1].name}_weld")
+            continue
+        j = int(m.body_jntadr[i])
+        jt = _JOINT_MAP[int(m.jnt_type[j])]
+        jname = _name(m, OBJ.mjOBJ_JOINT, j, f"joint{j}")
+        if jt == JointType.FREE:
+            b.add_joint_free(i - 1, name=jname)
+            continue
+        kw = {}
+        if jt in (JointType.HINGE, JointType.SLIDE):
+            ref = float(m.qpos0[m.jnt_qposadr[j]])
+            dof = int(m.jnt_dofadr[j])
+            if m.jnt_limited[j]:
+                kw["limit"] = (float(m.jnt_range[j, 0]) - ref, float(m.jnt_range[j, 1]) - ref)
+            kw.update(damping=float(m.dof_damping[dof]), armature=float(m.dof_armature[dof]),
+                      stiffness=float(m.jnt_stiffness[j]),
+                      spring_ref=float(m.qpos_spring[m.jnt_qposadr[j]]) - ref)
+        b.add_joint(jt, parent_arg, i - 1, child_xform=(m.jnt_pos[j], (0.0, 0.0, 0.0, 1.0)),
+                    axis=m.jnt_axis[j], name=jname, **kw)
+    if m.nkey:
+        # Keyframe 0 sets the initial state; joint frames above stay defined at qpos0.
+        from .oracle import mj_body_q, mj_body_qd
+
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_forward(m, d)
+        q, qd = mj_body_q(m, d), mj_body_qd(m, d)
+        for i, body in enumerate(b.bodies):
+            if not body.static:
+                body.pos, body.quat = q[i, :3].copy(), q[i, 3:].copy()
+                body.lin_vel, body.ang_vel = qd[i, :3].copy(), qd[i, 3:].copy()
+    # Geoms are kept (type, size, body, local pose) for the collision stage.
+    b.geoms = [dict(name=_name(m, OBJ.mjOBJ_GEOM, g, f"geom{g}"), type=int(m.geom_type[g]),
+                    size=np.array(m.geom_size[g]), body=int(m.geom_bodyid[g]) - 1,
+                    pos=np.array(m.geom_pos[g]), quat_wxyz=np.array(m.geom_quat[g]))
+               for g in range(m.ngeom)]
+    return b
+
+
+def _quat_wxyz_to_matrix(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _collidable_geom_pairs(m) -> list:
+    """Geom pairs MuJoCo would test for contact (contype/conaffinity, same-body, parent-child and
+    world-world filters, explicit <pair>s), by name."""
+    import mujoco
+
+    OBJ = mujoco.mjtObj
+    out = []
+    weld = m.body_weldid
+    filterparent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
+        return out
+    for a in range(m.ngeom):
+        for c in range(a + 1, m.ngeom):
+            ba, bc = m.geom_bodyid[a], m.geom_bodyid[c]
+            if weld[ba] == weld[bc]:
+                continue
+            if filterparent and (weld[m.body_parentid[weld[ba]]] == weld[bc]
+                                 or weld[m.body_parentid[weld[bc]]] == weld[ba]):
+                continue
+            if (m.geom_contype[a] & m.geom_conaffinity[c]) or (m.geom_contype[c] & m.geom_conaffinity[a]):
+                out.append((_name(m, OBJ.mjOBJ_GEOM, a, f"geom{a}"), _name(m, OBJ.mjOBJ_GEOM, c, f"geom{c}")))
+    for p in range(m.npair):
+        out.append((_name(m, OBJ.mjOBJ_GEOM, m.pair_geom1[p], "?"), _name(m, OBJ.mjOBJ_GEOM, m.pair_geom2[p], "?")))
+    return out
+
+
+def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | None = None):
+    """Load an MJCF file (or XML string) into a Model of ``world_count`` worlds.
+
+    Returns:
+        (model, mjmodel): the warpphys Model and the compiled ``mujoco.MjModel`` (the oracle).
+    """
+    m = compile_mjcf(source, is_xml)
+    b = builder_from_mjmodel(m, "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source)
+    return b.finalize(world_count, device), m

@@ -1,0 +1,39 @@
+"""The MuJoCo oracle: read MuJoCo's state in warpphys conventions and write it into a State.
+
+Body i of warpphys is MuJoCo body i + 1; poses are xpos / xquat (converted to x, y, z, w); twists
+are the COM linear velocity and the angular velocity in world coordinates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def mj_body_q(mjm, mjd) -> np.ndarray:
+    """(B, 7) body-frame position and (x, y, z, w) quaternion of every non-world body."""
+    q = mjd.xquat[1:]
+    return np.concatenate([mjd.xpos[1:], q[:, 1:4], q[:, 0:1]], axis=1)
+
+
+def mj_body_qd(mjm, mjd) -> np.ndarray:
+    """(B, 6) COM linear velocity and angular velocity (world frame) of every non-world body."""
+    import mujoco
+
+    out = np.zeros((mjm.nbody - 1, 6))
+    res = np.zeros(6)
+    for i in range(1, mjm.nbody):
+        # mjOBJ_BODY is centered at the COM (xipos); the result is (angular, linear).
+        mujoco.mj_objectVelocity(mjm, mjd, mujoco.mjtObj.mjOBJ_BODY, i, res, 0)
+        out[i - 1, :3] = res[3:]
+        out[i - 1, 3:] = res[:3]
+    return out
+
+
+def write_state(state, world: int, body_q: np.ndarray, body_qd: np.ndarray) -> None:
+    """Overwrite world ``world`` of ``state`` with (B, 7) poses and (B, 6) twists (host copy)."""
+    q = state.body_q.numpy()
+    qd = state.body_qd.numpy()
+    q[world] = body_q
+    qd[world] = body_qd
+    state.body_q.assign(q)
+    state.body_qd.assign(qd)

@@ -1,0 +1,165 @@
+"""Solver: owns the step scratch and launches the fused step kernel.
+
+``step`` is one kernel launch per CPU thread (or one on CUDA), allocates nothing and never waits
+for the device, so it can be captured in a graph; ``SolverConfig.graph`` does that for you.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .errors import SimulationError
+from .kernels import constants as kc
+from .kernels.arrays import Scratch
+from .kernels.rows import Row
+from .kernels.step import make_step_kernel
+from .types import Control, Model, SolverType, State
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Numerical parameters of the constraint solve.
+
+    Attributes:
+        solver: sweep schedule (SolverType).
+        iterations: sweeps with position bias per step.
+        relax_iterations: sweeps without bias after the position update; they remove the
+            Baumgarte velocity so drift correction does not add kinetic energy.
+        relaxation: over-relaxation of every row update (SOR for PGS); None picks the solver
+            default (1.0 for all three; Jacobi is already averaged per body by row_weight).
+        warm_start: fraction of the previous step's impulses used as the starting guess.
+        joint_erp: fraction of the joint position error removed per step (bias = erp C / dt).
+        threads: CPU threads the worlds are split over; None = all cores when it pays.
+        graph: capture the step in a graph and replay it (CPU and CUDA).
+    """
+
+    solver: SolverType = SolverType.PGS
+    iterations: int = 20
+    relax_iterations: int = 1
+    relaxation: float | None = None
+    warm_start: float = 1.0
+    joint_erp: float = 0.2
+    threads: int | None = None
+    graph: bool = True
+
+    def validated(self) -> "SolverConfig":
+        if not isinstance(self.solver, SolverType):
+            raise ValueError(f"solver must be a SolverType, got {self.solver!r}")
+        if self.iterations < 0 or self.relax_iterations < 0:
+            raise ValueError(f"iterations must be >= 0, got {self.iterations}, {self.relax_iterations}")
+        r = self.relaxation
+        if r is not None and not (0.0 < r < 2.0):
+            raise ValueError(f"relaxation must lie in (0, 2), got {r}")
+        if not (0.0 <= self.warm_start <= 1.0):
+            raise ValueError(f"warm_start must lie in [0, 1], got {self.warm_start}")
+        if not (0.0 <= self.joint_erp <= 1.0):
+            raise ValueError(f"joint_erp must lie in [0, 1], got {self.joint_erp}")
+        return self
+
+
+# Below this many worlds per thread the thread hand-off costs more than it saves (bench/).
+MIN_WORLDS_PER_THREAD = 64
+
+
+class Solver:
+    """Steps every world of ``model``: ``step(state_in, state_out, control, dt)``."""
+
+    def __init__(self, model: Model, config: SolverConfig | None = None):
+        self.model = model
+        self.config = (config or SolverConfig()).validated()
+        f = model.features
+        self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(self.config.solver))
+        W, B, R = model.world_count, model.body_count, model.row_count
+        dev = model.device
+        s = Scratch()
+        s.rows = wp.zeros((W, R), dtype=Row, device=dev)
+        s.lam = wp.zeros((W, R), dtype=float, device=dev)
+        for name in ("v", "w", "dv", "dw", "com"):
+            setattr(s, name, wp.zeros((W, B), dtype=wp.vec3, device=dev))
+        s.inv_inertia = wp.zeros((W, B), dtype=wp.mat33, device=dev)
+        s.world_flags = wp.zeros(W, dtype=int, device=dev)
+        self.scratch = s
+        self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
+        self._chunks = self._split(W, dev)
+        self._pool = (concurrent.futures.ThreadPoolExecutor(len(self._chunks))
+                      if len(self._chunks) > 1 else None)
+        self._graphs: dict = {}
+
+    def _split(self, W: int, dev) -> list:
+        if not dev.is_cpu:
+            return [(0, W)]
+        threads = self.config.threads or os.cpu_count() or 1
+        threads = max(1, min(threads, W // MIN_WORLDS_PER_THREAD if self.config.threads is None else W))
+        bounds = np.linspace(0, W, threads + 1).round().astype(int)
+        return [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    # -- stepping --------------------------------------------------------------------------
+    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float):
+        offset, count = chunk
+        c = self.config
+        wp.launch(
+            self.kernel, dim=count, device=self.model.device,
+            inputs=[self.model.arrays, control.arrays(), self.scratch, state_in.body_q, state_in.body_qd,
+                    state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
+                    int(c.relax_iterations), self.relaxation, float(c.warm_start),
+                    float(c.joint_erp) / float(dt), int(offset)],
+        )
+
+    def _run(self, fn):
+        if self._pool is None:
+            fn(0)
+        else:
+            list(self._pool.map(fn, range(len(self._chunks))))
+
+    def step(self, state_in: State, state_out: State, control: Control, dt: float) -> None:
+        """Advance every world by ``dt`` [s]: reads ``state_in``, writes ``state_out`` (they may
+        be the same State). No allocation and no host synchronization."""
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        if not self.config.graph:
+            self._run(lambda i: self._launch(self._chunks[i], state_in, state_out, control, dt))
+            return
+        key = (id(state_in), id(state_out), id(control), float(dt))
+        graphs = self._graphs.get(key)
+        if graphs is None:
+            graphs = []
+            for chunk in self._chunks:
+                with wp.ScopedCapture(device=self.model.device, force_module_load=True) as cap:
+                    self._launch(chunk, state_in, state_out, control, dt)
+                graphs.append(cap.graph)
+            # Keep the captured arrays alive with the graph: the key holds ids only.
+            self._graphs[key] = graphs = (graphs, state_in, state_out, control)
+        self._run(lambda i: wp.capture_launch(graphs[0][i]))
+
+    def compile(self) -> None:
+        """Build and load the step kernel now (otherwise the first step does it)."""
+        self.kernel.module.load(self.model.device)
+
+    def reset(self, worlds=None) -> None:
+        """Forget warm-start impulses and error flags of ``worlds`` (all if None), e.g. after the
+        user wrote a new State into them."""
+        if worlds is None:
+            self.scratch.lam.zero_()
+            self.scratch.world_flags.zero_()
+            return
+        lam = self.scratch.lam.numpy()
+        flags = self.scratch.world_flags.numpy()
+        lam[worlds] = 0.0
+        flags[worlds] = 0
+        self.scratch.lam.assign(lam)
+        self.scratch.world_flags.assign(flags)
+
+    def check(self) -> None:
+        """Raise SimulationError naming the worlds whose state became non-finite (synchronizes)."""
+        flags = self.scratch.world_flags.numpy()
+        bad = np.nonzero(flags & int(kc.FLAG_NONFINITE))[0]
+        if bad.size:
+            shown = ", ".join(map(str, bad[:10])) + (" ..." if bad.size > 10 else "")
+            raise SimulationError(
+                f"non-finite body state (NaN or inf) in {bad.size} world(s): {shown}; reduce dt, raise"
+                " iterations, or check masses, inertias and forces")

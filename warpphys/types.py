@@ -1,0 +1,278 @@
+"""Public data types: option enums, Model, State and Control.
+
+Conventions (see README.md): SI units; quaternions (x, y, z, w); a body pose ``body_q`` is the
+world transform of the body frame (MuJoCo's xpos / xquat); a twist ``body_qd`` is
+(linear velocity of the COM, angular velocity), both in world coordinates. Shapes use
+W = world_count, B = body_count, J = joint_count.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .errors import SceneError
+from .kernels import constants as kc
+from .kernels.arrays import ControlArrays, ModelArrays
+
+
+class JointType(enum.IntEnum):
+    """Joint between a body and its parent (or the world). Values are the device codes."""
+
+    FREE = int(kc.JOINT_FREE)
+    BALL = int(kc.JOINT_BALL)
+    SLIDE = int(kc.JOINT_SLIDE)
+    HINGE = int(kc.JOINT_HINGE)
+    FIXED = int(kc.JOINT_FIXED)
+
+
+class SolverType(enum.IntEnum):
+    """Sweep used to solve the constraint rows."""
+
+    JACOBI = kc.SOLVER_JACOBI
+    COLORED_GS = kc.SOLVER_COLORED_GS
+    PGS = kc.SOLVER_PGS
+
+    @property
+    def cli_name(self) -> str:
+        return {0: "jacobi", 1: "colored-gs", 2: "pgs"}[int(self)]
+
+    @classmethod
+    def from_cli(cls, name: str) -> "SolverType":
+        for s in cls:
+            if s.cli_name == name:
+                return s
+        raise ValueError(f"unknown solver {name!r}; supported: jacobi, colored-gs, pgs")
+
+
+@dataclass(frozen=True)
+class Features:
+    """What a finalized scene contains; the only input of the kernel factories."""
+
+    joint_types: tuple  # sorted JointType values present
+    has_limit: bool
+    has_drive: bool
+
+
+@dataclass
+class State:
+    """Time-varying state of all worlds.
+
+    Attributes:
+        body_q: (W, B) wp.transform, world pose of each body frame: position [m], quaternion xyzw.
+        body_qd: (W, B) wp.spatial_vector, COM linear velocity [m/s] then angular velocity
+            [rad/s], world frame.
+    """
+
+    body_q: wp.array
+    body_qd: wp.array
+
+    def assign(self, other: "State") -> None:
+        """Copy ``other`` into this state (device to device)."""
+        wp.copy(self.body_q, other.body_q)
+        wp.copy(self.body_qd, other.body_qd)
+
+
+@dataclass
+class Control:
+    """Inputs held over a step.
+
+    Attributes:
+        body_f: (W, B) wp.spatial_vector, external force [N] then torque [N m] at the COM, world.
+        joint_f: (W, J) float, generalized force on a hinge [N m] or slide [N] coordinate.
+        joint_target_q: (W, J) float, drive position target [rad or m] (used where target_ke > 0).
+        joint_target_qd: (W, J) float, drive velocity target [rad/s or m/s] (where target_kd > 0).
+    """
+
+    body_f: wp.array
+    joint_f: wp.array
+    joint_target_q: wp.array
+    joint_target_qd: wp.array
+
+    def arrays(self) -> ControlArrays:
+        c = ControlArrays()
+        c.body_f = self.body_f
+        c.joint_f = self.joint_f
+        c.joint_target_q = self.joint_target_q
+        c.joint_target_qd = self.joint_target_qd
+        return c
+
+
+# Per-world parameters a user may override; derived arrays are refreshed by the setters.
+_PER_WORLD_BODY = ("body_mass", "body_inertia", "body_com")
+_PER_WORLD_JOINT = ("joint_damping", "joint_armature", "joint_stiffness", "joint_spring_ref",
+                    "joint_target_ke", "joint_target_kd")
+
+
+@dataclass
+class Model:
+    """A finalized scene replicated over ``world_count`` identical worlds on one device.
+
+    Topology (shared, shape (J,)): ``joint_type``, ``joint_parent`` (-1 = world), ``joint_child``,
+    ``joint_X_p`` / ``joint_X_c`` (joint frame in the parent / child body frame), ``joint_axis``
+    (unit, joint frame), ``joint_limited``, ``joint_lower`` / ``joint_upper`` [rad or m, from the
+    reference pose], ``joint_drive``, ``joint_row_start``.
+
+    Per-world parameters (leading dimension W), changed through the ``set_*`` methods so that
+    derived quantities stay consistent:
+
+    * ``body_mass`` (W, B) [kg]; derived ``body_inv_mass`` (0 for bodies welded to the world);
+    * ``body_inertia`` (W, B) mat33, body frame about the COM [kg m^2]; derived
+      ``body_inv_inertia``; the world inertia R I R^T is derived every step from the pose;
+    * ``body_com`` (W, B) vec3, COM in the body frame [m];
+    * ``gravity`` (W,) vec3 [m/s^2];
+    * ``joint_damping``, ``joint_armature``, ``joint_stiffness``, ``joint_spring_ref``,
+      ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``).
+    """
+
+    device: wp.context.Device
+    world_count: int
+    body_count: int
+    joint_count: int
+    row_count: int
+    body_names: list
+    joint_names: list
+    features: Features
+    body_static: np.ndarray  # (B,) bool, welded to the world
+    joint_type_np: np.ndarray
+    joint_parent_np: np.ndarray
+    joint_child_np: np.ndarray
+    row_joint: np.ndarray  # (R,) owning joint of each row
+    row_color: np.ndarray  # (R,) color of each row (no two rows of a color share a dynamic body)
+    color_count: int
+    body_q0: np.ndarray  # (B, 7) initial pose
+    body_qd0: np.ndarray  # (B, 6) initial twist
+    arrays: ModelArrays = field(repr=False)
+    gravity: wp.array = field(repr=False)
+    body_mass: wp.array = field(repr=False)
+    body_inertia: wp.array = field(repr=False)
+    body_com: wp.array = field(repr=False)
+    body_inv_mass: wp.array = field(repr=False)
+    body_inv_inertia: wp.array = field(repr=False)
+    timestep: float = 0.002  # suggested dt [s] (from the MJCF option when imported)
+    source: str = "<builder>"
+
+    # -- allocation ------------------------------------------------------------------------
+    def state(self) -> State:
+        """A State holding the initial pose and twist of every body in every world."""
+        q = np.broadcast_to(self.body_q0, (self.world_count, self.body_count, 7))
+        qd = np.broadcast_to(self.body_qd0, (self.world_count, self.body_count, 6))
+        return State(
+            body_q=wp.array(np.ascontiguousarray(q), dtype=wp.transform, device=self.device),
+            body_qd=wp.array(np.ascontiguousarray(qd), dtype=wp.spatial_vector, device=self.device),
+        )
+
+    def control(self) -> Control:
+        """A zeroed Control."""
+        w, b, j = self.world_count, self.body_count, max(self.joint_count, 0)
+        z = lambda shape, dt: wp.zeros(shape, dtype=dt, device=self.device)  # noqa: E731
+        return Control(
+            body_f=z((w, b), wp.spatial_vector),
+            joint_f=z((w, j), float),
+            joint_target_q=z((w, j), float),
+            joint_target_qd=z((w, j), float),
+        )
+
+    # -- per-world overrides ---------------------------------------------------------------
+    def _worlds(self, worlds):
+        if worlds is None:
+            return slice(None)
+        idx = np.atleast_1d(np.asarray(worlds, dtype=np.int64))
+        if idx.size and (idx.min() < 0 or idx.max() >= self.world_count):
+            raise IndexError(f"world index out of range [0, {self.world_count}): {idx.tolist()}")
+        return idx
+
+    def body_index(self, body) -> int:
+        if isinstance(body, str):
+            if body not in self.body_names:
+                raise KeyError(f"no body named {body!r}; bodies: {self.body_names}")
+            return self.body_names.index(body)
+        return int(body)
+
+    def joint_index(self, joint) -> int:
+        if isinstance(joint, str):
+            if joint not in self.joint_names:
+                raise KeyError(f"no joint named {joint!r}; joints: {self.joint_names}")
+            return self.joint_names.index(joint)
+        return int(joint)
+
+    def set_gravity(self, gravity, worlds=None) -> None:
+        """Set gravity [m/s^2], a 3-vector or (len(worlds), 3), in the given worlds (all if None)."""
+        g = self.gravity.numpy()
+        g[self._worlds(worlds)] = np.asarray(gravity, dtype=np.float32)
+        self.gravity.assign(g)
+
+    def set_body_mass(self, body, mass, worlds=None) -> None:
+        """Set the mass [kg] of ``body`` (index or name) in the given worlds; updates the inverse.
+
+        The inertia is left as it is: scale it too (``set_body_inertia``) for a uniform density
+        change.
+        """
+        b = self.body_index(body)
+        if self.body_static[b]:
+            raise SceneError(f"body {self.body_names[b]!r} is welded to the world; its mass has no effect")
+        mass = np.asarray(mass, dtype=np.float64)
+        if not np.all(np.isfinite(mass)) or np.any(mass <= 0.0):
+            raise SceneError(f"body {self.body_names[b]!r}: mass must be finite and > 0, got {mass}")
+        m = self.body_mass.numpy()
+        m[self._worlds(worlds), b] = mass
+        self.body_mass.assign(m)
+        inv = self.body_inv_mass.numpy()
+        inv[self._worlds(worlds), b] = 1.0 / mass
+        self.body_inv_mass.assign(inv)
+
+    def set_body_inertia(self, body, inertia, worlds=None) -> None:
+        """Set the body-frame inertia about the COM [kg m^2] (3x3 or principal 3-vector)."""
+        b = self.body_index(body)
+        if self.body_static[b]:
+            raise SceneError(f"body {self.body_names[b]!r} is welded to the world; its inertia has no effect")
+        i = np.asarray(inertia, dtype=np.float64)
+        if i.shape[-1:] == (3,) and i.ndim <= 2 and i.shape[-2:] != (3, 3):
+            i = np.einsum("...i,ij->...ij", i, np.eye(3))
+        check_inertia(i.reshape(-1, 3, 3), f"body {self.body_names[b]!r}")
+        arr = self.body_inertia.numpy()
+        arr[self._worlds(worlds), b] = i
+        self.body_inertia.assign(arr)
+        inv = self.body_inv_inertia.numpy()
+        inv[self._worlds(worlds), b] = np.linalg.inv(i)
+        self.body_inv_inertia.assign(inv)
+
+    def set_joint_param(self, name: str, joint, value, worlds=None) -> None:
+        """Set a per-world joint parameter (one of ``joint_damping``, ``joint_armature``,
+        ``joint_stiffness``, ``joint_spring_ref``, ``joint_target_ke``, ``joint_target_kd``)."""
+        if name not in _PER_WORLD_JOINT:
+            raise KeyError(f"{name!r} is not a per-world joint parameter; choose from {_PER_WORLD_JOINT}")
+        j = self.joint_index(joint)
+        if name != "joint_spring_ref" and not self.joint_has_drive(j):
+            raise SceneError(
+                f"joint {self.joint_names[j]!r} was built without a drive row; pass drive=True (or a"
+                f" nonzero damping/armature/stiffness/target gain) when adding it to set {name}"
+            )
+        value = np.asarray(value, dtype=np.float32)
+        if not np.all(np.isfinite(value)) or (name != "joint_spring_ref" and np.any(value < 0.0)):
+            raise SceneError(f"joint {self.joint_names[j]!r}: {name} must be finite and >= 0, got {value}")
+        arr = getattr(self.arrays, name)
+        a = arr.numpy()
+        a[self._worlds(worlds), j] = value
+        arr.assign(a)
+
+    def joint_has_drive(self, j: int) -> bool:
+        return bool(self.arrays.joint_drive.numpy()[j])
+
+
+def check_inertia(inertia: np.ndarray, what: str) -> None:
+    """Raise SceneError unless every 3x3 in ``inertia`` is symmetric positive definite and obeys
+    the triangle inequality of principal moments."""
+    for i in inertia:
+        if not np.all(np.isfinite(i)):
+            raise SceneError(f"{what}: inertia is not finite: {i.tolist()}")
+        if not np.allclose(i, i.T, atol=1e-9 * max(1.0, np.abs(i).max())):
+            raise SceneError(f"{what}: inertia is not symmetric: {i.tolist()}")
+        ev = np.linalg.eigvalsh(i)
+        if ev[0] <= 0.0:
+            raise SceneError(f"{what}: inertia must be positive definite, principal moments {ev.tolist()}")
+        if ev[0] + ev[1] < ev[2] * (1.0 - 1e-6):
+            raise SceneError(f"{what}: principal moments {ev.tolist()} violate the triangle inequality")
