@@ -6,21 +6,14 @@ import numpy as np
 import pytest
 
 import warpphys as wpp
-from warpphys.oracle import mj_body_q, mj_body_qd, write_state
+from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, write_state
 
 from .conftest import scene_path
 
 
-def perturbed_states(mjm, n, seed=0):
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        d = mujoco.MjData(mjm)
-        mujoco.mj_integratePos(mjm, d.qpos, 0.3 * rng.standard_normal(mjm.nv), 1.0)
-        d.qvel[:] = rng.standard_normal(mjm.nv)
-        mujoco.mj_forward(mjm, d)
-        out.append((mj_body_q(mjm, d), mj_body_qd(mjm, d)))
-    return out
+def perturbed_states(mjm, n):
+    ds = [perturbed_start(mjm, seed, qpos_noise=0.3, qvel_noise=1.0) for seed in range(n)]
+    return [(mj_body_q(mjm, d), mj_body_qd(mjm, d)) for d in ds]
 
 
 def simulate(path, starts, solver, steps=100, threads=None, place=None, world_count=None):

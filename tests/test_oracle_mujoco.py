@@ -19,28 +19,13 @@ import pytest
 
 import warpphys as wpp
 from warpphys.diagnostics import body_com, joint_errors
-from warpphys.oracle import mj_body_q, mj_body_qd, write_state
+from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, reference_model, write_state
 
 from .conftest import scene_path
 
 SCENES = ["pendulum.xml", "double_pendulum.xml", "chain5.xml", "cartpole.xml", "ball_pendulum.xml",
           "free_spin.xml"]
 ITERATIONS = {wpp.SolverType.JACOBI: 500, wpp.SolverType.COLORED_GS: 20, wpp.SolverType.PGS: 20}
-
-
-def perturbed_start(mjm, seed):
-    d = mujoco.MjData(mjm)
-    if mjm.nkey:
-        mujoco.mj_resetDataKeyframe(mjm, d, 0)
-    rng = np.random.default_rng(seed)
-    mujoco.mj_integratePos(mjm, d.qpos, 0.1 * rng.standard_normal(mjm.nv), 1.0)
-    d.qvel[:] += 0.3 * rng.standard_normal(mjm.nv)
-    mujoco.mj_forward(mjm, d)
-    return d
-
-
-def com_positions(mjm, d):
-    return d.xipos[1:].copy()
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
@@ -51,9 +36,7 @@ def test_matches_mujoco(scene, solver):
     dt = mjm.opt.timestep
     steps = int(round(1.0 / dt))
     d = perturbed_start(mjm, seed=1)
-    ref_m = mujoco.MjModel.from_xml_path(path)
-    ref_m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    ref_m.opt.timestep = dt / 10
+    ref_m = reference_model(path, dt, refine=10)
     ref = mujoco.MjData(ref_m)
     ref.qpos[:], ref.qvel[:] = d.qpos, d.qvel
 
@@ -69,7 +52,7 @@ def test_matches_mujoco(scene, solver):
         mujoco.mj_kinematics(mjm, d)
         mujoco.mj_kinematics(ref_m, ref)
         solver_obj.step(state, state, control, dt)
-        x_mj, x_ref = com_positions(mjm, d), com_positions(ref_m, ref)
+        x_mj, x_ref = d.xipos[1:], ref.xipos[1:]
         x = body_com(model, state)[0]
         e_mj = max(e_mj, np.abs(x_mj - x_ref).max())
         e_ours_mj = max(e_ours_mj, np.abs(x - x_mj).max())

@@ -37,3 +37,29 @@ def write_state(state, world: int, body_q: np.ndarray, body_qd: np.ndarray) -> N
     qd[world] = body_qd
     state.body_q.assign(q)
     state.body_qd.assign(qd)
+
+
+def perturbed_start(mjm, seed: int, qpos_noise: float = 0.1, qvel_noise: float = 0.3):
+    """A MuJoCo MjData at keyframe 0 (or qpos0) with seeded Gaussian noise on every DOF
+    (qpos_noise [rad or m], integrated on the manifold so quaternions stay unit; qvel_noise
+    [rad/s or m/s]), forwarded so poses and velocities are current."""
+    import mujoco
+
+    d = mujoco.MjData(mjm)
+    if mjm.nkey:
+        mujoco.mj_resetDataKeyframe(mjm, d, 0)
+    rng = np.random.default_rng(seed)
+    mujoco.mj_integratePos(mjm, d.qpos, qpos_noise * rng.standard_normal(mjm.nv), 1.0)
+    d.qvel[:] += qvel_noise * rng.standard_normal(mjm.nv)
+    mujoco.mj_forward(mjm, d)
+    return d
+
+
+def reference_model(path: str, dt: float, refine: int = 10):
+    """MuJoCo RK4 at dt / refine: the fine reference trajectory for accuracy checks."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(path)
+    m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    m.opt.timestep = dt / refine
+    return m
