@@ -1,10 +1,13 @@
 """Array bundles passed to the step kernel, so signatures stay short (one struct per role).
 
-Shapes use W = world count, B = bodies per world, J = joints per world, R = rows per world.
+Shapes use W = world count, B = bodies per world, J = joints per world, R = scalar rows (limits,
+drives) per world. A "constraint id" c < J names the equality block of joint c, c >= J the
+scalar row c - J.
 """
 
 import warp as wp
 
+from .blocks import Block
 from .rows import Row
 
 
@@ -27,7 +30,7 @@ class ModelArrays:
     joint_lower: wp.array(dtype=float)  # [rad or m], relative to the reference pose
     joint_upper: wp.array(dtype=float)
     joint_drive: wp.array(dtype=int)  # 1 when the joint owns a drive row
-    joint_row_start: wp.array(dtype=int)
+    joint_row_start: wp.array(dtype=int)  # first scalar row (limit, then drive) of the joint
     # Per-world joint parameters (W, J).
     joint_stiffness: wp.array2d(dtype=float)  # passive spring [N m/rad or N/m]
     joint_spring_ref: wp.array2d(dtype=float)  # spring rest position [rad or m]
@@ -35,9 +38,9 @@ class ModelArrays:
     joint_armature: wp.array2d(dtype=float)  # added inertia of the DOF [kg m^2 or kg]
     joint_target_ke: wp.array2d(dtype=float)  # PD drive stiffness toward Control.joint_target_q
     joint_target_kd: wp.array2d(dtype=float)  # PD drive damping toward Control.joint_target_qd
-    # Row schedule, shared by all worlds (R,).
-    sweep_order: wp.array(dtype=int)  # order in which Gauss-Seidel sweeps visit rows
-    row_weight: wp.array(dtype=float)  # Jacobi averaging weight 1 / (rows on the busier body)
+    # Constraint schedule, shared by all worlds.
+    sweep_order: wp.array(dtype=int)  # (C,) constraint ids in the order a sweep visits them
+    constraint_weight: wp.array(dtype=float)  # (J + R,) Jacobi weight, by constraint id
 
 
 @wp.struct
@@ -50,8 +53,11 @@ class ControlArrays:
 
 @wp.struct
 class Scratch:
-    rows: wp.array2d(dtype=Row)  # (W, R) prepared rows of the current step
-    lam: wp.array2d(dtype=float)  # (W, R) accumulated impulses, kept for warm start
+    blocks: wp.array2d(dtype=Block)  # (W, J) prepared joint blocks of the current step
+    block_lam_lin: wp.array2d(dtype=wp.vec3)  # (W, J) accumulated block impulses, joint frame
+    block_lam_ang: wp.array2d(dtype=wp.vec3)  #   (kept for warm start) [N s], [N m s]
+    rows: wp.array2d(dtype=Row)  # (W, R) prepared scalar rows of the current step
+    lam: wp.array2d(dtype=float)  # (W, R) accumulated row impulses, kept for warm start
     v: wp.array2d(dtype=wp.vec3)  # (W, B) COM velocity being solved [m/s]
     w: wp.array2d(dtype=wp.vec3)  # (W, B) angular velocity being solved [rad/s]
     dv: wp.array2d(dtype=wp.vec3)  # (W, B) Jacobi accumulators

@@ -14,7 +14,7 @@ SOLVER_JACOBI = 0
 SOLVER_COLORED_GS = 1
 SOLVER_PGS = 2
 
-# Rows a joint type contributes before its optional limit and drive rows.
+# Equality rows of a joint type (solved as one block); limit and drive rows come on top.
 JOINT_BASE_ROWS = {0: 0, 1: 3, 2: 5, 3: 5, 4: 6}
 
 # Joint types with one scalar degree of freedom (limit, drive and joint force apply to it).
@@ -22,7 +22,3 @@ SCALAR_JOINTS = (2, 3)
 
 # A world index with this flag value set in `world_flags` produced a non-finite state.
 FLAG_NONFINITE = wp.constant(1)
-
-# Hinge and slide both have 5 equality rows; their limit and drive rows follow at this offset.
-SCALAR_BASE_ROWS = wp.constant(5)
-assert all(JOINT_BASE_ROWS[t] == 5 for t in SCALAR_JOINTS)

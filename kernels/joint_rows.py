@@ -1,10 +1,10 @@
 """Joint constraint rows (seed lecture section 4): each joint between a parent body a (or the
 world) and a child body b becomes rows in the constraint frame.
 
-* point rows keep the two anchors together: C = n . (p_b - p_a) for n along world x, y, z
-  (or the two directions normal to a slide axis);
-* angular rows keep the frames aligned: C = n . theta_err (fixed, slide) or n . (a_a x a_b) for
-  the two directions normal to a hinge axis;
+* equality rows, solved together as one block (blocks.py), in the joint frame R = (t1, t2, a)
+  of the parent side: point rows keep the anchors together, C_lin = R^T (p_b - p_a) (all three
+  for ball, hinge and fixed, t1 and t2 for slide); angular rows keep the frames aligned,
+  C_ang = R^T theta_err (rotation vector; fixed and slide) or R^T (a_a x a_b) (t1, t2; hinge);
 * a limit row (inequality, lambda >= 0) acts on the scalar coordinate q of a hinge or slide;
 * a drive row puts the spring, damper, armature and PD drive of that coordinate inside the solve:
   the impulse lambda = -B qd' + b0 with B = k dt^2 + c dt + armature is implicit in the new joint
@@ -19,6 +19,7 @@ import warp as wp
 from .arrays import ModelArrays, Scratch
 from .constants import JOINT_BALL, JOINT_FIXED, JOINT_HINGE, JOINT_SLIDE
 from .math import perp_basis, rotation_error, twist_angle
+from .blocks import make_block
 from .rows import make_row
 
 
@@ -127,43 +128,7 @@ def write_row(
 
 
 @wp.func
-def write_equality_row(
-    m: ModelArrays,
-    s: Scratch,
-    world: int,
-    j: int,
-    r: int,
-    ja_lin: wp.vec3,
-    ja_ang: wp.vec3,
-    jb_lin: wp.vec3,
-    jb_ang: wp.vec3,
-    c: float,
-    bias_rate: float,
-):
-    big = 1.0e30
-    write_row(m, s, world, j, r, ja_lin, ja_ang, jb_lin, jb_ang, 0.0, -bias_rate * c, 0.0, -big, big)
-
-
-@wp.func
-def write_point_row(
-    m: ModelArrays, s: Scratch, world: int, j: int, r: int, n: wp.vec3, ra: wp.vec3, rb: wp.vec3,
-    d: wp.vec3, bias_rate: float,
-):
-    write_equality_row(
-        m, s, world, j, r, -n, -wp.cross(ra, n), n, wp.cross(rb, n), wp.dot(n, d), bias_rate
-    )
-
-
-@wp.func
-def write_angular_row(
-    m: ModelArrays, s: Scratch, world: int, j: int, r: int, n: wp.vec3, err: wp.vec3, bias_rate: float
-):
-    z = wp.vec3(0.0)
-    write_equality_row(m, s, world, j, r, z, -n, z, n, wp.dot(n, err), bias_rate)
-
-
-@wp.func
-def prepare_joint(
+def prepare_block(
     m: ModelArrays,
     s: Scratch,
     body_q: wp.array2d(dtype=wp.transform),
@@ -172,43 +137,41 @@ def prepare_joint(
     jtype: int,
     bias_rate: float,
 ):
-    """Write the equality rows of joint ``j`` (type ``jtype``) starting at its row_start."""
+    """Write the equality block of joint ``j`` (type ``jtype``) into s.blocks[world, j]."""
     xa, xb = joint_frames(m, body_q, world, j)
     pa = wp.transform_get_translation(xa)
     pb = wp.transform_get_translation(xb)
-    d = pb - pa
-    ra = pb - body_com(s, world, m.joint_parent[j])
-    rb = pb - body_com(s, world, m.joint_child[j])
-    r = m.joint_row_start[j]
-    ex = wp.vec3(1.0, 0.0, 0.0)
-    ey = wp.vec3(0.0, 1.0, 0.0)
-    ez = wp.vec3(0.0, 0.0, 1.0)
-    # Directions normal to a hinge or slide axis are fixed in the parent's joint frame, so they
-    # turn continuously with the body and the warm-start impulses stay meaningful.
-    t1l, t2l = perp_basis(m.joint_axis[j])
-    t1 = wp.transform_vector(xa, t1l)
-    t2 = wp.transform_vector(xa, t2l)
-    if jtype == JOINT_SLIDE:
-        write_point_row(m, s, world, j, r, t1, ra, rb, d, bias_rate)
-        write_point_row(m, s, world, j, r + 1, t2, ra, rb, d, bias_rate)
-        r += 2
-    else:
-        write_point_row(m, s, world, j, r, ex, ra, rb, d, bias_rate)
-        write_point_row(m, s, world, j, r + 1, ey, ra, rb, d, bias_rate)
-        write_point_row(m, s, world, j, r + 2, ez, ra, rb, d, bias_rate)
-        r += 3
+    a = m.joint_parent[j]
+    b = m.joint_child[j]
+    ra = pb - body_com(s, world, a)
+    rb = pb - body_com(s, world, b)
+    # The frame is fixed in the parent's joint frame, so it turns continuously with the body and
+    # the warm-start impulses (kept in joint coordinates) stay meaningful.
+    axis_l = m.joint_axis[j]
+    t1l, t2l = perp_basis(axis_l)
+    rot = wp.quat_to_matrix(wp.transform_get_rotation(xa)) * wp.matrix_from_cols(t1l, t2l, axis_l)
+    rt = wp.transpose(rot)
+    c_lin = rt * (pb - pa)
+    c_ang = wp.vec3(0.0)
+    free_lin = int(-1)
+    free_ang = int(-1)
     if jtype == JOINT_HINGE:
-        axis_a = wp.transform_vector(xa, m.joint_axis[j])
-        axis_b = wp.transform_vector(xb, m.joint_axis[j])
-        err = wp.cross(axis_a, axis_b)
-        write_angular_row(m, s, world, j, r, t1, err, bias_rate)
-        write_angular_row(m, s, world, j, r + 1, t2, err, bias_rate)
+        free_ang = 2
+        c_ang = rt * wp.cross(wp.transform_vector(xa, axis_l), wp.transform_vector(xb, axis_l))
+        c_ang[2] = 0.0
+    if jtype == JOINT_SLIDE:
+        free_lin = 2
+        c_lin[2] = 0.0
     if jtype == JOINT_SLIDE or jtype == JOINT_FIXED:
         q_err = wp.transform_get_rotation(xb) * wp.quat_inverse(wp.transform_get_rotation(xa))
-        err = rotation_error(q_err)
-        write_angular_row(m, s, world, j, r, ex, err, bias_rate)
-        write_angular_row(m, s, world, j, r + 1, ey, err, bias_rate)
-        write_angular_row(m, s, world, j, r + 2, ez, err, bias_rate)
+        c_ang = rt * rotation_error(q_err)
+    s.blocks[world, j] = make_block(
+        a, b, rot, ra, rb,
+        body_inv_mass(m, world, a), body_inv_inertia(s, world, a),
+        body_inv_mass(m, world, b), body_inv_inertia(s, world, b),
+        free_lin, free_ang, jtype == JOINT_BALL,
+        -bias_rate * c_lin, -bias_rate * c_ang,
+    )
 
 
 @wp.func

@@ -1,34 +1,71 @@
-"""The two in-world sweep schedules over prepared rows; both use the same row math (rows.py).
+"""The two in-world sweep schedules over prepared constraints (joint blocks and scalar rows);
+both call the same block and row math (blocks.py, rows.py).
 
-* ``sweep_jacobi``: every row reads the velocities of the sweep start; impulse changes are
-  accumulated in s.dv / s.dw and applied together, each scaled by ``row_weight * relaxation``
-  (the weight averages the rows acting on one body so the sum does not overshoot).
-* ``sweep_sequential``: rows visited in ``sweep_order``, each applied at once (projected
-  Gauss-Seidel; ``relaxation`` > 1 is SOR). With the colored order, rows of one color share no
-  dynamic body, so this equals updating a color in parallel.
+* ``sweep_jacobi``: every constraint reads the velocities of the sweep start; impulse changes
+  are accumulated in s.dv / s.dw and applied together, each scaled by
+  ``constraint_weight * relaxation`` (the weight averages the constraints acting on one body so
+  their sum does not overshoot).
+* ``sweep_sequential``: constraints visited in ``sweep_order``, each applied at once (projected
+  Gauss-Seidel; ``relaxation`` > 1 is SOR). With the colored order, constraints of one color
+  share no dynamic body, so this equals updating a color in parallel.
 """
 
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
+from .blocks import block_apply, block_delta, block_velocity
 from .rows import row_apply, row_delta, row_velocity
 
 
 @wp.func
-def sweep_jacobi(
-    m: ModelArrays, s: Scratch, world: int, row_count: int, body_count: int, use_bias: bool,
+def update_constraint(
+    m: ModelArrays,
+    s: Scratch,
+    world: int,
+    c: int,
+    use_bias: bool,
     relaxation: float,
+    soft: wp.vec3,
+    read_v: wp.array2d(dtype=wp.vec3),
+    read_w: wp.array2d(dtype=wp.vec3),
+    write_v: wp.array2d(dtype=wp.vec3),
+    write_w: wp.array2d(dtype=wp.vec3),
+):
+    """One projected update of constraint id ``c``: velocities read from read_*, the velocity
+    change added to write_* (the same arrays for Gauss-Seidel, accumulators for Jacobi).
+    ``soft`` = (bias_rate [1/s], mass_scale, impulse_scale) of the joint soft step."""
+    joint_count = m.joint_type.shape[0]
+    if c < joint_count:
+        blk = s.blocks[world, c]
+        e_lin, e_ang = block_velocity(blk, world, read_v, read_w)
+        lam_lin = s.block_lam_lin[world, c]
+        lam_ang = s.block_lam_ang[world, c]
+        d_lin, d_ang = block_delta(blk, e_lin, e_ang, lam_lin, lam_ang, use_bias, relaxation,
+                                   soft[1], soft[2])
+        s.block_lam_lin[world, c] = lam_lin + d_lin
+        s.block_lam_ang[world, c] = lam_ang + d_ang
+        block_apply(blk, d_lin, d_ang, world, m.body_inv_mass, s.inv_inertia, write_v, write_w)
+    else:
+        r = c - joint_count
+        row = s.rows[world, r]
+        lam = s.lam[world, r]
+        d = row_delta(row, lam, row_velocity(row, world, read_v, read_w), use_bias, relaxation)
+        s.lam[world, r] = lam + d
+        row_apply(row, d, world, write_v, write_w)
+
+
+@wp.func
+def sweep_jacobi(
+    m: ModelArrays, s: Scratch, world: int, body_count: int, use_bias: bool, relaxation: float,
+    soft: wp.vec3,
 ):
     for b in range(body_count):
         s.dv[world, b] = wp.vec3(0.0)
         s.dw[world, b] = wp.vec3(0.0)
-    for r in range(row_count):
-        row = s.rows[world, r]
-        lam = s.lam[world, r]
-        jv = row_velocity(row, world, s.v, s.w)
-        d = row_delta(row, lam, jv, use_bias, relaxation * m.row_weight[r])
-        s.lam[world, r] = lam + d
-        row_apply(row, d, world, s.dv, s.dw)
+    for k in range(m.sweep_order.shape[0]):
+        c = m.sweep_order[k]
+        update_constraint(m, s, world, c, use_bias, relaxation * m.constraint_weight[c], soft,
+                          s.v, s.w, s.dv, s.dw)
     for b in range(body_count):
         s.v[world, b] = s.v[world, b] + s.dv[world, b]
         s.w[world, b] = s.w[world, b] + s.dw[world, b]
@@ -36,23 +73,27 @@ def sweep_jacobi(
 
 @wp.func
 def sweep_sequential(
-    m: ModelArrays, s: Scratch, world: int, row_count: int, body_count: int, use_bias: bool,
-    relaxation: float,
+    m: ModelArrays, s: Scratch, world: int, body_count: int, use_bias: bool, relaxation: float,
+    soft: wp.vec3,
 ):
-    for k in range(row_count):
-        r = m.sweep_order[k]
-        row = s.rows[world, r]
-        lam = s.lam[world, r]
-        jv = row_velocity(row, world, s.v, s.w)
-        d = row_delta(row, lam, jv, use_bias, relaxation)
-        s.lam[world, r] = lam + d
-        row_apply(row, d, world, s.v, s.w)
+    for k in range(m.sweep_order.shape[0]):
+        update_constraint(m, s, world, m.sweep_order[k], use_bias, relaxation, soft, s.v, s.w, s.v, s.w)
 
 
 @wp.func
-def warm_start_rows(s: Scratch, world: int, row_count: int, factor: float):
+def warm_start(m: ModelArrays, s: Scratch, world: int, factor: float):
     """Apply the previous step's impulses, scaled by ``factor``, as the starting guess."""
-    for r in range(row_count):
-        lam = s.lam[world, r] * factor
-        s.lam[world, r] = lam
-        row_apply(s.rows[world, r], lam, world, s.v, s.w)
+    joint_count = m.joint_type.shape[0]
+    for k in range(m.sweep_order.shape[0]):
+        c = m.sweep_order[k]
+        if c < joint_count:
+            d_lin = s.block_lam_lin[world, c] * factor
+            d_ang = s.block_lam_ang[world, c] * factor
+            s.block_lam_lin[world, c] = d_lin
+            s.block_lam_ang[world, c] = d_ang
+            block_apply(s.blocks[world, c], d_lin, d_ang, world, m.body_inv_mass, s.inv_inertia, s.v, s.w)
+        else:
+            r = c - joint_count
+            lam = s.lam[world, r] * factor
+            s.lam[world, r] = lam
+            row_apply(s.rows[world, r], lam, world, s.v, s.w)

@@ -2,7 +2,7 @@
 
 One thread runs one whole world through the stage list
 
-    load bodies -> prepare rows (step-start velocities) -> integrate velocities -> warm start
+    load bodies -> prepare joint blocks and rows (step-start velocities) -> integrate velocities -> warm start
     -> solve (with bias) -> integrate positions -> relax (without bias) -> store
 
 so a step is one launch, a world never reads another world's memory (its result cannot depend on
@@ -23,10 +23,10 @@ import functools
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .constants import JOINT_BASE_ROWS, SCALAR_BASE_ROWS, SCALAR_JOINTS, SOLVER_JACOBI
+from .constants import JOINT_BASE_ROWS, SCALAR_JOINTS, SOLVER_JACOBI
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
-from .joint_rows import joint_scalar_jacobian, prepare_joint, prepare_scalar_rows
-from .solve import sweep_jacobi, sweep_sequential, warm_start_rows
+from .joint_rows import joint_scalar_jacobian, prepare_block, prepare_scalar_rows
+from .solve import sweep_jacobi, sweep_sequential, warm_start
 
 
 @functools.cache
@@ -52,14 +52,14 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         iterations: int,
         relax_iterations: int,
         relaxation: float,
-        warm_start: float,
-        bias_rate: float,
+        warm_start_factor: float,
+        soft: wp.vec3,
         world_offset: int,
     ):
         world = wp.tid() + world_offset
+        bias_rate = soft[0]
         body_count = body_q_in.shape[1]
         joint_count = m.joint_type.shape[0]
-        row_count = s.rows.shape[1]
 
         for b in range(body_count):
             load_body(m, s, body_q_in, body_qd_in, world, b)
@@ -69,13 +69,13 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             jt = m.joint_type[j]
             for t in range(wp.static(len(row_types))):
                 if jt == wp.static(row_types[t]):
-                    prepare_joint(m, s, body_q_in, world, j, jt, bias_rate)
+                    prepare_block(m, s, body_q_in, world, j, jt, bias_rate)
             if wp.static(has_limit or has_drive):
                 # Only hinge and slide joints carry limits and drives (the builder checks this).
                 lim = m.joint_limited[j] != 0
                 drv = m.joint_drive[j] != 0
                 if lim or drv:
-                    r = m.joint_row_start[j] + SCALAR_BASE_ROWS
+                    r = m.joint_row_start[j]
                     prepare_scalar_rows(m, s, body_q_in, c.joint_target_q, c.joint_target_qd,
                                         world, j, r, dt, bias_rate, lim, drv)
 
@@ -97,16 +97,16 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                     s.w[world, bb] = s.w[world, bb] + (tau * dt) * (s.inv_inertia[world, bb] * jb_ang)
 
         if wp.static(len(row_types) > 0):
-            warm_start_rows(s, world, row_count, warm_start)
+            warm_start(m, s, world, warm_start_factor)
             for it in range(iterations):
-                sweep(m, s, world, row_count, body_count, True, relaxation)
+                sweep(m, s, world, body_count, True, relaxation, soft)
 
         for b in range(body_count):
             integrate_position(m, s, body_q_in, body_q_out, world, b, dt)
 
         if wp.static(len(row_types) > 0):
             for it in range(relax_iterations):
-                sweep(m, s, world, row_count, body_count, False, relaxation)
+                sweep(m, s, world, body_count, False, relaxation, soft)
 
         for b in range(body_count):
             store_velocity(s, body_q_out, body_qd_out, world, b)

@@ -7,10 +7,9 @@ MuJoCo's RK4 at dt / 10 (a fine reference). The test asserts
     max |x_ours - x_mj|  <= 2 e_mj + 1e-4 m   (agreement within the oracle's own error; the
                                                1e-4 m floor is float32 round-off over 500 steps)
     max |x_ours - x_ref| <= 1.5 e_mj + 1e-4 m (no less accurate than MuJoCo's Euler)
-on body COM positions over 1 s. The Gauss-Seidel sweeps run their default 20 iterations (at 8,
-chain5 from this perturbed start leaves 0.04 m of unconverged error after 1 s). Jacobi needs 500
-(200 fails on chain5 with 1 m of error):
-its averaged sweep moves each row by 1 / (rows on the busier body) of its correction.
+on body COM positions over 1 s. The Gauss-Seidel sweeps run their default 8 iterations (4 pass
+too, 2 do not on chain5). Jacobi needs 50 (20 leave chain5's joints 0.04 rad open): its averaged
+sweep moves each constraint by 1 / (constraints on the busier body) of its correction.
 """
 
 import mujoco
@@ -19,13 +18,14 @@ import pytest
 
 import warpphys as wpp
 from warpphys.diagnostics import body_com, joint_errors
+from warpphys.solver import soft_step
 from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, reference_model, write_state
 
 from .conftest import scene_path
 
 SCENES = ["pendulum.xml", "double_pendulum.xml", "chain5.xml", "cartpole.xml", "ball_pendulum.xml",
           "free_spin.xml"]
-ITERATIONS = {wpp.SolverType.JACOBI: 500, wpp.SolverType.COLORED_GS: 20, wpp.SolverType.PGS: 20}
+ITERATIONS = {wpp.SolverType.JACOBI: 50, wpp.SolverType.COLORED_GS: 8, wpp.SolverType.PGS: 8}
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
@@ -44,7 +44,7 @@ def test_matches_mujoco(scene, solver):
     write_state(state, 0, mj_body_q(mjm, d), mj_body_qd(mjm, d))
     solver_obj = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=ITERATIONS[solver]))
     e_mj = e_ours_mj = e_ours_ref = 0.0
-    max_sep = max_ang = 0.0
+    max_sep = max_ang = w_max = 0.0
     for k in range(steps):
         mujoco.mj_step(mjm, d)
         for _ in range(10):
@@ -57,6 +57,7 @@ def test_matches_mujoco(scene, solver):
         e_mj = max(e_mj, np.abs(x_mj - x_ref).max())
         e_ours_mj = max(e_ours_mj, np.abs(x - x_mj).max())
         e_ours_ref = max(e_ours_ref, np.abs(x - x_ref).max())
+        w_max = max(w_max, np.linalg.norm(state.body_qd.numpy()[0, :, 3:], axis=-1).max())
         if k % 50 == 49:
             sep, ang = joint_errors(model, state)
             max_sep, max_ang = max(max_sep, sep.max(initial=0)), max(max_ang, ang.max(initial=0))
@@ -64,6 +65,10 @@ def test_matches_mujoco(scene, solver):
     msg = f"{scene} {solver.name}: ours-mj {e_ours_mj:.2e}, ours-ref {e_ours_ref:.2e}, mj-ref {e_mj:.2e}"
     assert e_ours_mj <= 2.0 * e_mj + 1e-4, msg
     assert e_ours_ref <= 1.5 * e_mj + 1e-4, msg
-    # Joint drift: the Baumgarte bias removes 20% of the error per step, so the residual stays
-    # at the per-step O(dt^2 |w|^2 L) drift divided by 0.2: well under 1 mm and 1 mrad here.
-    assert max_sep < 1e-3 and max_ang < 1e-3, (msg, max_sep, max_ang)
+    # Joint drift: a velocity-level step lets a joint open by at most (w dt)^2 in angle and
+    # L (w dt)^2 at an anchor (w: angular speed, L <= 1 m: lever arm in these scenes); the soft
+    # step removes the fraction dt * bias_rate of the error each step, so the error settles
+    # below drift / (dt * bias_rate). Bound: twice that, with w the largest speed of the run.
+    bias_rate = soft_step(0.5 / dt, solver_obj.config.joint_damping_ratio, dt)[0]
+    bound = 2.0 * (w_max * dt) ** 2 / (dt * bias_rate)
+    assert max_ang <= bound and max_sep <= 1.0 * bound, (msg, max_sep, max_ang, bound)

@@ -261,25 +261,32 @@ class Builder:
         inv_inertia = np.stack([np.zeros((3, 3)) if b.static else np.linalg.inv(b.inertia) for b in self.bodies])
         com = np.stack([b.com for b in self.bodies])
 
-        # Row layout: base rows of the type, then the limit row, then the drive row.
-        row_start, row_joint, row_bodies = [], [], []
+        # Constraints: joint j's equality block has id j; its scalar rows (limit, then drive)
+        # have ids J + r. A sweep visits each joint's block, then its rows, in joint order.
+        row_start, order, bodies_of = [], [], {}
+        R = 0
         for j, jt in enumerate(self.joints):
-            row_start.append(len(row_joint))
-            n = kc.JOINT_BASE_ROWS[int(jt.type)] + int(jt.limited) + int(jt.drive)
+            row_start.append(R)
             dyn = tuple(x for x in (jt.parent, jt.child) if x >= 0 and not static[x])
-            row_joint += [j] * n
-            row_bodies += [dyn] * n
-        R = len(row_joint)
-        color, color_count = _color_rows(row_bodies, B)
-        order = np.argsort(color, kind="stable").astype(np.int32) if R else np.zeros(0, np.int32)
-        # Jacobi weight: |A_ij| <= sqrt(A_ii A_jj), so the rows coupled to a row number at most
-        # n_a + n_b - 1 (n = rows on a body) and 1 / max(n_a, n_b) keeps the averaged sweep
-        # below the divergence bound 2 / lambda_max(D^-1 A).
-        rows_on = np.zeros(B, dtype=np.int64)
-        for rb in row_bodies:
-            for x in rb:
-                rows_on[x] += 1
-        weight = np.array([1.0 / max([rows_on[x] for x in rb] + [1]) for rb in row_bodies], dtype=np.float32)
+            if kc.JOINT_BASE_ROWS[int(jt.type)] > 0:
+                order.append(j)
+                bodies_of[j] = dyn
+            for _ in range(int(jt.limited) + int(jt.drive)):
+                order.append(J + R)
+                bodies_of[J + R] = dyn
+                R += 1
+        color, color_count = _color([bodies_of[c] for c in order], B)
+        colored = [order[i] for i in np.argsort(color, kind="stable")]
+        # Jacobi weight: for K = J M^-1 J^T scaled by its block diagonal, the off-diagonal blocks
+        # have norm <= 1, so lambda_max <= n_a + n_b - 1 (n = constraints on a body) and
+        # 1 / max(n_a, n_b) keeps the averaged sweep below the divergence bound 2 / lambda_max.
+        on_body = np.zeros(B, dtype=np.int64)
+        for c in order:
+            for x in bodies_of[c]:
+                on_body[x] += 1
+        weight = np.ones(J + R, dtype=np.float32)
+        for c in order:
+            weight[c] = 1.0 / max([on_body[x] for x in bodies_of[c]] + [1])
 
         def per_world(a, dtype):
             a = np.ascontiguousarray(np.broadcast_to(a, (W,) + a.shape), dtype=np.float32)
@@ -311,8 +318,9 @@ class Builder:
         m.joint_row_start = shared(np.array(row_start, np.int32).reshape(J), int)
         for name in ("stiffness", "spring_ref", "damping", "armature", "target_ke", "target_kd"):
             setattr(m, f"joint_{name}", per_world(jattr(name), float))
-        m.sweep_order = shared(order, int)
-        m.row_weight = shared(weight, float)
+        # The solver picks the sweep order (joint order or colored) when it is built.
+        m.sweep_order = shared(np.array(order, np.int32), int)
+        m.constraint_weight = shared(weight, float)
 
         features = Features(
             joint_types=tuple(sorted({int(j.type) for j in self.joints})),
@@ -324,12 +332,14 @@ class Builder:
         body_qd0[static] = 0.0
         return Model(
             device=device, world_count=W, body_count=B, joint_count=J, row_count=R,
+            constraint_count=len(order),
             body_names=[b.name for b in self.bodies], joint_names=[j.name for j in self.joints],
             features=features, body_static=static,
             joint_type_np=np.array([int(j.type) for j in self.joints], np.int32),
             joint_parent_np=np.array([j.parent for j in self.joints], np.int32),
             joint_child_np=np.array([j.child for j in self.joints], np.int32),
-            row_joint=np.array(row_joint, np.int32), row_color=color, color_count=color_count,
+            constraint_order=np.array(order, np.int32), constraint_color=color.astype(np.int32),
+            constraint_order_colored=np.array(colored, np.int32), color_count=color_count,
             body_q0=body_q0, body_qd0=body_qd0, arrays=m, gravity=m.gravity,
             body_mass=per_world(mass, float), body_inertia=m.body_inertia, body_com=m.body_com,
             body_inv_mass=m.body_inv_mass, body_inv_inertia=m.body_inv_inertia,
@@ -337,11 +347,11 @@ class Builder:
         )
 
 
-def _color_rows(row_bodies: list, body_count: int):
-    """Greedy coloring: a row takes the lowest color that none of its dynamic bodies has yet."""
+def _color(constraint_bodies: list, body_count: int):
+    """Greedy coloring: a constraint takes the lowest color none of its dynamic bodies has yet."""
     used = [set() for _ in range(body_count)]
-    color = np.zeros(len(row_bodies), dtype=np.int32)
-    for r, bodies in enumerate(row_bodies):
+    color = np.zeros(len(constraint_bodies), dtype=np.int32)
+    for r, bodies in enumerate(constraint_bodies):
         c = 0
         while any(c in used[b] for b in bodies):
             c += 1

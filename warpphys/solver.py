@@ -15,7 +15,8 @@ import warp as wp
 
 from .errors import SimulationError
 from .kernels import constants as kc
-from .kernels.arrays import Scratch
+from .kernels.arrays import ModelArrays, Scratch
+from .kernels.blocks import Block
 from .kernels.rows import Row
 from .kernels.step import make_step_kernel
 from .types import Control, Model, SolverType, State
@@ -28,22 +29,29 @@ class SolverConfig:
     Attributes:
         solver: sweep schedule (SolverType).
         iterations: sweeps with position bias per step.
-        relax_iterations: sweeps without bias after the position update; they remove the
-            Baumgarte velocity so drift correction does not add kinetic energy.
+        relax_iterations: rigid sweeps without bias after the position update (Box2D's relax).
+            Off by default: with the step-start Jacobians they bias the velocity (the cart-pole
+            oracle error doubles), and the soft step already keeps the correction from adding
+            energy.
         relaxation: over-relaxation of every row update (SOR for PGS); None picks the solver
             default (1.0 for all three; Jacobi is already averaged per body by row_weight).
         warm_start: fraction of the previous step's impulses used as the starting guess.
-        joint_erp: fraction of the joint position error removed per step (bias = erp C / dt).
+        joint_hertz, joint_damping_ratio: stiffness of the joint position correction, as the
+            natural frequency [Hz] and damping ratio of the soft step that pulls joint errors
+            back to zero (Catto's soft step; limits use its bias rate). None: half the step
+            rate, 0.5 / dt (measured on chain5: 0.25 / dt leaves the joints visibly soft, 1 / dt
+            is as unstable as a rigid Baumgarte bias with 4 iterations; bench/RESULTS.md).
         threads: CPU threads the worlds are split over; None = all cores when it pays.
         graph: capture the step in a graph and replay it (CPU and CUDA).
     """
 
     solver: SolverType = SolverType.PGS
-    iterations: int = 20
-    relax_iterations: int = 1
+    iterations: int = 8
+    relax_iterations: int = 0
     relaxation: float | None = None
     warm_start: float = 1.0
-    joint_erp: float = 0.2
+    joint_hertz: float | None = None
+    joint_damping_ratio: float = 2.0
     threads: int | None = None
     graph: bool = True
 
@@ -57,9 +65,22 @@ class SolverConfig:
             raise ValueError(f"relaxation must lie in (0, 2), got {r}")
         if not (0.0 <= self.warm_start <= 1.0):
             raise ValueError(f"warm_start must lie in [0, 1], got {self.warm_start}")
-        if not (0.0 <= self.joint_erp <= 1.0):
-            raise ValueError(f"joint_erp must lie in [0, 1], got {self.joint_erp}")
+        if not ((self.joint_hertz is None or self.joint_hertz >= 0.0) and self.joint_damping_ratio >= 0.0):
+            raise ValueError(f"joint_hertz and joint_damping_ratio must be >= 0, got"
+                             f" {self.joint_hertz}, {self.joint_damping_ratio}")
         return self
+
+
+def soft_step(hertz: float, zeta: float, dt: float) -> wp.vec3:
+    """(bias_rate [1/s], mass_scale, impulse_scale) of a soft constraint of natural frequency
+    ``hertz`` and damping ratio ``zeta`` stepped at ``dt`` (implicit spring-damper on the error)."""
+    if hertz == 0.0:
+        return wp.vec3(0.0, 1.0, 0.0)
+    omega = 2.0 * np.pi * hertz
+    a1 = 2.0 * zeta + dt * omega
+    a2 = dt * omega * a1
+    a3 = 1.0 / (1.0 + a2)
+    return wp.vec3(omega / a1, a2 * a3, a3)
 
 
 # Below this many worlds per thread the thread hand-off costs more than it saves (bench/).
@@ -74,9 +95,18 @@ class Solver:
         self.config = (config or SolverConfig()).validated()
         f = model.features
         self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(self.config.solver))
-        W, B, R = model.world_count, model.body_count, model.row_count
+        W, B, J, R = model.world_count, model.body_count, model.joint_count, model.row_count
         dev = model.device
+        # The model's arrays with this solver's sweep order (the fields are shared, not copied).
+        self.arrays = ModelArrays()
+        for name in ModelArrays.vars:
+            setattr(self.arrays, name, getattr(model.arrays, name))
+        if self.config.solver == SolverType.COLORED_GS:
+            self.arrays.sweep_order = wp.array(model.constraint_order_colored, dtype=int, device=dev)
         s = Scratch()
+        s.blocks = wp.zeros((W, J), dtype=Block, device=dev)
+        s.block_lam_lin = wp.zeros((W, J), dtype=wp.vec3, device=dev)
+        s.block_lam_ang = wp.zeros((W, J), dtype=wp.vec3, device=dev)
         s.rows = wp.zeros((W, R), dtype=Row, device=dev)
         s.lam = wp.zeros((W, R), dtype=float, device=dev)
         for name in ("v", "w", "dv", "dw", "com"):
@@ -104,10 +134,11 @@ class Solver:
         c = self.config
         wp.launch(
             self.kernel, dim=count, device=self.model.device,
-            inputs=[self.model.arrays, control.arrays(), self.scratch, state_in.body_q, state_in.body_qd,
+            inputs=[self.arrays, control.arrays(), self.scratch, state_in.body_q, state_in.body_qd,
                     state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
                     int(c.relax_iterations), self.relaxation, float(c.warm_start),
-                    float(c.joint_erp) / float(dt), int(offset)],
+                    soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz,
+                              c.joint_damping_ratio, dt), int(offset)],
         )
 
     def _run(self, fn):
@@ -143,16 +174,14 @@ class Solver:
     def reset(self, worlds=None) -> None:
         """Forget warm-start impulses and error flags of ``worlds`` (all if None), e.g. after the
         user wrote a new State into them."""
-        if worlds is None:
-            self.scratch.lam.zero_()
-            self.scratch.world_flags.zero_()
-            return
-        lam = self.scratch.lam.numpy()
-        flags = self.scratch.world_flags.numpy()
-        lam[worlds] = 0.0
-        flags[worlds] = 0
-        self.scratch.lam.assign(lam)
-        self.scratch.world_flags.assign(flags)
+        s = self.scratch
+        for arr in (s.lam, s.block_lam_lin, s.block_lam_ang, s.world_flags):
+            if worlds is None:
+                arr.zero_()
+            else:
+                a = arr.numpy()
+                a[worlds] = 0
+                arr.assign(a)
 
     def check(self) -> None:
         """Raise SimulationError naming the worlds whose state became non-finite (synchronizes)."""

@@ -132,7 +132,8 @@ class Model:
     world_count: int
     body_count: int
     joint_count: int
-    row_count: int
+    row_count: int  # scalar rows (limits, drives) per world
+    constraint_count: int  # joint blocks plus scalar rows per world
     body_names: list
     joint_names: list
     features: Features
@@ -140,8 +141,9 @@ class Model:
     joint_type_np: np.ndarray
     joint_parent_np: np.ndarray
     joint_child_np: np.ndarray
-    row_joint: np.ndarray  # (R,) owning joint of each row
-    row_color: np.ndarray  # (R,) color of each row (no two rows of a color share a dynamic body)
+    constraint_order: np.ndarray  # (C,) constraint ids in joint order (block, then its rows)
+    constraint_color: np.ndarray  # (C,) color of each, in joint order; a color shares no dynamic body
+    constraint_order_colored: np.ndarray  # (C,) the ids sorted by color
     color_count: int
     body_q0: np.ndarray  # (B, 7) initial pose
     body_qd0: np.ndarray  # (B, 6) initial twist
