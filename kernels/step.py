@@ -54,6 +54,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         relaxation: float,
         warm_start_factor: float,
         soft: wp.vec3,
+        step_count: int,
         world_offset: int,
     ):
         world = wp.tid() + world_offset
@@ -61,54 +62,61 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         body_count = body_q_in.shape[1]
         joint_count = m.joint_type.shape[0]
 
+        # The world's state is copied to the output once; every step then works in place, so
+        # state_in may alias state_out and step_count steps cost one launch.
         for b in range(body_count):
-            load_body(m, s, body_q_in, body_qd_in, world, b)
+            body_q_out[world, b] = body_q_in[world, b]
+            body_qd_out[world, b] = body_qd_in[world, b]
 
-        # Rows are prepared from the step-start poses and velocities.
-        for j in range(joint_count):
-            jt = m.joint_type[j]
-            for t in range(wp.static(len(row_types))):
-                if jt == wp.static(row_types[t]):
-                    prepare_block(m, s, body_q_in, world, j, jt, bias_rate)
-            if wp.static(has_limit or has_drive):
-                # Only hinge and slide joints carry limits and drives (the builder checks this).
-                lim = m.joint_limited[j] != 0
-                drv = m.joint_drive[j] != 0
-                if lim or drv:
-                    r = m.joint_row_start[j]
-                    prepare_scalar_rows(m, s, body_q_in, c.joint_target_q, c.joint_target_qd,
-                                        world, j, r, dt, bias_rate, lim, drv)
+        for _k in range(step_count):
+            for b in range(body_count):
+                load_body(m, s, body_q_out, body_qd_out, world, b)
 
-        for b in range(body_count):
-            integrate_velocity(m, c, s, body_q_in, world, b, dt)
-
-        # Joint forces act through the coordinate's own Jacobian: u += M^-1 J^T (tau dt).
-        if wp.static(has_scalar):
+            # Rows are prepared from the step-start poses and velocities.
             for j in range(joint_count):
-                tau = c.joint_f[world, j]
-                if tau != 0.0:
-                    ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q_in, world, j)
-                    a = m.joint_parent[j]
-                    bb = m.joint_child[j]
-                    if a >= 0:
-                        s.v[world, a] = s.v[world, a] + (tau * dt * m.body_inv_mass[world, a]) * ja_lin
-                        s.w[world, a] = s.w[world, a] + (tau * dt) * (s.inv_inertia[world, a] * ja_ang)
-                    s.v[world, bb] = s.v[world, bb] + (tau * dt * m.body_inv_mass[world, bb]) * jb_lin
-                    s.w[world, bb] = s.w[world, bb] + (tau * dt) * (s.inv_inertia[world, bb] * jb_ang)
+                jt = m.joint_type[j]
+                for t in range(wp.static(len(row_types))):
+                    if jt == wp.static(row_types[t]):
+                        prepare_block(m, s, body_q_out, world, j, jt, bias_rate)
+                if wp.static(has_limit or has_drive):
+                    # Only hinge and slide joints carry limits and drives (the builder checks this).
+                    lim = m.joint_limited[j] != 0
+                    drv = m.joint_drive[j] != 0
+                    if lim or drv:
+                        r = m.joint_row_start[j]
+                        prepare_scalar_rows(m, s, body_q_out, c.joint_target_q, c.joint_target_qd,
+                                            world, j, r, dt, bias_rate, lim, drv)
 
-        if wp.static(len(row_types) > 0):
-            warm_start(m, s, world, warm_start_factor)
-            for it in range(iterations):
-                sweep(m, s, world, body_count, True, relaxation, soft)
+            for b in range(body_count):
+                integrate_velocity(m, c, s, body_q_out, world, b, dt)
 
-        for b in range(body_count):
-            integrate_position(m, s, body_q_in, body_q_out, world, b, dt)
+            # Joint forces act through the coordinate's own Jacobian: u += M^-1 J^T (tau dt).
+            if wp.static(has_scalar):
+                for j in range(joint_count):
+                    tau = c.joint_f[world, j]
+                    if tau != 0.0:
+                        ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q_out, world, j)
+                        a = m.joint_parent[j]
+                        bb = m.joint_child[j]
+                        if a >= 0:
+                            s.v[world, a] = s.v[world, a] + (tau * dt * m.body_inv_mass[world, a]) * ja_lin
+                            s.w[world, a] = s.w[world, a] + (tau * dt) * (s.inv_inertia[world, a] * ja_ang)
+                        s.v[world, bb] = s.v[world, bb] + (tau * dt * m.body_inv_mass[world, bb]) * jb_lin
+                        s.w[world, bb] = s.w[world, bb] + (tau * dt) * (s.inv_inertia[world, bb] * jb_ang)
 
-        if wp.static(len(row_types) > 0):
-            for it in range(relax_iterations):
-                sweep(m, s, world, body_count, False, relaxation, soft)
+            if wp.static(len(row_types) > 0):
+                warm_start(m, s, world, warm_start_factor)
+                for it in range(iterations):
+                    sweep(m, s, world, body_count, True, relaxation, soft)
 
-        for b in range(body_count):
-            store_velocity(s, body_q_out, body_qd_out, world, b)
+            for b in range(body_count):
+                integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
+
+            if wp.static(len(row_types) > 0):
+                for it in range(relax_iterations):
+                    sweep(m, s, world, body_count, False, relaxation, soft)
+
+            for b in range(body_count):
+                store_velocity(s, body_q_out, body_qd_out, world, b)
 
     return step

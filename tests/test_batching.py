@@ -93,3 +93,23 @@ def test_joint_damping_override_per_world():
     rtol = n * 4 * np.finfo(np.float32).eps
     np.testing.assert_allclose(wz[0], 2.0 / (1 + h * 0.25 / 0.5) ** n, rtol=rtol)
     np.testing.assert_allclose(wz[1], 2.0, rtol=rtol)
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_multi_step_call_equals_single_steps(solver):
+    # step(..., steps=K) runs the K steps inside one launch: bitwise the same as K calls.
+    path = scene_path("chain5.xml")
+    mjm = mujoco.MjModel.from_xml_path(path)
+    starts = perturbed_states(mjm, 3)
+    model, _ = wpp.load_mjcf(path, 3, "cpu")
+    a, b, control = model.state(), model.state(), model.control()
+    for w, (q, qd) in enumerate(starts):
+        write_state(a, w, q, qd)
+        write_state(b, w, q, qd)
+    s1 = wpp.Solver(model, wpp.SolverConfig(solver=solver))
+    s2 = wpp.Solver(model, wpp.SolverConfig(solver=solver))
+    for _ in range(30):
+        s1.step(a, a, control, model.timestep)
+    s2.step(b, b, control, model.timestep, steps=30)
+    assert np.array_equal(a.body_q.numpy(), b.body_q.numpy())
+    assert np.array_equal(a.body_qd.numpy(), b.body_qd.numpy())

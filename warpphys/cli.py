@@ -83,6 +83,12 @@ def _device(name: str):
     return wp.get_device(name)
 
 
+def chunk_size(args) -> int:
+    """Steps per Solver.step call: one recording interval, or up to 100 steps, run inside one
+    launch per thread."""
+    return args.record_every if args.out is not None else min(args.steps, 100)
+
+
 def run(args) -> dict:
     import warp as wp
 
@@ -114,24 +120,25 @@ def run(args) -> dict:
     state, control = model.state(), model.control()
 
     t0 = time.perf_counter()
-    # Warm-up: compile, load and capture on a scratch state, so wall_s measures stepping only.
-    scratch = model.state()
-    solver.step(scratch, scratch, control, dt)
+    # Warm-up: compile, load and capture the launches the run will use, then restore the
+    # initial state, so wall_s measures stepping only.
+    for n in {chunk_size(args), args.steps % chunk_size(args)} - {0}:
+        solver.step(state, state, control, dt, steps=n)
     wp.synchronize_device(device)
+    state.assign(model.state())
     solver.reset()
     compile_s = time.perf_counter() - t0
 
     record = args.out is not None
+    chunk = chunk_size(args)
     frames = [state.body_q.numpy()] if record else []
     times = [0.0] if record else []
     wall = 0.0
     done = 0
-    chunk = args.record_every if record else args.steps
     while done < args.steps:
         n = min(chunk, args.steps - done)
         t1 = time.perf_counter()
-        for _ in range(n):
-            solver.step(state, state, control, dt)
+        solver.step(state, state, control, dt, steps=n)
         wp.synchronize_device(device)
         wall += time.perf_counter() - t1
         done += n
@@ -143,7 +150,7 @@ def run(args) -> dict:
         "scene": scene_name, "worlds": model.world_count, "steps": args.steps, "dt": dt,
         "solver": solver_type.cli_name, "iterations": solver.config.iterations,
         "device": str(device), "bodies": model.body_count, "rows": model.row_count,
-        "wall_s": wall, "compile_s": compile_s,
+        "steps_per_call": chunk, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),
     }
     if record:

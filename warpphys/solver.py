@@ -129,7 +129,7 @@ class Solver:
         return [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
     # -- stepping --------------------------------------------------------------------------
-    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float):
+    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
         offset, count = chunk
         c = self.config
         wp.launch(
@@ -138,7 +138,7 @@ class Solver:
                     state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
                     int(c.relax_iterations), self.relaxation, float(c.warm_start),
                     soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz,
-                              c.joint_damping_ratio, dt), int(offset)],
+                              c.joint_damping_ratio, dt), int(steps), int(offset)],
         )
 
     def _run(self, fn):
@@ -147,21 +147,26 @@ class Solver:
         else:
             list(self._pool.map(fn, range(len(self._chunks))))
 
-    def step(self, state_in: State, state_out: State, control: Control, dt: float) -> None:
-        """Advance every world by ``dt`` [s]: reads ``state_in``, writes ``state_out`` (they may
-        be the same State). No allocation and no host synchronization."""
+    def step(self, state_in: State, state_out: State, control: Control, dt: float, steps: int = 1) -> None:
+        """Advance every world by ``steps`` steps of ``dt`` [s] with ``control`` held: reads
+        ``state_in``, writes ``state_out`` (they may be the same State). No allocation and no
+        host synchronization. ``steps > 1`` runs the steps inside one launch per thread: the
+        same result as calling ``step`` that many times, without the per-call launch and the
+        per-call join of the CPU threads (bench/RESULTS.md: about 1.4x on 2 cores)."""
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, got {dt}")
+        if int(steps) < 1:
+            raise ValueError(f"steps must be >= 1, got {steps}")
         if not self.config.graph:
-            self._run(lambda i: self._launch(self._chunks[i], state_in, state_out, control, dt))
+            self._run(lambda i: self._launch(self._chunks[i], state_in, state_out, control, dt, steps))
             return
-        key = (id(state_in), id(state_out), id(control), float(dt))
+        key = (id(state_in), id(state_out), id(control), float(dt), int(steps))
         graphs = self._graphs.get(key)
         if graphs is None:
             graphs = []
             for chunk in self._chunks:
                 with wp.ScopedCapture(device=self.model.device, force_module_load=True) as cap:
-                    self._launch(chunk, state_in, state_out, control, dt)
+                    self._launch(chunk, state_in, state_out, control, dt, steps)
                 graphs.append(cap.graph)
             # Keep the captured arrays alive with the graph: the key holds ids only.
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
