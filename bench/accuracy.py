@@ -79,7 +79,7 @@ def main():
         st = wpp.SolverType.from_cli(name)
         for it in its:
             e, drift = errors(args.scene, st, it)
-            rate = time_warpphys(args.scene, args.worlds, args.steps, st, it)
+            rate = time_warpphys(args.scene, args.worlds, args.steps, st, it, steps_per_call=args.steps)
             print(f"| {name} | {it} | {e:.2e} | {drift:.1e} | {rate:,.0f} | {rate / roll:.2f} |", flush=True)
 
 

@@ -23,8 +23,9 @@ def machine() -> str:
 
 
 def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=None, device="cpu",
-                  threads=None) -> float:
-    """World-steps per second of warpphys on ``path`` (compile and capture excluded)."""
+                  threads=None, steps_per_call: int = 1) -> float:
+    """World-steps per second of warpphys on ``path`` (compile and capture excluded), calling
+    ``Solver.step`` with ``steps_per_call`` steps each time (``steps`` a multiple of it)."""
     import warp as wp
 
     import warpphys as wpp
@@ -35,15 +36,15 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
         kw["iterations"] = iterations
     solver = wpp.Solver(model, wpp.SolverConfig(**kw))
     state, control = model.state(), model.control()
-    solver.step(state, state, control, model.timestep)  # compile + capture
+    solver.step(state, state, control, model.timestep, steps=steps_per_call)  # compile + capture
     wp.synchronize_device(device)
     t = time.perf_counter()
-    for _ in range(steps):
-        solver.step(state, state, control, model.timestep)
+    for _ in range(steps // steps_per_call):
+        solver.step(state, state, control, model.timestep, steps=steps_per_call)
     wp.synchronize_device(device)
     el = time.perf_counter() - t
     solver.check()
-    return worlds * steps / el
+    return worlds * (steps // steps_per_call) * steps_per_call / el
 
 
 def time_mujoco_loop(path: str, worlds: int, steps: int) -> float:

@@ -1,6 +1,9 @@
 """Throughput: world-steps/s of each warpphys solver next to MuJoCo C on the same MJCF, measured
 in the same run, printed as ratios to MuJoCo's 2-thread rollout.
 
+Each warpphys solver runs the whole rollout in one ``Solver.step(..., steps=S)`` call (as
+``mujoco.rollout`` does); the last column is PGS called once per step (the RL-style loop).
+
     python bench/throughput.py [--scene scenes/chain5.xml] [--worlds 1 64 1024 4096] [--steps 200]
 """
 
@@ -35,19 +38,22 @@ def main():
 
     print(f"# {os.path.basename(args.scene)}, {args.steps} steps, {machine()}, {datetime.date.today()}")
     print("| worlds | MuJoCo loop | MuJoCo rollout x2 | " + " | ".join(
-        f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " |")
-    print("|---|---|---|" + "---|" * len(wpp.SolverType))
+        f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " | pgs, 1 step per call (x rollout) |")
+    print("|---|---|---|" + "---|" * (len(wpp.SolverType) + 1))
     rows = []
     for n in args.worlds:
         # MuJoCo's loop is slow; fewer steps keep the run short without changing a per-step rate.
         loop = time_mujoco_loop(args.scene, n, max(2, args.steps * 64 // max(n, 64)))
         roll = time_mujoco_rollout(args.scene, n, args.steps)
-        ours = {s: time_warpphys(args.scene, n, args.steps, s, args.iterations, args.device)
+        ours = {s: time_warpphys(args.scene, n, args.steps, s, args.iterations, args.device,
+                                 steps_per_call=args.steps)
                 for s in wpp.SolverType}
-        cells = " | ".join(f"{v:,.0f} ({v / roll:.2f})" for v in ours.values())
+        single = time_warpphys(args.scene, n, args.steps, wpp.SolverType.PGS, args.iterations, args.device)
+        cells = " | ".join(f"{v:,.0f} ({v / roll:.2f})" for v in list(ours.values()) + [single])
         print(f"| {n} | {loop:,.0f} | {roll:,.0f} | {cells} |", flush=True)
         rows.append({"scene": os.path.basename(args.scene), "worlds": n, "steps": args.steps,
                      "mujoco_loop": loop, "mujoco_rollout2": roll, "device": args.device,
+                     "warpphys_pgs_single_step_calls": single,
                      **{f"warpphys_{s.cli_name}": v for s, v in ours.items()}})
     if args.json:
         with open(args.json, "a") as f:

@@ -83,20 +83,29 @@ def make_block(
     target_ang: wp.vec3,
 ):
     """Block of one joint. ``free_lin`` / ``free_ang``: joint-frame coordinate (0..2) left free
-    (-1: none); ``all_ang_free``: no angular rows (ball joint)."""
-    sa = wp.skew(ra)
-    sb = wp.skew(rb)
-    eye = wp.identity(n=3, dtype=float)
-    a_w = (inv_mass_a + inv_mass_b) * eye - sa * inv_inertia_a * sa - sb * inv_inertia_b * sb
-    b_w = -(sa * inv_inertia_a) - sb * inv_inertia_b
-    d_w = inv_inertia_a + inv_inertia_b
+    (-1: none); ``all_ang_free``: no angular rows (ball joint). Built in joint coordinates: with
+    S = [r] and I^-1 rotated into the joint frame, A = (1/m_a + 1/m_b) 1 - S_a I_a^-1 S_a - ...,
+    B = (I_a^-1 S_a)^T + (I_b^-1 S_b)^T, D = I_a^-1 + I_b^-1."""
     rt = wp.transpose(rot)
-    a = masked(rt * a_w * rot, free_lin)
-    b = zero_col(zero_row(rt * b_w * rot, free_lin), free_ang)
-    d = masked(rt * d_w * rot, free_ang)
+    ib = rt * inv_inertia_b * rot
+    sb = wp.skew(rt * rb)
+    isb = ib * sb
+    a = inv_mass_b * wp.identity(n=3, dtype=float) - sb * isb
+    b = wp.transpose(isb)
+    d = ib
+    if body_a >= 0:
+        ia = rt * inv_inertia_a * rot
+        sa = wp.skew(rt * ra)
+        isa = ia * sa
+        a += inv_mass_a * wp.identity(n=3, dtype=float) - sa * isa
+        b += wp.transpose(isa)
+        d += ia
+    a = masked(a, free_lin)
+    b = zero_col(zero_row(b, free_lin), free_ang)
+    d = masked(d, free_ang)
     if all_ang_free:
         b = wp.mat33(0.0)
-        d = eye
+        d = wp.identity(n=3, dtype=float)
     # Schur complement inverse of [[a, b], [b^T, d]] (both diagonal blocks are SPD).
     a_inv = wp.inverse(a)
     ab = a_inv * b

@@ -124,3 +124,12 @@ def test_cli_npz_contract(tmp_path):
     # Unit quaternions and the upper body's frame pinned at its hinge (0, 0, 2).
     np.testing.assert_allclose(np.linalg.norm(d["body_q"][..., 3:], axis=-1), 1.0, atol=1e-6)
     np.testing.assert_allclose(d["body_q"][:, :, 0, :3], np.broadcast_to([0, 0, 2.0], (5, 3, 3)), atol=1e-4)
+
+
+def test_embedded_default_scene_is_scenes_chain5():
+    # The CLI's embedded default must be the chain the benchmarks and oracle tests use.
+    from warpphys.default_scene import CHAIN5_XML
+
+    with open(scene_path("chain5.xml")) as f:
+        body = [ln for ln in f.read().strip().splitlines() if not ln.lstrip().startswith(("<!--", "The benchmark"))]
+    assert CHAIN5_XML.strip().splitlines() == body

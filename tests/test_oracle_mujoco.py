@@ -7,8 +7,8 @@ MuJoCo's RK4 at dt / 10 (a fine reference). The test asserts
     max |x_ours - x_mj|  <= 2 e_mj + 1e-4 m   (agreement within the oracle's own error; the
                                                1e-4 m floor is float32 round-off over 500 steps)
     max |x_ours - x_ref| <= 1.5 e_mj + 1e-4 m (no less accurate than MuJoCo's Euler)
-on body COM positions over 1 s. The Gauss-Seidel sweeps run their default 8 iterations (4 pass
-too, 2 do not on chain5). Jacobi needs 50 (20 leave chain5's joints 0.04 rad open): its averaged
+on body COM positions over 1 s, each solver at its default iteration count
+(warpphys.solver.DEFAULT_ITERATIONS). Gauss-Seidel: 8 (4 pass too, 2 do not on chain5). Jacobi: 50 (20 leave chain5's joints 0.04 rad open): its averaged
 sweep moves each constraint by 1 / (constraints on the busier body) of its correction.
 """
 
@@ -25,7 +25,7 @@ from .conftest import scene_path
 
 SCENES = ["pendulum.xml", "double_pendulum.xml", "chain5.xml", "cartpole.xml", "ball_pendulum.xml",
           "free_spin.xml"]
-ITERATIONS = {wpp.SolverType.JACOBI: 50, wpp.SolverType.COLORED_GS: 8, wpp.SolverType.PGS: 8}
+
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
@@ -42,7 +42,7 @@ def test_matches_mujoco(scene, solver):
 
     state, control = model.state(), model.control()
     write_state(state, 0, mj_body_q(mjm, d), mj_body_qd(mjm, d))
-    solver_obj = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=ITERATIONS[solver]))
+    solver_obj = wpp.Solver(model, wpp.SolverConfig(solver=solver))  # default iterations
     e_mj = e_ours_mj = e_ours_ref = 0.0
     max_sep = max_ang = w_max = 0.0
     for k in range(steps):

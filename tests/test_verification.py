@@ -72,8 +72,7 @@ def test_pendulum_period(device, solver):
     theta0, L, g = 0.05, 1.0, 9.81
     model = rod_pendulum(theta0).finalize(1, device)
     dt = 1e-3
-    iters = 60 if solver == wpp.SolverType.JACOBI else 8  # Jacobi: 5 coupled rows on one body
-    _, rec = run(model, 6000, dt, wpp.SolverConfig(solver=solver, iterations=iters), record=1)
+    _, rec = run(model, 6000, dt, wpp.SolverConfig(solver=solver), record=1)
     # COM x of the rod: -d sin(theta) sign-agnostic; use the body rotation about y.
     qy = np.array([r[0][0, 0, 4] for r in rec])
     qw = np.array([r[0][0, 0, 6] for r in rec])

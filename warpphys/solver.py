@@ -7,6 +7,7 @@ for the device, so it can be captured in a graph; ``SolverConfig.graph`` does th
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import os
 from dataclasses import dataclass
 
@@ -22,13 +23,19 @@ from .kernels.step import make_step_kernel
 from .types import Control, Model, SolverType, State
 
 
+# Jacobi's averaged sweep moves each constraint by 1 / (constraints on the busier body) of its
+# correction, so it needs several times the sweeps of Gauss-Seidel for the same accuracy.
+DEFAULT_ITERATIONS = {SolverType.JACOBI: 50, SolverType.COLORED_GS: 8, SolverType.PGS: 8}
+
+
 @dataclass(frozen=True)
 class SolverConfig:
     """Numerical parameters of the constraint solve.
 
     Attributes:
         solver: sweep schedule (SolverType).
-        iterations: sweeps with position bias per step.
+        iterations: sweeps per step; None picks the solver's default (DEFAULT_ITERATIONS: the
+            count at which tests/test_oracle_mujoco.py passes on every scene).
         relax_iterations: rigid sweeps without bias after the position update (Box2D's relax).
             Off by default: with the step-start Jacobians they bias the velocity (the cart-pole
             oracle error doubles), and the soft step already keeps the correction from adding
@@ -46,7 +53,7 @@ class SolverConfig:
     """
 
     solver: SolverType = SolverType.PGS
-    iterations: int = 8
+    iterations: int | None = None
     relax_iterations: int = 0
     relaxation: float | None = None
     warm_start: float = 1.0
@@ -58,6 +65,8 @@ class SolverConfig:
     def validated(self) -> "SolverConfig":
         if not isinstance(self.solver, SolverType):
             raise ValueError(f"solver must be a SolverType, got {self.solver!r}")
+        if self.iterations is None:
+            return dataclasses.replace(self, iterations=DEFAULT_ITERATIONS[self.solver]).validated()
         if self.iterations < 0 or self.relax_iterations < 0:
             raise ValueError(f"iterations must be >= 0, got {self.iterations}, {self.relax_iterations}")
         r = self.relaxation
