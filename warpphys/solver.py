@@ -92,6 +92,8 @@ def soft_step(hertz: float, zeta: float, dt: float) -> wp.vec3:
     return wp.vec3(omega / a1, a2 * a3, a3)
 
 
+MAX_GRAPHS = 16
+
 # Below this many worlds per thread the thread hand-off costs more than it saves (bench/).
 MIN_WORLDS_PER_THREAD = 64
 
@@ -177,7 +179,10 @@ class Solver:
                 with wp.ScopedCapture(device=self.model.device, force_module_load=True) as cap:
                     self._launch(chunk, state_in, state_out, control, dt, steps)
                 graphs.append(cap.graph)
-            # Keep the captured arrays alive with the graph: the key holds ids only.
+            # Keep the captured arrays alive with the graph: the key holds ids only. A handful of
+            # (state, control, dt, steps) combinations is the normal case; bound the cache.
+            if len(self._graphs) >= MAX_GRAPHS:
+                self._graphs.pop(next(iter(self._graphs)))
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
         self._run(lambda i: wp.capture_launch(graphs[0][i]))
 
