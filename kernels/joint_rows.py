@@ -10,8 +10,8 @@ world) and a child body b becomes rows in the constraint frame.
   the impulse lambda = -B qd' + b0 with B = k dt^2 + c dt + armature is implicit in the new joint
   velocity qd', which is what keeps stiff drives and large dt stable (seed lecture section 8).
 
-Position drift is corrected with a Baumgarte bias (target = -erp C / dt) that the relax pass then
-removes from the velocity, so the correction moves positions without injecting kinetic energy.
+Position error of the equality rows is corrected by the block's soft step (blocks.py); limit
+rows push out of a violated bound at the same bias rate.
 """
 
 import warp as wp
@@ -20,7 +20,7 @@ from .arrays import ModelArrays, Scratch
 from .constants import JOINT_BALL, JOINT_FIXED, JOINT_HINGE, JOINT_SLIDE
 from .math import perp_basis, rotation_error, twist_angle
 from .blocks import make_block
-from .rows import make_row
+from .rows import jacobian_velocity, make_row, row_apply
 
 
 @wp.func
@@ -60,11 +60,9 @@ def joint_frames(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: 
 
 
 @wp.func
-def joint_scalar_jacobian(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, j: int
-):
-    """Jacobian (ja_lin, ja_ang, jb_lin, jb_ang) and position q of a hinge or slide coordinate."""
-    xa, xb = joint_frames(m, body_q, world, j)
+def scalar_jacobian(m: ModelArrays, j: int, xa: wp.transform, xb: wp.transform, ra: wp.vec3, rb: wp.vec3):
+    """Jacobian (ja_lin, ja_ang, jb_lin, jb_ang) and position q of hinge or slide coordinate
+    ``j``, from the joint's world frames and the arms ra, rb from the COMs to the child anchor."""
     axis = wp.transform_vector(xa, m.joint_axis[j])
     ja_lin = wp.vec3(0.0)
     jb_lin = wp.vec3(0.0)
@@ -72,21 +70,33 @@ def joint_scalar_jacobian(
     jb_ang = axis
     q = float(0.0)
     if m.joint_type[j] == JOINT_SLIDE:
-        pb = wp.transform_get_translation(xb)
-        d = pb - wp.transform_get_translation(xa)
         # Arms to the child anchor on both sides: the parent term then also carries the rotation
         # of the axis with the parent (d/dt n = w_a x n).
-        ra = pb - body_com(s, world, m.joint_parent[j])
-        rb = pb - body_com(s, world, m.joint_child[j])
         ja_lin = -axis
         ja_ang = -wp.cross(ra, axis)
         jb_lin = axis
         jb_ang = wp.cross(rb, axis)
-        q = wp.dot(axis, d)
+        q = wp.dot(axis, wp.transform_get_translation(xb) - wp.transform_get_translation(xa))
     else:
         q_rel = wp.quat_inverse(wp.transform_get_rotation(xa)) * wp.transform_get_rotation(xb)
         q = twist_angle(q_rel, m.joint_axis[j])
     return ja_lin, ja_ang, jb_lin, jb_ang, q
+
+
+@wp.func
+def joint_arms(m: ModelArrays, s: Scratch, world: int, j: int, xb: wp.transform):
+    pb = wp.transform_get_translation(xb)
+    return pb - body_com(s, world, m.joint_parent[j]), pb - body_com(s, world, m.joint_child[j])
+
+
+@wp.func
+def joint_scalar_jacobian(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, j: int
+):
+    """Jacobian and position of hinge/slide coordinate ``j`` at the current poses."""
+    xa, xb = joint_frames(m, body_q, world, j)
+    ra, rb = joint_arms(m, s, world, j, xb)
+    return scalar_jacobian(m, j, xa, xb, ra, rb)
 
 
 @wp.func
@@ -128,23 +138,27 @@ def write_row(
 
 
 @wp.func
-def prepare_block(
+def prepare_joint(
     m: ModelArrays,
     s: Scratch,
     body_q: wp.array2d(dtype=wp.transform),
+    target_q: wp.array2d(dtype=float),
+    target_qd: wp.array2d(dtype=float),
     world: int,
     j: int,
     jtype: int,
+    dt: float,
     bias_rate: float,
+    with_scalar_rows: bool,
 ):
-    """Write the equality block of joint ``j`` (type ``jtype``) into s.blocks[world, j]."""
+    """Write the equality block of joint ``j`` (type ``jtype``) into s.blocks[world, j] and, if
+    ``with_scalar_rows``, its limit and drive rows; the joint frames are computed once."""
     xa, xb = joint_frames(m, body_q, world, j)
     pa = wp.transform_get_translation(xa)
     pb = wp.transform_get_translation(xb)
     a = m.joint_parent[j]
     b = m.joint_child[j]
-    ra = pb - body_com(s, world, a)
-    rb = pb - body_com(s, world, b)
+    ra, rb = joint_arms(m, s, world, j, xb)
     # The frame is fixed in the parent's joint frame, so it turns continuously with the body and
     # the warm-start impulses (kept in joint coordinates) stay meaningful.
     axis_l = m.joint_axis[j]
@@ -172,26 +186,20 @@ def prepare_block(
         free_lin, free_ang, jtype == JOINT_BALL,
         -bias_rate * c_lin, -bias_rate * c_ang,
     )
-
-
-@wp.func
-def scalar_velocity(
-    ja_lin: wp.vec3, ja_ang: wp.vec3, jb_lin: wp.vec3, jb_ang: wp.vec3, a: int, b: int, world: int,
-    v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3),
-):
-    qd = float(0.0)
-    if a >= 0:
-        qd += wp.dot(ja_lin, v[world, a]) + wp.dot(ja_ang, w[world, a])
-    if b >= 0:
-        qd += wp.dot(jb_lin, v[world, b]) + wp.dot(jb_ang, w[world, b])
-    return qd
+    if with_scalar_rows:
+        # Only hinge and slide joints carry limits and drives (the builder checks this).
+        lim = m.joint_limited[j] != 0
+        drv = m.joint_drive[j] != 0
+        if lim or drv:
+            ja_lin, ja_ang, jb_lin, jb_ang, q = scalar_jacobian(m, j, xa, xb, ra, rb)
+            prepare_scalar_rows(m, s, target_q, target_qd, world, j, m.joint_row_start[j], dt,
+                                bias_rate, lim, drv, ja_lin, ja_ang, jb_lin, jb_ang, q)
 
 
 @wp.func
 def prepare_scalar_rows(
     m: ModelArrays,
     s: Scratch,
-    body_q: wp.array2d(dtype=wp.transform),
     target_q: wp.array2d(dtype=float),
     target_qd: wp.array2d(dtype=float),
     world: int,
@@ -201,13 +209,18 @@ def prepare_scalar_rows(
     bias_rate: float,
     with_limit: bool,
     with_drive: bool,
+    ja_lin: wp.vec3,
+    ja_ang: wp.vec3,
+    jb_lin: wp.vec3,
+    jb_ang: wp.vec3,
+    q: float,
 ):
-    """Limit row then drive row of hinge/slide joint ``j``, starting at row ``r``.
+    """Limit row then drive row of hinge/slide joint ``j`` (coordinate q, Jacobian J), starting
+    at row ``r``.
 
     Reads the joint velocity from s.v / s.w, which must still hold the step-start velocity (the
     armature term resists the change of the joint velocity over the step).
     """
-    ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q, world, j)
     big = 1.0e30
     if with_limit:
         # Push on the nearer bound only. While q is inside the range the row is speculative: it
@@ -230,9 +243,8 @@ def prepare_scalar_rows(
         )
         r += 1
     if with_drive:
-        qd_old = scalar_velocity(
-            ja_lin, ja_ang, jb_lin, jb_ang, m.joint_parent[j], m.joint_child[j], world, s.v, s.w
-        )
+        qd_old = jacobian_velocity(m.joint_parent[j], m.joint_child[j], ja_lin, ja_ang, jb_lin, jb_ang,
+                                   world, s.v, s.w)
         ks = m.joint_stiffness[world, j]
         ke = m.joint_target_ke[world, j]
         kd = m.joint_target_kd[world, j]
@@ -256,3 +268,19 @@ def prepare_scalar_rows(
         else:
             # No spring, damper or armature in this world: an inert row (inv_k = 0).
             write_row(m, s, world, j, r, ja_lin, ja_ang, jb_lin, jb_ang, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@wp.func
+def apply_joint_force(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, j: int,
+    impulse: float,
+):
+    """Apply a generalized impulse [N m s or N s] along hinge/slide coordinate ``j``:
+    u += M^-1 J^T impulse, through the coordinate's own row."""
+    ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q, world, j)
+    a = m.joint_parent[j]
+    b = m.joint_child[j]
+    row = make_row(a, b, ja_lin, ja_ang, jb_lin, jb_ang, body_inv_mass(m, world, a),
+                   body_inv_inertia(s, world, a), body_inv_mass(m, world, b),
+                   body_inv_inertia(s, world, b), 0.0, 0.0, 0.0, 0.0, 0.0)
+    row_apply(row, impulse, world, s.v, s.w)

@@ -91,14 +91,23 @@ def make_row(
 
 
 @wp.func
+def jacobian_velocity(
+    body_a: int, body_b: int, ja_lin: wp.vec3, ja_ang: wp.vec3, jb_lin: wp.vec3, jb_ang: wp.vec3,
+    world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3),
+):
+    """J u for a Jacobian given by parts."""
+    s = float(0.0)
+    if body_a >= 0:
+        s += wp.dot(ja_lin, v[world, body_a]) + wp.dot(ja_ang, w[world, body_a])
+    if body_b >= 0:
+        s += wp.dot(jb_lin, v[world, body_b]) + wp.dot(jb_ang, w[world, body_b])
+    return s
+
+
+@wp.func
 def row_velocity(r: Row, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3)):
     """Relative velocity J u of the row in world ``world``."""
-    s = float(0.0)
-    if r.body_a >= 0:
-        s += wp.dot(r.ja_lin, v[world, r.body_a]) + wp.dot(r.ja_ang, w[world, r.body_a])
-    if r.body_b >= 0:
-        s += wp.dot(r.jb_lin, v[world, r.body_b]) + wp.dot(r.jb_ang, w[world, r.body_b])
-    return s
+    return jacobian_velocity(r.body_a, r.body_b, r.ja_lin, r.ja_ang, r.jb_lin, r.jb_ang, world, v, w)
 
 
 @wp.func

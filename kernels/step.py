@@ -23,9 +23,9 @@ import functools
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .constants import JOINT_BASE_ROWS, SCALAR_JOINTS, SOLVER_JACOBI
+from .constants import JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_JACOBI
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
-from .joint_rows import joint_scalar_jacobian, prepare_block, prepare_scalar_rows
+from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
 
 
@@ -72,20 +72,13 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             for b in range(body_count):
                 load_body(m, s, body_q_out, body_qd_out, world, b)
 
-            # Rows are prepared from the step-start poses and velocities.
+            # Blocks and rows are prepared from the step-start poses and velocities.
             for j in range(joint_count):
                 jt = m.joint_type[j]
                 for t in range(wp.static(len(row_types))):
                     if jt == wp.static(row_types[t]):
-                        prepare_block(m, s, body_q_out, world, j, jt, bias_rate)
-                if wp.static(has_limit or has_drive):
-                    # Only hinge and slide joints carry limits and drives (the builder checks this).
-                    lim = m.joint_limited[j] != 0
-                    drv = m.joint_drive[j] != 0
-                    if lim or drv:
-                        r = m.joint_row_start[j]
-                        prepare_scalar_rows(m, s, body_q_out, c.joint_target_q, c.joint_target_qd,
-                                            world, j, r, dt, bias_rate, lim, drv)
+                        prepare_joint(m, s, body_q_out, c.joint_target_q, c.joint_target_qd, world, j,
+                                      jt, dt, bias_rate, wp.static(has_limit or has_drive))
 
             for b in range(body_count):
                 integrate_velocity(m, c, s, body_q_out, world, b, dt)
@@ -94,15 +87,9 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             if wp.static(has_scalar):
                 for j in range(joint_count):
                     tau = c.joint_f[world, j]
-                    if tau != 0.0:
-                        ja_lin, ja_ang, jb_lin, jb_ang, q = joint_scalar_jacobian(m, s, body_q_out, world, j)
-                        a = m.joint_parent[j]
-                        bb = m.joint_child[j]
-                        if a >= 0:
-                            s.v[world, a] = s.v[world, a] + (tau * dt * m.body_inv_mass[world, a]) * ja_lin
-                            s.w[world, a] = s.w[world, a] + (tau * dt) * (s.inv_inertia[world, a] * ja_ang)
-                        s.v[world, bb] = s.v[world, bb] + (tau * dt * m.body_inv_mass[world, bb]) * jb_lin
-                        s.w[world, bb] = s.w[world, bb] + (tau * dt) * (s.inv_inertia[world, bb] * jb_ang)
+                    jt = m.joint_type[j]
+                    if tau != 0.0 and (jt == JOINT_HINGE or jt == JOINT_SLIDE):
+                        apply_joint_force(m, s, body_q_out, world, j, tau * dt)
 
             if wp.static(len(row_types) > 0):
                 warm_start(m, s, world, warm_start_factor)
