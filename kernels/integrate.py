@@ -98,6 +98,7 @@ def store_velocity(
     p = wp.transform_get_translation(x)
     q = wp.transform_get_rotation(x)
     total = wp.dot(v, v) + wp.dot(w, w) + wp.dot(p, p) + q[0] + q[1] + q[2] + q[3]
-    # One sum catches any NaN or inf in the body's state; the host reads the flags on demand.
-    if not wp.isfinite(total):
+    # One sum catches any NaN or inf in the body's state (a NaN fails every comparison); the
+    # host reads the flags on demand.
+    if not (total < 1.0e30):
         s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE

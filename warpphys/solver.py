@@ -209,5 +209,6 @@ class Solver:
         if bad.size:
             shown = ", ".join(map(str, bad[:10])) + (" ..." if bad.size > 10 else "")
             raise SimulationError(
-                f"non-finite body state (NaN or inf) in {bad.size} world(s): {shown}; reduce dt, raise"
+                f"non-finite or diverging body state (NaN, inf, or |x|^2 > 1e30) in {bad.size} world(s):"
+                f" {shown}; reduce dt, raise"
                 " iterations, or check masses, inertias and forces")
