@@ -48,4 +48,3 @@ def twist_angle(q_rel: wp.quat, axis: wp.vec3):
         s = -s
         w = -w
     return 2.0 * wp.atan2(s, w)
-
