@@ -45,11 +45,17 @@ def main():
         # MuJoCo's loop is slow; fewer steps keep the run short without changing a per-step rate.
         loop = time_mujoco_loop(args.scene, n, max(2, args.steps * 64 // max(n, 64)))
         roll = time_mujoco_rollout(args.scene, n, args.steps)
-        ours = {s: time_warpphys(args.scene, n, args.steps, s, args.iterations, args.device,
-                                 steps_per_call=args.steps)
-                for s in wpp.SolverType}
-        single = time_warpphys(args.scene, n, args.steps, wpp.SolverType.PGS, args.iterations, args.device)
-        cells = " | ".join(f"{v:,.0f} ({v / roll:.2f})" for v in list(ours.values()) + [single])
+        def measure(solver_type, per_call):
+            try:
+                return time_warpphys(args.scene, n, args.steps, solver_type, args.iterations,
+                                     args.device, steps_per_call=per_call)
+            except wpp.SimulationError:
+                return float("nan")  # the run went non-finite: reported, not timed
+
+        ours = {s: measure(s, args.steps) for s in wpp.SolverType}
+        single = measure(wpp.SolverType.PGS, 1)
+        cells = " | ".join("diverged" if v != v else f"{v:,.0f} ({v / roll:.2f})"
+                           for v in list(ours.values()) + [single])
         print(f"| {n} | {loop:,.0f} | {roll:,.0f} | {cells} |", flush=True)
         rows.append({"scene": os.path.basename(args.scene), "worlds": n, "steps": args.steps,
                      "mujoco_loop": loop, "mujoco_rollout2": roll, "device": args.device,

@@ -24,8 +24,12 @@ from .types import Control, Model, SolverType, State
 
 
 # Jacobi's averaged sweep moves each constraint by 1 / (constraints on the busier body) of its
-# correction, so it needs several times the sweeps of Gauss-Seidel for the same accuracy.
-DEFAULT_ITERATIONS = {SolverType.JACOBI: 50, SolverType.COLORED_GS: 8, SolverType.PGS: 8}
+# correction, so it needs more sweeps than Gauss-Seidel for the same accuracy. Its warm start
+# is damped: applying every previous impulse at once and in full overshoots, and on chain5 the
+# motion diverged below 12 iterations with warm_start = 1 (0.9 still diverged at 4; 0.8 held at
+# 4 and passes the oracle test at 20 iterations instead of 50).
+DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 8, SolverType.PGS: 8}
+DEFAULT_WARM_START = {SolverType.JACOBI: 0.8, SolverType.COLORED_GS: 1.0, SolverType.PGS: 1.0}
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,8 @@ class SolverConfig:
             energy.
         relaxation: over-relaxation of every row update (SOR for PGS); None picks the solver
             default (1.0 for all three; Jacobi is already averaged per body by row_weight).
-        warm_start: fraction of the previous step's impulses used as the starting guess.
+        warm_start: fraction of the previous step's impulses used as the starting guess; None
+            picks the solver's default (DEFAULT_WARM_START).
         joint_hertz, joint_damping_ratio: stiffness of the joint position correction, as the
             natural frequency [Hz] and damping ratio of the soft step that pulls joint errors
             back to zero (Catto's soft step; limits use its bias rate). None: half the step
@@ -56,7 +61,7 @@ class SolverConfig:
     iterations: int | None = None
     relax_iterations: int = 0
     relaxation: float | None = None
-    warm_start: float = 1.0
+    warm_start: float | None = None
     joint_hertz: float | None = None
     joint_damping_ratio: float = 2.0
     threads: int | None = None
@@ -67,6 +72,8 @@ class SolverConfig:
             raise ValueError(f"solver must be a SolverType, got {self.solver!r}")
         if self.iterations is None:
             return dataclasses.replace(self, iterations=DEFAULT_ITERATIONS[self.solver]).validated()
+        if self.warm_start is None:
+            return dataclasses.replace(self, warm_start=DEFAULT_WARM_START[self.solver]).validated()
         if self.iterations < 0 or self.relax_iterations < 0:
             raise ValueError(f"iterations must be >= 0, got {self.iterations}, {self.relax_iterations}")
         r = self.relaxation
