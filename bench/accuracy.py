@@ -19,7 +19,7 @@ sys.path.insert(0, HERE)
 
 from common import machine, time_mujoco_rollout, time_warpphys  # noqa: E402
 
-SWEEP = {"jacobi": [50, 200, 500], "colored-gs": [4, 8, 20], "pgs": [2, 4, 8, 20, 50]}
+SWEEP = {"jacobi": [10, 20, 50], "colored-gs": [4, 8, 20], "pgs": [2, 4, 8, 20, 50]}
 
 
 def errors(path, solver_type, iterations, seconds=1.0):
