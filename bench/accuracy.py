@@ -72,14 +72,15 @@ def main():
     print("| solver | iterations | max COM error vs RK4 ref, 1 s [m] | max anchor drift [m] |"
           " world-steps/s | x MuJoCo rollout x2 |")
     print("|---|---|---|---|---|---|")
-    roll = time_mujoco_rollout(args.scene, args.worlds, args.steps)
+    roll = max(time_mujoco_rollout(args.scene, args.worlds, args.steps) for _ in range(3))
     e, _ = errors(args.scene, None, None)
     print(f"| MuJoCo Euler | - | {e:.2e} | 0 (generalized coordinates) | {roll:,.0f} | 1.00 |", flush=True)
     for name, its in SWEEP.items():
         st = wpp.SolverType.from_cli(name)
         for it in its:
             e, drift = errors(args.scene, st, it)
-            rate = time_warpphys(args.scene, args.worlds, args.steps, st, it, steps_per_call=args.steps)
+            rate = max(time_warpphys(args.scene, args.worlds, args.steps, st, it, steps_per_call=args.steps)
+                       for _ in range(2))  # best of 2: the machine is shared
             print(f"| {name} | {it} | {e:.2e} | {drift:.1e} | {rate:,.0f} | {rate / roll:.2f} |", flush=True)
 
 

@@ -1,7 +1,7 @@
 """Throughput: world-steps/s of each warpphys solver next to MuJoCo C on the same MJCF, measured
 in the same run, printed as ratios to MuJoCo's 2-thread rollout.
 
-Each warpphys solver runs the whole rollout in one ``Solver.step(..., steps=S)`` call (as
+Each rate is the best of ``--repeat`` interleaved runs. Each warpphys solver runs the whole rollout in one ``Solver.step(..., steps=S)`` call (as
 ``mujoco.rollout`` does); the last column is PGS called once per step (the RL-style loop).
 
     python bench/throughput.py [--scene scenes/chain5.xml] [--worlds 1 64 1024 4096] [--steps 200]
@@ -27,6 +27,8 @@ def main():
     p.add_argument("--worlds", type=int, nargs="+", default=[1, 64, 1024, 4096])
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--iterations", type=int, default=None, help="override every solver's iterations")
+    p.add_argument("--repeat", type=int, default=2,
+                   help="interleaved repeats per world count; the best rate of each is kept (noise)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="append one JSON line per measurement to this file")
     args = p.parse_args()
@@ -52,8 +54,17 @@ def main():
             except wpp.SimulationError:
                 return float("nan")  # the run went non-finite: reported, not timed
 
-        ours = {s: measure(s, args.steps) for s in wpp.SolverType}
-        single = measure(wpp.SolverType.PGS, 1)
+        def best(a, b):
+            return float("nan") if a != a or b != b else max(a, b)
+
+        roll, single = 0.0, 0.0
+        ours = {s: 0.0 for s in wpp.SolverType}
+        # Interleave the repeats so a burst of load on the shared machine hits both sides.
+        for _ in range(args.repeat):
+            roll = max(roll, time_mujoco_rollout(args.scene, n, args.steps))
+            for s in wpp.SolverType:
+                ours[s] = best(ours[s], measure(s, args.steps))
+            single = best(single, measure(wpp.SolverType.PGS, 1))
         cells = " | ".join("diverged" if v != v else f"{v:,.0f} ({v / roll:.2f})"
                            for v in list(ours.values()) + [single])
         print(f"| {n} | {loop:,.0f} | {roll:,.0f} | {cells} |", flush=True)

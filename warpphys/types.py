@@ -93,12 +93,17 @@ class Control:
     joint_target_qd: wp.array
 
     def arrays(self) -> ControlArrays:
-        c = ControlArrays()
-        c.body_f = self.body_f
-        c.joint_f = self.joint_f
-        c.joint_target_q = self.joint_target_q
-        c.joint_target_qd = self.joint_target_qd
-        return c
+        """The kernel-side bundle of these arrays (built once; reassigning a field rebuilds it)."""
+        key = (id(self.body_f), id(self.joint_f), id(self.joint_target_q), id(self.joint_target_qd))
+        cached = self.__dict__.get("_arrays")
+        if cached is None or cached[0] != key:
+            c = ControlArrays()
+            c.body_f = self.body_f
+            c.joint_f = self.joint_f
+            c.joint_target_q = self.joint_target_q
+            c.joint_target_qd = self.joint_target_qd
+            self.__dict__["_arrays"] = cached = (key, c)
+        return cached[1]
 
 
 # Per-world parameters a user may override; derived arrays are refreshed by the setters.
