@@ -44,15 +44,15 @@ class SolverConfig:
             Off by default: with the step-start Jacobians they bias the velocity (the cart-pole
             oracle error doubles), and the soft step already keeps the correction from adding
             energy.
-        relaxation: over-relaxation of every row update (SOR for PGS); None picks the solver
-            default (1.0 for all three; Jacobi is already averaged per body by row_weight).
+        relaxation: over-relaxation of every constraint update (SOR for PGS); None = 1.0 (Jacobi
+            is already averaged per body by ModelArrays.constraint_weight).
         warm_start: fraction of the previous step's impulses used as the starting guess; None
             picks the solver's default (DEFAULT_WARM_START).
         joint_hertz, joint_damping_ratio: stiffness of the joint position correction, as the
             natural frequency [Hz] and damping ratio of the soft step that pulls joint errors
             back to zero (Catto's soft step; limits use its bias rate). None: half the step
-            rate, 0.5 / dt (measured on chain5: 0.25 / dt leaves the joints visibly soft, 1 / dt
-            is as unstable as a rigid Baumgarte bias with 4 iterations; bench/RESULTS.md).
+            rate, 0.5 / dt. Measured on chain5 at dt = 2 ms (bench/RESULTS.md): 60 Hz left the
+            COM error 2x MuJoCo's, 480 Hz (~1 / dt) diverged at 4 iterations like a rigid bias.
         threads: CPU threads the worlds are split over; None = all cores when it pays.
         graph: capture the step in a graph and replay it (CPU and CUDA).
     """
@@ -101,8 +101,10 @@ def soft_step(hertz: float, zeta: float, dt: float) -> wp.vec3:
 
 MAX_GRAPHS = 16
 
-# Below this many worlds per thread the thread hand-off costs more than it saves (bench/).
-MIN_WORLDS_PER_THREAD = 64
+# The CPU threads are used when a call has at least this many world-steps (worlds x steps).
+# Measured on chain5 (2 cores): one step per call, 2 threads tie 1 at 32 worlds and gain 1.4x at
+# 64; 100 steps per call, they gain 1.9x already at 16 worlds.
+MIN_WORLD_STEPS_TO_SPLIT = 48
 
 
 class Solver:
@@ -133,18 +135,21 @@ class Solver:
         s.world_flags = wp.zeros(W, dtype=int, device=dev)
         self.scratch = s
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
-        self._chunks = self._split(W, dev)
-        self._pool = (concurrent.futures.ThreadPoolExecutor(len(self._chunks))
-                      if len(self._chunks) > 1 else None)
+        threads = 1 if not dev.is_cpu else min(W, self.config.threads or os.cpu_count() or 1)
+        bounds = np.linspace(0, W, threads + 1).round().astype(int)
+        self._split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._whole = [(0, W)]
+        self._pool = concurrent.futures.ThreadPoolExecutor(len(self._split)) if len(self._split) > 1 else None
         self._graphs: dict = {}
 
-    def _split(self, W: int, dev) -> list:
-        if not dev.is_cpu:
-            return [(0, W)]
-        threads = self.config.threads or os.cpu_count() or 1
-        threads = max(1, min(threads, W // MIN_WORLDS_PER_THREAD if self.config.threads is None else W))
-        bounds = np.linspace(0, W, threads + 1).round().astype(int)
-        return [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    def _chunks_for(self, steps: int) -> list:
+        """World ranges of one call: split over the CPU threads when the call is big enough
+        (always when ``SolverConfig.threads`` is given)."""
+        if self._pool is None:
+            return self._whole
+        if self.config.threads is None and self.model.world_count * steps < MIN_WORLD_STEPS_TO_SPLIT:
+            return self._whole
+        return self._split
 
     # -- stepping --------------------------------------------------------------------------
     def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
@@ -159,11 +164,11 @@ class Solver:
                               c.joint_damping_ratio, dt), int(steps), int(offset)],
         )
 
-    def _run(self, fn):
-        if self._pool is None:
+    def _run(self, fn, count: int):
+        if count == 1:
             fn(0)
         else:
-            list(self._pool.map(fn, range(len(self._chunks))))
+            list(self._pool.map(fn, range(count)))
 
     def step(self, state_in: State, state_out: State, control: Control, dt: float, steps: int = 1) -> None:
         """Advance every world by ``steps`` steps of ``dt`` [s] with ``control`` held: reads
@@ -175,14 +180,15 @@ class Solver:
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         if int(steps) < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
+        chunks = self._chunks_for(int(steps))
         if not self.config.graph:
-            self._run(lambda i: self._launch(self._chunks[i], state_in, state_out, control, dt, steps))
+            self._run(lambda i: self._launch(chunks[i], state_in, state_out, control, dt, steps), len(chunks))
             return
         key = (id(state_in), id(state_out), id(control), float(dt), int(steps))
         graphs = self._graphs.get(key)
         if graphs is None:
             graphs = []
-            for chunk in self._chunks:
+            for chunk in chunks:
                 with wp.ScopedCapture(device=self.model.device, force_module_load=True) as cap:
                     self._launch(chunk, state_in, state_out, control, dt, steps)
                 graphs.append(cap.graph)
@@ -191,7 +197,7 @@ class Solver:
             if len(self._graphs) >= MAX_GRAPHS:
                 self._graphs.pop(next(iter(self._graphs)))
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
-        self._run(lambda i: wp.capture_launch(graphs[0][i]))
+        self._run(lambda i: wp.capture_launch(graphs[0][i]), len(graphs[0]))
 
     def compile(self) -> None:
         """Build and load the step kernel now (otherwise the first step does it)."""
