@@ -25,7 +25,7 @@ from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, reference_mo
 from .conftest import scene_path
 
 SCENES = ["pendulum.xml", "double_pendulum.xml", "chain5.xml", "cartpole.xml", "ball_pendulum.xml",
-          "free_spin.xml"]
+          "free_spin.xml", "floating_base.xml"]
 
 
 
