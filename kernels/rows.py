@@ -1,15 +1,16 @@
 """One velocity-level constraint row: preparation and the projected update.
 
-Every constraint (joint, limit, drive, later contact) becomes rows of the form
+Scalar constraints (joint limits and drives now, contacts next) are rows of the form
 
     w = J_a . u_a + J_b . u_b        (relative velocity along the row [m/s or rad/s])
     d_lambda = inv_k (target - w) - imp_scale * lambda
 
 clamped so that lo <= lambda <= hi, where lambda [N s or N m s] is the impulse accumulated over the
 step. ``inv_k = 1 / (J M^-1 J^T + gamma)`` and ``imp_scale = gamma * inv_k`` carry a compliance
-``gamma``: zero for a hard row, 1 / B for an implicit spring-damper row (see ``joint_rows``). All
-three solver sweeps call ``row_delta`` and ``row_apply``; only the order and the moment at which
-the velocity change is applied differ.
+``gamma``: zero for a hard row, 1 / B for an implicit spring-damper row (see ``joint_rows``). A
+joint's equality rows are solved together instead (blocks.py). All three solver sweeps call
+``row_delta`` and ``row_apply``; only the order and the moment at which the velocity change is
+applied differ.
 
 Body index -1 is the static world; such a side contributes nothing.
 """

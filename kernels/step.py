@@ -1,19 +1,17 @@
 """The fused world-per-thread step kernel and its factory.
 
-One thread runs one whole world through the stage list
+One thread runs one whole world, ``step_count`` times, through the stage list
 
-    load bodies -> prepare joint blocks and rows (step-start velocities) -> integrate velocities -> warm start
-    -> solve (with bias) -> integrate positions -> relax (without bias) -> store
+    load bodies -> prepare joint blocks and scalar rows (step-start poses and velocities)
+    -> integrate velocities -> joint forces -> warm start -> solve (soft step) -> integrate
+    positions -> relax (rigid, optional) -> store (and flag non-finite worlds)
 
 so a step is one launch, a world never reads another world's memory (its result cannot depend on
-its index or on how many worlds run beside it), and a world's bodies and rows stay in cache for
-the whole step. Within a world the sweep is chosen at compile time:
-
-* Jacobi: every row of a sweep reads the velocities of the sweep start; the impulse changes are
-  accumulated and applied together, each scaled by ``row_weight * relaxation``.
-* colored Gauss-Seidel: rows in color order; rows of one color share no dynamic body, so
-  applying them one after another gives exactly the result of applying them in parallel.
-* sequential projected Gauss-Seidel / SOR: rows in joint order, over-relaxed by ``relaxation``.
+its index or on how many worlds run beside it), and a world's bodies and constraints stay in
+cache for the whole step. The sweep is chosen at compile time (solve.py): Jacobi (averaged by
+``constraint_weight * relaxation``), or a sequential sweep in ``sweep_order`` that is colored
+Gauss-Seidel (constraints of one color share no dynamic body, so one after another equals all at
+once) or PGS / SOR (blocks root to leaf, then scalar rows).
 
 ``make_step_kernel`` compiles only the joint types, limit and drive code the scene contains.
 """

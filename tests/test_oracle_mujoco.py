@@ -8,7 +8,7 @@ MuJoCo's RK4 at dt / 10 (a fine reference). The test asserts
                                                1e-4 m floor is float32 round-off over 500 steps)
     max |x_ours - x_ref| <= 1.5 e_mj + 1e-4 m (no less accurate than MuJoCo's Euler)
 on body COM positions over 1 s, each solver at its default iteration count
-(warpphys.solver.DEFAULT_ITERATIONS). Gauss-Seidel: 8 (4 pass too, 2 do not on chain5).
+(warpphys.solver.DEFAULT_ITERATIONS). Gauss-Seidel: 4 (2 do not pass on chain5).
 Jacobi: 20 with its damped warm start of 0.8 (10 leave double_pendulum 4x off MuJoCo): its
 averaged sweep moves each constraint by 1 / (constraints on the busier body) of its correction.
 """

@@ -23,12 +23,14 @@ from .kernels.step import make_step_kernel
 from .types import Control, Model, SolverType, State
 
 
+# Gauss-Seidel: 4 sweeps reach the accuracy of 8, 16 and 50 on every scene of the oracle test
+# and on 10- and 20-link chains (bench/RESULTS.md); 2 do not converge on chain5.
 # Jacobi's averaged sweep moves each constraint by 1 / (constraints on the busier body) of its
 # correction, so it needs more sweeps than Gauss-Seidel for the same accuracy. Its warm start
 # is damped: applying every previous impulse at once and in full overshoots, and on chain5 the
 # motion diverged below 12 iterations with warm_start = 1 (0.9 still diverged at 4; 0.8 held at
 # 4 and passes the oracle test at 20 iterations instead of 50).
-DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 8, SolverType.PGS: 8}
+DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 4, SolverType.PGS: 4}
 DEFAULT_WARM_START = {SolverType.JACOBI: 0.8, SolverType.COLORED_GS: 1.0, SolverType.PGS: 1.0}
 
 
