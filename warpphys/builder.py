@@ -11,7 +11,8 @@ import warp as wp
 from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays
-from .types import Features, JointType, Model, check_inertia
+from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups
+from .types import Features, JointType, Model, ShapeType, check_inertia
 
 
 def _vec(value, n: int, what: str) -> np.ndarray:
@@ -105,6 +106,10 @@ class Builder:
     def __init__(self):
         self.bodies: list[_Body] = []
         self.joints: list[_Joint] = []
+        self.shapes: list[Shape] = []
+        self.exclusions: set = set()  # frozensets of two body indices (-1: world)
+        self.contact_pairs: list = []  # explicit (shape, shape) pairs
+        self.filter_parent = True
         self.gravity = np.array([0.0, 0.0, -9.81])
         self.timestep = 0.002
         self.source = "<builder>"
@@ -243,6 +248,50 @@ class Builder:
         """Mark ``child`` as a floating base (no rows; kept so joint lists match MJCF)."""
         return self.add_joint(JointType.FREE, -1, child, name=name)
 
+    # -- shapes ----------------------------------------------------------------------------
+    def add_shape(self, type: ShapeType, body: int = -1, pos=(0.0, 0.0, 0.0), quat=(0.0, 0.0, 0.0, 1.0),
+                  size=(0.0, 0.0, 0.0), friction: float = 1.0, restitution: float = 0.0,
+                  collision_type: int = 1, collision_affinity: int = 1, vertices=None,
+                  name: str | None = None) -> int:
+        """Attach a collision shape to ``body`` (-1: the world); returns the shape index.
+
+        Args:
+            type: ShapeType. size [m]: sphere (radius,), capsule / cylinder (radius, half length
+                along local z), box (half extents x, y, z); planes (normal = local z) and hulls
+                (``vertices`` (N, 3) in the shape frame) take none.
+            pos, quat: shape frame in the body frame; quaternion (x, y, z, w).
+            friction: Coulomb coefficient; restitution: normal restitution in [0, 1].
+            collision_type, collision_affinity: bit sets; two shapes may touch when
+                (type_a & affinity_b) or (type_b & affinity_a) (MuJoCo contype/conaffinity).
+        """
+        name = name or f"shape{len(self.shapes)}"
+        what = f"shape {name!r}"
+        try:
+            type = ShapeType(type)
+        except ValueError:
+            raise SceneError(f"{what}: shape type {type!r} is not supported; supported: "
+                             + ", ".join(t.name.lower() for t in ShapeType)) from None
+        if not (-1 <= int(body) < len(self.bodies)):
+            raise SceneError(f"{what}: body index {body} out of range [-1, {len(self.bodies)})")
+        size = np.asarray(size, dtype=np.float64).reshape(-1)
+        size = np.concatenate([size, np.zeros(max(0, 3 - size.size))])[:3]
+        verts = None if vertices is None else np.asarray(vertices, dtype=np.float64)
+        shape = Shape(name=name, type=type, body=int(body), pos=_vec(pos, 3, f"{what} pos"),
+                      quat=_quat(quat, f"{what} quat"), size=size, friction=float(friction),
+                      restitution=float(restitution), collision_type=int(collision_type),
+                      collision_affinity=int(collision_affinity), vertices=verts)
+        check_shape(shape, body < 0 or self.bodies[body].static)
+        self.shapes.append(shape)
+        return len(self.shapes) - 1
+
+    def add_exclusion(self, body_a: int, body_b: int) -> None:
+        """Never collide the shapes of these two bodies (-1: the world)."""
+        self.exclusions.add(frozenset((int(body_a), int(body_b))))
+
+    def add_contact_pair(self, shape_a: int, shape_b: int) -> None:
+        """Always test these two shapes, whatever the filters say (MuJoCo <pair>)."""
+        self.contact_pairs.append((int(shape_a), int(shape_b)))
+
     # -- finalize --------------------------------------------------------------------------
     def finalize(self, world_count: int = 1, device=None) -> Model:
         """Replicate the template into ``world_count`` worlds on ``device`` (default: Warp's)."""
@@ -324,10 +373,18 @@ class Builder:
         m.sweep_order = shared(np.array(sorted(order, key=lambda c: c >= J), np.int32), int)
         m.constraint_weight = shared(weight, float)
 
+        parent_of = np.full(B, -1, dtype=np.int64)
+        for jt in self.joints:
+            parent_of[jt.child] = jt.parent
+        groups = rigid_groups(B, static, [(jt.parent, jt.child) for jt in self.joints
+                                          if jt.type == JointType.FIXED])
+        pairs = candidate_pairs(self.shapes, parent_of, groups, self.exclusions, self.contact_pairs,
+                                self.filter_parent)
         features = Features(
             joint_types=tuple(sorted({int(j.type) for j in self.joints})),
             has_limit=any(j.limited for j in self.joints),
             has_drive=any(j.drive for j in self.joints),
+            pair_types=tuple(sorted(pair_types(self.shapes, pairs))),
         )
         body_q0 = np.stack([np.concatenate([b.pos, b.quat]) for b in self.bodies])
         body_qd0 = np.stack([np.concatenate([b.lin_vel, b.ang_vel]) for b in self.bodies])
@@ -346,6 +403,7 @@ class Builder:
             body_mass=per_world(mass, float), body_inertia=m.body_inertia, body_com=m.body_com,
             body_inv_mass=m.body_inv_mass, body_inv_inertia=m.body_inv_inertia,
             timestep=float(self.timestep), source=self.source,
+            shapes=list(self.shapes), shape_pairs=pairs,
         )
 
 

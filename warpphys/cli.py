@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="write the trajectory to this .npz")
     r.add_argument("--record-every", type=_positive_int, default=1, help="record every K-th step")
     r.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    i = sub.add_parser("inspect", help="print a scene's bodies, joints, shapes, pair types and the"
+                                       " stages a step compiles")
+    i.add_argument("scene", nargs="?", default=None, help="MJCF file; omitted: the embedded chain")
     return p
 
 
@@ -79,24 +82,73 @@ def chunk_size(args) -> int:
     return args.record_every if args.out is not None else min(args.steps, 100)
 
 
+def _load(scene, world_count: int, device):
+    from .default_scene import CHAIN5_XML
+    from .mjcf import load_mjcf
+
+    if scene is None:
+        return "<embedded chain5>", load_mjcf(CHAIN5_XML, world_count, device, is_xml=True)[0]
+    if not scene.lower().endswith(".xml"):
+        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml)")
+    return scene, load_mjcf(scene, world_count, device, is_xml=False)[0]
+
+
+def inspect(args) -> str:
+    """The scene as text: what it contains and what a step will compile and launch."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    from .kernels.constants import JOINT_BASE_ROWS
+    from .types import JointType, SolverType
+
+    name, model = _load(args.scene, 1, "cpu")
+    f = model.features
+    lines = [f"scene {name}: {model.body_count} bodies, {model.joint_count} joints,"
+             f" {len(model.shapes)} shapes, dt {model.timestep:g} s"]
+    lines.append("bodies:")
+    mass = model.body_mass.numpy()[0]
+    for b, bn in enumerate(model.body_names):
+        lines.append(f"  {b:3d} {bn:20s} " + ("static" if model.body_static[b] else f"mass {mass[b]:.4g} kg"))
+    lines.append("joints:")
+    lim = model.arrays.joint_limited.numpy()
+    drv = model.arrays.joint_drive.numpy()
+    for j, jn in enumerate(model.joint_names):
+        parent = model.joint_parent_np[j]
+        pn = "world" if parent < 0 else model.body_names[parent]
+        extra = (" limit" if lim[j] else "") + (" drive" if drv[j] else "")
+        lines.append(f"  {j:3d} {jn:20s} {JointType(int(model.joint_type_np[j])).name.lower():6s}"
+                     f" {pn} -> {model.body_names[model.joint_child_np[j]]}{extra}")
+    lines.append("shapes:")
+    for k, sh in enumerate(model.shapes):
+        body = "world" if sh.body < 0 else model.body_names[sh.body]
+        lines.append(f"  {k:3d} {sh.name:20s} {sh.type.name.lower():8s} on {body}")
+    counts: dict = {}
+    for i, j in model.shape_pairs:
+        key = (model.shapes[i].type.name.lower(), model.shapes[j].type.name.lower())
+        counts[key] = counts.get(key, 0) + 1
+    lines.append("shape-pair types: " + (", ".join(f"{a}-{b} x{n}" for (a, b), n in sorted(counts.items()))
+                                         or "none"))
+    blocks = sum(JOINT_BASE_ROWS[t] > 0 for t in model.joint_type_np)
+    lines.append("step (one fused kernel per launch, world per thread):")
+    lines.append("  joint types compiled: " + (", ".join(JointType(t).name.lower() for t in f.joint_types) or "none"))
+    lines.append(f"  constraints per world: {blocks} joint blocks, {model.row_count} scalar rows"
+                 f" (limit rows {'compiled' if f.has_limit else 'not compiled'}, drive rows"
+                 f" {'compiled' if f.has_drive else 'not compiled'}), {model.color_count} colors")
+    lines.append("  sweeps: " + ", ".join(s.cli_name for s in SolverType) + " (one kernel each, built on first use)")
+    lines.append("  collision: not compiled (contacts are not simulated yet"
+                 + (f"; {len(model.shape_pairs)} candidate pairs are ignored)" if len(model.shape_pairs) else ")"))
+    return "\n".join(lines)
+
+
 def run(args) -> dict:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
-    from .mjcf import load_mjcf
-    from .default_scene import CHAIN5_XML
     from .solver import Solver, SolverConfig
     from .types import SolverType
 
     device = _device(args.device)
-    if args.scene is None:
-        scene_name = "<embedded chain5>"
-        model, _ = load_mjcf(CHAIN5_XML, args.worlds, device, is_xml=True)
-    else:
-        scene_name = args.scene
-        if not args.scene.lower().endswith(".xml"):
-            raise WarpphysError(f"{args.scene}: unsupported scene format; supported: MJCF (.xml)")
-        model, _ = load_mjcf(args.scene, args.worlds, device, is_xml=False)
+    scene_name, model = _load(args.scene, args.worlds, device)
     if args.out is not None:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
@@ -157,6 +209,9 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("always")
             warnings.showwarning = lambda msg, *a, **k: print(f"warpphys: warning: {msg}", file=sys.stderr)
+            if args.command == "inspect":
+                print(inspect(args))
+                return 0
             summary = run(args)
     except WarpphysError as e:
         print(f"warpphys: error: {e}", file=sys.stderr)

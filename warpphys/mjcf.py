@@ -17,7 +17,7 @@ import numpy as np
 
 from .builder import Builder
 from .errors import SceneError
-from .types import JointType
+from .types import JointType, ShapeType
 
 
 def _name(m, objtype, i: int, fallback: str) -> str:
@@ -49,6 +49,9 @@ def compile_mjcf(source: str, is_xml: bool | None = None):
 
 
 _JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: JointType.HINGE}
+# mjtGeom -> ShapeType (plane 0, sphere 2, capsule 3, cylinder 5, box 6, mesh 7 as its hull).
+_GEOM_MAP = {0: ShapeType.PLANE, 2: ShapeType.SPHERE, 3: ShapeType.CAPSULE, 5: ShapeType.CYLINDER,
+             6: ShapeType.BOX, 7: ShapeType.HULL}
 
 
 def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
@@ -102,10 +105,6 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
                      " semi-implicit Euler)")
     if m.nsensor:
         notes.append(f"{m.nsensor} sensor(s) ignored")
-    pairs = _collidable_geom_pairs(m)
-    if pairs:
-        shown = ", ".join(f"{a}/{b}" for a, b in pairs[:5]) + (" ..." if len(pairs) > 5 else "")
-        notes.append(f"contacts are not simulated yet; {len(pairs)} colliding geom pair(s) ignored: {shown}")
     if notes:
         warnings.warn(f"{source}: " + "; ".join(notes), stacklevel=3)
 
@@ -168,11 +167,38 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             if not body.static:
                 body.pos, body.quat = q[i, :3].copy(), q[i, 3:].copy()
                 body.lin_vel, body.ang_vel = qd[i, :3].copy(), qd[i, 3:].copy()
-    # Geoms are kept (type, size, body, local pose) for the collision stage.
-    b.geoms = [dict(name=_name(m, OBJ.mjOBJ_GEOM, g, f"geom{g}"), type=int(m.geom_type[g]),
-                    size=np.array(m.geom_size[g]), body=int(m.geom_bodyid[g]) - 1,
-                    pos=np.array(m.geom_pos[g]), quat_wxyz=np.array(m.geom_quat[g]))
-               for g in range(m.ngeom)]
+    # Geoms become collision shapes (the contact stage is issue 3's; until then they are only
+    # filtered into candidate pairs, which load_mjcf reports).
+    skipped = []
+    shape_of_geom = {}
+    for g in range(m.ngeom):
+        gname = _name(m, OBJ.mjOBJ_GEOM, g, f"geom{g}")
+        gt = int(m.geom_type[g])
+        if gt not in _GEOM_MAP:
+            skipped.append(f"{gname} ({mujoco.mjtGeom(gt).name.removeprefix('mjGEOM_').lower()})")
+            continue
+        verts = None
+        if gt == int(mujoco.mjtGeom.mjGEOM_MESH):
+            mid = int(m.geom_dataid[g])
+            verts = m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+        q = m.geom_quat[g]
+        shape_of_geom[g] = b.add_shape(
+            _GEOM_MAP[gt], int(m.geom_bodyid[g]) - 1, pos=m.geom_pos[g], quat=(q[1], q[2], q[3], q[0]),
+            size=m.geom_size[g], friction=float(m.geom_friction[g, 0]),
+            collision_type=int(m.geom_contype[g]), collision_affinity=int(m.geom_conaffinity[g]),
+            vertices=verts, name=gname)
+    if skipped:
+        warnings.warn(f"{source}: geoms of unsupported type skipped: " + ", ".join(skipped), stacklevel=3)
+    for sig in m.exclude_signature:
+        b.add_exclusion(int(sig >> 16) - 1, int(sig & 0xFFFF) - 1)
+    for p in range(m.npair):
+        if m.pair_geom1[p] in shape_of_geom and m.pair_geom2[p] in shape_of_geom:
+            b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]])
+    b.filter_parent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
+        b.contact_pairs.clear()
+        for shape in b.shapes:
+            shape.collision_type = shape.collision_affinity = 0
     return b
 
 
@@ -185,32 +211,6 @@ def _quat_wxyz_to_matrix(q) -> np.ndarray:
     ])
 
 
-def _collidable_geom_pairs(m) -> list:
-    """Geom pairs MuJoCo would test for contact (contype/conaffinity, same-body, parent-child and
-    world-world filters, explicit <pair>s), by name."""
-    import mujoco
-
-    OBJ = mujoco.mjtObj
-    out = []
-    weld = m.body_weldid
-    filterparent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
-    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
-        return out
-    for a in range(m.ngeom):
-        for c in range(a + 1, m.ngeom):
-            ba, bc = m.geom_bodyid[a], m.geom_bodyid[c]
-            if weld[ba] == weld[bc]:
-                continue
-            if filterparent and (weld[m.body_parentid[weld[ba]]] == weld[bc]
-                                 or weld[m.body_parentid[weld[bc]]] == weld[ba]):
-                continue
-            if (m.geom_contype[a] & m.geom_conaffinity[c]) or (m.geom_contype[c] & m.geom_conaffinity[a]):
-                out.append((_name(m, OBJ.mjOBJ_GEOM, a, f"geom{a}"), _name(m, OBJ.mjOBJ_GEOM, c, f"geom{c}")))
-    for p in range(m.npair):
-        out.append((_name(m, OBJ.mjOBJ_GEOM, m.pair_geom1[p], "?"), _name(m, OBJ.mjOBJ_GEOM, m.pair_geom2[p], "?")))
-    return out
-
-
 def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | None = None):
     """Load an MJCF file (or XML string) into a Model of ``world_count`` worlds.
 
@@ -218,5 +218,11 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
         (model, mjmodel): the warpphys Model and the compiled ``mujoco.MjModel`` (the oracle).
     """
     m = compile_mjcf(source, is_xml)
-    b = builder_from_mjmodel(m, "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source)
-    return b.finalize(world_count, device), m
+    where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
+    model = builder_from_mjmodel(m, where).finalize(world_count, device)
+    pairs = model.shape_pairs
+    if len(pairs):
+        names = [f"{model.shapes[i].name}/{model.shapes[j].name}" for i, j in pairs[:5]]
+        warnings.warn(f"{where}: contacts are not simulated yet; {len(pairs)} candidate shape pair(s)"
+                      f" ignored: {', '.join(names)}{' ...' if len(pairs) > 5 else ''}", stacklevel=2)
+    return model, m

@@ -48,6 +48,17 @@ class SolverType(enum.IntEnum):
         raise ValueError(f"unknown solver {name!r}; supported: jacobi, colored-gs, pgs")
 
 
+class ShapeType(enum.IntEnum):
+    """Collision shape. The order is the canonical order of a pair (lower type first)."""
+
+    PLANE = 0
+    SPHERE = 1
+    CAPSULE = 2
+    CYLINDER = 3
+    BOX = 4
+    HULL = 5
+
+
 @dataclass(frozen=True)
 class Features:
     """What a finalized scene contains; the only input of the kernel factories."""
@@ -55,6 +66,7 @@ class Features:
     joint_types: tuple  # sorted JointType values present
     has_limit: bool
     has_drive: bool
+    pair_types: tuple = ()  # sorted (ShapeType, ShapeType) of the candidate contact pairs
 
 
 @dataclass
@@ -161,6 +173,9 @@ class Model:
     body_inv_inertia: wp.array = field(repr=False)
     timestep: float = 0.002  # suggested dt [s] (from the MJCF option when imported)
     source: str = "<builder>"
+    # Collision shapes (host side until the contact stage lands): see warpphys.shapes.
+    shapes: list = field(default_factory=list)
+    shape_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
 
     # -- allocation ------------------------------------------------------------------------
     def state(self) -> State:

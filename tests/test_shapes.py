@@ -1,0 +1,118 @@
+"""Collision shapes: MJCF geoms import with MuJoCo's sizes, poses and friction, and the static
+candidate-pair filter (rigid groups, parent-child, contype/conaffinity, <exclude>, <pair>) selects
+exactly the pairs MuJoCo's own collision filter lets through."""
+
+import mujoco
+import numpy as np
+import pytest
+
+import warpphys as wpp
+from warpphys.types import ShapeType
+
+# Every geom overlaps every other at the origin, so MuJoCo reports a contact for each pair its
+# filter admits; one free body keeps a geom of each supported type.
+OVERLAP_XML = """
+<mujoco>
+  <asset><mesh name="tet" vertex="0 0 0  .3 0 0  0 .3 0  0 0 .3"/></asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 .1" friction="0.8 0.005 0.0001"/>
+    <body name="a" pos="0 0 0">
+      <freejoint/>
+      <geom name="a_sphere" type="sphere" size=".2" friction="0.5 0.005 0.0001"/>
+      <geom name="a_box" type="box" size=".2 .1 .15" pos=".05 0 0" euler="0 0 30"/>
+      <body name="b" pos="0 0 0">
+        <joint type="hinge" axis="0 0 1"/>
+        <geom name="b_capsule" type="capsule" size=".1 .2"/>
+        <body name="c" pos="0 0 0">
+          <joint type="hinge" axis="0 1 0"/>
+          <geom name="c_cylinder" type="cylinder" size=".15 .1" euler="90 0 0"/>
+        </body>
+      </body>
+    </body>
+    <body name="d" pos="0 0 0">
+      <freejoint/>
+      <geom name="d_mesh" type="mesh" mesh="tet" pos="-.1 -.1 -.1"/>
+      <geom name="d_masked" type="sphere" size=".2" contype="2" conaffinity="2"/>
+    </body>
+    <body name="e" pos="0 0 0">
+      <freejoint/>
+      <geom name="e_sphere" type="sphere" size=".25"/>
+      <body name="e_welded" pos="0 0 0">
+        <geom name="e_welded_box" type="box" size=".1 .1 .1"/>
+      </body>
+    </body>
+  </worldbody>
+  <contact>
+    <exclude body1="d" body2="e"/>
+    <pair geom1="d_masked" geom2="floor"/>
+  </contact>
+</mujoco>
+"""
+
+
+def mujoco_contact_pairs(m):
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    name = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
+    return {frozenset((name(c.geom1), name(c.geom2))) for c in d.contact[:d.ncon]}
+
+
+def test_candidate_pairs_equal_mujoco_filter():
+    with pytest.warns(UserWarning, match="contacts are not simulated yet"):
+        model, m = wpp.load_mjcf(OVERLAP_XML, 1, "cpu", is_xml=True)
+    ours = {frozenset((model.shapes[i].name, model.shapes[j].name)) for i, j in model.shape_pairs}
+    theirs = mujoco_contact_pairs(m)
+    assert ours == theirs, (sorted(map(sorted, ours - theirs)), sorted(map(sorted, theirs - ours)))
+    # Each pair is stored lower ShapeType first.
+    for i, j in model.shape_pairs:
+        assert model.shapes[i].type <= model.shapes[j].type
+    assert (ShapeType.PLANE, ShapeType.SPHERE) in model.features.pair_types
+
+
+def test_geoms_import_with_mujoco_values():
+    model, m = wpp.load_mjcf(OVERLAP_XML, 1, "cpu", is_xml=True)
+    by_name = {s.name: s for s in model.shapes}
+    for g in range(m.ngeom):
+        s = by_name[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)]
+        assert s.body == m.geom_bodyid[g] - 1
+        np.testing.assert_allclose(s.pos, m.geom_pos[g])
+        np.testing.assert_allclose(s.quat, np.roll(m.geom_quat[g], -1))  # wxyz -> xyzw
+        assert s.friction == pytest.approx(m.geom_friction[g, 0])
+        if s.type != ShapeType.HULL:
+            n = {ShapeType.PLANE: 0, ShapeType.SPHERE: 1, ShapeType.CAPSULE: 2,
+                 ShapeType.CYLINDER: 2, ShapeType.BOX: 3}[s.type]
+            np.testing.assert_allclose(s.size[:n], m.geom_size[g, :n])
+    hull = by_name["d_mesh"]
+    assert hull.type == ShapeType.HULL and hull.vertices.shape == (4, 3)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(type=ShapeType.SPHERE, size=(0.0,)), "sphere needs 1 positive size"),
+    (dict(type=ShapeType.BOX, size=(0.1, -0.1, 0.1)), "box needs 3 positive size"),
+    (dict(type=ShapeType.PLANE, body=0), "planes are infinite and must be static"),
+    (dict(type=ShapeType.HULL, vertices=np.zeros((3, 3))), "at least 4 finite vertices"),
+    (dict(type=ShapeType.SPHERE, size=(0.1,), friction=-1.0), "friction must be finite and >= 0"),
+    (dict(type=42), "shape type 42 is not supported"),
+])
+def test_bad_shapes(kwargs, needle):
+    b = wpp.Builder()
+    b.add_body()
+    with pytest.raises(wpp.SceneError, match=needle):
+        b.add_shape(**kwargs)
+
+
+def test_inspect_lists_pair_types_and_stages(tmp_path):
+    from .test_bad_input import cli
+
+    p = tmp_path / "overlap.xml"
+    p.write_text(OVERLAP_XML)
+    r = cli("inspect", str(p))
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert "9 shapes" in out and "hull" in out
+    # 23 candidate pairs: the counts printed per pair type add up to them.
+    line = next(ln for ln in out.splitlines() if ln.startswith("shape-pair types:"))
+    assert sum(int(tok.split("x")[-1]) for tok in line.split(":", 1)[1].split(",")) == 23
+    assert "plane-sphere x" in line and "box-box x" in line
+    assert "joint types compiled: free, hinge" in out
+    assert "collision: not compiled (contacts are not simulated yet; 23 candidate pairs" in out
