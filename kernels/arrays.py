@@ -38,6 +38,16 @@ class ModelArrays:
     joint_armature: wp.array2d(dtype=float)  # added inertia of the DOF [kg m^2 or kg]
     joint_target_ke: wp.array2d(dtype=float)  # PD drive stiffness toward Control.joint_target_q
     joint_target_kd: wp.array2d(dtype=float)  # PD drive damping toward Control.joint_target_qd
+    # Collision shapes (S,) and candidate pairs (P,), shared by all worlds.
+    shape_body: wp.array(dtype=int)  # -1: the world
+    shape_X: wp.array(dtype=wp.transform)  # shape frame in the body frame
+    shape_size: wp.array(dtype=wp.vec3)  # [m], see warpphys.shapes.SIZE_COUNT
+    shape_friction: wp.array(dtype=float)
+    shape_restitution: wp.array(dtype=float)
+    pair_a: wp.array(dtype=int)  # shape of the lower ShapeType
+    pair_b: wp.array(dtype=int)
+    pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
+    pair_row: wp.array(dtype=int)  # first row of the pair's contact slots (3 rows a slot)
     # Constraint schedule, shared by all worlds.
     sweep_order: wp.array(dtype=int)  # (C,) constraint ids in the order a sweep visits them
     constraint_weight: wp.array(dtype=float)  # (J + R,) Jacobi weight, by constraint id

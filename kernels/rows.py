@@ -39,6 +39,9 @@ class Row:
     target_relax: float
     lo: float
     hi: float
+    # Friction rows: |lambda| <= mu * lambda of row ``normal_row`` (-1: fixed lo, hi).
+    normal_row: int
+    mu: float
 
 
 @wp.func
@@ -88,6 +91,8 @@ def make_row(
     r.target_relax = target_relax
     r.lo = lo
     r.hi = hi
+    r.normal_row = -1
+    r.mu = 0.0
     return r
 
 

@@ -48,6 +48,11 @@ def update_constraint(
     else:
         r = c - joint_count
         row = s.rows[world, r]
+        if row.normal_row >= 0:
+            # Coulomb: the friction bound follows the current normal impulse.
+            bound = row.mu * s.lam[world, row.normal_row]
+            row.lo = -bound
+            row.hi = bound
         lam = s.lam[world, r]
         d = row_delta(row, lam, row_velocity(row, world, read_v, read_w), use_bias, relaxation)
         s.lam[world, r] = lam + d

@@ -22,15 +22,20 @@ import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
 from .constants import JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_JACOBI
+from .contacts import PAIR_FUNCS
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
 
 
 @functools.cache
-def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solver: int):
+def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solver: int,
+                     contact_types: tuple = ()):
     """Step kernel specialized to the present joint types (a sorted tuple of JOINT_* ints), to
-    whether any limit or drive row exists, and to the sweep (SOLVER_* int)."""
+    whether any limit or drive row exists, to the sweep (SOLVER_* int) and to the contact pair
+    types with a routine (sorted (a, b) ShapeType ints; pair_kind indexes this tuple)."""
+    contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
+    has_contacts = len(contact_funcs) > 0
     row_types = tuple(t for t in joint_types if JOINT_BASE_ROWS[t] > 0)
     scalar_types = tuple(t for t in joint_types if t in SCALAR_JOINTS)
     has_scalar = len(scalar_types) > 0
@@ -52,6 +57,8 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         relaxation: float,
         warm_start_factor: float,
         soft: wp.vec3,
+        contact_soft: wp.vec3,
+        margin: float,
         step_count: int,
         world_offset: int,
     ):
@@ -78,6 +85,15 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                         prepare_joint(m, s, body_q_out, c.joint_target_q, c.joint_target_qd, world, j,
                                       jt, dt, bias_rate, wp.static(has_limit or has_drive))
 
+            # Contacts: every candidate pair of a compiled type fills its slots' rows.
+            if wp.static(has_contacts):
+                for p in range(m.pair_a.shape[0]):
+                    kind = m.pair_kind[p]
+                    for t in range(wp.static(len(contact_funcs))):
+                        if kind == t:
+                            wp.static(contact_funcs[t])(m, s, body_q_out, world, m.pair_a[p], m.pair_b[p],
+                                                       m.pair_row[p], margin, dt, contact_soft)
+
             for b in range(body_count):
                 integrate_velocity(m, c, s, body_q_out, world, b, dt)
 
@@ -89,7 +105,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                     if tau != 0.0 and (jt == JOINT_HINGE or jt == JOINT_SLIDE):
                         apply_joint_force(m, s, body_q_out, world, j, tau * dt)
 
-            if wp.static(len(row_types) > 0):
+            if wp.static(len(row_types) > 0 or has_contacts):
                 warm_start(m, s, world, warm_start_factor)
                 for it in range(iterations):
                     sweep(m, s, world, body_count, True, relaxation, soft)
@@ -97,7 +113,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             for b in range(body_count):
                 integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
 
-            if wp.static(len(row_types) > 0):
+            if wp.static(len(row_types) > 0 or has_contacts):
                 for it in range(relax_iterations):
                     sweep(m, s, world, body_count, False, relaxation, soft)
 

@@ -5,12 +5,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import warnings
+
 import numpy as np
 import warp as wp
 
 from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays
+from .kernels.contacts import PAIR_SLOTS
 from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups
 from .types import Features, JointType, Model, ShapeType, check_inertia
 
@@ -324,6 +327,36 @@ class Builder:
                 order.append(J + R)
                 bodies_of[J + R] = dyn
                 R += 1
+        parent_of = np.full(B, -1, dtype=np.int64)
+        for jt in self.joints:
+            parent_of[jt.child] = jt.parent
+        groups = rigid_groups(B, static, [(jt.parent, jt.child) for jt in self.joints
+                                          if jt.type == JointType.FIXED])
+        pairs = candidate_pairs(self.shapes, parent_of, groups, self.exclusions, self.contact_pairs,
+                                self.filter_parent)
+        # Contact slots: each candidate pair of a type with a routine owns PAIR_SLOTS slots of
+        # three rows (normal, two friction) after the joints' scalar rows.
+        present = pair_types(self.shapes, pairs)
+        contact_types = tuple(sorted((int(a), int(b)) for a, b in present if (int(a), int(b)) in PAIR_SLOTS))
+        missing = sorted(f"{a.name.lower()}-{b.name.lower()}" for a, b in present
+                         if (int(a), int(b)) not in PAIR_SLOTS)
+        if missing:
+            warnings.warn(f"{self.source}: no contact routine yet for shape pairs " + ", ".join(missing)
+                          + "; those pairs are ignored", stacklevel=2)
+        pair_kind, pair_row = [], []
+        for i, k in pairs:
+            key = (int(self.shapes[i].type), int(self.shapes[k].type))
+            if key not in PAIR_SLOTS:
+                pair_kind.append(-1)
+                pair_row.append(-1)
+                continue
+            pair_kind.append(contact_types.index(key))
+            pair_row.append(R)
+            dyn = tuple(x for x in (self.shapes[i].body, self.shapes[k].body) if x >= 0 and not static[x])
+            for _ in range(3 * PAIR_SLOTS[key]):
+                order.append(J + R)
+                bodies_of[J + R] = dyn
+                R += 1
         color, color_count = _color([bodies_of[c] for c in order], B)
         colored = [order[i] for i in np.argsort(color, kind="stable")]
         # Jacobi weight: for K = J M^-1 J^T scaled by its block diagonal, the off-diagonal blocks
@@ -371,20 +404,24 @@ class Builder:
         # the two kinds measured 6% faster than interleaving them: the sweep's branch on the
         # kind becomes predictable). The colored-GS solver swaps in its own order.
         m.sweep_order = shared(np.array(sorted(order, key=lambda c: c >= J), np.int32), int)
+        sh = self.shapes
+        m.shape_body = shared(np.array([x.body for x in sh], np.int32), int)
+        m.shape_X = shared(np.array([np.concatenate([x.pos, x.quat]) for x in sh], np.float32).reshape(-1, 7), wp.transform)
+        m.shape_size = shared(np.array([x.size for x in sh], np.float32).reshape(-1, 3), wp.vec3)
+        m.shape_friction = shared(np.array([x.friction for x in sh], np.float32), float)
+        m.shape_restitution = shared(np.array([x.restitution for x in sh], np.float32), float)
+        m.pair_a = shared(pairs[:, 0].astype(np.int32), int)
+        m.pair_b = shared(pairs[:, 1].astype(np.int32), int)
+        m.pair_kind = shared(np.array(pair_kind, np.int32), int)
+        m.pair_row = shared(np.array(pair_row, np.int32), int)
         m.constraint_weight = shared(weight, float)
 
-        parent_of = np.full(B, -1, dtype=np.int64)
-        for jt in self.joints:
-            parent_of[jt.child] = jt.parent
-        groups = rigid_groups(B, static, [(jt.parent, jt.child) for jt in self.joints
-                                          if jt.type == JointType.FIXED])
-        pairs = candidate_pairs(self.shapes, parent_of, groups, self.exclusions, self.contact_pairs,
-                                self.filter_parent)
         features = Features(
             joint_types=tuple(sorted({int(j.type) for j in self.joints})),
             has_limit=any(j.limited for j in self.joints),
             has_drive=any(j.drive for j in self.joints),
-            pair_types=tuple(sorted(pair_types(self.shapes, pairs))),
+            pair_types=tuple(sorted(present)),
+            contact_types=contact_types,
         )
         body_q0 = np.stack([np.concatenate([b.pos, b.quat]) for b in self.bodies])
         body_qd0 = np.stack([np.concatenate([b.lin_vel, b.ang_vel]) for b in self.bodies])

@@ -135,8 +135,15 @@ def inspect(args) -> str:
                  f" (limit rows {'compiled' if f.has_limit else 'not compiled'}, drive rows"
                  f" {'compiled' if f.has_drive else 'not compiled'}), {model.color_count} colors")
     lines.append("  sweeps: " + ", ".join(s.cli_name for s in SolverType) + " (one kernel each, built on first use)")
-    lines.append("  collision: not compiled (contacts are not simulated yet"
-                 + (f"; {len(model.shape_pairs)} candidate pairs are ignored)" if len(model.shape_pairs) else ")"))
+    from .types import ShapeType
+
+    def pair_name(t):
+        return f"{ShapeType(t[0]).name.lower()}-{ShapeType(t[1]).name.lower()}"
+
+    done = [pair_name(t) for t in f.contact_types]
+    todo = [pair_name((int(a), int(b))) for a, b in f.pair_types if (int(a), int(b)) not in f.contact_types]
+    lines.append("  collision: " + (f"compiled for {', '.join(done)}" if done else "not compiled (no pairs)")
+                 + (f"; no routine yet (ignored): {', '.join(todo)}" if todo else ""))
     return "\n".join(lines)
 
 

@@ -167,8 +167,8 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             if not body.static:
                 body.pos, body.quat = q[i, :3].copy(), q[i, 3:].copy()
                 body.lin_vel, body.ang_vel = qd[i, :3].copy(), qd[i, 3:].copy()
-    # Geoms become collision shapes (the contact stage is issue 3's; until then they are only
-    # filtered into candidate pairs, which load_mjcf reports).
+    # Geoms become collision shapes; finalize filters them into candidate pairs and warns about
+    # pair types that have no contact routine yet.
     skipped = []
     shape_of_geom = {}
     for g in range(m.ngeom):
@@ -220,9 +220,4 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
     m = compile_mjcf(source, is_xml)
     where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
     model = builder_from_mjmodel(m, where).finalize(world_count, device)
-    pairs = model.shape_pairs
-    if len(pairs):
-        names = [f"{model.shapes[i].name}/{model.shapes[j].name}" for i, j in pairs[:5]]
-        warnings.warn(f"{where}: contacts are not simulated yet; {len(pairs)} candidate shape pair(s)"
-                      f" ignored: {', '.join(names)}{' ...' if len(pairs) > 5 else ''}", stacklevel=2)
     return model, m

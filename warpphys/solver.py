@@ -55,6 +55,11 @@ class SolverConfig:
             back to zero (Catto's soft step; limits use its bias rate). None: half the step
             rate, 0.5 / dt. Measured on chain5 at dt = 2 ms (bench/RESULTS.md): 60 Hz left the
             COM error 2x MuJoCo's, 480 Hz (~1 / dt) diverged at 4 iterations like a rigid bias.
+        contact_hertz, contact_damping_ratio: soft step of the penetration recovery (Box2D's
+            defaults, 30 Hz and 10: a resting body sinks g / (2 pi f)^2 ~ 0.3 mm).
+        contact_margin: [m] distance below which a shape pair makes contact rows; the normal row
+            is speculative until the gap closes, so bodies approaching by less than the margin
+            per step cannot tunnel.
         threads: CPU threads the worlds are split over; None = all cores when it pays.
         graph: capture the step in a graph and replay it (CPU and CUDA).
     """
@@ -66,6 +71,9 @@ class SolverConfig:
     warm_start: float | None = None
     joint_hertz: float | None = None
     joint_damping_ratio: float = 2.0
+    contact_hertz: float = 30.0
+    contact_damping_ratio: float = 10.0
+    contact_margin: float = 0.01
     threads: int | None = None
     graph: bool = True
 
@@ -116,7 +124,8 @@ class Solver:
         self.model = model
         self.config = (config or SolverConfig()).validated()
         f = model.features
-        self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(self.config.solver))
+        self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(self.config.solver),
+                                       f.contact_types)
         W, B, J, R = model.world_count, model.body_count, model.joint_count, model.row_count
         dev = model.device
         # The model's arrays with this solver's sweep order (the fields are shared, not copied).
@@ -163,7 +172,9 @@ class Solver:
                     state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
                     int(c.relax_iterations), self.relaxation, float(c.warm_start),
                     soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz,
-                              c.joint_damping_ratio, dt), int(steps), int(offset)],
+                              c.joint_damping_ratio, dt),
+                    soft_step(c.contact_hertz, c.contact_damping_ratio, dt), float(c.contact_margin),
+                    int(steps), int(offset)],
         )
 
     def _run(self, fn, count: int):

@@ -67,6 +67,7 @@ class Features:
     has_limit: bool
     has_drive: bool
     pair_types: tuple = ()  # sorted (ShapeType, ShapeType) of the candidate contact pairs
+    contact_types: tuple = ()  # the subset with a contact routine, as (int, int): compiled
 
 
 @dataclass

@@ -1,0 +1,190 @@
+"""Contact generation and contact rows (seed lecture sections 5 and 7).
+
+Each candidate pair owns fixed contact slots (one per feature: a box corner, a capsule end), so a
+slot's impulses warm-start the same feature next step. A slot whose shapes are closer than the
+margin becomes three rows in the rows array: the normal row (lambda_n >= 0; speculative while
+separated: the gap may close within the step but not overshoot; soft push-out when penetrating,
+Catto's soft step of contact_hertz; restitution above a speed threshold) and two friction rows
+clamped to |lambda_t| <= mu lambda_n (the projected Coulomb box). The normal n points from shape a
+(lower ShapeType) to shape b.
+
+Pair routines, one per supported pair type (compiled only when the scene has that pair type):
+plane-sphere (1 slot), plane-capsule (2), plane-box (8 corners), sphere-sphere (1).
+"""
+
+import warp as wp
+
+from .arrays import ModelArrays, Scratch
+from .joint_rows import body_com, body_inv_inertia, body_inv_mass, body_pose
+from .math import perp_basis
+from .rows import Row, jacobian_velocity, make_row
+
+# (ShapeType a, ShapeType b) -> contact slots per pair; ShapeType values of warpphys.types.
+PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
+PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1}
+
+RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
+MAX_PUSH = wp.constant(3.0)  # [m/s] cap of the penetration recovery velocity
+
+
+@wp.func
+def inert_row():
+    r = Row()
+    r.body_a = -1
+    r.body_b = -1
+    r.inv_k = 0.0
+    r.imp_scale = 0.0
+    r.lo = 0.0
+    r.hi = 0.0
+    r.normal_row = -1
+    r.mu = 0.0
+    return r
+
+
+@wp.func
+def shape_pose(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
+    return body_pose(body_q, world, m.shape_body[k]) * m.shape_X[k]
+
+
+@wp.func
+def write_contact(
+    m: ModelArrays,
+    s: Scratch,
+    world: int,
+    row: int,
+    sa: int,
+    sb: int,
+    point: wp.vec3,
+    n: wp.vec3,
+    sep: float,
+    margin: float,
+    dt: float,
+    contact_soft: wp.vec3,
+):
+    """Rows row, row + 1, row + 2 of one contact slot (normal, two friction); inert if the shapes
+    are farther apart than ``margin`` [m]."""
+    if sep > margin:
+        s.rows[world, row] = inert_row()
+        s.rows[world, row + 1] = inert_row()
+        s.rows[world, row + 2] = inert_row()
+        s.lam[world, row] = 0.0
+        s.lam[world, row + 1] = 0.0
+        s.lam[world, row + 2] = 0.0
+        return
+    a = m.shape_body[sa]
+    b = m.shape_body[sb]
+    ra = point - body_com(s, world, a)
+    rb = point - body_com(s, world, b)
+    ima = body_inv_mass(m, world, a)
+    iia = body_inv_inertia(s, world, a)
+    imb = body_inv_mass(m, world, b)
+    iib = body_inv_inertia(s, world, b)
+    big = 1.0e30
+    ja_ang = -wp.cross(ra, n)
+    jb_ang = wp.cross(rb, n)
+    vn = jacobian_velocity(a, b, -n, ja_ang, n, jb_ang, world, s.v, s.w)
+    e = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
+    target = -sep / dt
+    soft = False
+    if sep < 0.0:
+        target = wp.min(-contact_soft[0] * sep, MAX_PUSH)
+        soft = True
+    if e > 0.0 and vn < -RESTITUTION_THRESHOLD:
+        target = wp.max(target, -e * vn)
+        soft = False
+    rn = make_row(a, b, -n, ja_ang, n, jb_ang, ima, iia, imb, iib, 0.0, target, 0.0, 0.0, big)
+    if soft:
+        # Catto's soft step: d = mass_scale K^-1 (target - v) - impulse_scale lambda.
+        rn.inv_k = rn.inv_k * contact_soft[1]
+        rn.imp_scale = contact_soft[2]
+    s.rows[world, row] = rn
+    mu = wp.sqrt(m.shape_friction[sa] * m.shape_friction[sb])
+    t1, t2 = perp_basis(n)
+    r1 = make_row(a, b, -t1, -wp.cross(ra, t1), t1, wp.cross(rb, t1), ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
+    r1.normal_row = row
+    r1.mu = mu
+    s.rows[world, row + 1] = r1
+    r2 = make_row(a, b, -t2, -wp.cross(ra, t2), t2, wp.cross(rb, t2), ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
+    r2.normal_row = row
+    r2.mu = mu
+    s.rows[world, row + 2] = r2
+
+
+@wp.func
+def collide_plane_sphere(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+    c = wp.transform_get_translation(xb)
+    r = m.shape_size[sb][0]
+    sep = wp.dot(n, c - wp.transform_get_translation(xa)) - r
+    write_contact(m, s, world, row, sa, sb, c - n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_plane_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+    p0 = wp.transform_get_translation(xa)
+    r = m.shape_size[sb][0]
+    h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
+    c = wp.transform_get_translation(xb)
+    for k in range(2):
+        end = c + h * (2.0 * float(k) - 1.0)
+        sep = wp.dot(n, end - p0) - r
+        write_contact(m, s, world, row + 3 * k, sa, sb, end - n * (r + 0.5 * sep), n, sep, margin, dt,
+                      contact_soft)
+
+
+@wp.func
+def collide_plane_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+    p0 = wp.transform_get_translation(xa)
+    half = m.shape_size[sb]
+    # The manifold is every corner within the margin: a resting box stands on its four corners.
+    for k in range(8):
+        corner = wp.vec3(
+            half[0] * (2.0 * float(k & 1) - 1.0),
+            half[1] * (2.0 * float((k >> 1) & 1) - 1.0),
+            half[2] * (2.0 * float((k >> 2) & 1) - 1.0),
+        )
+        p = wp.transform_point(xb, corner)
+        sep = wp.dot(n, p - p0)
+        write_contact(m, s, world, row + 3 * k, sa, sb, p - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_sphere_sphere(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
+    ra = m.shape_size[sa][0]
+    d = cb - ca
+    dist = wp.length(d)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    if dist > 1.0e-9:
+        n = d / dist
+    sep = dist - ra - m.shape_size[sb][0]
+    write_contact(m, s, world, row, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+PAIR_FUNCS = {
+    (PLANE, SPHERE): collide_plane_sphere,
+    (PLANE, CAPSULE): collide_plane_capsule,
+    (PLANE, BOX): collide_plane_box,
+    (SPHERE, SPHERE): collide_sphere_sphere,
+}

@@ -1,0 +1,109 @@
+"""Contacts on a plane against closed forms: resting, Coulomb sliding and ramps, restitution,
+and the compile-only-what-is-present rule. (Pairs beyond plane-sphere, plane-capsule, plane-box
+and sphere-sphere are issue 3's remaining work.)"""
+
+import numpy as np
+import pytest
+
+import warpphys as wpp
+from warpphys.types import ShapeType
+
+G = 9.81
+
+
+def scene(shapes, plane_quat=(0.0, 0.0, 0.0, 1.0), mu=0.5, e=0.0):
+    """A static plane plus one body per (type, size, pos, quat, lin_vel) entry."""
+    b = wpp.Builder()
+    b.add_shape(ShapeType.PLANE, -1, quat=plane_quat, friction=mu, restitution=e)
+    for t, size, pos, quat, vel in shapes:
+        m = 1.0
+        if t == ShapeType.SPHERE:
+            inertia = [0.4 * m * size[0] ** 2] * 3
+        else:
+            hx, hy, hz = size
+            inertia = [m / 3 * (hy * hy + hz * hz), m / 3 * (hx * hx + hz * hz), m / 3 * (hx * hx + hy * hy)]
+        body = b.add_body(mass=m, inertia=inertia, pos=pos, quat=quat, lin_vel=vel)
+        b.add_shape(t, body, size=size, friction=mu, restitution=e)
+    return b.finalize(1, "cpu")
+
+
+def run(model, seconds, solver, dt=0.002, record=None, iterations=None):
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=iterations))
+    state, control = model.state(), model.control()
+    out = []
+    n = int(round(seconds / dt))
+    every = record or n
+    for _ in range(n // every):
+        s.step(state, state, control, dt, steps=every)
+        out.append((state.body_q.numpy()[0].copy(), state.body_qd.numpy()[0].copy()))
+    s.check()
+    return out
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_sphere_and_box_rest_for_10_s(solver):
+    # Resting contact: the soft contact holds the weight at a penetration g / (2 pi f)^2 = 0.28 mm
+    # (f = 30 Hz); the box stands on its four corners, so it neither drifts nor rotates.
+    model = scene([(ShapeType.SPHERE, (0.1, 0, 0), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0)),
+                   (ShapeType.BOX, (0.1, 0.1, 0.1), (1, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
+    rec = run(model, 10.0, solver, record=500)
+    for q, qd in rec:
+        assert 0.1 - q[0, 2] < 1e-3 and 0.1 - q[1, 2] < 1e-3  # penetration
+        assert np.abs(q[:, :2] - [[0, 0], [1, 0]]).max() < 1e-3  # horizontal drift
+        assert 2 * np.arccos(min(1.0, abs(q[1, 6]))) < 0.01  # box rotation
+    assert np.abs(rec[-1][1]).max() < 1e-3  # at rest
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_sliding_block_stops_at_v2_over_2_mu_g(solver):
+    # Kinetic friction decelerates at mu g: the block stops after d = v^2 / (2 mu g).
+    v, mu = 2.0, 0.5
+    model = scene([(ShapeType.BOX, (0.1, 0.1, 0.1), (0, 0, 0.1), (0, 0, 0, 1), (v, 0, 0))], mu=mu)
+    q, qd = run(model, 1.5, solver)[-1]
+    d = v * v / (2 * mu * G)
+    assert abs(q[0, 0] / d - 1) < 0.03, (q[0, 0], d)
+    assert abs(qd[0, 0]) < 1e-3
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("theta", [0.3, 0.6])
+def test_ramp_holds_below_and_slides_above_the_friction_angle(solver, theta):
+    # Ramp of angle theta, mu = 0.5 (friction angle 0.4636 rad): at rest when tan(theta) < mu,
+    # else sliding down at a = g (sin theta - mu cos theta).
+    mu = 0.5
+    q = (0.0, np.sin(theta / 2), 0.0, np.cos(theta / 2))  # plane and box tilted about y
+    n = np.array([np.sin(theta), 0.0, np.cos(theta)])
+    start = 0.1 * n
+    model = scene([(ShapeType.BOX, (0.1, 0.1, 0.1), tuple(start), q, (0, 0, 0))], plane_quat=q, mu=mu)
+    T = 1.0
+    # Holding on the ramp, Jacobi needs 40 iterations: at its default 20 the averaged sweep leaves
+    # static friction short of converged each step and the box creeps 1.3 mm in 1 s (0.6 at 40).
+    holding = np.tan(theta) < mu
+    iterations = 40 if (holding and solver == wpp.SolverType.JACOBI) else None
+    qe, qde = run(model, T, solver, iterations=iterations)[-1]
+    down = np.array([-np.cos(theta), 0.0, np.sin(theta)])  # slope direction, downhill is -down
+    travelled = -(qe[0, :3] - start) @ down
+    if holding:
+        assert abs(travelled) < 1e-3, travelled
+    else:
+        a = G * (np.sin(theta) - mu * np.cos(theta))
+        assert abs(travelled / (0.5 * a * T * T) - 1) < 0.03, (travelled, 0.5 * a * T * T)
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_restitution_bounce_height_ratio_is_e_squared(solver):
+    # Drop from h: impact speed sqrt(2 g h), rebound e times that, rebound height e^2 h.
+    e, h, r = 0.5, 1.0, 0.05
+    model = scene([(ShapeType.SPHERE, (r, 0, 0), (0, 0, r + h), (0, 0, 0, 1), (0, 0, 0))], e=e)
+    rec = run(model, 1.2, solver, record=1)
+    z = np.array([q[0, 2] for q, _ in rec]) - r
+    first = int(np.argmax(np.array([qd[0, 2] for _, qd in rec]) > 0))  # first step moving up
+    peak = z[first:].max()
+    assert abs(peak / (e * e * h) - 1) < 0.05, (peak, e * e * h)
+
+
+def test_only_present_pair_types_are_compiled():
+    spheres = scene([(ShapeType.SPHERE, (0.1, 0, 0), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
+    assert spheres.features.contact_types == ((int(ShapeType.PLANE), int(ShapeType.SPHERE)),)
+    chain, _ = wpp.load_mjcf(__import__("tests.conftest", fromlist=["x"]).scene_path("chain5.xml"))
+    assert chain.features.contact_types == () and chain.features.pair_types == ()
