@@ -124,6 +124,16 @@ def test_cli_npz_contract(tmp_path):
     # Unit quaternions and the upper body's frame pinned at its hinge (0, 0, 2).
     np.testing.assert_allclose(np.linalg.norm(d["body_q"][..., 3:], axis=-1), 1.0, atol=1e-6)
     np.testing.assert_allclose(d["body_q"][:, :, 0, :3], np.broadcast_to([0, 0, 2.0], (5, 3, 3)), atol=1e-4)
+    # Each frame is the state at its time: the same run through the Python API, frame by frame.
+    model, _ = wpp.load_mjcf(scene_path("double_pendulum.xml"), 3, "cpu")
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.COLORED_GS))
+    state, control = model.state(), model.control()
+    expected = [state.body_q.numpy().copy()]
+    for _ in range(4):
+        solver.step(state, state, control, model.timestep, steps=5)
+        expected.append(state.body_q.numpy().copy())
+    np.testing.assert_array_equal(d["body_q"], np.stack(expected))
+    assert np.abs(np.diff(d["body_q"][:, 0, 1, 0])).min() > 0  # the lower link moves every frame
 
 
 def test_embedded_default_scene_is_scenes_chain5():

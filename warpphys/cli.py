@@ -180,7 +180,8 @@ def run(args) -> dict:
 
     record = args.out is not None
     chunk = chunk_size(args)
-    frames = [state.body_q.numpy()] if record else []
+    # .numpy() of a CPU array is a view of live memory: copy each frame.
+    frames = [state.body_q.numpy().copy()] if record else []
     times = [0.0] if record else []
     wall = 0.0
     done = 0
@@ -192,7 +193,7 @@ def run(args) -> dict:
         wall += time.perf_counter() - t1
         done += n
         if record and n == chunk:
-            frames.append(state.body_q.numpy())
+            frames.append(state.body_q.numpy().copy())
             times.append(done * dt)
     solver.check()
     summary = {
