@@ -107,3 +107,31 @@ def test_only_present_pair_types_are_compiled():
     assert spheres.features.contact_types == ((int(ShapeType.PLANE), int(ShapeType.SPHERE)),)
     chain, _ = wpp.load_mjcf(__import__("tests.conftest", fromlist=["x"]).scene_path("chain5.xml"))
     assert chain.features.contact_types == () and chain.features.pair_types == ()
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
+    # scenes/sphere_pile.xml: 8 spheres (r = 0.1 m) dropped in a column. Contacts only remove
+    # energy (inelastic, e = 0, friction), so E(t) <= E(0). Penetration: a soft contact of
+    # f = 30 Hz carrying n spheres sinks n g / (2 pi f)^2 (0.28 mm each); the column lands on
+    # its bottom sphere, so the bound is that for all 8.
+    from .conftest import scene_path
+    from .test_stability import mechanical_energy
+
+    model, _ = wpp.load_mjcf(scene_path("sphere_pile.xml"), 1, "cpu")
+    # Jacobi needs 80 iterations here: an 8-high column passes its load down one contact per
+    # sweep, and the averaged sweep moves each contact a fraction of its correction (at 20 the
+    # bottom sinks 3.4 mm, at 40 2.2 mm, at 80 1.9 mm).
+    iterations = 80 if solver == wpp.SolverType.JACOBI else None
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=iterations))
+    state, control = model.state(), model.control()
+    e0 = mechanical_energy(model, state)[0]
+    r = 0.1
+    sink = 8 * G / (2 * np.pi * s.config.contact_hertz) ** 2
+    for _ in range(20):
+        s.step(state, state, control, model.timestep, steps=50)
+        s.check()
+        p = state.body_q.numpy()[0, :, :3].astype(np.float64)
+        dist = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p))
+        assert dist.min() > 2 * r - sink and p[:, 2].min() > r - sink, (dist.min(), p[:, 2].min(), sink)
+        assert mechanical_energy(model, state)[0] <= e0 + 1e-3
