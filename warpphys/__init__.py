@@ -3,11 +3,11 @@
 from .builder import Builder
 from .errors import SceneError, SimulationError, WarpphysError
 from .solver import Solver, SolverConfig
-from .types import Control, JointType, Model, SolverType, State
+from .types import Control, JointType, Model, ShapeType, SolverType, State
 
 __all__ = [
     "Builder", "Control", "JointType", "Model", "SceneError", "SimulationError", "Solver",
-    "SolverConfig", "SolverType", "State", "WarpphysError", "load_mjcf",
+    "ShapeType", "SolverConfig", "SolverType", "State", "WarpphysError", "load_mjcf",
 ]
 
 
