@@ -111,16 +111,21 @@ def write_contact(
 
 
 @wp.func
+def plane_frame(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
+    """World normal (the local z axis) and a point of plane shape ``k``."""
+    x = shape_pose(m, body_q, world, k)
+    return wp.transform_vector(x, wp.vec3(0.0, 0.0, 1.0)), wp.transform_get_translation(x)
+
+
+@wp.func
 def collide_plane_sphere(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
     row: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
-    xa = shape_pose(m, body_q, world, sa)
-    xb = shape_pose(m, body_q, world, sb)
-    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-    c = wp.transform_get_translation(xb)
+    n, p0 = plane_frame(m, body_q, world, sa)
+    c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
     r = m.shape_size[sb][0]
-    sep = wp.dot(n, c - wp.transform_get_translation(xa)) - r
+    sep = wp.dot(n, c - p0) - r
     write_contact(m, s, world, row, sa, sb, c - n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
 
 
@@ -129,10 +134,8 @@ def collide_plane_capsule(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
     row: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
-    xa = shape_pose(m, body_q, world, sa)
+    n, p0 = plane_frame(m, body_q, world, sa)
     xb = shape_pose(m, body_q, world, sb)
-    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-    p0 = wp.transform_get_translation(xa)
     r = m.shape_size[sb][0]
     h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
     c = wp.transform_get_translation(xb)
@@ -148,10 +151,8 @@ def collide_plane_box(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
     row: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
-    xa = shape_pose(m, body_q, world, sa)
+    n, p0 = plane_frame(m, body_q, world, sa)
     xb = shape_pose(m, body_q, world, sb)
-    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-    p0 = wp.transform_get_translation(xa)
     half = m.shape_size[sb]
     # The manifold is every corner within the margin: a resting box stands on its four corners.
     for k in range(8):
