@@ -135,3 +135,16 @@ def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
         dist = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p))
         assert dist.min() > 2 * r - sink and p[:, 2].min() > r - sink, (dist.min(), p[:, 2].min(), sink)
         assert mechanical_energy(model, state)[0] <= e0 + 1e-3
+
+
+def test_contact_forces_sum_to_the_load():
+    # Static scene: the plane carries each body's weight, F = m g up, and (box on four corners,
+    # sphere on one point) no net torque about the COM.
+    model = scene([(ShapeType.SPHERE, (0.1, 0, 0), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0)),
+                   (ShapeType.BOX, (0.1, 0.1, 0.1), (1, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
+    s = wpp.Solver(model)
+    state, control = model.state(), model.control()
+    s.step(state, state, control, 0.002, steps=500)
+    f = s.contact_forces()[0]
+    np.testing.assert_allclose(f[:, :3], [[0, 0, G], [0, 0, G]], atol=1e-3 * G)
+    np.testing.assert_allclose(f[:, 3:], 0.0, atol=1e-3 * G * 0.1)

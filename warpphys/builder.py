@@ -343,6 +343,7 @@ class Builder:
         if missing:
             warnings.warn(f"{self.source}: no contact routine yet for shape pairs " + ", ".join(missing)
                           + "; those pairs are ignored", stacklevel=2)
+        contact_row_start = R
         pair_kind, pair_row = [], []
         for i, k in pairs:
             key = (int(self.shapes[i].type), int(self.shapes[k].type))
@@ -428,6 +429,7 @@ class Builder:
         body_qd0[static] = 0.0
         return Model(
             device=device, world_count=W, body_count=B, joint_count=J, row_count=R,
+            contact_row_start=contact_row_start,
             constraint_count=len(order),
             body_names=[b.name for b in self.bodies], joint_names=[j.name for j in self.joints],
             features=features, body_static=static,

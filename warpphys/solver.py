@@ -152,6 +152,7 @@ class Solver:
         self._whole = [(0, W)]
         self._pool = concurrent.futures.ThreadPoolExecutor(len(self._split)) if len(self._split) > 1 else None
         self._graphs: dict = {}
+        self._last_dt = None
 
     def _chunks_for(self, steps: int) -> list:
         """World ranges of one call: split over the CPU threads when the call is big enough
@@ -193,6 +194,7 @@ class Solver:
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         if int(steps) < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
+        self._last_dt = float(dt)
         chunks = self._chunks_for(int(steps))
         if not self.config.graph:
             self._run(lambda i: self._launch(chunks[i], state_in, state_out, control, dt, steps), len(chunks))
@@ -211,6 +213,26 @@ class Solver:
                 self._graphs.pop(next(iter(self._graphs)))
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
         self._run(lambda i: wp.capture_launch(graphs[0][i]), len(graphs[0]))
+
+    def contact_forces(self) -> np.ndarray:
+        """(W, B, 6) total contact force [N] then torque [N m] about the COM (world frame) on each
+        body over the last step: J^T lambda / dt of every contact row (synchronizes)."""
+        W, B = self.model.world_count, self.model.body_count
+        out = np.zeros((W, B, 6))
+        start = self.model.contact_row_start
+        if self._last_dt is None or start >= self.model.row_count:
+            return out
+        rows = self.scratch.rows.numpy()[:, start:]
+        lam = self.scratch.lam.numpy()[:, start:].astype(np.float64) / self._last_dt
+        for side in ("a", "b"):
+            body = rows[f"body_{side}"]
+            f = rows[f"j{side}_lin"] * lam[..., None]
+            t = rows[f"j{side}_ang"] * lam[..., None]
+            for w in range(W):
+                ok = body[w] >= 0
+                np.add.at(out[w, :, :3], body[w][ok], f[w][ok])
+                np.add.at(out[w, :, 3:], body[w][ok], t[w][ok])
+        return out
 
     def compile(self) -> None:
         """Build and load the step kernel now (otherwise the first step does it)."""

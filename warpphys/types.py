@@ -150,7 +150,8 @@ class Model:
     world_count: int
     body_count: int
     joint_count: int
-    row_count: int  # scalar rows (limits, drives) per world
+    row_count: int  # scalar rows per world: limits and drives, then contact slots (3 rows each)
+    contact_row_start: int  # first contact row
     constraint_count: int  # joint blocks plus scalar rows per world
     body_names: list
     joint_names: list
