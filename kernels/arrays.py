@@ -75,3 +75,8 @@ class Scratch:
     com: wp.array2d(dtype=wp.vec3)  # (W, B) world COM at the step start [m]
     inv_inertia: wp.array2d(dtype=wp.mat33)  # (W, B) world inverse inertia at the step start
     world_flags: wp.array(dtype=int)  # (W,) sticky FLAG_* bits
+    # Contact slot geometry, at the slot's normal-row index (W, R): point [m], normal (a to b),
+    # separation [m] (< 0: penetration; > margin: the slot is inactive).
+    contact_point: wp.array2d(dtype=wp.vec3)
+    contact_normal: wp.array2d(dtype=wp.vec3)
+    contact_sep: wp.array2d(dtype=float)

@@ -9,7 +9,9 @@ clamped to |lambda_t| <= mu lambda_n (the projected Coulomb box). The normal n p
 (lower ShapeType) to shape b.
 
 Pair routines, one per supported pair type (compiled only when the scene has that pair type):
-plane-sphere (1 slot), plane-capsule (2), plane-box (8 corners), sphere-sphere (1).
+plane-sphere (1 slot), plane-capsule (2), plane-box (8 corners), sphere-sphere (1),
+sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
+near-parallel pair).
 """
 
 import warp as wp
@@ -21,7 +23,8 @@ from .rows import Row, jacobian_velocity, make_row
 
 # (ShapeType a, ShapeType b) -> contact slots per pair; ShapeType values of warpphys.types.
 PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
-PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1}
+PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
+              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2}
 
 RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
 MAX_PUSH = wp.constant(3.0)  # [m/s] cap of the penetration recovery velocity
@@ -63,6 +66,9 @@ def write_contact(
 ):
     """Rows row, row + 1, row + 2 of one contact slot (normal, two friction); inert if the shapes
     are farther apart than ``margin`` [m]."""
+    s.contact_point[world, row] = point
+    s.contact_normal[world, row] = n
+    s.contact_sep[world, row] = sep
     if sep > margin:
         s.rows[world, row] = inert_row()
         s.rows[world, row + 1] = inert_row()
@@ -167,20 +173,125 @@ def collide_plane_box(
 
 
 @wp.func
+def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """Point of segment [a, b] closest to p."""
+    ab = b - a
+    denom = wp.dot(ab, ab)
+    t = float(0.0)
+    if denom > 1.0e-12:
+        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
+    return a + ab * t
+
+
+@wp.func
+def capsule_ends(m: ModelArrays, x: wp.transform, k: int):
+    h = wp.transform_vector(x, wp.vec3(0.0, 0.0, m.shape_size[k][1]))
+    c = wp.transform_get_translation(x)
+    return c - h, c + h
+
+
+@wp.func
+def write_sphere_contact(
+    m: ModelArrays, s: Scratch, world: int, row: int, sa: int, sb: int, ca: wp.vec3, ra: float,
+    cb: wp.vec3, rb: float, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """Contact between two spheres (or swept-sphere closest points) centered ca and cb."""
+    d = cb - ca
+    dist = wp.length(d)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    if dist > 1.0e-9:
+        n = d / dist
+    sep = dist - ra - rb
+    write_contact(m, s, world, row, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_sphere_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    e0, e1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
+    q = closest_on_segment(ca, e0, e1)
+    write_sphere_contact(m, s, world, row, sa, sb, ca, m.shape_size[sa][0], q, m.shape_size[sb][0], margin,
+                         dt, contact_soft)
+
+
+@wp.func
+def collide_capsule_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    a0, a1 = capsule_ends(m, shape_pose(m, body_q, world, sa), sa)
+    b0, b1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
+    ra = m.shape_size[sa][0]
+    rb = m.shape_size[sb][0]
+    # Slot 0: the closest points of the two segments (alternate projections converge for
+    # segments; three rounds are exact for crossing segments and within round-off otherwise).
+    pa = closest_on_segment(0.5 * (b0 + b1), a0, a1)
+    pb = closest_on_segment(pa, b0, b1)
+    for _it in range(3):
+        pa = closest_on_segment(pb, a0, a1)
+        pb = closest_on_segment(pa, b0, b1)
+    write_sphere_contact(m, s, world, row, sa, sb, pa, ra, pb, rb, margin, dt, contact_soft)
+    # Slot 1: for near-parallel capsules the contact is a line; its other end comes from the end
+    # of segment a farthest from pa, so a capsule lying on another does not pivot on one point.
+    da = wp.normalize(a1 - a0)
+    db = wp.normalize(b1 - b0)
+    far = a0
+    if wp.length(a1 - pa) > wp.length(a0 - pa):
+        far = a1
+    if wp.abs(wp.dot(da, db)) > 0.99:
+        write_sphere_contact(m, s, world, row + 3, sa, sb, far, ra, closest_on_segment(far, b0, b1), rb,
+                             margin, dt, contact_soft)
+    else:
+        write_contact(m, s, world, row + 3, sa, sb, far, da, 1.0e30, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_sphere_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    xb = shape_pose(m, body_q, world, sb)
+    r = m.shape_size[sa][0]
+    half = m.shape_size[sb]
+    c = wp.transform_point(wp.transform_inverse(xb), ca)  # sphere center in the box frame
+    q = wp.vec3(wp.clamp(c[0], -half[0], half[0]), wp.clamp(c[1], -half[1], half[1]),
+                wp.clamp(c[2], -half[2], half[2]))
+    d = q - c
+    dist = wp.length(d)
+    if dist > 1.0e-9:
+        # Center outside: the normal runs from the center to the box's closest point.
+        n = wp.transform_vector(xb, d / dist)
+        sep = dist - r
+        write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+    else:
+        # Center inside: leave through the nearest face.
+        axis = int(0)
+        depth = half[0] - wp.abs(c[0])
+        for i in range(1, 3):
+            di = half[i] - wp.abs(c[i])
+            if di < depth:
+                depth = di
+                axis = i
+        local = wp.vec3(0.0)
+        local[axis] = wp.where(c[axis] >= 0.0, -1.0, 1.0)  # the sphere exits along -n
+        n = wp.transform_vector(xb, local)
+        sep = -depth - r
+        write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
 def collide_sphere_sphere(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
     row: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
     ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
     cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    ra = m.shape_size[sa][0]
-    d = cb - ca
-    dist = wp.length(d)
-    n = wp.vec3(0.0, 0.0, 1.0)
-    if dist > 1.0e-9:
-        n = d / dist
-    sep = dist - ra - m.shape_size[sb][0]
-    write_contact(m, s, world, row, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt, contact_soft)
+    write_sphere_contact(m, s, world, row, sa, sb, ca, m.shape_size[sa][0], cb, m.shape_size[sb][0], margin,
+                         dt, contact_soft)
 
 
 PAIR_FUNCS = {
@@ -188,4 +299,7 @@ PAIR_FUNCS = {
     (PLANE, CAPSULE): collide_plane_capsule,
     (PLANE, BOX): collide_plane_box,
     (SPHERE, SPHERE): collide_sphere_sphere,
+    (SPHERE, CAPSULE): collide_sphere_capsule,
+    (SPHERE, BOX): collide_sphere_box,
+    (CAPSULE, CAPSULE): collide_capsule_capsule,
 }

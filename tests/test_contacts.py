@@ -1,6 +1,6 @@
-"""Contacts on a plane against closed forms: resting, Coulomb sliding and ramps, restitution,
-and the compile-only-what-is-present rule. (Pairs beyond plane-sphere, plane-capsule, plane-box
-and sphere-sphere are issue 3's remaining work.)"""
+"""Contact dynamics against closed forms: resting, Coulomb sliding and ramps, restitution, a
+sphere pile, force read-out, and the compile-only-what-is-present rule. (Per-pair geometry is
+checked against mj_collision in test_narrow_phase.py.)"""
 
 import numpy as np
 import pytest

@@ -18,6 +18,7 @@ from .errors import SimulationError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays, Scratch
 from .kernels.blocks import Block
+from .kernels.contacts import PAIR_SLOTS
 from .kernels.rows import Row
 from .kernels.step import make_step_kernel
 from .types import Control, Model, SolverType, State
@@ -144,6 +145,9 @@ class Solver:
             setattr(s, name, wp.zeros((W, B), dtype=wp.vec3, device=dev))
         s.inv_inertia = wp.zeros((W, B), dtype=wp.mat33, device=dev)
         s.world_flags = wp.zeros(W, dtype=int, device=dev)
+        s.contact_point = wp.zeros((W, R), dtype=wp.vec3, device=dev)
+        s.contact_normal = wp.zeros((W, R), dtype=wp.vec3, device=dev)
+        s.contact_sep = wp.full((W, R), 1.0e30, dtype=float, device=dev)
         self.scratch = s
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
         threads = 1 if not dev.is_cpu else min(W, self.config.threads or os.cpu_count() or 1)
@@ -153,6 +157,14 @@ class Solver:
         self._pool = concurrent.futures.ThreadPoolExecutor(len(self._split)) if len(self._split) > 1 else None
         self._graphs: dict = {}
         self._last_dt = None
+        # Owning candidate pair of every contact row (-1 elsewhere), for contacts().
+        self._row_pair = np.full(R, -1, dtype=np.int64)
+        pair_row = model.arrays.pair_row.numpy()
+        for p, r0 in enumerate(pair_row):
+            if r0 >= 0:
+                i, k = model.shape_pairs[p]
+                n = PAIR_SLOTS[(int(model.shapes[i].type), int(model.shapes[k].type))]
+                self._row_pair[r0:r0 + 3 * n] = p
 
     def _chunks_for(self, steps: int) -> list:
         """World ranges of one call: split over the CPU threads when the call is big enough
@@ -233,6 +245,25 @@ class Solver:
                 np.add.at(out[w, :, :3], body[w][ok], f[w][ok])
                 np.add.at(out[w, :, 3:], body[w][ok], t[w][ok])
         return out
+
+    def contacts(self, world: int = 0) -> dict:
+        """Active contacts of ``world`` at the last step (synchronizes): arrays ``pair`` (K, 2)
+        shape indices, ``point`` (K, 3) [m], ``normal`` (K, 3) from the first shape to the second,
+        ``depth`` (K,) [m] (> 0: penetration) and ``force`` (K,) normal force [N]."""
+        start = self.model.contact_row_start
+        rows = np.arange(start, self.model.row_count, 3)
+        sep = self.scratch.contact_sep.numpy()[world, rows]
+        active = sep <= self.config.contact_margin
+        rows = rows[active]
+        owner = self._row_pair[rows]
+        lam = self.scratch.lam.numpy()[world, rows].astype(np.float64)
+        return {
+            "pair": self.model.shape_pairs[owner] if len(rows) else np.zeros((0, 2), np.int32),
+            "point": self.scratch.contact_point.numpy()[world, rows].astype(np.float64),
+            "normal": self.scratch.contact_normal.numpy()[world, rows].astype(np.float64),
+            "depth": -sep[active].astype(np.float64),
+            "force": lam / self._last_dt if self._last_dt else lam * 0.0,
+        }
 
     def compile(self) -> None:
         """Build and load the step kernel now (otherwise the first step does it)."""
