@@ -24,7 +24,7 @@ from .rows import Row, jacobian_velocity, make_row
 # (ShapeType a, ShapeType b) -> contact slots per pair; ShapeType values of warpphys.types.
 PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
-              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2}
+              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 4}
 
 RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
 MAX_PUSH = wp.constant(3.0)  # [m/s] cap of the penetration recovery velocity
@@ -294,6 +294,197 @@ def collide_sphere_sphere(
                          dt, contact_soft)
 
 
+vec8 = wp.types.vector(length=8, dtype=wp.float32)
+
+
+@wp.func
+def clip_polygon(px: vec8, py: vec8, pz: vec8, count: int, axis: wp.vec3, offset: float):
+    """Sutherland-Hodgman: the part of a convex polygon (count <= 8 points) with
+    dot(p, axis) <= offset."""
+    ox = vec8()
+    oy = vec8()
+    oz = vec8()
+    n = int(0)
+    for i in range(count):
+        j = (i + 1) % count
+        p = wp.vec3(px[i], py[i], pz[i])
+        q = wp.vec3(px[j], py[j], pz[j])
+        dp = wp.dot(p, axis) - offset
+        dq = wp.dot(q, axis) - offset
+        if dp <= 0.0 and n < 8:
+            ox[n] = p[0]
+            oy[n] = p[1]
+            oz[n] = p[2]
+            n += 1
+        if (dp <= 0.0) != (dq <= 0.0) and n < 8:
+            x = p + (q - p) * (dp / (dp - dq))
+            ox[n] = x[0]
+            oy[n] = x[1]
+            oz[n] = x[2]
+            n += 1
+    return ox, oy, oz, n
+
+
+@wp.func
+def box_face_contacts(
+    m: ModelArrays, s: Scratch, world: int, row: int, sa: int, sb: int, ref: wp.transform,
+    ref_half: wp.vec3, face: int, nr: wp.vec3, inc: wp.transform, inc_half: wp.vec3, n_ab: wp.vec3,
+    margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """Face contact of two boxes: the incident face of box ``inc`` clipped to the side planes of
+    face ``face`` of box ``ref`` (outward normal nr); every clipped point within the margin of
+    the reference face is a contact with normal n_ab (first shape to second)."""
+    rr = wp.quat_to_matrix(wp.transform_get_rotation(ref))
+    ri = wp.quat_to_matrix(wp.transform_get_rotation(inc))
+    cr = wp.transform_get_translation(ref)
+    ci = wp.transform_get_translation(inc)
+    fc = cr + nr * ref_half[face]
+    # Incident face: the face of inc whose normal is most opposed to nr.
+    k = int(0)
+    best = float(0.0)
+    for i in range(3):
+        dk = wp.dot(wp.vec3(ri[0, i], ri[1, i], ri[2, i]), nr)
+        if wp.abs(dk) > wp.abs(best):
+            best = dk
+            k = i
+    nk = wp.vec3(ri[0, k], ri[1, k], ri[2, k]) * wp.where(best > 0.0, -1.0, 1.0)
+    k1 = (k + 1) % 3
+    k2 = (k + 2) % 3
+    e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
+    e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
+    c = ci + nk * inc_half[k]
+    px = vec8()
+    py = vec8()
+    pz = vec8()
+    for v in range(4):
+        sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
+        sy = wp.where(v < 2, -1.0, 1.0)
+        p = c + e1 * sx + e2 * sy
+        px[v] = p[0]
+        py[v] = p[1]
+        pz[v] = p[2]
+    count = int(4)
+    # Clip against the four side planes of the reference face.
+    for t in range(2):
+        a = (face + 1 + t) % 3
+        u = wp.vec3(rr[0, a], rr[1, a], rr[2, a])
+        px, py, pz, count = clip_polygon(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
+        px, py, pz, count = clip_polygon(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
+    # Reduce the clipped polygon (up to 8 points; a slight yaw turns 4 corners into 8 points) to
+    # its extreme points along the reference face's diagonals: always 4 slots, each holding the
+    # same corner step after step, which their warm-start impulses rely on.
+    fu = wp.vec3(rr[0, (face + 1) % 3], rr[1, (face + 1) % 3], rr[2, (face + 1) % 3])
+    fv = wp.vec3(rr[0, (face + 2) % 3], rr[1, (face + 2) % 3], rr[2, (face + 2) % 3])
+    picked = wp.vec4i(-1, -1, -1, -1)
+    for slot in range(4):
+        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
+        best_i = int(-1)
+        best_d = float(-1.0e30)
+        for i in range(count):
+            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
+            if di > best_d:
+                best_d = di
+                best_i = i
+        for j in range(slot):
+            if picked[j] == best_i:
+                best_i = -1  # a degenerate polygon: one point serves two diagonals once
+        picked[slot] = best_i
+        if best_i >= 0:
+            p = wp.vec3(px[best_i], py[best_i], pz[best_i])
+            sep = wp.dot(nr, p - fc)
+            write_contact(m, s, world, row + 3 * slot, sa, sb, p - nr * (0.5 * sep), n_ab, sep, margin, dt,
+                          contact_soft)
+        else:
+            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n_ab, 1.0e30, margin, dt,
+                          contact_soft)
+
+
+@wp.func
+def box_overlap(ra: wp.mat33, ha: wp.vec3, rb: wp.mat33, hb: wp.vec3, d: wp.vec3, axis: wp.vec3):
+    """Overlap [m] of two boxes' projections on unit ``axis`` (d: center of b minus center of a)."""
+    la = wp.transpose(ra) * axis
+    lb = wp.transpose(rb) * axis
+    return (wp.abs(la[0]) * ha[0] + wp.abs(la[1]) * ha[1] + wp.abs(la[2]) * ha[2]
+            + wp.abs(lb[0]) * hb[0] + wp.abs(lb[1]) * hb[1] + wp.abs(lb[2]) * hb[2]
+            - wp.abs(wp.dot(d, axis)))
+
+
+@wp.func
+def collide_box_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
+    row: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    ra = wp.quat_to_matrix(wp.transform_get_rotation(xa))
+    rb = wp.quat_to_matrix(wp.transform_get_rotation(xb))
+    ha = m.shape_size[sa]
+    hb = m.shape_size[sb]
+    d = wp.transform_get_translation(xb) - wp.transform_get_translation(xa)
+    # Separating axes: 3 + 3 face normals, 9 edge-edge cross products; keep the least overlap,
+    # preferring faces (an edge axis must beat the best face by 5%) for stable face manifolds.
+    best = float(1.0e30)
+    kind = int(0)
+    index = int(0)
+    axis_best = wp.vec3(0.0, 0.0, 1.0)
+    for i in range(6):
+        axis = wp.vec3(ra[0, i], ra[1, i], ra[2, i])
+        if i >= 3:
+            axis = wp.vec3(rb[0, i - 3], rb[1, i - 3], rb[2, i - 3])
+        overlap = box_overlap(ra, ha, rb, hb, d, axis)
+        if overlap < best:
+            best = overlap
+            kind = wp.where(i < 3, 0, 1)
+            index = i % 3
+            axis_best = axis
+    for i in range(3):
+        for j in range(3):
+            axis = wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j]))
+            ln = wp.length(axis)
+            if ln > 1.0e-6:
+                axis = axis / ln
+                overlap = box_overlap(ra, ha, rb, hb, d, axis)
+                if overlap < 0.95 * best - 1.0e-4:
+                    best = overlap
+                    kind = 2
+                    index = 3 * i + j
+                    axis_best = axis
+    n = axis_best
+    if wp.dot(d, n) < 0.0:
+        n = -n
+    if -best > margin:
+        for slot in range(4):
+            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n, -best, margin, dt, contact_soft)
+        return
+    if kind == 0:
+        box_face_contacts(m, s, world, row, sa, sb, xa, ha, index, n, xb, hb, n, margin, dt, contact_soft)
+    elif kind == 1:
+        box_face_contacts(m, s, world, row, sa, sb, xb, hb, index, -n, xa, ha, n, margin, dt, contact_soft)
+    else:
+        # Edge-edge: the supporting edges of a (along n) and b (along -n), closest points.
+        i = index // 3
+        j = index % 3
+        ea = wp.vec3(ra[0, i], ra[1, i], ra[2, i]) * ha[i]
+        eb = wp.vec3(rb[0, j], rb[1, j], rb[2, j]) * hb[j]
+        pa = wp.transform_get_translation(xa)
+        pb = wp.transform_get_translation(xb)
+        for k in range(3):
+            ak = wp.vec3(ra[0, k], ra[1, k], ra[2, k])
+            bk = wp.vec3(rb[0, k], rb[1, k], rb[2, k])
+            if k != i:
+                pa += ak * (ha[k] * wp.where(wp.dot(ak, n) > 0.0, 1.0, -1.0))
+            if k != j:
+                pb -= bk * (hb[k] * wp.where(wp.dot(bk, n) > 0.0, 1.0, -1.0))
+        qa = closest_on_segment(pb, pa - ea, pa + ea)
+        qb = closest_on_segment(qa, pb - eb, pb + eb)
+        for _it in range(3):
+            qa = closest_on_segment(qb, pa - ea, pa + ea)
+            qb = closest_on_segment(qa, pb - eb, pb + eb)
+        write_contact(m, s, world, row, sa, sb, 0.5 * (qa + qb), n, -best, margin, dt, contact_soft)
+        for slot in range(1, 4):
+            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n, 1.0e30, margin, dt, contact_soft)
+
+
 PAIR_FUNCS = {
     (PLANE, SPHERE): collide_plane_sphere,
     (PLANE, CAPSULE): collide_plane_capsule,
@@ -302,4 +493,5 @@ PAIR_FUNCS = {
     (SPHERE, CAPSULE): collide_sphere_capsule,
     (SPHERE, BOX): collide_sphere_box,
     (CAPSULE, CAPSULE): collide_capsule_capsule,
+    (BOX, BOX): collide_box_box,
 }

@@ -42,8 +42,9 @@ def run(model, seconds, solver, dt=0.002, record=None, iterations=None):
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
 def test_sphere_and_box_rest_for_10_s(solver):
-    # Resting contact: the soft contact holds the weight at a penetration g / (2 pi f)^2 = 0.28 mm
-    # (f = 30 Hz); the box stands on its four corners, so it neither drifts nor rotates.
+    # Resting contact: the soft contact holds the weight at a penetration g / (2 pi f)^2 (16 um at
+    # the default f = 0.25 / dt); the box stands on its four corners, so it neither drifts nor
+    # rotates.
     model = scene([(ShapeType.SPHERE, (0.1, 0, 0), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0)),
                    (ShapeType.BOX, (0.1, 0.1, 0.1), (1, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
     rec = run(model, 10.0, solver, record=500)
@@ -113,8 +114,9 @@ def test_only_present_pair_types_are_compiled():
 def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
     # scenes/sphere_pile.xml: 8 spheres (r = 0.1 m) dropped in a column. Contacts only remove
     # energy (inelastic, e = 0, friction), so E(t) <= E(0). Penetration: a soft contact of
-    # f = 30 Hz carrying n spheres sinks n g / (2 pi f)^2 (0.28 mm each); the column lands on
-    # its bottom sphere, so the bound is that for all 8.
+    # frequency f carrying n spheres sinks n g / (2 pi f)^2; the column lands on its bottom
+    # sphere, so the bound is that for all 8 (0.13 mm at f = 125 Hz), plus 1 mm for the impacts
+    # (the resting test's bound).
     from .conftest import scene_path
     from .test_stability import mechanical_energy
 
@@ -127,13 +129,13 @@ def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
     state, control = model.state(), model.control()
     e0 = mechanical_energy(model, state)[0]
     r = 0.1
-    sink = 8 * G / (2 * np.pi * s.config.contact_hertz) ** 2
+    sink = 8 * G / (2 * np.pi * 0.25 / model.timestep) ** 2  # default contact_hertz = 0.25 / dt
     for _ in range(20):
         s.step(state, state, control, model.timestep, steps=50)
         s.check()
         p = state.body_q.numpy()[0, :, :3].astype(np.float64)
         dist = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p))
-        assert dist.min() > 2 * r - sink and p[:, 2].min() > r - sink, (dist.min(), p[:, 2].min(), sink)
+        assert dist.min() > 2 * r - sink - 1e-3 and p[:, 2].min() > r - sink - 1e-3, (dist.min(), p[:, 2].min())
         assert mechanical_energy(model, state)[0] <= e0 + 1e-3
 
 
@@ -148,3 +150,40 @@ def test_contact_forces_sum_to_the_load():
     f = s.contact_forces()[0]
     np.testing.assert_allclose(f[:, :3], [[0, 0, G], [0, 0, G]], atol=1e-3 * G)
     np.testing.assert_allclose(f[:, 3:], 0.0, atol=1e-3 * G * 0.1)
+
+
+def boxes(positions, h=0.1, mu=0.6):
+    b = wpp.Builder()
+    b.add_shape(ShapeType.PLANE, -1, friction=mu)
+    for p in positions:
+        body = b.add_body(mass=1.0, inertia=[2.0 / 3.0 * h * h] * 3, pos=p)
+        b.add_shape(ShapeType.BOX, body, size=(h, h, h), friction=mu)
+    return b.finalize(1, "cpu")
+
+
+# Jacobi passes a stack's load down one contact per sweep and moves each contact a fraction of
+# its correction, so unconverged sweeps leave the stack compressed: the 10-stack's top sinks
+# 2.6 cm at 60 iterations, 1.6 cm at 100, 0.9 cm at 200; the 5-row pyramid holds at 60.
+STACK_ITERATIONS = {wpp.SolverType.JACOBI: 200}
+PYRAMID_ITERATIONS = {wpp.SolverType.JACOBI: 60}
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_stack_of_10_boxes_stands_10_s(solver):
+    # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm (Jacobi: 200
+    # iterations, see STACK_ITERATIONS).
+    model = boxes([(0.0, 0.0, 0.1 + 0.2 * i) for i in range(10)])
+    q0 = model.state().body_q.numpy()[0]
+    q, _ = run(model, 10.0, solver, iterations=STACK_ITERATIONS.get(solver))[-1]
+    assert np.linalg.norm(q[-1, :3] - q0[-1, :3]) < 0.01, q[-1, :3] - q0[-1, :3]
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_pyramid_of_15_boxes_stands(solver):
+    # Rows of 5, 4, 3, 2, 1 boxes, 2 mm apart: every box stays within 1 cm of where it started
+    # over 5 s (Jacobi: 60 iterations, see STACK_ITERATIONS).
+    pos = [(-0.4 + 0.1 * r + 0.202 * i, 0.0, 0.1 + 0.2 * r) for r in range(5) for i in range(5 - r)]
+    model = boxes(pos)
+    q0 = model.state().body_q.numpy()[0]
+    q, _ = run(model, 5.0, solver, iterations=PYRAMID_ITERATIONS.get(solver))[-1]
+    assert np.linalg.norm(q[:, :3] - q0[:, :3], axis=1).max() < 0.01

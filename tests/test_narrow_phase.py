@@ -20,6 +20,8 @@ CASES = {
                         '<geom type="box" size=".2 .1 .1"/>'),
     "sphere-box-edge": ('<geom type="sphere" size=".1"/>', "0.26 0.15 1.0", "1 0 0 0",
                         '<geom type="box" size=".2 .1 .1"/>'),
+    "box-box": ('<geom type="box" size=".1 .1 .1"/>', "0.05 0.03 1.198", "1 0 0 0",
+                '<geom type="box" size=".15 .12 .1"/>'),
     "capsule-capsule": ('<geom type="capsule" size=".05 .3" euler="0 90 0"/>', "0.02 0.03 1.09", "1 0 0 0",
                         '<geom type="capsule" size=".05 .3" euler="90 0 0"/>'),
 }

@@ -58,7 +58,7 @@ def mujoco_contact_pairs(m):
 
 
 def test_candidate_pairs_equal_mujoco_filter():
-    with pytest.warns(UserWarning, match="no contact routine yet for shape pairs .*box-box"):
+    with pytest.warns(UserWarning, match="no contact routine yet for shape pairs .*capsule-box"):
         model, m = wpp.load_mjcf(OVERLAP_XML, 1, "cpu", is_xml=True)
     ours = {frozenset((model.shapes[i].name, model.shapes[j].name)) for i, j in model.shape_pairs}
     theirs = mujoco_contact_pairs(m)
@@ -116,4 +116,4 @@ def test_inspect_lists_pair_types_and_stages(tmp_path):
     assert "plane-sphere x" in line and "box-box x" in line
     assert "joint types compiled: free, hinge" in out
     assert "collision: compiled for plane-sphere, plane-capsule, plane-box" in out
-    assert "no routine yet (ignored): " in out and "box-box" in out
+    assert "no routine yet (ignored): " in out and "capsule-box" in out

@@ -56,8 +56,10 @@ class SolverConfig:
             back to zero (Catto's soft step; limits use its bias rate). None: half the step
             rate, 0.5 / dt. Measured on chain5 at dt = 2 ms (bench/RESULTS.md): 60 Hz left the
             COM error 2x MuJoCo's, 480 Hz (~1 / dt) diverged at 4 iterations like a rigid bias.
-        contact_hertz, contact_damping_ratio: soft step of the penetration recovery (Box2D's
-            defaults, 30 Hz and 10: a resting body sinks g / (2 pi f)^2 ~ 0.3 mm).
+        contact_hertz, contact_damping_ratio: soft step of the penetration recovery. None: a
+            quarter of the step rate, 0.25 / dt (125 Hz at 2 ms; a resting body sinks
+            g / (2 pi f)^2 = 16 um). Measured: at 30 Hz a 10-box stack sways and falls within
+            10 s, at 125 Hz its top moves 1.6 mm.
         contact_margin: [m] distance below which a shape pair makes contact rows; the normal row
             is speculative until the gap closes, so bodies approaching by less than the margin
             per step cannot tunnel.
@@ -72,7 +74,7 @@ class SolverConfig:
     warm_start: float | None = None
     joint_hertz: float | None = None
     joint_damping_ratio: float = 2.0
-    contact_hertz: float = 30.0
+    contact_hertz: float | None = None
     contact_damping_ratio: float = 10.0
     contact_margin: float = 0.01
     threads: int | None = None
@@ -186,7 +188,8 @@ class Solver:
                     int(c.relax_iterations), self.relaxation, float(c.warm_start),
                     soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz,
                               c.joint_damping_ratio, dt),
-                    soft_step(c.contact_hertz, c.contact_damping_ratio, dt), float(c.contact_margin),
+                    soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
+                              c.contact_damping_ratio, dt), float(c.contact_margin),
                     int(steps), int(offset)],
         )
 
