@@ -48,6 +48,9 @@ class ModelArrays:
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
     pair_row: wp.array(dtype=int)  # first row of the pair's contact slots (3 rows a slot)
+    pair_slots: wp.array(dtype=int)  # contact slots of the pair
+    shape_radius: wp.array(dtype=float)  # (S,) bounding-sphere radius about the shape origin
+    # [m]; < 0 for planes (unbounded)
     # Constraint schedule, shared by all worlds.
     sweep_order: wp.array(dtype=int)  # (C,) constraint ids in the order a sweep visits them
     constraint_weight: wp.array(dtype=float)  # (J + R,) Jacobi weight, by constraint id

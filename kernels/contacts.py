@@ -117,6 +117,31 @@ def write_contact(
 
 
 @wp.func
+def pair_apart(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, margin: float):
+    """Bounding-sphere test (the mid phase): True when pair ``p`` cannot touch this step."""
+    sa = m.pair_a[p]
+    sb = m.pair_b[p]
+    ra = m.shape_radius[sa]
+    if ra < 0.0:
+        return False
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
+    return wp.length(cb - ca) > ra + m.shape_radius[sb] + margin
+
+
+@wp.func
+def clear_pair(m: ModelArrays, s: Scratch, world: int, p: int):
+    """Make every contact slot of pair ``p`` inert."""
+    row = m.pair_row[p]
+    for k in range(m.pair_slots[p]):
+        r = row + 3 * k
+        s.contact_sep[world, r] = 1.0e30
+        for i in range(3):
+            s.rows[world, r + i] = inert_row()
+            s.lam[world, r + i] = 0.0
+
+
+@wp.func
 def plane_frame(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
     """World normal (the local z axis) and a point of plane shape ``k``."""
     x = shape_pose(m, body_q, world, k)

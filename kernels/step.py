@@ -22,7 +22,7 @@ import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
 from .constants import JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_JACOBI
-from .contacts import PAIR_FUNCS
+from .contacts import PAIR_FUNCS, clear_pair, pair_apart
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
@@ -89,6 +89,9 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             if wp.static(has_contacts):
                 for p in range(m.pair_a.shape[0]):
                     kind = m.pair_kind[p]
+                    if kind >= 0 and pair_apart(m, body_q_out, world, p, margin):
+                        clear_pair(m, s, world, p)
+                        kind = -1
                     for t in range(wp.static(len(contact_funcs))):
                         if kind == t:
                             wp.static(contact_funcs[t])(m, s, body_q_out, world, m.pair_a[p], m.pair_b[p],

@@ -14,7 +14,7 @@ from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays
 from .kernels.contacts import PAIR_SLOTS
-from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups
+from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups, shape_radius
 from .types import Features, JointType, Model, ShapeType, check_inertia
 
 
@@ -415,6 +415,9 @@ class Builder:
         m.pair_b = shared(pairs[:, 1].astype(np.int32), int)
         m.pair_kind = shared(np.array(pair_kind, np.int32), int)
         m.pair_row = shared(np.array(pair_row, np.int32), int)
+        m.pair_slots = shared(np.array([PAIR_SLOTS.get((int(sh[i].type), int(sh[k].type)), 0)
+                                        for i, k in pairs], np.int32), int)
+        m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
         m.constraint_weight = shared(weight, float)
 
         features = Features(

@@ -39,6 +39,20 @@ class Shape:
     vertices: np.ndarray | None = None  # (N, 3) hull points in the shape frame [m]
 
 
+def shape_radius(shape: Shape) -> float:
+    """Radius [m] of a sphere about the shape origin that holds the shape; -1 for a plane."""
+    t, size = shape.type, shape.size
+    if t == ShapeType.PLANE:
+        return -1.0
+    if t == ShapeType.SPHERE:
+        return float(size[0])
+    if t in (ShapeType.CAPSULE, ShapeType.CYLINDER):
+        return float(size[0] + size[1]) if t == ShapeType.CAPSULE else float(np.hypot(size[0], size[1]))
+    if t == ShapeType.BOX:
+        return float(np.linalg.norm(size))
+    return float(np.linalg.norm(shape.vertices, axis=1).max())
+
+
 def check_shape(shape: Shape, body_static: bool) -> None:
     what = f"shape {shape.name!r}"
     n = SIZE_COUNT[shape.type]
