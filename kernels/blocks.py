@@ -36,18 +36,6 @@ class Block:
 
 
 @wp.func
-def masked(mat: wp.mat33, free: int):
-    """``mat`` with row and column ``free`` (0..2) replaced by those of the identity; -1: none."""
-    out = mat
-    if free >= 0:
-        for i in range(3):
-            out[free, i] = 0.0
-            out[i, free] = 0.0
-        out[free, free] = 1.0
-    return out
-
-
-@wp.func
 def zero_row(mat: wp.mat33, row: int):
     out = mat
     if row >= 0:
@@ -62,6 +50,15 @@ def zero_col(mat: wp.mat33, col: int):
     if col >= 0:
         for i in range(3):
             out[i, col] = 0.0
+    return out
+
+
+@wp.func
+def masked(mat: wp.mat33, free: int):
+    """``mat`` with row and column ``free`` (0..2) replaced by those of the identity; -1: none."""
+    out = zero_col(zero_row(mat, free), free)
+    if free >= 0:
+        out[free, free] = 1.0
     return out
 
 

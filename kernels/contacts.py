@@ -287,11 +287,12 @@ def collide_sphere_box(
                 wp.clamp(c[2], -half[2], half[2]))
     d = q - c
     dist = wp.length(d)
+    n = wp.vec3(0.0)
+    sep = float(0.0)
     if dist > 1.0e-9:
         # Center outside: the normal runs from the center to the box's closest point.
         n = wp.transform_vector(xb, d / dist)
         sep = dist - r
-        write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
     else:
         # Center inside: leave through the nearest face.
         axis = int(0)
@@ -305,7 +306,7 @@ def collide_sphere_box(
         local[axis] = wp.where(c[axis] >= 0.0, -1.0, 1.0)  # the sphere exits along -n
         n = wp.transform_vector(xb, local)
         sep = -depth - r
-        write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+    write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
 
 
 @wp.func

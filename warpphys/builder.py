@@ -439,7 +439,6 @@ class Builder:
             joint_type_np=np.array([int(j.type) for j in self.joints], np.int32),
             joint_parent_np=np.array([j.parent for j in self.joints], np.int32),
             joint_child_np=np.array([j.child for j in self.joints], np.int32),
-            constraint_order=np.array(order, np.int32), constraint_color=color.astype(np.int32),
             constraint_order_colored=np.array(colored, np.int32), color_count=color_count,
             body_q0=body_q0, body_qd0=body_qd0, arrays=m, gravity=m.gravity,
             body_mass=per_world(mass, float), body_inertia=m.body_inertia, body_com=m.body_com,

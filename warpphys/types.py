@@ -119,8 +119,7 @@ class Control:
         return cached[1]
 
 
-# Per-world parameters a user may override; derived arrays are refreshed by the setters.
-_PER_WORLD_BODY = ("body_mass", "body_inertia", "body_com")
+# Per-world joint parameters a user may override (set_joint_param).
 _PER_WORLD_JOINT = ("joint_damping", "joint_armature", "joint_stiffness", "joint_spring_ref",
                     "joint_target_ke", "joint_target_kd")
 
@@ -160,9 +159,7 @@ class Model:
     joint_type_np: np.ndarray
     joint_parent_np: np.ndarray
     joint_child_np: np.ndarray
-    constraint_order: np.ndarray  # (C,) constraint ids in joint order (block, then its rows)
-    constraint_color: np.ndarray  # (C,) color of each, in joint order; a color shares no dynamic body
-    constraint_order_colored: np.ndarray  # (C,) the ids sorted by color
+    constraint_order_colored: np.ndarray  # (C,) constraint ids by color; a color shares no dynamic body
     color_count: int
     body_q0: np.ndarray  # (B, 7) initial pose
     body_qd0: np.ndarray  # (B, 6) initial twist
