@@ -1,8 +1,10 @@
 """Array bundles passed to the step kernel, so signatures stay short (one struct per role).
 
-Shapes use W = world count, B = bodies per world, J = joints per world, R = scalar rows (limits,
-drives) per world. A "constraint id" c < J names the equality block of joint c, c >= J the
-scalar row c - J.
+Shapes use W = world count, B = bodies per world, J = joints per world, R = joint scalar rows
+(limits, drives) per world, S = shapes, P = candidate shape pairs, C = contact capacity per
+world, Q = broad-phase pair capacity per world. A "constraint id" c < J names the equality block
+of joint c, c >= J the scalar row c - J. Contact k of a world owns the scalar rows R + 3 k
+(normal), R + 3 k + 1 and R + 3 k + 2 (friction).
 """
 
 import warp as wp
@@ -39,21 +41,26 @@ class ModelArrays:
     joint_target_ke: wp.array2d(dtype=float)  # PD drive stiffness toward Control.joint_target_q
     joint_target_kd: wp.array2d(dtype=float)  # PD drive damping toward Control.joint_target_qd
     # Collision shapes (S,) and candidate pairs (P,), shared by all worlds.
+    shape_type: wp.array(dtype=int)  # ShapeType value
     shape_body: wp.array(dtype=int)  # -1: the world
     shape_X: wp.array(dtype=wp.transform)  # shape frame in the body frame
     shape_size: wp.array(dtype=wp.vec3)  # [m], see warpphys.shapes.SIZE_COUNT
     shape_friction: wp.array(dtype=float)
     shape_restitution: wp.array(dtype=float)
-    pair_a: wp.array(dtype=int)  # shape of the lower ShapeType
-    pair_b: wp.array(dtype=int)
-    pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
-    pair_row: wp.array(dtype=int)  # first row of the pair's contact slots (3 rows a slot)
-    pair_slots: wp.array(dtype=int)  # contact slots of the pair
     shape_radius: wp.array(dtype=float)  # (S,) bounding-sphere radius about the shape origin
     # [m]; < 0 for planes (unbounded)
+    shape_reach: wp.array(dtype=float)  # (S,) bounding radius about the body's COM [m] (the
+    # lever arm of the body's rotation over the shape), for the speculative margin
+    pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
+    pair_b: wp.array(dtype=int)
+    pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
+    plane_pairs: wp.array(dtype=int)  # candidate pairs with a plane and a routine (pair ids)
+    bounded_pairs: wp.array(dtype=int)  # the other candidate pairs with a routine (all-pairs list)
+    pair_lookup: wp.array(dtype=int)  # (S * S,) pair id of shapes (i, j), either order; -1: none
+    sap_shapes: wp.array(dtype=int)  # (N,) non-plane shapes in some candidate pair (SAP's list)
     # Constraint schedule, shared by all worlds.
-    sweep_order: wp.array(dtype=int)  # (C,) constraint ids in the order a sweep visits them
-    constraint_weight: wp.array(dtype=float)  # (J + R,) Jacobi weight, by constraint id
+    sweep_order: wp.array(dtype=int)  # (J + R,) joint constraint ids in the order a sweep visits them
+    body_joint_load: wp.array(dtype=int)  # (B,) joint constraints (blocks, rows) on each dynamic body
 
 
 @wp.struct
@@ -78,8 +85,31 @@ class Scratch:
     com: wp.array2d(dtype=wp.vec3)  # (W, B) world COM at the step start [m]
     inv_inertia: wp.array2d(dtype=wp.mat33)  # (W, B) world inverse inertia at the step start
     world_flags: wp.array(dtype=int)  # (W,) sticky FLAG_* bits
-    # Contact slot geometry, at the slot's normal-row index (W, R): point [m], normal (a to b),
-    # separation [m] (< 0: penetration; > margin: the slot is inactive).
+    body_load: wp.array2d(dtype=int)  # (W, B) constraints on each dynamic body this step (Jacobi)
+    # Broad phase: world-space AABBs (W, S) [m] grown by each shape's speculative reach (W, S),
+    # the SAP order (W, N) kept sorted from step to step, the pairs found (W, Q) and their count.
+    aabb_lo: wp.array2d(dtype=wp.vec3)
+    aabb_hi: wp.array2d(dtype=wp.vec3)
+    shape_margin: wp.array2d(dtype=float)
+    sap_order: wp.array2d(dtype=int)
+    broad_pairs: wp.array2d(dtype=int)
+    broad_count: wp.array(dtype=int)
+    # Contacts of the step (W, C): key (pair id * KEY_SLOTS + feature), point [m], normal (first
+    # shape to second), separation [m] (< 0: penetration), sweep order (colored GS), count (W,).
+    contact_key: wp.array2d(dtype=int)
     contact_point: wp.array2d(dtype=wp.vec3)
     contact_normal: wp.array2d(dtype=wp.vec3)
     contact_sep: wp.array2d(dtype=float)
+    contact_order: wp.array2d(dtype=int)
+    contact_color: wp.array2d(dtype=int)
+    contact_count: wp.array(dtype=int)
+    # The previous step's contacts, for warm start by matching keys: keys (W, C), impulses
+    # (W, 3 C), count (W,), and the first previous contact of each candidate pair (W, P), -1: none.
+    prev_key: wp.array2d(dtype=int)
+    prev_lam: wp.array2d(dtype=float)
+    prev_count: wp.array(dtype=int)
+    pair_prev: wp.array2d(dtype=int)
+    # Overflow report (W,): the most contacts and broad-phase pairs a step asked for.
+    contact_demand: wp.array(dtype=int)
+    pair_demand: wp.array(dtype=int)
+    body_color: wp.array2d(dtype=int)  # (W, B) color bit set of each body while coloring contacts

@@ -20,5 +20,19 @@ JOINT_BASE_ROWS = {0: 0, 1: 3, 2: 5, 3: 5, 4: 6}
 # Joint types with one scalar degree of freedom (limit, drive and joint force apply to it).
 SCALAR_JOINTS = (2, 3)
 
-# A world index with this flag value set in `world_flags` produced a non-finite state.
+# Bits of `world_flags`: the world produced a non-finite state; it wanted more contacts or more
+# broad-phase pairs than its buffers hold (the extra ones were dropped, see the demand arrays).
 FLAG_NONFINITE = wp.constant(1)
+FLAG_CONTACT_OVERFLOW = wp.constant(2)
+FLAG_PAIR_OVERFLOW = wp.constant(4)
+
+# Broad phase (values match warpphys.types.BroadPhase; AUTO is resolved on the host).
+BROAD_ALL_PAIRS = 1
+BROAD_SAP = 2
+
+# A contact's key is pair id * KEY_SLOTS + feature (slot of the pair's routine, < KEY_SLOTS).
+KEY_SLOTS = wp.constant(16)
+
+# Contact colors of the colored Gauss-Seidel sweep (bits of an int); a contact finding every
+# color taken by its bodies goes to the last one.
+MAX_CONTACT_COLORS = wp.constant(31)

@@ -1,52 +1,51 @@
-"""Contact generation and contact rows (seed lecture sections 5 and 7).
+"""Contact rows and the per-world contact buffer (seed lecture section 7).
 
-Each candidate pair owns fixed contact slots (one per feature: a box corner, a capsule end), so a
-slot's impulses warm-start the same feature next step. A slot whose shapes are closer than the
-margin becomes three rows in the rows array: the normal row (lambda_n >= 0; speculative while
-separated: the gap may close within the step but not overshoot; soft push-out when penetrating,
-Catto's soft step of contact_hertz; restitution above a speed threshold) and two friction rows
-clamped to |lambda_t| <= mu lambda_n (the projected Coulomb box). The normal n points from shape a
-(lower ShapeType) to shape b.
+The narrow phase appends each contact to the world's buffer (capacity C) as three rows after
+the joints' scalar rows: the normal row (lambda_n >= 0; speculative while separated: the gap may
+close within the step but not overshoot, so a fast body stops at the surface instead of
+tunneling; soft push-out when penetrating, Catto's soft step of contact_hertz; restitution above
+a speed threshold) and two friction rows clamped to |lambda_t| <= mu lambda_n (the projected
+Coulomb box). A contact beyond the capacity is dropped and flagged (FLAG_CONTACT_OVERFLOW, with
+the demand recorded), never written past the buffer.
 
-Pair routines, one per supported pair type (compiled only when the scene has that pair type):
-plane-sphere (1 slot), plane-capsule (2), plane-box (8 corners), sphere-sphere (1),
-sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
-near-parallel pair).
+Warm start matches contacts between steps by key (pair id, feature): ``s.pair_prev`` points at
+the pair's first contact of the previous step, whose few features are scanned for the key.
 """
 
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
-from .joint_rows import body_com, body_inv_inertia, body_inv_mass, body_pose
+from .constants import FLAG_CONTACT_OVERFLOW, KEY_SLOTS, MAX_CONTACT_COLORS
+from .joint_rows import body_com, body_inv_inertia, body_inv_mass
 from .math import perp_basis
-from .rows import Row, jacobian_velocity, make_row
-
-# (ShapeType a, ShapeType b) -> contact slots per pair; ShapeType values of warpphys.types.
-PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
-PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
-              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 4}
+from .rows import jacobian_velocity, make_row
 
 RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
 MAX_PUSH = wp.constant(3.0)  # [m/s] cap of the penetration recovery velocity
 
 
 @wp.func
-def inert_row():
-    r = Row()
-    r.body_a = -1
-    r.body_b = -1
-    r.inv_k = 0.0
-    r.imp_scale = 0.0
-    r.lo = 0.0
-    r.hi = 0.0
-    r.normal_row = -1
-    r.mu = 0.0
-    return r
+def contact_row0(s: Scratch):
+    """Row index of contact 0 (the joints' scalar rows come first)."""
+    return s.rows.shape[1] - 3 * s.contact_key.shape[1]
 
 
 @wp.func
-def shape_pose(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
-    return body_pose(body_q, world, m.shape_body[k]) * m.shape_X[k]
+def previous_impulses(s: Scratch, world: int, p: int, key: int):
+    """Normal and friction impulses [N s] of contact ``key`` last step (zeros if it is new)."""
+    out = wp.vec3(0.0)
+    i = s.pair_prev[world, p]
+    if i >= 0:
+        while i < s.prev_count[world]:
+            k = s.prev_key[world, i]
+            if k // KEY_SLOTS != p:
+                break
+            if k == key:
+                j = 3 * i
+                out = wp.vec3(s.prev_lam[world, j], s.prev_lam[world, j + 1], s.prev_lam[world, j + 2])
+                break
+            i += 1
+    return out
 
 
 @wp.func
@@ -54,7 +53,8 @@ def write_contact(
     m: ModelArrays,
     s: Scratch,
     world: int,
-    row: int,
+    p: int,
+    feature: int,
     sa: int,
     sb: int,
     point: wp.vec3,
@@ -64,19 +64,22 @@ def write_contact(
     dt: float,
     contact_soft: wp.vec3,
 ):
-    """Rows row, row + 1, row + 2 of one contact slot (normal, two friction); inert if the shapes
-    are farther apart than ``margin`` [m]."""
-    s.contact_point[world, row] = point
-    s.contact_normal[world, row] = n
-    s.contact_sep[world, row] = sep
+    """Append feature ``feature`` of pair ``p`` (shapes sa, sb): contact ``point`` [m], unit
+    normal ``n`` from sa to sb, separation ``sep`` [m] (< 0: penetration); nothing if the
+    shapes are farther apart than the pair's ``margin`` [m]."""
     if sep > margin:
-        s.rows[world, row] = inert_row()
-        s.rows[world, row + 1] = inert_row()
-        s.rows[world, row + 2] = inert_row()
-        s.lam[world, row] = 0.0
-        s.lam[world, row + 1] = 0.0
-        s.lam[world, row + 2] = 0.0
         return
+    k = s.contact_count[world]
+    s.contact_count[world] = k + 1
+    if k >= s.contact_key.shape[1]:
+        s.world_flags[world] = s.world_flags[world] | FLAG_CONTACT_OVERFLOW
+        return
+    key = p * KEY_SLOTS + feature
+    s.contact_key[world, k] = key
+    s.contact_point[world, k] = point
+    s.contact_normal[world, k] = n
+    s.contact_sep[world, k] = sep
+    row = contact_row0(s) + 3 * k
     a = m.shape_body[sa]
     b = m.shape_body[sb]
     ra = point - body_com(s, world, a)
@@ -100,7 +103,10 @@ def write_contact(
         soft = False
     rn = make_row(a, b, -n, ja_ang, n, jb_ang, ima, iia, imb, iib, 0.0, target, 0.0, 0.0, big)
     if soft:
-        # Catto's soft step: d = mass_scale K^-1 (target - v) - impulse_scale lambda.
+        # Catto's soft step: d = mass_scale K^-1 (target - v) - impulse_scale lambda, for the
+        # push-out only: the floor stops the approach rigidly (a soft stop would let a fast body
+        # keep (1 - mass_scale) of its approach speed into the surface).
+        rn.floor_k = rn.inv_k
         rn.inv_k = rn.inv_k * contact_soft[1]
         rn.imp_scale = contact_soft[2]
     s.rows[world, row] = rn
@@ -114,410 +120,89 @@ def write_contact(
     r2.normal_row = row
     r2.mu = mu
     s.rows[world, row + 2] = r2
+    lam = previous_impulses(s, world, p, key)
+    for i in range(3):
+        s.lam[world, row + i] = lam[i]
 
 
 @wp.func
-def pair_apart(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, margin: float):
-    """Bounding-sphere test (the mid phase): True when pair ``p`` cannot touch this step."""
-    sa = m.pair_a[p]
-    sb = m.pair_b[p]
-    ra = m.shape_radius[sa]
-    if ra < 0.0:
-        return False
-    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
-    cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    return wp.length(cb - ca) > ra + m.shape_radius[sb] + margin
+def active_contacts(s: Scratch, world: int):
+    """Contacts in the buffer this step (the demand, capped at the capacity)."""
+    return wp.min(s.contact_count[world], s.contact_key.shape[1])
 
 
 @wp.func
-def clear_pair(m: ModelArrays, s: Scratch, world: int, p: int):
-    """Make every contact slot of pair ``p`` inert."""
-    row = m.pair_row[p]
-    for k in range(m.pair_slots[p]):
-        r = row + 3 * k
-        s.contact_sep[world, r] = 1.0e30
-        for i in range(3):
-            s.rows[world, r + i] = inert_row()
-            s.lam[world, r + i] = 0.0
+def begin_contacts(s: Scratch, world: int):
+    s.contact_count[world] = 0
+    s.broad_count[world] = 0
 
 
 @wp.func
-def plane_frame(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
-    """World normal (the local z axis) and a point of plane shape ``k``."""
-    x = shape_pose(m, body_q, world, k)
-    return wp.transform_vector(x, wp.vec3(0.0, 0.0, 1.0)), wp.transform_get_translation(x)
+def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, colored: bool):
+    """After the narrow phase: record the demand, count the constraints on each body (the
+    Jacobi weight) and, for colored Gauss-Seidel, order the contacts by color (greedy: the
+    lowest color neither dynamic body has yet; a color's contacts share no dynamic body)."""
+    s.contact_demand[world] = wp.max(s.contact_demand[world], s.contact_count[world])
+    s.pair_demand[world] = wp.max(s.pair_demand[world], s.broad_count[world])
+    count = active_contacts(s, world)
+    row0 = contact_row0(s)
+    for b in range(body_count):
+        s.body_load[world, b] = m.body_joint_load[b]
+        s.body_color[world, b] = 0
+    for k in range(count):
+        r = s.rows[world, row0 + 3 * k]
+        for side in range(2):
+            b = wp.where(side == 0, r.body_a, r.body_b)
+            if b >= 0:
+                if m.body_inv_mass[world, b] > 0.0:
+                    s.body_load[world, b] = s.body_load[world, b] + 3
+    if colored:
+        per_color = wp.vector(0, length=32, dtype=int)
+        for k in range(count):
+            r = s.rows[world, row0 + 3 * k]
+            used = int(0)
+            if r.body_a >= 0:
+                if m.body_inv_mass[world, r.body_a] > 0.0:
+                    used = used | s.body_color[world, r.body_a]
+            if r.body_b >= 0:
+                if m.body_inv_mass[world, r.body_b] > 0.0:
+                    used = used | s.body_color[world, r.body_b]
+            color = int(0)
+            while color < MAX_CONTACT_COLORS and (used & (1 << color)) != 0:
+                color += 1
+            bit = 1 << color
+            if r.body_a >= 0:
+                s.body_color[world, r.body_a] = s.body_color[world, r.body_a] | bit
+            if r.body_b >= 0:
+                s.body_color[world, r.body_b] = s.body_color[world, r.body_b] | bit
+            s.contact_color[world, k] = color
+            per_color[color] = per_color[color] + 1
+        start = wp.vector(0, length=32, dtype=int)
+        total = int(0)
+        for c in range(32):
+            start[c] = total
+            total += per_color[c]
+        for k in range(count):
+            c = s.contact_color[world, k]
+            s.contact_order[world, start[c]] = k
+            start[c] = start[c] + 1
 
 
 @wp.func
-def collide_plane_sphere(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    n, p0 = plane_frame(m, body_q, world, sa)
-    c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    r = m.shape_size[sb][0]
-    sep = wp.dot(n, c - p0) - r
-    write_contact(m, s, world, row, sa, sb, c - n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
-
-
-@wp.func
-def collide_plane_capsule(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    n, p0 = plane_frame(m, body_q, world, sa)
-    xb = shape_pose(m, body_q, world, sb)
-    r = m.shape_size[sb][0]
-    h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
-    c = wp.transform_get_translation(xb)
-    for k in range(2):
-        end = c + h * (2.0 * float(k) - 1.0)
-        sep = wp.dot(n, end - p0) - r
-        write_contact(m, s, world, row + 3 * k, sa, sb, end - n * (r + 0.5 * sep), n, sep, margin, dt,
-                      contact_soft)
-
-
-@wp.func
-def collide_plane_box(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    n, p0 = plane_frame(m, body_q, world, sa)
-    xb = shape_pose(m, body_q, world, sb)
-    half = m.shape_size[sb]
-    # The manifold is every corner within the margin: a resting box stands on its four corners.
-    for k in range(8):
-        corner = wp.vec3(
-            half[0] * (2.0 * float(k & 1) - 1.0),
-            half[1] * (2.0 * float((k >> 1) & 1) - 1.0),
-            half[2] * (2.0 * float((k >> 2) & 1) - 1.0),
-        )
-        p = wp.transform_point(xb, corner)
-        sep = wp.dot(n, p - p0)
-        write_contact(m, s, world, row + 3 * k, sa, sb, p - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
-
-
-@wp.func
-def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
-    """Point of segment [a, b] closest to p."""
-    ab = b - a
-    denom = wp.dot(ab, ab)
-    t = float(0.0)
-    if denom > 1.0e-12:
-        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
-    return a + ab * t
-
-
-@wp.func
-def capsule_ends(m: ModelArrays, x: wp.transform, k: int):
-    h = wp.transform_vector(x, wp.vec3(0.0, 0.0, m.shape_size[k][1]))
-    c = wp.transform_get_translation(x)
-    return c - h, c + h
-
-
-@wp.func
-def write_sphere_contact(
-    m: ModelArrays, s: Scratch, world: int, row: int, sa: int, sb: int, ca: wp.vec3, ra: float,
-    cb: wp.vec3, rb: float, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    """Contact between two spheres (or swept-sphere closest points) centered ca and cb."""
-    d = cb - ca
-    dist = wp.length(d)
-    n = wp.vec3(0.0, 0.0, 1.0)
-    if dist > 1.0e-9:
-        n = d / dist
-    sep = dist - ra - rb
-    write_contact(m, s, world, row, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt, contact_soft)
-
-
-@wp.func
-def collide_sphere_capsule(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
-    e0, e1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
-    q = closest_on_segment(ca, e0, e1)
-    write_sphere_contact(m, s, world, row, sa, sb, ca, m.shape_size[sa][0], q, m.shape_size[sb][0], margin,
-                         dt, contact_soft)
-
-
-@wp.func
-def collide_capsule_capsule(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    a0, a1 = capsule_ends(m, shape_pose(m, body_q, world, sa), sa)
-    b0, b1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
-    ra = m.shape_size[sa][0]
-    rb = m.shape_size[sb][0]
-    # Slot 0: the closest points of the two segments (alternate projections converge for
-    # segments; three rounds are exact for crossing segments and within round-off otherwise).
-    pa = closest_on_segment(0.5 * (b0 + b1), a0, a1)
-    pb = closest_on_segment(pa, b0, b1)
-    for _it in range(3):
-        pa = closest_on_segment(pb, a0, a1)
-        pb = closest_on_segment(pa, b0, b1)
-    write_sphere_contact(m, s, world, row, sa, sb, pa, ra, pb, rb, margin, dt, contact_soft)
-    # Slot 1: for near-parallel capsules the contact is a line; its other end comes from the end
-    # of segment a farthest from pa, so a capsule lying on another does not pivot on one point.
-    da = wp.normalize(a1 - a0)
-    db = wp.normalize(b1 - b0)
-    far = a0
-    if wp.length(a1 - pa) > wp.length(a0 - pa):
-        far = a1
-    if wp.abs(wp.dot(da, db)) > 0.99:
-        write_sphere_contact(m, s, world, row + 3, sa, sb, far, ra, closest_on_segment(far, b0, b1), rb,
-                             margin, dt, contact_soft)
-    else:
-        write_contact(m, s, world, row + 3, sa, sb, far, da, 1.0e30, margin, dt, contact_soft)
-
-
-@wp.func
-def collide_sphere_box(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
-    xb = shape_pose(m, body_q, world, sb)
-    r = m.shape_size[sa][0]
-    half = m.shape_size[sb]
-    c = wp.transform_point(wp.transform_inverse(xb), ca)  # sphere center in the box frame
-    q = wp.vec3(wp.clamp(c[0], -half[0], half[0]), wp.clamp(c[1], -half[1], half[1]),
-                wp.clamp(c[2], -half[2], half[2]))
-    d = q - c
-    dist = wp.length(d)
-    n = wp.vec3(0.0)
-    sep = float(0.0)
-    if dist > 1.0e-9:
-        # Center outside: the normal runs from the center to the box's closest point.
-        n = wp.transform_vector(xb, d / dist)
-        sep = dist - r
-    else:
-        # Center inside: leave through the nearest face.
-        axis = int(0)
-        depth = half[0] - wp.abs(c[0])
-        for i in range(1, 3):
-            di = half[i] - wp.abs(c[i])
-            if di < depth:
-                depth = di
-                axis = i
-        local = wp.vec3(0.0)
-        local[axis] = wp.where(c[axis] >= 0.0, -1.0, 1.0)  # the sphere exits along -n
-        n = wp.transform_vector(xb, local)
-        sep = -depth - r
-    write_contact(m, s, world, row, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
-
-
-@wp.func
-def collide_sphere_sphere(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
-    cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    write_sphere_contact(m, s, world, row, sa, sb, ca, m.shape_size[sa][0], cb, m.shape_size[sb][0], margin,
-                         dt, contact_soft)
-
-
-vec8 = wp.types.vector(length=8, dtype=wp.float32)
-
-
-@wp.func
-def clip_polygon(px: vec8, py: vec8, pz: vec8, count: int, axis: wp.vec3, offset: float):
-    """Sutherland-Hodgman: the part of a convex polygon (count <= 8 points) with
-    dot(p, axis) <= offset."""
-    ox = vec8()
-    oy = vec8()
-    oz = vec8()
-    n = int(0)
+def store_contacts(s: Scratch, world: int):
+    """Keep this step's contact keys and impulses for the next step's warm start."""
+    for i in range(s.prev_count[world]):
+        s.pair_prev[world, s.prev_key[world, i] // KEY_SLOTS] = -1
+    count = active_contacts(s, world)
+    row0 = contact_row0(s)
+    last = int(-1)
     for i in range(count):
-        j = (i + 1) % count
-        p = wp.vec3(px[i], py[i], pz[i])
-        q = wp.vec3(px[j], py[j], pz[j])
-        dp = wp.dot(p, axis) - offset
-        dq = wp.dot(q, axis) - offset
-        if dp <= 0.0 and n < 8:
-            ox[n] = p[0]
-            oy[n] = p[1]
-            oz[n] = p[2]
-            n += 1
-        if (dp <= 0.0) != (dq <= 0.0) and n < 8:
-            x = p + (q - p) * (dp / (dp - dq))
-            ox[n] = x[0]
-            oy[n] = x[1]
-            oz[n] = x[2]
-            n += 1
-    return ox, oy, oz, n
-
-
-@wp.func
-def box_face_contacts(
-    m: ModelArrays, s: Scratch, world: int, row: int, sa: int, sb: int, ref: wp.transform,
-    ref_half: wp.vec3, face: int, nr: wp.vec3, inc: wp.transform, inc_half: wp.vec3, n_ab: wp.vec3,
-    margin: float, dt: float, contact_soft: wp.vec3,
-):
-    """Face contact of two boxes: the incident face of box ``inc`` clipped to the side planes of
-    face ``face`` of box ``ref`` (outward normal nr); every clipped point within the margin of
-    the reference face is a contact with normal n_ab (first shape to second)."""
-    rr = wp.quat_to_matrix(wp.transform_get_rotation(ref))
-    ri = wp.quat_to_matrix(wp.transform_get_rotation(inc))
-    cr = wp.transform_get_translation(ref)
-    ci = wp.transform_get_translation(inc)
-    fc = cr + nr * ref_half[face]
-    # Incident face: the face of inc whose normal is most opposed to nr.
-    k = int(0)
-    best = float(0.0)
-    for i in range(3):
-        dk = wp.dot(wp.vec3(ri[0, i], ri[1, i], ri[2, i]), nr)
-        if wp.abs(dk) > wp.abs(best):
-            best = dk
-            k = i
-    nk = wp.vec3(ri[0, k], ri[1, k], ri[2, k]) * wp.where(best > 0.0, -1.0, 1.0)
-    k1 = (k + 1) % 3
-    k2 = (k + 2) % 3
-    e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
-    e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
-    c = ci + nk * inc_half[k]
-    px = vec8()
-    py = vec8()
-    pz = vec8()
-    for v in range(4):
-        sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
-        sy = wp.where(v < 2, -1.0, 1.0)
-        p = c + e1 * sx + e2 * sy
-        px[v] = p[0]
-        py[v] = p[1]
-        pz[v] = p[2]
-    count = int(4)
-    # Clip against the four side planes of the reference face.
-    for t in range(2):
-        a = (face + 1 + t) % 3
-        u = wp.vec3(rr[0, a], rr[1, a], rr[2, a])
-        px, py, pz, count = clip_polygon(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
-        px, py, pz, count = clip_polygon(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
-    # Reduce the clipped polygon (up to 8 points; a slight yaw turns 4 corners into 8 points) to
-    # its extreme points along the reference face's diagonals: always 4 slots, each holding the
-    # same corner step after step, which their warm-start impulses rely on.
-    fu = wp.vec3(rr[0, (face + 1) % 3], rr[1, (face + 1) % 3], rr[2, (face + 1) % 3])
-    fv = wp.vec3(rr[0, (face + 2) % 3], rr[1, (face + 2) % 3], rr[2, (face + 2) % 3])
-    picked = wp.vec4i(-1, -1, -1, -1)
-    for slot in range(4):
-        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
-        best_i = int(-1)
-        best_d = float(-1.0e30)
-        for i in range(count):
-            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
-            if di > best_d:
-                best_d = di
-                best_i = i
-        for j in range(slot):
-            if picked[j] == best_i:
-                best_i = -1  # a degenerate polygon: one point serves two diagonals once
-        picked[slot] = best_i
-        if best_i >= 0:
-            p = wp.vec3(px[best_i], py[best_i], pz[best_i])
-            sep = wp.dot(nr, p - fc)
-            write_contact(m, s, world, row + 3 * slot, sa, sb, p - nr * (0.5 * sep), n_ab, sep, margin, dt,
-                          contact_soft)
-        else:
-            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n_ab, 1.0e30, margin, dt,
-                          contact_soft)
-
-
-@wp.func
-def box_overlap(ra: wp.mat33, ha: wp.vec3, rb: wp.mat33, hb: wp.vec3, d: wp.vec3, axis: wp.vec3):
-    """Overlap [m] of two boxes' projections on unit ``axis`` (d: center of b minus center of a)."""
-    la = wp.transpose(ra) * axis
-    lb = wp.transpose(rb) * axis
-    return (wp.abs(la[0]) * ha[0] + wp.abs(la[1]) * ha[1] + wp.abs(la[2]) * ha[2]
-            + wp.abs(lb[0]) * hb[0] + wp.abs(lb[1]) * hb[1] + wp.abs(lb[2]) * hb[2]
-            - wp.abs(wp.dot(d, axis)))
-
-
-@wp.func
-def collide_box_box(
-    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, sa: int, sb: int,
-    row: int, margin: float, dt: float, contact_soft: wp.vec3,
-):
-    xa = shape_pose(m, body_q, world, sa)
-    xb = shape_pose(m, body_q, world, sb)
-    ra = wp.quat_to_matrix(wp.transform_get_rotation(xa))
-    rb = wp.quat_to_matrix(wp.transform_get_rotation(xb))
-    ha = m.shape_size[sa]
-    hb = m.shape_size[sb]
-    d = wp.transform_get_translation(xb) - wp.transform_get_translation(xa)
-    # Separating axes: 3 + 3 face normals, 9 edge-edge cross products; keep the least overlap,
-    # preferring faces (an edge axis must beat the best face by 5%) for stable face manifolds.
-    best = float(1.0e30)
-    kind = int(0)
-    index = int(0)
-    axis_best = wp.vec3(0.0, 0.0, 1.0)
-    for i in range(6):
-        axis = wp.vec3(ra[0, i], ra[1, i], ra[2, i])
-        if i >= 3:
-            axis = wp.vec3(rb[0, i - 3], rb[1, i - 3], rb[2, i - 3])
-        overlap = box_overlap(ra, ha, rb, hb, d, axis)
-        if overlap < best:
-            best = overlap
-            kind = wp.where(i < 3, 0, 1)
-            index = i % 3
-            axis_best = axis
-    for i in range(3):
-        for j in range(3):
-            axis = wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j]))
-            ln = wp.length(axis)
-            if ln > 1.0e-6:
-                axis = axis / ln
-                overlap = box_overlap(ra, ha, rb, hb, d, axis)
-                if overlap < 0.95 * best - 1.0e-4:
-                    best = overlap
-                    kind = 2
-                    index = 3 * i + j
-                    axis_best = axis
-    n = axis_best
-    if wp.dot(d, n) < 0.0:
-        n = -n
-    if -best > margin:
-        for slot in range(4):
-            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n, -best, margin, dt, contact_soft)
-        return
-    if kind == 0:
-        box_face_contacts(m, s, world, row, sa, sb, xa, ha, index, n, xb, hb, n, margin, dt, contact_soft)
-    elif kind == 1:
-        box_face_contacts(m, s, world, row, sa, sb, xb, hb, index, -n, xa, ha, n, margin, dt, contact_soft)
-    else:
-        # Edge-edge: the supporting edges of a (along n) and b (along -n), closest points.
-        i = index // 3
-        j = index % 3
-        ea = wp.vec3(ra[0, i], ra[1, i], ra[2, i]) * ha[i]
-        eb = wp.vec3(rb[0, j], rb[1, j], rb[2, j]) * hb[j]
-        pa = wp.transform_get_translation(xa)
-        pb = wp.transform_get_translation(xb)
-        for k in range(3):
-            ak = wp.vec3(ra[0, k], ra[1, k], ra[2, k])
-            bk = wp.vec3(rb[0, k], rb[1, k], rb[2, k])
-            if k != i:
-                pa += ak * (ha[k] * wp.where(wp.dot(ak, n) > 0.0, 1.0, -1.0))
-            if k != j:
-                pb -= bk * (hb[k] * wp.where(wp.dot(bk, n) > 0.0, 1.0, -1.0))
-        qa = closest_on_segment(pb, pa - ea, pa + ea)
-        qb = closest_on_segment(qa, pb - eb, pb + eb)
-        for _it in range(3):
-            qa = closest_on_segment(qb, pa - ea, pa + ea)
-            qb = closest_on_segment(qa, pb - eb, pb + eb)
-        write_contact(m, s, world, row, sa, sb, 0.5 * (qa + qb), n, -best, margin, dt, contact_soft)
-        for slot in range(1, 4):
-            write_contact(m, s, world, row + 3 * slot, sa, sb, wp.vec3(0.0), n, 1.0e30, margin, dt, contact_soft)
-
-
-PAIR_FUNCS = {
-    (PLANE, SPHERE): collide_plane_sphere,
-    (PLANE, CAPSULE): collide_plane_capsule,
-    (PLANE, BOX): collide_plane_box,
-    (SPHERE, SPHERE): collide_sphere_sphere,
-    (SPHERE, CAPSULE): collide_sphere_capsule,
-    (SPHERE, BOX): collide_sphere_box,
-    (CAPSULE, CAPSULE): collide_capsule_capsule,
-    (BOX, BOX): collide_box_box,
-}
+        key = s.contact_key[world, i]
+        s.prev_key[world, i] = key
+        for r in range(3):
+            s.prev_lam[world, 3 * i + r] = s.lam[world, row0 + 3 * i + r]
+        p = key // KEY_SLOTS
+        if p != last:
+            s.pair_prev[world, p] = i
+            last = p
+    s.prev_count[world] = count

@@ -42,6 +42,9 @@ class Row:
     # Friction rows: |lambda| <= mu * lambda of row ``normal_row`` (-1: fixed lo, hi).
     normal_row: int
     mu: float
+    # Rigid floor (a soft contact's normal row): 1 / (J M^-1 J^T) > 0 keeps every update from
+    # leaving the row approaching (J u < 0), so the soft step shapes only the push-out.
+    floor_k: float
 
 
 @wp.func
@@ -93,6 +96,7 @@ def make_row(
     r.hi = hi
     r.normal_row = -1
     r.mu = 0.0
+    r.floor_k = 0.0
     return r
 
 
@@ -123,6 +127,8 @@ def row_delta(r: Row, lam: float, jv: float, use_bias: bool, relaxation: float):
     if use_bias:
         target = r.target
     d = relaxation * (r.inv_k * (target - jv) - r.imp_scale * lam)
+    if r.floor_k > 0.0:
+        d = wp.max(d, -relaxation * r.floor_k * jv)
     return wp.clamp(lam + d, r.lo, r.hi) - lam
 
 

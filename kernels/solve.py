@@ -3,18 +3,36 @@ both call the same block and row math (blocks.py, rows.py).
 
 * ``sweep_jacobi``: every constraint reads the velocities of the sweep start; impulse changes
   are accumulated in s.dv / s.dw and applied together, each scaled by
-  ``constraint_weight * relaxation`` (the weight averages the constraints acting on one body so
-  their sum does not overshoot).
-* ``sweep_sequential``: constraints visited in ``sweep_order``, each applied at once (projected
-  Gauss-Seidel; ``relaxation`` > 1 is SOR). With the colored order, constraints of one color
-  share no dynamic body, so this equals updating a color in parallel.
+  ``relaxation / max(load_a, load_b)`` (load: the constraints acting on a body this step,
+  joints' and contacts', so their sum does not overshoot).
+* ``sweep_sequential``: joint constraints visited in ``sweep_order``, then the contacts (in
+  their color order for colored Gauss-Seidel), each applied at once (projected Gauss-Seidel;
+  ``relaxation`` > 1 is SOR). With the colored orders, constraints of one color share no
+  dynamic body, so this equals updating a color in parallel.
+
+A contact's three rows are updated together, normal first, so its friction bound follows the
+normal impulse of the same sweep.
 """
 
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
 from .blocks import block_apply, block_delta, block_velocity
+from .contacts import active_contacts, contact_row0
 from .rows import row_apply, row_delta, row_velocity
+
+
+@wp.func
+def jacobi_weight(s: Scratch, world: int, a: int, b: int):
+    """1 / max(load_a, load_b): for K = J M^-1 J^T scaled by its block diagonal, the
+    off-diagonal blocks have norm <= 1, so lambda_max <= n_a + n_b - 1 (n: constraints on a
+    body) and this weight keeps the averaged sweep below the divergence bound 2 / lambda_max."""
+    n = int(1)
+    if a >= 0:
+        n = wp.max(n, s.body_load[world, a])
+    if b >= 0:
+        n = wp.max(n, s.body_load[world, b])
+    return 1.0 / float(n)
 
 
 @wp.func
@@ -60,17 +78,40 @@ def update_constraint(
 
 
 @wp.func
+def contact_at(s: Scratch, world: int, k: int, colored: bool):
+    """Buffer index of the k-th contact a sweep visits."""
+    if colored:
+        return s.contact_order[world, k]
+    return k
+
+
+@wp.func
 def sweep_jacobi(
     m: ModelArrays, s: Scratch, world: int, body_count: int, use_bias: bool, relaxation: float,
-    soft: wp.vec3,
+    soft: wp.vec3, colored: bool,
 ):
+    joint_count = m.joint_type.shape[0]
     for b in range(body_count):
         s.dv[world, b] = wp.vec3(0.0)
         s.dw[world, b] = wp.vec3(0.0)
     for k in range(m.sweep_order.shape[0]):
         c = m.sweep_order[k]
-        update_constraint(m, s, world, c, use_bias, relaxation * m.constraint_weight[c], soft,
+        a = int(0)
+        b = int(0)
+        if c < joint_count:
+            a = s.blocks[world, c].body_a
+            b = s.blocks[world, c].body_b
+        else:
+            a = s.rows[world, c - joint_count].body_a
+            b = s.rows[world, c - joint_count].body_b
+        update_constraint(m, s, world, c, use_bias, relaxation * jacobi_weight(s, world, a, b), soft,
                           s.v, s.w, s.dv, s.dw)
+    c0 = joint_count + contact_row0(s)
+    for k in range(active_contacts(s, world)):
+        r = s.rows[world, c0 - joint_count + 3 * k]
+        weight = relaxation * jacobi_weight(s, world, r.body_a, r.body_b)
+        for i in range(3):
+            update_constraint(m, s, world, c0 + 3 * k + i, use_bias, weight, soft, s.v, s.w, s.dv, s.dw)
     for b in range(body_count):
         s.v[world, b] = s.v[world, b] + s.dv[world, b]
         s.w[world, b] = s.w[world, b] + s.dw[world, b]
@@ -79,15 +120,28 @@ def sweep_jacobi(
 @wp.func
 def sweep_sequential(
     m: ModelArrays, s: Scratch, world: int, body_count: int, use_bias: bool, relaxation: float,
-    soft: wp.vec3,
+    soft: wp.vec3, colored: bool,
 ):
     for k in range(m.sweep_order.shape[0]):
         update_constraint(m, s, world, m.sweep_order[k], use_bias, relaxation, soft, s.v, s.w, s.v, s.w)
+    c0 = m.joint_type.shape[0] + contact_row0(s)
+    for k in range(active_contacts(s, world)):
+        i = contact_at(s, world, k, colored)
+        for r in range(3):
+            update_constraint(m, s, world, c0 + 3 * i + r, use_bias, relaxation, soft, s.v, s.w, s.v, s.w)
+
+
+@wp.func
+def warm_row(s: Scratch, world: int, r: int, factor: float):
+    lam = s.lam[world, r] * factor
+    s.lam[world, r] = lam
+    row_apply(s.rows[world, r], lam, world, s.v, s.w)
 
 
 @wp.func
 def warm_start(m: ModelArrays, s: Scratch, world: int, factor: float):
-    """Apply the previous step's impulses, scaled by ``factor``, as the starting guess."""
+    """Apply the previous step's impulses (contacts: those of the matched contact), scaled by
+    ``factor``, as the starting guess."""
     joint_count = m.joint_type.shape[0]
     for k in range(m.sweep_order.shape[0]):
         c = m.sweep_order[k]
@@ -98,7 +152,7 @@ def warm_start(m: ModelArrays, s: Scratch, world: int, factor: float):
             s.block_lam_ang[world, c] = d_ang
             block_apply(s.blocks[world, c], d_lin, d_ang, world, m.body_inv_mass, s.inv_inertia, s.v, s.w)
         else:
-            r = c - joint_count
-            lam = s.lam[world, r] * factor
-            s.lam[world, r] = lam
-            row_apply(s.rows[world, r], lam, world, s.v, s.w)
+            warm_row(s, world, c - joint_count, factor)
+    row0 = contact_row0(s)
+    for k in range(3 * active_contacts(s, world)):
+        warm_row(s, world, row0 + k, factor)

@@ -3,8 +3,10 @@
 One thread runs one whole world, ``step_count`` times, through the stage list
 
     load bodies -> prepare joint blocks and scalar rows (step-start poses and velocities)
-    -> integrate velocities -> joint forces -> warm start -> solve (soft step) -> integrate
-    positions -> relax (rigid, optional) -> store (and flag non-finite worlds)
+    -> broad phase (AABBs, all-pairs or sweep and prune) -> narrow phase (contact rows, warm
+    start matched by key) -> integrate velocities -> joint forces -> warm start -> solve (soft
+    step) -> integrate positions -> relax (rigid, optional) -> store (keep the contacts, flag
+    non-finite worlds)
 
 so a step is one launch, a world never reads another world's memory (its result cannot depend on
 its index or on how many worlds run beside it), and a world's bodies and constraints stay in
@@ -13,7 +15,8 @@ cache for the whole step. The sweep is chosen at compile time (solve.py): Jacobi
 Gauss-Seidel (constraints of one color share no dynamic body, so one after another equals all at
 once) or PGS / SOR (blocks root to leaf, then scalar rows).
 
-``make_step_kernel`` compiles only the joint types, limit and drive code the scene contains.
+``make_step_kernel`` compiles only the joint types, limit and drive code, pair routines and broad
+phase the scene contains; a scene without contact pairs compiles no collision stage at all.
 """
 
 import functools
@@ -21,8 +24,11 @@ import functools
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .constants import JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_JACOBI
-from .contacts import PAIR_FUNCS, clear_pair, pair_apart
+from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
+from .constants import (BROAD_SAP, JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_COLORED_GS,
+                        SOLVER_JACOBI)
+from .contacts import begin_contacts, finish_contacts, store_contacts
+from .narrow_phase import PAIR_FUNCS
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
@@ -30,12 +36,17 @@ from .solve import sweep_jacobi, sweep_sequential, warm_start
 
 @functools.cache
 def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solver: int,
-                     contact_types: tuple = ()):
+                     contact_types: tuple = (), broad_phase: int = 0, has_planes: bool = False,
+                     has_bounded: bool = False):
     """Step kernel specialized to the present joint types (a sorted tuple of JOINT_* ints), to
-    whether any limit or drive row exists, to the sweep (SOLVER_* int) and to the contact pair
-    types with a routine (sorted (a, b) ShapeType ints; pair_kind indexes this tuple)."""
+    whether any limit or drive row exists, to the sweep (SOLVER_* int), to the contact pair
+    types with a routine (sorted (a, b) ShapeType ints; pair_kind indexes this tuple), to the
+    broad phase of the bounded pairs (BROAD_* int) and to whether plane pairs and bounded pairs
+    exist."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
+    colored = solver == SOLVER_COLORED_GS
+    use_sap = broad_phase == BROAD_SAP
     row_types = tuple(t for t in joint_types if JOINT_BASE_ROWS[t] > 0)
     scalar_types = tuple(t for t in joint_types if t in SCALAR_JOINTS)
     has_scalar = len(scalar_types) > 0
@@ -59,6 +70,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         soft: wp.vec3,
         contact_soft: wp.vec3,
         margin: float,
+        sap_axis: int,
         step_count: int,
         world_offset: int,
     ):
@@ -85,17 +97,27 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                         prepare_joint(m, s, body_q_out, c.joint_target_q, c.joint_target_qd, world, j,
                                       jt, dt, bias_rate, wp.static(has_limit or has_drive))
 
-            # Contacts: every candidate pair of a compiled type fills its slots' rows.
             if wp.static(has_contacts):
-                for p in range(m.pair_a.shape[0]):
+                begin_contacts(s, world)
+                compute_aabbs(m, s, body_q_out, world, margin, dt)
+                if wp.static(has_planes):
+                    broad_planes(m, s, body_q_out, world)
+                if wp.static(has_bounded):
+                    if wp.static(use_sap):
+                        broad_sap(m, s, world, sap_axis)
+                    else:
+                        broad_all_pairs(m, s, world)
+                for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+                    p = s.broad_pairs[world, i]
+                    sa = m.pair_a[p]
+                    sb = m.pair_b[p]
                     kind = m.pair_kind[p]
-                    if kind >= 0 and pair_apart(m, body_q_out, world, p, margin):
-                        clear_pair(m, s, world, p)
-                        kind = -1
+                    pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
                     for t in range(wp.static(len(contact_funcs))):
                         if kind == t:
-                            wp.static(contact_funcs[t])(m, s, body_q_out, world, m.pair_a[p], m.pair_b[p],
-                                                       m.pair_row[p], margin, dt, contact_soft)
+                            wp.static(contact_funcs[t])(m, s, body_q_out, world, p, sa, sb, pair_margin, dt,
+                                                       contact_soft)
+                finish_contacts(m, s, world, body_count, wp.static(colored))
 
             for b in range(body_count):
                 integrate_velocity(m, c, s, body_q_out, world, b, dt)
@@ -111,14 +133,17 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             if wp.static(len(row_types) > 0 or has_contacts):
                 warm_start(m, s, world, warm_start_factor)
                 for it in range(iterations):
-                    sweep(m, s, world, body_count, True, relaxation, soft)
+                    sweep(m, s, world, body_count, True, relaxation, soft, wp.static(colored))
 
             for b in range(body_count):
                 integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
 
             if wp.static(len(row_types) > 0 or has_contacts):
                 for it in range(relax_iterations):
-                    sweep(m, s, world, body_count, False, relaxation, soft)
+                    sweep(m, s, world, body_count, False, relaxation, soft, wp.static(colored))
+
+            if wp.static(has_contacts):
+                store_contacts(s, world)
 
             for b in range(body_count):
                 store_velocity(s, body_q_out, body_qd_out, world, b)

@@ -13,7 +13,7 @@ import warp as wp
 from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays
-from .kernels.contacts import PAIR_SLOTS
+from .kernels.narrow_phase import PAIR_SLOTS
 from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups, shape_radius
 from .types import Features, JointType, Model, ShapeType, check_inertia
 
@@ -334,8 +334,8 @@ class Builder:
                                           if jt.type == JointType.FIXED])
         pairs = candidate_pairs(self.shapes, parent_of, groups, self.exclusions, self.contact_pairs,
                                 self.filter_parent)
-        # Contact slots: each candidate pair of a type with a routine owns PAIR_SLOTS slots of
-        # three rows (normal, two friction) after the joints' scalar rows.
+        # Contacts are found each step (broad phase) among the candidate pairs of a type with a
+        # routine; each pair writes up to PAIR_SLOTS contacts into the world's contact buffer.
         present = pair_types(self.shapes, pairs)
         contact_types = tuple(sorted((int(a), int(b)) for a, b in present if (int(a), int(b)) in PAIR_SLOTS))
         missing = sorted(f"{a.name.lower()}-{b.name.lower()}" for a, b in present
@@ -343,33 +343,35 @@ class Builder:
         if missing:
             warnings.warn(f"{self.source}: no contact routine yet for shape pairs " + ", ".join(missing)
                           + "; those pairs are ignored", stacklevel=2)
-        contact_row_start = R
-        pair_kind, pair_row = [], []
-        for i, k in pairs:
+        S = len(self.shapes)
+        pair_kind = np.full(len(pairs), -1, dtype=np.int32)
+        pair_slots = np.zeros(len(pairs), dtype=np.int64)
+        pair_lookup = np.full(S * S, -1, dtype=np.int32)
+        for p, (i, k) in enumerate(pairs):
             key = (int(self.shapes[i].type), int(self.shapes[k].type))
-            if key not in PAIR_SLOTS:
-                pair_kind.append(-1)
-                pair_row.append(-1)
-                continue
-            pair_kind.append(contact_types.index(key))
-            pair_row.append(R)
-            dyn = tuple(x for x in (self.shapes[i].body, self.shapes[k].body) if x >= 0 and not static[x])
-            for _ in range(3 * PAIR_SLOTS[key]):
-                order.append(J + R)
-                bodies_of[J + R] = dyn
-                R += 1
+            if key in PAIR_SLOTS:
+                pair_kind[p] = contact_types.index(key)
+                pair_slots[p] = PAIR_SLOTS[key]
+            pair_lookup[i * S + k] = pair_lookup[k * S + i] = p
+        is_plane = np.array([int(self.shapes[i].type) == int(ShapeType.PLANE) for i in pairs[:, 0]], dtype=bool)
+        routed = pair_kind >= 0
+        plane_pairs = np.nonzero(routed & is_plane)[0].astype(np.int32)
+        bounded_pairs = np.nonzero(routed & ~is_plane)[0].astype(np.int32)
+        sap_shapes = np.unique(pairs[bounded_pairs].reshape(-1)).astype(np.int32)
+        # Default buffers: at most pair_capacity pairs overlap in a step (every candidate pair,
+        # capped at 12 per shape: a dense pack of equal spheres has 12 neighbors, so about 6
+        # pairs per shape touch and the rest of the 12 only overlap by AABB), and those write at
+        # most the contacts of the pair_capacity pairs with the most slots.
+        pair_capacity = int(min(routed.sum(), 12 * max(len(sap_shapes), 1) + len(plane_pairs)))
+        contact_capacity = int(np.sort(pair_slots[routed])[::-1][:pair_capacity].sum())
+
         color, color_count = _color([bodies_of[c] for c in order], B)
         colored = [order[i] for i in np.argsort(color, kind="stable")]
-        # Jacobi weight: for K = J M^-1 J^T scaled by its block diagonal, the off-diagonal blocks
-        # have norm <= 1, so lambda_max <= n_a + n_b - 1 (n = constraints on a body) and
-        # 1 / max(n_a, n_b) keeps the averaged sweep below the divergence bound 2 / lambda_max.
+        # Joint constraints on each dynamic body (the Jacobi weight adds the contacts each step).
         on_body = np.zeros(B, dtype=np.int64)
         for c in order:
             for x in bodies_of[c]:
                 on_body[x] += 1
-        weight = np.ones(J + R, dtype=np.float32)
-        for c in order:
-            weight[c] = 1.0 / max([on_body[x] for x in bodies_of[c]] + [1])
 
         def per_world(a, dtype):
             a = np.ascontiguousarray(np.broadcast_to(a, (W,) + a.shape), dtype=np.float32)
@@ -411,14 +413,18 @@ class Builder:
         m.shape_size = shared(np.array([x.size for x in sh], np.float32).reshape(-1, 3), wp.vec3)
         m.shape_friction = shared(np.array([x.friction for x in sh], np.float32), float)
         m.shape_restitution = shared(np.array([x.restitution for x in sh], np.float32), float)
+        m.shape_type = shared(np.array([int(x.type) for x in sh], np.int32), int)
+        m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
+        m.shape_reach = shared(np.array([shape_radius(x) + (0.0 if x.body < 0 else float(
+            np.linalg.norm(x.pos - self.bodies[x.body].com))) for x in sh], np.float32), float)
         m.pair_a = shared(pairs[:, 0].astype(np.int32), int)
         m.pair_b = shared(pairs[:, 1].astype(np.int32), int)
-        m.pair_kind = shared(np.array(pair_kind, np.int32), int)
-        m.pair_row = shared(np.array(pair_row, np.int32), int)
-        m.pair_slots = shared(np.array([PAIR_SLOTS.get((int(sh[i].type), int(sh[k].type)), 0)
-                                        for i, k in pairs], np.int32), int)
-        m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
-        m.constraint_weight = shared(weight, float)
+        m.pair_kind = shared(pair_kind, int)
+        m.plane_pairs = shared(plane_pairs, int)
+        m.bounded_pairs = shared(bounded_pairs, int)
+        m.pair_lookup = shared(pair_lookup, int)
+        m.sap_shapes = shared(sap_shapes, int)
+        m.body_joint_load = shared(on_body.astype(np.int32), int)
 
         features = Features(
             joint_types=tuple(sorted({int(j.type) for j in self.joints})),
@@ -426,13 +432,21 @@ class Builder:
             has_drive=any(j.drive for j in self.joints),
             pair_types=tuple(sorted(present)),
             contact_types=contact_types,
+            has_plane_pairs=len(plane_pairs) > 0,
+            has_bounded_pairs=len(bounded_pairs) > 0,
         )
         body_q0 = np.stack([np.concatenate([b.pos, b.quat]) for b in self.bodies])
         body_qd0 = np.stack([np.concatenate([b.lin_vel, b.ang_vel]) for b in self.bodies])
         body_qd0[static] = 0.0
+        # Sweep axis: the widest spread of the bounded shapes' initial centers (a stack sorts
+        # along its height, where only neighbors overlap).
+        centers = np.array([_apply(body_q0[x.body], x.pos) if x.body >= 0 else x.pos
+                            for x in (sh[i] for i in sap_shapes)]).reshape(-1, 3)
+        sap_axis = int(np.argmax(centers.var(axis=0))) if len(centers) > 1 else 0
         return Model(
             device=device, world_count=W, body_count=B, joint_count=J, row_count=R,
-            contact_row_start=contact_row_start,
+            contact_row_start=R, contact_capacity=contact_capacity, pair_capacity=pair_capacity,
+            pair_slots=pair_slots, sap_axis=sap_axis,
             constraint_count=len(order),
             body_names=[b.name for b in self.bodies], joint_names=[j.name for j in self.joints],
             features=features, body_static=static,
@@ -446,6 +460,13 @@ class Builder:
             timestep=float(self.timestep), source=self.source,
             shapes=list(self.shapes), shape_pairs=pairs,
         )
+
+
+def _apply(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Point of a body frame (pose: position, quaternion xyzw) in world coordinates."""
+    x, y, z, w = pose[3:]
+    u = np.array([x, y, z])
+    return pose[:3] + point + 2.0 * np.cross(u, np.cross(u, point) + w * point)
 
 
 def _color(constraint_bodies: list, body_count: int):

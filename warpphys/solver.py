@@ -18,10 +18,9 @@ from .errors import SimulationError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays, Scratch
 from .kernels.blocks import Block
-from .kernels.contacts import PAIR_SLOTS
 from .kernels.rows import Row
 from .kernels.step import make_step_kernel
-from .types import Control, Model, SolverType, State
+from .types import BroadPhase, Control, Model, SolverType, State
 
 
 # Gauss-Seidel: 4 sweeps reach the accuracy of 8, 16 and 50 on every scene of the oracle test
@@ -48,7 +47,7 @@ class SolverConfig:
             oracle error doubles), and the soft step already keeps the correction from adding
             energy.
         relaxation: over-relaxation of every constraint update (SOR for PGS); None = 1.0 (Jacobi
-            is already averaged per body by ModelArrays.constraint_weight).
+            is already averaged per body by the constraints acting on it).
         warm_start: fraction of the previous step's impulses used as the starting guess; None
             picks the solver's default (DEFAULT_WARM_START).
         joint_hertz, joint_damping_ratio: stiffness of the joint position correction, as the
@@ -60,9 +59,14 @@ class SolverConfig:
             quarter of the step rate, 0.25 / dt (125 Hz at 2 ms; a resting body sinks
             g / (2 pi f)^2 = 16 um). Measured: at 30 Hz a 10-box stack sways and falls within
             10 s, at 125 Hz its top moves 1.6 mm.
-        contact_margin: [m] distance below which a shape pair makes contact rows; the normal row
-            is speculative until the gap closes, so bodies approaching by less than the margin
-            per step cannot tunnel.
+        contact_margin: [m] distance below which a shape pair makes contact rows at rest; the
+            broad phase adds each body's travel within the step (|v| dt + |w| dt reach), and the
+            normal row is speculative until the gap closes, so a fast body makes its contact
+            before it would tunnel through a thin shape.
+        broad_phase: BroadPhase of the bounded shapes; AUTO: SAP from SAP_MIN_SHAPES shapes.
+        contact_capacity, pair_capacity: contacts and broad-phase pairs a world's buffers hold;
+            None: the scene's defaults (Model.contact_capacity, Model.pair_capacity). A step
+            wanting more drops the extra ones and flags the world; ``Solver.check`` raises.
         threads: CPU threads the worlds are split over; None = all cores when it pays.
         graph: capture the step in a graph and replay it (CPU and CUDA).
     """
@@ -77,6 +81,9 @@ class SolverConfig:
     contact_hertz: float | None = None
     contact_damping_ratio: float = 10.0
     contact_margin: float = 0.01
+    broad_phase: BroadPhase = BroadPhase.AUTO
+    contact_capacity: int | None = None
+    pair_capacity: int | None = None
     threads: int | None = None
     graph: bool = True
 
@@ -92,6 +99,14 @@ class SolverConfig:
         r = self.relaxation
         if r is not None and not (0.0 < r < 2.0):
             raise ValueError(f"relaxation must lie in (0, 2), got {r}")
+        if not isinstance(self.broad_phase, BroadPhase):
+            raise ValueError(f"broad_phase must be a BroadPhase, got {self.broad_phase!r}")
+        for name in ("contact_capacity", "pair_capacity"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, np.integer)) and v >= 0):
+                raise ValueError(f"{name} must be an int >= 0 or None, got {v!r}")
+        if not (np.isfinite(self.contact_margin) and self.contact_margin >= 0.0):
+            raise ValueError(f"contact_margin must be finite and >= 0, got {self.contact_margin}")
         if not (0.0 <= self.warm_start <= 1.0):
             raise ValueError(f"warm_start must lie in [0, 1], got {self.warm_start}")
         if not ((self.joint_hertz is None or self.joint_hertz >= 0.0) and self.joint_damping_ratio >= 0.0):
@@ -114,6 +129,9 @@ def soft_step(hertz: float, zeta: float, dt: float) -> wp.vec3:
 
 MAX_GRAPHS = 16
 
+# AUTO broad phase: sweep and prune from this many bounded shapes per world, all-pairs below.
+SAP_MIN_SHAPES = 24
+
 # The CPU threads are used when a call has at least this many world-steps (worlds x steps).
 # Measured on chain5 (2 cores): one step per call, 2 threads tie 1 at 32 worlds and gain 1.4x at
 # 64; 100 steps per call, they gain 1.9x already at 16 worlds.
@@ -127,29 +145,61 @@ class Solver:
         self.model = model
         self.config = (config or SolverConfig()).validated()
         f = model.features
-        self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(self.config.solver),
-                                       f.contact_types)
+        c = self.config
+        bounded = int(model.arrays.sap_shapes.shape[0])
+        self.broad_phase = c.broad_phase
+        if self.broad_phase == BroadPhase.AUTO:
+            self.broad_phase = BroadPhase.SAP if bounded >= SAP_MIN_SHAPES else BroadPhase.ALL_PAIRS
+        self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(c.solver),
+                                       f.contact_types, int(self.broad_phase), f.has_plane_pairs,
+                                       f.has_bounded_pairs)
+        has_contacts = len(f.contact_types) > 0
+        C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
+        Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
+        self.contact_capacity, self.pair_capacity = C, Q
         W, B, J, R = model.world_count, model.body_count, model.joint_count, model.row_count
+        S, P = len(model.shapes), len(model.shape_pairs)
         dev = model.device
         # The model's arrays with this solver's sweep order (the fields are shared, not copied).
         self.arrays = ModelArrays()
         for name in ModelArrays.vars:
             setattr(self.arrays, name, getattr(model.arrays, name))
-        if self.config.solver == SolverType.COLORED_GS:
+        if c.solver == SolverType.COLORED_GS:
             self.arrays.sweep_order = wp.array(model.constraint_order_colored, dtype=int, device=dev)
+        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
         s = Scratch()
-        s.blocks = wp.zeros((W, J), dtype=Block, device=dev)
-        s.block_lam_lin = wp.zeros((W, J), dtype=wp.vec3, device=dev)
-        s.block_lam_ang = wp.zeros((W, J), dtype=wp.vec3, device=dev)
-        s.rows = wp.zeros((W, R), dtype=Row, device=dev)
-        s.lam = wp.zeros((W, R), dtype=float, device=dev)
+        s.blocks = z((W, J), Block)
+        s.block_lam_lin = z((W, J), wp.vec3)
+        s.block_lam_ang = z((W, J), wp.vec3)
+        s.rows = z((W, R + 3 * C), Row)
+        s.lam = z((W, R + 3 * C), float)
         for name in ("v", "w", "dv", "dw", "com"):
-            setattr(s, name, wp.zeros((W, B), dtype=wp.vec3, device=dev))
-        s.inv_inertia = wp.zeros((W, B), dtype=wp.mat33, device=dev)
-        s.world_flags = wp.zeros(W, dtype=int, device=dev)
-        s.contact_point = wp.zeros((W, R), dtype=wp.vec3, device=dev)
-        s.contact_normal = wp.zeros((W, R), dtype=wp.vec3, device=dev)
-        s.contact_sep = wp.full((W, R), 1.0e30, dtype=float, device=dev)
+            setattr(s, name, z((W, B), wp.vec3))
+        s.inv_inertia = z((W, B), wp.mat33)
+        s.world_flags = z(W, int)
+        load = model.arrays.body_joint_load.numpy()
+        s.body_load = wp.array(np.ascontiguousarray(np.broadcast_to(load, (W, B))), dtype=int, device=dev)
+        s.aabb_lo = z((W, S if has_contacts else 0), wp.vec3)
+        s.aabb_hi = z((W, S if has_contacts else 0), wp.vec3)
+        s.shape_margin = z((W, S if has_contacts else 0), float)
+        sap = model.arrays.sap_shapes.numpy()
+        s.sap_order = wp.array(np.ascontiguousarray(np.broadcast_to(sap, (W, len(sap)))), dtype=int, device=dev)
+        s.broad_pairs = z((W, Q), int)
+        s.broad_count = z(W, int)
+        s.contact_key = z((W, C), int)
+        s.contact_point = z((W, C), wp.vec3)
+        s.contact_normal = z((W, C), wp.vec3)
+        s.contact_sep = z((W, C), float)
+        s.contact_order = z((W, C), int)
+        s.contact_color = z((W, C if c.solver == SolverType.COLORED_GS else 0), int)
+        s.contact_count = z(W, int)
+        s.prev_key = z((W, C), int)
+        s.prev_lam = z((W, 3 * C), float)
+        s.prev_count = z(W, int)
+        s.pair_prev = wp.full((W, P if has_contacts else 0), -1, dtype=int, device=dev)
+        s.contact_demand = z(W, int)
+        s.pair_demand = z(W, int)
+        s.body_color = z((W, B), int)
         self.scratch = s
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
         threads = 1 if not dev.is_cpu else min(W, self.config.threads or os.cpu_count() or 1)
@@ -159,14 +209,6 @@ class Solver:
         self._pool = concurrent.futures.ThreadPoolExecutor(len(self._split)) if len(self._split) > 1 else None
         self._graphs: dict = {}
         self._last_dt = None
-        # Owning candidate pair of every contact row (-1 elsewhere), for contacts().
-        self._row_pair = np.full(R, -1, dtype=np.int64)
-        pair_row = model.arrays.pair_row.numpy()
-        for p, r0 in enumerate(pair_row):
-            if r0 >= 0:
-                i, k = model.shape_pairs[p]
-                n = PAIR_SLOTS[(int(model.shapes[i].type), int(model.shapes[k].type))]
-                self._row_pair[r0:r0 + 3 * n] = p
 
     def _chunks_for(self, steps: int) -> list:
         """World ranges of one call: split over the CPU threads when the call is big enough
@@ -190,7 +232,7 @@ class Solver:
                               c.joint_damping_ratio, dt),
                     soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
                               c.contact_damping_ratio, dt), float(c.contact_margin),
-                    int(steps), int(offset)],
+                    int(self.model.sap_axis), int(steps), int(offset)],
         )
 
     def _run(self, fn, count: int):
@@ -229,44 +271,59 @@ class Solver:
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
         self._run(lambda i: wp.capture_launch(graphs[0][i]), len(graphs[0]))
 
+    def _contact_rows(self):
+        """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
+        R, C = self.model.row_count, self.contact_capacity
+        count = np.minimum(self.scratch.contact_count.numpy(), C)
+        return count, self.scratch.rows.numpy()[:, R:R + 3 * C], self.scratch.lam.numpy()[:, R:R + 3 * C]
+
     def contact_forces(self) -> np.ndarray:
         """(W, B, 6) total contact force [N] then torque [N m] about the COM (world frame) on each
         body over the last step: J^T lambda / dt of every contact row (synchronizes)."""
         W, B = self.model.world_count, self.model.body_count
         out = np.zeros((W, B, 6))
-        start = self.model.contact_row_start
-        if self._last_dt is None or start >= self.model.row_count:
+        if self._last_dt is None or self.contact_capacity == 0:
             return out
-        rows = self.scratch.rows.numpy()[:, start:]
-        lam = self.scratch.lam.numpy()[:, start:].astype(np.float64) / self._last_dt
-        for side in ("a", "b"):
-            body = rows[f"body_{side}"]
-            f = rows[f"j{side}_lin"] * lam[..., None]
-            t = rows[f"j{side}_ang"] * lam[..., None]
-            for w in range(W):
-                ok = body[w] >= 0
-                np.add.at(out[w, :, :3], body[w][ok], f[w][ok])
-                np.add.at(out[w, :, 3:], body[w][ok], t[w][ok])
+        count, rows, lam = self._contact_rows()
+        lam = lam.astype(np.float64) / self._last_dt
+        for w in range(W):
+            n = 3 * count[w]
+            for side in ("a", "b"):
+                body = rows[f"body_{side}"][w, :n]
+                ok = body >= 0
+                np.add.at(out[w, :, :3], body[ok], rows[f"j{side}_lin"][w, :n][ok] * lam[w, :n, None][ok])
+                np.add.at(out[w, :, 3:], body[ok], rows[f"j{side}_ang"][w, :n][ok] * lam[w, :n, None][ok])
         return out
 
     def contacts(self, world: int = 0) -> dict:
-        """Active contacts of ``world`` at the last step (synchronizes): arrays ``pair`` (K, 2)
-        shape indices, ``point`` (K, 3) [m], ``normal`` (K, 3) from the first shape to the second,
-        ``depth`` (K,) [m] (> 0: penetration) and ``force`` (K,) normal force [N]."""
-        start = self.model.contact_row_start
-        rows = np.arange(start, self.model.row_count, 3)
-        sep = self.scratch.contact_sep.numpy()[world, rows]
-        active = sep <= self.config.contact_margin
-        rows = rows[active]
-        owner = self._row_pair[rows]
-        lam = self.scratch.lam.numpy()[world, rows].astype(np.float64)
+        """Contacts of ``world`` at the last step (synchronizes), in buffer order: ``pair``
+        (K, 2) shape indices, ``feature`` (K,) the routine's feature number, ``point`` (K, 3)
+        [m], ``normal`` (K, 3) from the first shape to the second, ``depth`` (K,) [m] (> 0:
+        penetration; < 0: a speculative contact still apart) and ``force`` (K,) normal force [N]."""
+        s = self.scratch
+        if self.contact_capacity == 0:
+            count = 0
+        else:
+            count = int(min(s.contact_count.numpy()[world], self.contact_capacity))
+        key = s.contact_key.numpy()[world, :count]
+        R = self.model.row_count
+        lam = s.lam.numpy()[world, R:R + 3 * count:3].astype(np.float64)
         return {
-            "pair": self.model.shape_pairs[owner] if len(rows) else np.zeros((0, 2), np.int32),
-            "point": self.scratch.contact_point.numpy()[world, rows].astype(np.float64),
-            "normal": self.scratch.contact_normal.numpy()[world, rows].astype(np.float64),
-            "depth": -sep[active].astype(np.float64),
+            "pair": self.model.shape_pairs[key // int(kc.KEY_SLOTS)].reshape(-1, 2),
+            "feature": key % int(kc.KEY_SLOTS),
+            "point": s.contact_point.numpy()[world, :count].astype(np.float64),
+            "normal": s.contact_normal.numpy()[world, :count].astype(np.float64),
+            "depth": -s.contact_sep.numpy()[world, :count].astype(np.float64),
             "force": lam / self._last_dt if self._last_dt else lam * 0.0,
         }
+
+    def broad_pairs(self, world: int = 0) -> np.ndarray:
+        """(K, 2) shape pairs the broad phase of ``world`` passed to the narrow phase at the last
+        step (synchronizes)."""
+        if self.pair_capacity == 0:
+            return np.zeros((0, 2), np.int32)
+        n = int(min(self.scratch.broad_count.numpy()[world], self.pair_capacity))
+        return self.model.shape_pairs[self.scratch.broad_pairs.numpy()[world, :n]].reshape(-1, 2)
 
     def compile(self) -> None:
         """Build and load the step kernel now (otherwise the first step does it)."""
@@ -276,17 +333,34 @@ class Solver:
         """Forget warm-start impulses and error flags of ``worlds`` (all if None), e.g. after the
         user wrote a new State into them."""
         s = self.scratch
-        for arr in (s.lam, s.block_lam_lin, s.block_lam_ang, s.world_flags):
+        for arr, value in ((s.lam, 0), (s.block_lam_lin, 0), (s.block_lam_ang, 0), (s.world_flags, 0),
+                           (s.prev_count, 0), (s.prev_lam, 0), (s.pair_prev, -1), (s.contact_demand, 0),
+                           (s.pair_demand, 0)):
             if worlds is None:
-                arr.zero_()
+                arr.fill_(value)
             else:
                 a = arr.numpy()
-                a[worlds] = 0
+                a[worlds] = value
                 arr.assign(a)
 
     def check(self) -> None:
-        """Raise SimulationError naming the worlds whose state became non-finite (synchronizes)."""
+        """Raise SimulationError naming the worlds whose state became non-finite, or whose
+        contacts or broad-phase pairs overflowed their buffers since the last reset
+        (synchronizes)."""
         flags = self.scratch.world_flags.numpy()
+        for flag, demand, capacity, what, option in (
+                (kc.FLAG_CONTACT_OVERFLOW, self.scratch.contact_demand, self.contact_capacity, "contacts",
+                 "contact_capacity"),
+                (kc.FLAG_PAIR_OVERFLOW, self.scratch.pair_demand, self.pair_capacity, "broad-phase pairs",
+                 "pair_capacity")):
+            over = np.nonzero(flags & int(flag))[0]
+            if over.size:
+                need = demand.numpy()
+                shown = ", ".join(f"{w} ({need[w]})" for w in over[:10]) + (" ..." if over.size > 10 else "")
+                raise SimulationError(
+                    f"{what} overflowed the buffer of {capacity} per world in {over.size} world(s), the"
+                    f" extra ones were dropped: world (most wanted in a step): {shown}; raise"
+                    f" SolverConfig.{option} to at least {int(need[over].max())}")
         bad = np.nonzero(flags & int(kc.FLAG_NONFINITE))[0]
         if bad.size:
             shown = ", ".join(map(str, bad[:10])) + (" ..." if bad.size > 10 else "")

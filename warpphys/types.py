@@ -48,6 +48,27 @@ class SolverType(enum.IntEnum):
         raise ValueError(f"unknown solver {name!r}; supported: jacobi, colored-gs, pgs")
 
 
+class BroadPhase(enum.IntEnum):
+    """Broad phase of the bounded shapes (planes are always tested pair by pair).
+
+    AUTO picks ALL_PAIRS below ``warpphys.solver.SAP_MIN_SHAPES`` bounded shapes, SAP from there."""
+
+    AUTO = 0
+    ALL_PAIRS = kc.BROAD_ALL_PAIRS
+    SAP = kc.BROAD_SAP
+
+    @property
+    def cli_name(self) -> str:
+        return {0: "auto", 1: "all-pairs", 2: "sap"}[int(self)]
+
+    @classmethod
+    def from_cli(cls, name: str) -> "BroadPhase":
+        for b in cls:
+            if b.cli_name == name:
+                return b
+        raise ValueError(f"unknown broad phase {name!r}; supported: auto, all-pairs, sap")
+
+
 class ShapeType(enum.IntEnum):
     """Collision shape. The order is the canonical order of a pair (lower type first)."""
 
@@ -68,6 +89,8 @@ class Features:
     has_drive: bool
     pair_types: tuple = ()  # sorted (ShapeType, ShapeType) of the candidate contact pairs
     contact_types: tuple = ()  # the subset with a contact routine, as (int, int): compiled
+    has_plane_pairs: bool = False  # some routed pair has a plane
+    has_bounded_pairs: bool = False  # some routed pair has no plane (the broad phase's work)
 
 
 @dataclass
@@ -149,8 +172,12 @@ class Model:
     world_count: int
     body_count: int
     joint_count: int
-    row_count: int  # scalar rows per world: limits and drives, then contact slots (3 rows each)
-    contact_row_start: int  # first contact row
+    row_count: int  # joint scalar rows per world (limits and drives); contacts' rows follow
+    contact_row_start: int  # first contact row (== row_count)
+    contact_capacity: int  # default contacts per world the buffer holds (SolverConfig overrides)
+    pair_capacity: int  # default broad-phase pairs per world
+    pair_slots: np.ndarray  # (P,) most contacts each candidate pair writes (0: no routine)
+    sap_axis: int  # axis (0, 1, 2) of the sweep: the initial shapes' widest spread
     constraint_count: int  # joint blocks plus scalar rows per world
     body_names: list
     joint_names: list

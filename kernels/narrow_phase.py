@@ -1,0 +1,398 @@
+"""Narrow phase: one routine per shape-pair type, compiled only when the scene has that type.
+
+Each routine writes the manifold of the contact region through ``contacts.write_contact``, one
+call per feature (a box corner, a capsule end, a clipped face point); the feature number is the
+contact's identity from step to step, which the warm start matches. Features farther apart than
+the pair's margin are not written. The normal points from shape a (lower ShapeType) to shape b.
+
+plane-sphere (1 feature), plane-capsule (2 ends), plane-box (8 corners), sphere-sphere (1),
+sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
+near-parallel pair), box-box (4 face points + 1 edge-edge: separating axes, incident-face
+clipping).
+"""
+
+import warp as wp
+
+from .arrays import ModelArrays, Scratch
+from .broad_phase import shape_pose
+from .contacts import write_contact
+
+# (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
+PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
+PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
+              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 4}
+
+
+@wp.func
+def plane_frame(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: int, k: int):
+    """World normal (the local z axis) and a point of plane shape ``k``."""
+    x = shape_pose(m, body_q, world, k)
+    return wp.transform_vector(x, wp.vec3(0.0, 0.0, 1.0)), wp.transform_get_translation(x)
+
+
+@wp.func
+def collide_plane_sphere(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    n, p0 = plane_frame(m, body_q, world, sa)
+    c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
+    r = m.shape_size[sb][0]
+    sep = wp.dot(n, c - p0) - r
+    write_contact(m, s, world, p, 0, sa, sb, c - n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_plane_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    n, p0 = plane_frame(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    r = m.shape_size[sb][0]
+    h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
+    c = wp.transform_get_translation(xb)
+    for k in range(2):
+        end = c + h * (2.0 * float(k) - 1.0)
+        sep = wp.dot(n, end - p0) - r
+        write_contact(m, s, world, p, k, sa, sb, end - n * (r + 0.5 * sep), n, sep, margin, dt,
+                      contact_soft)
+
+
+@wp.func
+def collide_plane_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    n, p0 = plane_frame(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    half = m.shape_size[sb]
+    # The manifold is every corner within the margin: a resting box stands on its four corners.
+    for k in range(8):
+        corner = wp.vec3(
+            half[0] * (2.0 * float(k & 1) - 1.0),
+            half[1] * (2.0 * float((k >> 1) & 1) - 1.0),
+            half[2] * (2.0 * float((k >> 2) & 1) - 1.0),
+        )
+        q = wp.transform_point(xb, corner)
+        sep = wp.dot(n, q - p0)
+        write_contact(m, s, world, p, k, sa, sb, q - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """Point of segment [a, b] closest to p."""
+    ab = b - a
+    denom = wp.dot(ab, ab)
+    t = float(0.0)
+    if denom > 1.0e-12:
+        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
+    return a + ab * t
+
+
+@wp.func
+def capsule_ends(m: ModelArrays, x: wp.transform, k: int):
+    h = wp.transform_vector(x, wp.vec3(0.0, 0.0, m.shape_size[k][1]))
+    c = wp.transform_get_translation(x)
+    return c - h, c + h
+
+
+@wp.func
+def write_sphere_contact(
+    m: ModelArrays, s: Scratch, world: int, p: int, feature: int, sa: int, sb: int, ca: wp.vec3, ra: float,
+    cb: wp.vec3, rb: float, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """Contact between two spheres (or swept-sphere closest points) centered ca and cb."""
+    d = cb - ca
+    dist = wp.length(d)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    if dist > 1.0e-9:
+        n = d / dist
+    sep = dist - ra - rb
+    write_contact(m, s, world, p, feature, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt,
+                  contact_soft)
+
+
+@wp.func
+def collide_sphere_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    e0, e1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
+    q = closest_on_segment(ca, e0, e1)
+    write_sphere_contact(m, s, world, p, 0, sa, sb, ca, m.shape_size[sa][0], q, m.shape_size[sb][0], margin,
+                         dt, contact_soft)
+
+
+@wp.func
+def collide_capsule_capsule(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    a0, a1 = capsule_ends(m, shape_pose(m, body_q, world, sa), sa)
+    b0, b1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
+    ra = m.shape_size[sa][0]
+    rb = m.shape_size[sb][0]
+    # Slot 0: the closest points of the two segments (alternate projections converge for
+    # segments; three rounds are exact for crossing segments and within round-off otherwise).
+    pa = closest_on_segment(0.5 * (b0 + b1), a0, a1)
+    pb = closest_on_segment(pa, b0, b1)
+    for _it in range(3):
+        pa = closest_on_segment(pb, a0, a1)
+        pb = closest_on_segment(pa, b0, b1)
+    write_sphere_contact(m, s, world, p, 0, sa, sb, pa, ra, pb, rb, margin, dt, contact_soft)
+    # Slot 1: for near-parallel capsules the contact is a line; its other end comes from the end
+    # of segment a farthest from pa, so a capsule lying on another does not pivot on one point.
+    da = wp.normalize(a1 - a0)
+    db = wp.normalize(b1 - b0)
+    far = a0
+    if wp.length(a1 - pa) > wp.length(a0 - pa):
+        far = a1
+    if wp.abs(wp.dot(da, db)) > 0.99:
+        write_sphere_contact(m, s, world, p, 1, sa, sb, far, ra, closest_on_segment(far, b0, b1), rb,
+                             margin, dt, contact_soft)
+
+
+@wp.func
+def collide_sphere_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    xb = shape_pose(m, body_q, world, sb)
+    r = m.shape_size[sa][0]
+    half = m.shape_size[sb]
+    c = wp.transform_point(wp.transform_inverse(xb), ca)  # sphere center in the box frame
+    q = wp.vec3(wp.clamp(c[0], -half[0], half[0]), wp.clamp(c[1], -half[1], half[1]),
+                wp.clamp(c[2], -half[2], half[2]))
+    d = q - c
+    dist = wp.length(d)
+    n = wp.vec3(0.0)
+    sep = float(0.0)
+    if dist > 1.0e-9:
+        # Center outside: the normal runs from the center to the box's closest point.
+        n = wp.transform_vector(xb, d / dist)
+        sep = dist - r
+    else:
+        # Center inside: leave through the nearest face.
+        axis = int(0)
+        depth = half[0] - wp.abs(c[0])
+        for i in range(1, 3):
+            di = half[i] - wp.abs(c[i])
+            if di < depth:
+                depth = di
+                axis = i
+        local = wp.vec3(0.0)
+        local[axis] = wp.where(c[axis] >= 0.0, -1.0, 1.0)  # the sphere exits along -n
+        n = wp.transform_vector(xb, local)
+        sep = -depth - r
+    write_contact(m, s, world, p, 0, sa, sb, ca + n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_sphere_sphere(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    ca = wp.transform_get_translation(shape_pose(m, body_q, world, sa))
+    cb = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
+    write_sphere_contact(m, s, world, p, 0, sa, sb, ca, m.shape_size[sa][0], cb, m.shape_size[sb][0], margin,
+                         dt, contact_soft)
+
+
+vec8 = wp.types.vector(length=8, dtype=wp.float32)
+
+
+@wp.func
+def clip_polygon(px: vec8, py: vec8, pz: vec8, count: int, axis: wp.vec3, offset: float):
+    """Sutherland-Hodgman: the part of a convex polygon (count <= 8 points) with
+    dot(p, axis) <= offset."""
+    ox = vec8()
+    oy = vec8()
+    oz = vec8()
+    n = int(0)
+    for i in range(count):
+        j = (i + 1) % count
+        p = wp.vec3(px[i], py[i], pz[i])
+        q = wp.vec3(px[j], py[j], pz[j])
+        dp = wp.dot(p, axis) - offset
+        dq = wp.dot(q, axis) - offset
+        if dp <= 0.0 and n < 8:
+            ox[n] = p[0]
+            oy[n] = p[1]
+            oz[n] = p[2]
+            n += 1
+        if (dp <= 0.0) != (dq <= 0.0) and n < 8:
+            x = p + (q - p) * (dp / (dp - dq))
+            ox[n] = x[0]
+            oy[n] = x[1]
+            oz[n] = x[2]
+            n += 1
+    return ox, oy, oz, n
+
+
+@wp.func
+def box_face_contacts(
+    m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, ref: wp.transform,
+    ref_half: wp.vec3, face: int, nr: wp.vec3, inc: wp.transform, inc_half: wp.vec3, n_ab: wp.vec3,
+    margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """Face contact of two boxes: the incident face of box ``inc`` clipped to the side planes of
+    face ``face`` of box ``ref`` (outward normal nr); every clipped point within the margin of
+    the reference face is a contact with normal n_ab (first shape to second)."""
+    rr = wp.quat_to_matrix(wp.transform_get_rotation(ref))
+    ri = wp.quat_to_matrix(wp.transform_get_rotation(inc))
+    cr = wp.transform_get_translation(ref)
+    ci = wp.transform_get_translation(inc)
+    fc = cr + nr * ref_half[face]
+    # Incident face: the face of inc whose normal is most opposed to nr.
+    k = int(0)
+    best = float(0.0)
+    for i in range(3):
+        dk = wp.dot(wp.vec3(ri[0, i], ri[1, i], ri[2, i]), nr)
+        if wp.abs(dk) > wp.abs(best):
+            best = dk
+            k = i
+    nk = wp.vec3(ri[0, k], ri[1, k], ri[2, k]) * wp.where(best > 0.0, -1.0, 1.0)
+    k1 = (k + 1) % 3
+    k2 = (k + 2) % 3
+    e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
+    e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
+    c = ci + nk * inc_half[k]
+    px = vec8()
+    py = vec8()
+    pz = vec8()
+    for v in range(4):
+        sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
+        sy = wp.where(v < 2, -1.0, 1.0)
+        corner = c + e1 * sx + e2 * sy
+        px[v] = corner[0]
+        py[v] = corner[1]
+        pz[v] = corner[2]
+    count = int(4)
+    # Clip against the four side planes of the reference face.
+    for t in range(2):
+        a = (face + 1 + t) % 3
+        u = wp.vec3(rr[0, a], rr[1, a], rr[2, a])
+        px, py, pz, count = clip_polygon(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
+        px, py, pz, count = clip_polygon(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
+    # Reduce the clipped polygon (up to 8 points; a slight yaw turns 4 corners into 8 points) to
+    # its extreme points along the reference face's diagonals: always 4 slots, each holding the
+    # same corner step after step, which their warm-start impulses rely on.
+    fu = wp.vec3(rr[0, (face + 1) % 3], rr[1, (face + 1) % 3], rr[2, (face + 1) % 3])
+    fv = wp.vec3(rr[0, (face + 2) % 3], rr[1, (face + 2) % 3], rr[2, (face + 2) % 3])
+    picked = wp.vec4i(-1, -1, -1, -1)
+    for slot in range(4):
+        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
+        best_i = int(-1)
+        best_d = float(-1.0e30)
+        for i in range(count):
+            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
+            if di > best_d:
+                best_d = di
+                best_i = i
+        for j in range(slot):
+            if picked[j] == best_i:
+                best_i = -1  # a degenerate polygon: one point serves two diagonals once
+        picked[slot] = best_i
+        if best_i >= 0:
+            q = wp.vec3(px[best_i], py[best_i], pz[best_i])
+            sep = wp.dot(nr, q - fc)
+            write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
+                          contact_soft)
+
+
+@wp.func
+def box_overlap(ra: wp.mat33, ha: wp.vec3, rb: wp.mat33, hb: wp.vec3, d: wp.vec3, axis: wp.vec3):
+    """Overlap [m] of two boxes' projections on unit ``axis`` (d: center of b minus center of a)."""
+    la = wp.transpose(ra) * axis
+    lb = wp.transpose(rb) * axis
+    return (wp.abs(la[0]) * ha[0] + wp.abs(la[1]) * ha[1] + wp.abs(la[2]) * ha[2]
+            + wp.abs(lb[0]) * hb[0] + wp.abs(lb[1]) * hb[1] + wp.abs(lb[2]) * hb[2]
+            - wp.abs(wp.dot(d, axis)))
+
+
+@wp.func
+def collide_box_box(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    ra = wp.quat_to_matrix(wp.transform_get_rotation(xa))
+    rb = wp.quat_to_matrix(wp.transform_get_rotation(xb))
+    ha = m.shape_size[sa]
+    hb = m.shape_size[sb]
+    d = wp.transform_get_translation(xb) - wp.transform_get_translation(xa)
+    # Separating axes: 3 + 3 face normals, 9 edge-edge cross products; keep the least overlap,
+    # preferring faces (an edge axis must beat the best face by 5%) for stable face manifolds.
+    best = float(1.0e30)
+    kind = int(0)
+    index = int(0)
+    axis_best = wp.vec3(0.0, 0.0, 1.0)
+    for i in range(6):
+        axis = wp.vec3(ra[0, i], ra[1, i], ra[2, i])
+        if i >= 3:
+            axis = wp.vec3(rb[0, i - 3], rb[1, i - 3], rb[2, i - 3])
+        overlap = box_overlap(ra, ha, rb, hb, d, axis)
+        if overlap < best:
+            best = overlap
+            kind = wp.where(i < 3, 0, 1)
+            index = i % 3
+            axis_best = axis
+    for i in range(3):
+        for j in range(3):
+            axis = wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j]))
+            ln = wp.length(axis)
+            if ln > 1.0e-6:
+                axis = axis / ln
+                overlap = box_overlap(ra, ha, rb, hb, d, axis)
+                if overlap < 0.95 * best - 1.0e-4:
+                    best = overlap
+                    kind = 2
+                    index = 3 * i + j
+                    axis_best = axis
+    n = axis_best
+    if wp.dot(d, n) < 0.0:
+        n = -n
+    if -best > margin:
+        return
+    if kind == 0:
+        box_face_contacts(m, s, world, p, sa, sb, xa, ha, index, n, xb, hb, n, margin, dt, contact_soft)
+    elif kind == 1:
+        box_face_contacts(m, s, world, p, sa, sb, xb, hb, index, -n, xa, ha, n, margin, dt, contact_soft)
+    else:
+        # Edge-edge: the supporting edges of a (along n) and b (along -n), closest points.
+        i = index // 3
+        j = index % 3
+        ea = wp.vec3(ra[0, i], ra[1, i], ra[2, i]) * ha[i]
+        eb = wp.vec3(rb[0, j], rb[1, j], rb[2, j]) * hb[j]
+        pa = wp.transform_get_translation(xa)
+        pb = wp.transform_get_translation(xb)
+        for k in range(3):
+            ak = wp.vec3(ra[0, k], ra[1, k], ra[2, k])
+            bk = wp.vec3(rb[0, k], rb[1, k], rb[2, k])
+            if k != i:
+                pa += ak * (ha[k] * wp.where(wp.dot(ak, n) > 0.0, 1.0, -1.0))
+            if k != j:
+                pb -= bk * (hb[k] * wp.where(wp.dot(bk, n) > 0.0, 1.0, -1.0))
+        qa = closest_on_segment(pb, pa - ea, pa + ea)
+        qb = closest_on_segment(qa, pb - eb, pb + eb)
+        for _it in range(3):
+            qa = closest_on_segment(qb, pa - ea, pa + ea)
+            qb = closest_on_segment(qa, pb - eb, pb + eb)
+        # Feature 4: not one of the face slots, so a face manifold never inherits its impulse.
+        write_contact(m, s, world, p, 4, sa, sb, 0.5 * (qa + qb), n, -best, margin, dt, contact_soft)
+
+
+PAIR_FUNCS = {
+    (PLANE, SPHERE): collide_plane_sphere,
+    (PLANE, CAPSULE): collide_plane_capsule,
+    (PLANE, BOX): collide_plane_box,
+    (SPHERE, SPHERE): collide_sphere_sphere,
+    (SPHERE, CAPSULE): collide_sphere_capsule,
+    (SPHERE, BOX): collide_sphere_box,
+    (CAPSULE, CAPSULE): collide_capsule_capsule,
+    (BOX, BOX): collide_box_box,
+}
