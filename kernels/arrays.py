@@ -51,6 +51,19 @@ class ModelArrays:
     # [m]; < 0 for planes (unbounded)
     shape_reach: wp.array(dtype=float)  # (S,) bounding radius about the body's COM [m] (the
     # lever arm of the body's rotation over the shape), for the speculative margin
+    # Hull shapes: vertex range (S,) into hull_vert (V,) [m, shape frame]; face range (S,) into
+    # face_plane (F,) (outward unit normal, offset [m]) and each face's loop (F,) into face_vert
+    # (indices into hull_vert, counter-clockwise about the normal).
+    shape_center: wp.array(dtype=wp.vec3)  # (S,) an interior point, shape frame [m] (MPR's start)
+    shape_vert_start: wp.array(dtype=int)
+    shape_vert_count: wp.array(dtype=int)
+    hull_vert: wp.array(dtype=wp.vec3)
+    shape_face_start: wp.array(dtype=int)
+    shape_face_count: wp.array(dtype=int)
+    face_plane: wp.array(dtype=wp.vec4)
+    face_vert_start: wp.array(dtype=int)
+    face_vert_count: wp.array(dtype=int)
+    face_vert: wp.array(dtype=int)
     pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none

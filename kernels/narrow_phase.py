@@ -8,7 +8,7 @@ the pair's margin are not written. The normal points from shape a (lower ShapeTy
 plane-sphere (1 feature), plane-capsule (2 ends), plane-box (8 corners), sphere-sphere (1),
 sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
 near-parallel pair), box-box (4 face points + 1 edge-edge: separating axes, incident-face
-clipping).
+clipping); every other convex pair (cylinders, hulls, capsule-box) through convex.py.
 """
 
 import warp as wp
@@ -16,11 +16,17 @@ import warp as wp
 from .arrays import ModelArrays, Scratch
 from .broad_phase import shape_pose
 from .contacts import write_contact
+from .convex import closest_on_segment, collide_convex, collide_plane_convex
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
               (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 4}
+# Pairs through the generic convex routine (convex.py): MPR and feature clipping, up to 4.
+CONVEX_PAIRS = ((SPHERE, CYLINDER), (SPHERE, HULL), (CAPSULE, CYLINDER), (CAPSULE, BOX), (CAPSULE, HULL),
+                (CYLINDER, CYLINDER), (CYLINDER, BOX), (CYLINDER, HULL), (BOX, HULL), (HULL, HULL))
+PAIR_SLOTS.update({(PLANE, CYLINDER): 5, (PLANE, HULL): 5})
+PAIR_SLOTS.update({t: 5 for t in CONVEX_PAIRS})
 
 
 @wp.func
@@ -77,17 +83,6 @@ def collide_plane_box(
         q = wp.transform_point(xb, corner)
         sep = wp.dot(n, q - p0)
         write_contact(m, s, world, p, k, sa, sb, q - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
-
-
-@wp.func
-def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
-    """Point of segment [a, b] closest to p."""
-    ab = b - a
-    denom = wp.dot(ab, ab)
-    t = float(0.0)
-    if denom > 1.0e-12:
-        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
-    return a + ab * t
 
 
 @wp.func
@@ -395,4 +390,7 @@ PAIR_FUNCS = {
     (SPHERE, BOX): collide_sphere_box,
     (CAPSULE, CAPSULE): collide_capsule_capsule,
     (BOX, BOX): collide_box_box,
+    (PLANE, CYLINDER): collide_plane_convex,
+    (PLANE, HULL): collide_plane_convex,
 }
+PAIR_FUNCS.update({t: collide_convex for t in CONVEX_PAIRS})

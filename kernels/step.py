@@ -148,4 +148,29 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             for b in range(body_count):
                 store_velocity(s, body_q_out, body_qd_out, world, b)
 
+    # What this kernel contains, for introspection and tests: the stages in order and the pair
+    # routines compiled into the narrow phase.
+    stages = ["load bodies"]
+    if row_types:
+        stages.append("joint rows")
+    if has_contacts:
+        stages.append("aabbs")
+        if has_planes:
+            stages.append("plane pairs")
+        if has_bounded:
+            stages.append("sweep and prune" if use_sap else "all pairs")
+        stages.append("narrow phase")
+        if colored:
+            stages.append("contact coloring")
+    stages.append("integrate velocities")
+    if has_scalar:
+        stages.append("joint forces")
+    if row_types or has_contacts:
+        stages += ["warm start", "jacobi sweeps" if solver == SOLVER_JACOBI else "sequential sweeps"]
+    stages.append("integrate positions")
+    if has_contacts:
+        stages.append("keep contacts")
+    stages.append("store")
+    step.stages = tuple(stages)
+    step.pair_routines = tuple(f.key for f in contact_funcs)
     return step

@@ -11,19 +11,30 @@ from warpphys.types import ShapeType
 G = 9.81
 
 
+CUBE = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+
+
 def scene(shapes, plane_quat=(0.0, 0.0, 0.0, 1.0), mu=0.5, e=0.0):
-    """A static plane plus one body per (type, size, pos, quat, lin_vel) entry."""
+    """A static plane plus one body per (type, size, pos, quat, lin_vel) entry; a hull entry's
+    size is its vertices."""
     b = wpp.Builder()
     b.add_shape(ShapeType.PLANE, -1, quat=plane_quat, friction=mu, restitution=e)
     for t, size, pos, quat, vel in shapes:
         m = 1.0
+        verts = None
         if t == ShapeType.SPHERE:
             inertia = [0.4 * m * size[0] ** 2] * 3
+        elif t == ShapeType.CYLINDER:
+            r, h = size[0], size[1]
+            side = m * (3 * r * r + 4 * h * h) / 12
+            inertia = [side, side, 0.5 * m * r * r]
         else:
-            hx, hy, hz = size
+            if t == ShapeType.HULL:
+                verts, size = np.asarray(size), (0, 0, 0)
+            hx, hy, hz = np.abs(verts).max(axis=0) if verts is not None else size
             inertia = [m / 3 * (hy * hy + hz * hz), m / 3 * (hx * hx + hz * hz), m / 3 * (hx * hx + hy * hy)]
         body = b.add_body(mass=m, inertia=inertia, pos=pos, quat=quat, lin_vel=vel)
-        b.add_shape(t, body, size=size, friction=mu, restitution=e)
+        b.add_shape(t, body, size=size, vertices=verts, friction=mu, restitution=e)
     return b.finalize(1, "cpu")
 
 
@@ -52,6 +63,25 @@ def test_sphere_and_box_rest_for_10_s(solver):
         assert 0.1 - q[0, 2] < 1e-3 and 0.1 - q[1, 2] < 1e-3  # penetration
         assert np.abs(q[:, :2] - [[0, 0], [1, 0]]).max() < 1e-3  # horizontal drift
         assert 2 * np.arccos(min(1.0, abs(q[1, 6]))) < 0.01  # box rotation
+    assert np.abs(rec[-1][1]).max() < 1e-3  # at rest
+
+
+@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+def test_cylinders_and_hull_rest_for_10_s(solver):
+    # The generic convex routines: an upright cylinder stands on its cap (manifold on the rim), a
+    # lying one on its side line (two ends), a hull cube on a face; same bounds as the resting
+    # test above (soft-contact penetration, drift, rotation).
+    r = np.sqrt(0.5)
+    model = scene([(ShapeType.CYLINDER, (0.1, 0.2, 0), (0, 0, 0.2), (0, 0, 0, 1), (0, 0, 0)),
+                   (ShapeType.CYLINDER, (0.1, 0.2, 0), (1, 0, 0.1), (r, 0, 0, r), (0, 0, 0)),
+                   (ShapeType.HULL, CUBE, (2, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
+    q0 = model.state().body_q.numpy()[0]
+    rec = run(model, 10.0, solver, record=500)
+    for q, qd in rec:
+        assert (q0[:, 2] - q[:, 2]).max() < 1e-3  # penetration
+        assert np.abs(q[:, :2] - q0[:, :2]).max() < 1e-3  # horizontal drift
+        rot = 2 * np.arccos(np.minimum(1.0, np.abs((q[:, 3:] * q0[:, 3:]).sum(axis=1))))
+        assert rot.max() < 0.01
     assert np.abs(rec[-1][1]).max() < 1e-3  # at rest
 
 
@@ -104,10 +134,20 @@ def test_restitution_bounce_height_ratio_is_e_squared(solver):
 
 
 def test_only_present_pair_types_are_compiled():
+    # Asserted on what the step kernel was built from (the routines inlined, the stage list).
     spheres = scene([(ShapeType.SPHERE, (0.1, 0, 0), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
     assert spheres.features.contact_types == ((int(ShapeType.PLANE), int(ShapeType.SPHERE)),)
+    k = wpp.Solver(spheres).kernel
+    assert k.pair_routines == ("collide_plane_sphere",)  # no box, no hull, no generic convex code
+    assert "narrow phase" in k.stages and "all pairs" not in k.stages  # one sphere: no bounded pair
+    mixed = scene([(ShapeType.BOX, (0.1, 0.1, 0.1), (0, 0, 0.1), (0, 0, 0, 1), (0, 0, 0)),
+                   (ShapeType.HULL, CUBE, (1, 0, 0.1), (0, 0, 0, 1), (0, 0, 0))])
+    assert set(wpp.Solver(mixed).kernel.pair_routines) == {"collide_plane_box", "collide_plane_convex",
+                                                           "collide_convex"}
     chain, _ = wpp.load_mjcf(__import__("tests.conftest", fromlist=["x"]).scene_path("chain5.xml"))
     assert chain.features.contact_types == () and chain.features.pair_types == ()
+    k = wpp.Solver(chain).kernel
+    assert k.pair_routines == () and not {"aabbs", "narrow phase", "keep contacts"} & set(k.stages)
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)

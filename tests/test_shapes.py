@@ -58,8 +58,7 @@ def mujoco_contact_pairs(m):
 
 
 def test_candidate_pairs_equal_mujoco_filter():
-    with pytest.warns(UserWarning, match="no contact routine yet for shape pairs .*capsule-box"):
-        model, m = wpp.load_mjcf(OVERLAP_XML, 1, "cpu", is_xml=True)
+    model, m = wpp.load_mjcf(OVERLAP_XML, 1, "cpu", is_xml=True)
     ours = {frozenset((model.shapes[i].name, model.shapes[j].name)) for i, j in model.shape_pairs}
     theirs = mujoco_contact_pairs(m)
     assert ours == theirs, (sorted(map(sorted, ours - theirs)), sorted(map(sorted, theirs - ours)))
@@ -115,5 +114,58 @@ def test_inspect_lists_pair_types_and_stages(tmp_path):
     assert sum(int(tok.split("x")[-1]) for tok in line.split(":", 1)[1].split(",")) == 23
     assert "plane-sphere x" in line and "box-box x" in line
     assert "joint types compiled: free, hinge" in out
-    assert "collision: compiled for plane-sphere, plane-capsule, plane-box" in out
-    assert "no routine yet (ignored): " in out and "capsule-box" in out
+    line = next(x for x in out.splitlines() if "collision: compiled for" in x)
+    assert all(t in line for t in ("plane-sphere", "plane-capsule", "plane-box", "capsule-box", "box-hull"))
+    assert "no routine" not in out  # every pair type of the scene has one
+    assert "stages (pgs): load bodies -> joint rows -> aabbs -> plane pairs -> all pairs -> narrow phase" in out
+    assert "collide_convex" in out and "collide_box_box" in out
+
+
+def test_convex_hull_of_a_point_cloud():
+    # A 2 x 4 x 1 box's 8 corners plus 200 interior points: the hull is the box, 8 vertices and
+    # 6 quadrilateral faces (coplanar triangles merged), outward unit normals, offsets the half
+    # extents.
+    from warpphys.hull import convex_hull
+
+    half = np.array([1.0, 2.0, 0.5])
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    inner = np.random.default_rng(0).uniform(-1, 1, (200, 3)) * half * 0.99
+    h = convex_hull(np.vstack([inner, corners]))
+    assert len(h.vertices) == 8 and sorted(len(f) for f in h.faces) == [4] * 6
+    normals, offsets = h.planes[:, :3], h.planes[:, 3]
+    for axis in range(3):
+        for sgn in (-1, 1):
+            e = np.zeros(3)
+            e[axis] = sgn
+            k = int(np.argmax(normals @ e))
+            np.testing.assert_allclose(normals[k], e, atol=1e-12)
+            assert abs(offsets[k] - half[axis]) < 1e-12
+    # Every face loop runs counter-clockwise about its normal, and every point lies inside.
+    for loop, n in zip(h.faces, normals):
+        v = h.vertices[loop]
+        area = sum(np.cross(v[i] - v[0], v[i + 1] - v[0]) for i in range(1, len(v) - 1))
+        assert area @ n > 0
+    pts = np.vstack([inner, corners])
+    assert (pts @ normals.T - offsets <= 1e-12).all()
+
+
+def test_convex_hull_of_points_on_a_sphere():
+    from warpphys.hull import convex_hull
+
+    p = np.random.default_rng(1).normal(size=(300, 3))
+    p /= np.linalg.norm(p, axis=1)[:, None]
+    h = convex_hull(p)
+    # Points on a sphere are all vertices, and the faces close a sphere: V - E + F = 2, each
+    # edge shared by two faces.
+    edges = sum(len(f) for f in h.faces) / 2
+    assert len(h.vertices) == 300 and len(h.vertices) - edges + len(h.faces) == 2
+    assert (p @ h.planes[:, :3].T - h.planes[:, 3] <= 1e-12).all()
+
+
+def test_flat_hull_is_rejected_naming_the_shape():
+    b = wpp.Builder()
+    body = b.add_body(mass=1.0, inertia=[0.1] * 3)
+    b.add_shape(ShapeType.HULL, body, vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], name="tile")
+    b.add_shape(ShapeType.PLANE, -1)
+    with pytest.raises(wpp.SceneError, match=r"'tile'.*coplanar"):
+        b.finalize(1, "cpu")

@@ -14,6 +14,7 @@ from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays
 from .kernels.narrow_phase import PAIR_SLOTS
+from .hull import convex_hull
 from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups, shape_radius
 from .types import Features, JointType, Model, ShapeType, check_inertia
 
@@ -417,6 +418,32 @@ class Builder:
         m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
         m.shape_reach = shared(np.array([shape_radius(x) + (0.0 if x.body < 0 else float(
             np.linalg.norm(x.pos - self.bodies[x.body].com))) for x in sh], np.float32), float)
+        hv, vs, vc, fp, fs, fc, fvs, fvc, fv = [], [], [], [], [], [], [], [], []
+        for x in sh:
+            vs.append(len(hv))
+            fs.append(len(fp))
+            if x.type == ShapeType.HULL:
+                h = convex_hull(x.vertices, f"{self.source}: shape {x.name!r}")
+                base = len(hv)
+                hv.extend(h.vertices)
+                for loop, plane in zip(h.faces, h.planes):
+                    fp.append(plane)
+                    fvs.append(len(fv))
+                    fvc.append(len(loop))
+                    fv.extend(base + i for i in loop)
+            vc.append(len(hv) - vs[-1])
+            fc.append(len(fp) - fs[-1])
+        m.shape_center = shared(np.array([x.vertices.mean(axis=0) if x.type == ShapeType.HULL else np.zeros(3)
+                                          for x in sh], np.float32).reshape(-1, 3), wp.vec3)
+        m.shape_vert_start = shared(np.array(vs, np.int32), int)
+        m.shape_vert_count = shared(np.array(vc, np.int32), int)
+        m.hull_vert = shared(np.array(hv, np.float32).reshape(-1, 3), wp.vec3)
+        m.shape_face_start = shared(np.array(fs, np.int32), int)
+        m.shape_face_count = shared(np.array(fc, np.int32), int)
+        m.face_plane = shared(np.array(fp, np.float32).reshape(-1, 4), wp.vec4)
+        m.face_vert_start = shared(np.array(fvs, np.int32), int)
+        m.face_vert_count = shared(np.array(fvc, np.int32), int)
+        m.face_vert = shared(np.array(fv, np.int32), int)
         m.pair_a = shared(pairs[:, 0].astype(np.int32), int)
         m.pair_b = shared(pairs[:, 1].astype(np.int32), int)
         m.pair_kind = shared(pair_kind, int)

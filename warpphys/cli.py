@@ -143,7 +143,24 @@ def inspect(args) -> str:
     done = [pair_name(t) for t in f.contact_types]
     todo = [pair_name((int(a), int(b))) for a, b in f.pair_types if (int(a), int(b)) not in f.contact_types]
     lines.append("  collision: " + (f"compiled for {', '.join(done)}" if done else "not compiled (no pairs)")
-                 + (f"; no routine yet (ignored): {', '.join(todo)}" if todo else ""))
+                 + (f"; no routine (ignored): {', '.join(todo)}" if todo else ""))
+    from .solver import SAP_MIN_SHAPES, resolve_broad_phase
+    from .types import BroadPhase
+
+    if done:
+        bounded = int(model.arrays.sap_shapes.shape[0])
+        lines.append(f"  broad phase: {resolve_broad_phase(model, BroadPhase.AUTO).cli_name} by default"
+                     f" ({bounded} bounded shapes; sap from {SAP_MIN_SHAPES}), planes pair by pair")
+        lines.append(f"  contact buffers per world: {model.contact_capacity} contacts,"
+                     f" {model.pair_capacity} broad-phase pairs")
+    from .kernels.step import make_step_kernel
+
+    kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(SolverType.PGS), f.contact_types,
+                              int(resolve_broad_phase(model, BroadPhase.AUTO)), f.has_plane_pairs,
+                              f.has_bounded_pairs)
+    lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
+    if kernel.pair_routines:
+        lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
     return "\n".join(lines)
 
 

@@ -138,6 +138,13 @@ SAP_MIN_SHAPES = 24
 MIN_WORLD_STEPS_TO_SPLIT = 48
 
 
+def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
+    """The broad phase a solver uses: AUTO is SAP from SAP_MIN_SHAPES bounded shapes per world."""
+    if requested != BroadPhase.AUTO:
+        return requested
+    return BroadPhase.SAP if int(model.arrays.sap_shapes.shape[0]) >= SAP_MIN_SHAPES else BroadPhase.ALL_PAIRS
+
+
 class Solver:
     """Steps every world of ``model``: ``step(state_in, state_out, control, dt)``."""
 
@@ -146,10 +153,7 @@ class Solver:
         self.config = (config or SolverConfig()).validated()
         f = model.features
         c = self.config
-        bounded = int(model.arrays.sap_shapes.shape[0])
-        self.broad_phase = c.broad_phase
-        if self.broad_phase == BroadPhase.AUTO:
-            self.broad_phase = BroadPhase.SAP if bounded >= SAP_MIN_SHAPES else BroadPhase.ALL_PAIRS
+        self.broad_phase = resolve_broad_phase(model, c.broad_phase)
         self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(c.solver),
                                        f.contact_types, int(self.broad_phase), f.has_plane_pairs,
                                        f.has_bounded_pairs)

@@ -1,0 +1,495 @@
+"""Contacts of any two convex shapes without an analytic routine (cylinders, hulls, capsule-box):
+support mappings, Minkowski Portal Refinement for the normal and the separation, and a manifold
+from clipping the shapes' support features.
+
+1. MPR (Snethen, Game Programming Gems 7) on D = (B + ball(margin)) - A: the portal search
+   from the interior point c_B - c_A toward the origin finds the boundary of D and its outward
+   normal n_D. Growing one shape by a ball of radius ``margin`` turns a separation 0 < d <
+   margin into a penetration margin - d of the grown pair, so one routine gives the signed
+   separation for touching and for speculative (still apart) contacts: sep = margin - depth.
+   The contact normal from A to B is -n_D.
+2. Manifold: each shape's support feature along the normal (a box or hull face, a cylinder's
+   cap or side line, a capsule's side line, a sphere's point). The best-aligned face is the
+   reference; the other feature is clipped to its side planes (Sutherland-Hodgman), and each
+   clipped point within the margin is a contact (up to 4, the extremes along the reference
+   face's diagonals, as for box-box). Two near-parallel side lines give their overlap's two
+   ends. Otherwise the pair has one contact, at the support points along the normal.
+"""
+
+import warp as wp
+
+from .arrays import ModelArrays, Scratch
+from .broad_phase import shape_pose
+from .contacts import write_contact
+from .math import perp_basis
+
+PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
+MPR_ITERATIONS = 40
+MPR_TOLERANCE = wp.constant(1.0e-6)  # [m] portal progress below which MPR stops
+
+vec16 = wp.types.vector(length=16, dtype=wp.float32)
+
+
+@wp.func
+def sign_of(x: float):
+    return wp.where(x >= 0.0, 1.0, -1.0)
+
+
+@wp.func
+def unit_or(d: wp.vec3, fallback: wp.vec3):
+    n = wp.length(d)
+    if n > 1.0e-12:
+        return d / n
+    return fallback
+
+
+@wp.func
+def support_local(m: ModelArrays, k: int, d: wp.vec3):
+    """Point of shape ``k`` (shape frame) farthest along ``d``."""
+    t = m.shape_type[k]
+    size = m.shape_size[k]
+    if t == SPHERE:
+        return unit_or(d, wp.vec3(0.0, 0.0, 1.0)) * size[0]
+    if t == CAPSULE:
+        return wp.vec3(0.0, 0.0, sign_of(d[2]) * size[1]) + unit_or(d, wp.vec3(0.0, 0.0, 1.0)) * size[0]
+    if t == CYLINDER:
+        out = wp.vec3(0.0, 0.0, sign_of(d[2]) * size[1])
+        radial = wp.sqrt(d[0] * d[0] + d[1] * d[1])
+        if radial > 1.0e-12:
+            out = out + wp.vec3(d[0], d[1], 0.0) * (size[0] / radial)
+        return out
+    if t == BOX:
+        return wp.vec3(sign_of(d[0]) * size[0], sign_of(d[1]) * size[1], sign_of(d[2]) * size[2])
+    # Hull: the vertex with the largest projection.
+    start = m.shape_vert_start[k]
+    best = m.hull_vert[start]
+    best_d = wp.dot(best, d)
+    for i in range(start + 1, start + m.shape_vert_count[k]):
+        v = m.hull_vert[i]
+        dv = wp.dot(v, d)
+        if dv > best_d:
+            best_d = dv
+            best = v
+    return best
+
+
+@wp.func
+def support(m: ModelArrays, x: wp.transform, k: int, d: wp.vec3):
+    """World point of shape ``k`` at pose ``x`` farthest along world direction ``d``."""
+    q = wp.transform_get_rotation(x)
+    return wp.transform_point(x, support_local(m, k, wp.quat_rotate_inv(q, d)))
+
+
+@wp.func
+def support_d(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, d: wp.vec3,
+              grow: float):
+    """Support of (B + ball(grow)) - A along d."""
+    u = unit_or(d, wp.vec3(0.0, 0.0, 1.0))
+    return support(m, xb, sb, u) + u * grow - support(m, xa, sa, -u)
+
+
+@wp.func
+def mpr(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float):
+    """(hit, outward normal n_D, depth) of the origin in D = (B + ball(grow)) - A."""
+    v0 = wp.transform_point(xb, m.shape_center[sb]) - wp.transform_point(xa, m.shape_center[sa])
+    if wp.length(v0) < 1.0e-9:
+        v0 = wp.vec3(1.0e-6, 0.0, 0.0)
+    n = -v0
+    v1 = support_d(m, xa, sa, xb, sb, n, grow)
+    if wp.dot(v1, n) <= 0.0:
+        return False, wp.vec3(0.0), 0.0
+    n = wp.cross(v1, v0)
+    if wp.length(n) < 1.0e-12:
+        # Origin on the segment v0 v1: the boundary lies along -v0.
+        u = wp.normalize(-v0)
+        return True, u, wp.dot(v1, u)
+    v2 = support_d(m, xa, sa, xb, sb, n, grow)
+    if wp.dot(v2, n) <= 0.0:
+        return False, wp.vec3(0.0), 0.0
+    n = wp.cross(v1 - v0, v2 - v0)
+    if wp.dot(n, v0) > 0.0:
+        tmp = v1
+        v1 = v2
+        v2 = tmp
+        n = -n
+    v3 = wp.vec3(0.0)
+    found = int(0)
+    for _it in range(MPR_ITERATIONS):
+        v3 = support_d(m, xa, sa, xb, sb, n, grow)
+        if wp.dot(v3, n) <= 0.0:
+            return False, wp.vec3(0.0), 0.0
+        if wp.dot(wp.cross(v1, v3), v0) < 0.0:
+            v2 = v3
+            n = wp.cross(v1 - v0, v3 - v0)
+        elif wp.dot(wp.cross(v3, v2), v0) < 0.0:
+            v1 = v3
+            n = wp.cross(v3 - v0, v2 - v0)
+        else:
+            found = 1
+            break
+    if found == 0:
+        return False, wp.vec3(0.0), 0.0
+    # Refine the portal (v1, v2, v3) toward the boundary of D.
+    for it in range(MPR_ITERATIONS):
+        n = unit_or(wp.cross(v2 - v1, v3 - v1), -wp.normalize(v0))
+        v4 = support_d(m, xa, sa, xb, sb, n, grow)
+        inside = wp.dot(n, v1) >= 0.0
+        if not inside and wp.dot(v4, n) <= 0.0:
+            return False, wp.vec3(0.0), 0.0
+        if wp.dot(v4 - v3, n) <= MPR_TOLERANCE or wp.dot(v4 - v1, n) <= MPR_TOLERANCE \
+                or wp.dot(v4 - v2, n) <= MPR_TOLERANCE or it == MPR_ITERATIONS - 1:
+            if not inside:
+                return False, wp.vec3(0.0), 0.0
+            return True, n, wp.dot(n, v1)
+        c = wp.cross(v4, v0)
+        if wp.dot(v1, c) > 0.0:
+            if wp.dot(v2, c) > 0.0:
+                v1 = v4
+            else:
+                v3 = v4
+        else:
+            if wp.dot(v3, c) > 0.0:
+                v2 = v4
+            else:
+                v1 = v4
+    return False, wp.vec3(0.0), 0.0
+
+
+@wp.func
+def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """Point of segment [a, b] closest to p."""
+    ab = b - a
+    denom = wp.dot(ab, ab)
+    t = float(0.0)
+    if denom > 1.0e-12:
+        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
+    return a + ab * t
+
+
+@wp.func
+def is_polytope(m: ModelArrays, k: int):
+    t = m.shape_type[k]
+    return t == BOX or t == HULL
+
+
+@wp.func
+def put(px: vec16, py: vec16, pz: vec16, i: int, p: wp.vec3):
+    px[i] = p[0]
+    py[i] = p[1]
+    pz[i] = p[2]
+    return px, py, pz
+
+
+@wp.func
+def feature(m: ModelArrays, x: wp.transform, k: int, d: wp.vec3):
+    """Support feature of shape ``k`` along unit ``d`` (toward the other shape): points (up to
+    16, a face's loop in order), their count, and the face's outward normal (count >= 3)."""
+    px = vec16()
+    py = vec16()
+    pz = vec16()
+    count = int(1)
+    nf = d
+    t = m.shape_type[k]
+    size = m.shape_size[k]
+    rot = wp.quat_to_matrix(wp.transform_get_rotation(x))
+    c = wp.transform_get_translation(x)
+    if t == BOX:
+        best = float(-2.0)
+        axis = int(0)
+        for i in range(3):
+            ai = wp.vec3(rot[0, i], rot[1, i], rot[2, i])
+            di = wp.abs(wp.dot(ai, d))
+            if di > best:
+                best = di
+                axis = i
+        k1 = (axis + 1) % 3
+        k2 = (axis + 2) % 3
+        nf = wp.vec3(rot[0, axis], rot[1, axis], rot[2, axis])
+        nf = nf * sign_of(wp.dot(nf, d))
+        e1 = wp.vec3(rot[0, k1], rot[1, k1], rot[2, k1]) * size[k1]
+        e2 = wp.vec3(rot[0, k2], rot[1, k2], rot[2, k2]) * size[k2]
+        fc = c + nf * size[axis]
+        px, py, pz = put(px, py, pz, 0, fc - e1 - e2)
+        px, py, pz = put(px, py, pz, 1, fc + e1 - e2)
+        px, py, pz = put(px, py, pz, 2, fc + e1 + e2)
+        px, py, pz = put(px, py, pz, 3, fc - e1 + e2)
+        count = 4
+    elif t == HULL:
+        dl = wp.transpose(rot) * d
+        best = float(-2.0)
+        face = int(0)
+        f0 = m.shape_face_start[k]
+        for f in range(f0, f0 + m.shape_face_count[k]):
+            pl = m.face_plane[f]
+            df = wp.dot(wp.vec3(pl[0], pl[1], pl[2]), dl)
+            if df > best:
+                best = df
+                face = f
+        pl = m.face_plane[face]
+        nf = rot * wp.vec3(pl[0], pl[1], pl[2])
+        count = m.face_vert_count[face]
+        for i in range(count):
+            px, py, pz = put(px, py, pz, i, wp.transform_point(x, m.hull_vert[m.face_vert[m.face_vert_start[face] + i]]))
+    elif t == CYLINDER:
+        a = wp.vec3(rot[0, 2], rot[1, 2], rot[2, 2])
+        al = wp.dot(a, d)
+        side = d - a * al
+        if wp.abs(al) > 0.7:
+            # Cap: an octagon on the rim with one corner at the deepest rim point.
+            nf = a * sign_of(al)
+            u = unit_or(side, wp.vec3(0.0))
+            if wp.length(u) == 0.0:
+                u, _w = perp_basis(nf)
+            w = wp.cross(nf, u)
+            cc = c + nf * size[1]
+            for i in range(8):
+                ang = float(i) * 0.7853981633974483
+                px, py, pz = put(px, py, pz, i, cc + (u * wp.cos(ang) + w * wp.sin(ang)) * size[0])
+            count = 8
+        elif wp.abs(al) < 0.3:
+            # Side line: the rim's generator nearest the other shape.
+            radial = unit_or(side, wp.vec3(0.0)) * size[0]
+            px, py, pz = put(px, py, pz, 0, c - a * size[1] + radial)
+            px, py, pz = put(px, py, pz, 1, c + a * size[1] + radial)
+            count = 2
+        else:
+            px, py, pz = put(px, py, pz, 0, support(m, x, k, d))
+    elif t == CAPSULE:
+        a = wp.vec3(rot[0, 2], rot[1, 2], rot[2, 2])
+        px, py, pz = put(px, py, pz, 0, c - a * size[1] + d * size[0])
+        px, py, pz = put(px, py, pz, 1, c + a * size[1] + d * size[0])
+        count = 2
+    else:
+        px, py, pz = put(px, py, pz, 0, support(m, x, k, d))
+    return px, py, pz, count, nf
+
+
+@wp.func
+def clip16(px: vec16, py: vec16, pz: vec16, count: int, axis: wp.vec3, offset: float):
+    """Sutherland-Hodgman: the part of a convex polygon (count <= 16) with dot(p, axis) <= offset;
+    a 2-point polygon is a segment, clipped to its part on that side."""
+    ox = vec16()
+    oy = vec16()
+    oz = vec16()
+    n = int(0)
+    if count == 2:
+        p = wp.vec3(px[0], py[0], pz[0])
+        q = wp.vec3(px[1], py[1], pz[1])
+        dp = wp.dot(p, axis) - offset
+        dq = wp.dot(q, axis) - offset
+        if dp <= 0.0 and dq <= 0.0:
+            return px, py, pz, 2
+        if dp > 0.0 and dq > 0.0:
+            return ox, oy, oz, 0
+        x = p + (q - p) * (dp / (dp - dq))
+        if dp <= 0.0:
+            ox, oy, oz = put(ox, oy, oz, 0, p)
+        else:
+            ox, oy, oz = put(ox, oy, oz, 0, q)
+        ox, oy, oz = put(ox, oy, oz, 1, x)
+        return ox, oy, oz, 2
+    for i in range(count):
+        j = (i + 1) % count
+        p = wp.vec3(px[i], py[i], pz[i])
+        q = wp.vec3(px[j], py[j], pz[j])
+        dp = wp.dot(p, axis) - offset
+        dq = wp.dot(q, axis) - offset
+        if dp <= 0.0 and n < 16:
+            ox, oy, oz = put(ox, oy, oz, n, p)
+            n += 1
+        if (dp <= 0.0) != (dq <= 0.0) and n < 16:
+            ox, oy, oz = put(ox, oy, oz, n, p + (q - p) * (dp / (dp - dq)))
+            n += 1
+    return ox, oy, oz, n
+
+
+@wp.func
+def write_manifold(
+    m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, px: vec16, py: vec16, pz: vec16,
+    count: int, nr: wp.vec3, ref_point: wp.vec3, n_ab: wp.vec3, margin: float, dt: float,
+    contact_soft: wp.vec3,
+):
+    """Contacts of clipped points against the reference plane (outward normal nr through
+    ref_point): of the points within the margin, the extremes along the plane's diagonals
+    (features 0..3, each holding the same corner step after step for the warm start), and the
+    deepest point (feature 4) when it is deeper than those by more than 0.1 mm (a tilted disc's
+    lowest rim point lies between two diagonals). Returns how many were written."""
+    fu, fv = perp_basis(nr)
+    picked = wp.vec4i(-1, -1, -1, -1)
+    written = int(0)
+    deepest = int(-1)
+    deepest_sep = float(1.0e30)
+    for i in range(count):
+        si = wp.dot(nr, wp.vec3(px[i], py[i], pz[i]) - ref_point)
+        if si < deepest_sep:
+            deepest_sep = si
+            deepest = i
+    picked_sep = float(1.0e30)
+    for slot in range(4):
+        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
+        best_i = int(-1)
+        best_d = float(-1.0e30)
+        for i in range(count):
+            q = wp.vec3(px[i], py[i], pz[i])
+            if wp.dot(nr, q - ref_point) <= margin:
+                di = wp.dot(q, dirn)
+                if di > best_d:
+                    best_d = di
+                    best_i = i
+        for j in range(slot):
+            if picked[j] >= 0 and best_i >= 0:
+                o = wp.vec3(px[picked[j]], py[picked[j]], pz[picked[j]])
+                if wp.length(o - wp.vec3(px[best_i], py[best_i], pz[best_i])) < 1.0e-6:
+                    best_i = -1  # one point serves two diagonals once
+        picked[slot] = best_i
+        if best_i >= 0:
+            q = wp.vec3(px[best_i], py[best_i], pz[best_i])
+            sep = wp.dot(nr, q - ref_point)
+            picked_sep = wp.min(picked_sep, sep)
+            write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt, contact_soft)
+            written += 1
+    if deepest >= 0 and deepest_sep < picked_sep - 1.0e-4:
+        q = wp.vec3(px[deepest], py[deepest], pz[deepest])
+        write_contact(m, s, world, p, 4, sa, sb, q - nr * (0.5 * deepest_sep), n_ab, deepest_sep, margin, dt,
+                      contact_soft)
+        written += 1
+    return written
+
+
+@wp.func
+def collide_convex(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    hit, n_d, depth = mpr(m, xa, sa, xb, sb, margin)
+    if not hit:
+        return
+    n = -n_d  # from A to B
+    sep = margin - depth
+    ax, ay, az, ac, an = feature(m, xa, sa, n)
+    bx, by, bz, bc, bn = feature(m, xb, sb, -n)
+    # Reference: the face better aligned with the normal (its own outward normal).
+    use_a = ac >= 3 and (bc < 3 or wp.dot(an, n) >= wp.dot(bn, -n))
+    use_b = bc >= 3 and not use_a
+    written = int(0)
+    if use_a or use_b:
+        rx = ax
+        ry = ay
+        rz = az
+        rc = ac
+        nr = an
+        ix = vec16()
+        iy = vec16()
+        iz = vec16()
+        ic = int(0)
+        if use_b:
+            rx = bx
+            ry = by
+            rz = bz
+            rc = bc
+            nr = bn
+            ix, iy, iz, ic, _na = feature(m, xa, sa, -nr)
+        else:
+            ix, iy, iz, ic, _nb = feature(m, xb, sb, -nr)
+        if ic >= 1:
+            centroid = wp.vec3(0.0)
+            for i in range(rc):
+                centroid += wp.vec3(rx[i], ry[i], rz[i])
+            centroid = centroid / float(rc)
+            for i in range(rc):
+                j = (i + 1) % rc
+                e0 = wp.vec3(rx[i], ry[i], rz[i])
+                side = wp.cross(wp.vec3(rx[j], ry[j], rz[j]) - e0, nr)
+                if wp.dot(side, centroid - e0) > 0.0:
+                    side = -side
+                ln = wp.length(side)
+                if ln > 1.0e-12 and ic > 0:
+                    side = side / ln
+                    ix, iy, iz, ic = clip16(ix, iy, iz, ic, side, wp.dot(side, e0))
+            # The rows take the reference face's normal, oriented from A to B.
+            n_row = wp.where(use_a, nr, -nr)
+            written = write_manifold(m, s, world, p, sa, sb, ix, iy, iz, ic, nr, wp.vec3(rx[0], ry[0], rz[0]),
+                                     n_row, margin, dt, contact_soft)
+    elif ac == 2 and bc == 2:
+        a0 = wp.vec3(ax[0], ay[0], az[0])
+        da = wp.vec3(ax[1], ay[1], az[1]) - a0
+        b0 = wp.vec3(bx[0], by[0], bz[0])
+        b1 = wp.vec3(bx[1], by[1], bz[1])
+        la = wp.length(da)
+        lb = wp.length(b1 - b0)
+        if la > 1.0e-9 and lb > 1.0e-9:
+            da = da / la
+            if wp.abs(wp.dot(da, (b1 - b0) / lb)) > 0.99:
+                # Parallel side lines touch along their overlap: its two ends.
+                t0 = wp.max(0.0, wp.min(wp.dot(b0 - a0, da), wp.dot(b1 - a0, da)))
+                t1 = wp.min(la, wp.max(wp.dot(b0 - a0, da), wp.dot(b1 - a0, da)))
+                if t1 > t0:
+                    for e in range(2):
+                        t = wp.where(e == 0, t0, t1)
+                        on_a = a0 + da * t
+                        # The matching point of B's line, which is parallel to da.
+                        on_b = b0 + da * (t - wp.dot(b0 - a0, da))
+                        sep_e = wp.dot(n, on_b - on_a)
+                        write_contact(m, s, world, p, e, sa, sb, 0.5 * (on_a + on_b), n, sep_e, margin, dt,
+                                      contact_soft)
+                        written += 1
+    if written == 0:
+        # One contact at the support points along the normal; a polytope's support along a face
+        # normal is any corner of that face, so the other shape's point is taken when one is.
+        pa = support(m, xa, sa, n)
+        pb = support(m, xb, sb, -n)
+        # A side line is all support points: take its point nearest the other shape's.
+        for _round in range(3):
+            if ac == 2:
+                pa = closest_on_segment(pb, wp.vec3(ax[0], ay[0], az[0]), wp.vec3(ax[1], ay[1], az[1]))
+            if bc == 2:
+                pb = closest_on_segment(pa, wp.vec3(bx[0], by[0], bz[0]), wp.vec3(bx[1], by[1], bz[1]))
+        point = 0.5 * (pa + pb)
+        if is_polytope(m, sa) and not is_polytope(m, sb):
+            point = pb - n * (0.5 * sep)
+        elif is_polytope(m, sb) and not is_polytope(m, sa):
+            point = pa + n * (0.5 * sep)
+        write_contact(m, s, world, p, 4, sa, sb, point, n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_plane_convex(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """Plane with a cylinder or a hull: the shape's support feature toward the plane (a hull's
+    vertices all count: one resting on an edge touches at both its ends), reduced to 4."""
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+    p0 = wp.transform_get_translation(xa)
+    px = vec16()
+    py = vec16()
+    pz = vec16()
+    count = int(0)
+    if m.shape_type[sb] == HULL:
+        # The 16 deepest vertices cover any face a hull rests on within the clipping buffer.
+        v0 = m.shape_vert_start[sb]
+        for i in range(v0, v0 + m.shape_vert_count[sb]):
+            q = wp.transform_point(xb, m.hull_vert[i])
+            h = wp.dot(n, q - p0)
+            if h <= margin:
+                if count < 16:
+                    px, py, pz = put(px, py, pz, count, q)
+                    count += 1
+                else:
+                    # Replace the highest kept vertex if this one is lower.
+                    hi = int(0)
+                    hh = float(-1.0e30)
+                    for j in range(16):
+                        hj = wp.dot(n, wp.vec3(px[j], py[j], pz[j]) - p0)
+                        if hj > hh:
+                            hh = hj
+                            hi = j
+                    if h < hh:
+                        px, py, pz = put(px, py, pz, hi, q)
+    else:
+        px, py, pz, count, _nf = feature(m, xb, sb, -n)
+    write_manifold(m, s, world, p, sa, sb, px, py, pz, count, n, p0, n, margin, dt, contact_soft)
