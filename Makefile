@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/warpphys run --worlds 1024 --steps 1000
+	$(BIN)/warpphys run box_pile --worlds 1024 --steps 1000
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -143,3 +143,24 @@ def test_embedded_default_scene_is_scenes_chain5():
     with open(scene_path("chain5.xml")) as f:
         body = [ln for ln in f.read().strip().splitlines() if not ln.lstrip().startswith(("<!--", "The benchmark"))]
     assert CHAIN5_XML.strip().splitlines() == body
+
+
+def test_embedded_box_pile_is_scenes_box_pile():
+    from warpphys.default_scene import BOX_PILE_XML
+
+    with open(scene_path("box_pile.xml")) as f:
+        assert BOX_PILE_XML.strip() == f.read().strip()
+
+
+def test_cli_contact_summary_of_the_box_pile_demo():
+    # `make run`'s scene, briefly: the boxes fall 0.4 s onto the plane. The JSON adds the contact
+    # fields; the demand never exceeds the capacity (check() would have failed the run), and the
+    # soft contacts' penetration at the end stays below the 1 mm of the resting test.
+    r = cli("run", "box_pile", "--worlds", "2", "--steps", "400", "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["scene"] == "<embedded box_pile>" and summary["broad_phase"] == "all-pairs"
+    assert 4 <= summary["contacts_max"] <= summary["contact_capacity"]
+    assert 0.0 <= summary["penetration_max_m"] < 1e-3
+    r = cli("run", "box_pile", "--worlds", "1", "--steps", "400", "--contact-capacity", "3")
+    assert r.returncode == 1 and "contacts overflowed the buffer of 3 per world" in r.stderr

@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="step a scene over many worlds and report throughput")
     r.add_argument("scene", nargs="?", default=None,
-                   help="MJCF file (.xml); omitted: the embedded 5-link chain")
+                   help="MJCF file (.xml) or an embedded scene (chain5, box_pile); omitted: chain5")
     r.add_argument("--worlds", type=_positive_int, default=1024, help="number of worlds N (1024)")
     r.add_argument("--steps", type=_positive_int, default=1000, help="steps S (1000)")
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
@@ -62,9 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="write the trajectory to this .npz")
     r.add_argument("--record-every", type=_positive_int, default=1, help="record every K-th step")
     r.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    r.add_argument("--broad-phase", choices=["auto", "all-pairs", "sap"], default="auto",
+                   help="broad phase of the bounded shapes (auto: by shape count)")
+    r.add_argument("--contact-capacity", type=_nonneg_int, default=None,
+                   help="contacts per world the buffer holds (the scene's default)")
     i = sub.add_parser("inspect", help="print a scene's bodies, joints, shapes, pair types and the"
                                        " stages a step compiles")
-    i.add_argument("scene", nargs="?", default=None, help="MJCF file; omitted: the embedded chain")
+    i.add_argument("scene", nargs="?", default=None, help="MJCF file or embedded scene; omitted: chain5")
     return p
 
 
@@ -83,13 +87,16 @@ def chunk_size(args) -> int:
 
 
 def _load(scene, world_count: int, device):
-    from .default_scene import CHAIN5_XML
+    from .default_scene import EMBEDDED
     from .mjcf import load_mjcf
 
     if scene is None:
-        return "<embedded chain5>", load_mjcf(CHAIN5_XML, world_count, device, is_xml=True)[0]
+        scene = "chain5"
+    if scene in EMBEDDED and not os.path.exists(scene):
+        return f"<embedded {scene}>", load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True)[0]
     if not scene.lower().endswith(".xml"):
-        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml)")
+        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml) or an embedded"
+                            f" scene ({', '.join(EMBEDDED)})")
     return scene, load_mjcf(scene, world_count, device, is_xml=False)[0]
 
 
@@ -169,7 +176,7 @@ def run(args) -> dict:
 
     wp.config.log_level = wp.LOG_WARNING
     from .solver import Solver, SolverConfig
-    from .types import SolverType
+    from .types import BroadPhase, SolverType
 
     device = _device(args.device)
     scene_name, model = _load(args.scene, args.worlds, device)
@@ -182,6 +189,8 @@ def run(args) -> dict:
     cfg = {"solver": solver_type}
     if args.iterations is not None:
         cfg["iterations"] = args.iterations
+    cfg["broad_phase"] = BroadPhase.from_cli(args.broad_phase)
+    cfg["contact_capacity"] = args.contact_capacity
     solver = Solver(model, SolverConfig(**cfg))
     state, control = model.state(), model.control()
 
@@ -213,12 +222,23 @@ def run(args) -> dict:
             frames.append(state.body_q.numpy().copy())
             times.append(done * dt)
     solver.check()
+    contacts = {}
+    if solver.contact_capacity:
+        # Deepest penetration of the final state over all worlds, and the most contacts a world
+        # held in one step (the buffer's demand).
+        count = np.minimum(solver.scratch.contact_count.numpy(), solver.contact_capacity)
+        sep = solver.scratch.contact_sep.numpy()
+        live = np.arange(sep.shape[1])[None, :] < count[:, None]
+        contacts = {"broad_phase": solver.broad_phase.cli_name, "contact_capacity": solver.contact_capacity,
+                    "contacts_max": int(solver.scratch.contact_demand.numpy().max()),
+                    "penetration_max_m": float(max(0.0, -sep[live].min())) if live.any() else 0.0}
     summary = {
         "scene": scene_name, "worlds": model.world_count, "steps": args.steps, "dt": dt,
         "solver": solver_type.cli_name, "iterations": solver.config.iterations,
         "device": str(device), "bodies": model.body_count, "rows": model.row_count,
         "steps_per_call": chunk, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),
+        **contacts,
     }
     if record:
         np.savez(args.out, time=np.asarray(times, dtype=np.float64),
@@ -248,6 +268,10 @@ def main(argv=None) -> int:
           f" solver {summary['solver']} ({summary['iterations']} iterations), {summary['device']}")
     print(f"compile {summary['compile_s']:.2f} s, stepping {summary['wall_s']:.3f} s:"
           f" {summary['world_steps_per_s']:,.0f} world-steps/s")
+    if "contacts_max" in summary:
+        print(f"contacts: broad phase {summary['broad_phase']}, at most {summary['contacts_max']} per world"
+              f" (capacity {summary['contact_capacity']}), deepest penetration at the end"
+              f" {summary['penetration_max_m'] * 1e3:.3f} mm")
     if "out" in summary:
         print(f"wrote {summary['out']}")
     if args.json:

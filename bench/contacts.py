@@ -1,0 +1,132 @@
+"""Contact benchmarks: throughput of each warpphys solver next to MuJoCo C (Python loop and
+2-thread ``mujoco.rollout``) on the same MJCF, measured in the same run and printed as ratios to
+the rollout, plus the quality of each: the deepest penetration once settled and the drift.
+
+Scenes (issue 3): ``box_pile`` (8 boxes dropped in a column, the drop and settling phase),
+``mixed_pile`` (every shape type), ``box_stack10`` (10 stacked boxes at rest).
+
+Quality, from one world stepped ``--quality-seconds`` (MuJoCo: one MjData, mj_step):
+* penetration: the deepest contact over the second half of the run (sampled every 10 steps) [mm];
+* drift: the top body's displacement from its start (the stack) or the fastest body's speed at
+  the end (the piles, which should have come to rest) [mm or mm/s].
+
+    python bench/contacts.py [--scenes box_pile mixed_pile box_stack10] [--worlds 1 64 1024 4096]
+        [--steps 500] [--repeat 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+from common import machine, time_mujoco_loop, time_mujoco_rollout, time_warpphys  # noqa: E402
+
+SCENES = ("box_pile", "mixed_pile", "box_stack10")
+
+
+def path_of(scene: str) -> str:
+    return os.path.join(HERE, "..", "scenes", scene + ".xml")
+
+
+def drift(scene: str, q0: np.ndarray, q: np.ndarray, qd: np.ndarray) -> float:
+    """Stack: top body displacement [m]; piles: the fastest body's speed [m/s]."""
+    if "stack" in scene:
+        top = int(np.argmax(q0[:, 2]))
+        return float(np.linalg.norm(q[top, :3] - q0[top, :3]))
+    return float(np.linalg.norm(qd[:, :3], axis=1).max())
+
+
+def quality_warpphys(scene: str, solver_type, seconds: float):
+    import warpphys as wpp
+
+    model, _ = wpp.load_mjcf(path_of(scene), 1, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type))
+    state, control = model.state(), model.control()
+    q0 = state.body_q.numpy()[0].copy()
+    n = int(round(seconds / model.timestep))
+    deepest = 0.0
+    for k in range(n // 10):
+        s.step(state, state, control, model.timestep, steps=10)
+        if k >= n // 20:
+            c = s.contacts(0)
+            if len(c["depth"]):
+                deepest = max(deepest, float(c["depth"].max()))
+    s.check()
+    return deepest, drift(scene, q0, state.body_q.numpy()[0], state.body_qd.numpy()[0])
+
+
+def quality_mujoco(scene: str, seconds: float):
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(path_of(scene))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    q0 = np.concatenate([d.xpos[1:], d.xquat[1:]], axis=1)
+    n = int(round(seconds / m.opt.timestep))
+    deepest = 0.0
+    for k in range(n):
+        mujoco.mj_step(m, d)
+        if k >= n // 2 and k % 10 == 0 and d.ncon:
+            deepest = max(deepest, float(-min(c.dist for c in d.contact[:d.ncon])))
+    q = np.concatenate([d.xpos[1:], d.xquat[1:]], axis=1)
+    # Free bodies' COM velocity: qvel's linear part of each free joint (world frame).
+    qd = np.zeros((m.nbody - 1, 6))
+    for b in range(1, m.nbody):
+        j = m.body_jntadr[b]
+        if j >= 0 and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            qd[b - 1, :3] = d.qvel[m.jnt_dofadr[j]:m.jnt_dofadr[j] + 3]
+    return deepest, drift(scene, q0, q, qd)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
+    p.add_argument("--worlds", type=int, nargs="+", default=[1, 64, 1024, 4096])
+    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--repeat", type=int, default=1, help="interleaved repeats; the best rate is kept")
+    p.add_argument("--quality-seconds", type=float, default=4.0)
+    args = p.parse_args()
+
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    import warpphys as wpp
+
+    print(f"# contact benchmarks, {args.steps} steps per rollout, {machine()}, {datetime.date.today()}")
+    for scene in args.scenes:
+        path = path_of(scene)
+        unit = "mm" if "stack" in scene else "mm/s"
+        print(f"\n## {scene}\n")
+        print(f"Quality over {args.quality_seconds:g} s: deepest penetration in the second half [mm];"
+              f" {'top box displacement' if 'stack' in scene else 'fastest body at the end'} [{unit}]\n")
+        print("| engine | penetration | drift |")
+        print("|---|---|---|")
+        pen, dr = quality_mujoco(scene, args.quality_seconds)
+        print(f"| MuJoCo (mj_step) | {pen * 1e3:.3f} | {dr * 1e3:.2f} |")
+        for s in wpp.SolverType:
+            pen, dr = quality_warpphys(scene, s, args.quality_seconds)
+            print(f"| warpphys {s.cli_name} | {pen * 1e3:.3f} | {dr * 1e3:.2f} |", flush=True)
+        print("\n| worlds | MuJoCo loop | MuJoCo rollout x2 | " + " | ".join(
+            f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " |")
+        print("|---|---|---|" + "---|" * len(wpp.SolverType))
+        for n in args.worlds:
+            loop = time_mujoco_loop(path, n, max(2, args.steps * 64 // max(n, 64)))
+            roll = 0.0
+            ours = {s: 0.0 for s in wpp.SolverType}
+            for _ in range(args.repeat):
+                roll = max(roll, time_mujoco_rollout(path, n, args.steps))
+                for s in wpp.SolverType:
+                    ours[s] = max(ours[s], time_warpphys(path, n, args.steps, s, steps_per_call=args.steps))
+            cells = " | ".join(f"{v:,.0f} ({v / roll:.2f})" for v in ours.values())
+            print(f"| {n} | {loop:,.0f} | {roll:,.0f} | {cells} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
