@@ -7,8 +7,10 @@ Scenes (issue 3): ``box_pile`` (8 boxes dropped in a column, the drop and settli
 
 Quality, from one world stepped ``--quality-seconds`` (MuJoCo: one MjData, mj_step):
 * penetration: the deepest contact over the second half of the run (sampled every 10 steps) [mm];
-* drift: the top body's displacement from its start (the stack) or the fastest body's speed at
-  the end (the piles, which should have come to rest) [mm or mm/s].
+* drift: the top body's displacement from where it settled after the first quarter of the run
+  (the stack, which starts 2 mm apart per gap and sinks 2 cm onto itself) or, for the piles, the fastest
+  speed at the end among the bodies that cannot roll (boxes, meshes), which should have come to
+  rest [mm or mm/s] (spheres, capsules and cylinders may roll on without rolling friction).
 
     python bench/contacts.py [--scenes box_pile mixed_pile box_stack10] [--worlds 1 64 1024 4096]
         [--steps 500] [--repeat 1]
@@ -35,12 +37,26 @@ def path_of(scene: str) -> str:
     return os.path.join(HERE, "..", "scenes", scene + ".xml")
 
 
+def non_rolling(scene: str) -> np.ndarray:
+    """(B,) bool: bodies whose geoms are all boxes or meshes (MJCF body order, world excluded)."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(path_of(scene))
+    keep = np.ones(m.nbody - 1, dtype=bool)
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        if b > 0 and int(m.geom_type[g]) not in (int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_MESH)):
+            keep[b - 1] = False
+    return keep
+
+
 def drift(scene: str, q0: np.ndarray, q: np.ndarray, qd: np.ndarray) -> float:
-    """Stack: top body displacement [m]; piles: the fastest body's speed [m/s]."""
+    """Stack: top body displacement from q0 (the settled pose) [m]; piles: the fastest
+    non-rolling body's speed [m/s]."""
     if "stack" in scene:
         top = int(np.argmax(q0[:, 2]))
         return float(np.linalg.norm(q[top, :3] - q0[top, :3]))
-    return float(np.linalg.norm(qd[:, :3], axis=1).max())
+    return float(np.linalg.norm(qd[non_rolling(scene), :3], axis=1).max())
 
 
 def quality_warpphys(scene: str, solver_type, seconds: float):
@@ -49,10 +65,11 @@ def quality_warpphys(scene: str, solver_type, seconds: float):
     model, _ = wpp.load_mjcf(path_of(scene), 1, "cpu")
     s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type))
     state, control = model.state(), model.control()
-    q0 = state.body_q.numpy()[0].copy()
     n = int(round(seconds / model.timestep))
     deepest = 0.0
     for k in range(n // 10):
+        if k == n // 40:
+            q0 = state.body_q.numpy()[0].copy()
         s.step(state, state, control, model.timestep, steps=10)
         if k >= n // 20:
             c = s.contacts(0)
@@ -68,10 +85,11 @@ def quality_mujoco(scene: str, seconds: float):
     m = mujoco.MjModel.from_xml_path(path_of(scene))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    q0 = np.concatenate([d.xpos[1:], d.xquat[1:]], axis=1)
     n = int(round(seconds / m.opt.timestep))
     deepest = 0.0
     for k in range(n):
+        if k == n // 4:
+            q0 = np.concatenate([d.xpos[1:], d.xquat[1:]], axis=1)
         mujoco.mj_step(m, d)
         if k >= n // 2 and k % 10 == 0 and d.ncon:
             deepest = max(deepest, float(-min(c.dist for c in d.contact[:d.ncon])))
@@ -92,6 +110,7 @@ def main():
     p.add_argument("--steps", type=int, default=500)
     p.add_argument("--repeat", type=int, default=1, help="interleaved repeats; the best rate is kept")
     p.add_argument("--quality-seconds", type=float, default=4.0)
+    p.add_argument("--quality-only", action="store_true", help="skip the throughput tables")
     args = p.parse_args()
 
     import warp as wp
@@ -113,11 +132,15 @@ def main():
         for s in wpp.SolverType:
             pen, dr = quality_warpphys(scene, s, args.quality_seconds)
             print(f"| warpphys {s.cli_name} | {pen * 1e3:.3f} | {dr * 1e3:.2f} |", flush=True)
+        if args.quality_only:
+            continue
         print("\n| worlds | MuJoCo loop | MuJoCo rollout x2 | " + " | ".join(
             f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " |")
         print("|---|---|---|" + "---|" * len(wpp.SolverType))
         for n in args.worlds:
-            loop = time_mujoco_loop(path, n, max(2, args.steps * 64 // max(n, 64)))
+            # The loop's rate does not depend on N (one world after another); up to 64 worlds over
+            # the same steps keep the run short and its phase (drop, settling) the same.
+            loop = time_mujoco_loop(path, min(n, 64), args.steps)
             roll = 0.0
             ours = {s: 0.0 for s in wpp.SolverType}
             for _ in range(args.repeat):

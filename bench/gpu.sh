@@ -17,6 +17,8 @@ else
 fi
 nvidia-smi > "$OUT/nvidia-smi.txt" 2>&1 || true
 # Tests that take the `device` fixture run on cuda:0 too; the rest stay on the CPU.
-"$VENV/bin/python" -m pytest -q tests/test_verification.py 2>&1 | tee "$OUT/tests.txt" || true
+"$VENV/bin/python" -m pytest -q tests/test_verification.py tests/test_contacts.py -k "verification or device" 2>&1 | tee "$OUT/tests.txt" || true
 "$VENV/bin/python" bench/throughput.py --device cuda --worlds 1024 4096 16384 --steps 200 \
   --json "$OUT/throughput.jsonl" 2>&1 | tee "$OUT/throughput.txt"
+"$VENV/bin/python" bench/throughput.py --scene scenes/box_pile.xml --device cuda --worlds 1024 4096 16384 \
+  --steps 200 --json "$OUT/throughput.jsonl" 2>&1 | tee "$OUT/throughput_box_pile.txt"

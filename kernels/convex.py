@@ -306,15 +306,14 @@ def clip16(px: vec16, py: vec16, pz: vec16, count: int, axis: wp.vec3, offset: f
 @wp.func
 def write_manifold(
     m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, px: vec16, py: vec16, pz: vec16,
-    count: int, nr: wp.vec3, ref_point: wp.vec3, n_ab: wp.vec3, margin: float, dt: float,
-    contact_soft: wp.vec3,
+    count: int, nr: wp.vec3, ref_point: wp.vec3, fu: wp.vec3, fv: wp.vec3, n_ab: wp.vec3, margin: float,
+    dt: float, contact_soft: wp.vec3,
 ):
     """Contacts of clipped points against the reference plane (outward normal nr through
-    ref_point): of the points within the margin, the extremes along the plane's diagonals
-    (features 0..3, each holding the same corner step after step for the warm start), and the
+    ref_point): the extremes along the diagonals of (fu, fv), a basis of the plane, that lie within the margin (features
+    0..3, each holding the same corner step after step for the warm start), and the
     deepest point (feature 4) when it is deeper than those by more than 0.1 mm (a tilted disc's
     lowest rim point lies between two diagonals). Returns how many were written."""
-    fu, fv = perp_basis(nr)
     picked = wp.vec4i(-1, -1, -1, -1)
     written = int(0)
     deepest = int(-1)
@@ -329,13 +328,13 @@ def write_manifold(
         dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
         best_i = int(-1)
         best_d = float(-1.0e30)
+        # Extremes of all points, touching or not: a slot whose corner lifts off stays empty
+        # rather than taking another corner (and that corner's warm start the wrong impulse).
         for i in range(count):
-            q = wp.vec3(px[i], py[i], pz[i])
-            if wp.dot(nr, q - ref_point) <= margin:
-                di = wp.dot(q, dirn)
-                if di > best_d:
-                    best_d = di
-                    best_i = i
+            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
+            if di > best_d:
+                best_d = di
+                best_i = i
         for j in range(slot):
             if picked[j] >= 0 and best_i >= 0:
                 o = wp.vec3(px[picked[j]], py[picked[j]], pz[picked[j]])
@@ -346,9 +345,11 @@ def write_manifold(
             q = wp.vec3(px[best_i], py[best_i], pz[best_i])
             sep = wp.dot(nr, q - ref_point)
             picked_sep = wp.min(picked_sep, sep)
-            write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt, contact_soft)
-            written += 1
-    if deepest >= 0 and deepest_sep < picked_sep - 1.0e-4:
+            if sep <= margin:
+                write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
+                              contact_soft)
+                written += 1
+    if deepest >= 0 and deepest_sep < picked_sep - 1.0e-4 and deepest_sep <= margin:
         q = wp.vec3(px[deepest], py[deepest], pz[deepest])
         write_contact(m, s, world, p, 4, sa, sb, q - nr * (0.5 * deepest_sep), n_ab, deepest_sep, margin, dt,
                       contact_soft)
@@ -410,8 +411,11 @@ def collide_convex(
                     ix, iy, iz, ic = clip16(ix, iy, iz, ic, side, wp.dot(side, e0))
             # The rows take the reference face's normal, oriented from A to B.
             n_row = wp.where(use_a, nr, -nr)
+            # Slots on a basis of the A-to-B normal: when two faces tie and the reference flips
+            # from one shape to the other, each corner keeps its slot (and its warm start).
+            fu, fv = perp_basis(n_row)
             written = write_manifold(m, s, world, p, sa, sb, ix, iy, iz, ic, nr, wp.vec3(rx[0], ry[0], rz[0]),
-                                     n_row, margin, dt, contact_soft)
+                                     fu, fv, n_row, margin, dt, contact_soft)
     elif ac == 2 and bc == 2:
         a0 = wp.vec3(ax[0], ay[0], az[0])
         da = wp.vec3(ax[1], ay[1], az[1]) - a0
@@ -492,4 +496,5 @@ def collide_plane_convex(
                         px, py, pz = put(px, py, pz, hi, q)
     else:
         px, py, pz, count, _nf = feature(m, xb, sb, -n)
-    write_manifold(m, s, world, p, sa, sb, px, py, pz, count, n, p0, n, margin, dt, contact_soft)
+    fu, fv = perp_basis(n)
+    write_manifold(m, s, world, p, sa, sb, px, py, pz, count, n, p0, fu, fv, n, margin, dt, contact_soft)

@@ -7,8 +7,9 @@ the pair's margin are not written. The normal points from shape a (lower ShapeTy
 
 plane-sphere (1 feature), plane-capsule (2 ends), plane-box (8 corners), sphere-sphere (1),
 sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
-near-parallel pair), box-box (4 face points + 1 edge-edge: separating axes, incident-face
-clipping); every other convex pair (cylinders, hulls, capsule-box) through convex.py.
+near-parallel pair), box-box (separating axes; a face contact clips the incident face: 4
+diagonal extremes and the deepest point; an edge contact: 1); every other convex pair
+(cylinders, hulls, capsule-box) through convex.py.
 """
 
 import warp as wp
@@ -16,12 +17,13 @@ import warp as wp
 from .arrays import ModelArrays, Scratch
 from .broad_phase import shape_pose
 from .contacts import write_contact
-from .convex import closest_on_segment, collide_convex, collide_plane_convex
+from .convex import (clip16, closest_on_segment, collide_convex, collide_plane_convex, put, vec16,
+                     write_manifold)
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
-              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 4}
+              (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 5}
 # Pairs through the generic convex routine (convex.py): MPR and feature clipping, up to 4.
 CONVEX_PAIRS = ((SPHERE, CYLINDER), (SPHERE, HULL), (CAPSULE, CYLINDER), (CAPSULE, BOX), (CAPSULE, HULL),
                 (CYLINDER, CYLINDER), (CYLINDER, BOX), (CYLINDER, HULL), (BOX, HULL), (HULL, HULL))
@@ -196,37 +198,6 @@ def collide_sphere_sphere(
                          dt, contact_soft)
 
 
-vec8 = wp.types.vector(length=8, dtype=wp.float32)
-
-
-@wp.func
-def clip_polygon(px: vec8, py: vec8, pz: vec8, count: int, axis: wp.vec3, offset: float):
-    """Sutherland-Hodgman: the part of a convex polygon (count <= 8 points) with
-    dot(p, axis) <= offset."""
-    ox = vec8()
-    oy = vec8()
-    oz = vec8()
-    n = int(0)
-    for i in range(count):
-        j = (i + 1) % count
-        p = wp.vec3(px[i], py[i], pz[i])
-        q = wp.vec3(px[j], py[j], pz[j])
-        dp = wp.dot(p, axis) - offset
-        dq = wp.dot(q, axis) - offset
-        if dp <= 0.0 and n < 8:
-            ox[n] = p[0]
-            oy[n] = p[1]
-            oz[n] = p[2]
-            n += 1
-        if (dp <= 0.0) != (dq <= 0.0) and n < 8:
-            x = p + (q - p) * (dp / (dp - dq))
-            ox[n] = x[0]
-            oy[n] = x[1]
-            oz[n] = x[2]
-            n += 1
-    return ox, oy, oz, n
-
-
 @wp.func
 def box_face_contacts(
     m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, ref: wp.transform,
@@ -255,47 +226,26 @@ def box_face_contacts(
     e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
     e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
     c = ci + nk * inc_half[k]
-    px = vec8()
-    py = vec8()
-    pz = vec8()
+    px = vec16()
+    py = vec16()
+    pz = vec16()
     for v in range(4):
         sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
         sy = wp.where(v < 2, -1.0, 1.0)
-        corner = c + e1 * sx + e2 * sy
-        px[v] = corner[0]
-        py[v] = corner[1]
-        pz[v] = corner[2]
+        px, py, pz = put(px, py, pz, v, c + e1 * sx + e2 * sy)
     count = int(4)
     # Clip against the four side planes of the reference face.
     for t in range(2):
         a = (face + 1 + t) % 3
         u = wp.vec3(rr[0, a], rr[1, a], rr[2, a])
-        px, py, pz, count = clip_polygon(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
-        px, py, pz, count = clip_polygon(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
-    # Reduce the clipped polygon (up to 8 points; a slight yaw turns 4 corners into 8 points) to
-    # its extreme points along the reference face's diagonals: always 4 slots, each holding the
-    # same corner step after step, which their warm-start impulses rely on.
+        px, py, pz, count = clip16(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
+        px, py, pz, count = clip16(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
+    # Up to 8 points (a slight yaw turns 4 corners into 8); write_manifold keeps the extremes
+    # along the face's diagonals (and the deepest), each slot holding the same corner step after
+    # step, which their warm-start impulses rely on.
     fu = wp.vec3(rr[0, (face + 1) % 3], rr[1, (face + 1) % 3], rr[2, (face + 1) % 3])
     fv = wp.vec3(rr[0, (face + 2) % 3], rr[1, (face + 2) % 3], rr[2, (face + 2) % 3])
-    picked = wp.vec4i(-1, -1, -1, -1)
-    for slot in range(4):
-        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
-        best_i = int(-1)
-        best_d = float(-1.0e30)
-        for i in range(count):
-            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
-            if di > best_d:
-                best_d = di
-                best_i = i
-        for j in range(slot):
-            if picked[j] == best_i:
-                best_i = -1  # a degenerate polygon: one point serves two diagonals once
-        picked[slot] = best_i
-        if best_i >= 0:
-            q = wp.vec3(px[best_i], py[best_i], pz[best_i])
-            sep = wp.dot(nr, q - fc)
-            write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
-                          contact_soft)
+    write_manifold(m, s, world, p, sa, sb, px, py, pz, count, nr, fc, fu, fv, n_ab, margin, dt, contact_soft)
 
 
 @wp.func

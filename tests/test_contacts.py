@@ -227,3 +227,23 @@ def test_pyramid_of_15_boxes_stands(solver):
     q0 = model.state().body_q.numpy()[0]
     q, _ = run(model, 5.0, solver, iterations=PYRAMID_ITERATIONS.get(solver))[-1]
     assert np.linalg.norm(q[:, :3] - q0[:, :3], axis=1).max() < 0.01
+
+
+def test_box_pile_settles_on_device(device):
+    # scenes/box_pile.xml (the make-run demo) on every available device: after 3 s the 8 boxes
+    # have come to rest (every body slower than 1 cm/s) with the soft contacts' penetration under
+    # the 1 mm of the resting test, in every world alike (worlds are independent copies).
+    from .conftest import scene_path
+
+    model, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 3, device)
+    s = wpp.Solver(model)
+    state, control = model.state(), model.control()
+    s.step(state, state, control, model.timestep, steps=1500)
+    s.check()
+    qd = state.body_qd.numpy()
+    assert np.linalg.norm(qd[..., :3], axis=-1).max() < 0.01
+    for w in range(3):
+        assert s.contacts(w)["depth"].max() < 1e-3
+    q = state.body_q.numpy()
+    np.testing.assert_array_equal(q[0], q[1])
+    np.testing.assert_array_equal(q[0], q[2])
