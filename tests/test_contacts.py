@@ -107,11 +107,10 @@ def test_ramp_holds_below_and_slides_above_the_friction_angle(solver, theta):
     start = 0.1 * n
     model = scene([(ShapeType.BOX, (0.1, 0.1, 0.1), tuple(start), q, (0, 0, 0))], plane_quat=q, mu=mu)
     T = 1.0
-    # Holding on the ramp, Jacobi needs 40 iterations: at its default 20 the averaged sweep leaves
-    # static friction short of converged each step and the box creeps 1.3 mm in 1 s (0.6 at 40).
+    # Every solver at its default iterations (Jacobi's 20 leave a creep of 0.4 mm in 1 s while
+    # holding, measured; 40 leave 0.14 mm).
     holding = np.tan(theta) < mu
-    iterations = 40 if (holding and solver == wpp.SolverType.JACOBI) else None
-    qe, qde = run(model, T, solver, iterations=iterations)[-1]
+    qe, qde = run(model, T, solver)[-1]
     down = np.array([-np.cos(theta), 0.0, np.sin(theta)])  # slope direction, downhill is -down
     travelled = -(qe[0, :3] - start) @ down
     if holding:
@@ -161,9 +160,10 @@ def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
     from .test_stability import mechanical_energy
 
     model, _ = wpp.load_mjcf(scene_path("sphere_pile.xml"), 1, "cpu")
-    # Jacobi needs 80 iterations here: an 8-high column passes its load down one contact per
-    # sweep, and the averaged sweep moves each contact a fraction of its correction (at 20 the
-    # bottom sinks 3.4 mm, at 40 2.2 mm, at 80 1.9 mm).
+    # Jacobi gets 80 iterations here: an 8-high column passes its load down one contact per
+    # sweep, and the averaged sweep moves each contact a fraction of its correction. Measured,
+    # the deepest sphere-sphere overlap against the bound of 1.13 mm: 0.98 mm at 20 iterations
+    # (a thin margin), 1.41 mm at 40 (fails: the impacts of the landing column), 0.68 mm at 80.
     iterations = 80 if solver == wpp.SolverType.JACOBI else None
     s = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=iterations))
     state, control = model.state(), model.control()
@@ -202,15 +202,15 @@ def boxes(positions, h=0.1, mu=0.6):
 
 
 # Jacobi passes a stack's load down one contact per sweep and moves each contact a fraction of
-# its correction, so unconverged sweeps leave the stack compressed: the 10-stack's top sinks
-# 2.6 cm at 60 iterations, 1.6 cm at 100, 0.9 cm at 200; the 5-row pyramid holds at 60.
-STACK_ITERATIONS = {wpp.SolverType.JACOBI: 200}
-PYRAMID_ITERATIONS = {wpp.SolverType.JACOBI: 60}
+# its correction, so unconverged sweeps leave the stack compressed: the 10-stack's top moves
+# 1.5 cm in 10 s at its default 20 iterations, 5.8 mm at 60, 2.7 mm at 200 (measured); the
+# 5-row pyramid holds at the default 20 (3.6 mm; 1.3 mm at 60).
+STACK_ITERATIONS = {wpp.SolverType.JACOBI: 60}
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
 def test_stack_of_10_boxes_stands_10_s(solver):
-    # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm (Jacobi: 200
+    # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm (Jacobi: 60
     # iterations, see STACK_ITERATIONS).
     model = boxes([(0.0, 0.0, 0.1 + 0.2 * i) for i in range(10)])
     q0 = model.state().body_q.numpy()[0]
@@ -221,11 +221,11 @@ def test_stack_of_10_boxes_stands_10_s(solver):
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
 def test_pyramid_of_15_boxes_stands(solver):
     # Rows of 5, 4, 3, 2, 1 boxes, 2 mm apart: every box stays within 1 cm of where it started
-    # over 5 s (Jacobi: 60 iterations, see STACK_ITERATIONS).
+    # over 5 s, every solver at its default iterations.
     pos = [(-0.4 + 0.1 * r + 0.202 * i, 0.0, 0.1 + 0.2 * r) for r in range(5) for i in range(5 - r)]
     model = boxes(pos)
     q0 = model.state().body_q.numpy()[0]
-    q, _ = run(model, 5.0, solver, iterations=PYRAMID_ITERATIONS.get(solver))[-1]
+    q, _ = run(model, 5.0, solver)[-1]
     assert np.linalg.norm(q[:, :3] - q0[:, :3], axis=1).max() < 0.01
 
 

@@ -130,7 +130,9 @@ def soft_step(hertz: float, zeta: float, dt: float) -> wp.vec3:
 MAX_GRAPHS = 16
 
 # AUTO broad phase: sweep and prune from this many bounded shapes per world, all-pairs below.
-SAP_MIN_SHAPES = 24
+# Measured on piles of n spheres at 256 worlds (SAP / all-pairs throughput): 0.92 at 16, 0.94
+# at 24, 1.05 at 32, 1.64 at 64 (bench/RESULTS.md).
+SAP_MIN_SHAPES = 32
 
 # The CPU threads are used when a call has at least this many world-steps (worlds x steps).
 # Measured on chain5 (2 cores): one step per call, 2 threads tie 1 at 32 worlds and gain 1.4x at
