@@ -238,9 +238,19 @@ def test_box_pile_settles_on_device(device):
     model, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 3, device)
     s = wpp.Solver(model)
     state, control = model.state(), model.control()
-    s.step(state, state, control, model.timestep, steps=1500)
+    s.step(state, state, control, model.timestep, steps=1499)
+    v0 = state.body_qd.numpy()[..., :3].astype(np.float64)
+    s.step(state, state, control, model.timestep)
     s.check()
     qd = state.body_qd.numpy()
+    # Momentum balance of the whole pile over the last step: the contact forces (box-box ones
+    # cancel in pairs) equal dp/dt - M g, to the float32 round-off of the 628 N sum (1e-7
+    # relative per operation; measured 4e-5 N, bound 1e-3 N).
+    mass = model.body_mass.numpy()[0].astype(np.float64)
+    dp = (mass[:, None] * (qd[..., :3] - v0)).sum(axis=1) / model.timestep
+    f = s.contact_forces()[:, :, :3].sum(axis=1)
+    np.testing.assert_allclose(f, dp - mass.sum() * np.array([0.0, 0.0, -G]), atol=1e-3)
+    assert abs(f[0, 2] / (mass.sum() * G) - 1.0) < 0.01  # at rest: the weight
     assert np.linalg.norm(qd[..., :3], axis=-1).max() < 0.01
     for w in range(3):
         assert s.contacts(w)["depth"].max() < 1e-3
