@@ -140,7 +140,7 @@ def begin_contacts(s: Scratch, world: int):
 @wp.func
 def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, colored: bool):
     """After the narrow phase: record the demand, count the constraints on each body (the
-    Jacobi weight) and, for colored Gauss-Seidel, order the contacts by color (greedy: the
+    Jacobi weight; a contact counts once, see solve.jacobi_weight) and, for colored Gauss-Seidel, order the contacts by color (greedy: the
     lowest color neither dynamic body has yet; a color's contacts share no dynamic body)."""
     s.contact_demand[world] = wp.max(s.contact_demand[world], s.contact_count[world])
     s.pair_demand[world] = wp.max(s.pair_demand[world], s.broad_count[world])
@@ -155,7 +155,7 @@ def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, col
             b = wp.where(side == 0, r.body_a, r.body_b)
             if b >= 0:
                 if m.body_inv_mass[world, b] > 0.0:
-                    s.body_load[world, b] = s.body_load[world, b] + 3
+                    s.body_load[world, b] = s.body_load[world, b] + 1
     if colored:
         per_color = wp.vector(0, length=32, dtype=int)
         for k in range(count):

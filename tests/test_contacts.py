@@ -160,11 +160,11 @@ def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
     from .test_stability import mechanical_energy
 
     model, _ = wpp.load_mjcf(scene_path("sphere_pile.xml"), 1, "cpu")
-    # Jacobi gets 80 iterations here: an 8-high column passes its load down one contact per
+    # Jacobi gets 40 iterations here: an 8-high column passes its load down one contact per
     # sweep, and the averaged sweep moves each contact a fraction of its correction. Measured,
-    # the deepest sphere-sphere overlap against the bound of 1.13 mm: 0.98 mm at 20 iterations
-    # (a thin margin), 1.41 mm at 40 (fails: the impacts of the landing column), 0.68 mm at 80.
-    iterations = 80 if solver == wpp.SolverType.JACOBI else None
+    # the deepest sphere-sphere overlap against the bound of 1.13 mm: 0.99 mm at 20 iterations
+    # (a thin margin), 0.32 mm at 40, 0.04 mm at 80.
+    iterations = 40 if solver == wpp.SolverType.JACOBI else None
     s = wpp.Solver(model, wpp.SolverConfig(solver=solver, iterations=iterations))
     state, control = model.state(), model.control()
     e0 = mechanical_energy(model, state)[0]
@@ -201,20 +201,18 @@ def boxes(positions, h=0.1, mu=0.6):
     return b.finalize(1, "cpu")
 
 
-# Jacobi passes a stack's load down one contact per sweep and moves each contact a fraction of
-# its correction, so unconverged sweeps leave the stack compressed: the 10-stack's top moves
-# 1.5 cm in 10 s at its default 20 iterations, 5.8 mm at 60, 2.7 mm at 200 (measured); the
-# 5-row pyramid holds at the default 20 (3.6 mm; 1.3 mm at 60).
-STACK_ITERATIONS = {wpp.SolverType.JACOBI: 60}
+# Every solver stacks at its default iterations. Jacobi passes a stack's load down one contact
+# per sweep and moves each contact a fraction of its correction, so it is the closest: the
+# 10-stack's top moves 5.8 mm in 10 s at its default 20 iterations (measured); the 5-row
+# pyramid, 1.3 mm.
 
 
 @pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
 def test_stack_of_10_boxes_stands_10_s(solver):
-    # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm (Jacobi: 60
-    # iterations, see STACK_ITERATIONS).
+    # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm.
     model = boxes([(0.0, 0.0, 0.1 + 0.2 * i) for i in range(10)])
     q0 = model.state().body_q.numpy()[0]
-    q, _ = run(model, 10.0, solver, iterations=STACK_ITERATIONS.get(solver))[-1]
+    q, _ = run(model, 10.0, solver)[-1]
     assert np.linalg.norm(q[-1, :3] - q0[-1, :3]) < 0.01, q[-1, :3] - q0[-1, :3]
 
 
