@@ -148,7 +148,6 @@ def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, col
     row0 = contact_row0(s)
     for b in range(body_count):
         s.body_load[world, b] = m.body_joint_load[b]
-        s.body_color[world, b] = 0
     for k in range(count):
         r = s.rows[world, row0 + 3 * k]
         for side in range(2):
@@ -157,6 +156,8 @@ def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, col
                 if m.body_inv_mass[world, b] > 0.0:
                     s.body_load[world, b] = s.body_load[world, b] + 1
     if colored:
+        for b in range(body_count):
+            s.body_color[world, b] = 0
         per_color = wp.vector(0, length=32, dtype=int)
         for k in range(count):
             r = s.rows[world, row0 + 3 * k]

@@ -196,8 +196,9 @@ class Solver:
         s.contact_point = z((W, C), wp.vec3)
         s.contact_normal = z((W, C), wp.vec3)
         s.contact_sep = z((W, C), float)
-        s.contact_order = z((W, C), int)
-        s.contact_color = z((W, C if c.solver == SolverType.COLORED_GS else 0), int)
+        colored = c.solver == SolverType.COLORED_GS  # only colored GS orders its contacts
+        s.contact_order = z((W, C if colored else 0), int)
+        s.contact_color = z((W, C if colored else 0), int)
         s.contact_count = z(W, int)
         s.prev_key = z((W, C), int)
         s.prev_lam = z((W, 3 * C), float)
@@ -205,7 +206,7 @@ class Solver:
         s.pair_prev = wp.full((W, P if has_contacts else 0), -1, dtype=int, device=dev)
         s.contact_demand = z(W, int)
         s.pair_demand = z(W, int)
-        s.body_color = z((W, B), int)
+        s.body_color = z((W, B if colored else 0), int)
         self.scratch = s
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
         threads = 1 if not dev.is_cpu else min(W, self.config.threads or os.cpu_count() or 1)
