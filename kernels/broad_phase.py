@@ -25,10 +25,11 @@ and records its demand, it never writes past the buffer.
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
+from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
+                        SHAPE_PLANE as PLANE, SHAPE_SPHERE as SPHERE)
 from .constants import FLAG_PAIR_OVERFLOW
 from .joint_rows import body_pose
 
-PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 
 
 @wp.func
@@ -115,7 +116,8 @@ def broad_planes(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transfo
         sb = m.pair_b[p]
         xa = shape_pose(m, body_q, world, sa)
         n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-        c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
+        # The AABB is symmetric about the shape origin: its center is that origin.
+        c = 0.5 * (s.aabb_lo[world, sb] + s.aabb_hi[world, sb])
         gap = wp.dot(n, c - wp.transform_get_translation(xa)) - m.shape_radius[sb]
         if gap <= s.shape_margin[world, sa] + s.shape_margin[world, sb]:
             push_pair(s, world, p)

@@ -9,6 +9,9 @@ JOINT_SLIDE = wp.constant(2)
 JOINT_HINGE = wp.constant(3)
 JOINT_FIXED = wp.constant(4)
 
+# Shape types (values match warpphys.types.ShapeType; a pair is ordered lower type first).
+SHAPE_PLANE, SHAPE_SPHERE, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_BOX, SHAPE_HULL = 0, 1, 2, 3, 4, 5
+
 # Solver sweeps (values match warpphys.types.SolverType).
 SOLVER_JACOBI = 0
 SOLVER_COLORED_GS = 1

@@ -19,11 +19,12 @@ from clipping the shapes' support features.
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
+from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
+                        SHAPE_HULL as HULL, SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
 from .contacts import write_contact
 from .math import perp_basis
 
-PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 MPR_ITERATIONS = 40
 MPR_TOLERANCE = wp.constant(1.0e-6)  # [m] portal progress below which MPR stops
 

@@ -15,13 +15,14 @@ diagonal extremes and the deepest point; an edge contact: 1); every other convex
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
+from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
+                        SHAPE_HULL as HULL, SHAPE_PLANE as PLANE, SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
 from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_plane_convex, put, vec16,
                      write_manifold)
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
-PLANE, SPHERE, CAPSULE, CYLINDER, BOX, HULL = 0, 1, 2, 3, 4, 5
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
               (SPHERE, CAPSULE): 1, (SPHERE, BOX): 1, (CAPSULE, CAPSULE): 2, (BOX, BOX): 5}
 # Pairs through the generic convex routine (convex.py): MPR and feature clipping, up to 4.

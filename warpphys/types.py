@@ -72,12 +72,12 @@ class BroadPhase(enum.IntEnum):
 class ShapeType(enum.IntEnum):
     """Collision shape. The order is the canonical order of a pair (lower type first)."""
 
-    PLANE = 0
-    SPHERE = 1
-    CAPSULE = 2
-    CYLINDER = 3
-    BOX = 4
-    HULL = 5
+    PLANE = kc.SHAPE_PLANE
+    SPHERE = kc.SHAPE_SPHERE
+    CAPSULE = kc.SHAPE_CAPSULE
+    CYLINDER = kc.SHAPE_CYLINDER
+    BOX = kc.SHAPE_BOX
+    HULL = kc.SHAPE_HULL
 
 
 @dataclass(frozen=True)
