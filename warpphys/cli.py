@@ -40,6 +40,17 @@ _nonneg_int = _number(int, 0, True, "an integer >= 0")
 _positive_float = _number(float, 0.0, False, "a positive number")
 
 
+def _world_list(text: str) -> list:
+    """argparse type: comma-separated world indices >= 0 (range checked once the run is built)."""
+    try:
+        out = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated world indices, got {text!r}") from None
+    if any(i < 0 for i in out):
+        raise argparse.ArgumentTypeError(f"expected world indices >= 0, got {text!r}")
+    return out
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         # One line and exit status 2, no usage dump.
@@ -66,6 +77,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="broad phase of the bounded shapes (auto: by shape count)")
     r.add_argument("--contact-capacity", type=_nonneg_int, default=None,
                    help="contacts per world the buffer holds (the scene's default)")
+    r.add_argument("--rerun", default=None, metavar="FILE.rrd",
+                   help="record the --view-worlds to a rerun file (shapes, poses, contacts, plots)")
+    r.add_argument("--rerun-spawn", action="store_true", help="stream the recording to a spawned rerun viewer")
+    r.add_argument("--view-worlds", type=_world_list, default=None, metavar="I,J,...",
+                   help="worlds to record with --rerun / --usd-out (0; --usd-out writes the first)")
+    r.add_argument("--usd-out", default=None, metavar="FILE.usda",
+                   help="write the trajectory of the first --view-worlds world as a USD stage")
     i = sub.add_parser("inspect", help="print a scene's bodies, joints, shapes, pair types and the"
                                        " stages a step compiles")
     i.add_argument("scene", nargs="?", default=None, help="MJCF file or embedded scene; omitted: chain5")
@@ -83,7 +101,13 @@ def _device(name: str):
 def chunk_size(args) -> int:
     """Steps per Solver.step call: one recording interval, or up to 100 steps, run inside one
     launch per thread."""
-    return args.record_every if args.out is not None else min(args.steps, 100)
+    return args.record_every if args.out is not None or _viewing(args) else min(args.steps, 100)
+
+
+def _viewing(args) -> bool:
+    """A --rerun, --rerun-spawn or --usd-out recording is asked for."""
+    return bool(getattr(args, "rerun", None) or getattr(args, "rerun_spawn", False)
+                or getattr(args, "usd_out", None))
 
 
 def _load(scene, world_count: int, device):
@@ -184,6 +208,10 @@ def run(args) -> dict:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
             raise WarpphysError(f"--out {args.out}: directory {out_dir} does not exist")
+    if _viewing(args) or getattr(args, "view_worlds", None) is not None:
+        from .record import RunRecording, check_view_options
+
+        view_worlds = check_view_options(args, model.world_count)
     dt = float(args.dt) if args.dt is not None else model.timestep
     solver_type = SolverType.from_cli(args.solver)
     cfg = {"solver": solver_type}
@@ -209,6 +237,10 @@ def run(args) -> dict:
     # .numpy() of a CPU array is a view of live memory: copy each frame.
     frames = [state.body_q.numpy().copy()] if record else []
     times = [0.0] if record else []
+    # Recording for viewing (rerun, USD) is timed apart from the stepping: record_s.
+    viewer = RunRecording(model, args, view_worlds, dt * chunk) if _viewing(args) else None
+    if viewer is not None:
+        viewer.log(state, None, 0.0, 0)
     wall = 0.0
     done = 0
     while done < args.steps:
@@ -221,6 +253,10 @@ def run(args) -> dict:
         if record and n == chunk:
             frames.append(state.body_q.numpy().copy())
             times.append(done * dt)
+        if viewer is not None and n == chunk:
+            viewer.log(state, solver, done * dt, done)
+    if viewer is not None:
+        viewer_fields = viewer.close()
     solver.check()
     contacts = {}
     if solver.contact_capacity:
@@ -245,6 +281,8 @@ def run(args) -> dict:
                  body_q=np.stack(frames).astype(np.float32),
                  body_names=np.asarray(model.body_names))
         summary["out"] = args.out
+    if viewer is not None:
+        summary.update(viewer_fields)
     return summary
 
 
@@ -274,6 +312,10 @@ def main(argv=None) -> int:
               f" {summary['penetration_max_m'] * 1e3:.3f} mm")
     if "out" in summary:
         print(f"wrote {summary['out']}")
+    if "record_s" in summary:
+        what = [f"{summary['rerun']} (worlds {','.join(map(str, summary['view_worlds']))})"] if "rerun" in summary else []
+        what += [f"{summary['usd_out']} (world {summary['view_worlds'][0]})"] if "usd_out" in summary else []
+        print(f"recorded {', '.join(what) or 'to the viewer'} in {summary['record_s']:.3f} s, apart from stepping")
     if args.json:
         print(json.dumps(summary))
     return 0
