@@ -1,0 +1,99 @@
+"""Conformance report: what an importer did with every attribute and schema of a scene file.
+
+One design for every importer (USD today, MJCF later): an entry names where the item came from
+(a USD prim path or an MJCF element), the item (an attribute, relationship or applied API
+schema), a ``Status`` and a detail saying how it was converted or why it was ignored. Nothing an
+importer reads or skips goes unlisted, so a scene never loses authored physics silently;
+``check_strict`` turns any IGNORED entry into a one-line SceneError.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from .errors import SceneError
+
+
+class Status(enum.Enum):
+    """What the importer did with one authored item."""
+
+    HONOURED = "honoured"    # simulated as the schema defines it
+    CONVERTED = "converted"  # simulated, mapped onto something the engine has (the detail says how)
+    IGNORED = "ignored"      # not simulated (the detail says why)
+
+
+@dataclass(frozen=True)
+class Entry:
+    source: str  # USD prim path (or MJCF element) the item is authored on
+    name: str  # attribute / relationship name, or applied API schema / prim type
+    status: Status
+    detail: str  # how it was honoured or converted, or why it was ignored
+
+    def line(self) -> str:
+        return f"{self.status.value:9s} {self.source} {self.name}: {self.detail}"
+
+
+class ConformanceReport:
+    """Ordered entries, at most one per (source, name): the first verdict stands, except that a
+    later IGNORED replaces an earlier HONOURED / CONVERTED (an importer that first reads an item
+    and later finds it cannot use it must not report it as simulated)."""
+
+    def __init__(self, file: str):
+        self.file = file
+        self._entries: dict = {}
+        # Extra outputs importers hand back beside the model (e.g. USD drive targets by joint).
+        self.joint_targets: dict = {}
+
+    def add(self, source: str, name: str, status: Status, detail: str) -> None:
+        key = (str(source), str(name))
+        old = self._entries.get(key)
+        if old is None or (status == Status.IGNORED and old.status != Status.IGNORED):
+            self._entries[key] = Entry(key[0], key[1], Status(status), str(detail))
+
+    def honoured(self, source, name, detail="") -> None:
+        self.add(source, name, Status.HONOURED, detail)
+
+    def converted(self, source, name, detail) -> None:
+        self.add(source, name, Status.CONVERTED, detail)
+
+    def ignored(self, source, name, detail) -> None:
+        self.add(source, name, Status.IGNORED, detail)
+
+    def has(self, source, name) -> bool:
+        return (str(source), str(name)) in self._entries
+
+    def get(self, source, name) -> Entry | None:
+        return self._entries.get((str(source), str(name)))
+
+    @property
+    def entries(self) -> list:
+        return list(self._entries.values())
+
+    def of(self, status: Status) -> list:
+        return [e for e in self._entries.values() if e.status == status]
+
+    def __iter__(self):
+        return iter(self._entries.values())
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def counts(self) -> dict:
+        return {s: len(self.of(s)) for s in Status}
+
+    def lines(self) -> list:
+        """Text lines: a summary, then one line per entry (status, source, name: detail)."""
+        c = self.counts()
+        head = (f"conformance report for {self.file}: {len(self)} items, "
+                + ", ".join(f"{c[s]} {s.value}" for s in Status))
+        return [head] + ["  " + e.line() for e in self._entries.values()]
+
+    def check_strict(self) -> None:
+        """Raise one SceneError line if anything was ignored (``--strict``)."""
+        bad = self.of(Status.IGNORED)
+        if bad:
+            first = bad[0]
+            more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+            raise SceneError(f"{self.file}: strict mode: {len(bad)} authored item(s) ignored; first: "
+                             f"{first.source} {first.name}: {first.detail}{more}")
