@@ -62,7 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="step a scene over many worlds and report throughput")
     r.add_argument("scene", nargs="?", default=None,
-                   help="MJCF file (.xml) or an embedded scene (chain5, box_pile); omitted: chain5")
+                   help="MJCF file (.xml), USD stage (.usd, .usda, .usdc) or an embedded scene (chain5,"
+                        " box_pile); omitted: chain5")
+    r.add_argument("--strict", action="store_true",
+                   help="USD scenes: fail if the conformance report lists anything as ignored")
     r.add_argument("--worlds", type=_positive_int, default=1024, help="number of worlds N (1024)")
     r.add_argument("--steps", type=_positive_int, default=1000, help="steps S (1000)")
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
@@ -86,7 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the trajectory of the first --view-worlds world as a USD stage")
     i = sub.add_parser("inspect", help="print a scene's bodies, joints, shapes, pair types and the"
                                        " stages a step compiles")
-    i.add_argument("scene", nargs="?", default=None, help="MJCF file or embedded scene; omitted: chain5")
+    i.add_argument("scene", nargs="?", default=None,
+                   help="MJCF file, USD stage or embedded scene; omitted: chain5")
+    i.add_argument("--strict", action="store_true",
+                   help="USD scenes: fail if the conformance report lists anything as ignored")
     return p
 
 
@@ -110,18 +116,29 @@ def _viewing(args) -> bool:
                 or getattr(args, "usd_out", None))
 
 
-def _load(scene, world_count: int, device):
+def _load(scene, world_count: int, device, strict: bool = False):
+    return _load_with_report(scene, world_count, device, strict)[:2]
+
+
+def _load_with_report(scene, world_count: int, device, strict: bool = False):
+    """(name, model, report): report is the USD importer's ConformanceReport, None for MJCF."""
     from .default_scene import EMBEDDED
     from .mjcf import load_mjcf
+    from .usd import USD_SUFFIXES
 
     if scene is None:
         scene = "chain5"
     if scene in EMBEDDED and not os.path.exists(scene):
-        return f"<embedded {scene}>", load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True)[0]
+        return f"<embedded {scene}>", load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True)[0], None
+    if scene.lower().endswith(USD_SUFFIXES):
+        from .usd import load_usd
+
+        model, report = load_usd(scene, world_count, device, strict=strict)
+        return scene, model, report
     if not scene.lower().endswith(".xml"):
-        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml) or an embedded"
-                            f" scene ({', '.join(EMBEDDED)})")
-    return scene, load_mjcf(scene, world_count, device, is_xml=False)[0]
+        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml), USD"
+                            f" ({', '.join(USD_SUFFIXES)}) or an embedded scene ({', '.join(EMBEDDED)})")
+    return scene, load_mjcf(scene, world_count, device, is_xml=False)[0], None
 
 
 def inspect(args) -> str:
@@ -132,7 +149,7 @@ def inspect(args) -> str:
     from .kernels.constants import JOINT_BASE_ROWS
     from .types import JointType, SolverType
 
-    name, model = _load(args.scene, 1, "cpu")
+    name, model, report = _load_with_report(args.scene, 1, "cpu", getattr(args, "strict", False))
     f = model.features
     lines = [f"scene {name}: {model.body_count} bodies, {model.joint_count} joints,"
              f" {len(model.shapes)} shapes, dt {model.timestep:g} s"]
@@ -192,6 +209,8 @@ def inspect(args) -> str:
     lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
     if kernel.pair_routines:
         lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
+    if report is not None:
+        lines.extend(report.lines())
     return "\n".join(lines)
 
 
@@ -203,7 +222,7 @@ def run(args) -> dict:
     from .types import BroadPhase, SolverType
 
     device = _device(args.device)
-    scene_name, model = _load(args.scene, args.worlds, device)
+    scene_name, model = _load(args.scene, args.worlds, device, getattr(args, "strict", False))
     if args.out is not None:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):

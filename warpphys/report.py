@@ -87,7 +87,8 @@ class ConformanceReport:
         c = self.counts()
         head = (f"conformance report for {self.file}: {len(self)} items, "
                 + ", ".join(f"{c[s]} {s.value}" for s in Status))
-        return [head] + ["  " + e.line() for e in self._entries.values()]
+        # Grouped by prim (stable: an importer's order within a prim is kept).
+        return [head] + ["  " + e.line() for e in sorted(self._entries.values(), key=lambda e: e.source)]
 
     def check_strict(self) -> None:
         """Raise one SceneError line if anything was ignored (``--strict``)."""
