@@ -49,9 +49,10 @@ def compile_mjcf(source: str, is_xml: bool | None = None):
 
 
 _JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: JointType.HINGE}
-# mjtGeom -> ShapeType (plane 0, sphere 2, capsule 3, cylinder 5, box 6, mesh 7 as its hull).
-_GEOM_MAP = {0: ShapeType.PLANE, 2: ShapeType.SPHERE, 3: ShapeType.CAPSULE, 5: ShapeType.CYLINDER,
-             6: ShapeType.BOX, 7: ShapeType.HULL}
+# mjtGeom -> ShapeType (plane 0, sphere 2, capsule 3, ellipsoid 4, cylinder 5, box 6, mesh 7 as
+# its hull).
+_GEOM_MAP = {0: ShapeType.PLANE, 2: ShapeType.SPHERE, 3: ShapeType.CAPSULE, 4: ShapeType.ELLIPSOID,
+             5: ShapeType.CYLINDER, 6: ShapeType.BOX, 7: ShapeType.HULL}
 
 
 def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:

@@ -78,6 +78,7 @@ class ShapeType(enum.IntEnum):
     CYLINDER = kc.SHAPE_CYLINDER
     BOX = kc.SHAPE_BOX
     HULL = kc.SHAPE_HULL
+    ELLIPSOID = kc.SHAPE_ELLIPSOID
 
 
 @dataclass(frozen=True)

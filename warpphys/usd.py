@@ -80,6 +80,8 @@ def _schema_family(name: str) -> str | None:
     """'UsdPhysics' or a foreign schema's description for an attribute / schema name, else None."""
     low = name.lower()
     head = low.split(":", 1)[0]
+    if head == "state" and ":physics:" in low:
+        return "PhysxSchema joint state (PhysxJointStateAPI)"
     if head == "physics" or ":physics:" in low or low.endswith(":physics") or low.startswith("physics"):
         return "UsdPhysics"
     for prefix, what in _FOREIGN.items():
@@ -325,6 +327,10 @@ class _Importer:
     def bodies(self):
         UsdPhysics = self.UsdPhysics
         self.body_prims = [p for p in self.prims if p.HasAPI(UsdPhysics.RigidBodyAPI)]
+        if not self.body_prims:
+            n = sum(p.HasAPI(UsdPhysics.CollisionAPI) for p in self.prims)
+            raise SceneError(f"{self.path}: no prim has PhysicsRigidBodyAPI ({n} collider(s) found): nothing to"
+                             " simulate; apply PhysicsRigidBodyAPI to the prims that move")
         self.body_index = {p.GetPath(): i for i, p in enumerate(self.body_prims)}
         self.body_static = []
         self.body_frame = []  # (R (3, 3), t (3,)) world pose of the body frame [m]
@@ -419,6 +425,8 @@ class _Importer:
                         size=np.zeros(3), verts=verts)
         supported = {"Cube": ShapeType.BOX, "Sphere": ShapeType.SPHERE, "Capsule": ShapeType.CAPSULE,
                      "Cylinder": ShapeType.CYLINDER, "Plane": ShapeType.PLANE}
+        for a in ("PhysicsMeshCollisionAPI", "physics:approximation"):
+            self.mark(p, a, Status.HONOURED, f"applies to meshes only: the {kind} is simulated as authored")
         if kind not in supported:
             self.mark(p, "PhysicsCollisionAPI", Status.IGNORED,
                       f"a {kind or 'typeless'} prim has no engine shape (supported: Cube, Sphere, Capsule,"
@@ -683,8 +691,9 @@ class _Importer:
                   "the joined bodies collide" if coll else "the joined bodies do not collide")
         for a in ("physics:breakForce", "physics:breakTorque"):
             v = float(self.value(p, a, float("inf")))
-            self.mark(p, a, Status.IGNORED if np.isfinite(v) else Status.HONOURED,
-                      f"{v:g}: joints never break in the engine" if np.isfinite(v) else "unbreakable")
+            breaks = v < 1e30  # FLT_MAX (3.4e38) is how tools write "unbreakable"
+            self.mark(p, a, Status.IGNORED if breaks else Status.HONOURED,
+                      f"{v:g}: joints never break in the engine" if breaks else "unbreakable")
         self.mark(p, "physics:excludeFromArticulation", Status.HONOURED,
                   "every joint is a maximal-coordinate constraint here")
         spec = dict(prim=p, name=name, b0=ends[0][0], b1=ends[1][0], X0=ends[0][1:], X1=ends[1][1:],
@@ -769,6 +778,9 @@ class _Importer:
         self.mark(p, pre + "stiffness", Status.HONOURED, f"target_ke = {ke * f_k:g} {'N m/rad' if ang else 'N/m'}")
         self.mark(p, pre + "damping", Status.HONOURED, f"target_kd = {kd * f_k:g} {'N m s/rad' if ang else 'N s/m'}")
         for nm, v, ctl in (("targetPosition", tq * f_x, "joint_target_q"), ("targetVelocity", tv * f_x, "joint_target_qd")):
+            if v == 0.0:
+                self.mark(p, pre + nm, Status.HONOURED, f"0: Control.{ctl}'s default")
+                continue
             self.mark(p, pre + nm, Status.CONVERTED, f"{v:g} {'rad' if ang else 'm'}{'/s' if 'Vel' in nm else ''}: the"
                       f" engine reads it from Control.{ctl}; returned in report.joint_targets")
         if np.isfinite(fmax):
@@ -1061,6 +1073,8 @@ class _Importer:
                     continue
                 if why:
                     detail = why
+                elif fam == "UsdPhysics" and what == "attribute" and not p.GetPrimDefinition().GetPropertyDefinition(n):
+                    detail = "custom attribute in the physics namespace (no schema usd-core knows defines it)"
                 elif fam == "UsdPhysics":
                     detail = f"UsdPhysics {what} not supported by warpphys"
                 else:
