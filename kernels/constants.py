@@ -9,8 +9,10 @@ JOINT_SLIDE = wp.constant(2)
 JOINT_HINGE = wp.constant(3)
 JOINT_FIXED = wp.constant(4)
 
-# Shape types (values match warpphys.types.ShapeType; a pair is ordered lower type first).
+# Shape types (values match warpphys.types.ShapeType; a pair is ordered lower type first). New
+# types are appended, so existing codes (and the pair order of existing scenes) never change.
 SHAPE_PLANE, SHAPE_SPHERE, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_BOX, SHAPE_HULL = 0, 1, 2, 3, 4, 5
+SHAPE_ELLIPSOID = 6
 
 # Solver sweeps (values match warpphys.types.SolverType).
 SOLVER_JACOBI = 0

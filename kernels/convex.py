@@ -1,4 +1,5 @@
-"""Contacts of any two convex shapes without an analytic routine (cylinders, hulls, capsule-box):
+"""Contacts of any two convex shapes without an analytic routine (cylinders, hulls, ellipsoids,
+capsule-box):
 support mappings, Minkowski Portal Refinement for the normal and the separation, and a manifold
 from clipping the shapes' support features.
 
@@ -8,6 +9,23 @@ from clipping the shapes' support features.
    margin into a penetration margin - d of the grown pair, so one routine gives the signed
    separation for touching and for speculative (still apart) contacts: sep = margin - depth.
    The contact normal from A to B is -n_D.
+   MPR's normal is D's at the point where the ray from c_B - c_A through the origin leaves D,
+   not at the boundary point nearest the origin; the two agree on flat features but differ on a
+   curved one (an ellipsoid). For pairs with an ellipsoid the normal is refined by re-running
+   MPR from an interior point on the origin's far side along the last normal: on a patch of
+   curvature radius rho at depth d this contracts the normal's error by d / rho per round,
+   down to the portal's own accuracy (a portal triangle whose chord lies within the 1e-6 m
+   tolerance of a surface of radius rho spans ~sqrt(8 rho 1e-6) and tilts by up to its size
+   over rho: ~3e-3 rad at rho = 0.5 m). A pair of two smooth shapes (ellipsoid with sphere or
+   ellipsoid) then takes Newton steps on the support function: the penetration normal u
+   minimizes h_D(u) = max_D u.x over unit u, whose gradient on the sphere is the tangential
+   part of the support point and whose Hessian (the curvature-radius tensor minus h) is
+   positive definite there; a few steps reach float32 round-off. Against a shape with edges
+   h_D has kinks; the pair is refined the same way where the other shape's support along the
+   normal is a point (a box corner, a cylinder's rim point, a capsule's end), on the circle of
+   normals perpendicular to the segment where it is a segment (a box edge, a capsule's or a
+   cylinder's side line: h_D is smooth along that circle), and not at all where it is a face
+   (the manifold below takes the face normal) or for hulls (MPR's normal is kept).
 2. Manifold: each shape's support feature along the normal (a box or hull face, a cylinder's
    cap or side line, a capsule's side line, a sphere's point). The best-aligned face is the
    reference; the other feature is clipped to its side planes (Sutherland-Hodgman), and each
@@ -20,13 +38,23 @@ import warp as wp
 
 from .arrays import ModelArrays, Scratch
 from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
-                        SHAPE_HULL as HULL, SHAPE_SPHERE as SPHERE)
+                        SHAPE_ELLIPSOID as ELLIPSOID, SHAPE_HULL as HULL, SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
 from .contacts import write_contact
 from .math import perp_basis
 
 MPR_ITERATIONS = 40
 MPR_TOLERANCE = wp.constant(1.0e-6)  # [m] portal progress below which MPR stops
+# Normal refinement rounds for pairs with a curved (ellipsoid) shape; each contracts the
+# normal's error by depth / curvature radius (~0.1 for a 1 cm margin on a 10 cm ellipsoid), and
+# the loop stops once the normal moves less than NORMAL_TOLERANCE [rad].
+REFINE_ROUNDS = 6
+NORMAL_TOLERANCE = wp.constant(1.0e-7)
+NEWTON_ROUNDS = 4
+NEWTON_STEP = wp.constant(1.0e-3)  # [rad] finite-difference step of the Hessian
+# A normal within this sine of a kink of h_D (a box edge or face, a cylinder's side or cap, a
+# capsule's side) is taken as on it; MPR's refined normal is within ~3e-3 rad of the true one.
+KINK = wp.constant(0.02)
 
 vec16 = wp.types.vector(length=16, dtype=wp.float32)
 
@@ -42,6 +70,17 @@ def unit_or(d: wp.vec3, fallback: wp.vec3):
     if n > 1.0e-12:
         return d / n
     return fallback
+
+
+@wp.func
+def ellipsoid_support_local(r: wp.vec3, d: wp.vec3):
+    """Point of the ellipsoid of semi-axes ``r`` (its own frame) farthest along ``d``:
+    diag(r^2) d / |diag(r) d|, where the outward normal diag(r^-2) p is parallel to d."""
+    rd = wp.vec3(r[0] * d[0], r[1] * d[1], r[2] * d[2])
+    ln = wp.length(rd)
+    if ln < 1.0e-12:
+        return wp.vec3(0.0, 0.0, r[2])
+    return wp.vec3(r[0] * rd[0], r[1] * rd[1], r[2] * rd[2]) / ln
 
 
 @wp.func
@@ -61,6 +100,8 @@ def support_local(m: ModelArrays, k: int, d: wp.vec3):
         return out
     if t == BOX:
         return wp.vec3(sign_of(d[0]) * size[0], sign_of(d[1]) * size[1], sign_of(d[2]) * size[2])
+    if t == ELLIPSOID:
+        return ellipsoid_support_local(size, d)
     # Hull: the vertex with the largest projection.
     start = m.shape_vert_start[k]
     best = m.hull_vert[start]
@@ -93,6 +134,15 @@ def support_d(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: i
 def mpr(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float):
     """(hit, outward normal n_D, depth) of the origin in D = (B + ball(grow)) - A."""
     v0 = wp.transform_point(xb, m.shape_center[sb]) - wp.transform_point(xa, m.shape_center[sa])
+    return mpr_from(m, xa, sa, xb, sb, grow, v0)
+
+
+@wp.func
+def mpr_from(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float,
+             v0_in: wp.vec3):
+    """MPR with interior point ``v0_in`` of D: the boundary where the ray from v0 through the
+    origin leaves D, as (hit, outward normal n_D there, depth of the origin along n_D)."""
+    v0 = v0_in
     if wp.length(v0) < 1.0e-9:
         v0 = wp.vec3(1.0e-6, 0.0, 0.0)
     n = -v0
@@ -154,6 +204,116 @@ def mpr(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, gr
             else:
                 v1 = v4
     return False, wp.vec3(0.0), 0.0
+
+
+@wp.func
+def support_gradient(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float,
+                     u0: wp.vec3, t1: wp.vec3, t2: wp.vec3, e1: float, e2: float):
+    """Gradient over (e1, e2) of h_D(u) at u = normalize(u0 + e1 t1 + e2 t2): the support
+    point's component along d u / d e_i (h_D is positively homogeneous, so its gradient is the
+    support point)."""
+    u = u0 + t1 * e1 + t2 * e2
+    ln = wp.length(u)
+    uh = u / ln
+    p = support_d(m, xa, sa, xb, sb, uh, grow)
+    pu = wp.dot(p, uh)
+    return wp.vec2((wp.dot(p, t1) - wp.dot(uh, t1) * pu) / ln, (wp.dot(p, t2) - wp.dot(uh, t2) * pu) / ln)
+
+
+@wp.func
+def refine_normal(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float,
+                  n_d: wp.vec3, on_line: bool, line: wp.vec3):
+    """Newton steps on the support function of D from the outward normal ``n_d`` (``on_line``:
+    restricted to the normals perpendicular to unit ``line``); returns the normal and the depth
+    h_D there. A step whose Hessian is not positive definite stops."""
+    u = n_d
+    if on_line:
+        u = unit_or(u - line * wp.dot(u, line), n_d)
+    for _it in range(NEWTON_ROUNDS):
+        t1, t2 = perp_basis(u)
+        if on_line:
+            t1 = unit_or(wp.cross(line, u), t1)
+            t2 = line
+        g = support_gradient(m, xa, sa, xb, sb, grow, u, t1, t2, 0.0, 0.0)
+        g1 = support_gradient(m, xa, sa, xb, sb, grow, u, t1, t2, NEWTON_STEP, 0.0)
+        h00 = (g1[0] - g[0]) / NEWTON_STEP
+        e1 = float(0.0)
+        e2 = float(0.0)
+        if on_line:
+            if h00 <= 0.0:
+                break
+            e1 = -g[0] / h00
+        else:
+            g2 = support_gradient(m, xa, sa, xb, sb, grow, u, t1, t2, 0.0, NEWTON_STEP)
+            h11 = (g2[1] - g[1]) / NEWTON_STEP
+            h01 = 0.5 * ((g1[1] - g[1]) + (g2[0] - g[0])) / NEWTON_STEP
+            det = h00 * h11 - h01 * h01
+            if h00 <= 0.0 or det <= 0.0:
+                break
+            e1 = -(h11 * g[0] - h01 * g[1]) / det
+            e2 = -(h00 * g[1] - h01 * g[0]) / det
+        step = wp.sqrt(e1 * e1 + e2 * e2)
+        if step > 0.2:  # stay in the basin of the Newton model
+            e1 = e1 * 0.2 / step
+            e2 = e2 * 0.2 / step
+        u = wp.normalize(u + t1 * e1 + t2 * e2)
+        if step < NORMAL_TOLERANCE:
+            break
+    return u, wp.dot(u, support_d(m, xa, sa, xb, sb, u, grow))
+
+
+@wp.func
+def support_kind(m: ModelArrays, x: wp.transform, k: int, u: wp.vec3):
+    """What the support of shape ``k`` along +-u is: (0, -, -) a point where h is smooth, (1,
+    axis, half length) a segment along a world axis through the shape origin's line, (2, -, -)
+    a face, or a hull (not refined)."""
+    t = m.shape_type[k]
+    size = m.shape_size[k]
+    rot = wp.quat_to_matrix(wp.transform_get_rotation(x))
+    if t == SPHERE or t == ELLIPSOID:
+        return 0, wp.vec3(0.0), 0.0
+    if t == CAPSULE or t == CYLINDER:
+        a = wp.vec3(rot[0, 2], rot[1, 2], rot[2, 2])
+        al = wp.abs(wp.dot(a, u))
+        if al < KINK:
+            return 1, a, size[1]
+        if t == CYLINDER and al > 1.0 - 0.5 * KINK * KINK:
+            return 2, wp.vec3(0.0), 0.0
+        return 0, wp.vec3(0.0), 0.0
+    if t == BOX:
+        small = int(0)
+        axis = int(0)
+        for i in range(3):
+            if wp.abs(rot[0, i] * u[0] + rot[1, i] * u[1] + rot[2, i] * u[2]) < KINK:
+                small += 1
+                axis = i
+        if small == 0:
+            return 0, wp.vec3(0.0), 0.0
+        if small == 1:
+            return 1, wp.vec3(rot[0, axis], rot[1, axis], rot[2, axis]), size[axis]
+    return 2, wp.vec3(0.0), 0.0
+
+
+@wp.func
+def refine_curved(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, sb: int, grow: float,
+                  n_d: wp.vec3, depth: float):
+    """The normal and depth of a pair with an ellipsoid, refined per the module docstring."""
+    # The other shape (A when both are ellipsoids) decides where h_D has kinks.
+    other_is_a = m.shape_type[sb] == ELLIPSOID
+    xo = wp.where(other_is_a, xa, xb)
+    so = wp.where(other_is_a, sa, sb)
+    kind, line, half = support_kind(m, xo, so, n_d)
+    if kind == 1:
+        u, d = refine_normal(m, xa, sa, xb, sb, grow, n_d, True, line)
+        # On the segment only if the ellipsoid's deepest point projects inside it; else the
+        # support is the segment's end, a point.
+        q = wp.where(other_is_a, support(m, xb, sb, u), support(m, xa, sa, -u))
+        if wp.abs(wp.dot(q - wp.transform_get_translation(xo), line)) <= half:
+            return u, d
+        kind = 0
+    if kind == 0:
+        return refine_normal(m, xa, sa, xb, sb, grow, n_d, False, wp.vec3(0.0))
+    return n_d, depth
 
 
 @wp.func
@@ -368,6 +528,21 @@ def collide_convex(
     hit, n_d, depth = mpr(m, xa, sa, xb, sb, margin)
     if not hit:
         return
+    if m.shape_type[sa] == ELLIPSOID or m.shape_type[sb] == ELLIPSOID:
+        # Curved surface: march the ray's direction onto the normal (see the module docstring).
+        # The interior point -d/2 n_D lies inside D, whose boundary is >= d from the origin.
+        for _r in range(REFINE_ROUNDS):
+            hit2, n2, depth2 = mpr_from(m, xa, sa, xb, sb, margin, n_d * (-0.5 * wp.max(depth, 2.0e-6)))
+            if not hit2:
+                break
+            moved = wp.length(n2 - n_d)
+            n_d = n2
+            depth = depth2
+            if moved < NORMAL_TOLERANCE:
+                break
+        n_d, depth = refine_curved(m, xa, sa, xb, sb, margin, n_d, depth)
+        if depth <= 0.0:
+            return
     n = -n_d  # from A to B
     sep = margin - depth
     ax, ay, az, ac, an = feature(m, xa, sa, n)

@@ -8,19 +8,20 @@ the pair's margin are not written. The normal points from shape a (lower ShapeTy
 plane-sphere (1 feature), plane-capsule (2 ends), plane-box (8 corners), sphere-sphere (1),
 sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
 near-parallel pair), box-box (separating axes; a face contact clips the incident face: 4
-diagonal extremes and the deepest point; an edge contact: 1); every other convex pair
-(cylinders, hulls, capsule-box) through convex.py.
+diagonal extremes and the deepest point; an edge contact: 1), plane-ellipsoid (1: the deepest
+point); every other convex pair (cylinders, hulls, ellipsoids, capsule-box) through convex.py.
 """
 
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
 from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
-                        SHAPE_HULL as HULL, SHAPE_PLANE as PLANE, SHAPE_SPHERE as SPHERE)
+                        SHAPE_ELLIPSOID as ELLIPSOID, SHAPE_HULL as HULL, SHAPE_PLANE as PLANE,
+                        SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
 from .contacts import write_contact
-from .convex import (clip16, closest_on_segment, collide_convex, collide_plane_convex, put, vec16,
-                     write_manifold)
+from .convex import (clip16, closest_on_segment, collide_convex, collide_plane_convex,
+                     ellipsoid_support_local, put, vec16, write_manifold)
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -28,7 +29,10 @@ PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE,
 # Pairs through the generic convex routine (convex.py): MPR and feature clipping, up to 4.
 CONVEX_PAIRS = ((SPHERE, CYLINDER), (SPHERE, HULL), (CAPSULE, CYLINDER), (CAPSULE, BOX), (CAPSULE, HULL),
                 (CYLINDER, CYLINDER), (CYLINDER, BOX), (CYLINDER, HULL), (BOX, HULL), (HULL, HULL))
-PAIR_SLOTS.update({(PLANE, CYLINDER): 5, (PLANE, HULL): 5})
+# Ellipsoids (the last type code) pair with every type; all but the plane through convex.py.
+CONVEX_PAIRS += ((SPHERE, ELLIPSOID), (CAPSULE, ELLIPSOID), (CYLINDER, ELLIPSOID), (BOX, ELLIPSOID),
+                 (HULL, ELLIPSOID), (ELLIPSOID, ELLIPSOID))
+PAIR_SLOTS.update({(PLANE, CYLINDER): 5, (PLANE, HULL): 5, (PLANE, ELLIPSOID): 1})
 PAIR_SLOTS.update({t: 5 for t in CONVEX_PAIRS})
 
 
@@ -86,6 +90,20 @@ def collide_plane_box(
         q = wp.transform_point(xb, corner)
         sep = wp.dot(n, q - p0)
         write_contact(m, s, world, p, k, sa, sb, q - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_plane_ellipsoid(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    # The deepest point is the support along -n: p = c - R diag(r^2) R^T n / |diag(r) R^T n|.
+    n, p0 = plane_frame(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    nl = wp.quat_rotate_inv(wp.transform_get_rotation(xb), -n)
+    q = wp.transform_point(xb, ellipsoid_support_local(m.shape_size[sb], nl))
+    sep = wp.dot(n, q - p0)
+    write_contact(m, s, world, p, 0, sa, sb, q - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
 
 
 @wp.func
@@ -343,5 +361,6 @@ PAIR_FUNCS = {
     (BOX, BOX): collide_box_box,
     (PLANE, CYLINDER): collide_plane_convex,
     (PLANE, HULL): collide_plane_convex,
+    (PLANE, ELLIPSOID): collide_plane_ellipsoid,
 }
 PAIR_FUNCS.update({t: collide_convex for t in CONVEX_PAIRS})

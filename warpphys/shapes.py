@@ -19,9 +19,9 @@ from .types import ShapeType
 
 # Size entries each type uses [m]: sphere (radius), capsule / cylinder (radius, half length along
 # the local z axis), box (half extents), plane (none: the local z axis is its normal), hull (none:
-# its vertices are given).
+# its vertices are given), ellipsoid (semi-axes along the local x, y, z axes).
 SIZE_COUNT = {ShapeType.PLANE: 0, ShapeType.SPHERE: 1, ShapeType.CAPSULE: 2, ShapeType.CYLINDER: 2,
-              ShapeType.BOX: 3, ShapeType.HULL: 0}
+              ShapeType.BOX: 3, ShapeType.HULL: 0, ShapeType.ELLIPSOID: 3}
 
 
 @dataclass
@@ -50,6 +50,8 @@ def shape_radius(shape: Shape) -> float:
         return float(size[0] + size[1]) if t == ShapeType.CAPSULE else float(np.hypot(size[0], size[1]))
     if t == ShapeType.BOX:
         return float(np.linalg.norm(size))
+    if t == ShapeType.ELLIPSOID:
+        return float(np.max(size))  # the longest semi-axis
     return float(np.linalg.norm(shape.vertices, axis=1).max())
 
 
