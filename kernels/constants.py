@@ -14,6 +14,12 @@ JOINT_FIXED = wp.constant(4)
 SHAPE_PLANE, SHAPE_SPHERE, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_BOX, SHAPE_HULL = 0, 1, 2, 3, 4, 5
 SHAPE_ELLIPSOID = 6
 
+# MuJoCo's mjtDisableBit / mjtEnableBit values (Model.mj_disable_flags / mj_enable_flags hold
+# these masks; tests/test_flags.py checks them against the installed mujoco).
+MJ_DSBL_CONSTRAINT, MJ_DSBL_EQUALITY, MJ_DSBL_FRICTIONLOSS, MJ_DSBL_LIMIT = 1, 2, 4, 8
+MJ_DSBL_CONTACT, MJ_DSBL_SPRING, MJ_DSBL_DAMPER, MJ_DSBL_GRAVITY = 16, 32, 64, 128
+MJ_DSBL_CLAMPCTRL, MJ_DSBL_WARMSTART, MJ_DSBL_FILTERPARENT, MJ_DSBL_ACTUATION = 256, 512, 1024, 2048
+
 # Solver sweeps (values match warpphys.types.SolverType).
 SOLVER_JACOBI = 0
 SOLVER_COLORED_GS = 1

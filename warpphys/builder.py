@@ -117,6 +117,10 @@ class Builder:
         self.gravity = np.array([0.0, 0.0, -9.81])
         self.timestep = 0.002
         self.source = "<builder>"
+        # MuJoCo's opt.disableflags / enableflags (mjtDisableBit / mjtEnableBit masks) of an
+        # imported model, passed to Model for the solvers (see Model.mj_disable_flags).
+        self.mj_disable_flags = 0
+        self.mj_enable_flags = 0
 
     # -- bodies ----------------------------------------------------------------------------
     def add_body(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0), com=(0.0, 0.0, 0.0),
@@ -485,6 +489,7 @@ class Builder:
             body_mass=per_world(mass, float), body_inertia=m.body_inertia, body_com=m.body_com,
             body_inv_mass=m.body_inv_mass, body_inv_inertia=m.body_inv_inertia,
             timestep=float(self.timestep), source=self.source,
+            mj_disable_flags=int(self.mj_disable_flags), mj_enable_flags=int(self.mj_enable_flags),
             shapes=list(self.shapes), shape_pairs=pairs,
         )
 

@@ -54,6 +54,106 @@ _JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: Joint
 _GEOM_MAP = {0: ShapeType.PLANE, 2: ShapeType.SPHERE, 3: ShapeType.CAPSULE, 4: ShapeType.ELLIPSOID,
              5: ShapeType.CYLINDER, 6: ShapeType.BOX, 7: ShapeType.HULL}
 
+# <option><flag>: what warpphys does with each MuJoCo disable bit (mjtDisableBit) and enable bit
+# (mjtEnableBit) that is set. "honoured": applied when the model is built (and by the solvers,
+# which read Model.mj_disable_flags); "no effect": the flag changes nothing warpphys computes,
+# for the reason given; a refused flag raises SceneError naming it. Bits MuJoCo adds later are
+# refused until they are classified here.
+DISABLE_POLICY = {
+    "constraint": ("honoured", "no contact, limit, frictionloss or equality rows; joints still hold"
+                   " (in maximal coordinates a joint is a constraint, in MuJoCo a coordinate)"),
+    "equality": ("honoured", "equality constraints dropped"),
+    "frictionloss": ("honoured", "joint frictionloss dropped"),
+    "limit": ("honoured", "no joint limit rows"),
+    "contact": ("honoured", "no contacts"),
+    "spring": ("honoured", "joint stiffness 0"),
+    "damper": ("honoured", "joint damping 0"),
+    "gravity": ("honoured", "gravity 0"),
+    "clampctrl": ("actuators", "actuator controls not clamped to ctrlrange"),
+    "warmstart": ("honoured", "the solve starts from zero impulses (SolverConfig.warm_start 0 unless"
+                  " set explicitly)"),
+    "filterparent": ("honoured", "parent-child shape pairs collide"),
+    "actuation": ("actuators", "no actuator forces"),
+    "refsafe": ("no effect", "warpphys's soft rows do not read solref (joint_hertz, contact_hertz)"),
+    "sensor": ("no effect", "sensors are not computed"),
+    "midphase": ("no effect", "MuJoCo's BVH mid phase only skips work; the contacts are the same"),
+    "eulerdamp": ("damping", "warpphys integrates joint damping implicitly, as MuJoCo's Euler does by"
+                  " default; with eulerdamp disabled MuJoCo's damping is explicit"),
+    "autoreset": ("no effect", "warpphys never resets a world; Solver.check reports non-finite worlds"),
+    "nativeccd": ("no effect", "selects MuJoCo's convex collider implementation; warpphys uses its own"),
+    "island": ("no effect", "island discovery splits MuJoCo's solve without changing its solution"),
+    "multiccd": ("flat convex", "MuJoCo then makes one contact per general-convex pair (meshes,"
+                 " cylinders); warpphys's convex routine always builds a multi-point manifold"),
+}
+ENABLE_POLICY = {
+    "override": ("refused", "MuJoCo's global contact override (o_margin, o_solref, o_solimp,"
+                 " o_friction) is not supported"),
+    "energy": ("no effect", "energy is a diagnostic output"),
+    "fwdinv": ("no effect", "the forward / inverse comparison is a diagnostic output"),
+    "invdiscrete": ("no effect", "applies to mj_inverse only"),
+    "sleep": ("refused", "sleeping bodies (frozen below sleep_tolerance) are not supported"),
+    "diagexact": ("no effect", "each warpphys row's effective mass J M^-1 J^T is exact already"),
+    "ipc": ("no effect", "applies to flex contacts, which warpphys refuses"),
+    "speculative": ("no effect", "warpphys makes speculative contacts always (its broad phase reach)"),
+}
+
+
+def check_option_flags(m, source: str) -> list:
+    """Classify every set bit of ``m.opt.disableflags`` / ``enableflags`` (DISABLE_POLICY,
+    ENABLE_POLICY); raise SceneError (one line, naming the flag) for a flag warpphys cannot honour
+    on this model. Returns the "name: what happens" notes of the flags that are set."""
+    import mujoco
+
+    notes = []
+    for enum, policy, word, value in ((mujoco.mjtDisableBit, DISABLE_POLICY, "disable", m.opt.disableflags),
+                                      (mujoco.mjtEnableBit, ENABLE_POLICY, "enable", m.opt.enableflags)):
+        for name, member in enum.__members__.items():
+            bit = int(member)
+            if name.startswith("mjN") or not value & bit:
+                continue  # mjNDISABLE / mjNENABLE are counts, not bits
+            flag = name.split("_", 1)[1].lower()
+            action, why = policy.get(flag, ("refused", "not classified by warpphys"))
+            if action == "actuators" and m.nu:
+                action = "refused"  # the actuator mapping does not read this flag yet
+            elif action == "damping":
+                damped = bool(np.any(m.dof_damping > 0))
+                damper_off = m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_DAMPER
+                euler = m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+                action = "refused" if (damped and euler and not damper_off) else "no effect"
+            elif action == "flat convex":
+                flat = {int(mujoco.mjtGeom.mjGEOM_MESH), int(mujoco.mjtGeom.mjGEOM_CYLINDER)}
+                action = "refused" if any(int(t) in flat for t in m.geom_type) else "no effect"
+            elif action == "actuators":
+                action = "no effect"
+                why = "the model has no actuators"
+            if action == "refused":
+                raise SceneError(f"{source}: <option><flag {flag}=\"{word}\"/> is not supported: {why}")
+            notes.append(f"{flag}={word}: {why}")
+    return notes
+
+
+def _apply_option_flags(m, b: Builder) -> None:
+    """Build-time part of the honoured disable flags (check_option_flags has run): the joint
+    rows and shapes the flags switch off, and the mask the solvers read (Model.mj_disable_flags)."""
+    import mujoco
+
+    D = mujoco.mjtDisableBit
+    off = int(m.opt.disableflags)
+    b.mj_disable_flags, b.mj_enable_flags = off, int(m.opt.enableflags)
+    constraint = off & D.mjDSBL_CONSTRAINT
+    for j in b.joints:
+        if constraint or off & D.mjDSBL_LIMIT:
+            j.limited, j.lower, j.upper = False, -np.inf, np.inf
+        if off & D.mjDSBL_DAMPER:
+            j.damping = 0.0
+        if off & D.mjDSBL_SPRING:
+            j.stiffness = 0.0
+        j.drive = any(v > 0.0 for v in (j.damping, j.armature, j.stiffness, j.target_ke, j.target_kd))
+    if constraint or off & D.mjDSBL_CONTACT:
+        b.contact_pairs.clear()
+        for shape in b.shapes:
+            shape.collision_type = shape.collision_affinity = 0
+
 
 def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     """Translate a compiled ``mujoco.MjModel`` into a Builder (raises SceneError listing every
@@ -64,7 +164,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     unsupported: list[str] = []
     if m.ntendon:
         unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
-    if m.neq:
+    if m.neq and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_EQUALITY | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
         unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
     if m.nu:
         unsupported.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
@@ -78,7 +178,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         unsupported.append("bodies with more than one joint: " + ", ".join(multi))
     friction = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
                 if np.any(m.dof_frictionloss[m.jnt_dofadr[j]:m.jnt_dofadr[j] + (6 if m.jnt_type[j] == 0 else 3 if m.jnt_type[j] == 1 else 1)] > 0)]
-    if friction:
+    if friction and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
         unsupported.append("joint frictionloss: " + ", ".join(friction))
     passive_multi = []
     for j in range(m.njnt):
@@ -109,6 +209,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     if notes:
         warnings.warn(f"{source}: " + "; ".join(notes), stacklevel=3)
 
+    check_option_flags(m, source)  # a flag warpphys cannot honour raises here
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     b = Builder()
@@ -196,10 +297,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         if m.pair_geom1[p] in shape_of_geom and m.pair_geom2[p] in shape_of_geom:
             b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]])
     b.filter_parent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
-    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
-        b.contact_pairs.clear()
-        for shape in b.shapes:
-            shape.collision_type = shape.collision_affinity = 0
+    _apply_option_flags(m, b)
     return b
 
 

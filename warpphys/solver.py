@@ -152,7 +152,11 @@ class Solver:
 
     def __init__(self, model: Model, config: SolverConfig | None = None):
         self.model = model
-        self.config = (config or SolverConfig()).validated()
+        config = config or SolverConfig()
+        if config.warm_start is None and model.mj_disable_flags & kc.MJ_DSBL_WARMSTART:
+            # MJCF <flag warmstart="disable">: every solve starts from zero impulses.
+            config = dataclasses.replace(config, warm_start=0.0)
+        self.config = config.validated()
         f = model.features
         c = self.config
         self.broad_phase = resolve_broad_phase(model, c.broad_phase)

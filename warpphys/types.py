@@ -167,6 +167,15 @@ class Model:
     * ``gravity`` (W,) vec3 [m/s^2];
     * ``joint_damping``, ``joint_armature``, ``joint_stiffness``, ``joint_spring_ref``,
       ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``).
+
+    MJCF ``<option><flag>``: ``mj_disable_flags`` / ``mj_enable_flags`` hold MuJoCo's
+    ``opt.disableflags`` / ``opt.enableflags`` bit masks (mjtDisableBit / mjtEnableBit values,
+    also in ``kernels.constants``; 0 for a scene built in code). The importer refuses the flags
+    warpphys cannot honour and has already applied the build-time ones to this Model (contact,
+    constraint, limit, damper, spring, gravity, filterparent, equality, frictionloss: the rows,
+    gains and shapes they switch off; ``warpphys.mjcf.DISABLE_POLICY`` lists every flag). A solver
+    reads the rest from here (warmstart: the maximal solvers start from zero impulses) and any
+    solver that builds its own rows from the MuJoCo model must honour these masks itself.
     """
 
     device: wp.context.Device
@@ -200,6 +209,8 @@ class Model:
     body_inv_inertia: wp.array = field(repr=False)
     timestep: float = 0.002  # suggested dt [s] (from the MJCF option when imported)
     source: str = "<builder>"
+    mj_disable_flags: int = 0  # MuJoCo opt.disableflags (mjtDisableBit mask); see the class doc
+    mj_enable_flags: int = 0  # MuJoCo opt.enableflags (mjtEnableBit mask)
     # Collision shapes (host side until the contact stage lands): see warpphys.shapes.
     shapes: list = field(default_factory=list)
     shape_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
