@@ -161,6 +161,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     import mujoco
 
     OBJ = mujoco.mjtObj
+    check_option_flags(m, source)  # a flag warpphys cannot honour raises here, first
     unsupported: list[str] = []
     if m.ntendon:
         unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
@@ -209,7 +210,6 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     if notes:
         warnings.warn(f"{source}: " + "; ".join(notes), stacklevel=3)
 
-    check_option_flags(m, source)  # a flag warpphys cannot honour raises here
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     b = Builder()
