@@ -23,6 +23,9 @@ class Status(enum.Enum):
     IGNORED = "ignored"      # not simulated (the detail says why)
 
 
+_RANK = {Status.HONOURED: 0, Status.CONVERTED: 1, Status.IGNORED: 2}
+
+
 @dataclass(frozen=True)
 class Entry:
     source: str  # USD prim path (or MJCF element) the item is authored on
@@ -35,9 +38,9 @@ class Entry:
 
 
 class ConformanceReport:
-    """Ordered entries, at most one per (source, name): the first verdict stands, except that a
-    later IGNORED replaces an earlier HONOURED / CONVERTED (an importer that first reads an item
-    and later finds it cannot use it must not report it as simulated)."""
+    """Ordered entries, at most one per (source, name). A later verdict replaces an earlier one
+    only if it is further from HONOURED (HONOURED < CONVERTED < IGNORED): an importer that reads
+    an item and later changes or drops it must not report it as simulated as authored."""
 
     def __init__(self, file: str):
         self.file = file
@@ -48,7 +51,7 @@ class ConformanceReport:
     def add(self, source: str, name: str, status: Status, detail: str) -> None:
         key = (str(source), str(name))
         old = self._entries.get(key)
-        if old is None or (status == Status.IGNORED and old.status != Status.IGNORED):
+        if old is None or _RANK[Status(status)] > _RANK[old.status]:
             self._entries[key] = Entry(key[0], key[1], Status(status), str(detail))
 
     def honoured(self, source, name, detail="") -> None:

@@ -90,6 +90,11 @@ def _schema_family(name: str) -> str | None:
     return None
 
 
+def _apis(prim) -> list:
+    """Applied API schemas as authored, unregistered ones (PhysxSchema without its plugin) too."""
+    return list(prim.GetPrimTypeInfo().GetAppliedAPISchemas())
+
+
 def _quat_to_matrix(q) -> np.ndarray:
     """(x, y, z, w) -> 3x3 rotation."""
     x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
@@ -209,7 +214,7 @@ class _Importer:
 
     def mark(self, prim, name: str, status: Status, detail: str) -> None:
         """Record a verdict for an authored attribute / relationship / applied schema / type."""
-        if name in prim.GetAppliedSchemas() or name == prim.GetTypeName():
+        if name in _apis(prim) or name == prim.GetTypeName():
             self.report.add(prim.GetPath(), name, status, detail)
             return
         prop = prim.GetProperty(name)
@@ -695,9 +700,9 @@ class _Importer:
             self.mark(p, a, Status.IGNORED if breaks else Status.HONOURED,
                       f"{v:g}: joints never break in the engine" if breaks else "unbreakable")
         self.mark(p, "physics:excludeFromArticulation", Status.HONOURED,
-                  "every joint is a maximal-coordinate constraint here")
+                  "a loop-closure candidate: the joint tree takes it last")
         spec = dict(prim=p, name=name, b0=ends[0][0], b1=ends[1][0], X0=ends[0][1:], X1=ends[1][1:],
-                    collide=coll, axis=np.array([0.0, 0.0, 1.0]), limit=None, drive=None, dof=None)
+                    collide=coll, exclude=bool(self.value(p, "physics:excludeFromArticulation", False)), axis=np.array([0.0, 0.0, 1.0]), limit=None, drive=None, dof=None)
         if kind == "PhysicsRevoluteJoint" or kind == "PhysicsPrismaticJoint":
             ang = kind == "PhysicsRevoluteJoint"
             ax = _AXES[str(self.value(p, "physics:axis", "X"))]
@@ -761,7 +766,7 @@ class _Importer:
     def _drive(self, p, spec, inst: str, ang: bool):
         pre = f"drive:{inst}:physics:"
         api = f"PhysicsDriveAPI:{inst}"
-        if api not in p.GetAppliedSchemas() and not any(self.authored(p, pre + a) for a in
+        if api not in _apis(p) and not any(self.authored(p, pre + a) for a in
                                                          ("stiffness", "damping", "targetPosition", "targetVelocity")):
             return
         ke = float(self.value(p, pre + "stiffness", 0.0))
@@ -799,7 +804,7 @@ class _Importer:
         for i, ax in enumerate(_D6_AXES):
             api = f"PhysicsLimitAPI:{ax}"
             lo_n, hi_n = f"limit:{ax}:physics:low", f"limit:{ax}:physics:high"
-            if api not in p.GetAppliedSchemas() and not self.authored(p, lo_n) and not self.authored(p, hi_n):
+            if api not in _apis(p) and not self.authored(p, lo_n) and not self.authored(p, hi_n):
                 state[i] = "free"
                 continue
             lo = float(self.value(p, lo_n, float("-inf")))
@@ -852,7 +857,7 @@ class _Importer:
                              " rotations open with translations locked (ball), or nothing locked")
         for i, ax in enumerate(_D6_AXES):
             api = f"PhysicsDriveAPI:{ax}"
-            if api in p.GetAppliedSchemas():
+            if api in _apis(p):
                 if spec.get("dof") == i:
                     self._drive(p, spec, ax, i >= 3)
                 else:
@@ -892,29 +897,48 @@ class _Importer:
         roots += sorted(b for b in dynamic if b in art) + dynamic
         visited = set()
         used = set()
+
+        def take(u, k):
+            # Joint k seen from the tree node u: a new child, or a loop closure.
+            used.add(k)
+            s = self.joint_specs[k]
+            e0, e1 = s["e"]
+            v = e1 if e0 == u else e0
+            if v in visited:
+                self.mark(s["prim"], s["prim"].GetTypeName(), Status.IGNORED,
+                          "closes a kinematic loop; the engine simulates joint trees only")
+                return None
+            visited.add(v)
+            self._add_joint(s, flip=(e0 != u))
+            return v
+
         for r in roots:
             if r in visited:
                 continue
             visited.add(r)
             if r >= 0:
                 self.b.add_joint_free(r, name=f"{self.body_prims[r].GetPath()}:free")
-            queue = deque([r])
-            while queue:
-                u = queue.popleft()
-                for k in adj[u]:
-                    if k in used:
-                        continue
-                    used.add(k)
-                    s = self.joint_specs[k]
-                    e0, e1 = s["e"]
-                    v = e1 if e0 == u else e0
-                    if v in visited:
-                        self.mark(s["prim"], s["prim"].GetTypeName(), Status.IGNORED,
-                                  "closes a kinematic loop; the engine simulates joint trees only")
-                        continue
-                    visited.add(v)
-                    queue.append(v)
-                    self._add_joint(s, flip=(e0 != u))
+            # Breadth first over the joints; those marked excludeFromArticulation (how PhysX
+            # scenes name their loop closures) are taken only when no other joint grows the tree.
+            queue, later = deque([r]), deque()
+            while queue or later:
+                while queue:
+                    u = queue.popleft()
+                    for k in adj[u]:
+                        if k in used:
+                            continue
+                        if self.joint_specs[k]["exclude"]:
+                            later.append((u, k))
+                            continue
+                        v = take(u, k)
+                        if v is not None:
+                            queue.append(v)
+                while later and not queue:
+                    u, k = later.popleft()
+                    if k not in used:
+                        v = take(u, k)
+                        if v is not None:
+                            queue.append(v)
         for s in self.joint_specs:
             # Two bodies joined with collisionEnabled false never collide (a world end has none).
             if not s["collide"] and s["b0"] >= 0 and s["b1"] >= 0:
@@ -1059,7 +1083,7 @@ class _Importer:
             t = p.GetTypeName()
             if t and _schema_family(t):
                 items.append((t, _schema_family(t), "prim type"))
-            for api in p.GetAppliedSchemas():
+            for api in _apis(p):
                 fam = _schema_family(api)
                 if fam:
                     items.append((api, fam, "API schema"))

@@ -1,0 +1,540 @@
+"""USD import (warpphys.usd.load_usd): stages authored here with pxr, checked against values computed
+by hand; the four twin scenes against their MJCF twins (model and trajectory); Newton's example
+assets when the newton package is installed; the conformance report and --strict."""
+
+import glob
+import math
+import os
+
+import numpy as np
+import pytest
+
+pxr = pytest.importorskip("pxr")
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade  # noqa: E402
+
+import warpphys as wpp  # noqa: E402
+from warpphys.report import Status  # noqa: E402
+from warpphys.usd import builder_from_usd, hull_mass_properties, load_usd  # noqa: E402
+
+from .conftest import scene_path  # noqa: E402
+
+# Mass properties pass through usd-core's ComputeMassProperties, which works in float32: relative
+# error ~1e-7 of the value (6e-8 is float32's epsilon / 2, a few operations accumulate it).
+F32 = 1e-6
+
+
+def _stage(tmp_path, name="s.usda", up="Z", mpu=1.0, kpu=None):
+    path = str(tmp_path / name)
+    st = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(st, UsdGeom.Tokens.y if up == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(st, mpu)
+    if kpu is not None:
+        UsdPhysics.SetStageKilogramsPerUnit(st, kpu)
+    return st, path
+
+
+def _body(st, path, pos=(0, 0, 0)):
+    x = UsdGeom.Xform.Define(st, path)
+    x.AddTranslateOp().Set(Gf.Vec3d(*pos))
+    UsdPhysics.RigidBodyAPI.Apply(x.GetPrim())
+    return x
+
+
+def _collider(schema, st, path, **attrs):
+    g = schema.Define(st, path)
+    for k, v in attrs.items():
+        g.GetPrim().GetAttribute(k).Set(v)
+    UsdPhysics.CollisionAPI.Apply(g.GetPrim())
+    return g
+
+
+def _box_inertia(m, full):
+    a, b, c = full
+    return m / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+
+
+# -- units, up axis, transforms -----------------------------------------------------------------
+def test_centimeter_stage_scale_and_gravity(tmp_path):
+    """metersPerUnit 0.01: a 10-unit cube scaled (2, 1, 1) is a 0.2 x 0.1 x 0.1 m box of
+    1000 kg/m^3 x 0.002 m^3 = 2 kg; its inertia m (b^2 + c^2) / 12 etc.; 100 units up is 1 m;
+    gravity 981 units/s^2 is 9.81 m/s^2."""
+    st, path = _stage(tmp_path, mpu=0.01)
+    sc = UsdPhysics.Scene.Define(st, "/scene")
+    sc.CreateGravityDirectionAttr(Gf.Vec3f(0, 0, -1))
+    sc.CreateGravityMagnitudeAttr(981.0)
+    _body(st, "/b", (0, 0, 100))
+    c = _collider(UsdGeom.Cube, st, "/b/c", size=10.0)
+    c.AddScaleOp().Set(Gf.Vec3f(2, 1, 1))
+    model, report = load_usd(path)
+    assert model.body_names == ["/b"]
+    np.testing.assert_allclose(model.body_q0[0, :3], [0, 0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(model.body_mass.numpy()[0, 0], 2.0, rtol=F32)
+    np.testing.assert_allclose(np.diag(model.body_inertia.numpy()[0, 0]), _box_inertia(2.0, (0.2, 0.1, 0.1)), rtol=F32)
+    np.testing.assert_allclose(model.shapes[0].size, [0.1, 0.05, 0.05], rtol=1e-12)
+    np.testing.assert_allclose(model.gravity.numpy()[0], [0, 0, -9.81], rtol=1e-6)
+    assert report.get("/", "metersPerUnit").status == Status.HONOURED
+
+
+def test_y_up_stage_is_rotated_into_z_up(tmp_path):
+    """Y up: stage (x, y, z) maps to engine (x, -z, y) (+90 degrees about x); a capsule along the
+    stage's Y runs along the engine's z; a stage velocity (0, 1, 0) is (0, 0, 1); gravity with no
+    PhysicsScene is 9.81 m/s^2 along -up = (0, 0, -9.81)."""
+    st, path = _stage(tmp_path, up="Y")
+    b = _body(st, "/b", (1, 2, 3))
+    rb = UsdPhysics.RigidBodyAPI(b.GetPrim())
+    rb.CreateVelocityAttr(Gf.Vec3f(0, 1, 0))
+    rb.CreateAngularVelocityAttr(Gf.Vec3f(0, 0, 90))  # deg/s about stage z = engine -y
+    _collider(UsdGeom.Capsule, st, "/b/c", radius=0.1, height=0.4, axis="Y")
+    model, _ = load_usd(path)
+    np.testing.assert_allclose(model.body_q0[0, :3], [1, -3, 2], atol=1e-12)
+    np.testing.assert_allclose(model.body_qd0[0], [0, 0, 1, 0, -math.pi / 2, 0], atol=1e-12)
+    sh = model.shapes[0]
+    R = _rot(model.body_q0[0, 3:]) @ _rot(sh.quat)
+    np.testing.assert_allclose(np.abs(R[:, 2]), [0, 0, 1], atol=1e-12)  # capsule axis = engine z
+    np.testing.assert_allclose(sh.size[:2], [0.1, 0.2], rtol=1e-12)
+    np.testing.assert_allclose(model.gravity.numpy()[0], [0, 0, -9.81], rtol=1e-6)
+
+
+def _rot(q):
+    from warpphys.usd import _quat_to_matrix
+
+    return _quat_to_matrix(q)
+
+
+def test_xform_stack_rotated_parent_and_matrix_op(tmp_path):
+    """Any op order and a matrix op: parent rotated 90 degrees about z, child translated by a
+    transform matrix (1, 0, 0): the body sits at (0, 1, 0) in the world; a box collider under a
+    scale of (1, 3, 1) in a child rotated 90 degrees about z has half extents (3, 1, 1) x 0.05
+    along the body's x, y, z."""
+    st, path = _stage(tmp_path)
+    p = UsdGeom.Xform.Define(st, "/p")
+    p.AddRotateZOp().Set(90.0)
+    b = UsdGeom.Xform.Define(st, "/p/b")
+    b.AddTransformOp().Set(Gf.Matrix4d().SetTranslate(Gf.Vec3d(1, 0, 0)))
+    UsdPhysics.RigidBodyAPI.Apply(b.GetPrim())
+    c = _collider(UsdGeom.Cube, st, "/p/b/c", size=0.1)
+    c.AddRotateZOp().Set(90.0)
+    c.AddScaleOp().Set(Gf.Vec3f(1, 3, 1))
+    model, _ = load_usd(path)
+    np.testing.assert_allclose(model.body_q0[0, :3], [0, 1, 0], atol=1e-12)
+    sh = model.shapes[0]
+    R = _rot(sh.quat)
+    extent_in_body = np.abs(R) @ sh.size  # half extents along the body axes
+    np.testing.assert_allclose(extent_in_body, [0.15, 0.05, 0.05], atol=1e-12)
+
+
+# -- mass rules -----------------------------------------------------------------------------
+def test_density_derived_mass_com_and_inertia_match_the_hand_formula(tmp_path):
+    """Body = sphere r 0.1 at the origin (collider MassAPI density 500) + box 0.2 x 0.4 x 0.2 at
+    x = 0.5 (bound material density 2000) + cylinder r 0.05 h 0.2 along x at y = -0.3 (default
+    1000 kg/m^3). Hand: m_i = rho_i V_i; COM = sum m_i c_i / m; I = sum I_i + m_i (|d|^2 E - d d^T)."""
+    st, path = _stage(tmp_path)
+    _body(st, "/b")
+    s = _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
+    UsdPhysics.MassAPI.Apply(s.GetPrim()).CreateDensityAttr(500.0)
+    bx = _collider(UsdGeom.Cube, st, "/b/x", size=1.0)
+    bx.AddTranslateOp().Set(Gf.Vec3d(0.5, 0, 0))
+    bx.AddScaleOp().Set(Gf.Vec3f(0.2, 0.4, 0.2))
+    mat = UsdShade.Material.Define(st, "/mat")
+    UsdPhysics.MaterialAPI.Apply(mat.GetPrim()).CreateDensityAttr(2000.0)
+    UsdShade.MaterialBindingAPI.Apply(bx.GetPrim()).Bind(mat, UsdShade.Tokens.weakerThanDescendants, "physics")
+    cy = _collider(UsdGeom.Cylinder, st, "/b/y", radius=0.05, height=0.2, axis="X")
+    cy.AddTranslateOp().Set(Gf.Vec3d(0, -0.3, 0))
+    model, report = load_usd(path)
+
+    ms = 500 * 4 / 3 * math.pi * 0.1 ** 3
+    mb = 2000 * 0.2 * 0.4 * 0.2
+    mc = 1000 * math.pi * 0.05 ** 2 * 0.2
+    m = ms + mb + mc
+    cs, cb, cc = np.zeros(3), np.array([0.5, 0, 0]), np.array([0, -0.3, 0])
+    com = (ms * cs + mb * cb + mc * cc) / m
+    Is = np.eye(3) * 0.4 * ms * 0.01
+    Ib = np.diag(_box_inertia(mb, (0.2, 0.4, 0.2)))
+    perp = mc * (3 * 0.05 ** 2 + 0.2 ** 2) / 12
+    Ic = np.diag([mc * 0.05 ** 2 / 2, perp, perp])  # axis along x
+    inertia = np.zeros((3, 3))
+    for mi, ci, Ii in ((ms, cs, Is), (mb, cb, Ib), (mc, cc, Ic)):
+        d = ci - com
+        inertia += Ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    np.testing.assert_allclose(model.body_mass.numpy()[0, 0], m, rtol=F32)
+    np.testing.assert_allclose(model.body_com.numpy()[0, 0], com, atol=F32 * 0.5)
+    np.testing.assert_allclose(model.body_inertia.numpy()[0, 0], inertia, atol=F32 * np.abs(inertia).max())
+    assert report.get("/mat", "physics:density").status == Status.HONOURED
+
+
+def test_capsule_and_hull_mass_properties():
+    """Capsule r 0.05, half length 0.1 (exact: cylinder + hemispheres, MuJoCo's formula) against a
+    dense hull of its surface points; a unit cube hull against V = 1, I = 1/6 (unit density)."""
+    from warpphys.usd import _unit_inertia
+    from warpphys.types import ShapeType
+
+    vol, I = hull_mass_properties(np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float),
+                                  "cube")[0::2]
+    assert vol == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(I, np.eye(3) / 6.0, atol=1e-12)
+    v, d = _unit_inertia(ShapeType.CAPSULE, np.array([0.05, 0.1, 0]))
+    r, h = 0.05, 0.1
+    assert v == pytest.approx(math.pi * r * r * 2 * h + 4 / 3 * math.pi * r ** 3, rel=1e-12)
+    # Axis: cylinder m r^2 / 2 + sphere 2/5 m r^2 (density 1).
+    assert d[2] == pytest.approx(math.pi * r * r * 2 * h * r * r / 2 + 0.4 * 4 / 3 * math.pi * r ** 5, rel=1e-12)
+
+
+def test_authored_mass_without_collider(tmp_path):
+    """No collider: physics:mass, diagonalInertia, principalAxes (90 deg about z swaps x and y) and
+    centerOfMass are used as authored."""
+    st, path = _stage(tmp_path)
+    b = _body(st, "/b")
+    ma = UsdPhysics.MassAPI.Apply(b.GetPrim())
+    ma.CreateMassAttr(3.0)
+    ma.CreateDiagonalInertiaAttr(Gf.Vec3f(1, 2, 3))
+    ma.CreatePrincipalAxesAttr(Gf.Quatf(math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)))
+    ma.CreateCenterOfMassAttr(Gf.Vec3f(0.1, 0, 0))
+    model, _ = load_usd(path)
+    assert model.body_mass.numpy()[0, 0] == pytest.approx(3.0)
+    np.testing.assert_allclose(model.body_inertia.numpy()[0, 0], np.diag([2, 1, 3]), atol=1e-6)
+    np.testing.assert_allclose(model.body_com.numpy()[0, 0], [0.1, 0, 0], atol=1e-7)
+
+
+# -- joints ---------------------------------------------------------------------------------
+def _d6(st, path, b0, b1, locked=(), limited=None):
+    j = UsdPhysics.Joint.Define(st, path)
+    if b0:
+        j.CreateBody0Rel().SetTargets([b0])
+    j.CreateBody1Rel().SetTargets([b1])
+    for ax in locked:
+        lim = UsdPhysics.LimitAPI.Apply(j.GetPrim(), ax)
+        lim.CreateLowAttr(1.0)
+        lim.CreateHighAttr(-1.0)
+    for ax, (lo, hi) in (limited or {}).items():
+        lim = UsdPhysics.LimitAPI.Apply(j.GetPrim(), ax)
+        lim.CreateLowAttr(lo)
+        lim.CreateHighAttr(hi)
+    return j
+
+
+def test_d6_locked_axes_map_to_hinge_slide_ball_fixed(tmp_path):
+    """D6 joints: translations + rotX, rotY locked, rotZ limited [-30, 45] deg -> hinge about z,
+    limit [-pi/6, pi/4]; rotations + transY, transZ locked -> slide along x; translations locked
+    -> ball; everything locked -> fixed (between two bodies). A universal joint is an error."""
+    st, path = _stage(tmp_path)
+    T, R = ("transX", "transY", "transZ"), ("rotX", "rotY", "rotZ")
+    for k, z in enumerate((1, 2, 3, 4, 5)):
+        _body(st, f"/b{k}", (0, 0, z))
+        _collider(UsdGeom.Sphere, st, f"/b{k}/c", radius=0.1)
+    _d6(st, "/hinge", None, "/b0", T + R[:2], {"rotZ": (-30.0, 45.0)})
+    _d6(st, "/slide", None, "/b1", T[1:] + R)
+    _d6(st, "/ball", None, "/b2", T)
+    _d6(st, "/fixed", "/b2", "/b3", T + R)
+    model, report = load_usd(path)
+    jt = dict(zip(model.joint_names, model.joint_type_np))
+    assert jt["/hinge"] == wpp.JointType.HINGE and jt["/slide"] == wpp.JointType.SLIDE
+    assert jt["/ball"] == wpp.JointType.BALL and jt["/fixed"] == wpp.JointType.FIXED
+    assert jt["/b4:free"] == wpp.JointType.FREE
+    h = model.joint_names.index("/hinge")
+    np.testing.assert_allclose(model.arrays.joint_axis.numpy()[h], [0, 0, 1])
+    np.testing.assert_allclose([model.arrays.joint_lower.numpy()[h], model.arrays.joint_upper.numpy()[h]],
+                               [-math.pi / 6, math.pi / 4], rtol=1e-6)
+    np.testing.assert_allclose(model.arrays.joint_axis.numpy()[model.joint_names.index("/slide")], [1, 0, 0])
+    assert report.get("/hinge", "PhysicsJoint").status == Status.CONVERTED
+    _d6(st, "/universal", "/b3", "/b4", T + R[2:])
+    st.Save()
+    with pytest.raises(wpp.SceneError, match=r"prim /universal PhysicsLimitAPI: D6 joint \(.*rotX free, rotY free"):
+        load_usd(path)
+
+
+def test_revolute_frames_scale_drive_and_flip(tmp_path):
+    """A revolute joint between a scaled parent (scale 2: localPos0 (0.5, 0, 0) is 1 m out) and a
+    child whose body0 is the child in the tree (authored body0 = leaf, body1 = root side): the
+    joint is flipped, the limit [-10, 20] deg becomes [-20, 10] deg, and the angular drive's
+    stiffness 2 N m/deg is 2 * 180 / pi N m/rad."""
+    st, path = _stage(tmp_path)
+    a = _body(st, "/a", (0, 0, 1))
+    a.AddScaleOp().Set(Gf.Vec3f(2, 2, 2))
+    _collider(UsdGeom.Sphere, st, "/a/c", radius=0.05)
+    _body(st, "/b", (1, 0, 1))
+    _collider(UsdGeom.Sphere, st, "/b/c", radius=0.1)
+    fix = UsdPhysics.FixedJoint.Define(st, "/root")
+    fix.CreateBody1Rel().SetTargets(["/a"])
+    j = UsdPhysics.RevoluteJoint.Define(st, "/j")
+    j.CreateBody0Rel().SetTargets(["/b"])
+    j.CreateBody1Rel().SetTargets(["/a"])
+    j.CreateAxisAttr("Y")
+    j.CreateLocalPos1Attr(Gf.Vec3f(0.5, 0, 0))
+    j.CreateLowerLimitAttr(-10.0)
+    j.CreateUpperLimitAttr(20.0)
+    d = UsdPhysics.DriveAPI.Apply(j.GetPrim(), "angular")
+    d.CreateStiffnessAttr(2.0)
+    d.CreateTargetPositionAttr(5.0)
+    model, report = load_usd(path)
+    assert model.body_static.tolist() == [True, False]  # /a fixed to the world: static
+    k = model.joint_names.index("/j")
+    assert model.joint_parent_np[k] == -1 and model.joint_child_np[k] == 1
+    # The joint anchor (1, 0, 1) in the world frame; in /b's frame the origin.
+    np.testing.assert_allclose(model.arrays.joint_X_p.numpy()[k, :3], [1, 0, 1], atol=1e-7)
+    np.testing.assert_allclose(model.arrays.joint_X_c.numpy()[k, :3], [0, 0, 0], atol=1e-7)
+    np.testing.assert_allclose([model.arrays.joint_lower.numpy()[k], model.arrays.joint_upper.numpy()[k]],
+                               np.radians([-20.0, 10.0]), rtol=1e-6)
+    assert model.arrays.joint_target_ke.numpy()[0, k] == pytest.approx(2.0 * 180 / math.pi, rel=1e-6)
+    assert report.joint_targets["/j"][0] == pytest.approx(-math.radians(5.0))
+    assert report.get("/j", "physics:body0").status == Status.CONVERTED
+    assert report.get("/root", "PhysicsFixedJoint").status == Status.CONVERTED
+
+
+def test_closed_loop_is_reported(tmp_path):
+    """Three bodies hinged in a triangle to each other and one to the world. Breadth first from
+    the world, b0's joints j1 and j3 come first, so j2 closes the loop: IGNORED in the report,
+    the other three form the tree. With j3 marked excludeFromArticulation, j3 is the closure."""
+    st, path = _stage(tmp_path)
+    for k in range(3):
+        _body(st, f"/b{k}", (k, 0, 1))
+        _collider(UsdGeom.Sphere, st, f"/b{k}/c", radius=0.1)
+    for name, b0, b1 in (("/j0", None, "/b0"), ("/j1", "/b0", "/b1"), ("/j2", "/b1", "/b2"), ("/j3", "/b2", "/b0")):
+        j = UsdPhysics.RevoluteJoint.Define(st, name)
+        if b0:
+            j.CreateBody0Rel().SetTargets([b0])
+        j.CreateBody1Rel().SetTargets([b1])
+    model, report = load_usd(path)
+    assert model.joint_names == ["/j0", "/j1", "/j3"]
+    assert report.get("/j2", "PhysicsRevoluteJoint").status == Status.IGNORED
+    with pytest.raises(wpp.SceneError, match="strict mode: 1 authored item"):
+        load_usd(path, strict=True)
+    UsdPhysics.Joint(st.GetPrimAtPath("/j3")).CreateExcludeFromArticulationAttr(True)
+    st.Save()
+    model, report = load_usd(path)
+    assert model.joint_names == ["/j0", "/j1", "/j2"]
+    assert report.get("/j3", "PhysicsRevoluteJoint").status == Status.IGNORED
+
+
+# -- instancing, filtering -------------------------------------------------------------------
+def test_instanced_colliders(tmp_path):
+    """Two bodies each reference an instanceable prototype holding a 0.2 m cube collider: two
+    boxes of 8 kg (1000 kg/m^3 x 0.008 m^3), one per body, found through the instance proxies."""
+    st, path = _stage(tmp_path)
+    proto = st.CreateClassPrim("/Proto")
+    c = UsdGeom.Cube.Define(st, "/Proto/box")
+    c.GetSizeAttr().Set(0.2)
+    UsdPhysics.CollisionAPI.Apply(c.GetPrim())
+    del proto
+    for k in range(2):
+        _body(st, f"/b{k}", (k, 0, 1))
+        inst = st.DefinePrim(f"/b{k}/geo", "Xform")
+        inst.GetReferences().AddInternalReference("/Proto")
+        inst.SetInstanceable(True)
+    model, _ = load_usd(path)
+    assert [s.body for s in model.shapes] == [0, 1]
+    assert [s.name for s in model.shapes] == ["/b0/geo/box", "/b1/geo/box"]
+    np.testing.assert_allclose(model.body_mass.numpy()[0], [8.0, 8.0], rtol=F32)
+    np.testing.assert_allclose(model.shapes[1].size, [0.1, 0.1, 0.1])
+
+
+def test_filtered_pairs_and_collision_groups(tmp_path):
+    """Four spheres on four bodies: FilteredPairsAPI on /a targets /b; group g1 {c} filters g2 {d}:
+    of the 6 body pairs a-b and c-d go. A group with invertFilteredGroups and no filtered groups
+    (/g3 {a}) then keeps a from everything: only b-c, b-d remain (c-d filtered)."""
+    st, path = _stage(tmp_path)
+    for k, n in enumerate("abcd"):
+        _body(st, f"/{n}", (k, 0, 1))
+        _collider(UsdGeom.Sphere, st, f"/{n}/s", radius=0.1)
+    UsdPhysics.FilteredPairsAPI.Apply(st.GetPrimAtPath("/a")).CreateFilteredPairsRel().SetTargets(["/b"])
+    g1 = UsdPhysics.CollisionGroup.Define(st, "/g1")
+    g2 = UsdPhysics.CollisionGroup.Define(st, "/g2")
+    g1.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets(["/c"])
+    g2.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets(["/d"])
+    g1.CreateFilteredGroupsRel().SetTargets(["/g2"])
+    st.Save()
+
+    def body_pairs(model):
+        return sorted("".join(sorted(model.body_names[model.shapes[i].body][1] + model.body_names[model.shapes[k].body][1]))
+                      for i, k in model.shape_pairs)
+
+    model, report = load_usd(path)
+    assert body_pairs(model) == ["ac", "ad", "bc", "bd"]
+    assert report.get("/a", "physics:filteredPairs").status == Status.HONOURED
+    g3 = UsdPhysics.CollisionGroup.Define(st, "/g3")
+    g3.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets(["/a"])
+    g3.CreateInvertFilteredGroupsAttr(True)
+    st.Save()
+    model, _ = load_usd(path)
+    assert body_pairs(model) == ["bc", "bd"]
+
+
+# -- conformance report ----------------------------------------------------------------------
+def test_unsupported_attributes_are_reported_ignored_and_strict_fails(tmp_path, capsys):
+    """Attributes the importer does not simulate appear as IGNORED (PhysX and Newton schemas,
+    custom physics attributes, break forces, drive max force, a static friction that differs from
+    the dynamic one, a distance joint); --strict turns them into one error line."""
+    st, path = _stage(tmp_path)
+    b = _body(st, "/b", (0, 0, 1))
+    p = b.GetPrim()
+    p.AddAppliedSchema("PhysxRigidBodyAPI")
+    p.CreateAttribute("physxRigidBody:angularDamping", Sdf.ValueTypeNames.Float).Set(0.5)
+    p.CreateAttribute("newton:selfCollision", Sdf.ValueTypeNames.Bool).Set(True)
+    c = _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
+    mat = UsdShade.Material.Define(st, "/mat")
+    mapi = UsdPhysics.MaterialAPI.Apply(mat.GetPrim())
+    mapi.CreateStaticFrictionAttr(0.9)
+    mapi.CreateDynamicFrictionAttr(0.5)
+    UsdShade.MaterialBindingAPI.Apply(c.GetPrim()).Bind(mat, UsdShade.Tokens.weakerThanDescendants, "physics")
+    j = UsdPhysics.RevoluteJoint.Define(st, "/j")
+    j.CreateBody1Rel().SetTargets(["/b"])
+    j.CreateBreakForceAttr(100.0)
+    UsdPhysics.DriveAPI.Apply(j.GetPrim(), "angular").CreateMaxForceAttr(10.0)
+    dj = UsdPhysics.DistanceJoint.Define(st, "/dist")
+    dj.CreateBody1Rel().SetTargets(["/b"])
+    st.Save()
+    model, report = load_usd(path)
+    ignored = {(e.source, e.name) for e in report.of(Status.IGNORED)}
+    for item in [("/b", "PhysxRigidBodyAPI"), ("/b", "physxRigidBody:angularDamping"), ("/b", "newton:selfCollision"),
+                 ("/mat", "physics:staticFriction"), ("/j", "physics:breakForce"),
+                 ("/j", "drive:angular:physics:maxForce"), ("/dist", "PhysicsDistanceJoint")]:
+        assert item in ignored, (item, report.lines())
+    assert report.get("/mat", "physics:dynamicFriction").status == Status.HONOURED
+    assert model.shapes[0].friction == pytest.approx(0.5)
+    # Every authored physics item has an entry: count them independently of the importer.
+    n_items = 0
+    for q in Usd.PrimRange(st.GetPseudoRoot()):
+        n_items += sum(a.startswith(("Physics", "Physx")) for a in q.GetPrimTypeInfo().GetAppliedAPISchemas())
+        n_items += q.GetTypeName().startswith("Physics")
+        n_items += sum(1 for a in q.GetAuthoredProperties() if a.GetName().split(":")[0] in ("physics", "physxRigidBody", "newton")
+                       or ":physics:" in a.GetName() or a.GetName() == "material:binding:physics")
+    stage_items = sum(1 for e in report if e.source == "/")
+    assert len(report) - stage_items == n_items
+    with pytest.raises(wpp.SceneError) as e:
+        load_usd(path, strict=True)
+    assert "\n" not in str(e.value) and "strict mode: 7 authored item(s) ignored" in str(e.value)
+
+    from warpphys.cli import main
+
+    assert main(["inspect", path, "--strict"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("warpphys: error: ") and "strict mode" in err[0]
+
+
+# -- bad input ------------------------------------------------------------------------------
+def test_bad_input_names_prim_and_attribute(tmp_path):
+    not_usd = tmp_path / "x.usda"
+    not_usd.write_text("hello, I am not USD\n")
+    with pytest.raises(wpp.SceneError, match=r"x.usda: not a USD file usd-core can open"):
+        load_usd(str(not_usd))
+    with pytest.raises(wpp.SceneError, match="scene file not found"):
+        load_usd(str(tmp_path / "missing.usda"))
+
+    st, path = _stage(tmp_path, "massless.usda")
+    _body(st, "/b")
+    st.Save()
+    with pytest.raises(wpp.SceneError, match=r"prim /b physics:mass: the body has zero mass .* no enabled collider"):
+        load_usd(path)
+
+    st, path = _stage(tmp_path, "missing_body.usda")
+    _body(st, "/b")
+    _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
+    j = UsdPhysics.RevoluteJoint.Define(st, "/j")
+    j.CreateBody0Rel().SetTargets(["/b"])
+    j.CreateBody1Rel().SetTargets(["/nope"])
+    st.Save()
+    with pytest.raises(wpp.SceneError, match=r"prim /j physics:body1: targets /nope, which does not exist"):
+        load_usd(path)
+
+    st, path = _stage(tmp_path, "singular.usda")
+    p = UsdGeom.Xform.Define(st, "/p")
+    p.AddScaleOp().Set(Gf.Vec3f(1, 0, 1))
+    _body(st, "/p/b")
+    _collider(UsdGeom.Sphere, st, "/p/b/s", radius=0.1)
+    st.Save()
+    with pytest.raises(wpp.SceneError, match=r"prim /p xformOpOrder: the transform is not invertible \(xformOp:scale"):
+        load_usd(path)
+
+    st, path = _stage(tmp_path, "ellipsoid.usda")
+    _body(st, "/b")
+    s = _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
+    s.AddScaleOp().Set(Gf.Vec3f(1, 2, 1))
+    st.Save()
+    with pytest.raises(wpp.SceneError, match=r"prim /b/s xformOp:scale: sphere collider under a non-uniform scale"):
+        load_usd(path)
+
+
+# -- twins ----------------------------------------------------------------------------------
+TWINS = ["pendulum", "cartpole", "box_stack10", "mixed_pile"]
+
+
+@pytest.mark.parametrize("name", TWINS)
+def test_twin_loads_to_the_same_model_and_trajectory(name):
+    """scenes/NAME.usda against scenes/NAME.xml: masses, inertias, COMs, initial poses, joint
+    frames, axes, limits and shape frames agree within 1e-6 (float32 model arrays; the USD mass
+    rules run in float32: ~1e-7 relative); then 100 PGS steps of both agree within 1e-5 m / rad
+    (the models differ in the last float32 bit at most, and no contact event in 0.2 s turns that
+    into more than a few ulps of the ~1 m coordinates)."""
+    mu, report = load_usd(scene_path(f"{name}.usda"))
+    mj, _ = wpp.load_mjcf(scene_path(f"{name}.xml"))
+    assert not report.of(Status.IGNORED), report.lines()
+    assert [n.rsplit("/", 1)[-1] for n in mu.body_names] == mj.body_names
+    assert mu.joint_type_np.tolist() == mj.joint_type_np.tolist()
+    m_u, m_j = mu.body_mass.numpy(), mj.body_mass.numpy()
+    np.testing.assert_allclose(m_u, m_j, rtol=1e-6)
+    np.testing.assert_allclose(mu.body_inertia.numpy(), mj.body_inertia.numpy(), atol=1e-6 * np.abs(mj.body_inertia.numpy()).max())
+    np.testing.assert_allclose(mu.body_com.numpy(), mj.body_com.numpy(), atol=1e-6)
+    np.testing.assert_allclose(mu.body_q0, mj.body_q0, atol=1e-6)
+    for k in ("joint_X_p", "joint_X_c", "joint_axis", "joint_lower", "joint_upper"):
+        np.testing.assert_allclose(getattr(mu.arrays, k).numpy(), getattr(mj.arrays, k).numpy(), atol=1e-6, err_msg=k)
+    # MJCF joint damping is a USD drive's damping (target_kd toward a zero target velocity).
+    np.testing.assert_allclose(mu.arrays.joint_damping.numpy() + mu.arrays.joint_target_kd.numpy(),
+                               mj.arrays.joint_damping.numpy() + mj.arrays.joint_target_kd.numpy(), atol=1e-7)
+    assert len(mu.shapes) == len(mj.shapes)
+    for su, sj in zip(mu.shapes, mj.shapes):
+        assert su.type == sj.type and su.body == sj.body
+        assert su.friction == pytest.approx(sj.friction) and su.restitution == sj.restitution
+        if su.type == wpp.ShapeType.HULL:
+            # MuJoCo re-centres a mesh geom; compare the vertices in the body frame.
+            vu = su.vertices @ _rot(su.quat).T + su.pos
+            vj = sj.vertices @ _rot(sj.quat).T + sj.pos
+            np.testing.assert_allclose(np.sort(vu, axis=0), np.sort(vj, axis=0), atol=1e-6)
+            continue
+        np.testing.assert_allclose(su.pos, sj.pos, atol=1e-6)
+        # MuJoCo may turn a symmetric shape by 180 degrees (fromto): compare axes up to sign.
+        np.testing.assert_allclose(np.abs(_rot(su.quat).T @ _rot(sj.quat)), np.eye(3), atol=1e-6)
+        if su.type != wpp.ShapeType.PLANE:
+            np.testing.assert_allclose(su.size, sj.size, atol=1e-7)
+    assert sorted(map(tuple, mu.shape_pairs.tolist())) == sorted(map(tuple, mj.shape_pairs.tolist()))
+    traj = []
+    for model in (mu, mj):
+        solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+        state, control = model.state(), model.control()
+        solver.step(state, state, control, model.timestep, steps=100)
+        solver.check()
+        traj.append(state.body_q.numpy().copy())
+    moved = np.abs(traj[1] - mj.body_q0[None]).max()
+    assert moved > 1e-3  # the scene does something in 0.2 s
+    np.testing.assert_allclose(traj[0], traj[1], atol=1e-5)
+
+
+# -- Newton's example assets ------------------------------------------------------------------
+def _newton_assets():
+    try:
+        import newton
+    except Exception:
+        return []
+    return sorted(glob.glob(os.path.join(os.path.dirname(newton.__file__), "examples", "assets", "*.usd*")))
+
+
+@pytest.mark.skipif(not _newton_assets(), reason="newton package (its example assets) not installed")
+@pytest.mark.parametrize("path", _newton_assets(), ids=os.path.basename)
+def test_newton_example_assets_load_or_fail_clearly(path):
+    """Each asset loads, or fails with one SceneError line naming the file; a loaded asset's
+    joint frames coincide at the authored pose (parent side and child side within 1e-5 m), which
+    checks localPos0/1 under scaled bodies, and every body has a positive mass."""
+    try:
+        b, report = builder_from_usd(path)
+    except wpp.SceneError as e:
+        assert path in str(e) and "\n" not in str(e)
+        return
+    from warpphys.builder import xform_mul
+
+    for j in b.joints:
+        if j.type == wpp.JointType.FREE:
+            continue
+        wp_ = xform_mul((b.bodies[j.parent].pos, b.bodies[j.parent].quat), j.X_p) if j.parent >= 0 else j.X_p
+        wc = xform_mul((b.bodies[j.child].pos, b.bodies[j.child].quat), j.X_c)
+        assert np.linalg.norm(wp_[0] - wc[0]) < 1e-5, j.name
+    assert all(x.static or x.mass > 0 for x in b.bodies)
+    assert len(report) > 0
+    b.finalize(1, "cpu")
