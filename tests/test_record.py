@@ -89,6 +89,19 @@ def test_cli_rrd_poses_equal_the_npz_at_every_logged_step(cli_run, capsys):
     assert npz["body_q"][-1, 0, 7, 2] < npz["body_q"][0, 0, 7, 2] - 0.01
 
 
+def test_cli_rrd_passes_rerun_verify(cli_run):
+    # rerun's own loader check (the viewer's code path), when its executable is installed.
+    import shutil
+    import subprocess
+    import sys
+
+    exe = shutil.which("rerun") or shutil.which("rerun", path=os.path.dirname(sys.executable))
+    if exe is None:
+        pytest.skip("no rerun executable")
+    r = subprocess.run([exe, "rrd", "verify", cli_run["rrd"]], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "1 file verified without error" in r.stdout + r.stderr, r.stdout + r.stderr
+
+
 def test_cli_rrd_has_every_shape_of_the_chosen_worlds_only(cli_run):
     data = read_rrd(cli_run["rrd"])
     model, _ = load_mjcf(scene_path("sphere_pile.xml"), 1, "cpu")
@@ -125,6 +138,15 @@ def test_cli_json_reports_the_recording(cli_run, capsys):
 def test_cli_usd_transforms_equal_the_npz_and_shapes_the_model(cli_run):
     npz = np.load(cli_run["npz"])
     stage = Usd.Stage.Open(cli_run["usda"])
+    # USD's own validators (stage metadata, encapsulation, schema types ...) find nothing; on a
+    # bare stage the same set reports the missing upAxis, metersPerUnit and defaultPrim.
+    from pxr import UsdValidation
+
+    ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    assert [e.GetMessage() for e in ctx.Validate(stage)] == []
+    bare = Usd.Stage.CreateInMemory()
+    UsdGeom.Xform.Define(bare, "/A")
+    assert {e.GetName() for e in ctx.Validate(bare)} >= {"MissingUpAxisMetadata", "MissingMetersPerUnitMetadata"}
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     # One time code per recorded frame: 1 / (dt * record_every) = 1 / 0.02 s = 50 per second.
