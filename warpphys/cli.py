@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="step a scene over many worlds and report throughput")
     r.add_argument("scene", nargs="?", default=None,
-                   help="MJCF file (.xml), USD stage (.usd, .usda, .usdc) or an embedded scene (chain5,"
+                   help="MJCF file (.xml), URDF (.urdf), USD stage (.usd, .usda, .usdc) or an embedded scene (chain5,"
                         " box_pile); omitted: chain5")
     r.add_argument("--strict", action="store_true",
                    help="USD scenes: fail if the conformance report lists anything as ignored")
@@ -135,8 +135,8 @@ def _load_with_report(scene, world_count: int, device, strict: bool = False):
 
         model, report = load_usd(scene, world_count, device, strict=strict)
         return scene, model, report
-    if not scene.lower().endswith(".xml"):
-        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml), USD"
+    if not scene.lower().endswith((".xml", ".urdf")):  # URDF: through MuJoCo's URDF compiler
+        raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml), URDF (.urdf), USD"
                             f" ({', '.join(USD_SUFFIXES)}) or an embedded scene ({', '.join(EMBEDDED)})")
     return scene, load_mjcf(scene, world_count, device, is_xml=False)[0], None
 
