@@ -129,23 +129,23 @@ def main():
         print("|---|---|---|")
         pen, dr = quality_mujoco(scene, args.quality_seconds)
         print(f"| MuJoCo (mj_step) | {pen * 1e3:.3f} | {dr * 1e3:.2f} |")
-        for s in wpp.SolverType:
+        for s in wpp.SolverType.maximal():
             pen, dr = quality_warpphys(scene, s, args.quality_seconds)
             print(f"| warpphys {s.cli_name} | {pen * 1e3:.3f} | {dr * 1e3:.2f} |", flush=True)
         if args.quality_only:
             continue
         print("\n| worlds | MuJoCo loop | MuJoCo rollout x2 | " + " | ".join(
-            f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " |")
-        print("|---|---|---|" + "---|" * len(wpp.SolverType))
+            f"{s.cli_name} (x rollout)" for s in wpp.SolverType.maximal()) + " |")
+        print("|---|---|---|" + "---|" * len(wpp.SolverType.maximal()))
         for n in args.worlds:
             # The loop's rate does not depend on N (one world after another); up to 64 worlds over
             # the same steps keep the run short and its phase (drop, settling) the same.
             loop = time_mujoco_loop(path, min(n, 64), args.steps)
             roll = 0.0
-            ours = {s: 0.0 for s in wpp.SolverType}
+            ours = {s: 0.0 for s in wpp.SolverType.maximal()}
             for _ in range(args.repeat):
                 roll = max(roll, time_mujoco_rollout(path, n, args.steps))
-                for s in wpp.SolverType:
+                for s in wpp.SolverType.maximal():
                     ours[s] = max(ours[s], time_warpphys(path, n, args.steps, s, steps_per_call=args.steps))
             cells = " | ".join(f"{v:,.0f} ({v / roll:.2f})" for v in ours.values())
             print(f"| {n} | {loop:,.0f} | {roll:,.0f} | {cells} |", flush=True)

@@ -40,8 +40,8 @@ def main():
 
     print(f"# {os.path.basename(args.scene)}, {args.steps} steps, {machine()}, {datetime.date.today()}")
     print("| worlds | MuJoCo loop | MuJoCo rollout x2 | " + " | ".join(
-        f"{s.cli_name} (x rollout)" for s in wpp.SolverType) + " | pgs, 1 step per call (x rollout) |")
-    print("|---|---|---|" + "---|" * (len(wpp.SolverType) + 1))
+        f"{s.cli_name} (x rollout)" for s in wpp.SolverType.maximal()) + " | pgs, 1 step per call (x rollout) |")
+    print("|---|---|---|" + "---|" * (len(wpp.SolverType.maximal()) + 1))
     rows = []
     for n in args.worlds:
         # MuJoCo's loop is slow; fewer steps keep the run short without changing a per-step rate.
@@ -58,11 +58,11 @@ def main():
             return float("nan") if a != a or b != b else max(a, b)
 
         roll, single = 0.0, 0.0
-        ours = {s: 0.0 for s in wpp.SolverType}
+        ours = {s: 0.0 for s in wpp.SolverType.maximal()}
         # Interleave the repeats so a burst of load on the shared machine hits both sides.
         for _ in range(args.repeat):
             roll = max(roll, time_mujoco_rollout(args.scene, n, args.steps))
-            for s in wpp.SolverType:
+            for s in wpp.SolverType.maximal():
                 ours[s] = best(ours[s], measure(s, args.steps))
             single = best(single, measure(wpp.SolverType.PGS, 1))
         cells = " | ".join("diverged" if v != v else f"{v:,.0f} ({v / roll:.2f})"

@@ -82,6 +82,8 @@ class ControlArrays:
     joint_f: wp.array2d(dtype=float)  # (W, J) force or torque along a hinge/slide DOF
     joint_target_q: wp.array2d(dtype=float)  # (W, J) drive position target [rad or m]
     joint_target_qd: wp.array2d(dtype=float)  # (W, J) drive velocity target [rad/s or m/s]
+    ctrl: wp.array2d(dtype=float)  # (W, NU) actuator controls, MuJoCo's actuator order (reduced solver)
+    dof_f: wp.array2d(dtype=float)  # (W, NV) generalized force per dof, MuJoCo qfrc_applied (reduced)
 
 
 @wp.struct
@@ -126,3 +128,75 @@ class Scratch:
     contact_demand: wp.array(dtype=int)
     pair_demand: wp.array(dtype=int)
     body_color: wp.array2d(dtype=int)  # (W, B) color bit set of each body while coloring contacts
+
+
+@wp.struct
+class TreeArrays:
+    """Joint-space tree of the reduced solver (warpphys/tree.py). Shared (topology) arrays have
+    no W; per-world parameters lead with W. B bodies, NJ joints, NV dofs, NU actuators, NL limit
+    rows, NF friction-loss rows."""
+
+    body_parent: wp.array(dtype=int)  # (B,) -1: the world
+    body_pos: wp.array(dtype=wp.vec3)  # (B,) body frame in the parent frame at qpos0 [m]
+    body_quat: wp.array(dtype=wp.quat)  # (B,)
+    body_jnt_start: wp.array(dtype=int)  # (B,) first joint of the body (joints applied in order)
+    body_jnt_count: wp.array(dtype=int)  # (B,)
+    body_last_dof: wp.array(dtype=int)  # (B,) last dof moving the body (-1: none); parents via dof_parent
+    body_root: wp.array(dtype=int)  # (B,) root body of the body's tree (its spatial origin)
+    jnt_type: wp.array(dtype=int)  # (NJ,) MuJoCo mjtJoint: 0 free, 1 ball, 2 slide, 3 hinge
+    jnt_qadr: wp.array(dtype=int)  # (NJ,) first coordinate in joint_q
+    jnt_dadr: wp.array(dtype=int)  # (NJ,) first dof in joint_qd
+    jnt_pos: wp.array(dtype=wp.vec3)  # (NJ,) anchor in the body frame [m]
+    jnt_axis: wp.array(dtype=wp.vec3)  # (NJ,) unit axis in the body frame (hinge, slide)
+    jnt_q0: wp.array(dtype=float)  # (NJ,) reference coordinate (MuJoCo qpos0) [rad or m]
+    jnt_spring_ref: wp.array(dtype=float)  # (NJ,) spring rest coordinate (qpos_spring)
+    jnt_stiffness: wp.array2d(dtype=float)  # (W, NJ) [N m/rad or N/m]
+    dof_body: wp.array(dtype=int)  # (NV,)
+    dof_parent: wp.array(dtype=int)  # (NV,) -1: none
+    dof_jnt: wp.array(dtype=int)  # (NV,)
+    dof_armature: wp.array2d(dtype=float)  # (W, NV) [kg m^2 or kg]
+    dof_damping: wp.array2d(dtype=float)  # (W, NV) [N m s/rad or N s/m]
+    dof_frictionloss: wp.array2d(dtype=float)  # (W, NV) [N m or N]
+    limit_jnt: wp.array(dtype=int)  # (NL,)
+    limit_lower: wp.array(dtype=float)  # (NL,) raw coordinate bounds [rad or m]
+    limit_upper: wp.array(dtype=float)
+    limit_margin: wp.array(dtype=float)  # (NL,) distance at which the row activates [rad or m]
+    limit_soft: wp.array(dtype=wp.vec2)  # (NL,) natural frequency [rad/s] and damping ratio of
+    # the push-out past the bound (from MJCF solref / solimp, see warpphys/tree.py)
+    friction_dof: wp.array(dtype=int)  # (NF,)
+    act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide
+    act_gear: wp.array(dtype=float)  # (NU,)
+    act_gain: wp.array2d(dtype=float)  # (W, NU) force = gain ctrl + bias . (1, length, velocity)
+    act_bias: wp.array2d(dtype=wp.vec3)  # (W, NU)
+    act_ctrl_lo: wp.array(dtype=float)  # (NU,) ctrl clamp (+-3e38 where not limited)
+    act_ctrl_hi: wp.array(dtype=float)
+    act_force_lo: wp.array(dtype=float)  # (NU,) force clamp [N or N m]
+    act_force_hi: wp.array(dtype=float)
+
+
+@wp.struct
+class TreeScratch:
+    """Per-world work arrays of the reduced step: spatial quantities are (angular, linear) pairs
+    in world axes about the origin of the body's tree (its root body's frame origin at the step
+    start), the convention of MuJoCo's com-based quantities with a per-tree point."""
+
+    origin: wp.array2d(dtype=wp.vec3)  # (W, B) [m]
+    cdof_ang: wp.array2d(dtype=wp.vec3)  # (W, NV) motion subspace of each dof
+    cdof_lin: wp.array2d(dtype=wp.vec3)
+    cdofdot_ang: wp.array2d(dtype=wp.vec3)  # (W, NV) its time derivative
+    cdofdot_lin: wp.array2d(dtype=wp.vec3)
+    cvel_ang: wp.array2d(dtype=wp.vec3)  # (W, B) body spatial velocity
+    cvel_lin: wp.array2d(dtype=wp.vec3)
+    cacc_ang: wp.array2d(dtype=wp.vec3)  # (W, B) body spatial acceleration (bias: qacc = 0, -g)
+    cacc_lin: wp.array2d(dtype=wp.vec3)
+    frc_ang: wp.array2d(dtype=wp.vec3)  # (W, B) RNE body forces, then subtree sums
+    frc_lin: wp.array2d(dtype=wp.vec3)
+    crb_m: wp.array2d(dtype=float)  # (W, B) composite rigid body: mass [kg],
+    crb_h: wp.array2d(dtype=wp.vec3)  # first moment m (c - origin) [kg m],
+    crb_i: wp.array2d(dtype=wp.mat33)  # rotational inertia about the origin [kg m^2]
+    mass: wp.array3d(dtype=float)  # (W, NV, NV) M + implicit terms, then its L^T D L factor
+    qfrc: wp.array2d(dtype=float)  # (W, NV) generalized force of the step [N or N m]
+    u: wp.array2d(dtype=float)  # (W, NV) velocity being solved
+    stiff: wp.array2d(dtype=float)  # (W, NV) implicit stiffness of the step (dt^2 K goes into mass)
+    jac: wp.array3d(dtype=float)  # (W, NR, NV) joint-space Jacobian of each constraint row
+    minv_jt: wp.array3d(dtype=float)  # (W, NR + 1, NV) M^-1 J^T; the last slot is a work vector

@@ -24,6 +24,7 @@ MJ_DSBL_CLAMPCTRL, MJ_DSBL_WARMSTART, MJ_DSBL_FILTERPARENT, MJ_DSBL_ACTUATION = 
 SOLVER_JACOBI = 0
 SOLVER_COLORED_GS = 1
 SOLVER_PGS = 2
+SOLVER_REDUCED = 3
 
 # Equality rows of a joint type (solved as one block); limit and drive rows come on top.
 JOINT_BASE_ROWS = {0: 0, 1: 3, 2: 5, 3: 5, 4: 6}

@@ -38,8 +38,25 @@ def test_unsupported_mjcf_features_listed(tmp_path):
     with pytest.raises(wpp.SceneError) as e:
         wpp.load_mjcf(str(p))
     msg = str(e.value)
-    for word in ("tendons: rope", "actuators: m1", "more than one joint: a", "cone limits): j3"):
+    for word in ("tendons: rope", "cone limits): j3"):
         assert word in msg, msg
+
+
+def test_maximal_solver_refuses_what_only_the_reduced_solver_runs(tmp_path):
+    # Actuators and bodies with several joints load (the reduced solver runs them); the
+    # maximal sweeps refuse the model in one error naming each element.
+    p = tmp_path / "multi.xml"
+    p.write_text("""<mujoco><worldbody>
+      <body name="a"><joint name="j1" type="hinge"/><joint name="j2" type="hinge" axis="1 0 0"/>
+        <geom size=".1" contype="0" conaffinity="0"/></body></worldbody>
+      <actuator><motor name="m1" joint="j1"/></actuator></mujoco>""")
+    model, _ = wpp.load_mjcf(str(p))
+    with pytest.raises(wpp.SceneError) as e:
+        wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    msg = str(e.value)
+    for word in ("actuators: m1", "more than one joint: a", "--solver reduced"):
+        assert word in msg, msg
+    assert wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED)).tree.nv == 2
 
 
 def test_unsupported_joint_type():

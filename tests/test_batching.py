@@ -30,7 +30,7 @@ def simulate(path, starts, solver, steps=100, threads=None, place=None, world_co
     return state.body_q.numpy(), state.body_qd.numpy()
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_worlds_are_bitwise_independent(solver):
     path = scene_path("cartpole.xml")
     mjm = mujoco.MjModel.from_xml_path(path)
@@ -95,7 +95,7 @@ def test_joint_damping_override_per_world():
     np.testing.assert_allclose(wz[1], 2.0, rtol=rtol)
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_multi_step_call_equals_single_steps(solver):
     # step(..., steps=K) runs the K steps inside one launch: bitwise the same as K calls.
     path = scene_path("chain5.xml")

@@ -155,7 +155,7 @@ def test_default_buffers_hold_a_settled_box_pile():
     assert s.scratch.contact_demand.numpy().max() <= s.contact_capacity
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_fast_sphere_does_not_tunnel_through_a_thin_wall(solver):
     # A 1 cm sphere at 50 m/s moves 10 cm a step at dt = 2 ms, ten times the 1 cm wall's
     # thickness, so a fixed 1 cm contact margin would never see the wall. The speculative reach

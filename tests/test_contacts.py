@@ -51,7 +51,7 @@ def run(model, seconds, solver, dt=0.002, record=None, iterations=None):
     return out
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_sphere_and_box_rest_for_10_s(solver):
     # Resting contact: the soft contact holds the weight at a penetration g / (2 pi f)^2 (16 um at
     # the default f = 0.25 / dt); the box stands on its four corners, so it neither drifts nor
@@ -66,7 +66,7 @@ def test_sphere_and_box_rest_for_10_s(solver):
     assert np.abs(rec[-1][1]).max() < 1e-3  # at rest
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_cylinders_and_hull_rest_for_10_s(solver):
     # The generic convex routines: an upright cylinder stands on its cap (manifold on the rim), a
     # lying one on its side line (two ends), a hull cube on a face; same bounds as the resting
@@ -85,7 +85,7 @@ def test_cylinders_and_hull_rest_for_10_s(solver):
     assert np.abs(rec[-1][1]).max() < 1e-3  # at rest
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_sliding_block_stops_at_v2_over_2_mu_g(solver):
     # Kinetic friction decelerates at mu g: the block stops after d = v^2 / (2 mu g).
     v, mu = 2.0, 0.5
@@ -96,7 +96,7 @@ def test_sliding_block_stops_at_v2_over_2_mu_g(solver):
     assert abs(qd[0, 0]) < 1e-3
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 @pytest.mark.parametrize("theta", [0.3, 0.6])
 def test_ramp_holds_below_and_slides_above_the_friction_angle(solver, theta):
     # Ramp of angle theta, mu = 0.5 (friction angle 0.4636 rad): at rest when tan(theta) < mu,
@@ -120,7 +120,7 @@ def test_ramp_holds_below_and_slides_above_the_friction_angle(solver, theta):
         assert abs(travelled / (0.5 * a * T * T) - 1) < 0.03, (travelled, 0.5 * a * T * T)
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_restitution_bounce_height_ratio_is_e_squared(solver):
     # Drop from h: impact speed sqrt(2 g h), rebound e times that, rebound height e^2 h.
     e, h, r = 0.5, 1.0, 0.05
@@ -149,7 +149,7 @@ def test_only_present_pair_types_are_compiled():
     assert k.pair_routines == () and not {"aabbs", "narrow phase", "keep contacts"} & set(k.stages)
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_sphere_pile_keeps_spheres_apart_and_gains_no_energy(solver):
     # scenes/sphere_pile.xml: 8 spheres (r = 0.1 m) dropped in a column. Contacts only remove
     # energy (inelastic, e = 0, friction), so E(t) <= E(0). Penetration: a soft contact of
@@ -207,7 +207,7 @@ def boxes(positions, h=0.1, mu=0.6):
 # pyramid, 1.3 mm.
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_stack_of_10_boxes_stands_10_s(solver):
     # 10 boxes (0.2 m) stacked: after 10 s the top box has moved less than 1 cm.
     model = boxes([(0.0, 0.0, 0.1 + 0.2 * i) for i in range(10)])
@@ -216,7 +216,7 @@ def test_stack_of_10_boxes_stands_10_s(solver):
     assert np.linalg.norm(q[-1, :3] - q0[-1, :3]) < 0.01, q[-1, :3] - q0[-1, :3]
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_pyramid_of_15_boxes_stands(solver):
     # Rows of 5, 4, 3, 2, 1 boxes, 2 mm apart: every box stays within 1 cm of where it started
     # over 5 s, every solver at its default iterations.

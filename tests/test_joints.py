@@ -26,7 +26,7 @@ def hinge_angle(state):
     return 2 * np.arctan2(q[:, 2], q[:, 3])
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_pd_drive_matches_implicit_recursion(solver):
     I, ke, kd, c, a, qt, dt, n = 0.5, 40.0, 2.0, 0.3, 0.1, 0.8, 0.01, 300
     model = spinner(target_ke=ke, target_kd=kd, damping=c, armature=a)
@@ -59,7 +59,7 @@ def test_joint_force_accelerates_the_coordinate():
                                rtol=n * 4 * np.finfo(np.float32).eps)
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 def test_hinge_limit_stops_and_holds(solver):
     # A rod pendulum (hinge about y at its top end) swung up from hanging with w0; unlimited it
     # would pass theta = 1.0 rad (energy: 0.5 I w0^2 > m g d (1 - cos 1)). With upper = 0.6 the

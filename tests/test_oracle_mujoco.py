@@ -29,7 +29,7 @@ SCENES = ["pendulum.xml", "double_pendulum.xml", "chain5.xml", "cartpole.xml", "
 
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 @pytest.mark.parametrize("scene", SCENES)
 def test_matches_mujoco(scene, solver):
     path = scene_path(scene)

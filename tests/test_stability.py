@@ -33,7 +33,7 @@ def mechanical_energy(model, state):
     return e
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 @pytest.mark.parametrize("dt", [0.002, 0.02])
 def test_chain_long_run_is_stable_and_dissipative(solver, dt):
     # 60 s of the damped 5-link chain at MuJoCo's dt and at 10x it. Physics: joint damping only
@@ -72,7 +72,7 @@ def two_rods(m1, m2, L=0.5):
     return b.finalize(1, "cpu")
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType), ids=lambda s: s.cli_name)
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
 @pytest.mark.parametrize("ratio", [1e-3, 1e3])
 def test_mass_ratio_1000(solver, ratio):
     # A 1 kg rod carrying a rod 1000x heavier (and 1000x lighter), axial inertia 1000x below the

@@ -62,7 +62,7 @@ def rod_pendulum(theta0, length=1.0, mass=1.0):
     return b
 
 
-@pytest.mark.parametrize("solver", list(wpp.SolverType))
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal())
 def test_pendulum_period(device, solver):
     # Physical pendulum: T0 = 2 pi sqrt(I_pivot / (m g d)), I_pivot = m L^2 / 3, d = L / 2, so
     # T0 = 2 pi sqrt(2 L / (3 g)); amplitude theta0 lengthens it by (1 + theta0^2 / 16 + ...).

@@ -121,6 +121,10 @@ class Builder:
         # imported model, passed to Model for the solvers (see Model.mj_disable_flags).
         self.mj_disable_flags = 0
         self.mj_enable_flags = 0
+        # (parent, child) body links the maximal joints do not represent (MJCF bodies with
+        # several joints): used for parent-child contact filtering only.
+        self.tree_links: list = []
+        self.maximal_unsupported: list = []
 
     # -- bodies ----------------------------------------------------------------------------
     def add_body(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0), com=(0.0, 0.0, 0.0),
@@ -335,6 +339,8 @@ class Builder:
         parent_of = np.full(B, -1, dtype=np.int64)
         for jt in self.joints:
             parent_of[jt.child] = jt.parent
+        for parent, child in self.tree_links:
+            parent_of[child] = parent
         groups = rigid_groups(B, static, [(jt.parent, jt.child) for jt in self.joints
                                           if jt.type == JointType.FIXED])
         pairs = candidate_pairs(self.shapes, parent_of, groups, self.exclusions, self.contact_pairs,
@@ -490,6 +496,7 @@ class Builder:
             body_inv_mass=m.body_inv_mass, body_inv_inertia=m.body_inv_inertia,
             timestep=float(self.timestep), source=self.source,
             mj_disable_flags=int(self.mj_disable_flags), mj_enable_flags=int(self.mj_enable_flags),
+            maximal_unsupported=list(self.maximal_unsupported),
             shapes=list(self.shapes), shape_pairs=pairs,
         )
 

@@ -40,6 +40,16 @@ _nonneg_int = _number(int, 0, True, "an integer >= 0")
 _positive_float = _number(float, 0.0, False, "a positive number")
 
 
+def _float_list(text: str) -> list:
+    try:
+        out = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not out or not all(np.isfinite(out)):
+        raise argparse.ArgumentTypeError(f"expected comma-separated finite numbers, got {text!r}")
+    return out
+
+
 def _world_list(text: str) -> list:
     """argparse type: comma-separated world indices >= 0 (range checked once the run is built)."""
     try:
@@ -69,7 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--worlds", type=_positive_int, default=1024, help="number of worlds N (1024)")
     r.add_argument("--steps", type=_positive_int, default=1000, help="steps S (1000)")
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
-    r.add_argument("--solver", choices=["jacobi", "colored-gs", "pgs"], default="pgs")
+    r.add_argument("--solver", choices=["auto", "jacobi", "colored-gs", "pgs", "reduced"], default="auto",
+                   help="auto: reduced for MJCF articulations, pgs for free bodies (see README)")
+    r.add_argument("--substeps", type=_positive_int, default=1,
+                   help="engine steps per step S, each of dt / K (1)")
+    r.add_argument("--ctrl", type=_float_list, default=None, metavar="U1,U2,...",
+                   help="constant actuator controls, one per MJCF actuator (zeros)")
     r.add_argument("--iterations", type=_nonneg_int, default=None,
                    help="solver iterations per step (solver default)")
     r.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
@@ -232,7 +247,9 @@ def run(args) -> dict:
 
         view_worlds = check_view_options(args, model.world_count)
     dt = float(args.dt) if args.dt is not None else model.timestep
-    solver_type = SolverType.from_cli(args.solver)
+    from .solver import default_solver
+
+    solver_type = default_solver(model) if args.solver == "auto" else SolverType.from_cli(args.solver)
     cfg = {"solver": solver_type}
     if args.iterations is not None:
         cfg["iterations"] = args.iterations
@@ -240,12 +257,21 @@ def run(args) -> dict:
     cfg["contact_capacity"] = args.contact_capacity
     solver = Solver(model, SolverConfig(**cfg))
     state, control = model.state(), model.control()
+    if args.ctrl is not None:
+        nu = control.ctrl.shape[1]
+        if len(args.ctrl) != nu:
+            names = ", ".join(model.tree.actuator_names) if model.tree is not None and nu else "none"
+            raise WarpphysError(f"--ctrl: {len(args.ctrl)} values given, the scene has {nu} actuators ({names})")
+        control.ctrl.assign(np.tile(np.asarray(args.ctrl, np.float32), (model.world_count, 1)))
+    # --substeps K: each of the S steps is K engine steps of dt / K.
+    sub = int(args.substeps)
+    dt_engine = dt / sub
 
     t0 = time.perf_counter()
     # Warm-up: compile, load and capture the launches the run will use, then restore the
     # initial state, so wall_s measures stepping only.
     for n in {chunk_size(args), args.steps % chunk_size(args)} - {0}:
-        solver.step(state, state, control, dt, steps=n)
+        solver.step(state, state, control, dt_engine, steps=n * sub)
     wp.synchronize_device(device)
     state.assign(model.state())
     solver.reset()
@@ -255,6 +281,8 @@ def run(args) -> dict:
     chunk = chunk_size(args)
     # .numpy() of a CPU array is a view of live memory: copy each frame.
     frames = [state.body_q.numpy().copy()] if record else []
+    # joint_q (T, N, nq): the coordinates the reduced solver steps (MuJoCo's qpos layout).
+    joint_frames = [state.joint_q.numpy().copy()] if record and not solver_type.is_maximal else []
     times = [0.0] if record else []
     # Recording for viewing (rerun, USD) is timed apart from the stepping: record_s.
     viewer = RunRecording(model, args, view_worlds, dt * chunk) if _viewing(args) else None
@@ -265,12 +293,14 @@ def run(args) -> dict:
     while done < args.steps:
         n = min(chunk, args.steps - done)
         t1 = time.perf_counter()
-        solver.step(state, state, control, dt, steps=n)
+        solver.step(state, state, control, dt_engine, steps=n * sub)
         wp.synchronize_device(device)
         wall += time.perf_counter() - t1
         done += n
         if record and n == chunk:
             frames.append(state.body_q.numpy().copy())
+            if joint_frames:
+                joint_frames.append(state.joint_q.numpy().copy())
             times.append(done * dt)
         if viewer is not None and n == chunk:
             viewer.log(state, solver, done * dt, done)
@@ -290,15 +320,16 @@ def run(args) -> dict:
     summary = {
         "scene": scene_name, "worlds": model.world_count, "steps": args.steps, "dt": dt,
         "solver": solver_type.cli_name, "iterations": solver.config.iterations,
-        "device": str(device), "bodies": model.body_count, "rows": model.row_count,
-        "steps_per_call": chunk, "wall_s": wall, "compile_s": compile_s,
+        "device": str(device), "bodies": model.body_count, "rows": solver.row_count,
+        "steps_per_call": chunk, "substeps": sub, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),
         **contacts,
     }
     if record:
         np.savez(args.out, time=np.asarray(times, dtype=np.float64),
                  body_q=np.stack(frames).astype(np.float32),
-                 body_names=np.asarray(model.body_names))
+                 body_names=np.asarray(model.body_names),
+                 **({"joint_q": np.stack(joint_frames).astype(np.float32)} if joint_frames else {}))
         summary["out"] = args.out
     if viewer is not None:
         summary.update(viewer_fields)

@@ -167,20 +167,23 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
     if m.neq and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_EQUALITY | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
         unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
-    if m.nu:
-        unsupported.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
     if getattr(m, "nflex", 0):
         unsupported.append(f"flex objects: {m.nflex}")
     mocap = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_mocapid[i] >= 0]
     if mocap:
         unsupported.append("mocap bodies: " + ", ".join(mocap))
+    # What only the maximal-coordinate solvers cannot simulate: the model still loads (the
+    # reduced solver runs it) and Solver raises these for the maximal sweeps.
+    maximal: list[str] = []
+    if m.nu:
+        maximal.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
     multi = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_jntnum[i] > 1]
     if multi:
-        unsupported.append("bodies with more than one joint: " + ", ".join(multi))
+        maximal.append("bodies with more than one joint: " + ", ".join(multi))
     friction = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
                 if np.any(m.dof_frictionloss[m.jnt_dofadr[j]:m.jnt_dofadr[j] + (6 if m.jnt_type[j] == 0 else 3 if m.jnt_type[j] == 1 else 1)] > 0)]
     if friction and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
-        unsupported.append("joint frictionloss: " + ", ".join(friction))
+        maximal.append("joint frictionloss: " + ", ".join(friction))
     passive_multi = []
     for j in range(m.njnt):
         if m.jnt_type[j] in (0, 1):
@@ -189,7 +192,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             if np.any(m.dof_damping[sl] > 0) or np.any(m.dof_armature[sl] > 0) or m.jnt_stiffness[j] > 0:
                 passive_multi.append(_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}"))
     if passive_multi:
-        unsupported.append("damping/armature/stiffness on ball or free joints: " + ", ".join(passive_multi))
+        maximal.append("damping/armature/stiffness on ball or free joints: " + ", ".join(passive_multi))
     ball_lim = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt) if m.jnt_type[j] == 1 and m.jnt_limited[j]]
     if ball_lim:
         unsupported.append("ball joint range (cone limits): " + ", ".join(ball_lim))
@@ -197,7 +200,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
                   if m.jnt_type[j] == 3 and m.jnt_limited[j]
                   and (m.jnt_range[j, 0] - m.qpos0[m.jnt_qposadr[j]] < -np.pi or m.jnt_range[j, 1] - m.qpos0[m.jnt_qposadr[j]] > np.pi)]
     if hinge_wide:
-        unsupported.append("hinge ranges wider than +-180 degrees from ref: " + ", ".join(hinge_wide))
+        maximal.append("hinge ranges wider than +-180 degrees from ref: " + ", ".join(hinge_wide))
     if unsupported:
         raise SceneError(f"{source}: unsupported MJCF features: " + "; ".join(unsupported))
 
@@ -244,6 +247,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         j = int(m.body_jntadr[i])
         jt = _JOINT_MAP[int(m.jnt_type[j])]
         jname = _name(m, OBJ.mjOBJ_JOINT, j, f"joint{j}")
+        if maximal:
+            # The maximal joints are not built for a model they cannot simulate; the body's
+            # parent still filters contacts as in MuJoCo.
+            b.tree_links.append((parent_arg, i - 1))
+            continue
         if jt == JointType.FREE:
             b.add_joint_free(i - 1, name=jname)
             continue
@@ -296,6 +304,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     for p in range(m.npair):
         if m.pair_geom1[p] in shape_of_geom and m.pair_geom2[p] in shape_of_geom:
             b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]])
+    b.maximal_unsupported = maximal
     b.filter_parent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     _apply_option_flags(m, b)
     return b
@@ -319,4 +328,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
     m = compile_mjcf(source, is_xml)
     where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
     model = builder_from_mjmodel(m, where).finalize(world_count, device)
+    from .tree import build_tree
+
+    model.tree = build_tree(m, world_count, model.device, where)
     return model, m

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from .errors import SimulationError
+from .errors import SceneError, SimulationError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays, Scratch
 from .kernels.blocks import Block
@@ -30,8 +30,9 @@ from .types import BroadPhase, Control, Model, SolverType, State
 # is damped: applying every previous impulse at once and in full overshoots, and on chain5 the
 # motion diverged below 12 iterations with warm_start = 1 (0.9 still diverged at 4; 0.8 held at
 # 4 and passes the oracle test at 20 iterations instead of 50).
-DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 4, SolverType.PGS: 4}
-DEFAULT_WARM_START = {SolverType.JACOBI: 0.8, SolverType.COLORED_GS: 1.0, SolverType.PGS: 1.0}
+DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 4, SolverType.PGS: 4, SolverType.REDUCED: 8}
+DEFAULT_WARM_START = {SolverType.JACOBI: 0.8, SolverType.COLORED_GS: 1.0, SolverType.PGS: 1.0,
+                      SolverType.REDUCED: 1.0}
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,11 @@ class SolverConfig:
             wanting more drops the extra ones and flags the world; ``Solver.check`` raises.
         threads: CPU threads the worlds are split over; None = all cores when it pays.
         graph: capture the step in a graph and replay it (CPU and CUDA).
+        implicit_stiffness_ratio: REDUCED only: a dof's spring and actuator position gain K go
+            into the implicit step where dt^2 K >= ratio * M_dd (its explicit step is near the
+            stability limit omega dt = 2; 1.0 is omega dt >= 1 about the dof's own inertia).
+            Below that the step is MuJoCo's semi-implicit Euler with explicit springs. 0: always
+            implicit; inf: never (MuJoCo's Euler even where it diverges).
     """
 
     solver: SolverType = SolverType.PGS
@@ -86,6 +92,7 @@ class SolverConfig:
     pair_capacity: int | None = None
     threads: int | None = None
     graph: bool = True
+    implicit_stiffness_ratio: float = 1.0
 
     def validated(self) -> "SolverConfig":
         if not isinstance(self.solver, SolverType):
@@ -107,6 +114,8 @@ class SolverConfig:
                 raise ValueError(f"{name} must be an int >= 0 or None, got {v!r}")
         if not (np.isfinite(self.contact_margin) and self.contact_margin >= 0.0):
             raise ValueError(f"contact_margin must be finite and >= 0, got {self.contact_margin}")
+        if not (self.implicit_stiffness_ratio >= 0.0):
+            raise ValueError(f"implicit_stiffness_ratio must be >= 0, got {self.implicit_stiffness_ratio}")
         if not (0.0 <= self.warm_start <= 1.0):
             raise ValueError(f"warm_start must lie in [0, 1], got {self.warm_start}")
         if not ((self.joint_hertz is None or self.joint_hertz >= 0.0) and self.joint_damping_ratio >= 0.0):
@@ -140,6 +149,22 @@ SAP_MIN_SHAPES = 32
 MIN_WORLD_STEPS_TO_SPLIT = 48
 
 
+def default_solver(model: Model) -> SolverType:
+    """The solver a scene gets when none is named (CLI ``--solver auto``): REDUCED for an MJCF
+    model with an articulated tree (a hinge, slide or ball joint, or anything the maximal
+    solvers cannot run, such as actuators or bodies with several joints), PGS otherwise (free
+    bodies and piles). Why: at the models' own timesteps (5-20 ms) the reduced solver matches
+    MuJoCo's trajectories to float32 rounding on contact-free chains (tests/test_reduced.py),
+    where the maximal solver is cm off at 10-20 ms (bench/RESULTS.md); for free bodies the two
+    are the same equations and the maximal sweeps are faster."""
+    tree = model.tree
+    if tree is None:
+        return SolverType.PGS
+    articulated = bool(model.maximal_unsupported) or any(
+        int(t) in (int(kc.JOINT_BALL), int(kc.JOINT_SLIDE), int(kc.JOINT_HINGE)) for t in model.joint_type_np)
+    return SolverType.REDUCED if articulated else SolverType.PGS
+
+
 def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
     """The broad phase a solver uses: AUTO is SAP from SAP_MIN_SHAPES bounded shapes per world."""
     if requested != BroadPhase.AUTO:
@@ -147,8 +172,63 @@ def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
     return BroadPhase.SAP if int(model.arrays.sap_shapes.shape[0]) >= SAP_MIN_SHAPES else BroadPhase.ALL_PAIRS
 
 
+
+def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool) -> Scratch:
+    """The per-world work arrays of a step: ``C`` contacts and ``Q`` broad-phase pairs per
+    world, ``R`` scalar rows before the contact rows, colored-GS contact order if ``colored``."""
+    has_contacts = C > 0
+    W, B, J = model.world_count, model.body_count, model.joint_count
+    S, P = len(model.shapes), len(model.shape_pairs)
+    dev = model.device
+    z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+    s = Scratch()
+    s.blocks = z((W, J), Block)
+    s.block_lam_lin = z((W, J), wp.vec3)
+    s.block_lam_ang = z((W, J), wp.vec3)
+    s.rows = z((W, R + 3 * C), Row)
+    s.lam = z((W, R + 3 * C), float)
+    for name in ("v", "w", "dv", "dw", "com"):
+        setattr(s, name, z((W, B), wp.vec3))
+    s.inv_inertia = z((W, B), wp.mat33)
+    s.world_flags = z(W, int)
+    load = model.arrays.body_joint_load.numpy()
+    s.body_load = wp.array(np.ascontiguousarray(np.broadcast_to(load, (W, B))), dtype=int, device=dev)
+    s.aabb_lo = z((W, S if has_contacts else 0), wp.vec3)
+    s.aabb_hi = z((W, S if has_contacts else 0), wp.vec3)
+    s.shape_margin = z((W, S if has_contacts else 0), float)
+    sap = model.arrays.sap_shapes.numpy()
+    s.sap_order = wp.array(np.ascontiguousarray(np.broadcast_to(sap, (W, len(sap)))), dtype=int, device=dev)
+    s.broad_pairs = z((W, Q), int)
+    s.broad_count = z(W, int)
+    s.contact_key = z((W, C), int)
+    s.contact_point = z((W, C), wp.vec3)
+    s.contact_normal = z((W, C), wp.vec3)
+    s.contact_sep = z((W, C), float)
+    s.contact_order = z((W, C if colored else 0), int)  # only colored GS orders its contacts
+    s.contact_color = z((W, C if colored else 0), int)
+    s.contact_count = z(W, int)
+    s.prev_key = z((W, C), int)
+    s.prev_lam = z((W, 3 * C), float)
+    s.prev_count = z(W, int)
+    s.pair_prev = wp.full((W, P if has_contacts else 0), -1, dtype=int, device=dev)
+    s.contact_demand = z(W, int)
+    s.pair_demand = z(W, int)
+    s.body_color = z((W, B if colored else 0), int)
+    return s
+
 class Solver:
-    """Steps every world of ``model``: ``step(state_in, state_out, control, dt)``."""
+    """Steps every world of ``model``: ``step(state_in, state_out, control, dt)``.
+
+    ``SolverConfig.solver`` picks the method: the maximal-coordinate sweeps (JACOBI, COLORED_GS,
+    PGS) step body poses with joints as constraints; REDUCED returns a
+    ``warpphys.reduced.ReducedSolver`` (same interface) that steps joint coordinates."""
+
+    def __new__(cls, model: Model, config: SolverConfig | None = None):
+        if cls is Solver and config is not None and config.solver == SolverType.REDUCED:
+            from .reduced import ReducedSolver
+
+            return super().__new__(ReducedSolver)
+        return super().__new__(cls)
 
     def __init__(self, model: Model, config: SolverConfig | None = None):
         self.model = model
@@ -157,8 +237,13 @@ class Solver:
             # MJCF <flag warmstart="disable">: every solve starts from zero impulses.
             config = dataclasses.replace(config, warm_start=0.0)
         self.config = config.validated()
+        if model.maximal_unsupported:
+            raise SceneError(f"{model.source}: the {self.config.solver.cli_name} solver (maximal coordinates)"
+                             " cannot simulate: " + "; ".join(model.maximal_unsupported)
+                             + "; use the reduced solver (SolverType.REDUCED, --solver reduced)")
         f = model.features
         c = self.config
+        self.row_count = model.row_count
         self.broad_phase = resolve_broad_phase(model, c.broad_phase)
         self.kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(c.solver),
                                        f.contact_types, int(self.broad_phase), f.has_plane_pairs,
@@ -167,52 +252,18 @@ class Solver:
         C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
         Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
         self.contact_capacity, self.pair_capacity = C, Q
-        W, B, J, R = model.world_count, model.body_count, model.joint_count, model.row_count
-        S, P = len(model.shapes), len(model.shape_pairs)
-        dev = model.device
         # The model's arrays with this solver's sweep order (the fields are shared, not copied).
         self.arrays = ModelArrays()
         for name in ModelArrays.vars:
             setattr(self.arrays, name, getattr(model.arrays, name))
         if c.solver == SolverType.COLORED_GS:
-            self.arrays.sweep_order = wp.array(model.constraint_order_colored, dtype=int, device=dev)
-        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
-        s = Scratch()
-        s.blocks = z((W, J), Block)
-        s.block_lam_lin = z((W, J), wp.vec3)
-        s.block_lam_ang = z((W, J), wp.vec3)
-        s.rows = z((W, R + 3 * C), Row)
-        s.lam = z((W, R + 3 * C), float)
-        for name in ("v", "w", "dv", "dw", "com"):
-            setattr(s, name, z((W, B), wp.vec3))
-        s.inv_inertia = z((W, B), wp.mat33)
-        s.world_flags = z(W, int)
-        load = model.arrays.body_joint_load.numpy()
-        s.body_load = wp.array(np.ascontiguousarray(np.broadcast_to(load, (W, B))), dtype=int, device=dev)
-        s.aabb_lo = z((W, S if has_contacts else 0), wp.vec3)
-        s.aabb_hi = z((W, S if has_contacts else 0), wp.vec3)
-        s.shape_margin = z((W, S if has_contacts else 0), float)
-        sap = model.arrays.sap_shapes.numpy()
-        s.sap_order = wp.array(np.ascontiguousarray(np.broadcast_to(sap, (W, len(sap)))), dtype=int, device=dev)
-        s.broad_pairs = z((W, Q), int)
-        s.broad_count = z(W, int)
-        s.contact_key = z((W, C), int)
-        s.contact_point = z((W, C), wp.vec3)
-        s.contact_normal = z((W, C), wp.vec3)
-        s.contact_sep = z((W, C), float)
-        colored = c.solver == SolverType.COLORED_GS  # only colored GS orders its contacts
-        s.contact_order = z((W, C if colored else 0), int)
-        s.contact_color = z((W, C if colored else 0), int)
-        s.contact_count = z(W, int)
-        s.prev_key = z((W, C), int)
-        s.prev_lam = z((W, 3 * C), float)
-        s.prev_count = z(W, int)
-        s.pair_prev = wp.full((W, P if has_contacts else 0), -1, dtype=int, device=dev)
-        s.contact_demand = z(W, int)
-        s.pair_demand = z(W, int)
-        s.body_color = z((W, B if colored else 0), int)
-        self.scratch = s
+            self.arrays.sweep_order = wp.array(model.constraint_order_colored, dtype=int, device=model.device)
+        self.scratch = allocate_scratch(model, C, Q, model.row_count, c.solver == SolverType.COLORED_GS)
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
+        self._setup_threads()
+
+    def _setup_threads(self) -> None:
+        W, dev = self.model.world_count, self.model.device
         threads = 1 if not dev.is_cpu else min(W, self.config.threads or os.cpu_count() or 1)
         bounds = np.linspace(0, W, threads + 1).round().astype(int)
         self._split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
@@ -284,7 +335,7 @@ class Solver:
 
     def _contact_rows(self):
         """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
-        R, C = self.model.row_count, self.contact_capacity
+        R, C = self.row_count, self.contact_capacity
         count = np.minimum(self.scratch.contact_count.numpy(), C)
         return count, self.scratch.rows.numpy()[:, R:R + 3 * C], self.scratch.lam.numpy()[:, R:R + 3 * C]
 
@@ -317,7 +368,7 @@ class Solver:
         else:
             count = int(min(s.contact_count.numpy()[world], self.contact_capacity))
         key = s.contact_key.numpy()[world, :count]
-        R = self.model.row_count
+        R = self.row_count
         lam = s.lam.numpy()[world, R:R + 3 * count:3].astype(np.float64)
         return {
             "pair": self.model.shape_pairs[key // int(kc.KEY_SLOTS)].reshape(-1, 2),

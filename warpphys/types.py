@@ -35,17 +35,30 @@ class SolverType(enum.IntEnum):
     JACOBI = kc.SOLVER_JACOBI
     COLORED_GS = kc.SOLVER_COLORED_GS
     PGS = kc.SOLVER_PGS
+    # Reduced coordinates (joint space, MuJoCo's qpos / qvel): the tree's mass matrix and bias
+    # forces (composite rigid bodies + recursive Newton-Euler), joints exact by construction;
+    # limits, friction loss and contacts solved by projected Gauss-Seidel in joint space.
+    REDUCED = kc.SOLVER_REDUCED
 
     @property
     def cli_name(self) -> str:
-        return {0: "jacobi", 1: "colored-gs", 2: "pgs"}[int(self)]
+        return {0: "jacobi", 1: "colored-gs", 2: "pgs", 3: "reduced"}[int(self)]
+
+    @property
+    def is_maximal(self) -> bool:
+        return self != SolverType.REDUCED
+
+    @classmethod
+    def maximal(cls) -> list:
+        """The maximal-coordinate sweeps (joints as constraint rows between body poses)."""
+        return [s for s in cls if s.is_maximal]
 
     @classmethod
     def from_cli(cls, name: str) -> "SolverType":
         for s in cls:
             if s.cli_name == name:
                 return s
-        raise ValueError(f"unknown solver {name!r}; supported: jacobi, colored-gs, pgs")
+        raise ValueError(f"unknown solver {name!r}; supported: {', '.join(s.cli_name for s in cls)}")
 
 
 class BroadPhase(enum.IntEnum):
@@ -102,15 +115,25 @@ class State:
         body_q: (W, B) wp.transform, world pose of each body frame: position [m], quaternion xyzw.
         body_qd: (W, B) wp.spatial_vector, COM linear velocity [m/s] then angular velocity
             [rad/s], world frame.
+        joint_q: (W, nq) float, generalized coordinates in MuJoCo's qpos layout (quaternions
+            x, y, z, w), for models with a joint-space tree (MJCF); None otherwise. The reduced
+            solver steps these and derives body_q / body_qd from them.
+        joint_qd: (W, nv) float, generalized velocities in MuJoCo's qvel layout (free joint:
+            linear velocity of its anchor in world axes, then angular velocity in body axes).
     """
 
     body_q: wp.array
     body_qd: wp.array
+    joint_q: wp.array | None = None
+    joint_qd: wp.array | None = None
 
     def assign(self, other: "State") -> None:
         """Copy ``other`` into this state (device to device)."""
         wp.copy(self.body_q, other.body_q)
         wp.copy(self.body_qd, other.body_qd)
+        if self.joint_q is not None and other.joint_q is not None:
+            wp.copy(self.joint_q, other.joint_q)
+            wp.copy(self.joint_qd, other.joint_qd)
 
 
 @dataclass
@@ -122,16 +145,22 @@ class Control:
         joint_f: (W, J) float, generalized force on a hinge [N m] or slide [N] coordinate.
         joint_target_q: (W, J) float, drive position target [rad or m] (used where target_ke > 0).
         joint_target_qd: (W, J) float, drive velocity target [rad/s or m/s] (where target_kd > 0).
+        ctrl: (W, NU) float, actuator controls in MuJoCo's actuator order (MJCF actuators; the
+            reduced solver), clamped to ctrlrange where the model limits them.
+        dof_f: (W, NV) float, generalized force on each dof (MuJoCo's qfrc_applied; reduced).
     """
 
     body_f: wp.array
     joint_f: wp.array
     joint_target_q: wp.array
     joint_target_qd: wp.array
+    ctrl: wp.array | None = None
+    dof_f: wp.array | None = None
 
     def arrays(self) -> ControlArrays:
         """The kernel-side bundle of these arrays (built once; reassigning a field rebuilds it)."""
-        key = (id(self.body_f), id(self.joint_f), id(self.joint_target_q), id(self.joint_target_qd))
+        key = (id(self.body_f), id(self.joint_f), id(self.joint_target_q), id(self.joint_target_qd),
+               id(self.ctrl), id(self.dof_f))
         cached = self.__dict__.get("_arrays")
         if cached is None or cached[0] != key:
             c = ControlArrays()
@@ -139,6 +168,9 @@ class Control:
             c.joint_f = self.joint_f
             c.joint_target_q = self.joint_target_q
             c.joint_target_qd = self.joint_target_qd
+            dev = self.body_f.device
+            c.ctrl = self.ctrl if self.ctrl is not None else wp.zeros((0, 0), dtype=float, device=dev)
+            c.dof_f = self.dof_f if self.dof_f is not None else wp.zeros((0, 0), dtype=float, device=dev)
             self.__dict__["_arrays"] = cached = (key, c)
         return cached[1]
 
@@ -211,6 +243,11 @@ class Model:
     source: str = "<builder>"
     mj_disable_flags: int = 0  # MuJoCo opt.disableflags (mjtDisableBit mask); see the class doc
     mj_enable_flags: int = 0  # MuJoCo opt.enableflags (mjtEnableBit mask)
+    # Joint-space tree (warpphys.tree.Tree) for the reduced solver: MJCF models only.
+    tree: object = None
+    # Why the maximal-coordinate solvers cannot run this model (e.g. bodies with several
+    # joints); empty when they can. Solver raises SceneError listing these.
+    maximal_unsupported: list = field(default_factory=list)
     # Collision shapes (host side until the contact stage lands): see warpphys.shapes.
     shapes: list = field(default_factory=list)
     shape_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
@@ -220,20 +257,31 @@ class Model:
         """A State holding the initial pose and twist of every body in every world."""
         q = np.broadcast_to(self.body_q0, (self.world_count, self.body_count, 7))
         qd = np.broadcast_to(self.body_qd0, (self.world_count, self.body_count, 6))
-        return State(
+        state = State(
             body_q=wp.array(np.ascontiguousarray(q), dtype=wp.transform, device=self.device),
             body_qd=wp.array(np.ascontiguousarray(qd), dtype=wp.spatial_vector, device=self.device),
         )
+        if self.tree is not None:
+            W = self.world_count
+            state.joint_q = wp.array(np.ascontiguousarray(np.broadcast_to(self.tree.q0, (W, self.tree.nq))),
+                                     dtype=float, device=self.device)
+            state.joint_qd = wp.array(np.ascontiguousarray(np.broadcast_to(self.tree.qd0, (W, self.tree.nv))),
+                                      dtype=float, device=self.device)
+        return state
 
     def control(self) -> Control:
         """A zeroed Control."""
         w, b, j = self.world_count, self.body_count, max(self.joint_count, 0)
         z = lambda shape, dt: wp.zeros(shape, dtype=dt, device=self.device)  # noqa: E731
+        nu = self.tree.nu if self.tree is not None else 0
+        nv = self.tree.nv if self.tree is not None else 0
         return Control(
             body_f=z((w, b), wp.spatial_vector),
             joint_f=z((w, j), float),
             joint_target_q=z((w, j), float),
             joint_target_qd=z((w, j), float),
+            ctrl=z((w, nu), float),
+            dof_f=z((w, nv), float),
         )
 
     # -- per-world overrides ---------------------------------------------------------------

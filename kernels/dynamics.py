@@ -1,0 +1,165 @@
+"""Joint-space dynamics of a tree: mass matrix (composite rigid bodies), bias forces (recursive
+Newton-Euler), passive and actuator forces, and the tree-sparse L^T D L factorization.
+
+With the spatial quantities of kinematics.py (about each tree's origin, world axes):
+
+    M_ij  = cdof_i . (I^c_body(i) cdof_j)      j an ancestor dof of i (or i), I^c the subtree's
+                                               composite inertia
+    bias  = cdof_i . f_subtree(body(i)),  f_b = I_b a_b + v_b x* (I_b v_b),  a_b with qacc = 0
+                                               and the world accelerating at -g (gravity enters
+                                               the bias like MuJoCo's qfrc_bias)
+
+M is stored densely (W, NV, NV) but only entries (i, j) with j an ancestor of i are touched: a
+tree's mass matrix has no other nonzeros and its L^T D L factor has no fill-in (Featherstone,
+"Rigid Body Dynamics Algorithms", ch. 6; MuJoCo's mj_factorM), so the factorization and each
+solve cost O(NV depth) instead of O(NV^3).
+"""
+
+import warp as wp
+
+from .arrays import ControlArrays, TreeArrays, TreeScratch
+from .kinematics import cross_force, inertia_mul
+
+
+@wp.func
+def mass_and_bias(t: TreeArrays, ts: TreeScratch, world: int, body_count: int, nv: int):
+    """Composite inertias and subtree forces (leaves to root), then M (lower triangle of the
+    tree's ancestors) into ts.mass and -bias into ts.qfrc."""
+    for b in range(body_count):
+        mass = ts.crb_m[world, b]
+        h = ts.crb_h[world, b]
+        i_o = ts.crb_i[world, b]
+        w = ts.cvel_ang[world, b]
+        v = ts.cvel_lin[world, b]
+        fa, fl = inertia_mul(mass, h, i_o, ts.cacc_ang[world, b], ts.cacc_lin[world, b])
+        pa, pl = inertia_mul(mass, h, i_o, w, v)
+        ca, cl = cross_force(w, v, pa, pl)
+        ts.frc_ang[world, b] = fa + ca
+        ts.frc_lin[world, b] = fl + cl
+    for k in range(body_count):
+        b = body_count - 1 - k
+        p = t.body_parent[b]
+        if p >= 0:
+            ts.crb_m[world, p] = ts.crb_m[world, p] + ts.crb_m[world, b]
+            ts.crb_h[world, p] = ts.crb_h[world, p] + ts.crb_h[world, b]
+            ts.crb_i[world, p] = ts.crb_i[world, p] + ts.crb_i[world, b]
+            ts.frc_ang[world, p] = ts.frc_ang[world, p] + ts.frc_ang[world, b]
+            ts.frc_lin[world, p] = ts.frc_lin[world, p] + ts.frc_lin[world, b]
+    for i in range(nv):
+        b = t.dof_body[i]
+        sa = ts.cdof_ang[world, i]
+        sl = ts.cdof_lin[world, i]
+        ts.qfrc[world, i] = -(wp.dot(sa, ts.frc_ang[world, b]) + wp.dot(sl, ts.frc_lin[world, b]))
+        fa, fl = inertia_mul(ts.crb_m[world, b], ts.crb_h[world, b], ts.crb_i[world, b], sa, sl)
+        j = i
+        while j >= 0:
+            ts.mass[world, i, j] = wp.dot(ts.cdof_ang[world, j], fa) + wp.dot(ts.cdof_lin[world, j], fl)
+            j = t.dof_parent[j]
+
+
+@wp.func
+def body_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, b: int, com: wp.vec3, f: wp.vec3,
+                       tau: wp.vec3):
+    """Add J^T (f, tau) of a world force f [N] at point ``com`` and torque tau [N m] on body b
+    to ts.qfrc."""
+    n_o = tau + wp.cross(com - ts.origin[world, b], f)
+    d = t.body_last_dof[b]
+    while d >= 0:
+        ts.qfrc[world, d] = ts.qfrc[world, d] + wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(ts.cdof_lin[world, d], f)
+        d = t.dof_parent[d]
+
+
+@wp.func
+def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
+                   com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
+                   has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float):
+    """Passive springs and dampers, actuators, Control.dof_f and Control.body_f into ts.qfrc;
+    the implicit terms into the diagonal of ts.mass:
+
+        M_dd += armature + dt (damping + actuator damping) + dt^2 K_d
+
+    where K_d (joint stiffness plus actuator position gain) is taken implicitly only on dofs
+    whose explicit step would be near its stability limit, dt^2 K_d >= stiff_ratio * M_dd
+    (omega dt >= 1 for stiff_ratio = 1); elsewhere the step is MuJoCo's (explicit springs).
+    ts.stiff keeps dt^2 K_d for the -dt K u term of the velocity update."""
+    for d in range(nv):
+        j = t.dof_jnt[d]
+        jt = t.jnt_type[j]
+        u = ts.u[world, d]
+        f = ts.qfrc[world, d] + c.dof_f[world, d] - t.dof_damping[world, d] * u
+        k = float(0.0)
+        if jt >= 2:  # hinge or slide: a scalar spring on the coordinate
+            k = t.jnt_stiffness[world, j]
+            f = f - k * (q[world, t.jnt_qadr[j]] - t.jnt_spring_ref[j])
+        ts.qfrc[world, d] = f
+        ts.stiff[world, d] = k
+        ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d] + dt * t.dof_damping[world, d]
+    if has_actuators:
+        for a in range(t.act_dof.shape[0]):
+            d = t.act_dof[a]
+            gear = t.act_gear[a]
+            ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
+            length = gear * q[world, t.jnt_qadr[t.dof_jnt[d]]]
+            vel = gear * ts.u[world, d]
+            bias = t.act_bias[world, a]
+            force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * length + bias[2] * vel
+            clamped = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
+            ts.qfrc[world, d] = ts.qfrc[world, d] + gear * clamped
+            # A clamped force does not change with the state: no implicit term for it.
+            if clamped == force:
+                ts.stiff[world, d] = ts.stiff[world, d] - gear * gear * bias[1]
+                if actuator_damping_implicit:
+                    ts.mass[world, d, d] = ts.mass[world, d, d] - dt * gear * gear * bias[2]
+    for d in range(nv):
+        k = ts.stiff[world, d] * dt * dt
+        if k > 0.0 and k >= stiff_ratio * ts.mass[world, d, d]:
+            ts.mass[world, d, d] = ts.mass[world, d, d] + k
+        else:
+            k = 0.0
+        ts.stiff[world, d] = k
+    for b in range(body_count):
+        bf = c.body_f[world, b]
+        ft = wp.spatial_top(bf)
+        fb = wp.spatial_bottom(bf)
+        if wp.dot(ft, ft) + wp.dot(fb, fb) > 0.0:
+            body_force_to_dofs(t, ts, world, b, com[world, b], ft, fb)
+
+
+@wp.func
+def factor_mass(t: TreeArrays, ts: TreeScratch, world: int, nv: int):
+    """In-place M = L^T D L (L unit lower triangular on the tree's ancestors): D on the diagonal,
+    L below it. Leaves first, so no entry outside the ancestor pattern is ever written."""
+    for kk in range(nv):
+        k = nv - 1 - kk
+        dk = ts.mass[world, k, k]
+        i = t.dof_parent[k]
+        while i >= 0:
+            lki = ts.mass[world, k, i] / dk
+            j = i
+            while j >= 0:
+                ts.mass[world, i, j] = ts.mass[world, i, j] - lki * ts.mass[world, k, j]
+                j = t.dof_parent[j]
+            ts.mass[world, k, i] = lki
+            i = t.dof_parent[i]
+
+
+@wp.func
+def solve_mass(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
+    """x = M^-1 x in place for the vector ts.minv_jt[world, slot, :], with the factor of
+    ``factor_mass``."""
+    for ii in range(nv):
+        i = nv - 1 - ii
+        xi = ts.minv_jt[world, slot, i]
+        j = t.dof_parent[i]
+        while j >= 0:
+            ts.minv_jt[world, slot, j] = ts.minv_jt[world, slot, j] - ts.mass[world, i, j] * xi
+            j = t.dof_parent[j]
+    for i in range(nv):
+        ts.minv_jt[world, slot, i] = ts.minv_jt[world, slot, i] / ts.mass[world, i, i]
+    for i in range(nv):
+        x = ts.minv_jt[world, slot, i]
+        j = t.dof_parent[i]
+        while j >= 0:
+            x = x - ts.mass[world, i, j] * ts.minv_jt[world, slot, j]
+            j = t.dof_parent[j]
+        ts.minv_jt[world, slot, i] = x

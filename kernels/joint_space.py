@@ -1,0 +1,244 @@
+"""Constraint rows in joint space and the reduced solver's sweep and position update.
+
+Every row r has a joint-space Jacobian J_r (NV,) and Y_r = M^-1 J_r^T, with M the step's
+implicit mass matrix (dynamics.py), so one projected update of row r is the same ``row_delta``
+the maximal-coordinate sweeps use, with K_r = J_r Y_r:
+
+    jv = J_r . u,   d = row_delta(row, lambda_r, jv),   lambda_r += d,   u += Y_r d
+
+Rows, in sweep order: joint limits (one per limited hinge / slide, on the nearer bound,
+speculative inside the range like the maximal limit rows), dof friction loss (|lambda| <=
+frictionloss dt), then the contacts of the narrow phase (normal, two friction rows; their
+body-space Jacobians are mapped through the tree: a body's COM velocity is
+sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
+"""
+
+import warp as wp
+
+from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from .contacts import active_contacts, contact_row0
+from .dynamics import solve_mass
+from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
+from .rows import Row, row_delta
+
+BIG = wp.constant(1.0e30)
+
+
+@wp.func
+def body_jacobian_add(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, r: int, b: int,
+                      j_lin: wp.vec3, j_ang: wp.vec3):
+    """J_r += (j_lin, j_ang) mapped from body b's (COM velocity, angular velocity) to its dofs."""
+    if b >= 0:
+        arm = s.com[world, b] - ts.origin[world, b]
+        d = t.body_last_dof[b]
+        while d >= 0:
+            sa = ts.cdof_ang[world, d]
+            ts.jac[world, r, d] = ts.jac[world, r, d] + wp.dot(j_lin, ts.cdof_lin[world, d] + wp.cross(sa, arm)) \
+                + wp.dot(j_ang, sa)
+            d = t.dof_parent[d]
+
+
+@wp.func
+def finish_row(t: TreeArrays, ts: TreeScratch, world: int, r: int, nv: int):
+    """Y_r = M^-1 J_r^T and K_r = J_r Y_r (0 when the row moves no dof)."""
+    for d in range(nv):
+        ts.minv_jt[world, r, d] = ts.jac[world, r, d]
+    solve_mass(t, ts, world, r, nv)
+    k = float(0.0)
+    for d in range(nv):
+        k += ts.jac[world, r, d] * ts.minv_jt[world, r, d]
+    return k
+
+
+@wp.func
+def clear_row(ts: TreeScratch, world: int, r: int, nv: int):
+    for d in range(nv):
+        ts.jac[world, r, d] = 0.0
+
+
+@wp.func
+def soft_coefficients(omega: float, zeta: float, dt: float):
+    """(bias_rate [1/s], mass_scale, impulse_scale) of Catto's soft step for a spring-damper of
+    natural frequency omega [rad/s] and damping ratio zeta (warpphys.solver.soft_step)."""
+    a1 = 2.0 * zeta + dt * omega
+    a2 = dt * omega * a1
+    a3 = 1.0 / (1.0 + a2)
+    return wp.vec3(omega / a1, a2 * a3, a3)
+
+
+@wp.func
+def inert_row():
+    r = Row()
+    r.body_a = -1
+    r.body_b = -1
+    r.normal_row = -1
+    return r
+
+
+@wp.func
+def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(dtype=float), world: int,
+                      nv: int, dt: float, bias_rate: float, with_limits: bool, with_friction: bool):
+    """Limit and friction-loss rows (rows 0 .. NL + NF - 1 of s.rows)."""
+    nl = t.limit_jnt.shape[0]
+    if with_limits:
+        for i in range(nl):
+            j = t.limit_jnt[i]
+            d = t.jnt_dadr[j]
+            qv = q[world, t.jnt_qadr[j]]
+            lower = t.limit_lower[i]
+            upper = t.limit_upper[i]
+            sign = 1.0
+            gap = qv - lower
+            if upper - qv < qv - lower:
+                sign = -1.0
+                gap = upper - qv
+            clear_row(ts, world, i, nv)
+            ts.jac[world, i, d] = sign
+            k = finish_row(t, ts, world, i, nv)
+            r = inert_row()
+            # Inside the range the row lets the coordinate reach the bound in this step but not
+            # cross it; past it, the joint soft step's bias rate pushes back. A row is live once
+            # the free-motion velocity (ts.u) could close the gap within two steps.
+            if k > 1.0e-12 and gap < t.limit_margin[i] + 2.0 * dt * wp.abs(ts.u[world, d]):
+                r.inv_k = 1.0 / k
+                r.target = -gap / dt
+                if gap < 0.0:
+                    # Past the bound: the limit's own soft step (MJCF solref), no rigid floor, so
+                    # a loaded limit settles slightly inside as MuJoCo's does.
+                    sl = t.limit_soft[i]
+                    soft = soft_coefficients(sl[0], sl[1], dt)
+                    r.target = -soft[0] * gap
+                    r.inv_k = soft[1] / k
+                    r.imp_scale = soft[2]
+                r.target_relax = r.target
+                r.hi = BIG
+            else:
+                s.lam[world, i] = 0.0
+            s.rows[world, i] = r
+    if with_friction:
+        for i in range(t.friction_dof.shape[0]):
+            row = nl + i
+            d = t.friction_dof[i]
+            clear_row(ts, world, row, nv)
+            ts.jac[world, row, d] = 1.0
+            k = finish_row(t, ts, world, row, nv)
+            r = inert_row()
+            if k > 1.0e-12:
+                bound = t.dof_frictionloss[world, d] * dt
+                r.inv_k = 1.0 / k
+                r.lo = -bound
+                r.hi = bound
+            s.rows[world, row] = r
+
+
+@wp.func
+def map_contact_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv: int):
+    """Map the narrow phase's contact rows (two bodies' Jacobians) into joint space; keep their
+    targets, bounds and soft step (inv_k scaled by the same mass_scale, the rigid floor on the
+    joint-space K)."""
+    row0 = contact_row0(s)
+    for k in range(3 * active_contacts(s, world)):
+        i = row0 + k
+        r = s.rows[world, i]
+        clear_row(ts, world, i, nv)
+        body_jacobian_add(t, s, ts, world, i, r.body_a, r.ja_lin, r.ja_ang)
+        body_jacobian_add(t, s, ts, world, i, r.body_b, r.jb_lin, r.jb_ang)
+        kq = finish_row(t, ts, world, i, nv)
+        mass_scale = float(1.0)
+        if r.floor_k > 0.0 and r.inv_k > 0.0:
+            mass_scale = r.inv_k / r.floor_k
+        if kq > 1.0e-12:
+            r.inv_k = mass_scale / kq
+            if r.floor_k > 0.0:
+                r.floor_k = 1.0 / kq
+        else:
+            r.inv_k = 0.0
+            r.imp_scale = 0.0
+            r.floor_k = 0.0
+        s.rows[world, i] = r
+
+
+@wp.func
+def tree_row_count(s: Scratch, world: int):
+    return contact_row0(s) + 3 * active_contacts(s, world)
+
+
+@wp.func
+def apply_row(ts: TreeScratch, world: int, r: int, d_lambda: float, nv: int):
+    for d in range(nv):
+        ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, r, d] * d_lambda
+
+
+@wp.func
+def tree_warm_start(s: Scratch, ts: TreeScratch, world: int, nv: int, factor: float):
+    for r in range(tree_row_count(s, world)):
+        lam = s.lam[world, r] * factor
+        s.lam[world, r] = lam
+        if lam != 0.0:
+            apply_row(ts, world, r, lam, nv)
+
+
+@wp.func
+def tree_sweep(s: Scratch, ts: TreeScratch, world: int, nv: int, relaxation: float):
+    """One projected Gauss-Seidel sweep over the rows (a contact's normal row before its
+    friction rows, so their Coulomb bound follows the same sweep's normal impulse)."""
+    for r in range(tree_row_count(s, world)):
+        row = s.rows[world, r]
+        if row.inv_k > 0.0:
+            if row.normal_row >= 0:
+                bound = row.mu * s.lam[world, row.normal_row]
+                row.lo = -bound
+                row.hi = bound
+            jv = float(0.0)
+            for d in range(nv):
+                jv += ts.jac[world, r, d] * ts.u[world, d]
+            lam = s.lam[world, r]
+            dl = row_delta(row, lam, jv, True, relaxation)
+            if dl != 0.0:
+                s.lam[world, r] = lam + dl
+                apply_row(ts, world, r, dl, nv)
+
+
+@wp.func
+def quat_integrate_local(q: wp.quat, w: wp.vec3, dt: float):
+    """q exp(dt w / 2) for a body-frame angular velocity w (MuJoCo's mju_quatIntegrate)."""
+    angle = wp.length(w) * dt
+    dq = wp.quat_identity()
+    if angle > 1.0e-12:
+        dq = wp.quat_from_axis_angle(w / wp.length(w), angle)
+    return wp.normalize(q * dq)
+
+
+@wp.func
+def write_quat(q: wp.array2d(dtype=float), world: int, a: int, v: wp.quat):
+    for k in range(4):
+        q[world, a + k] = v[k]
+
+
+@wp.func
+def integrate_joints(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                     world: int, dt: float):
+    """q += dt u on the joints' manifolds (MuJoCo's mj_integratePos); qd = u."""
+    for j in range(t.jnt_type.shape[0]):
+        jt = t.jnt_type[j]
+        a = t.jnt_qadr[j]
+        d = t.jnt_dadr[j]
+        if jt == JNT_HINGE or jt == JNT_SLIDE:
+            q[world, a] = q[world, a] + dt * ts.u[world, d]
+        elif jt == JNT_BALL:
+            w = wp.vec3(ts.u[world, d], ts.u[world, d + 1], ts.u[world, d + 2])
+            qq = wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3])
+            write_quat(q, world, a, quat_integrate_local(qq, w, dt))
+        elif jt == JNT_FREE:
+            for k in range(3):
+                q[world, a + k] = q[world, a + k] + dt * ts.u[world, d + k]
+            w = wp.vec3(ts.u[world, d + 3], ts.u[world, d + 4], ts.u[world, d + 5])
+            qq = wp.quat(q[world, a + 3], q[world, a + 4], q[world, a + 5], q[world, a + 6])
+            write_quat(q, world, a + 3, quat_integrate_local(qq, w, dt))
+    total = float(0.0)
+    for d in range(ts.u.shape[1]):
+        qd[world, d] = ts.u[world, d]
+        total += ts.u[world, d] * ts.u[world, d]
+    for k in range(q.shape[1]):
+        total += q[world, k] * q[world, k]
+    return total

@@ -1,0 +1,155 @@
+"""The fused reduced-coordinate step kernel (one thread per world) and its factory.
+
+Stages per step, all in one launch:
+
+    forward kinematics (joint_q -> body frames) -> tree motion (cdof, velocities, bias
+    accelerations) -> contacts (the maximal solver's broad and narrow phase, unchanged, on the
+    FK poses) -> mass matrix and bias forces -> passive, actuator and applied forces with the
+    implicit terms -> L^T D L factor -> free-motion velocity -> joint-space rows (limits,
+    friction loss, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel
+    sweeps -> integrate joint_q on the joint manifolds -> (last step) forward kinematics of the
+    result into body_q / body_qd
+
+The velocity update is semi-implicit Euler in joint space with the implicit terms of
+dynamics.applied_forces:  (M + A) (u' - u) = dt (f - K_dt u) + J^T lambda,  where A holds
+armature, dt * damping and the implicit dt^2 K; joints cannot come apart (they are not rows).
+"""
+
+import functools
+
+import warp as wp
+
+from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
+from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
+from .constants import BROAD_SAP, FLAG_NONFINITE
+from .contacts import begin_contacts, finish_contacts, store_contacts
+from .dynamics import applied_forces, factor_mass, mass_and_bias, solve_mass
+from .integrate import load_body
+from .joint_space import integrate_joints, map_contact_rows, prepare_tree_rows, tree_sweep, tree_warm_start
+from .kinematics import forward_kinematics, tree_motion
+from .narrow_phase import PAIR_FUNCS
+
+
+@functools.cache
+def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_planes: bool = False,
+                        has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
+                        has_actuators: bool = False, actuator_damping_implicit: bool = False):
+    """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
+    the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
+    exist and actuator damping is implicit (MJCF implicitfast)."""
+    contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
+    has_contacts = len(contact_funcs) > 0
+    use_sap = broad_phase == BROAD_SAP
+    has_rows = has_contacts or has_limits or has_friction
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def step(
+        m: ModelArrays,
+        t: TreeArrays,
+        c: ControlArrays,
+        s: Scratch,
+        ts: TreeScratch,
+        q_in: wp.array2d(dtype=float),
+        qd_in: wp.array2d(dtype=float),
+        q_out: wp.array2d(dtype=float),
+        qd_out: wp.array2d(dtype=float),
+        body_q_out: wp.array2d(dtype=wp.transform),
+        body_qd_out: wp.array2d(dtype=wp.spatial_vector),
+        dt: float,
+        iterations: int,
+        relaxation: float,
+        warm_start_factor: float,
+        soft: wp.vec3,
+        contact_soft: wp.vec3,
+        margin: float,
+        sap_axis: int,
+        stiff_ratio: float,
+        step_count: int,
+        world_offset: int,
+    ):
+        world = wp.tid() + world_offset
+        body_count = body_q_out.shape[1]
+        nv = qd_in.shape[1]
+        nr = t.limit_jnt.shape[0] + t.friction_dof.shape[0]
+        gravity = m.gravity[world]
+        # Copy the state once, then work in place: state_in may alias state_out.
+        for k in range(q_in.shape[1]):
+            q_out[world, k] = q_in[world, k]
+        for d in range(nv):
+            qd_out[world, d] = qd_in[world, d]
+
+        for _k in range(step_count):
+            forward_kinematics(t, ts, q_out, body_q_out, world)
+            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity)
+            for b in range(body_count):
+                load_body(m, s, body_q_out, body_qd_out, world, b)
+            for d in range(nv):
+                ts.u[world, d] = qd_out[world, d]
+
+            if wp.static(has_contacts):
+                begin_contacts(s, world)
+                compute_aabbs(m, s, body_q_out, world, margin, dt)
+                if wp.static(has_planes):
+                    broad_planes(m, s, body_q_out, world)
+                if wp.static(has_bounded):
+                    if wp.static(use_sap):
+                        broad_sap(m, s, world, sap_axis)
+                    else:
+                        broad_all_pairs(m, s, world)
+                for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+                    p = s.broad_pairs[world, i]
+                    sa = m.pair_a[p]
+                    sb = m.pair_b[p]
+                    kind = m.pair_kind[p]
+                    pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+                    for tt in range(wp.static(len(contact_funcs))):
+                        if kind == tt:
+                            wp.static(contact_funcs[tt])(m, s, body_q_out, world, p, sa, sb, pair_margin, dt,
+                                                        contact_soft)
+                finish_contacts(m, s, world, body_count, False)
+
+            mass_and_bias(t, ts, world, body_count, nv)
+            applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
+                           wp.static(actuator_damping_implicit), stiff_ratio)
+            factor_mass(t, ts, world, nv)
+            # Free motion: u += (M + A)^-1 dt (f - dt K u), in the work slot after the rows.
+            slot = ts.minv_jt.shape[1] - 1
+            for d in range(nv):
+                ts.minv_jt[world, slot, d] = dt * ts.qfrc[world, d] - ts.stiff[world, d] * ts.u[world, d]
+            solve_mass(t, ts, world, slot, nv)
+            for d in range(nv):
+                ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, slot, d]
+
+            if wp.static(has_rows):
+                if wp.static(has_limits or has_friction):
+                    prepare_tree_rows(t, s, ts, q_out, world, nv, dt, soft[0], wp.static(has_limits),
+                                      wp.static(has_friction))
+                if wp.static(has_contacts):
+                    map_contact_rows(t, s, ts, world, nv)
+                tree_warm_start(s, ts, world, nv, warm_start_factor)
+                for _it in range(iterations):
+                    tree_sweep(s, ts, world, nv, relaxation)
+
+            total = integrate_joints(t, ts, q_out, qd_out, world, dt)
+            if not (total < 1.0e30):
+                s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE
+            if wp.static(has_contacts):
+                store_contacts(s, world)
+
+        # Body frames and velocities of the final state (the npz contract and user reads).
+        forward_kinematics(t, ts, q_out, body_q_out, world)
+        tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity)
+
+    stages = ["forward kinematics", "tree motion"]
+    if has_contacts:
+        stages += ["aabbs"] + (["plane pairs"] if has_planes else []) + (
+            ["sweep and prune" if use_sap else "all pairs"] if has_bounded else []) + ["narrow phase"]
+    stages += ["mass matrix and bias", "applied forces" + (" and actuators" if has_actuators else ""),
+               "factor", "free motion"]
+    if has_rows:
+        stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
+            ["contact rows in joint space"] if has_contacts else []) + ["warm start", "gauss-seidel sweeps"]
+    stages += ["integrate joints", "forward kinematics (final)"]
+    step.stages = tuple(stages)
+    step.pair_routines = tuple(f.key for f in contact_funcs)
+    return step

@@ -1,0 +1,101 @@
+"""ReducedSolver: steps the joint coordinates of an MJCF tree (kernels/reduced_step.py).
+
+Same interface as ``Solver`` (``Solver(model, SolverConfig(solver=SolverType.REDUCED))``
+returns one): ``step`` is one launch per CPU thread, allocates nothing and is captured in a
+graph. The state it steps is ``State.joint_q`` / ``joint_qd``; ``body_q`` / ``body_qd`` are
+derived (forward kinematics) after every call, so reads and the npz contract are unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .errors import SceneError
+from .kernels.arrays import TreeScratch
+from .kernels.reduced_step import make_reduced_kernel
+from .solver import Solver, SolverConfig, allocate_scratch, resolve_broad_phase, soft_step
+from .types import Control, Model, State
+
+
+class ReducedSolver(Solver):
+    """Reduced-coordinate (joint-space) solver of a Model loaded from MJCF."""
+
+    def __init__(self, model: Model, config: SolverConfig | None = None):
+        self.model = model
+        self.config = (config or SolverConfig()).validated()
+        tree = model.tree
+        if tree is None:
+            raise SceneError(f"{model.source}: the reduced solver needs the model's joint tree, which the MJCF"
+                             " loader builds (warpphys.load_mjcf); Builder scenes run the maximal solvers")
+        self.tree = tree
+        f = model.features
+        c = self.config
+        self.broad_phase = resolve_broad_phase(model, c.broad_phase)
+        nl, nf = tree.limit_rows, tree.friction_rows
+        self.kernel = make_reduced_kernel(f.contact_types, int(self.broad_phase), f.has_plane_pairs,
+                                          f.has_bounded_pairs, nl > 0, nf > 0, tree.nu > 0,
+                                          tree.implicit_actuator_damping)
+        has_contacts = len(f.contact_types) > 0
+        C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
+        Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
+        self.contact_capacity, self.pair_capacity = C, Q
+        self.row_count = nl + nf
+        self.arrays = model.arrays
+        self.scratch = allocate_scratch(model, C, Q, self.row_count, False)
+        W, B, NV = model.world_count, model.body_count, tree.nv
+        NR = self.row_count + 3 * C
+        dev = model.device
+        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+        ts = TreeScratch()
+        for name in ("origin", "cvel_ang", "cvel_lin", "cacc_ang", "cacc_lin", "frc_ang", "frc_lin", "crb_h"):
+            setattr(ts, name, z((W, B), wp.vec3))
+        for name in ("cdof_ang", "cdof_lin", "cdofdot_ang", "cdofdot_lin"):
+            setattr(ts, name, z((W, NV), wp.vec3))
+        ts.crb_m = z((W, B), float)
+        ts.crb_i = z((W, B), wp.mat33)
+        ts.mass = z((W, NV, NV), float)
+        ts.qfrc = z((W, NV), float)
+        ts.u = z((W, NV), float)
+        ts.stiff = z((W, NV), float)
+        ts.jac = z((W, NR, NV), float)
+        ts.minv_jt = z((W, NR + 1, NV), float)
+        self.tree_scratch = ts
+        self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
+        self._setup_threads()
+
+    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
+        offset, count = chunk
+        c = self.config
+        if state_in.joint_q is None or state_out.joint_q is None:
+            raise ValueError("the reduced solver steps State.joint_q / joint_qd: use model.state()")
+        wp.launch(
+            self.kernel, dim=count, device=self.model.device,
+            inputs=[self.arrays, self.tree.arrays, control.arrays(), self.scratch, self.tree_scratch,
+                    state_in.joint_q, state_in.joint_qd, state_out.joint_q, state_out.joint_qd,
+                    state_out.body_q, state_out.body_qd, float(dt), int(c.iterations), self.relaxation,
+                    float(c.warm_start),
+                    soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz, c.joint_damping_ratio, dt),
+                    soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
+                              c.contact_damping_ratio, dt), float(c.contact_margin),
+                    int(self.model.sap_axis), float(c.implicit_stiffness_ratio), int(steps), int(offset)],
+        )
+
+    def forward(self, state: State) -> None:
+        """Recompute ``state.body_q`` / ``body_qd`` from its joint coordinates (a zero-length step:
+        use after writing joint_q / joint_qd by hand)."""
+        # A launch with step_count 0 runs only the final forward kinematics.
+        for chunk in self._whole:
+            offset, count = chunk
+            c = self.config
+            wp.launch(self.kernel, dim=count, device=self.model.device,
+                      inputs=[self.arrays, self.tree.arrays, self._zero_control().arrays(),
+                              self.scratch, self.tree_scratch, state.joint_q, state.joint_qd, state.joint_q,
+                              state.joint_qd, state.body_q, state.body_qd, 1.0, 0, 1.0, 1.0, wp.vec3(0.0),
+                              wp.vec3(0.0), float(c.contact_margin), int(self.model.sap_axis), 1.0, 0, int(offset)])
+
+    def _zero_control(self) -> Control:
+        ctrl = self.__dict__.get("_zero_ctrl")
+        if ctrl is None:
+            ctrl = self.__dict__["_zero_ctrl"] = self.model.control()
+        return ctrl

@@ -1,0 +1,254 @@
+"""The joint-space (reduced-coordinate) description of an MJCF scene, for the reduced solver.
+
+MuJoCo's own compiled tree is read as it is: bodies in topological order (parents first), the
+joints of a body applied in order (a body may have several), generalized coordinates ``qpos``
+(nq) and velocities ``qvel`` (nv) in MuJoCo's layout. One difference: quaternions in ``joint_q``
+are (x, y, z, w) like everywhere in warpphys (MuJoCo stores w first); ``warpphys.oracle``
+converts. Hinge and slide coordinates are MuJoCo's raw ``qpos`` (the joint rotates by
+qpos - qpos0, as in MuJoCo).
+
+Shapes: B bodies (MuJoCo bodies 1..nbody-1), NJ joints, NV dofs, NU actuators, NL limit rows,
+NF friction-loss rows; W worlds for the per-world parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .errors import SceneError
+from .kernels.arrays import TreeArrays
+
+# MuJoCo joint type codes (mjtJoint) -> the device codes of kernels/constants.py.
+MJ_FREE, MJ_BALL, MJ_SLIDE, MJ_HINGE = 0, 1, 2, 3
+_QPOS_SIZE = {MJ_FREE: 7, MJ_BALL: 4, MJ_SLIDE: 1, MJ_HINGE: 1}
+_DOF_SIZE = {MJ_FREE: 6, MJ_BALL: 3, MJ_SLIDE: 1, MJ_HINGE: 1}
+
+
+def qpos_to_joint_q(mjm, qpos: np.ndarray) -> np.ndarray:
+    """MuJoCo qpos (..., nq) -> warpphys joint_q (quaternions reordered to x, y, z, w)."""
+    out = np.array(qpos, dtype=np.float64, copy=True)
+    for j in range(mjm.njnt):
+        t = int(mjm.jnt_type[j])
+        if t in (MJ_FREE, MJ_BALL):
+            a = int(mjm.jnt_qposadr[j]) + (3 if t == MJ_FREE else 0)
+            out[..., a:a + 4] = np.concatenate([qpos[..., a + 1:a + 4], qpos[..., a:a + 1]], axis=-1)
+    return out
+
+
+def joint_q_to_qpos(mjm, joint_q: np.ndarray) -> np.ndarray:
+    """warpphys joint_q (..., nq) -> MuJoCo qpos (quaternions back to w first)."""
+    out = np.array(joint_q, dtype=np.float64, copy=True)
+    for j in range(mjm.njnt):
+        t = int(mjm.jnt_type[j])
+        if t in (MJ_FREE, MJ_BALL):
+            a = int(mjm.jnt_qposadr[j]) + (3 if t == MJ_FREE else 0)
+            out[..., a:a + 4] = np.concatenate([joint_q[..., a + 3:a + 4], joint_q[..., a:a + 3]], axis=-1)
+    return out
+
+
+def _xyzw(q_wxyz) -> tuple:
+    return (float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0]))
+
+
+def solref_to_soft(solref, solimp, timestep: float) -> tuple:
+    """(omega [rad/s], zeta) of the soft push-out that MuJoCo's solref / solimp give a violated
+    constraint of unit mass: with solref = (timeconst, dampratio) > 0, MuJoCo's reference
+    acceleration is -b v - k r with b = 2 / (dmax timeconst), k = 1 / (dmax timeconst
+    dampratio)^2, i.e. omega = 1 / (dmax timeconst dampratio) and zeta = dampratio, dmax =
+    solimp[1]; timeconst is raised to 2 timestep (MuJoCo's refsafe). Negative solref is
+    (-stiffness, -damping) directly: omega = sqrt(k), zeta = b / (2 omega). The impedance's
+    dependence on the violation depth (solimp width, midpoint, power) is not modelled."""
+    dmax = float(np.clip(solimp[1], 1e-4, 1.0 - 1e-4))
+    if solref[0] > 0:
+        tc = max(float(solref[0]), 2.0 * timestep)
+        dr = max(float(solref[1]), 1e-6)
+        return 1.0 / (dmax * tc * dr), dr
+    k, b = -float(solref[0]), -float(solref[1])
+    omega = np.sqrt(max(k, 1e-12))
+    return float(omega), float(b / (2.0 * omega))
+
+
+@dataclass
+class Tree:
+    """Joint-space tree of one template world, replicated over W worlds on the device.
+
+    Host copies (numpy) describe the structure; ``arrays`` is the kernel bundle (TreeArrays).
+    """
+
+    nq: int
+    nv: int
+    nu: int
+    joint_names: list  # (NJ,) MuJoCo joint names
+    actuator_names: list  # (NU,)
+    dof_body: np.ndarray  # (NV,) warpphys body each dof moves
+    dof_parent: np.ndarray  # (NV,) parent dof (-1: none), MuJoCo dof_parentid
+    limit_joint: np.ndarray  # (NL,) joint index of each limit row
+    friction_dof: np.ndarray  # (NF,) dof of each friction-loss row
+    q0: np.ndarray  # (nq,) initial joint_q (keyframe 0 or qpos0)
+    qd0: np.ndarray  # (nv,) initial joint_qd
+    integrator: str  # what the reduced solver does for the MJCF <option integrator>
+    implicit_actuator_damping: bool  # actuator velocity gains in the implicit term (implicitfast)
+    ctrl_limited: np.ndarray  # (NU,) bool
+    ctrl_range: np.ndarray  # (NU, 2)
+    arrays: TreeArrays = field(repr=False, default=None)
+
+    @property
+    def limit_rows(self) -> int:
+        return int(self.limit_joint.shape[0])
+
+    @property
+    def friction_rows(self) -> int:
+        return int(self.friction_dof.shape[0])
+
+
+def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
+    """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
+    for what the reduced solver does not support (ball-joint cone limits, non-joint actuator
+    transmissions, actuator dynamics, non-affine gains and biases)."""
+    import mujoco
+
+    OBJ = mujoco.mjtObj
+
+    def name(objtype, i, fallback):
+        n = mujoco.mj_id2name(m, objtype, i)
+        return n if n else fallback
+
+    B, NJ, NV, NU = m.nbody - 1, m.njnt, m.nv, m.nu
+    problems = []
+    ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
+    if ball_lim:
+        problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
+    spring_multi = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ)
+                    if m.jnt_type[j] in (MJ_FREE, MJ_BALL) and m.jnt_stiffness[j] > 0]
+    if spring_multi:
+        problems.append("stiffness on ball or free joints: " + ", ".join(spring_multi))
+    grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
+    if grav:
+        problems.append("gravcomp: " + ", ".join(grav))
+    act_dof = np.zeros(NU, np.int32)
+    for a in range(NU):
+        an = name(OBJ.mjOBJ_ACTUATOR, a, f"#{a}")
+        trn = int(m.actuator_trntype[a])
+        j = int(m.actuator_trnid[a, 0])
+        if trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
+            problems.append(f"actuator {an!r}: transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or"
+                            " slide joint)")
+            continue
+        act_dof[a] = int(m.jnt_dofadr[j])
+        if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
+            problems.append(f"actuator {an!r}: dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name}"
+                            " (supported: none; filter and integrator dynamics are not simulated)")
+        if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
+            problems.append(f"actuator {an!r}: gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}"
+                            " (supported: fixed)")
+        if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
+            problems.append(f"actuator {an!r}: biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name}"
+                            " (supported: none, affine)")
+        if np.any(m.actuator_gear[a, 1:] != 0):
+            problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint transmission"
+                            " uses gear[0] only)")
+    if problems:
+        raise SceneError(f"{source}: not supported by the reduced solver: " + "; ".join(problems))
+
+    integ = int(m.opt.integrator)
+    IT = mujoco.mjtIntegrator
+    if integ == int(IT.mjINT_EULER):
+        integrator, act_implicit = "euler (semi-implicit, joint damping implicit as in MuJoCo)", False
+    elif integ == int(IT.mjINT_IMPLICITFAST):
+        integrator, act_implicit = "implicitfast (joint and actuator damping implicit)", True
+    elif integ == int(IT.mjINT_IMPLICIT):
+        integrator, act_implicit = ("implicit converted to implicitfast (joint and actuator damping implicit;"
+                                    " the Coriolis derivatives are left out)"), True
+    else:
+        integrator, act_implicit = (f"{IT(integ).name.removeprefix('mjINT_').lower()} converted to euler"
+                                    " (semi-implicit, joint damping implicit)"), False
+
+    # Bodies: frames relative to the parent at qpos0 (MuJoCo body_pos / body_quat).
+    parent = np.array([int(m.body_parentid[i]) - 1 for i in range(1, m.nbody)], np.int32)
+    body_last_dof = np.full(B, -1, np.int32)
+    body_root = np.zeros(B, np.int32)
+    for b in range(B):
+        i = b + 1
+        n = int(m.body_dofnum[i])
+        body_last_dof[b] = int(m.body_dofadr[i]) + n - 1 if n > 0 else (body_last_dof[parent[b]] if parent[b] >= 0 else -1)
+        body_root[b] = b if parent[b] < 0 else body_root[parent[b]]
+
+    jnt_type = np.array([int(t) for t in m.jnt_type], np.int32)
+    # Limits: one row per limited hinge or slide joint (the nearer side is the active one).
+    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)], np.int32)
+    friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0], np.int32)
+
+    dev = wp.get_device(device)
+    W = int(world_count)
+
+    def shared(a, dtype):
+        return wp.array(np.ascontiguousarray(a), dtype=dtype, device=dev)
+
+    def per_world(a, dtype):
+        a = np.asarray(a)
+        return wp.array(np.ascontiguousarray(np.broadcast_to(a, (W,) + a.shape)), dtype=dtype, device=dev)
+
+    t = TreeArrays()
+    t.body_parent = shared(parent, int)
+    t.body_pos = shared(m.body_pos[1:].astype(np.float32), wp.vec3)
+    t.body_quat = shared(np.array([_xyzw(q) for q in m.body_quat[1:]], np.float32).reshape(-1, 4), wp.quat)
+    t.body_jnt_start = shared(m.body_jntadr[1:].clip(min=0).astype(np.int32), int)
+    t.body_jnt_count = shared(m.body_jntnum[1:].astype(np.int32), int)
+    t.body_last_dof = shared(body_last_dof, int)
+    t.body_root = shared(body_root, int)
+    t.jnt_type = shared(jnt_type, int)
+    t.jnt_qadr = shared(m.jnt_qposadr.astype(np.int32), int)
+    t.jnt_dadr = shared(m.jnt_dofadr.astype(np.int32), int)
+    t.jnt_pos = shared(m.jnt_pos.astype(np.float32).reshape(-1, 3), wp.vec3)
+    t.jnt_axis = shared(m.jnt_axis.astype(np.float32).reshape(-1, 3), wp.vec3)
+    t.jnt_q0 = shared(np.array([m.qpos0[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE) else 0.0
+                                for j in range(NJ)], np.float32), float)
+    t.jnt_spring_ref = shared(np.array([m.qpos_spring[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
+                                        else 0.0 for j in range(NJ)], np.float32), float)
+    t.jnt_stiffness = per_world(m.jnt_stiffness.astype(np.float32), float)
+    t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
+    t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
+    t.dof_jnt = shared(m.dof_jntid.astype(np.int32), int)
+    t.dof_armature = per_world(m.dof_armature.astype(np.float32), float)
+    t.dof_damping = per_world(m.dof_damping.astype(np.float32), float)
+    t.dof_frictionloss = per_world(m.dof_frictionloss.astype(np.float32), float)
+    t.limit_jnt = shared(limit_joint, int)
+    t.limit_lower = shared(np.array([m.jnt_range[j, 0] for j in limit_joint], np.float32), float)
+    t.limit_upper = shared(np.array([m.jnt_range[j, 1] for j in limit_joint], np.float32), float)
+    t.limit_margin = shared(np.array([m.jnt_margin[j] for j in limit_joint], np.float32), float)
+    t.limit_soft = shared(np.array([solref_to_soft(m.jnt_solref[j], m.jnt_solimp[j], m.opt.timestep)
+                                    for j in limit_joint], np.float32).reshape(-1, 2), wp.vec2)
+    t.friction_dof = shared(friction_dof, int)
+    t.act_dof = shared(act_dof, int)
+    t.act_gear = shared(m.actuator_gear[:, 0].astype(np.float32), float)
+    t.act_gain = per_world(m.actuator_gainprm[:, 0].astype(np.float32), float)
+    bias = np.where((m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_AFFINE))[:, None],
+                    m.actuator_biasprm[:, :3], 0.0).reshape(-1, 3)
+    t.act_bias = per_world(bias.astype(np.float32), wp.vec3)
+    # MuJoCo clamps ctrl to ctrlrange where ctrllimited (unless clampctrl is disabled) and the
+    # force to forcerange where forcelimited.
+    clamp_ctrl = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    ctrl_limited = m.actuator_ctrllimited.astype(bool) & clamp_ctrl
+    big = np.float32(3.0e38)
+    t.act_ctrl_lo = shared(np.where(ctrl_limited, m.actuator_ctrlrange[:, 0], -big).astype(np.float32), float)
+    t.act_ctrl_hi = shared(np.where(ctrl_limited, m.actuator_ctrlrange[:, 1], big).astype(np.float32), float)
+    force_limited = m.actuator_forcelimited.astype(bool)
+    t.act_force_lo = shared(np.where(force_limited, m.actuator_forcerange[:, 0], -big).astype(np.float32), float)
+    t.act_force_hi = shared(np.where(force_limited, m.actuator_forcerange[:, 1], big).astype(np.float32), float)
+
+    d = mujoco.MjData(m)
+    if m.nkey:
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+    tree = Tree(
+        nq=int(m.nq), nv=int(NV), nu=int(NU),
+        joint_names=[name(OBJ.mjOBJ_JOINT, j, f"joint{j}") for j in range(NJ)],
+        actuator_names=[name(OBJ.mjOBJ_ACTUATOR, a, f"actuator{a}") for a in range(NU)],
+        dof_body=(m.dof_bodyid - 1).astype(np.int32), dof_parent=m.dof_parentid.astype(np.int32),
+        limit_joint=limit_joint, friction_dof=friction_dof,
+        q0=qpos_to_joint_q(m, d.qpos.copy()), qd0=d.qvel.copy(), integrator=integrator,
+        implicit_actuator_damping=act_implicit, ctrl_limited=ctrl_limited,
+        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t)
+    return tree
