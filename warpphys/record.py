@@ -18,6 +18,8 @@ Entity layout of a rerun recording (``{b}``, ``{s}``: body and shape names, esca
     plots/penetration/world_{w}   Scalars: deepest contact penetration [m] (0 when none)
     plots/joint_error/world_{w}   Scalars: largest joint anchor separation [m]
     plots/joint_angle_error/world_{w}  Scalars: largest joint axis misalignment [rad]
+
+(``ground`` and ``contacts`` get a trailing ``_`` when a body already has that name.)
 """
 
 from __future__ import annotations
@@ -84,17 +86,26 @@ def _qmat(q: np.ndarray) -> np.ndarray:
 
 
 # -- per-world measurements ------------------------------------------------------------------
+def world_rows(arr, worlds) -> np.ndarray:
+    """``arr.numpy()[worlds]`` for a per-world array (leading dimension W), copying only the
+    chosen worlds' rows off a GPU (on the CPU ``numpy()`` is a view of the whole array)."""
+    w = [int(i) for i in worlds]
+    if arr.device.is_cpu:
+        return arr.numpy()[w]
+    return np.stack([arr[i:i + 1].numpy()[0] for i in w])
+
+
 def world_energy(model: Model, state: State, worlds) -> np.ndarray:
     """(len(worlds),) total mechanical energy [J] of each world: sum over dynamic bodies of
     1/2 m |v|^2 + 1/2 w . (R I R^T) w - m g . c (v, w: COM and angular velocity; c: world COM;
     I: body-frame inertia about the COM; g: the world's gravity). Static bodies count nothing."""
     w = np.asarray(worlds)
-    q = state.body_q.numpy()[w].astype(np.float64)
-    qd = state.body_qd.numpy()[w].astype(np.float64)
-    m = model.body_mass.numpy()[w].astype(np.float64) * ~model.body_static
-    inertia = model.body_inertia.numpy()[w].astype(np.float64)
-    com = model.body_com.numpy()[w].astype(np.float64)
-    g = model.gravity.numpy()[w].astype(np.float64)
+    q = world_rows(state.body_q, w).astype(np.float64)
+    qd = world_rows(state.body_qd, w).astype(np.float64)
+    m = world_rows(model.body_mass, w).astype(np.float64) * ~model.body_static
+    inertia = world_rows(model.body_inertia, w).astype(np.float64)
+    com = world_rows(model.body_com, w).astype(np.float64)
+    g = world_rows(model.gravity, w).astype(np.float64)
     R = _qmat(q[..., 3:])
     v, omega = qd[..., :3], qd[..., 3:]
     Iw_omega = np.einsum("nbij,nbjk,nblk,nbl->nbi", R, inertia, R, omega)
@@ -115,7 +126,7 @@ def world_joint_error(model: Model, state: State, worlds):
     if keep.size == 0:
         return np.zeros(n), np.zeros(n)
     jt = jt[keep]
-    q = state.body_q.numpy()[w].astype(np.float64)
+    q = world_rows(state.body_q, w).astype(np.float64)
     Xp = model.arrays.joint_X_p.numpy().astype(np.float64)[keep]
     Xc = model.arrays.joint_X_c.numpy().astype(np.float64)[keep]
     axis = model.arrays.joint_axis.numpy().astype(np.float64)[keep]
@@ -175,6 +186,13 @@ def _unique_names(names, escape) -> list:
         seen.add(e)
         out.append(e)
     return out
+
+
+def _free_name(name: str, taken) -> str:
+    """``name``, or it with underscores appended until no body uses it."""
+    while name in taken:
+        name += "_"
+    return name
 
 
 def hull_mesh(model: Model, k: int):
@@ -258,6 +276,9 @@ class RerunRecorder:
         self.body_paths = _unique_names(model.body_names, rr.escape_entity_path_part)
         self.shape_paths = _unique_names([s.name or f"shape{k}" for k, s in enumerate(model.shapes)],
                                          rr.escape_entity_path_part)
+        # Containers beside the bodies: renamed if a body already has the name.
+        self.ground = _free_name("ground", self.body_paths)
+        self.contacts_name = _free_name("contacts", self.body_paths)
         self._dynamic = np.nonzero(~model.body_static)[0]
         # Free joints constrain nothing: no joint-error plot for a scene of free bodies only.
         self._constrained = bool(np.any(model.joint_type_np != int(JointType.FREE)))
@@ -269,7 +290,7 @@ class RerunRecorder:
 
     def shape_entity(self, world: int, k: int) -> str:
         b = self.model.shapes[k].body
-        parent = f"world_{world}/ground" if b < 0 else self.body_entity(world, b)
+        parent = f"world_{world}/{self.ground}" if b < 0 else self.body_entity(world, b)
         return f"{parent}/{self.shape_paths[k]}"
 
     # static content ------------------------------------------------------------------------
@@ -335,9 +356,9 @@ class RerunRecorder:
         rr, rec, model = self.rr, self.rec, self.model
         rec.set_time("sim_time", duration=float(t))
         rec.set_time("step", sequence=int(round(t / model.timestep)) if step is None else int(step))
-        q = state.body_q.numpy()
-        for w in self.worlds:
-            qw = q[w]
+        q = world_rows(state.body_q, self.worlds)
+        for i, w in enumerate(self.worlds):
+            qw = q[i]
             for b in self._dynamic:
                 rec.log(self.body_entity(w, b), rr.Transform3D(translation=qw[b, :3],
                                                                quaternion=rr.Quaternion(xyzw=qw[b, 3:])))
@@ -358,14 +379,14 @@ class RerunRecorder:
                 continue
             if depth.size == 0:
                 # Nothing touches: clear last frame's points, values and normals.
-                rec.log(f"world_{w}/contacts", rr.Clear(recursive=False))
-                rec.log(f"world_{w}/contacts/normals", rr.Clear(recursive=False))
+                rec.log(f"world_{w}/{self.contacts_name}", rr.Clear(recursive=False))
+                rec.log(f"world_{w}/{self.contacts_name}/normals", rr.Clear(recursive=False))
                 continue
             colors = np.where((depth >= 0.0)[:, None], np.array([220, 40, 40], np.uint8),
                               np.array([150, 150, 150], np.uint8))
-            rec.log(f"world_{w}/contacts", rr.Points3D(c["point"], radii=0.01, colors=colors),
+            rec.log(f"world_{w}/{self.contacts_name}", rr.Points3D(c["point"], radii=0.01, colors=colors),
                     rr.AnyValues(depth=depth, force=c["force"]))
-            rec.log(f"world_{w}/contacts/normals",
+            rec.log(f"world_{w}/{self.contacts_name}/normals",
                     rr.Arrows3D(origins=c["point"], vectors=c["normal"] * NORMAL_DRAW_LENGTH, colors=colors))
 
     def close(self) -> None:
@@ -431,7 +452,9 @@ class UsdRecorder:
         root = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(root.GetPrim())
         self.stage = stage
-        self.body_paths = [f"/World/{n}" for n in _unique_names(model.body_names, Tf.MakeValidIdentifier)]
+        names = _unique_names(model.body_names, Tf.MakeValidIdentifier)
+        self.body_paths = [f"/World/{n}" for n in names]
+        ground = f"/World/{_free_name('ground', names)}"
         shape_names = _unique_names([s.name or f"shape{k}" for k, s in enumerate(model.shapes)],
                                     Tf.MakeValidIdentifier)
         self._ops = []
@@ -441,11 +464,11 @@ class UsdRecorder:
             self._ops.append((x.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble),
                               x.AddOrientOp(UsdGeom.XformOp.PrecisionDouble)))
         if any(s.body < 0 for s in model.shapes):
-            UsdGeom.Xform.Define(stage, "/World/ground")
+            UsdGeom.Xform.Define(stage, ground)
         self.shape_paths = []  # (S,) prim path of each shape; None: not drawn (reported)
         _undrawn(model, _DRAWN)
         for k, s in enumerate(model.shapes):
-            parent = "/World/ground" if s.body < 0 else self.body_paths[s.body]
+            parent = ground if s.body < 0 else self.body_paths[s.body]
             sp = Sdf.Path(f"{parent}/{shape_names[k]}")
             self.shape_paths.append(str(sp) if self._define_shape(stage, sp, k) else None)
         self.times = []
@@ -503,7 +526,7 @@ class UsdRecorder:
         """Add time samples of every body of the world at sim time ``t`` [s]."""
         from pxr import Gf
 
-        q = state.body_q.numpy()[self.world].astype(np.float64)
+        q = world_rows(state.body_q, [self.world])[0].astype(np.float64)
         code = self.time_code(t)
         for b, (tr, orient) in enumerate(self._ops):
             tr.Set(Gf.Vec3d(*q[b, :3]), code)
