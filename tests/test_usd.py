@@ -461,9 +461,9 @@ TWINS = ["pendulum", "cartpole", "box_stack10", "mixed_pile"]
 def test_twin_loads_to_the_same_model_and_trajectory(name):
     """scenes/NAME.usda against scenes/NAME.xml: masses, inertias, COMs, initial poses, joint
     frames, axes, limits and shape frames agree within 1e-6 (float32 model arrays; the USD mass
-    rules run in float32: ~1e-7 relative); then 100 PGS steps of both agree within 1e-5 m / rad
-    (the models differ in the last float32 bit at most, and no contact event in 0.2 s turns that
-    into more than a few ulps of the ~1 m coordinates)."""
+    rules run in float32: ~1e-7 relative); then 100 PGS steps of both agree within 1e-6 (a few
+    float32 ulps of the ~1 m coordinates: the float32 model arrays are equal or one ulp apart, so
+    the two runs stay together; measured bitwise equal on three twins, 2e-15 on the cart-pole)."""
     mu, report = load_usd(scene_path(f"{name}.usda"))
     mj, _ = wpp.load_mjcf(scene_path(f"{name}.xml"))
     assert not report.of(Status.IGNORED), report.lines()
@@ -504,7 +504,7 @@ def test_twin_loads_to_the_same_model_and_trajectory(name):
         traj.append(state.body_q.numpy().copy())
     moved = np.abs(traj[1] - mj.body_q0[None]).max()
     assert moved > 1e-3  # the scene does something in 0.2 s
-    np.testing.assert_allclose(traj[0], traj[1], atol=1e-5)
+    np.testing.assert_allclose(traj[0], traj[1], atol=1e-6)
 
 
 # -- Newton's example assets ------------------------------------------------------------------

@@ -132,6 +132,9 @@ def _gf_quat(q) -> np.ndarray:
 
 def _polar(A: np.ndarray) -> np.ndarray:
     """The rotation of A = R S (S symmetric positive), a proper rotation even if A mirrors."""
+    Q = A / np.linalg.norm(A, axis=0)
+    if np.abs(Q.T @ Q - np.eye(3)).max() < 1e-12 and np.linalg.det(Q) > 0:
+        return Q  # the common case: a rotation times a scale along its own axes
     U, _, Vt = np.linalg.svd(A)
     if np.linalg.det(U @ Vt) < 0:
         U[:, -1] *= -1.0
@@ -206,6 +209,7 @@ class _Importer:
         self.b.source = path
         # USD scenes filter joined bodies explicitly (joint collisionEnabled), not by parenthood.
         self.b.filter_parent = False
+        self._authored: dict = {}
 
     # -- helpers ----------------------------------------------------------------------------
     def error(self, prim, attr: str, msg: str) -> SceneError:
@@ -214,14 +218,25 @@ class _Importer:
 
     def mark(self, prim, name: str, status: Status, detail: str) -> None:
         """Record a verdict for an authored attribute / relationship / applied schema / type."""
-        if name in _apis(prim) or name == prim.GetTypeName():
-            self.report.add(prim.GetPath(), name, status, detail)
+        if name[:1].isupper():  # a schema or prim type name; properties are namespaced lower case
+            if name == prim.GetTypeName() or name in _apis(prim):
+                self.report.add(prim.GetPath(), name, status, detail)
             return
-        prop = prim.GetProperty(name)
-        if prop and prop.IsAuthored():
+        if name in self._authored_names(prim):
             self.report.add(prim.GetPath(), name, status, detail)
 
+    def _authored_names(self, prim) -> set:
+        key = prim.GetPath()
+        names = self._authored.get(key)
+        if names is None:
+            names = self._authored[key] = {q.GetName() for q in prim.GetAuthoredProperties()}
+        return names
+
     def value(self, prim, name: str, default=None):
+        """The attribute's value, or ``default`` when it has none. Physics attributes that are not
+        authored take ``default`` directly (callers pass the schema's fallback)."""
+        if ("physics:" in name) and name not in self._authored_names(prim):
+            return default
         a = prim.GetAttribute(name)
         if not a or not a.HasValue():
             return default
@@ -241,8 +256,9 @@ class _Importer:
         M = np.array(self.xcache.GetLocalToWorldTransform(prim), dtype=np.float64)
         A = self.C @ M[:3, :3].T
         t = self.C @ M[3, :3]
-        sv = np.linalg.svd(A, compute_uv=False) if np.all(np.isfinite(A)) else None
-        if sv is None or sv.min() <= 1e-12 * max(sv.max(), 1e-300) or not np.all(np.isfinite(t)):
+        # Singular when the volume |det A| is a vanishing fraction of the column lengths' product.
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(t))) or \
+                abs(np.linalg.det(A)) <= 1e-12 * max(float(np.prod(np.linalg.norm(A, axis=0))), 1e-300):
             raise self._singular(prim)
         return A, t
 
@@ -519,7 +535,7 @@ class _Importer:
         UsdPhysics, Gf = self.UsdPhysics, self.Gf
         L, L3, L5 = self.mpu, self.mpu ** 3, self.mpu ** 5
         by_path = {str(g["prim"].GetPath()): g for g in self.shapes}
-        hull_cache = {}
+        hull_cache = {}  # by vertex bytes: instanced meshes share one hull computation
 
         def mass_info(prim):
             # Per collider, in stage units in the body frame (ComputeMassProperties applies the
@@ -531,9 +547,9 @@ class _Importer:
                 info.volume = 0.0
                 return info
             if g["type"] == ShapeType.HULL:
-                key = str(prim.GetPath())
+                key = np.ascontiguousarray(g["verts"]).tobytes()
                 if key not in hull_cache:
-                    hull_cache[key] = hull_mass_properties(g["verts"], f"{self.path}: prim {key}")
+                    hull_cache[key] = hull_mass_properties(g["verts"], f"{self.path}: prim {prim.GetPath()}")
                 vol, com, inertia = hull_cache[key]
                 info.volume = vol / L3
                 info.inertia = Gf.Matrix3f(*(inertia / L5).reshape(-1).tolist())
