@@ -528,21 +528,44 @@ def collide_convex(
     hit, n_d, depth = mpr(m, xa, sa, xb, sb, margin)
     if not hit:
         return
-    if m.shape_type[sa] == ELLIPSOID or m.shape_type[sb] == ELLIPSOID:
-        # Curved surface: march the ray's direction onto the normal (see the module docstring).
-        # The interior point -d/2 n_D lies inside D, whose boundary is >= d from the origin.
-        for _r in range(REFINE_ROUNDS):
-            hit2, n2, depth2 = mpr_from(m, xa, sa, xb, sb, margin, n_d * (-0.5 * wp.max(depth, 2.0e-6)))
-            if not hit2:
-                break
-            moved = wp.length(n2 - n_d)
-            n_d = n2
-            depth = depth2
-            if moved < NORMAL_TOLERANCE:
-                break
-        n_d, depth = refine_curved(m, xa, sa, xb, sb, margin, n_d, depth)
-        if depth <= 0.0:
-            return
+    convex_manifold(m, s, world, p, sa, sb, xa, xb, n_d, depth, margin, dt, contact_soft)
+
+
+@wp.func
+def collide_convex_curved(
+    m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
+    sb: int, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """collide_convex for pairs with an ellipsoid: MPR's normal refined (module docstring). A
+    routine of its own so scenes without ellipsoids do not compile the refinement."""
+    xa = shape_pose(m, body_q, world, sa)
+    xb = shape_pose(m, body_q, world, sb)
+    hit, n_d, depth = mpr(m, xa, sa, xb, sb, margin)
+    if not hit:
+        return
+    # March the ray's direction onto the normal. The interior point -d/2 n_D lies inside D,
+    # whose boundary is >= d from the origin.
+    for _r in range(REFINE_ROUNDS):
+        hit2, n2, depth2 = mpr_from(m, xa, sa, xb, sb, margin, n_d * (-0.5 * wp.max(depth, 2.0e-6)))
+        if not hit2:
+            break
+        moved = wp.length(n2 - n_d)
+        n_d = n2
+        depth = depth2
+        if moved < NORMAL_TOLERANCE:
+            break
+    n_d, depth = refine_curved(m, xa, sa, xb, sb, margin, n_d, depth)
+    if depth <= 0.0:
+        return
+    convex_manifold(m, s, world, p, sa, sb, xa, xb, n_d, depth, margin, dt, contact_soft)
+
+
+@wp.func
+def convex_manifold(
+    m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, xa: wp.transform, xb: wp.transform,
+    n_d: wp.vec3, depth: float, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """The contacts of a convex pair from D's outward normal n_D and depth (module docstring, 2)."""
     n = -n_d  # from A to B
     sep = margin - depth
     ax, ay, az, ac, an = feature(m, xa, sa, n)

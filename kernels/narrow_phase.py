@@ -20,8 +20,8 @@ from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLIND
                         SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
 from .contacts import write_contact
-from .convex import (clip16, closest_on_segment, collide_convex, collide_plane_convex,
-                     ellipsoid_support_local, put, vec16, write_manifold)
+from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
+                     collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -29,11 +29,12 @@ PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE,
 # Pairs through the generic convex routine (convex.py): MPR and feature clipping, up to 4.
 CONVEX_PAIRS = ((SPHERE, CYLINDER), (SPHERE, HULL), (CAPSULE, CYLINDER), (CAPSULE, BOX), (CAPSULE, HULL),
                 (CYLINDER, CYLINDER), (CYLINDER, BOX), (CYLINDER, HULL), (BOX, HULL), (HULL, HULL))
-# Ellipsoids (the last type code) pair with every type; all but the plane through convex.py.
-CONVEX_PAIRS += ((SPHERE, ELLIPSOID), (CAPSULE, ELLIPSOID), (CYLINDER, ELLIPSOID), (BOX, ELLIPSOID),
-                 (HULL, ELLIPSOID), (ELLIPSOID, ELLIPSOID))
+# Ellipsoids (the last type code) pair with every type; all but the plane through convex.py's
+# routine with the curved-normal refinement.
+CURVED_PAIRS = ((SPHERE, ELLIPSOID), (CAPSULE, ELLIPSOID), (CYLINDER, ELLIPSOID), (BOX, ELLIPSOID),
+                (HULL, ELLIPSOID), (ELLIPSOID, ELLIPSOID))
 PAIR_SLOTS.update({(PLANE, CYLINDER): 5, (PLANE, HULL): 5, (PLANE, ELLIPSOID): 1})
-PAIR_SLOTS.update({t: 5 for t in CONVEX_PAIRS})
+PAIR_SLOTS.update({t: 5 for t in CONVEX_PAIRS + CURVED_PAIRS})
 
 
 @wp.func
@@ -364,3 +365,4 @@ PAIR_FUNCS = {
     (PLANE, ELLIPSOID): collide_plane_ellipsoid,
 }
 PAIR_FUNCS.update({t: collide_convex for t in CONVEX_PAIRS})
+PAIR_FUNCS.update({t: collide_convex_curved for t in CURVED_PAIRS})
