@@ -160,3 +160,43 @@ def test_ellipsoid_type_code_is_appended_and_mjcf_maps_it():
     np.testing.assert_allclose(ell[0].size, m.geom_size[1])
     e = int(ShapeType.ELLIPSOID)
     assert model.features.contact_types == ((int(ShapeType.PLANE), e), (e, e))
+
+
+def test_ellipsoid_rests_on_a_box_table():
+    # Newton's tabletop failure mode (ellipsoids fell through the table while they were skipped):
+    # an ellipsoid dropped 2 cm onto a static box comes to rest on it, its center the vertical
+    # semi-axis (0.03 m) above the table top, within test_contacts.py's 1 mm resting bound.
+    text = """<mujoco><option timestep="0.002"/><worldbody>
+      <geom name="table" type="box" pos="0 0 0.75" size="0.5 0.5 0.01"/>
+      <body name="e" pos="0.1 0.05 0.80"><freejoint/><geom type="ellipsoid" size="0.05 0.04 0.03"/></body>
+    </worldbody></mujoco>"""
+    model, _ = wpp.load_mjcf(text, 1, "cpu", is_xml=True)
+    assert model.features.contact_types == ((int(ShapeType.BOX), int(ShapeType.ELLIPSOID)),)
+    s = wpp.Solver(model)
+    state, control = model.state(), model.control()
+    s.step(state, state, control, 0.002, steps=1000)  # 2 s
+    s.check()
+    q, qd = state.body_q.numpy()[0, 0], state.body_qd.numpy()[0, 0]
+    assert abs(q[2] - (0.76 + 0.03)) < 1e-3, q[2]
+    assert np.abs(q[:2] - [0.1, 0.05]).max() < 1e-3 and np.abs(qd).max() < 1e-3
+
+
+def test_newton_tabletop_maps_its_ellipsoids():
+    # The model from Newton's examples (used from the installed package, not copied): its four
+    # ellipsoid geoms become ELLIPSOID shapes (no "skipped" warning) paired with the table's box.
+    newton = pytest.importorskip("newton")
+    import os
+    import warnings
+
+    from warpphys.mjcf import builder_from_mjmodel
+
+    path = os.path.join(os.path.dirname(newton.__file__), "examples", "assets", "tabletop.xml")
+    if not os.path.exists(path):
+        pytest.skip("newton without examples/assets/tabletop.xml")
+    m = mujoco.MjModel.from_xml_path(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a skipped geom would warn
+        b = builder_from_mjmodel(m, path)
+    ell = [s for s in b.shapes if s.type == ShapeType.ELLIPSOID]
+    assert len(ell) == int((m.geom_type == mujoco.mjtGeom.mjGEOM_ELLIPSOID).sum()) == 4
+    np.testing.assert_allclose(ell[0].size, [0.05, 0.04, 0.03])
