@@ -22,10 +22,13 @@ ELL = '<geom type="ellipsoid" size=".2 .15 .1"/>'
 CASES = {
     "plane-ellipsoid": ('<geom type="ellipsoid" size=".2 .15 .1"/>', "0 0 .105", "0.98 0.15 0.1 0", None),
     "sphere-ellipsoid": ('<geom type="sphere" size=".1"/>', "0.15 0.05 1.16", "1 0 0 0", ELL),
-    "ellipsoid-ellipsoid": ('<geom type="ellipsoid" size=".2 .1 .08"/>', "0.1 0.05 1.15", "0.98 0.15 0.1 0", ELL),
+    "ellipsoid-ellipsoid": ('<geom type="ellipsoid" size=".2 .1 .08"/>', "0.1 0.05 1.15", "0.98 0.15 0.1 0",
+                            ELL),
     "box-ellipsoid-face": ('<geom type="box" size=".1 .1 .1"/>', "0.05 0.03 1.195", "1 0 0 0", ELL),
-    "box-ellipsoid-edge": ('<geom type="box" size=".1 .1 .1"/>', "0.05 0.03 1.235", "0.9239 0.3827 0 0", ELL),
-    "capsule-ellipsoid": ('<geom type="capsule" size=".05 .2" euler="0 90 0"/>', "0.05 0.03 1.145", "1 0 0 0", ELL),
+    "box-ellipsoid-edge": ('<geom type="box" size=".1 .1 .1"/>', "0.05 0.03 1.235", "0.9239 0.3827 0 0",
+                           ELL),
+    "capsule-ellipsoid": ('<geom type="capsule" size=".05 .2" euler="0 90 0"/>', "0.05 0.03 1.145", "1 0 0 0",
+                          ELL),
     "cylinder-ellipsoid-rim": ('<geom type="cylinder" size=".05 .1"/>', "0.05 0.03 1.195", "1 0 0 0", ELL),
 }
 
@@ -63,7 +66,8 @@ def test_plane_ellipsoid_deepest_point_closed_form():
     # the midpoint p - n (p.n) / 2; float32 round-off only (1e-6 m).
     _, ours, _, _, _ = both(xml(*CASES["plane-ellipsoid"]))
     rot = quat_matrix([0.98, 0.15, 0.1, 0.0])
-    p = ellipsoid_support(np.array([0.0, 0.0, 0.105]), rot, np.array([0.2, 0.15, 0.1]), np.array([0.0, 0.0, -1.0]))
+    p = ellipsoid_support(np.array([0.0, 0.0, 0.105]), rot, np.array([0.2, 0.15, 0.1]),
+                          np.array([0.0, 0.0, -1.0]))
     assert len(ours["depth"]) == 1
     assert abs(ours["depth"][0] + p[2]) < 1e-6, (ours["depth"][0], -p[2])
     np.testing.assert_allclose(ours["point"][0], p - np.array([0, 0, 0.5 * p[2]]), atol=1e-6)

@@ -201,7 +201,8 @@ REFUSED = {
     "override": ('override="enable"', "", ""),
     "sleep": ('sleep="enable"', "", ""),
     "eulerdamp": ('eulerdamp="disable"', 'damping="1"', ""),
-    "multiccd": ('multiccd="disable"', "", '<body pos="3 0 1"><freejoint/><geom type="cylinder" size=".1 .1"/></body>'),
+    "multiccd": ('multiccd="disable"', "",
+                 '<body pos="3 0 1"><freejoint/><geom type="cylinder" size=".1 .1"/></body>'),
     "actuation": ('actuation="disable"', "", ""),
     "clampctrl": ('clampctrl="disable"', "", ""),
 }

@@ -30,8 +30,10 @@ def test_loads_to_mujocos_bodies_joints_and_shapes(loaded):
     model, m = loaded
     name = lambda t, i: mujoco.mj_id2name(m, t, i)  # noqa: E731
     # MuJoCo fuses the fixed base link into the world; the two revolute links remain.
-    assert model.body_names == [name(mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, m.nbody)] == ["upper", "lower"]
-    assert model.joint_names == [name(mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)] == ["shoulder", "elbow"]
+    bodies = [name(mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, m.nbody)]
+    joints = [name(mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    assert model.body_names == bodies == ["upper", "lower"]
+    assert model.joint_names == joints == ["shoulder", "elbow"]
     assert list(model.joint_type_np) == [JointType.HINGE, JointType.HINGE]
     a = model.arrays
     np.testing.assert_allclose(a.joint_lower.numpy(), m.jnt_range[:, 0], atol=1e-7)  # qpos0 = 0

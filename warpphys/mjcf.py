@@ -132,6 +132,13 @@ def check_option_flags(m, source: str) -> list:
     return notes
 
 
+def _flag_off(m, *names: str) -> bool:
+    """Whether any of MuJoCo's named disable flags (mjDSBL_<NAME>) is set on ``m``."""
+    import mujoco
+
+    return any(m.opt.disableflags & getattr(mujoco.mjtDisableBit, f"mjDSBL_{n}") for n in names)
+
+
 def _apply_option_flags(m, b: Builder) -> None:
     """Build-time part of the honoured disable flags (check_option_flags has run): the joint
     rows and shapes the flags switch off, and the mask the solvers read (Model.mj_disable_flags)."""
@@ -165,7 +172,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     unsupported: list[str] = []
     if m.ntendon:
         unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
-    if m.neq and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_EQUALITY | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
+    if m.neq and not _flag_off(m, "EQUALITY", "CONSTRAINT"):
         unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
     if getattr(m, "nflex", 0):
         unsupported.append(f"flex objects: {m.nflex}")
@@ -182,7 +189,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         maximal.append("bodies with more than one joint: " + ", ".join(multi))
     friction = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
                 if np.any(m.dof_frictionloss[m.jnt_dofadr[j]:m.jnt_dofadr[j] + (6 if m.jnt_type[j] == 0 else 3 if m.jnt_type[j] == 1 else 1)] > 0)]
-    if friction and not m.opt.disableflags & (mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT):
+    if friction and not _flag_off(m, "FRICTIONLOSS", "CONSTRAINT"):
         maximal.append("joint frictionloss: " + ", ".join(friction))
     passive_multi = []
     for j in range(m.njnt):
