@@ -538,3 +538,98 @@ def test_newton_example_assets_load_or_fail_clearly(path):
     assert all(x.static or x.mass > 0 for x in b.bodies)
     assert len(report) > 0
     b.finalize(1, "cpu")
+
+
+# MJCF twin of Newton's examples/assets/cartpole.usda, every value read off the USD file:
+#   rail   PhysicsFixedJoint rootJoint (body1 only: fixed to the world) -> a body without joint;
+#          Cube size 1 under xformOp:scale (0.03, 8, 0.03) -> box half extents (0.015, 4, 0.015).
+#   cart   xformOp:translate (0, 0, 0), scale (0.2, 0.25, 0.2) on the body, Cube size 1 ->
+#          half extents (0.1, 0.125, 0.1); physics:mass 1, physics:diagonalInertia
+#          (0.0085, 0.0067, 0.0085), principalAxes identity; railCartJoint: Prismatic axis "Y",
+#          limits [-4, 4] (metersPerUnit 1), frames at the bodies' origins.
+#   pole1  translate (0.11, 0, 0.5), scale (0.04, 0.06, 1) -> half extents (0.02, 0.03, 0.5);
+#          mass 0.25, diagonalInertia (0.0209, 0.0209, 0.0001), centerOfMass 0; cartPoleJoint:
+#          Revolute axis "X", localPos0 (0.55, 0, 0) in the cart's scaled space = (0.11, 0, 0) m,
+#          localPos1 (0, 0, -0.5) in pole1's = (0, 0, -0.5) m: the hinge at (0.11, 0, 0).
+#   pole2  translate (0.11, 0, 1.5), same scale, mass and inertia; polePoleJoint: Revolute "X",
+#          localPos0 (0, 0, 0.5) in pole1, localPos1 (0, 0, -0.5) in pole2: hinge at (0.11, 0, 1).
+#   gravity (0, 0, -9.81) from the PhysicsScene; dt: warpphys's default 2 ms (USD has none).
+# Contacts are off in the twin: the poles swing in the y-z plane at x = 0.09 .. 0.13 m, clear of
+# the rail (|x| <= 0.015) and of the cart's x range (+-0.1) above z = 1 (pole2), so the USD model's
+# candidate pairs (pole-rail, pole2-cart) never touch either.
+NEWTON_CARTPOLE_TWIN = """<mujoco model="newton_cartpole_twin">
+  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <default><geom contype="0" conaffinity="0"/></default>
+  <worldbody>
+    <body name="rail"><geom type="box" size="0.015 4 0.015"/></body>
+    <body name="cart">
+      <joint name="railCartJoint" type="slide" axis="0 1 0" range="-4 4"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="0.0085 0.0067 0.0085"/>
+      <geom type="box" size="0.1 0.125 0.1"/>
+      <body name="pole1" pos="0.11 0 0.5">
+        <joint name="cartPoleJoint" type="hinge" axis="1 0 0" pos="0 0 -0.5"/>
+        <inertial pos="0 0 0" mass="0.25" diaginertia="0.0209 0.0209 0.0001"/>
+        <geom type="box" size="0.02 0.03 0.5"/>
+        <body name="pole2" pos="0 0 1">
+          <joint name="polePoleJoint" type="hinge" axis="1 0 0" pos="0 0 -0.5"/>
+          <inertial pos="0 0 0" mass="0.25" diaginertia="0.0209 0.0209 0.0001"/>
+          <geom type="box" size="0.02 0.03 0.5"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _newton_cartpole():
+    return next((p for p in _newton_assets() if os.path.basename(p) == "cartpole.usda"), None)
+
+
+@pytest.mark.skipif(_newton_cartpole() is None, reason="newton package (its cartpole.usda) not installed")
+def test_newton_cartpole_swings_as_its_mjcf_twin_in_mujoco(tmp_path):
+    """Newton's cartpole.usda in warpphys (PGS) against its MJCF twin above stepped by MuJoCo,
+    from one perturbed start (seeded noise on the three joints), 1 s: the model values agree
+    within 1e-6 and the COM paths within the oracle tolerance of tests/test_oracle_mujoco.py,
+    2 e_mj + 1e-4 m, e_mj being MuJoCo's own Euler error against its RK4 at dt / 10."""
+    import mujoco
+    from warpphys.diagnostics import body_com
+    from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, reference_model, write_state
+
+    twin = tmp_path / "newton_cartpole_twin.xml"
+    twin.write_text(NEWTON_CARTPOLE_TWIN)
+    model, report = load_usd(_newton_cartpole())
+    mjm = mujoco.MjModel.from_xml_path(str(twin))
+    assert model.body_names == ["/cartPole/rail", "/cartPole/cart", "/cartPole/pole1", "/cartPole/pole2"]
+    assert model.body_static.tolist() == [True, False, False, False]
+    np.testing.assert_allclose(model.body_mass.numpy()[0, 1:], mjm.body_mass[2:], rtol=1e-6)
+    np.testing.assert_allclose(np.diagonal(model.body_inertia.numpy()[0, 1:], axis1=1, axis2=2),
+                               mjm.body_inertia[2:], rtol=1e-6)
+    d = mujoco.MjData(mjm)
+    mujoco.mj_kinematics(mjm, d)
+    np.testing.assert_allclose(model.body_q0, mj_body_q(mjm, d), atol=1e-6)
+    np.testing.assert_allclose([s.size for s in model.shapes], mjm.geom_size, atol=1e-7)
+
+    dt = mjm.opt.timestep
+    d = perturbed_start(mjm, seed=2)
+    ref_m = reference_model(str(twin), dt, refine=10)
+    ref = mujoco.MjData(ref_m)
+    ref.qpos[:], ref.qvel[:] = d.qpos, d.qvel
+    state, control = model.state(), model.control()
+    write_state(state, 0, mj_body_q(mjm, d), mj_body_qd(mjm, d))
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    e_mj = e_ours = swing = 0.0
+    for _ in range(int(round(1.0 / dt))):
+        mujoco.mj_step(mjm, d)
+        for _ in range(10):
+            mujoco.mj_step(ref_m, ref)
+        mujoco.mj_kinematics(mjm, d)
+        mujoco.mj_kinematics(ref_m, ref)
+        solver.step(state, state, control, dt)
+        x = body_com(model, state)[0]
+        e_mj = max(e_mj, np.abs(d.xipos[1:] - ref.xipos[1:]).max())
+        e_ours = max(e_ours, np.abs(x - d.xipos[1:]).max())
+        swing = max(swing, abs(d.qpos[2]))
+    solver.check()
+    assert swing > 0.1  # the poles do swing (rad)
+    assert e_ours <= 2.0 * e_mj + 1e-4, (e_ours, e_mj, swing)

@@ -286,7 +286,12 @@ class _Importer:
         try:
             stage = Usd.Stage.Open(self.path, Usd.Stage.LoadAll)
         except Tf.ErrorException as e:
-            first = " ".join(str(e).split())[:200]
+            # usd-core's message leads with C++ locations; keep its quoted reason.
+            import re
+
+            text = " ".join(str(e).split())
+            m = re.search(r" : '([^']+)'", text)
+            first = m.group(1) if m else text[:200]
             raise SceneError(f"{self.path}: not a USD file usd-core can open ({first})") from None
         if stage is None:
             raise SceneError(f"{self.path}: not a USD file usd-core can open")
