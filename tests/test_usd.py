@@ -85,8 +85,16 @@ def test_y_up_stage_is_rotated_into_z_up(tmp_path):
     rb.CreateVelocityAttr(Gf.Vec3f(0, 1, 0))
     rb.CreateAngularVelocityAttr(Gf.Vec3f(0, 0, 90))  # deg/s about stage z = engine -y
     _collider(UsdGeom.Capsule, st, "/b/c", radius=0.1, height=0.4, axis="Y")
+    j = UsdPhysics.RevoluteJoint.Define(st, "/j")  # world end at stage (1, 2, 3), axis stage Y
+    j.CreateBody1Rel().SetTargets(["/b"])
+    j.CreateAxisAttr("Y")
+    j.CreateLocalPos0Attr(Gf.Vec3f(1, 2, 3))
     model, _ = load_usd(path)
     np.testing.assert_allclose(model.body_q0[0, :3], [1, -3, 2], atol=1e-12)
+    X_p = model.arrays.joint_X_p.numpy()[0]
+    np.testing.assert_allclose(X_p[:3], [1, -3, 2], atol=1e-6)
+    hinge_axis = _rot(X_p[3:]) @ model.arrays.joint_axis.numpy()[0]
+    np.testing.assert_allclose(hinge_axis, [0, 0, 1], atol=1e-6)  # stage up = engine z
     np.testing.assert_allclose(model.body_qd0[0], [0, 0, 1, 0, -math.pi / 2, 0], atol=1e-12)
     sh = model.shapes[0]
     R = _rot(model.body_q0[0, 3:]) @ _rot(sh.quat)
@@ -177,6 +185,21 @@ def test_capsule_and_hull_mass_properties():
     assert v == pytest.approx(math.pi * r * r * 2 * h + 4 / 3 * math.pi * r ** 3, rel=1e-12)
     # Axis: cylinder m r^2 / 2 + sphere 2/5 m r^2 (density 1).
     assert d[2] == pytest.approx(math.pi * r * r * 2 * h * r * r / 2 + 0.4 * 4 / 3 * math.pi * r ** 5, rel=1e-12)
+
+
+def test_kilograms_per_unit(tmp_path):
+    """kilogramsPerUnit 0.001 (grams): an authored mass of 3000 is 3 kg and inertia (1000, 2000,
+    3000) g m^2 is (1, 2, 3) kg m^2; a collider's default density is still 1000 kg/m^3, so a
+    0.1 m cube weighs 1 kg."""
+    st, path = _stage(tmp_path, kpu=0.001)
+    ma = UsdPhysics.MassAPI.Apply(_body(st, "/a").GetPrim())
+    ma.CreateMassAttr(3000.0)
+    ma.CreateDiagonalInertiaAttr(Gf.Vec3f(1000, 2000, 3000))
+    _body(st, "/b", (1, 0, 0))
+    _collider(UsdGeom.Cube, st, "/b/c", size=0.1)
+    model, _ = load_usd(path)
+    np.testing.assert_allclose(model.body_mass.numpy()[0], [3.0, 1.0], rtol=F32)
+    np.testing.assert_allclose(np.diag(model.body_inertia.numpy()[0, 0]), [1, 2, 3], rtol=F32)
 
 
 def test_authored_mass_without_collider(tmp_path):

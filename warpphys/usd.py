@@ -240,7 +240,7 @@ class _Importer:
         a = prim.GetAttribute(name)
         if not a or not a.HasValue():
             return default
-        v = a.Get()
+        v = a.Get(self.time)
         return default if v is None else v
 
     def authored(self, prim, name: str) -> bool:
@@ -267,7 +267,7 @@ class _Importer:
         while p and p.GetPath() != self.Sdf.Path.absoluteRootPath:
             xf = self.UsdGeom.Xformable(p)
             if xf:
-                L = np.array(xf.GetLocalTransformation(), dtype=np.float64)
+                L = np.array(xf.GetLocalTransformation(self.time), dtype=np.float64)
                 if not np.all(np.isfinite(L)) or abs(np.linalg.det(L[:3, :3])) < 1e-300 or \
                         np.linalg.svd(L[:3, :3], compute_uv=False).min() <= 1e-12:
                     ops = ", ".join(f"{op.GetOpName()} = {op.Get()}" for op in xf.GetOrderedXformOps())
@@ -316,7 +316,10 @@ class _Importer:
                 self.report.honoured(root, "upAxis", "Z up, the engine's convention")
         self.up = self.R_up @ np.array([0.0, 1.0, 0.0]) if up == UsdGeom.Tokens.y else np.array([0.0, 0.0, 1.0])
         self.C = self.mpu * self.R_up
-        self.xcache = UsdGeom.XformCache(Usd.TimeCode.Default())
+        # The initial state is the stage's first time sample where attributes are animated
+        # (EarliestTime is the default value where they are not).
+        self.time = Usd.TimeCode.EarliestTime()
+        self.xcache = UsdGeom.XformCache(self.time)
         pred = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
         self.prims = [p for p in Usd.PrimRange(stage.GetPseudoRoot(), pred) if not p.IsPseudoRoot()]
 
