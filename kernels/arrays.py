@@ -130,6 +130,9 @@ class Scratch:
     body_color: wp.array2d(dtype=int)  # (W, B) color bit set of each body while coloring contacts
 
 
+vec5 = wp.types.vector(length=5, dtype=float)
+
+
 @wp.struct
 class TreeArrays:
     """Joint-space tree of the reduced solver (warpphys/tree.py). Shared (topology) arrays have
@@ -161,8 +164,10 @@ class TreeArrays:
     limit_lower: wp.array(dtype=float)  # (NL,) raw coordinate bounds [rad or m]
     limit_upper: wp.array(dtype=float)
     limit_margin: wp.array(dtype=float)  # (NL,) distance at which the row activates [rad or m]
-    limit_soft: wp.array(dtype=wp.vec2)  # (NL,) natural frequency [rad/s] and damping ratio of
-    # the push-out past the bound (from MJCF solref / solimp, see warpphys/tree.py)
+    limit_solref: wp.array(dtype=wp.vec2)  # (NL,) MJCF solref of the limit (joint_space.py)
+    limit_solimp: wp.array(dtype=vec5)  # (NL,) MJCF solimp
+    limit_invweight: wp.array(dtype=float)  # (NL,) MuJoCo's dof_invweight0 (its diagApprox)
+    refsafe: float  # solref timeconst floor in steps (MuJoCo's refsafe: 2; 0 when disabled)
     friction_dof: wp.array(dtype=int)  # (NF,)
     act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide
     act_gear: wp.array(dtype=float)  # (NU,)

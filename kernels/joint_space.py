@@ -15,7 +15,7 @@ sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
 
 import warp as wp
 
-from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
@@ -57,13 +57,51 @@ def clear_row(ts: TreeScratch, world: int, r: int, nv: int):
 
 
 @wp.func
-def soft_coefficients(omega: float, zeta: float, dt: float):
-    """(bias_rate [1/s], mass_scale, impulse_scale) of Catto's soft step for a spring-damper of
-    natural frequency omega [rad/s] and damping ratio zeta (warpphys.solver.soft_step)."""
-    a1 = 2.0 * zeta + dt * omega
-    a2 = dt * omega * a1
-    a3 = 1.0 / (1.0 + a2)
-    return wp.vec3(omega / a1, a2 * a3, a3)
+def impedance(solimp: vec5, x: float):
+    """MuJoCo's constraint impedance d(x) in (0, 1) of the violation x [m or rad] from solimp =
+    (d0, dmax, width, midpoint, power): d0 at x = 0 rising to dmax at |x| >= width."""
+    d0 = wp.clamp(solimp[0], 1.0e-4, 0.9999)
+    dmax = wp.clamp(solimp[1], 1.0e-4, 0.9999)
+    width = solimp[2]
+    out = 0.5 * (d0 + dmax)
+    if d0 != dmax and width > 1.0e-15:
+        y = wp.abs(x) / width
+        mid = solimp[3]
+        power = solimp[4]
+        if y >= 1.0:
+            out = dmax
+        elif y <= 0.0:
+            out = d0
+        else:
+            z = float(0.0)
+            if y <= mid:
+                z = wp.pow(y, power) / wp.pow(mid, power - 1.0)
+            else:
+                z = 1.0 - wp.pow(1.0 - y, power) / wp.pow(1.0 - mid, power - 1.0)
+            out = d0 + z * (dmax - d0)
+    return out
+
+
+@wp.func
+def soft_reference(solref: wp.vec2, solimp: vec5, pos: float, vel: float, diag: float, dt: float,
+                   refsafe: float):
+    """MuJoCo's reference acceleration aref = -b vel - k d pos and regularizer R = (1 - d) / d
+    diag of a soft constraint at violation ``pos`` (< 0 inside) moving at ``vel``; solref =
+    (timeconst, dampratio) > 0 (timeconst at least refsafe dt, MuJoCo's refsafe) or (-stiffness,
+    -damping); ``diag`` is MuJoCo's diagApprox of the row."""
+    dmax = wp.clamp(solimp[1], 1.0e-4, 0.9999)
+    d = impedance(solimp, pos)
+    b = float(0.0)
+    k = float(0.0)
+    if solref[0] > 0.0:
+        tc = wp.max(solref[0], refsafe * dt)
+        dr = solref[1]
+        b = 2.0 / (dmax * tc)
+        k = 1.0 / (dmax * dmax * tc * tc * dr * dr)
+    else:
+        b = -solref[1] / dmax
+        k = -solref[0] / (dmax * dmax)
+    return -b * vel - k * d * pos, wp.max(1.0e-15, (1.0 - d) / d * diag)
 
 
 @wp.func
@@ -76,8 +114,9 @@ def inert_row():
 
 
 @wp.func
-def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(dtype=float), world: int,
-                      nv: int, dt: float, bias_rate: float, with_limits: bool, with_friction: bool):
+def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(dtype=float),
+                      qd: wp.array2d(dtype=float), world: int, nv: int, dt: float, with_limits: bool,
+                      with_friction: bool):
     """Limit and friction-loss rows (rows 0 .. NL + NF - 1 of s.rows)."""
     nl = t.limit_jnt.shape[0]
     if with_limits:
@@ -92,24 +131,24 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
             if upper - qv < qv - lower:
                 sign = -1.0
                 gap = upper - qv
-            clear_row(ts, world, i, nv)
-            ts.jac[world, i, d] = sign
-            k = finish_row(t, ts, world, i, nv)
             r = inert_row()
-            # Inside the range the row lets the coordinate reach the bound in this step but not
-            # cross it; past it, the joint soft step's bias rate pushes back. A row is live once
-            # the free-motion velocity (ts.u) could close the gap within two steps.
-            if k > 1.0e-12 and gap < t.limit_margin[i] + 2.0 * dt * wp.abs(ts.u[world, d]):
-                r.inv_k = 1.0 / k
-                r.target = -gap / dt
-                if gap < 0.0:
-                    # Past the bound: the limit's own soft step (MJCF solref), no rigid floor, so
-                    # a loaded limit settles slightly inside as MuJoCo's does.
-                    sl = t.limit_soft[i]
-                    soft = soft_coefficients(sl[0], sl[1], dt)
-                    r.target = -soft[0] * gap
-                    r.inv_k = soft[1] / k
-                    r.imp_scale = soft[2]
+            # MuJoCo's soft limit, as a velocity-level row: active while gap < margin, it solves
+            # (K + R) lambda = jv0 + dt aref - jv with MuJoCo's aref and regularizer R, so the
+            # converged impulse is dt times MuJoCo's limit force (jv0: step-start velocity).
+            # Inactive rows get no Jacobian (measured: preparing all six of the cheetah's limit
+            # rows cost 1.8 us of its 11 us step).
+            k = float(0.0)
+            if gap < t.limit_margin[i]:
+                clear_row(ts, world, i, nv)
+                ts.jac[world, i, d] = sign
+                k = finish_row(t, ts, world, i, nv)
+            if k > 1.0e-12:
+                jv0 = sign * qd[world, d]
+                aref, reg = soft_reference(t.limit_solref[i], t.limit_solimp[i], gap - t.limit_margin[i], jv0,
+                                           t.limit_invweight[i], dt, t.refsafe)
+                r.inv_k = 1.0 / (k + reg)
+                r.imp_scale = reg / (k + reg)
+                r.target = jv0 + dt * aref
                 r.target_relax = r.target
                 r.hi = BIG
             else:

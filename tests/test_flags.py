@@ -203,19 +203,15 @@ REFUSED = {
     "eulerdamp": ('eulerdamp="disable"', 'damping="1"', ""),
     "multiccd": ('multiccd="disable"', "",
                  '<body pos="3 0 1"><freejoint/><geom type="cylinder" size=".1 .1"/></body>'),
-    "actuation": ('actuation="disable"', "", ""),
-    "clampctrl": ('clampctrl="disable"', "", ""),
 }
+# actuation and clampctrl are honoured by the reduced solver, which runs actuators
+# (tests/test_actuators.py checks both against MuJoCo).
 
 
 @pytest.mark.parametrize("flag", sorted(REFUSED))
 def test_refused_flags_raise_one_line_naming_the_flag(flag):
     flags, joint, extra = REFUSED[flag]
     text = pendulum(joint, flags, extra)
-    if flag in ("actuation", "clampctrl"):
-        # Refused only with actuators (the actuator mapping does not read these flags yet).
-        text = text.replace("<keyframe>", '<actuator><motor joint="hinge"/></actuator><keyframe>').replace(
-            'qvel="0.0"/>', 'qvel="0.0" ctrl="0"/>')
     with pytest.raises(SceneError) as e:
         wpp.load_mjcf(text, 1, "cpu", is_xml=True)
     msg = str(e.value)

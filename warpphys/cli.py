@@ -218,12 +218,35 @@ def inspect(args) -> str:
                      f" {model.pair_capacity} broad-phase pairs")
     from .kernels.step import make_step_kernel
 
-    kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(SolverType.PGS), f.contact_types,
-                              int(resolve_broad_phase(model, BroadPhase.AUTO)), f.has_plane_pairs,
-                              f.has_bounded_pairs)
-    lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
-    if kernel.pair_routines:
-        lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
+    from .solver import default_solver
+
+    chosen = default_solver(model)
+    lines.append(f"  default solver: {chosen.cli_name} (reduced for MJCF articulations, pgs for free bodies)")
+    if model.maximal_unsupported:
+        lines.append("  maximal solvers (jacobi, colored-gs, pgs) cannot run it: " + "; ".join(model.maximal_unsupported))
+    else:
+        kernel = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(SolverType.PGS), f.contact_types,
+                                  int(resolve_broad_phase(model, BroadPhase.AUTO)), f.has_plane_pairs,
+                                  f.has_bounded_pairs)
+        lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
+        if kernel.pair_routines:
+            lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
+    tree = model.tree
+    if tree is not None:
+        from .kernels.reduced_step import make_reduced_kernel
+
+        lines.append(f"reduced solver (joint space): nq {tree.nq}, nv {tree.nv}, {tree.nu} actuators,"
+                     f" {tree.limit_rows} limit rows, {tree.friction_rows} friction-loss rows")
+        lines.append(f"  integrator: {tree.integrator}; springs and actuator position gains implicit where"
+                     " dt^2 K >= M_dd (SolverConfig.implicit_stiffness_ratio)")
+        lines.append("  limits: MuJoCo's soft limit (solref, solimp, margin) as a joint-space row; contacts:"
+                     " the engine's contact rows mapped through the tree")
+        if tree.nu:
+            lines.append("  actuators: " + ", ".join(tree.actuator_names))
+        rk = make_reduced_kernel(f.contact_types, int(resolve_broad_phase(model, BroadPhase.AUTO)),
+                                 f.has_plane_pairs, f.has_bounded_pairs, tree.limit_rows > 0,
+                                 tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping)
+        lines.append("  stages (reduced): " + " -> ".join(rk.stages))
     if report is not None:
         lines.extend(report.lines())
     return "\n".join(lines)

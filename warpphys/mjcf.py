@@ -69,12 +69,14 @@ DISABLE_POLICY = {
     "spring": ("honoured", "joint stiffness 0"),
     "damper": ("honoured", "joint damping 0"),
     "gravity": ("honoured", "gravity 0"),
-    "clampctrl": ("actuators", "actuator controls not clamped to ctrlrange"),
+    "clampctrl": ("honoured", "actuator controls not clamped to ctrlrange (actuators run in the reduced"
+                  " solver)"),
     "warmstart": ("honoured", "the solve starts from zero impulses (SolverConfig.warm_start 0 unless"
                   " set explicitly)"),
     "filterparent": ("honoured", "parent-child shape pairs collide"),
-    "actuation": ("actuators", "no actuator forces"),
-    "refsafe": ("no effect", "warpphys's soft rows do not read solref (joint_hertz, contact_hertz)"),
+    "actuation": ("honoured", "no actuator forces (actuators run in the reduced solver)"),
+    "refsafe": ("honoured", "the reduced solver's limit rows take solref's timeconst as given (no 2 dt"
+                " floor); the maximal solvers' soft rows do not read solref (joint_hertz, contact_hertz)"),
     "sensor": ("no effect", "sensors are not computed"),
     "midphase": ("no effect", "MuJoCo's BVH mid phase only skips work; the contacts are the same"),
     "eulerdamp": ("damping", "warpphys integrates joint damping implicitly, as MuJoCo's Euler does by"
@@ -212,9 +214,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         raise SceneError(f"{source}: unsupported MJCF features: " + "; ".join(unsupported))
 
     notes = []
-    if m.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
-        notes.append(f"option integrator={mujoco.mjtIntegrator(m.opt.integrator).name} (warpphys uses"
-                     " semi-implicit Euler)")
+    if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_RK4, mujoco.mjtIntegrator.mjINT_IMPLICIT):
+        # Euler and implicitfast are what the reduced solver steps; these two are converted.
+        notes.append(f"option integrator={mujoco.mjtIntegrator(m.opt.integrator).name} is run as"
+                     f" {'semi-implicit Euler' if m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else 'implicitfast'}"
+                     " (warpphys inspect says what each solver does)")
     if m.nsensor:
         notes.append(f"{m.nsensor} sensor(s) ignored")
     if notes:

@@ -14,7 +14,7 @@ import warp as wp
 from .errors import SceneError
 from .kernels.arrays import TreeScratch
 from .kernels.reduced_step import make_reduced_kernel
-from .solver import Solver, SolverConfig, allocate_scratch, resolve_broad_phase, soft_step
+from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
 from .types import Control, Model, State
 
 
@@ -23,7 +23,7 @@ class ReducedSolver(Solver):
 
     def __init__(self, model: Model, config: SolverConfig | None = None):
         self.model = model
-        self.config = (config or SolverConfig()).validated()
+        self.config = configure(model, config)
         tree = model.tree
         if tree is None:
             raise SceneError(f"{model.source}: the reduced solver needs the model's joint tree, which the MJCF"

@@ -30,7 +30,7 @@ from .types import BroadPhase, Control, Model, SolverType, State
 # is damped: applying every previous impulse at once and in full overshoots, and on chain5 the
 # motion diverged below 12 iterations with warm_start = 1 (0.9 still diverged at 4; 0.8 held at
 # 4 and passes the oracle test at 20 iterations instead of 50).
-DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 4, SolverType.PGS: 4, SolverType.REDUCED: 8}
+DEFAULT_ITERATIONS = {SolverType.JACOBI: 20, SolverType.COLORED_GS: 4, SolverType.PGS: 4, SolverType.REDUCED: 4}
 DEFAULT_WARM_START = {SolverType.JACOBI: 0.8, SolverType.COLORED_GS: 1.0, SolverType.PGS: 1.0,
                       SolverType.REDUCED: 1.0}
 
@@ -149,6 +149,15 @@ SAP_MIN_SHAPES = 32
 MIN_WORLD_STEPS_TO_SPLIT = 48
 
 
+def configure(model: Model, config: SolverConfig | None) -> SolverConfig:
+    """The validated config a solver of ``model`` runs with (the model's MJCF flags applied)."""
+    config = config or SolverConfig()
+    if config.warm_start is None and model.mj_disable_flags & kc.MJ_DSBL_WARMSTART:
+        # MJCF <flag warmstart="disable">: every solve starts from zero impulses.
+        config = dataclasses.replace(config, warm_start=0.0)
+    return config.validated()
+
+
 def default_solver(model: Model) -> SolverType:
     """The solver a scene gets when none is named (CLI ``--solver auto``): REDUCED for an MJCF
     model with an articulated tree (a hinge, slide or ball joint, or anything the maximal
@@ -232,11 +241,7 @@ class Solver:
 
     def __init__(self, model: Model, config: SolverConfig | None = None):
         self.model = model
-        config = config or SolverConfig()
-        if config.warm_start is None and model.mj_disable_flags & kc.MJ_DSBL_WARMSTART:
-            # MJCF <flag warmstart="disable">: every solve starts from zero impulses.
-            config = dataclasses.replace(config, warm_start=0.0)
-        self.config = config.validated()
+        self.config = configure(model, config)
         if model.maximal_unsupported:
             raise SceneError(f"{model.source}: the {self.config.solver.cli_name} solver (maximal coordinates)"
                              " cannot simulate: " + "; ".join(model.maximal_unsupported)

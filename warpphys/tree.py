@@ -19,7 +19,7 @@ import numpy as np
 import warp as wp
 
 from .errors import SceneError
-from .kernels.arrays import TreeArrays
+from .kernels.arrays import TreeArrays, vec5
 
 # MuJoCo joint type codes (mjtJoint) -> the device codes of kernels/constants.py.
 MJ_FREE, MJ_BALL, MJ_SLIDE, MJ_HINGE = 0, 1, 2, 3
@@ -51,24 +51,6 @@ def joint_q_to_qpos(mjm, joint_q: np.ndarray) -> np.ndarray:
 
 def _xyzw(q_wxyz) -> tuple:
     return (float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0]))
-
-
-def solref_to_soft(solref, solimp, timestep: float) -> tuple:
-    """(omega [rad/s], zeta) of the soft push-out that MuJoCo's solref / solimp give a violated
-    constraint of unit mass: with solref = (timeconst, dampratio) > 0, MuJoCo's reference
-    acceleration is -b v - k r with b = 2 / (dmax timeconst), k = 1 / (dmax timeconst
-    dampratio)^2, i.e. omega = 1 / (dmax timeconst dampratio) and zeta = dampratio, dmax =
-    solimp[1]; timeconst is raised to 2 timestep (MuJoCo's refsafe). Negative solref is
-    (-stiffness, -damping) directly: omega = sqrt(k), zeta = b / (2 omega). The impedance's
-    dependence on the violation depth (solimp width, midpoint, power) is not modelled."""
-    dmax = float(np.clip(solimp[1], 1e-4, 1.0 - 1e-4))
-    if solref[0] > 0:
-        tc = max(float(solref[0]), 2.0 * timestep)
-        dr = max(float(solref[1]), 1e-6)
-        return 1.0 / (dmax * tc * dr), dr
-    k, b = -float(solref[0]), -float(solref[1])
-    omega = np.sqrt(max(k, 1e-12))
-    return float(omega), float(b / (2.0 * omega))
 
 
 @dataclass
@@ -177,9 +159,19 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         body_root[b] = b if parent[b] < 0 else body_root[parent[b]]
 
     jnt_type = np.array([int(t) for t in m.jnt_type], np.int32)
+    # <option><flag>: the disable bits that change the tree's dynamics (warpphys/mjcf.py's
+    # DISABLE_POLICY lists every flag; gravity, contact and filterparent act on the Builder).
+    DB = mujoco.mjtDisableBit
+    off = lambda bit: bool(m.opt.disableflags & int(bit))  # noqa: E731
+    no_constraint = off(DB.mjDSBL_CONSTRAINT)
     # Limits: one row per limited hinge or slide joint (the nearer side is the active one).
-    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)], np.int32)
-    friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0], np.int32)
+    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
+                            and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
+    friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0
+                             and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
+    damping = np.zeros(NV) if off(DB.mjDSBL_DAMPER) else m.dof_damping
+    stiffness = np.zeros(NJ) if off(DB.mjDSBL_SPRING) else m.jnt_stiffness
+    actuation = not off(DB.mjDSBL_ACTUATION)
 
     dev = wp.get_device(device)
     W = int(world_count)
@@ -208,24 +200,26 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                                 for j in range(NJ)], np.float32), float)
     t.jnt_spring_ref = shared(np.array([m.qpos_spring[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
                                         else 0.0 for j in range(NJ)], np.float32), float)
-    t.jnt_stiffness = per_world(m.jnt_stiffness.astype(np.float32), float)
+    t.jnt_stiffness = per_world(stiffness.astype(np.float32), float)
     t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
     t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
     t.dof_jnt = shared(m.dof_jntid.astype(np.int32), int)
     t.dof_armature = per_world(m.dof_armature.astype(np.float32), float)
-    t.dof_damping = per_world(m.dof_damping.astype(np.float32), float)
+    t.dof_damping = per_world(damping.astype(np.float32), float)
     t.dof_frictionloss = per_world(m.dof_frictionloss.astype(np.float32), float)
     t.limit_jnt = shared(limit_joint, int)
     t.limit_lower = shared(np.array([m.jnt_range[j, 0] for j in limit_joint], np.float32), float)
     t.limit_upper = shared(np.array([m.jnt_range[j, 1] for j in limit_joint], np.float32), float)
     t.limit_margin = shared(np.array([m.jnt_margin[j] for j in limit_joint], np.float32), float)
-    t.limit_soft = shared(np.array([solref_to_soft(m.jnt_solref[j], m.jnt_solimp[j], m.opt.timestep)
-                                    for j in limit_joint], np.float32).reshape(-1, 2), wp.vec2)
+    t.limit_solref = shared(m.jnt_solref[limit_joint].astype(np.float32).reshape(-1, 2), wp.vec2)
+    t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
+    t.refsafe = 0.0 if off(DB.mjDSBL_REFSAFE) else 2.0
+    t.limit_invweight = shared(m.dof_invweight0[m.jnt_dofadr[limit_joint]].astype(np.float32), float)
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
     t.act_gear = shared(m.actuator_gear[:, 0].astype(np.float32), float)
-    t.act_gain = per_world(m.actuator_gainprm[:, 0].astype(np.float32), float)
-    bias = np.where((m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_AFFINE))[:, None],
+    t.act_gain = per_world(m.actuator_gainprm[:, 0].astype(np.float32) * actuation, float)
+    bias = np.where((m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_AFFINE))[:, None] & actuation,
                     m.actuator_biasprm[:, :3], 0.0).reshape(-1, 3)
     t.act_bias = per_world(bias.astype(np.float32), wp.vec3)
     # MuJoCo clamps ctrl to ctrlrange where ctrllimited (unless clampctrl is disabled) and the
