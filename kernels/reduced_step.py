@@ -122,7 +122,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
             if wp.static(has_rows):
                 if wp.static(has_limits or has_friction):
-                    prepare_tree_rows(t, s, ts, q_out, world, nv, dt, soft[0], wp.static(has_limits),
+                    prepare_tree_rows(t, s, ts, q_out, qd_out, world, nv, dt, wp.static(has_limits),
                                       wp.static(has_friction))
                 if wp.static(has_contacts):
                     map_contact_rows(t, s, ts, world, nv)
