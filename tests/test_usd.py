@@ -218,6 +218,27 @@ def test_authored_mass_without_collider(tmp_path):
     np.testing.assert_allclose(model.body_com.numpy()[0, 0], [0.1, 0, 0], atol=1e-7)
 
 
+def test_kinematic_and_disabled_bodies_are_static(tmp_path):
+    """rigidBodyEnabled false and kinematicEnabled true both give a static body (the engine has
+    no kinematic bodies: reported CONVERTED; a kinematic velocity is reported IGNORED); the
+    dynamic body keeps its initial velocity (2, 0, 0) m/s."""
+    st, path = _stage(tmp_path)
+    for n, x in (("off", 0), ("kin", 1), ("dyn", 2)):
+        _body(st, f"/{n}", (x, 0, 1))
+        _collider(UsdGeom.Sphere, st, f"/{n}/s", radius=0.1)
+    UsdPhysics.RigidBodyAPI(st.GetPrimAtPath("/off")).CreateRigidBodyEnabledAttr(False)
+    kin = UsdPhysics.RigidBodyAPI(st.GetPrimAtPath("/kin"))
+    kin.CreateKinematicEnabledAttr(True)
+    kin.CreateVelocityAttr(Gf.Vec3f(1, 0, 0))
+    UsdPhysics.RigidBodyAPI(st.GetPrimAtPath("/dyn")).CreateVelocityAttr(Gf.Vec3f(2, 0, 0))
+    model, report = load_usd(path)
+    assert model.body_static.tolist() == [True, True, False]
+    np.testing.assert_allclose(model.body_qd0[:, :3], [[0, 0, 0], [0, 0, 0], [2, 0, 0]])
+    assert report.get("/kin", "physics:kinematicEnabled").status == Status.CONVERTED
+    assert report.get("/kin", "physics:velocity").status == Status.IGNORED
+    assert report.get("/off", "physics:rigidBodyEnabled").status == Status.HONOURED
+
+
 # -- joints ---------------------------------------------------------------------------------
 def _d6(st, path, b0, b1, locked=(), limited=None):
     j = UsdPhysics.Joint.Define(st, path)

@@ -309,7 +309,9 @@ class _Importer:
             self.report.honoured(root, "kilogramsPerUnit", f"{self.kpu:g} kg per stage unit: masses scaled to kg")
         if up == UsdGeom.Tokens.y:
             self.R_up = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +90 deg about x
-            self.report.converted(root, "upAxis", "Y up: the stage is rotated +90 degrees about x into Z up")
+            self.report.converted(root, "upAxis", ("Y up" if stage.HasAuthoredMetadata("upAxis") else
+                                                   "not authored: UsdGeom's fallback Y up")
+                                  + ": the stage is rotated +90 degrees about x into Z up")
         else:
             self.R_up = np.eye(3)
             if stage.HasAuthoredMetadata("upAxis"):
@@ -604,10 +606,11 @@ class _Importer:
                 if np.any(diag <= 0):
                     raise self.error(p, "physics:diagonalInertia", f"the body has no collider, so its inertia must be"
                                      f" authored (> 0 on each axis), got {np.round(diag, 9).tolist()}")
+                # centerOfMass is in the body prim's local (scaled) space; A_b maps it to meters.
                 A_b = self.xf(p)[0]
-                com = self.body_frame[i][0].T @ (A_b @ np.array(self.value(p, "physics:centerOfMass", (0, 0, 0)),
-                                                                np.float64) / self.mpu * L) if \
-                    self.authored(p, "physics:centerOfMass") else np.zeros(3)
+                c_local = np.array(self.value(p, "physics:centerOfMass", (0.0, 0.0, 0.0)), np.float64)
+                com = self.body_frame[i][0].T @ (A_b @ c_local) if self.authored(p, "physics:centerOfMass") \
+                    else np.zeros(3)
                 R = _quat_to_matrix(_gf_quat(self.value(p, "physics:principalAxes", Gf.Quatf(1, 0, 0, 0))))
                 how = "authored (the body has no collider)"
             for a in ("PhysicsMassAPI",) + mass_attrs:
@@ -726,7 +729,8 @@ class _Importer:
         self.mark(p, "physics:excludeFromArticulation", Status.HONOURED,
                   "a loop-closure candidate: the joint tree takes it last")
         spec = dict(prim=p, name=name, b0=ends[0][0], b1=ends[1][0], X0=ends[0][1:], X1=ends[1][1:],
-                    collide=coll, exclude=bool(self.value(p, "physics:excludeFromArticulation", False)), axis=np.array([0.0, 0.0, 1.0]), limit=None, drive=None, dof=None)
+                    collide=coll, exclude=bool(self.value(p, "physics:excludeFromArticulation", False)),
+                    axis=np.array([0.0, 0.0, 1.0]), limit=None, drive=None, dof=None)
         if kind == "PhysicsRevoluteJoint" or kind == "PhysicsPrismaticJoint":
             ang = kind == "PhysicsRevoluteJoint"
             ax = _AXES[str(self.value(p, "physics:axis", "X"))]
