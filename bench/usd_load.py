@@ -38,7 +38,9 @@ def write_stage(path: str, bodies: int, links: int) -> None:
     m.CreateDynamicFrictionAttr(0.6)
     m.CreateStaticFrictionAttr(0.6)
     world = UsdGeom.Xform.Define(st, "/World")
-    UsdShade.MaterialBindingAPI.Apply(world.GetPrim()).Bind(mat, UsdShade.Tokens.weakerThanDescendants, "physics")
+    UsdShade.MaterialBindingAPI.Apply(world.GetPrim()).Bind(
+        mat, UsdShade.Tokens.weakerThanDescendants, "physics"
+    )
     floor = UsdGeom.Plane.Define(st, "/World/floor")
     UsdPhysics.CollisionAPI.Apply(floor.GetPrim())
     hull_pts = [(0.05, 0, 0), (-0.05, 0, 0), (0, 0.05, 0), (0, -0.05, 0), (0, 0, 0.06), (0, 0, -0.06)]
@@ -113,9 +115,11 @@ def main(argv=None) -> int:
             full.append(time.perf_counter() - t0)
         c = report.counts()
     print(f"# {datetime.date.today()} {machine()}")
-    print(f"stage: {model.body_count} bodies, {model.joint_count} joints, {len(model.shapes)} shapes,"
-          f" {len(model.shape_pairs)} candidate pairs, {len(report)} report items"
-          f" ({', '.join(f'{n} {s.value}' for s, n in c.items())}); written in {write_s:.2f} s ({args.format})")
+    print(
+        f"stage: {model.body_count} bodies, {model.joint_count} joints, {len(model.shapes)} shapes,"
+        f" {len(model.shape_pairs)} candidate pairs, {len(report)} report items"
+        f" ({', '.join(f'{n} {s.value}' for s, n in c.items())}); written in {write_s:.2f} s ({args.format})"
+    )
     print(f"builder_from_usd (open + read): best {min(parse):.3f} s of {args.repeat}")
     print(f"load_usd (+ finalize, 1 world): best {min(full):.3f} s of {args.repeat}")
     return 0

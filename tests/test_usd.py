@@ -69,7 +69,9 @@ def test_centimeter_stage_scale_and_gravity(tmp_path):
     assert model.body_names == ["/b"]
     np.testing.assert_allclose(model.body_q0[0, :3], [0, 0, 1.0], atol=1e-12)
     np.testing.assert_allclose(model.body_mass.numpy()[0, 0], 2.0, rtol=F32)
-    np.testing.assert_allclose(np.diag(model.body_inertia.numpy()[0, 0]), _box_inertia(2.0, (0.2, 0.1, 0.1)), rtol=F32)
+    np.testing.assert_allclose(
+        np.diag(model.body_inertia.numpy()[0, 0]), _box_inertia(2.0, (0.2, 0.1, 0.1)), rtol=F32
+    )
     np.testing.assert_allclose(model.shapes[0].size, [0.1, 0.05, 0.05], rtol=1e-12)
     np.testing.assert_allclose(model.gravity.numpy()[0], [0, 0, -9.81], rtol=1e-6)
     assert report.get("/", "metersPerUnit").status == Status.HONOURED
@@ -145,21 +147,23 @@ def test_density_derived_mass_com_and_inertia_match_the_hand_formula(tmp_path):
     bx.AddScaleOp().Set(Gf.Vec3f(0.2, 0.4, 0.2))
     mat = UsdShade.Material.Define(st, "/mat")
     UsdPhysics.MaterialAPI.Apply(mat.GetPrim()).CreateDensityAttr(2000.0)
-    UsdShade.MaterialBindingAPI.Apply(bx.GetPrim()).Bind(mat, UsdShade.Tokens.weakerThanDescendants, "physics")
+    UsdShade.MaterialBindingAPI.Apply(bx.GetPrim()).Bind(
+        mat, UsdShade.Tokens.weakerThanDescendants, "physics"
+    )
     cy = _collider(UsdGeom.Cylinder, st, "/b/y", radius=0.05, height=0.2, axis="X")
     cy.AddTranslateOp().Set(Gf.Vec3d(0, -0.3, 0))
     model, report = load_usd(path)
 
-    ms = 500 * 4 / 3 * math.pi * 0.1 ** 3
+    ms = 500 * 4 / 3 * math.pi * 0.1**3
     mb = 2000 * 0.2 * 0.4 * 0.2
-    mc = 1000 * math.pi * 0.05 ** 2 * 0.2
+    mc = 1000 * math.pi * 0.05**2 * 0.2
     m = ms + mb + mc
     cs, cb, cc = np.zeros(3), np.array([0.5, 0, 0]), np.array([0, -0.3, 0])
     com = (ms * cs + mb * cb + mc * cc) / m
     Is = np.eye(3) * 0.4 * ms * 0.01
     Ib = np.diag(_box_inertia(mb, (0.2, 0.4, 0.2)))
-    perp = mc * (3 * 0.05 ** 2 + 0.2 ** 2) / 12
-    Ic = np.diag([mc * 0.05 ** 2 / 2, perp, perp])  # axis along x
+    perp = mc * (3 * 0.05**2 + 0.2**2) / 12
+    Ic = np.diag([mc * 0.05**2 / 2, perp, perp])  # axis along x
     inertia = np.zeros((3, 3))
     for mi, ci, Ii in ((ms, cs, Is), (mb, cb, Ib), (mc, cc, Ic)):
         d = ci - com
@@ -176,15 +180,18 @@ def test_capsule_and_hull_mass_properties():
     from warpphys.usd import _unit_inertia
     from warpphys.types import ShapeType
 
-    vol, I = hull_mass_properties(np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float),
-                                  "cube")[0::2]
+    vol, I = hull_mass_properties(
+        np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float), "cube"
+    )[0::2]
     assert vol == pytest.approx(1.0, rel=1e-12)
     np.testing.assert_allclose(I, np.eye(3) / 6.0, atol=1e-12)
     v, d = _unit_inertia(ShapeType.CAPSULE, np.array([0.05, 0.1, 0]))
     r, h = 0.05, 0.1
-    assert v == pytest.approx(math.pi * r * r * 2 * h + 4 / 3 * math.pi * r ** 3, rel=1e-12)
+    assert v == pytest.approx(math.pi * r * r * 2 * h + 4 / 3 * math.pi * r**3, rel=1e-12)
     # Axis: cylinder m r^2 / 2 + sphere 2/5 m r^2 (density 1).
-    assert d[2] == pytest.approx(math.pi * r * r * 2 * h * r * r / 2 + 0.4 * 4 / 3 * math.pi * r ** 5, rel=1e-12)
+    assert d[2] == pytest.approx(
+        math.pi * r * r * 2 * h * r * r / 2 + 0.4 * 4 / 3 * math.pi * r**5, rel=1e-12
+    )
 
 
 def test_kilograms_per_unit(tmp_path):
@@ -276,13 +283,18 @@ def test_d6_locked_axes_map_to_hinge_slide_ball_fixed(tmp_path):
     assert jt["/b4:free"] == wpp.JointType.FREE
     h = model.joint_names.index("/hinge")
     np.testing.assert_allclose(model.arrays.joint_axis.numpy()[h], [0, 0, 1])
-    np.testing.assert_allclose([model.arrays.joint_lower.numpy()[h], model.arrays.joint_upper.numpy()[h]],
-                               [-math.pi / 6, math.pi / 4], rtol=1e-6)
+    np.testing.assert_allclose(
+        [model.arrays.joint_lower.numpy()[h], model.arrays.joint_upper.numpy()[h]],
+        [-math.pi / 6, math.pi / 4],
+        rtol=1e-6,
+    )
     np.testing.assert_allclose(model.arrays.joint_axis.numpy()[model.joint_names.index("/slide")], [1, 0, 0])
     assert report.get("/hinge", "PhysicsJoint").status == Status.CONVERTED
     _d6(st, "/universal", "/b3", "/b4", T + R[2:])
     st.Save()
-    with pytest.raises(wpp.SceneError, match=r"prim /universal PhysicsLimitAPI: D6 joint \(.*rotX free, rotY free"):
+    with pytest.raises(
+        wpp.SceneError, match=r"prim /universal PhysicsLimitAPI: D6 joint \(.*rotX free, rotY free"
+    ):
         load_usd(path)
 
 
@@ -316,8 +328,11 @@ def test_revolute_frames_scale_drive_and_flip(tmp_path):
     # The joint anchor (1, 0, 1) in the world frame; in /b's frame the origin.
     np.testing.assert_allclose(model.arrays.joint_X_p.numpy()[k, :3], [1, 0, 1], atol=1e-7)
     np.testing.assert_allclose(model.arrays.joint_X_c.numpy()[k, :3], [0, 0, 0], atol=1e-7)
-    np.testing.assert_allclose([model.arrays.joint_lower.numpy()[k], model.arrays.joint_upper.numpy()[k]],
-                               np.radians([-20.0, 10.0]), rtol=1e-6)
+    np.testing.assert_allclose(
+        [model.arrays.joint_lower.numpy()[k], model.arrays.joint_upper.numpy()[k]],
+        np.radians([-20.0, 10.0]),
+        rtol=1e-6,
+    )
     assert model.arrays.joint_target_ke.numpy()[0, k] == pytest.approx(2.0 * 180 / math.pi, rel=1e-6)
     assert report.joint_targets["/j"][0] == pytest.approx(-math.radians(5.0))
     assert report.get("/j", "physics:body0").status == Status.CONVERTED
@@ -332,7 +347,12 @@ def test_closed_loop_is_reported(tmp_path):
     for k in range(3):
         _body(st, f"/b{k}", (k, 0, 1))
         _collider(UsdGeom.Sphere, st, f"/b{k}/c", radius=0.1)
-    for name, b0, b1 in (("/j0", None, "/b0"), ("/j1", "/b0", "/b1"), ("/j2", "/b1", "/b2"), ("/j3", "/b2", "/b0")):
+    for name, b0, b1 in (
+        ("/j0", None, "/b0"),
+        ("/j1", "/b0", "/b1"),
+        ("/j2", "/b1", "/b2"),
+        ("/j3", "/b2", "/b0"),
+    ):
         j = UsdPhysics.RevoluteJoint.Define(st, name)
         if b0:
             j.CreateBody0Rel().SetTargets([b0])
@@ -388,8 +408,12 @@ def test_filtered_pairs_and_collision_groups(tmp_path):
     st.Save()
 
     def body_pairs(model):
-        return sorted("".join(sorted(model.body_names[model.shapes[i].body][1] + model.body_names[model.shapes[k].body][1]))
-                      for i, k in model.shape_pairs)
+        return sorted(
+            "".join(
+                sorted(model.body_names[model.shapes[i].body][1] + model.body_names[model.shapes[k].body][1])
+            )
+            for i, k in model.shape_pairs
+        )
 
     model, report = load_usd(path)
     assert body_pairs(model) == ["ac", "ad", "bc", "bd"]
@@ -428,9 +452,15 @@ def test_unsupported_attributes_are_reported_ignored_and_strict_fails(tmp_path, 
     st.Save()
     model, report = load_usd(path)
     ignored = {(e.source, e.name) for e in report.of(Status.IGNORED)}
-    for item in [("/b", "PhysxRigidBodyAPI"), ("/b", "physxRigidBody:angularDamping"), ("/b", "newton:selfCollision"),
-                 ("/mat", "physics:staticFriction"), ("/j", "physics:breakForce"),
-                 ("/j", "drive:angular:physics:maxForce"), ("/dist", "PhysicsDistanceJoint")]:
+    for item in [
+        ("/b", "PhysxRigidBodyAPI"),
+        ("/b", "physxRigidBody:angularDamping"),
+        ("/b", "newton:selfCollision"),
+        ("/mat", "physics:staticFriction"),
+        ("/j", "physics:breakForce"),
+        ("/j", "drive:angular:physics:maxForce"),
+        ("/dist", "PhysicsDistanceJoint"),
+    ]:
         assert item in ignored, (item, report.lines())
     assert report.get("/mat", "physics:dynamicFriction").status == Status.HONOURED
     assert model.shapes[0].friction == pytest.approx(0.5)
@@ -439,8 +469,13 @@ def test_unsupported_attributes_are_reported_ignored_and_strict_fails(tmp_path, 
     for q in Usd.PrimRange(st.GetPseudoRoot()):
         n_items += sum(a.startswith(("Physics", "Physx")) for a in q.GetPrimTypeInfo().GetAppliedAPISchemas())
         n_items += q.GetTypeName().startswith("Physics")
-        n_items += sum(1 for a in q.GetAuthoredProperties() if a.GetName().split(":")[0] in ("physics", "physxRigidBody", "newton")
-                       or ":physics:" in a.GetName() or a.GetName() == "material:binding:physics")
+        n_items += sum(
+            1
+            for a in q.GetAuthoredProperties()
+            if a.GetName().split(":")[0] in ("physics", "physxRigidBody", "newton")
+            or ":physics:" in a.GetName()
+            or a.GetName() == "material:binding:physics"
+        )
     stage_items = sum(1 for e in report if e.source == "/")
     assert len(report) - stage_items == n_items
     with pytest.raises(wpp.SceneError) as e:
@@ -466,7 +501,9 @@ def test_bad_input_names_prim_and_attribute(tmp_path):
     st, path = _stage(tmp_path, "massless.usda")
     _body(st, "/b")
     st.Save()
-    with pytest.raises(wpp.SceneError, match=r"prim /b physics:mass: the body has zero mass .* no enabled collider"):
+    with pytest.raises(
+        wpp.SceneError, match=r"prim /b physics:mass: the body has zero mass .* no enabled collider"
+    ):
         load_usd(path)
 
     st, path = _stage(tmp_path, "missing_body.usda")
@@ -485,7 +522,9 @@ def test_bad_input_names_prim_and_attribute(tmp_path):
     _body(st, "/p/b")
     _collider(UsdGeom.Sphere, st, "/p/b/s", radius=0.1)
     st.Save()
-    with pytest.raises(wpp.SceneError, match=r"prim /p xformOpOrder: the transform is not invertible \(xformOp:scale"):
+    with pytest.raises(
+        wpp.SceneError, match=r"prim /p xformOpOrder: the transform is not invertible \(xformOp:scale"
+    ):
         load_usd(path)
 
     st, path = _stage(tmp_path, "ellipsoid.usda")
@@ -493,7 +532,9 @@ def test_bad_input_names_prim_and_attribute(tmp_path):
     s = _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
     s.AddScaleOp().Set(Gf.Vec3f(1, 2, 1))
     st.Save()
-    with pytest.raises(wpp.SceneError, match=r"prim /b/s xformOp:scale: sphere collider under a non-uniform scale"):
+    with pytest.raises(
+        wpp.SceneError, match=r"prim /b/s xformOp:scale: sphere collider under a non-uniform scale"
+    ):
         load_usd(path)
 
 
@@ -515,14 +556,21 @@ def test_twin_loads_to_the_same_model_and_trajectory(name):
     assert mu.joint_type_np.tolist() == mj.joint_type_np.tolist()
     m_u, m_j = mu.body_mass.numpy(), mj.body_mass.numpy()
     np.testing.assert_allclose(m_u, m_j, rtol=1e-6)
-    np.testing.assert_allclose(mu.body_inertia.numpy(), mj.body_inertia.numpy(), atol=1e-6 * np.abs(mj.body_inertia.numpy()).max())
+    np.testing.assert_allclose(
+        mu.body_inertia.numpy(), mj.body_inertia.numpy(), atol=1e-6 * np.abs(mj.body_inertia.numpy()).max()
+    )
     np.testing.assert_allclose(mu.body_com.numpy(), mj.body_com.numpy(), atol=1e-6)
     np.testing.assert_allclose(mu.body_q0, mj.body_q0, atol=1e-6)
     for k in ("joint_X_p", "joint_X_c", "joint_axis", "joint_lower", "joint_upper"):
-        np.testing.assert_allclose(getattr(mu.arrays, k).numpy(), getattr(mj.arrays, k).numpy(), atol=1e-6, err_msg=k)
+        np.testing.assert_allclose(
+            getattr(mu.arrays, k).numpy(), getattr(mj.arrays, k).numpy(), atol=1e-6, err_msg=k
+        )
     # MJCF joint damping is a USD drive's damping (target_kd toward a zero target velocity).
-    np.testing.assert_allclose(mu.arrays.joint_damping.numpy() + mu.arrays.joint_target_kd.numpy(),
-                               mj.arrays.joint_damping.numpy() + mj.arrays.joint_target_kd.numpy(), atol=1e-7)
+    np.testing.assert_allclose(
+        mu.arrays.joint_damping.numpy() + mu.arrays.joint_target_kd.numpy(),
+        mj.arrays.joint_damping.numpy() + mj.arrays.joint_target_kd.numpy(),
+        atol=1e-7,
+    )
     assert len(mu.shapes) == len(mj.shapes)
     for su, sj in zip(mu.shapes, mj.shapes):
         assert su.type == sj.type and su.body == sj.body
@@ -555,7 +603,7 @@ def test_twin_loads_to_the_same_model_and_trajectory(name):
 def _newton_assets():
     try:
         import newton
-    except Exception:
+    except ImportError:
         return []
     return sorted(glob.glob(os.path.join(os.path.dirname(newton.__file__), "examples", "assets", "*.usd*")))
 
@@ -642,13 +690,14 @@ def test_newton_cartpole_swings_as_its_mjcf_twin_in_mujoco(tmp_path):
 
     twin = tmp_path / "newton_cartpole_twin.xml"
     twin.write_text(NEWTON_CARTPOLE_TWIN)
-    model, report = load_usd(_newton_cartpole())
+    model, _ = load_usd(_newton_cartpole())
     mjm = mujoco.MjModel.from_xml_path(str(twin))
     assert model.body_names == ["/cartPole/rail", "/cartPole/cart", "/cartPole/pole1", "/cartPole/pole2"]
     assert model.body_static.tolist() == [True, False, False, False]
     np.testing.assert_allclose(model.body_mass.numpy()[0, 1:], mjm.body_mass[2:], rtol=1e-6)
-    np.testing.assert_allclose(np.diagonal(model.body_inertia.numpy()[0, 1:], axis1=1, axis2=2),
-                               mjm.body_inertia[2:], rtol=1e-6)
+    np.testing.assert_allclose(
+        np.diagonal(model.body_inertia.numpy()[0, 1:], axis1=1, axis2=2), mjm.body_inertia[2:], rtol=1e-6
+    )
     d = mujoco.MjData(mjm)
     mujoco.mj_kinematics(mjm, d)
     np.testing.assert_allclose(model.body_q0, mj_body_q(mjm, d), atol=1e-6)

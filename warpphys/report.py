@@ -18,9 +18,9 @@ from .errors import SceneError
 class Status(enum.Enum):
     """What the importer did with one authored item."""
 
-    HONOURED = "honoured"    # simulated as the schema defines it
+    HONOURED = "honoured"  # simulated as the schema defines it
     CONVERTED = "converted"  # simulated, mapped onto something the engine has (the detail says how)
-    IGNORED = "ignored"      # not simulated (the detail says why)
+    IGNORED = "ignored"  # not simulated (the detail says why)
 
 
 _RANK = {Status.HONOURED: 0, Status.CONVERTED: 1, Status.IGNORED: 2}
@@ -88,8 +88,9 @@ class ConformanceReport:
     def lines(self) -> list:
         """Text lines: a summary, then one line per entry (status, source, name: detail)."""
         c = self.counts()
-        head = (f"conformance report for {self.file}: {len(self)} items, "
-                + ", ".join(f"{c[s]} {s.value}" for s in Status))
+        head = f"conformance report for {self.file}: {len(self)} items, " + ", ".join(
+            f"{c[s]} {s.value}" for s in Status
+        )
         # Grouped by prim (stable: an importer's order within a prim is kept).
         return [head] + ["  " + e.line() for e in sorted(self._entries.values(), key=lambda e: e.source)]
 
@@ -99,5 +100,7 @@ class ConformanceReport:
         if bad:
             first = bad[0]
             more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
-            raise SceneError(f"{self.file}: strict mode: {len(bad)} authored item(s) ignored; first: "
-                             f"{first.source} {first.name}: {first.detail}{more}")
+            raise SceneError(
+                f"{self.file}: strict mode: {len(bad)} authored item(s) ignored; first: "
+                f"{first.source} {first.name}: {first.detail}{more}"
+            )

@@ -61,8 +61,12 @@ USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 DEFAULT_GRAVITY = 9.81  # [m/s^2] along -up when the stage authors none
 DEFAULT_FRICTION = 1.0
 # Namespaces of physics schemas other than UsdPhysics: listed in the report even though ignored.
-_FOREIGN = {"physx": "PhysxSchema (PhysX-specific)", "newton": "Newton's schema", "mjc": "MuJoCo's USD schema",
-            "warp": "Warp schema"}
+_FOREIGN = {
+    "physx": "PhysxSchema (PhysX-specific)",
+    "newton": "Newton's schema",
+    "mjc": "MuJoCo's USD schema",
+    "warp": "Warp schema",
+}
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 _D6_AXES = ("transX", "transY", "transZ", "rotX", "rotY", "rotZ")
 _DEG = math.pi / 180.0
@@ -70,7 +74,7 @@ _DEG = math.pi / 180.0
 
 def _pxr():
     try:
-        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, UsdShade  # noqa: F401
+        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, UsdShade
     except ImportError as e:  # pragma: no cover - usd-core is a dependency
         raise SceneError(f"USD import needs the usd-core package (pip install usd-core): {e}") from None
     return Gf, Sdf, Tf, Usd, UsdGeom, UsdPhysics, UsdShade
@@ -98,11 +102,13 @@ def _apis(prim) -> list:
 def _quat_to_matrix(q) -> np.ndarray:
     """(x, y, z, w) -> 3x3 rotation."""
     x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _matrix_to_quat(R: np.ndarray) -> np.ndarray:
@@ -142,16 +148,18 @@ def _polar(A: np.ndarray) -> np.ndarray:
 
 
 # Rotation taking the local z axis to axis a (capsules, cylinders and planes run along local z).
-_AXIS_ROT = {2: np.eye(3),
-             0: np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),   # +90 deg about y
-             1: np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])}   # -90 deg about x
+_AXIS_ROT = {
+    2: np.eye(3),
+    0: np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),  # +90 deg about y
+    1: np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+}  # -90 deg about x
 
 
 def _unit_inertia(t: ShapeType, size: np.ndarray):
     """(volume [m^3], inertia (3,) about the shape origin in its frame at unit density [m^5])."""
     if t == ShapeType.SPHERE:
         r = size[0]
-        v = 4.0 / 3.0 * math.pi * r ** 3
+        v = 4.0 / 3.0 * math.pi * r**3
         return v, np.full(3, 0.4 * v * r * r)
     if t == ShapeType.BOX:
         a, b, c = size
@@ -167,7 +175,7 @@ def _unit_inertia(t: ShapeType, size: np.ndarray):
         # flat face, so the pair adds m_s (2r^2/5 + h^2 + 3hr/4) about a perpendicular axis.
         r, h = size[0], size[1]
         vc = math.pi * r * r * 2.0 * h
-        vs = 4.0 / 3.0 * math.pi * r ** 3
+        vs = 4.0 / 3.0 * math.pi * r**3
         perp = vc * (3.0 * r * r + 4.0 * h * h) / 12.0 + vs * (0.4 * r * r + h * h + 0.75 * h * r)
         return vc + vs, np.array([perp, perp, 0.5 * vc * r * r + 0.4 * vs * r * r])
     raise AssertionError(t)
@@ -257,8 +265,9 @@ class _Importer:
         A = self.C @ M[:3, :3].T
         t = self.C @ M[3, :3]
         # Singular when the volume |det A| is a vanishing fraction of the column lengths' product.
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(t))) or \
-                abs(np.linalg.det(A)) <= 1e-12 * max(float(np.prod(np.linalg.norm(A, axis=0))), 1e-300):
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(t))) or abs(np.linalg.det(A)) <= 1e-12 * max(
+            float(np.prod(np.linalg.norm(A, axis=0))), 1e-300
+        ):
             raise self._singular(prim)
         return A, t
 
@@ -268,11 +277,18 @@ class _Importer:
             xf = self.UsdGeom.Xformable(p)
             if xf:
                 L = np.array(xf.GetLocalTransformation(self.time), dtype=np.float64)
-                if not np.all(np.isfinite(L)) or abs(np.linalg.det(L[:3, :3])) < 1e-300 or \
-                        np.linalg.svd(L[:3, :3], compute_uv=False).min() <= 1e-12:
+                if (
+                    not np.all(np.isfinite(L))
+                    or abs(np.linalg.det(L[:3, :3])) < 1e-300
+                    or np.linalg.svd(L[:3, :3], compute_uv=False).min() <= 1e-12
+                ):
                     ops = ", ".join(f"{op.GetOpName()} = {op.Get()}" for op in xf.GetOrderedXformOps())
-                    return self.error(p, "xformOpOrder", f"the transform is not invertible ({ops or 'no ops'});"
-                                      " a transform needs a nonzero scale on every axis")
+                    return self.error(
+                        p,
+                        "xformOpOrder",
+                        f"the transform is not invertible ({ops or 'no ops'});"
+                        " a transform needs a nonzero scale on every axis",
+                    )
             p = p.GetParent()
         return self.error(prim, "xformOpOrder", "the world transform is not invertible")
 
@@ -302,21 +318,32 @@ class _Importer:
         up = UsdGeom.GetStageUpAxis(stage)
         root = "/"
         if stage.HasAuthoredMetadata("metersPerUnit"):
-            self.report.honoured(root, "metersPerUnit", f"{self.mpu:g} m per stage unit: lengths scaled to meters")
+            self.report.honoured(
+                root, "metersPerUnit", f"{self.mpu:g} m per stage unit: lengths scaled to meters"
+            )
         else:
-            self.report.converted(root, "metersPerUnit", f"not authored: UsdGeom's fallback {self.mpu:g} m per unit")
+            self.report.converted(
+                root, "metersPerUnit", f"not authored: UsdGeom's fallback {self.mpu:g} m per unit"
+            )
         if stage.HasAuthoredMetadata("kilogramsPerUnit"):
-            self.report.honoured(root, "kilogramsPerUnit", f"{self.kpu:g} kg per stage unit: masses scaled to kg")
+            self.report.honoured(
+                root, "kilogramsPerUnit", f"{self.kpu:g} kg per stage unit: masses scaled to kg"
+            )
         if up == UsdGeom.Tokens.y:
             self.R_up = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +90 deg about x
-            self.report.converted(root, "upAxis", ("Y up" if stage.HasAuthoredMetadata("upAxis") else
-                                                   "not authored: UsdGeom's fallback Y up")
-                                  + ": the stage is rotated +90 degrees about x into Z up")
+            self.report.converted(
+                root,
+                "upAxis",
+                ("Y up" if stage.HasAuthoredMetadata("upAxis") else "not authored: UsdGeom's fallback Y up")
+                + ": the stage is rotated +90 degrees about x into Z up",
+            )
         else:
             self.R_up = np.eye(3)
             if stage.HasAuthoredMetadata("upAxis"):
                 self.report.honoured(root, "upAxis", "Z up, the engine's convention")
-        self.up = self.R_up @ np.array([0.0, 1.0, 0.0]) if up == UsdGeom.Tokens.y else np.array([0.0, 0.0, 1.0])
+        self.up = (
+            self.R_up @ np.array([0.0, 1.0, 0.0]) if up == UsdGeom.Tokens.y else np.array([0.0, 0.0, 1.0])
+        )
         self.C = self.mpu * self.R_up
         # The initial state is the stage's first time sample where attributes are animated
         # (EarliestTime is the default value where they are not).
@@ -332,8 +359,12 @@ class _Importer:
         g = -DEFAULT_GRAVITY * self.up
         for k, p in enumerate(scenes):
             if k > 0:
-                self.mark(p, p.GetTypeName(), Status.IGNORED, f"only the first PhysicsScene ({scenes[0].GetPath()})"
-                          " is simulated")
+                self.mark(
+                    p,
+                    p.GetTypeName(),
+                    Status.IGNORED,
+                    f"only the first PhysicsScene ({scenes[0].GetPath()}) is simulated",
+                )
                 continue
             self.scene_path = p.GetPath()
             self.mark(p, p.GetTypeName(), Status.HONOURED, "gravity of the simulation")
@@ -341,7 +372,12 @@ class _Importer:
             mag = float(self.value(p, "physics:gravityMagnitude", float("-inf")))
             if np.linalg.norm(d) > 0:
                 d = self.R_up @ (d / np.linalg.norm(d))
-                self.mark(p, "physics:gravityDirection", Status.HONOURED, f"direction {np.round(d, 6).tolist()} (Z up)")
+                self.mark(
+                    p,
+                    "physics:gravityDirection",
+                    Status.HONOURED,
+                    f"direction {np.round(d, 6).tolist()} (Z up)",
+                )
             else:
                 d = -self.up
             if np.isfinite(mag) and mag >= 0:
@@ -360,8 +396,10 @@ class _Importer:
         self.body_prims = [p for p in self.prims if p.HasAPI(UsdPhysics.RigidBodyAPI)]
         if not self.body_prims:
             n = sum(p.HasAPI(UsdPhysics.CollisionAPI) for p in self.prims)
-            raise SceneError(f"{self.path}: no prim has PhysicsRigidBodyAPI ({n} collider(s) found): nothing to"
-                             " simulate; apply PhysicsRigidBodyAPI to the prims that move")
+            raise SceneError(
+                f"{self.path}: no prim has PhysicsRigidBodyAPI ({n} collider(s) found): nothing to"
+                " simulate; apply PhysicsRigidBodyAPI to the prims that move"
+            )
         self.body_index = {p.GetPath(): i for i, p in enumerate(self.body_prims)}
         self.body_static = []
         self.body_frame = []  # (R (3, 3), t (3,)) world pose of the body frame [m]
@@ -372,26 +410,43 @@ class _Importer:
             kinematic = bool(self.value(p, "physics:kinematicEnabled", False))
             self.body_static.append(not enabled or kinematic)
             self.mark(p, "PhysicsRigidBodyAPI", Status.HONOURED, "a body named by this prim path")
-            self.mark(p, "physics:rigidBodyEnabled", Status.HONOURED,
-                      "dynamic" if enabled else "disabled: a static body (collides, never moves)")
+            self.mark(
+                p,
+                "physics:rigidBodyEnabled",
+                Status.HONOURED,
+                "dynamic" if enabled else "disabled: a static body (collides, never moves)",
+            )
             if kinematic:
-                self.mark(p, "physics:kinematicEnabled", Status.CONVERTED,
-                          "the engine has no kinematic bodies: static at its initial pose (authored velocities"
-                          " and animation not followed)")
+                self.mark(
+                    p,
+                    "physics:kinematicEnabled",
+                    Status.CONVERTED,
+                    "the engine has no kinematic bodies: static at its initial pose (authored velocities"
+                    " and animation not followed)",
+                )
             else:
                 self.mark(p, "physics:kinematicEnabled", Status.HONOURED, "false: dynamic")
             asleep = bool(self.value(p, "physics:startsAsleep", False))
-            self.mark(p, "physics:startsAsleep", Status.IGNORED if asleep else Status.HONOURED,
-                      "the engine has no sleeping: the body starts awake" if asleep else "false: awake")
+            self.mark(
+                p,
+                "physics:startsAsleep",
+                Status.IGNORED if asleep else Status.HONOURED,
+                "the engine has no sleeping: the body starts awake" if asleep else "false: awake",
+            )
             self._owner(p)
 
     def _owner(self, p):
         owners = self.targets(p, "physics:simulationOwner")
         if owners:
             ok = self.scene_path is not None and owners[0] == self.scene_path
-            self.mark(p, "physics:simulationOwner", Status.HONOURED if ok else Status.IGNORED,
-                      "the simulated PhysicsScene" if ok else f"owner {owners[0]} is not the simulated scene; "
-                      "simulated with it anyway")
+            self.mark(
+                p,
+                "physics:simulationOwner",
+                Status.HONOURED if ok else Status.IGNORED,
+                "the simulated PhysicsScene"
+                if ok
+                else f"owner {owners[0]} is not the simulated scene; simulated with it anyway",
+            )
 
     def body_of(self, prim) -> int:
         """Index of the nearest rigid body at or above ``prim``; -1: the world."""
@@ -408,7 +463,7 @@ class _Importer:
 
     # -- colliders ----------------------------------------------------------------------------
     def colliders(self):
-        UsdPhysics, UsdGeom = self.UsdPhysics, self.UsdGeom
+        UsdPhysics = self.UsdPhysics
         self.shapes = []  # dicts: prim, body, type, pos, quat, size, verts, friction, restitution, enabled
         self.shape_of_prim = {}
         for p in self.prims:
@@ -417,8 +472,12 @@ class _Importer:
             body = self.body_of(p)
             geo = self._geometry(p, body)
             enabled = bool(self.value(p, "physics:collisionEnabled", True))
-            self.mark(p, "physics:collisionEnabled", Status.HONOURED,
-                      "collides" if enabled else "never collides, and (UsdPhysics mass rules) adds no mass")
+            self.mark(
+                p,
+                "physics:collisionEnabled",
+                Status.HONOURED,
+                "collides" if enabled else "never collides, and (UsdPhysics mass rules) adds no mass",
+            )
             self._owner(p)
             if geo is None:
                 continue
@@ -426,7 +485,6 @@ class _Importer:
             geo["friction"], geo["restitution"] = self._material(p)
             self.shape_of_prim[p.GetPath()] = len(self.shapes)
             self.shapes.append(geo)
-        del UsdGeom
 
     def _geometry(self, p, body: int):
         """Shape type, frame in the body frame and size [m] of a collider prim; None if it has no
@@ -440,8 +498,11 @@ class _Importer:
         if p.IsA(UsdGeom.Mesh):
             pts = self.value(p, "points")
             if pts is None or len(pts) < 4:
-                raise self.error(p, "points", f"a mesh collider needs at least 4 points, got "
-                                 f"{0 if pts is None else len(pts)}")
+                raise self.error(
+                    p,
+                    "points",
+                    f"a mesh collider needs at least 4 points, got {0 if pts is None else len(pts)}",
+                )
             verts = (A_rel @ np.asarray(pts, dtype=np.float64).T).T + pos
             approx = str(self.value(p, "physics:approximation", "none"))
             if approx == "convexHull":
@@ -452,24 +513,42 @@ class _Importer:
                 self.mark(p, "physics:approximation", Status.CONVERTED, how)
                 self.mark(p, "PhysicsCollisionAPI", Status.CONVERTED, how)
             self.mark(p, "PhysicsMeshCollisionAPI", Status.HONOURED, "read for its approximation")
-            return dict(type=ShapeType.HULL, pos=np.zeros(3), quat=np.array([0.0, 0.0, 0.0, 1.0]),
-                        size=np.zeros(3), verts=verts)
-        supported = {"Cube": ShapeType.BOX, "Sphere": ShapeType.SPHERE, "Capsule": ShapeType.CAPSULE,
-                     "Cylinder": ShapeType.CYLINDER, "Plane": ShapeType.PLANE}
+            return dict(
+                type=ShapeType.HULL,
+                pos=np.zeros(3),
+                quat=np.array([0.0, 0.0, 0.0, 1.0]),
+                size=np.zeros(3),
+                verts=verts,
+            )
+        supported = {
+            "Cube": ShapeType.BOX,
+            "Sphere": ShapeType.SPHERE,
+            "Capsule": ShapeType.CAPSULE,
+            "Cylinder": ShapeType.CYLINDER,
+            "Plane": ShapeType.PLANE,
+        }
         for a in ("PhysicsMeshCollisionAPI", "physics:approximation"):
             self.mark(p, a, Status.HONOURED, f"applies to meshes only: the {kind} is simulated as authored")
         if kind not in supported:
-            self.mark(p, "PhysicsCollisionAPI", Status.IGNORED,
-                      f"a {kind or 'typeless'} prim has no engine shape (supported: Cube, Sphere, Capsule,"
-                      " Cylinder, Plane, Mesh): not simulated and not counted in the mass")
+            self.mark(
+                p,
+                "PhysicsCollisionAPI",
+                Status.IGNORED,
+                f"a {kind or 'typeless'} prim has no engine shape (supported: Cube, Sphere, Capsule,"
+                " Cylinder, Plane, Mesh): not simulated and not counted in the mass",
+            )
             return None
         t_shape = supported[kind]
         s = np.linalg.norm(A_rel, axis=0)
         Q = A_rel / s
         if np.abs(Q.T @ Q - np.eye(3)).max() > 1e-6:
-            raise self.error(p, "xformOp:scale", f"{kind} collider under a sheared or rotated non-uniform"
-                             f" scale ({self._scale_source(p)}); only a scale along the shape's own axes can be"
-                             " baked into its size")
+            raise self.error(
+                p,
+                "xformOp:scale",
+                f"{kind} collider under a sheared or rotated non-uniform"
+                f" scale ({self._scale_source(p)}); only a scale along the shape's own axes can be"
+                " baked into its size",
+            )
         if np.linalg.det(Q) < 0:
             Q[:, 0] *= -1.0  # a mirrored primitive is the same primitive
         axis = _AXES.get(str(self.value(p, "axis", "Z")), 2)
@@ -477,26 +556,48 @@ class _Importer:
             size = 0.5 * float(self.value(p, "size", 2.0)) * s
         elif t_shape == ShapeType.SPHERE:
             if s.max() - s.min() > 1e-6 * s.max():
-                raise self.error(p, "xformOp:scale", f"sphere collider under a non-uniform scale"
-                                 f" {np.round(s, 9).tolist()} ({self._scale_source(p)}); a sphere can only be scaled"
-                                 " uniformly (use a Mesh for an ellipsoid)")
+                raise self.error(
+                    p,
+                    "xformOp:scale",
+                    f"sphere collider under a non-uniform scale"
+                    f" {np.round(s, 9).tolist()} ({self._scale_source(p)}); a sphere can only be scaled"
+                    " uniformly (use a Mesh for an ellipsoid)",
+                )
             size = np.array([float(self.value(p, "radius", 1.0)) * s[0], 0.0, 0.0])
         elif t_shape in (ShapeType.CAPSULE, ShapeType.CYLINDER):
             o = [i for i in range(3) if i != axis]
             if abs(s[o[0]] - s[o[1]]) > 1e-6 * max(s[o[0]], s[o[1]]):
-                raise self.error(p, "xformOp:scale", f"{kind.lower()} collider with axis {'XYZ'[axis]} under the"
-                                 f" scale {np.round(s, 9).tolist()} ({self._scale_source(p)}): its two cross-section"
-                                 " axes must scale alike")
-            size = np.array([float(self.value(p, "radius", 1.0)) * s[o[0]],
-                             0.5 * float(self.value(p, "height", 2.0)) * s[axis], 0.0])
+                raise self.error(
+                    p,
+                    "xformOp:scale",
+                    f"{kind.lower()} collider with axis {'XYZ'[axis]} under the"
+                    f" scale {np.round(s, 9).tolist()} ({self._scale_source(p)}): its two cross-section"
+                    " axes must scale alike",
+                )
+            size = np.array(
+                [
+                    float(self.value(p, "radius", 1.0)) * s[o[0]],
+                    0.5 * float(self.value(p, "height", 2.0)) * s[axis],
+                    0.0,
+                ]
+            )
             Q = Q @ _AXIS_ROT[axis]
         else:  # plane: infinite, normal along its axis
             size = np.zeros(3)
             Q = Q @ _AXIS_ROT[axis]
-        detail = {ShapeType.BOX: "box", ShapeType.SPHERE: "sphere", ShapeType.CAPSULE: "capsule",
-                  ShapeType.CYLINDER: "cylinder", ShapeType.PLANE: "infinite plane (width and length not used)"}
-        self.mark(p, "PhysicsCollisionAPI", Status.HONOURED, detail[t_shape] + (" with the transform's scale"
-                                                                                 " baked in" if np.abs(s - 1).max() > 1e-9 else ""))
+        detail = {
+            ShapeType.BOX: "box",
+            ShapeType.SPHERE: "sphere",
+            ShapeType.CAPSULE: "capsule",
+            ShapeType.CYLINDER: "cylinder",
+            ShapeType.PLANE: "infinite plane (width and length not used)",
+        }
+        self.mark(
+            p,
+            "PhysicsCollisionAPI",
+            Status.HONOURED,
+            detail[t_shape] + (" with the transform's scale baked in" if np.abs(s - 1).max() > 1e-9 else ""),
+        )
         return dict(type=t_shape, pos=pos, quat=_matrix_to_quat(Q), size=size, verts=None)
 
     def _scale_source(self, p) -> str:
@@ -517,8 +618,12 @@ class _Importer:
         mat, rel = UsdShade.MaterialBindingAPI(p).ComputeBoundMaterial("physics")
         if not mat or not mat.GetPrim().HasAPI(UsdPhysics.MaterialAPI):
             if rel:
-                self.mark(rel.GetPrim(), rel.GetName(), Status.CONVERTED,
-                          "bound material has no PhysicsMaterialAPI: friction 1.0, restitution 0")
+                self.mark(
+                    rel.GetPrim(),
+                    rel.GetName(),
+                    Status.CONVERTED,
+                    "bound material has no PhysicsMaterialAPI: friction 1.0, restitution 0",
+                )
             return DEFAULT_FRICTION, 0.0
         m = mat.GetPrim()
         self.mark(rel.GetPrim(), rel.GetName(), Status.HONOURED, f"physics material {m.GetPath()}")
@@ -526,12 +631,18 @@ class _Importer:
         dyn = float(self.value(m, "physics:dynamicFriction", 0.0))
         stat = float(self.value(m, "physics:staticFriction", 0.0))
         rest = float(self.value(m, "physics:restitution", 0.0))
-        self.mark(m, "physics:dynamicFriction", Status.HONOURED, f"{dyn:g}: the engine's one Coulomb coefficient")
+        self.mark(
+            m, "physics:dynamicFriction", Status.HONOURED, f"{dyn:g}: the engine's one Coulomb coefficient"
+        )
         if abs(stat - dyn) <= 1e-12 * max(1.0, abs(dyn)):
             self.mark(m, "physics:staticFriction", Status.HONOURED, f"{stat:g}, equal to dynamicFriction")
         else:
-            self.mark(m, "physics:staticFriction", Status.IGNORED,
-                      f"{stat:g}: the engine has one Coulomb coefficient and uses dynamicFriction ({dyn:g})")
+            self.mark(
+                m,
+                "physics:staticFriction",
+                Status.IGNORED,
+                f"{stat:g}: the engine has one Coulomb coefficient and uses dynamicFriction ({dyn:g})",
+            )
         self.mark(m, "physics:restitution", Status.HONOURED, f"{rest:g}")
         self.mark(m, "physics:density", Status.HONOURED, "in the mass rules of the colliders it is bound to")
         if not (np.isfinite(dyn) and dyn >= 0):
@@ -543,7 +654,7 @@ class _Importer:
     # -- mass -------------------------------------------------------------------------------
     def masses(self):
         UsdPhysics, Gf = self.UsdPhysics, self.Gf
-        L, L3, L5 = self.mpu, self.mpu ** 3, self.mpu ** 5
+        L, L3, L5 = self.mpu, self.mpu**3, self.mpu**5
         by_path = {str(g["prim"].GetPath()): g for g in self.shapes}
         hull_cache = {}  # by vertex bytes: instanced meshes share one hull computation
 
@@ -576,11 +687,16 @@ class _Importer:
             info.localRot = Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2]))
             return info
 
-        has_collider = set(g["body"] for g in self.shapes if g["type"] != ShapeType.PLANE and g["enabled"])
+        has_collider = {g["body"] for g in self.shapes if g["type"] != ShapeType.PLANE and g["enabled"]}
         self.body_mass = []
         for i, p in enumerate(self.body_prims):
-            mass_attrs = ("physics:mass", "physics:density", "physics:centerOfMass", "physics:diagonalInertia",
-                          "physics:principalAxes")
+            mass_attrs = (
+                "physics:mass",
+                "physics:density",
+                "physics:centerOfMass",
+                "physics:diagonalInertia",
+                "physics:principalAxes",
+            )
             if self.body_static[i]:
                 for a in ("PhysicsMassAPI",) + mass_attrs:
                     self.mark(p, a, Status.HONOURED, "static body: its mass has no effect")
@@ -593,24 +709,45 @@ class _Importer:
                 com = np.array(com, dtype=np.float64) * L
                 R = _quat_to_matrix(_gf_quat(axes)) if np.linalg.norm(_gf_quat(axes)) > 0 else np.eye(3)
                 if not m > 0:
-                    raise self.error(p, "physics:mass", f"the body's mass computed from its colliders is {m:g};"
-                                     " author physics:mass or a positive physics:density")
+                    raise self.error(
+                        p,
+                        "physics:mass",
+                        f"the body's mass computed from its colliders is {m:g};"
+                        " author physics:mass or a positive physics:density",
+                    )
                 how = "by the UsdPhysics mass rules (RigidBodyAPI.ComputeMassProperties) from the colliders"
             else:
                 m = float(self.value(p, "physics:mass", 0.0)) * self.kpu
-                diag = np.array(self.value(p, "physics:diagonalInertia", (0.0, 0.0, 0.0)), np.float64) * self.kpu * L * L
+                diag = (
+                    np.array(self.value(p, "physics:diagonalInertia", (0.0, 0.0, 0.0)), np.float64)
+                    * self.kpu
+                    * L
+                    * L
+                )
                 if m <= 0:
-                    raise self.error(p, "physics:mass", f"the body has zero mass (physics:mass = {m / self.kpu:g}) and"
-                                     " no enabled collider to derive it from; author physics:mass and physics:diagonalInertia,"
-                                     " or a collider")
+                    raise self.error(
+                        p,
+                        "physics:mass",
+                        f"the body has zero mass (physics:mass = {m / self.kpu:g}) and"
+                        " no enabled collider to derive it from; author physics:mass and"
+                        " physics:diagonalInertia,"
+                        " or a collider",
+                    )
                 if np.any(diag <= 0):
-                    raise self.error(p, "physics:diagonalInertia", f"the body has no collider, so its inertia must be"
-                                     f" authored (> 0 on each axis), got {np.round(diag, 9).tolist()}")
+                    raise self.error(
+                        p,
+                        "physics:diagonalInertia",
+                        f"the body has no collider, so its inertia must be"
+                        f" authored (> 0 on each axis), got {np.round(diag, 9).tolist()}",
+                    )
                 # centerOfMass is in the body prim's local (scaled) space; A_b maps it to meters.
                 A_b = self.xf(p)[0]
                 c_local = np.array(self.value(p, "physics:centerOfMass", (0.0, 0.0, 0.0)), np.float64)
-                com = self.body_frame[i][0].T @ (A_b @ c_local) if self.authored(p, "physics:centerOfMass") \
+                com = (
+                    self.body_frame[i][0].T @ (A_b @ c_local)
+                    if self.authored(p, "physics:centerOfMass")
                     else np.zeros(3)
+                )
                 R = _quat_to_matrix(_gf_quat(self.value(p, "physics:principalAxes", Gf.Quatf(1, 0, 0, 0))))
                 how = "authored (the body has no collider)"
             for a in ("PhysicsMassAPI",) + mass_attrs:
@@ -618,9 +755,17 @@ class _Importer:
             self.body_mass.append((m, R @ np.diag(diag) @ R.T, com))
         for g in self.shapes:
             q = g["prim"]
-            for a in ("PhysicsMassAPI", "physics:mass", "physics:density", "physics:centerOfMass",
-                      "physics:diagonalInertia", "physics:principalAxes"):
-                self.mark(q, a, Status.HONOURED, "collider mass properties, in the body's UsdPhysics mass rules")
+            for a in (
+                "PhysicsMassAPI",
+                "physics:mass",
+                "physics:density",
+                "physics:centerOfMass",
+                "physics:diagonalInertia",
+                "physics:principalAxes",
+            ):
+                self.mark(
+                    q, a, Status.HONOURED, "collider mass properties, in the body's UsdPhysics mass rules"
+                )
 
     def add_bodies(self):
         for i, p in enumerate(self.body_prims):
@@ -628,25 +773,48 @@ class _Importer:
             static = self.body_static[i]
             m, inertia, com = self.body_mass[i]
             v = self.C @ np.array(self.value(p, "physics:velocity", (0.0, 0.0, 0.0)), np.float64)
-            w = self.R_up @ np.array(self.value(p, "physics:angularVelocity", (0.0, 0.0, 0.0)), np.float64) * _DEG
-            for a, what in (("physics:velocity", "initial COM velocity, world frame [m/s]"),
-                            ("physics:angularVelocity", "initial angular velocity, world frame (deg/s -> rad/s)")):
+            w = (
+                self.R_up
+                @ np.array(self.value(p, "physics:angularVelocity", (0.0, 0.0, 0.0)), np.float64)
+                * _DEG
+            )
+            for a, what in (
+                ("physics:velocity", "initial COM velocity, world frame [m/s]"),
+                ("physics:angularVelocity", "initial angular velocity, world frame (deg/s -> rad/s)"),
+            ):
                 if static and self.authored(p, a) and np.any(np.array(self.value(p, a)) != 0):
                     self.mark(p, a, Status.IGNORED, "the body is static: it does not move")
                 else:
                     self.mark(p, a, Status.HONOURED, what)
-            self.b.add_body(mass=m if not static else 0.0, inertia=inertia if not static else np.eye(3),
-                            com=com, pos=t, quat=_matrix_to_quat(R), lin_vel=v, ang_vel=w,
-                            name=str(p.GetPath()), static=static)
+            self.b.add_body(
+                mass=m if not static else 0.0,
+                inertia=inertia if not static else np.eye(3),
+                com=com,
+                pos=t,
+                quat=_matrix_to_quat(R),
+                lin_vel=v,
+                ang_vel=w,
+                name=str(p.GetPath()),
+                static=static,
+            )
 
     def add_shapes(self):
         for k, g in enumerate(self.shapes):
             on = g["enabled"]
             body = g["body"]
-            g["index"] = self.b.add_shape(g["type"], body, pos=g["pos"], quat=g["quat"], size=g["size"],
-                                          friction=g["friction"], restitution=g["restitution"],
-                                          collision_type=1 if on else 0, collision_affinity=1 if on else 0,
-                                          vertices=g["verts"], name=str(g["prim"].GetPath()))
+            g["index"] = self.b.add_shape(
+                g["type"],
+                body,
+                pos=g["pos"],
+                quat=g["quat"],
+                size=g["size"],
+                friction=g["friction"],
+                restitution=g["restitution"],
+                collision_type=1 if on else 0,
+                collision_affinity=1 if on else 0,
+                vertices=g["verts"],
+                name=str(g["prim"].GetPath()),
+            )
 
     # -- joints -------------------------------------------------------------------------------
     def joints(self):
@@ -670,19 +838,27 @@ class _Importer:
                     self.body_static[b] = True
                     s["done"] = True
                     changed = True
-                    self.mark(s["prim"], s["prim"].GetTypeName(), Status.CONVERTED,
-                              f"fixes {self.body_prims[b].GetPath()} to the world: that body is made static (exact weld)")
+                    self.mark(
+                        s["prim"],
+                        s["prim"].GetTypeName(),
+                        Status.CONVERTED,
+                        f"fixes {self.body_prims[b].GetPath()} to the world: that body is made static"
+                        " (exact weld)",
+                    )
                 elif e[0] < 0 and e[1] < 0:
                     s["done"] = True
-                    self.mark(s["prim"], s["prim"].GetTypeName(), Status.HONOURED,
-                              "joins two static ends: nothing to simulate")
+                    self.mark(
+                        s["prim"],
+                        s["prim"].GetTypeName(),
+                        Status.HONOURED,
+                        "joins two static ends: nothing to simulate",
+                    )
         self.joint_specs = [s for s in specs if not s.get("done")]
 
     def _end(self, b: int) -> int:
         return -1 if b < 0 or self.body_static[b] else b
 
     def _joint(self, p):
-        UsdPhysics = self.UsdPhysics
         kind = p.GetTypeName()
         name = str(p.GetPath())
         if not bool(self.value(p, "physics:jointEnabled", True)):
@@ -695,7 +871,9 @@ class _Importer:
             rel = f"physics:body{k}"
             tg = self.targets(p, rel)
             if len(tg) > 1:
-                raise self.error(p, rel, f"targets {len(tg)} prims; a joint end is one body or none (the world)")
+                raise self.error(
+                    p, rel, f"targets {len(tg)} prims; a joint end is one body or none (the world)"
+                )
             if tg:
                 q = self.stage.GetPrimAtPath(tg[0])
                 if not q or not q.IsValid() or not q.IsDefined():
@@ -712,32 +890,76 @@ class _Importer:
             R_w = _polar(A) @ R_l
             R_b, t_b = self.frame(b)
             ends.append((b, R_b.T @ (p_w - t_b), _matrix_to_quat(R_b.T @ R_w)))
-            self.mark(p, rel, Status.HONOURED, "the world" if b < 0 and q is None else
-                      (f"body {self.body_prims[b].GetPath()}" if b >= 0 else f"{q.GetPath()} (static geometry: the world)"))
-            self.mark(p, f"physics:localPos{k}", Status.HONOURED, "joint frame position in the body's scaled local space")
+            self.mark(
+                p,
+                rel,
+                Status.HONOURED,
+                "the world"
+                if b < 0 and q is None
+                else (
+                    f"body {self.body_prims[b].GetPath()}"
+                    if b >= 0
+                    else f"{q.GetPath()} (static geometry: the world)"
+                ),
+            )
+            self.mark(
+                p,
+                f"physics:localPos{k}",
+                Status.HONOURED,
+                "joint frame position in the body's scaled local space",
+            )
             self.mark(p, f"physics:localRot{k}", Status.HONOURED, "joint frame orientation")
         if ends[0][0] == ends[1][0] and ends[0][0] >= 0:
-            raise self.error(p, "physics:body1", f"both ends are the same body {self.body_prims[ends[0][0]].GetPath()}")
+            raise self.error(
+                p, "physics:body1", f"both ends are the same body {self.body_prims[ends[0][0]].GetPath()}"
+            )
         coll = bool(self.value(p, "physics:collisionEnabled", False))
-        self.mark(p, "physics:collisionEnabled", Status.HONOURED,
-                  "the joined bodies collide" if coll else "the joined bodies do not collide")
+        self.mark(
+            p,
+            "physics:collisionEnabled",
+            Status.HONOURED,
+            "the joined bodies collide" if coll else "the joined bodies do not collide",
+        )
         for a in ("physics:breakForce", "physics:breakTorque"):
             v = float(self.value(p, a, float("inf")))
             breaks = v < 1e30  # FLT_MAX (3.4e38) is how tools write "unbreakable"
-            self.mark(p, a, Status.IGNORED if breaks else Status.HONOURED,
-                      f"{v:g}: joints never break in the engine" if breaks else "unbreakable")
-        self.mark(p, "physics:excludeFromArticulation", Status.HONOURED,
-                  "a loop-closure candidate: the joint tree takes it last")
-        spec = dict(prim=p, name=name, b0=ends[0][0], b1=ends[1][0], X0=ends[0][1:], X1=ends[1][1:],
-                    collide=coll, exclude=bool(self.value(p, "physics:excludeFromArticulation", False)),
-                    axis=np.array([0.0, 0.0, 1.0]), limit=None, drive=None, dof=None)
+            self.mark(
+                p,
+                a,
+                Status.IGNORED if breaks else Status.HONOURED,
+                f"{v:g}: joints never break in the engine" if breaks else "unbreakable",
+            )
+        self.mark(
+            p,
+            "physics:excludeFromArticulation",
+            Status.HONOURED,
+            "a loop-closure candidate: the joint tree takes it last",
+        )
+        spec = dict(
+            prim=p,
+            name=name,
+            b0=ends[0][0],
+            b1=ends[1][0],
+            X0=ends[0][1:],
+            X1=ends[1][1:],
+            collide=coll,
+            exclude=bool(self.value(p, "physics:excludeFromArticulation", False)),
+            axis=np.array([0.0, 0.0, 1.0]),
+            limit=None,
+            drive=None,
+            dof=None,
+        )
         if kind == "PhysicsRevoluteJoint" or kind == "PhysicsPrismaticJoint":
             ang = kind == "PhysicsRevoluteJoint"
             ax = _AXES[str(self.value(p, "physics:axis", "X"))]
             self.mark(p, "physics:axis", Status.HONOURED, f"{'XYZ'[ax]} of the joint frame")
             lo = float(self.value(p, "physics:lowerLimit", float("-inf")))
             hi = float(self.value(p, "physics:upperLimit", float("inf")))
-            spec.update(type=JointType.HINGE if ang else JointType.SLIDE, axis=np.eye(3)[ax], dof=ax + (3 if ang else 0))
+            spec.update(
+                type=JointType.HINGE if ang else JointType.SLIDE,
+                axis=np.eye(3)[ax],
+                dof=ax + (3 if ang else 0),
+            )
             locked = self._limit(p, spec, lo, hi, ang, "physics:lowerLimit", "physics:upperLimit")
             self.mark(p, kind, Status.HONOURED, "hinge" if ang else "slide")
             if locked:
@@ -750,9 +972,14 @@ class _Importer:
             self.mark(p, "physics:axis", Status.HONOURED, "cone axis (used by cone limits only)")
             for a in ("physics:coneAngle0Limit", "physics:coneAngle1Limit"):
                 v = float(self.value(p, a, -1.0))
-                self.mark(p, a, Status.IGNORED if v >= 0 else Status.HONOURED,
-                          f"{v:g} deg: ball-joint cone limits are not supported (the joint is unlimited)"
-                          if v >= 0 else "no cone limit")
+                self.mark(
+                    p,
+                    a,
+                    Status.IGNORED if v >= 0 else Status.HONOURED,
+                    f"{v:g} deg: ball-joint cone limits are not supported (the joint is unlimited)"
+                    if v >= 0
+                    else "no cone limit",
+                )
         elif kind == "PhysicsFixedJoint":
             spec["type"] = JointType.FIXED
             self.mark(p, kind, Status.HONOURED, "fixed joint")
@@ -780,8 +1007,14 @@ class _Importer:
         unit = "rad" if ang else "m"
         for v, nm, side in ((lo_e, lo_name, -1), (hi_e, hi_name, 1)):
             if not np.isfinite(v) or abs(v) > cap:
-                self.mark(p, nm, Status.CONVERTED, f"{'unlimited' if not np.isfinite(v) else f'{v:g} {unit}'}: the"
-                          f" engine needs both sides finite{' within +-180 deg' if ang else ''}; set to {side * cap:g} {unit}")
+                self.mark(
+                    p,
+                    nm,
+                    Status.CONVERTED,
+                    f"{'unlimited' if not np.isfinite(v) else f'{v:g} {unit}'}: the"
+                    f" engine needs both sides finite{' within +-180 deg' if ang else ''};"
+                    f" set to {side * cap:g} {unit}",
+                )
             else:
                 self.mark(p, nm, Status.HONOURED, f"{v:g} {unit} from the reference pose (frames aligned)")
         lo_e = max(lo_e, -cap)
@@ -794,8 +1027,9 @@ class _Importer:
     def _drive(self, p, spec, inst: str, ang: bool):
         pre = f"drive:{inst}:physics:"
         api = f"PhysicsDriveAPI:{inst}"
-        if api not in _apis(p) and not any(self.authored(p, pre + a) for a in
-                                                         ("stiffness", "damping", "targetPosition", "targetVelocity")):
+        if api not in _apis(p) and not any(
+            self.authored(p, pre + a) for a in ("stiffness", "damping", "targetPosition", "targetVelocity")
+        ):
             return
         ke = float(self.value(p, pre + "stiffness", 0.0))
         kd = float(self.value(p, pre + "damping", 0.0))
@@ -804,25 +1038,42 @@ class _Importer:
         fmax = float(self.value(p, pre + "maxForce", float("inf")))
         dtype = str(self.value(p, pre + "type", "force"))
         # Angular gains are per degree in USD; linear ones are in mass / time^2 and mass / time.
-        f_k = (self.kpu * self.mpu ** 2 / _DEG) if ang else self.kpu
+        f_k = (self.kpu * self.mpu**2 / _DEG) if ang else self.kpu
         f_x = _DEG if ang else self.mpu
         spec["drive"] = dict(ke=ke * f_k, kd=kd * f_k, q=tq * f_x, qd=tv * f_x)
         self.mark(p, api, Status.HONOURED, "a PD drive row (implicit)")
-        self.mark(p, pre + "stiffness", Status.HONOURED, f"target_ke = {ke * f_k:g} {'N m/rad' if ang else 'N/m'}")
-        self.mark(p, pre + "damping", Status.HONOURED, f"target_kd = {kd * f_k:g} {'N m s/rad' if ang else 'N s/m'}")
-        for nm, v, ctl in (("targetPosition", tq * f_x, "joint_target_q"), ("targetVelocity", tv * f_x, "joint_target_qd")):
+        self.mark(
+            p, pre + "stiffness", Status.HONOURED, f"target_ke = {ke * f_k:g} {'N m/rad' if ang else 'N/m'}"
+        )
+        self.mark(
+            p, pre + "damping", Status.HONOURED, f"target_kd = {kd * f_k:g} {'N m s/rad' if ang else 'N s/m'}"
+        )
+        for nm, v, ctl in (
+            ("targetPosition", tq * f_x, "joint_target_q"),
+            ("targetVelocity", tv * f_x, "joint_target_qd"),
+        ):
             if v == 0.0:
                 self.mark(p, pre + nm, Status.HONOURED, f"0: Control.{ctl}'s default")
                 continue
-            self.mark(p, pre + nm, Status.CONVERTED, f"{v:g} {'rad' if ang else 'm'}{'/s' if 'Vel' in nm else ''}: the"
-                      f" engine reads it from Control.{ctl}; returned in report.joint_targets")
+            self.mark(
+                p,
+                pre + nm,
+                Status.CONVERTED,
+                f"{v:g} {'rad' if ang else 'm'}{'/s' if 'Vel' in nm else ''}: the"
+                f" engine reads it from Control.{ctl}; returned in report.joint_targets",
+            )
         if np.isfinite(fmax):
             self.mark(p, pre + "maxForce", Status.IGNORED, f"{fmax:g}: drive forces are not clamped")
         else:
             self.mark(p, pre + "maxForce", Status.HONOURED, "unlimited")
         if dtype == "acceleration":
-            self.mark(p, pre + "type", Status.IGNORED, "acceleration drives (gains scaled by the joint's"
-                      " inertia) are not supported: the gains act as force gains")
+            self.mark(
+                p,
+                pre + "type",
+                Status.IGNORED,
+                "acceleration drives (gains scaled by the joint's"
+                " inertia) are not supported: the gains act as force gains",
+            )
         else:
             self.mark(p, pre + "type", Status.HONOURED, "force drive")
 
@@ -853,7 +1104,9 @@ class _Importer:
         rot_locked = all(state[i] == "locked" for i in range(3, 6))
         open_rot = [i for i in range(3, 6) if state[i] != "locked"]
         open_trans = [i for i in range(3) if state[i] != "locked"]
-        desc = ", ".join(f"{_D6_AXES[i]} {'limited' if isinstance(state[i], tuple) else state[i]}" for i in range(6))
+        desc = ", ".join(
+            f"{_D6_AXES[i]} {'limited' if isinstance(state[i], tuple) else state[i]}" for i in range(6)
+        )
         if trans_locked and rot_locked:
             spec["type"] = JointType.FIXED
             self.mark(p, kind, Status.CONVERTED, "D6 joint with every axis locked: a fixed joint")
@@ -864,33 +1117,60 @@ class _Importer:
             if isinstance(state[i], tuple):
                 api = f"PhysicsLimitAPI:{_D6_AXES[i]}"
                 self.mark(p, api, Status.HONOURED, f"{_D6_AXES[i]} limited")
-                self._limit(p, spec, state[i][1], state[i][2], ang, f"limit:{_D6_AXES[i]}:physics:low",
-                            f"limit:{_D6_AXES[i]}:physics:high")
-            self.mark(p, kind, Status.CONVERTED, f"D6 joint ({desc}): a {'hinge' if ang else 'slide'} about"
-                      f" {_D6_AXES[i]}")
+                self._limit(
+                    p,
+                    spec,
+                    state[i][1],
+                    state[i][2],
+                    ang,
+                    f"limit:{_D6_AXES[i]}:physics:low",
+                    f"limit:{_D6_AXES[i]}:physics:high",
+                )
+            self.mark(
+                p,
+                kind,
+                Status.CONVERTED,
+                f"D6 joint ({desc}): a {'hinge' if ang else 'slide'} about {_D6_AXES[i]}",
+            )
         elif trans_locked and len(open_rot) == 3:
             spec["type"] = JointType.BALL
             for i in open_rot:
                 if isinstance(state[i], tuple):
-                    for n in (f"PhysicsLimitAPI:{_D6_AXES[i]}", f"limit:{_D6_AXES[i]}:physics:low",
-                              f"limit:{_D6_AXES[i]}:physics:high"):
+                    for n in (
+                        f"PhysicsLimitAPI:{_D6_AXES[i]}",
+                        f"limit:{_D6_AXES[i]}:physics:low",
+                        f"limit:{_D6_AXES[i]}:physics:high",
+                    ):
                         self.mark(p, n, Status.IGNORED, "rotation limits on a ball joint are not supported")
             self.mark(p, kind, Status.CONVERTED, f"D6 joint ({desc}): a ball joint")
         elif all(state[i] == "free" for i in range(6)):
             self.mark(p, kind, Status.CONVERTED, "D6 joint with no axis locked or limited: no constraint")
             return False
         else:
-            raise self.error(p, "PhysicsLimitAPI", f"D6 joint ({desc}) has no engine equivalent; supported: all"
-                             " axes locked (fixed), one rotation or one translation open (hinge / slide), three"
-                             " rotations open with translations locked (ball), or nothing locked")
+            raise self.error(
+                p,
+                "PhysicsLimitAPI",
+                f"D6 joint ({desc}) has no engine equivalent; supported: all"
+                " axes locked (fixed), one rotation or one translation open (hinge / slide), three"
+                " rotations open with translations locked (ball), or nothing locked",
+            )
         for i, ax in enumerate(_D6_AXES):
             api = f"PhysicsDriveAPI:{ax}"
             if api in _apis(p):
                 if spec.get("dof") == i:
                     self._drive(p, spec, ax, i >= 3)
                 else:
-                    for a in [api] + [f"drive:{ax}:physics:{n}" for n in ("stiffness", "damping", "targetPosition",
-                                                                          "targetVelocity", "maxForce", "type")]:
+                    for a in [api] + [
+                        f"drive:{ax}:physics:{n}"
+                        for n in (
+                            "stiffness",
+                            "damping",
+                            "targetPosition",
+                            "targetVelocity",
+                            "maxForce",
+                            "type",
+                        )
+                    ]:
                         self.mark(p, a, Status.IGNORED, f"drive on {ax}, which is not the joint's open axis")
         return True
 
@@ -904,7 +1184,12 @@ class _Importer:
             e0, e1 = self._end(s["b0"]), self._end(s["b1"])
             s["e"] = (e0, e1)
             if e0 == e1:
-                self.mark(s["prim"], s["prim"].GetTypeName(), Status.IGNORED, "both ends are static: nothing to simulate")
+                self.mark(
+                    s["prim"],
+                    s["prim"].GetTypeName(),
+                    Status.IGNORED,
+                    "both ends are static: nothing to simulate",
+                )
                 continue
             adj[e0].append(k)
             adj[e1].append(k)
@@ -913,9 +1198,15 @@ class _Importer:
         for p in self.prims:
             if p.HasAPI(UsdPhysics.ArticulationRootAPI):
                 b = self.body_of(p)
-                self.mark(p, "PhysicsArticulationRootAPI", Status.HONOURED,
-                          "the joint tree: rooted at the world where a joint reaches it, else at this body (floating base)"
-                          if b >= 0 else "the joint tree of the bodies below, rooted at the world or a floating base")
+                self.mark(
+                    p,
+                    "PhysicsArticulationRootAPI",
+                    Status.HONOURED,
+                    "the joint tree: rooted at the world where a joint reaches it, else at this body"
+                    " (floating base)"
+                    if b >= 0
+                    else "the joint tree of the bodies below, rooted at the world or a floating base",
+                )
                 if b >= 0:
                     art.add(b)
                 else:
@@ -933,8 +1224,12 @@ class _Importer:
             e0, e1 = s["e"]
             v = e1 if e0 == u else e0
             if v in visited:
-                self.mark(s["prim"], s["prim"].GetTypeName(), Status.IGNORED,
-                          "closes a kinematic loop; the engine simulates joint trees only")
+                self.mark(
+                    s["prim"],
+                    s["prim"].GetTypeName(),
+                    Status.IGNORED,
+                    "closes a kinematic loop; the engine simulates joint trees only",
+                )
                 return None
             visited.add(v)
             self._add_joint(s, flip=(e0 != u))
@@ -992,9 +1287,16 @@ class _Importer:
             kw.update(target_ke=d["ke"], target_kd=d["kd"], drive=True)
             self.report.joint_targets[name] = (sign * d["q"], sign * d["qd"])
         if flip:
-            self.mark(s["prim"], "physics:body0", Status.CONVERTED, "body0 is the tree child here: the joint is"
-                      " flipped (body1 -> body0), so its coordinate, limits and targets change sign")
-        self.b.add_joint(s["type"], parent, child, child_xform=X_c, parent_xform=X_p, axis=s["axis"], name=name, **kw)
+            self.mark(
+                s["prim"],
+                "physics:body0",
+                Status.CONVERTED,
+                "body0 is the tree child here: the joint is"
+                " flipped (body1 -> body0), so its coordinate, limits and targets change sign",
+            )
+        self.b.add_joint(
+            s["type"], parent, child, child_xform=X_c, parent_xform=X_p, axis=s["axis"], name=name, **kw
+        )
 
     def _to_world(self, b, X):
         R, t = self.body_frame[b]
@@ -1019,16 +1321,23 @@ class _Importer:
             for t in self.targets(p, "physics:filteredPairs"):
                 q = self.stage.GetPrimAtPath(t)
                 if not q or not q.IsValid():
-                    raise self.error(p, "physics:filteredPairs", f"targets {t}, which does not exist on the stage")
+                    raise self.error(
+                        p, "physics:filteredPairs", f"targets {t}, which does not exist on the stage"
+                    )
                 for a in mine:
                     for b in self._bodies_under(q):
                         if a != b:
                             self.b.add_exclusion(a, b)
                             n += 1
-            part = p.HasAPI(UsdPhysics.CollisionAPI) and self.body_of(p) >= 0 and sum(
-                g["body"] == self.body_of(p) for g in self.shapes) > 1
+            part = (
+                p.HasAPI(UsdPhysics.CollisionAPI)
+                and self.body_of(p) >= 0
+                and sum(g["body"] == self.body_of(p) for g in self.shapes) > 1
+            )
             st = Status.CONVERTED if part else Status.HONOURED
-            how = f"{n} body pair(s) never collide" + (" (applied to the whole body of this collider)" if part else "")
+            how = f"{n} body pair(s) never collide" + (
+                " (applied to the whole body of this collider)" if part else ""
+            )
             self.mark(p, "PhysicsFilteredPairsAPI", st, how)
             self.mark(p, "physics:filteredPairs", st, how)
         groups = [p for p in self.prims if p.IsA(UsdPhysics.CollisionGroup)]
@@ -1054,13 +1363,19 @@ class _Importer:
                     member[k, s] = True
             for t in self.targets(g, "physics:filteredGroups"):
                 if t not in gid:
-                    raise self.error(g, "physics:filteredGroups", f"targets {t}, which is not a PhysicsCollisionGroup")
+                    raise self.error(
+                        g, "physics:filteredGroups", f"targets {t}, which is not a PhysicsCollisionGroup"
+                    )
                 filt[k, gid[t]] = True
             invert[k] |= bool(self.value(g, "physics:invertFilteredGroups", False))
             self.mark(g, g.GetTypeName(), Status.HONOURED, "collision filter over its colliders collection")
             for a in ("physics:filteredGroups", "physics:invertFilteredGroups", "physics:mergeGroup"):
-                self.mark(g, a, Status.HONOURED, "body exclusions plus explicit shape pairs where a body pair is"
-                          " only partly filtered")
+                self.mark(
+                    g,
+                    a,
+                    Status.HONOURED,
+                    "body exclusions plus explicit shape pairs where a body pair is only partly filtered",
+                )
             for prop in g.GetAuthoredProperties():
                 if prop.GetName().startswith("collection:colliders"):
                     self.mark(g, prop.GetName(), Status.HONOURED, "the group's members")
@@ -1125,7 +1440,11 @@ class _Importer:
                     continue
                 if why:
                     detail = why
-                elif fam == "UsdPhysics" and what == "attribute" and not p.GetPrimDefinition().GetPropertyDefinition(n):
+                elif (
+                    fam == "UsdPhysics"
+                    and what == "attribute"
+                    and not p.GetPrimDefinition().GetPropertyDefinition(n)
+                ):
                     detail = "custom attribute in the physics namespace (no schema usd-core knows defines it)"
                 elif fam == "UsdPhysics":
                     detail = f"UsdPhysics {what} not supported by warpphys"
