@@ -372,7 +372,8 @@ def test_closed_loop_is_reported(tmp_path):
 # -- instancing, filtering -------------------------------------------------------------------
 def test_instanced_colliders(tmp_path):
     """Two bodies each reference an instanceable prototype holding a 0.2 m cube collider: two
-    boxes of 8 kg (1000 kg/m^3 x 0.008 m^3), one per body, found through the instance proxies."""
+    boxes of 8 kg (1000 kg/m^3 x 0.008 m^3), one per body, found through the instance proxies.
+    A collider on an `over` without a `def` is reported, not simulated."""
     st, path = _stage(tmp_path)
     proto = st.CreateClassPrim("/Proto")
     c = UsdGeom.Cube.Define(st, "/Proto/box")
@@ -384,7 +385,11 @@ def test_instanced_colliders(tmp_path):
         inst = st.DefinePrim(f"/b{k}/geo", "Xform")
         inst.GetReferences().AddInternalReference("/Proto")
         inst.SetInstanceable(True)
-    model, _ = load_usd(path)
+    ghost = st.OverridePrim("/ghost")  # an `over` with no `def`: not part of the scene
+    UsdPhysics.CollisionAPI.Apply(ghost)
+    model, report = load_usd(path)
+    assert report.get("/ghost", "PhysicsCollisionAPI").status == Status.IGNORED
+    assert "`over` with no `def`" in report.get("/ghost", "PhysicsCollisionAPI").detail
     assert [s.body for s in model.shapes] == [0, 1]
     assert [s.name for s in model.shapes] == ["/b0/geo/box", "/b1/geo/box"]
     np.testing.assert_allclose(model.body_mass.numpy()[0], [8.0, 8.0], rtol=F32)
