@@ -342,6 +342,37 @@ def test_mixed_pile_shapes_in_rerun_and_usd(tmp_path):
     assert not any("world_0" in e for e in data)
 
 
+def test_usd_scene_round_trip_puts_every_collider_back_where_the_file_has_it(tmp_path):
+    # scenes/mixed_pile.usda imported (body and shape names are prim paths), exported by
+    # UsdRecorder at t = 0: each exported shape prim's world transform equals the source
+    # collider's (translation, rotation; for cubes the corner +size/2 of either convention, since
+    # the source authors size 1 scaled by the full extents and the export size 2 scaled by the
+    # half extents). float32 engine poses: 1e-6.
+    usd = pytest.importorskip("warpphys.usd")
+    model, _ = usd.load_usd(scene_path("mixed_pile.usda"), 2, "cpu")
+    out = str(tmp_path / "round.usda")
+    with UsdRecorder(model, out, world=1) as rec:
+        rec.log(model.state(), 0.0)
+    src, dst = Usd.Stage.Open(scene_path("mixed_pile.usda")), Usd.Stage.Open(out)
+    for k, s in enumerate(model.shapes):
+        # Prim names are the last element of the source path, under /World/{body leaf}.
+        leaf = s.name.rsplit("/", 1)[-1]
+        assert rec.shape_paths[k].endswith("/" + leaf)
+        a_prim, b_prim = src.GetPrimAtPath(s.name), dst.GetPrimAtPath(rec.shape_paths[k])
+        assert a_prim.GetTypeName() == b_prim.GetTypeName()
+        a = UsdGeom.Xformable(a_prim).ComputeLocalToWorldTransform(0)
+        b = UsdGeom.Xformable(b_prim).ComputeLocalToWorldTransform(0)
+        np.testing.assert_allclose(np.array(b.ExtractTranslation()), np.array(a.ExtractTranslation()), atol=1e-6)
+        if a_prim.GetTypeName() == "Cube":
+            ca = a.Transform(Gf.Vec3d(*[UsdGeom.Cube(a_prim).GetSizeAttr().Get() / 2] * 3))
+            cb = b.Transform(Gf.Vec3d(*[UsdGeom.Cube(b_prim).GetSizeAttr().Get() / 2] * 3))
+            np.testing.assert_allclose(np.array(cb), np.array(ca), atol=1e-6)
+        else:
+            np.testing.assert_allclose(np.array(b.ExtractRotationMatrix()), np.array(a.ExtractRotationMatrix()),
+                                       atol=1e-6)
+    assert dst.GetPrimAtPath("/World/box0/geom").IsValid()
+
+
 # -- bad input: one-line errors, exit status 1 -----------------------------------------------------
 def _fails(argv, capsys, *needles):
     assert cli.main(argv) == 1

@@ -177,14 +177,26 @@ def _check_writable(path: str, what: str) -> None:
 
 
 def _unique_names(names, escape) -> list:
-    """Names made path-safe by ``escape`` and unique (a repeat gets its index appended)."""
+    """Names made path-safe by ``escape`` and unique (a repeat gets its index appended). A USD
+    prim path (a scene imported from USD) contributes its last element."""
     out, seen = [], set()
     for i, n in enumerate(names):
+        n = n.rstrip("/").rsplit("/", 1)[-1] if n.startswith("/") else n
         e = escape(n)
         if e in seen:
             e = escape(f"{n}_{i}")
         seen.add(e)
         out.append(e)
+    return out
+
+
+def _shape_names(model: Model, escape) -> list:
+    """(S,) shape names, unique among the shapes of one body (the path under it)."""
+    out = [""] * len(model.shapes)
+    for body in {sh.body for sh in model.shapes}:
+        ks = [k for k, sh in enumerate(model.shapes) if sh.body == body]
+        for k, n in zip(ks, _unique_names([model.shapes[k].name or f"shape{k}" for k in ks], escape)):
+            out[k] = n
     return out
 
 
@@ -274,8 +286,7 @@ class RerunRecorder:
             raise WarpphysError(f"--rerun {path}: cannot open for writing: {e}") from None
         self.rec = rec
         self.body_paths = _unique_names(model.body_names, rr.escape_entity_path_part)
-        self.shape_paths = _unique_names([s.name or f"shape{k}" for k, s in enumerate(model.shapes)],
-                                         rr.escape_entity_path_part)
+        self.shape_paths = _shape_names(model, rr.escape_entity_path_part)
         # Containers beside the bodies: renamed if a body already has the name.
         self.ground = _free_name("ground", self.body_paths)
         self.contacts_name = _free_name("contacts", self.body_paths)
@@ -455,8 +466,7 @@ class UsdRecorder:
         names = _unique_names(model.body_names, Tf.MakeValidIdentifier)
         self.body_paths = [f"/World/{n}" for n in names]
         ground = f"/World/{_free_name('ground', names)}"
-        shape_names = _unique_names([s.name or f"shape{k}" for k, s in enumerate(model.shapes)],
-                                    Tf.MakeValidIdentifier)
+        shape_names = _shape_names(model, Tf.MakeValidIdentifier)
         self._ops = []
         for b, p in enumerate(self.body_paths):
             x = UsdGeom.Xform.Define(stage, p)
