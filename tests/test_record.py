@@ -281,6 +281,27 @@ def test_pendulum_energy_and_joint_error_plots(tmp_path):
     np.testing.assert_allclose(cap["Capsules3D:translations"], [[0, 0, -h]], atol=1e-7)
 
 
+def test_cartpole_joint_error_counts_only_the_slide_directions_it_locks(tmp_path):
+    # Cart on a slider along x with a pole hinged on it. Both bodies moved together by
+    # (0.01, 0, 0) (world 1): along the slide axis, so no violation; by (0.01, 0.004, 0.003)
+    # (world 2): 5 mm normal to the axis at the slider, none at the hinge (the pole moved along).
+    from warpphys.diagnostics import joint_errors
+
+    model, _ = load_mjcf(scene_path("cartpole.xml"), 3, "cpu")
+    state = model.state()
+    q = state.body_q.numpy().copy()
+    q[1, :, :3] += [0.01, 0.0, 0.0]
+    q[2, :, :3] += [0.01, 0.004, 0.003]
+    state.body_q.assign(q)
+    path = str(tmp_path / "cartpole.rrd")
+    with RerunRecorder(model, path, worlds=(0, 1, 2)) as rec:
+        rec.log(state, None, 0.0, 0)
+    data = read_rrd(path)
+    sep = [series(data[f"/plots/joint_error/world_{w}"], "Scalars:scalars")[1][0][0] for w in (0, 1, 2)]
+    assert sep == [pytest.approx(0.0, abs=1e-6), pytest.approx(0.0, abs=1e-6), pytest.approx(0.005, abs=1e-6)]
+    np.testing.assert_allclose(sep, joint_errors(model, state)[0].max(axis=1), atol=1e-9)
+
+
 # -- every shape type drawn, in rerun and USD, with the model's sizes ---------------------------------
 def test_mixed_pile_shapes_in_rerun_and_usd(tmp_path):
     model, _ = load_mjcf(scene_path("mixed_pile.xml"), 2, "cpu")
