@@ -150,10 +150,13 @@ def solve_mass(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
     for ii in range(nv):
         i = nv - 1 - ii
         xi = ts.minv_jt[world, slot, i]
-        j = t.dof_parent[i]
-        while j >= 0:
-            ts.minv_jt[world, slot, j] = ts.minv_jt[world, slot, j] - ts.mass[world, i, j] * xi
-            j = t.dof_parent[j]
+        # A constraint row's Jacobian is nonzero only on its bodies' chains: skip the zeros
+        # (measured: the humanoid's contact rows cost 34 us of its step without this).
+        if xi != 0.0:
+            j = t.dof_parent[i]
+            while j >= 0:
+                ts.minv_jt[world, slot, j] = ts.minv_jt[world, slot, j] - ts.mass[world, i, j] * xi
+                j = t.dof_parent[j]
     for i in range(nv):
         ts.minv_jt[world, slot, i] = ts.minv_jt[world, slot, i] / ts.mass[world, i, i]
     for i in range(nv):
@@ -163,3 +166,48 @@ def solve_mass(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
             x = x - ts.mass[world, i, j] * ts.minv_jt[world, slot, j]
             j = t.dof_parent[j]
         ts.minv_jt[world, slot, i] = x
+
+
+@wp.func
+def solve_mass3(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
+    """``solve_mass`` for the three vectors in slots slot .. slot + 2 at once (a contact's
+    normal and friction rows share their bodies' chains): one walk of the factor serves all
+    three."""
+    solve_lower3(t.dof_parent, ts.mass[world], ts.minv_jt[world], slot, nv)
+
+
+@wp.func
+def solve_lower3(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp.array2d(dtype=float), slot: int,
+                 nv: int):
+    # Works on the world's own 2D views: their strides are locals the compiler keeps in
+    # registers, where indexing the (W, ., .) arrays reloads them around every store.
+    for ii in range(nv):
+        i = nv - 1 - ii
+        xi = wp.vec3(x[slot, i], x[slot + 1, i], x[slot + 2, i])
+        if wp.dot(xi, xi) != 0.0:
+            j = parent[i]
+            while j >= 0:
+                l = lt[i, j]
+                x[slot, j] = x[slot, j] - l * xi[0]
+                x[slot + 1, j] = x[slot + 1, j] - l * xi[1]
+                x[slot + 2, j] = x[slot + 2, j] - l * xi[2]
+                j = parent[j]
+    for i in range(nv):
+        inv = 1.0 / lt[i, i]
+        x[slot, i] = x[slot, i] * inv
+        x[slot + 1, i] = x[slot + 1, i] * inv
+        x[slot + 2, i] = x[slot + 2, i] * inv
+    for i in range(nv):
+        a = x[slot, i]
+        b = x[slot + 1, i]
+        c = x[slot + 2, i]
+        j = parent[i]
+        while j >= 0:
+            l = lt[i, j]
+            a = a - l * x[slot, j]
+            b = b - l * x[slot + 1, j]
+            c = c - l * x[slot + 2, j]
+            j = parent[j]
+        x[slot, i] = a
+        x[slot + 1, i] = b
+        x[slot + 2, i] = c

@@ -17,7 +17,7 @@ import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
 from .contacts import active_contacts, contact_row0
-from .dynamics import solve_mass
+from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
 from .rows import Row, row_delta
 
@@ -174,27 +174,37 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
 def map_contact_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv: int):
     """Map the narrow phase's contact rows (two bodies' Jacobians) into joint space; keep their
     targets, bounds and soft step (inv_k scaled by the same mass_scale, the rigid floor on the
-    joint-space K)."""
+    joint-space K). A contact's three rows are solved together (solve_mass3)."""
     row0 = contact_row0(s)
-    for k in range(3 * active_contacts(s, world)):
-        i = row0 + k
-        r = s.rows[world, i]
-        clear_row(ts, world, i, nv)
-        body_jacobian_add(t, s, ts, world, i, r.body_a, r.ja_lin, r.ja_ang)
-        body_jacobian_add(t, s, ts, world, i, r.body_b, r.jb_lin, r.jb_ang)
-        kq = finish_row(t, ts, world, i, nv)
-        mass_scale = float(1.0)
-        if r.floor_k > 0.0 and r.inv_k > 0.0:
-            mass_scale = r.inv_k / r.floor_k
-        if kq > 1.0e-12:
-            r.inv_k = mass_scale / kq
-            if r.floor_k > 0.0:
-                r.floor_k = 1.0 / kq
-        else:
-            r.inv_k = 0.0
-            r.imp_scale = 0.0
-            r.floor_k = 0.0
-        s.rows[world, i] = r
+    for c in range(active_contacts(s, world)):
+        i0 = row0 + 3 * c
+        for k in range(3):
+            i = i0 + k
+            r = s.rows[world, i]
+            clear_row(ts, world, i, nv)
+            body_jacobian_add(t, s, ts, world, i, r.body_a, r.ja_lin, r.ja_ang)
+            body_jacobian_add(t, s, ts, world, i, r.body_b, r.jb_lin, r.jb_ang)
+            for d in range(nv):
+                ts.minv_jt[world, i, d] = ts.jac[world, i, d]
+        solve_mass3(t, ts, world, i0, nv)
+        for k in range(3):
+            i = i0 + k
+            r = s.rows[world, i]
+            kq = float(0.0)
+            for d in range(nv):
+                kq += ts.jac[world, i, d] * ts.minv_jt[world, i, d]
+            mass_scale = float(1.0)
+            if r.floor_k > 0.0 and r.inv_k > 0.0:
+                mass_scale = r.inv_k / r.floor_k
+            if kq > 1.0e-12:
+                r.inv_k = mass_scale / kq
+                if r.floor_k > 0.0:
+                    r.floor_k = 1.0 / kq
+            else:
+                r.inv_k = 0.0
+                r.imp_scale = 0.0
+                r.floor_k = 0.0
+            s.rows[world, i] = r
 
 
 @wp.func
