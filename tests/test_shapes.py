@@ -169,3 +169,118 @@ def test_flat_hull_is_rejected_naming_the_shape():
     b.add_shape(ShapeType.PLANE, -1)
     with pytest.raises(wpp.SceneError, match=r"'tile'.*coplanar"):
         b.finalize(1, "cpu")
+
+
+def reference_candidate_pairs(static, joints, shapes, exclusions, explicit, filter_parent):
+    """The pair filter written out pair by pair, from the scene itself: ``static`` (B,) flags,
+    ``joints`` (parent, child, fixed) with each child once, ``shapes`` (body, type, contype,
+    conaffinity), ``exclusions`` body pairs, ``explicit`` shape pairs."""
+    B = len(static)
+    parent = [-1] * B
+    for p, c, _ in joints:
+        parent[c] = p
+    # Rigid groups: bodies linked by fixed joints; a group holding a static body or fixed to the
+    # world is the world's (-1), any other is named by its top body.
+    label = list(range(B))
+    for b in range(B):
+        members, todo = {b}, [b]
+        while todo:
+            x = todo.pop()
+            for p, c, fixed in joints:
+                if fixed and x in (p, c):
+                    for y in (p, c):
+                        if y >= 0 and y not in members:
+                            members.add(y)
+                            todo.append(y)
+        world = any(static[x] for x in members) or any(
+            fixed and p == -1 and c in members for p, c, fixed in joints)
+        label[b] = -1 if world else next(x for x in members if parent[x] not in members)
+    group = lambda body: -1 if body < 0 else label[body]  # noqa: E731
+    up = lambda g: group(parent[g])  # noqa: E731  (the group of the top body's parent)
+    excluded = {frozenset(e) for e in exclusions}
+    keep = set()
+    for i, (bi, ti, ci, ai) in enumerate(shapes):
+        for j in range(i + 1, len(shapes)):
+            bj, tj, cj, aj = shapes[j]
+            gi, gj = group(bi), group(bj)
+            if gi == gj:
+                continue
+            if filter_parent and gi >= 0 and gj >= 0 and (up(gi) == gj or up(gj) == gi):
+                continue
+            if frozenset((bi, bj)) in excluded:
+                continue
+            if (ci & aj) == 0 and (cj & ai) == 0:
+                continue
+            keep.add((i, j))
+    keep |= {(min(i, j), max(i, j)) for i, j in explicit}
+    oriented = [(i, j) if shapes[i][1] <= shapes[j][1] else (j, i) for i, j in keep]
+    return sorted(oriented, key=lambda p: (shapes[p[0]][1], shapes[p[1]][1], p))
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_vectorized_pair_filter_equals_reference(seed, monkeypatch):
+    """Random scenes (fixed-joint groups, hinge parents, static bodies, world shapes, random
+    contype / conaffinity bits, one above 64 bits, exclusions, explicit pairs): finalize's pairs,
+    their order and every per-pair table equal the pair-by-pair reference above."""
+    import warnings
+
+    from warpphys import shapes as shapes_mod
+    from warpphys.kernels.narrow_phase import PAIR_SLOTS
+    from warpphys.types import JointType
+
+    rng = np.random.default_rng(seed)
+    if seed % 2:  # several row blocks, the last one partial
+        monkeypatch.setattr(shapes_mod, "_BLOCK_PAIRS", int(rng.integers(1, 40)))
+    b = wpp.Builder()
+    b.filter_parent = bool(seed % 3)
+    B = int(rng.integers(1, 20))
+    static = [bool(rng.random() < 0.15) for _ in range(B)]
+    joints = []
+    for k in range(B):
+        b.add_body(mass=1.0, inertia=[0.1] * 3, static=static[k])
+        if not static[k] and rng.random() < 0.8:
+            p, fixed = int(rng.integers(-1, k)), bool(rng.random() < 0.4)
+            b.add_joint(JointType.FIXED if fixed else JointType.HINGE, p, k)
+            joints.append((p, k, fixed))
+    kinds = [ShapeType.SPHERE, ShapeType.BOX, ShapeType.CAPSULE, ShapeType.CYLINDER, ShapeType.ELLIPSOID]
+    shapes = []
+    for body in range(-1, B):
+        for _ in range(int(rng.integers(0, 4))):
+            still = body < 0 or static[body]
+            t = ShapeType.PLANE if still and rng.random() < 0.4 else kinds[int(rng.integers(len(kinds)))]
+            bits = [int(rng.integers(0, 8)), int(rng.integers(0, 8))]
+            if seed == 5 and not shapes:
+                bits = [1 << 70, (1 << 70) | 2]  # Python ints beyond int64
+            b.add_shape(t, body, size=(0.1, 0.1, 0.1), collision_type=bits[0], collision_affinity=bits[1])
+            shapes.append((body, int(t), bits[0], bits[1]))
+    S = len(shapes)
+    exclusions = [tuple(int(x) for x in rng.integers(-1, B, 2)) for _ in range(int(rng.integers(0, 8)))]
+    for e in exclusions:
+        b.add_exclusion(*e)
+    explicit = [tuple(int(x) for x in rng.choice(S, 2, replace=False)) for _ in range(int(rng.integers(0, 5)))
+                ] if S >= 2 else []
+    explicit += explicit[:1]  # a repeat
+    for i, j in explicit:
+        b.add_contact_pair(i, j)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pair types without a routine are reported and dropped
+        model = b.finalize(1, "cpu")
+    want = reference_candidate_pairs(static, joints, shapes, exclusions, explicit, b.filter_parent)
+    assert [tuple(p) for p in model.shape_pairs.tolist()] == want
+    # Per-pair tables: pair types with counts, routine index and slots, the (S, S) lookup.
+    types = {}
+    for i, j in want:
+        key = (ShapeType(shapes[i][1]), ShapeType(shapes[j][1]))
+        types[key] = types.get(key, 0) + 1
+    assert shapes_mod.pair_types(model.shapes, model.shape_pairs) == types
+    assert model.features.pair_types == tuple(sorted(types))
+    routed = model.features.contact_types
+    kind = model.arrays.pair_kind.numpy()
+    lookup = model.arrays.pair_lookup.numpy().reshape(S, S)
+    want_lookup = np.full((S, S), -1)
+    for p, (i, j) in enumerate(want):
+        key = (shapes[i][1], shapes[j][1])
+        assert kind[p] == (routed.index(key) if key in PAIR_SLOTS else -1)
+        assert model.pair_slots[p] == PAIR_SLOTS.get(key, 0)
+        want_lookup[i, j] = want_lookup[j, i] = p
+    np.testing.assert_array_equal(lookup, want_lookup)

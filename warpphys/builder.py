@@ -354,21 +354,24 @@ class Builder:
         if missing:
             warnings.warn(f"{self.source}: no contact routine yet for shape pairs " + ", ".join(missing)
                           + "; those pairs are ignored", stacklevel=2)
-        S = len(self.shapes)
-        pair_kind = np.full(len(pairs), -1, dtype=np.int32)
-        pair_slots = np.zeros(len(pairs), dtype=np.int64)
+        S, P = len(self.shapes), len(pairs)
+        # Per-pair tables from (type a, type b) lookups: the routine index and slot count of each
+        # pair type, -1 / 0 where no routine exists.
+        stype = np.array([int(x.type) for x in self.shapes], dtype=np.int64).reshape(S)
+        nt = max(int(t) for t in ShapeType) + 1
+        kind_of, slots_of = np.full(nt * nt, -1, dtype=np.int32), np.zeros(nt * nt, dtype=np.int64)
+        for c, (a, b) in enumerate(contact_types):
+            kind_of[a * nt + b], slots_of[a * nt + b] = c, PAIR_SLOTS[(a, b)]
+        pa, pb = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+        code = stype[pa] * nt + stype[pb]
+        pair_kind, pair_slots = kind_of[code], slots_of[code]
         pair_lookup = np.full(S * S, -1, dtype=np.int32)
-        for p, (i, k) in enumerate(pairs):
-            key = (int(self.shapes[i].type), int(self.shapes[k].type))
-            if key in PAIR_SLOTS:
-                pair_kind[p] = contact_types.index(key)
-                pair_slots[p] = PAIR_SLOTS[key]
-            pair_lookup[i * S + k] = pair_lookup[k * S + i] = p
-        is_plane = np.array([int(self.shapes[i].type) == int(ShapeType.PLANE) for i in pairs[:, 0]], dtype=bool)
+        pair_lookup[pa * S + pb] = pair_lookup[pb * S + pa] = np.arange(P, dtype=np.int32)
+        is_plane = stype[pa] == int(ShapeType.PLANE)
         routed = pair_kind >= 0
         plane_pairs = np.nonzero(routed & is_plane)[0].astype(np.int32)
         bounded_pairs = np.nonzero(routed & ~is_plane)[0].astype(np.int32)
-        sap_shapes = np.unique(pairs[bounded_pairs].reshape(-1)).astype(np.int32)
+        sap_shapes = np.flatnonzero(np.bincount(pairs[bounded_pairs].reshape(-1), minlength=S)).astype(np.int32)
         # Default buffers: at most pair_capacity pairs overlap in a step (every candidate pair,
         # capped at 12 per shape: a dense pack of equal spheres has 12 neighbors, so about 6
         # pairs per shape touch and the rest of the 12 only overlap by AABB), and those write at
@@ -429,11 +432,16 @@ class Builder:
         m.shape_reach = shared(np.array([shape_radius(x) + (0.0 if x.body < 0 else float(
             np.linalg.norm(x.pos - self.bodies[x.body].com))) for x in sh], np.float32), float)
         hv, vs, vc, fp, fs, fc, fvs, fvc, fv = [], [], [], [], [], [], [], [], []
+        hulls: dict = {}  # one hull per distinct vertex set (a scene repeats its meshes)
         for x in sh:
             vs.append(len(hv))
             fs.append(len(fp))
             if x.type == ShapeType.HULL:
-                h = convex_hull(x.vertices, f"{self.source}: shape {x.name!r}")
+                v = np.ascontiguousarray(x.vertices, dtype=np.float64)
+                hkey = (v.shape, v.tobytes())
+                if hkey not in hulls:
+                    hulls[hkey] = convex_hull(v, f"{self.source}: shape {x.name!r}")
+                h = hulls[hkey]
                 base = len(hv)
                 hv.extend(h.vertices)
                 for loop, plane in zip(h.faces, h.planes):
@@ -477,8 +485,10 @@ class Builder:
         body_qd0[static] = 0.0
         # Sweep axis: the widest spread of the bounded shapes' initial centers (a stack sorts
         # along its height, where only neighbors overlap).
-        centers = np.array([_apply(body_q0[x.body], x.pos) if x.body >= 0 else x.pos
-                            for x in (sh[i] for i in sap_shapes)]).reshape(-1, 3)
+        sap_body = np.array([sh[i].body for i in sap_shapes], dtype=np.int64).reshape(-1)
+        centers = np.array([sh[i].pos for i in sap_shapes], dtype=np.float64).reshape(-1, 3)
+        on = sap_body >= 0
+        centers[on] = _apply(body_q0[sap_body[on]], centers[on])
         sap_axis = int(np.argmax(centers.var(axis=0))) if len(centers) > 1 else 0
         return Model(
             device=device, world_count=W, body_count=B, joint_count=J, row_count=R,
@@ -502,10 +512,10 @@ class Builder:
 
 
 def _apply(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """Point of a body frame (pose: position, quaternion xyzw) in world coordinates."""
-    x, y, z, w = pose[3:]
-    u = np.array([x, y, z])
-    return pose[:3] + point + 2.0 * np.cross(u, np.cross(u, point) + w * point)
+    """Points of body frames in world coordinates: pose (..., 7) position [m], quaternion xyzw;
+    point (..., 3) in the body frame [m]."""
+    u, w = pose[..., 3:6], pose[..., 6:7]
+    return pose[..., :3] + point + 2.0 * np.cross(u, np.cross(u, point) + w * point)
 
 
 def _color(constraint_bodies: list, body_count: int):

@@ -93,48 +93,110 @@ def rigid_groups(body_count: int, static: np.ndarray, fixed_joints: list) -> np.
     return np.array([find(b) for b in range(body_count)], dtype=np.int64)
 
 
+def _bit_sets(values: list) -> np.ndarray:
+    """(S,) int64 bit sets; an object array of Python ints where one needs more than 64 bits (the
+    Python API takes any int), so the bit tests below stay exact."""
+    try:
+        return np.array(values, dtype=np.int64)
+    except OverflowError:
+        return np.array(values, dtype=object)
+
+
+# Rows of the shape-pair triangle filtered at a time: about 4M pair slots per block keeps the
+# temporaries of a large scene near 100 MB while a 1,000-shape scene is one block.
+_BLOCK_PAIRS = 1 << 22
+
+
 def candidate_pairs(shapes: list, parent_of: np.ndarray, groups: np.ndarray, exclusions: set,
                     explicit: list, filter_parent: bool = True) -> np.ndarray:
     """(P, 2) shape index pairs, lower ShapeType first, sorted by pair type then index.
 
     ``parent_of``: (B,) parent body of each body (-1 world); ``groups``: rigid_groups();
     ``exclusions``: frozensets of two body indices (-1 world); ``explicit``: (i, j) shape pairs.
+    The filters run on numpy arrays, a block of rows of the (S, S) pair triangle at a time.
     """
+    S = len(shapes)
+    body = np.array([s.body for s in shapes], dtype=np.int64).reshape(S)
+    stype = np.array([int(s.type) for s in shapes], dtype=np.int64).reshape(S)
+    ctype = _bit_sets([s.collision_type for s in shapes])
+    caff = _bit_sets([s.collision_affinity for s in shapes])
+    groups = np.asarray(groups, dtype=np.int64).reshape(-1)
+    parent_of = np.asarray(parent_of, dtype=np.int64).reshape(-1)
 
-    def group_of(body):
-        return -1 if body < 0 else int(groups[body])
+    def group_of(b: np.ndarray) -> np.ndarray:
+        out = np.full(b.shape, -1, dtype=np.int64)
+        out[b >= 0] = groups[b[b >= 0]]
+        return out
 
-    def group_parent(g):
-        # The parent group of a rigid group: the group of its root body's parent.
-        if g < 0:
-            return None
-        root = g
-        return group_of(int(parent_of[root]))
+    gs = group_of(body)  # (S,) rigid group of each shape's body (-1: world or static)
+    # Parent group of each shape's group (the group of the group root's parent); -2 where the
+    # shape's group is the world's, which never equals a body group.
+    gp = np.full(S, -2, dtype=np.int64)
+    gp[gs >= 0] = group_of(parent_of[gs[gs >= 0]])
 
-    out = set()
-    for i, a in enumerate(shapes):
-        for j in range(i + 1, len(shapes)):
-            b = shapes[j]
-            ga, gb = group_of(a.body), group_of(b.body)
-            if ga == gb:
-                continue
-            if filter_parent and ga >= 0 and gb >= 0 and (group_parent(ga) == gb or group_parent(gb) == ga):
-                continue
-            if frozenset((a.body, b.body)) in exclusions:
-                continue
-            if not ((a.collision_type & b.collision_affinity) or (b.collision_type & a.collision_affinity)):
-                continue
-            out.add((i, j))
-    out.update((min(i, j), max(i, j)) for i, j in explicit)
-    pairs = [(i, j) if shapes[i].type <= shapes[j].type else (j, i) for i, j in out]
-    pairs.sort(key=lambda p: (int(shapes[p[0]].type), int(shapes[p[1]].type), p))
-    return np.array(pairs, dtype=np.int32).reshape(-1, 2)
+    # Exclusions as sorted keys of unordered body pairs. A one-body set names shapes of one body,
+    # which the rigid-group test already drops.
+    ex = np.array([sorted(e) for e in exclusions if len(e) == 2], dtype=np.int64).reshape(-1, 2)
+    lo = int(min(body.min(initial=-1), ex.min(initial=-1)))
+    span = int(max(body.max(initial=-1), ex.max(initial=-1))) - lo + 1
+    ex_keys = np.unique((ex[:, 0] - lo) * span + (ex[:, 1] - lo))
+
+    keys = []
+    rows = max(1, _BLOCK_PAIRS // max(S, 1))
+    col = np.arange(S)
+    for i0 in range(0, S, rows):
+        i1 = min(S, i0 + rows)
+        r = np.arange(i0, i1)[:, None]
+        keep = col[None, :] > r
+        ga, gb = gs[i0:i1, None], gs[None, :]
+        keep &= ga != gb
+        if filter_parent:
+            pa, pb = gp[i0:i1, None], gp[None, :]
+            keep &= ~((ga >= 0) & (gb >= 0) & ((pa == gb) | (pb == ga)))
+        bits = (ctype[i0:i1, None] & caff[None, :]) | (ctype[None, :] & caff[i0:i1, None])
+        keep &= bits != 0
+        i, j = np.nonzero(keep)
+        i += i0
+        if len(ex_keys):
+            ba, bb = body[i], body[j]
+            k = (np.minimum(ba, bb) - lo) * span + (np.maximum(ba, bb) - lo)
+            at = np.minimum(np.searchsorted(ex_keys, k), len(ex_keys) - 1)
+            hit = ex_keys[at] == k
+            i, j = i[~hit], j[~hit]
+        keys.append(i * S + j)
+    ij = np.array(explicit, dtype=np.int64).reshape(-1, 2)
+    bad = np.nonzero(((ij < 0) | (ij >= S)).any(axis=1))[0]
+    if len(bad):
+        raise SceneError(f"explicit contact pair {tuple(int(x) for x in ij[bad[0]])}: shape indices "
+                         f"must lie in [0, {S}) (the scene has {S} shapes)")
+    # Each block's keys come sorted and unique (row-major nonzero), so only the explicit pairs
+    # the filters did not already keep are added.
+    keys = np.concatenate(keys) if keys else np.zeros(0, dtype=np.int64)
+    extra = np.unique(ij.min(axis=1) * S + ij.max(axis=1))
+    if len(keys) and len(extra):
+        at = np.minimum(np.searchsorted(keys, extra), len(keys) - 1)
+        extra = extra[keys[at] != extra]
+    keys = np.concatenate([keys, extra])
+    a, b = keys // S, keys % S
+    swap = stype[a] > stype[b]
+    a, b = np.where(swap, b, a), np.where(swap, a, b)
+    order = np.lexsort((b, a, stype[b], stype[a]))
+    return np.stack([a[order], b[order]], axis=1).astype(np.int32).reshape(-1, 2)
 
 
 def pair_types(shapes: list, pairs: np.ndarray) -> dict:
-    """{(ShapeType a, ShapeType b): count} of the candidate pairs."""
+    """{(ShapeType a, ShapeType b): count} of the candidate pairs ``pairs`` (P, 2), in the order
+    each pair type first appears."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    if len(pairs) == 0:
+        return {}
+    stype = np.array([int(s.type) for s in shapes], dtype=np.int64)
+    n = int(stype.max()) + 1
+    code = stype[pairs[:, 0]] * n + stype[pairs[:, 1]]
+    counts = np.bincount(code, minlength=n * n)
+    first = sorted((int(np.argmax(code == c)), int(counts[c])) for c in np.flatnonzero(counts))
     out: dict = {}
-    for i, j in pairs:
-        key = (shapes[i].type, shapes[j].type)
-        out[key] = out.get(key, 0) + 1
+    for f, c in first:
+        i, j = pairs[f]
+        out[(shapes[i].type, shapes[j].type)] = c
     return out
