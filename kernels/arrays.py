@@ -137,7 +137,7 @@ vec5 = wp.types.vector(length=5, dtype=float)
 class TreeArrays:
     """Joint-space tree of the reduced solver (warpphys/tree.py). Shared (topology) arrays have
     no W; per-world parameters lead with W. B bodies, NJ joints, NV dofs, NU actuators, NL limit
-    rows, NF friction-loss rows."""
+    rows, NF friction-loss rows, NT fixed tendons."""
 
     body_parent: wp.array(dtype=int)  # (B,) -1: the world
     body_pos: wp.array(dtype=wp.vec3)  # (B,) body frame in the parent frame at qpos0 [m]
@@ -169,7 +169,8 @@ class TreeArrays:
     limit_invweight: wp.array(dtype=float)  # (NL,) MuJoCo's dof_invweight0 (its diagApprox)
     refsafe: float  # solref timeconst floor in steps (MuJoCo's refsafe: 2; 0 when disabled)
     friction_dof: wp.array(dtype=int)  # (NF,)
-    act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide
+    act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide (-1: tendon transmission)
+    act_tendon: wp.array(dtype=int)  # (NU,) tendon of a tendon transmission (-1: joint transmission)
     act_gear: wp.array(dtype=float)  # (NU,)
     act_gain: wp.array2d(dtype=float)  # (W, NU) force = gain ctrl + bias . (1, length, velocity)
     act_bias: wp.array2d(dtype=wp.vec3)  # (W, NU)
@@ -177,6 +178,31 @@ class TreeArrays:
     act_ctrl_hi: wp.array(dtype=float)
     act_force_lo: wp.array(dtype=float)  # (NU,) force clamp [N or N m]
     act_force_hi: wp.array(dtype=float)
+    # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
+    # (MuJoCo's raw qpos), velocity J . qd with the constant Jacobian J (NT, NV). Each tendon's
+    # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).
+    ten_dof_start: wp.array(dtype=int)  # (NT,)
+    ten_dof_count: wp.array(dtype=int)  # (NT,)
+    ten_dof: wp.array(dtype=int)  # (NTD,)
+    ten_dof_coef: wp.array(dtype=float)  # (NTD,) [m/rad or m/m: tendon length per coordinate]
+    ten_jac: wp.array2d(dtype=float)  # (NT, NV) the same coefficients, dense
+    ten_stiffness: wp.array2d(dtype=float)  # (W, NT) spring outside ten_lengthspring [N/m]
+    ten_lengthspring: wp.array(dtype=wp.vec2)  # (NT,) spring dead band (lower, upper) [m]
+    ten_damping: wp.array2d(dtype=float)  # (W, NT) [N s/m]
+    ten_armature: wp.array2d(dtype=float)  # (W, NT) inertia added as J^T a J [kg]
+    ten_frictionloss: wp.array2d(dtype=float)  # (W, NT) [N]
+    # Tendon limit rows (NTL,) and friction-loss rows (NTF,), after the dof friction rows.
+    tlimit_ten: wp.array(dtype=int)  # (NTL,)
+    tlimit_lower: wp.array(dtype=float)  # (NTL,) tendon length range [m]
+    tlimit_upper: wp.array(dtype=float)
+    tlimit_margin: wp.array(dtype=float)  # (NTL,) [m]
+    tlimit_solref: wp.array(dtype=wp.vec2)  # (NTL,)
+    tlimit_solimp: wp.array(dtype=vec5)  # (NTL,)
+    tlimit_invweight: wp.array(dtype=float)  # (NTL,) MuJoCo's tendon_invweight0 (its diagApprox)
+    tfriction_ten: wp.array(dtype=int)  # (NTF,)
+    tfriction_solref: wp.array(dtype=wp.vec2)  # (NTF,) MJCF solreffriction of the tendon
+    tfriction_solimp: wp.array(dtype=vec5)  # (NTF,) MJCF solimpfriction
+    tfriction_invweight: wp.array(dtype=float)  # (NTF,) tendon_invweight0
 
 
 @wp.struct
@@ -205,3 +231,5 @@ class TreeScratch:
     stiff: wp.array2d(dtype=float)  # (W, NV) implicit stiffness of the step (dt^2 K goes into mass)
     jac: wp.array3d(dtype=float)  # (W, NR, NV) joint-space Jacobian of each constraint row
     minv_jt: wp.array3d(dtype=float)  # (W, NR + 1, NV) M^-1 J^T; the last slot is a work vector
+    ten_length: wp.array2d(dtype=float)  # (W, NT) tendon length at the step start (after the last
+    ten_velocity: wp.array2d(dtype=float)  # step: of the final state) [m], [m/s]

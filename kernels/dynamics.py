@@ -70,9 +70,55 @@ def body_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, b: int, com: 
 
 
 @wp.func
+def tendon_state(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), v: wp.array2d(dtype=float),
+                 world: int):
+    """Fixed tendon lengths L = sum_k coef_k q_k (raw coordinates, as MuJoCo's ten_length) and
+    velocities J . v into ts.ten_length / ts.ten_velocity."""
+    for i in range(t.ten_dof_start.shape[0]):
+        length = float(0.0)
+        vel = float(0.0)
+        start = t.ten_dof_start[i]
+        for k in range(start, start + t.ten_dof_count[i]):
+            d = t.ten_dof[k]
+            coef = t.ten_dof_coef[k]
+            length += coef * q[world, t.jnt_qadr[t.dof_jnt[d]]]
+            vel += coef * v[world, d]
+        ts.ten_length[world, i] = length
+        ts.ten_velocity[world, i] = vel
+
+
+@wp.func
+def tendon_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, i: int, f: float):
+    """ts.qfrc += J_i^T f for a force f [N] along tendon i."""
+    start = t.ten_dof_start[i]
+    for k in range(start, start + t.ten_dof_count[i]):
+        d = t.ten_dof[k]
+        ts.qfrc[world, d] = ts.qfrc[world, d] + t.ten_dof_coef[k] * f
+
+
+@wp.func
+def tendon_mass_add(t: TreeArrays, ts: TreeScratch, world: int, i: int, scale: float):
+    """ts.mass += scale J_i^T J_i on the tree's ancestor pattern only (entries (a, b), b an
+    ancestor of a or a itself): the tree-sparse factor stays exact, and entries coupling dofs
+    of different branches are dropped, which is what MuJoCo does with a tendon's armature and
+    implicit damping (its M keeps the same pattern; checked against mj_step in
+    tests/test_tendons.py)."""
+    start = t.ten_dof_start[i]
+    for k in range(start, start + t.ten_dof_count[i]):
+        a = t.ten_dof[k]
+        ca = scale * t.ten_dof_coef[k]
+        b = a
+        while b >= 0:
+            jb = t.ten_jac[i, b]
+            if jb != 0.0:
+                ts.mass[world, a, b] = ts.mass[world, a, b] + ca * jb
+            b = t.dof_parent[b]
+
+
+@wp.func
 def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
                    com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
-                   has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float):
+                   has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool):
     """Passive springs and dampers, actuators, Control.dof_f and Control.body_f into ts.qfrc;
     the implicit terms into the diagonal of ts.mass:
 
@@ -81,7 +127,14 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
     where K_d (joint stiffness plus actuator position gain) is taken implicitly only on dofs
     whose explicit step would be near its stability limit, dt^2 K_d >= stiff_ratio * M_dd
     (omega dt >= 1 for stiff_ratio = 1); elsewhere the step is MuJoCo's (explicit springs).
-    ts.stiff keeps dt^2 K_d for the -dt K u term of the velocity update."""
+    ts.stiff keeps dt^2 K_d for the -dt K u term of the velocity update.
+
+    Fixed tendons (ts.ten_length / ten_velocity filled by tendon_state): the spring
+    -k (L - clamp(L, lower, upper)) and damper -b v act along J; the armature adds a J^T J and,
+    with actuator_damping_implicit (implicitfast), the damper dt b J^T J and a tendon
+    actuator's velocity gain -dt gear^2 bias_2 J^T J, all on the tree pattern
+    (tendon_mass_add). MuJoCo's Euler keeps tendon damping explicit, and neither integrator
+    takes tendon springs or tendon actuator position gains implicitly: nor does this one."""
     for d in range(nv):
         j = t.dof_jnt[d]
         jt = t.jnt_type[j]
@@ -94,9 +147,40 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
         ts.qfrc[world, d] = f
         ts.stiff[world, d] = k
         ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d] + dt * t.dof_damping[world, d]
+    if has_tendons:
+        for i in range(t.ten_dof_start.shape[0]):
+            length = ts.ten_length[world, i]
+            spring = t.ten_lengthspring[i]
+            x = float(0.0)
+            if length > spring[1]:
+                x = length - spring[1]
+            elif length < spring[0]:
+                x = length - spring[0]
+            b = t.ten_damping[world, i]
+            f = -t.ten_stiffness[world, i] * x - b * ts.ten_velocity[world, i]
+            if f != 0.0:
+                tendon_force_to_dofs(t, ts, world, i, f)
+            scale = t.ten_armature[world, i]
+            if actuator_damping_implicit:
+                scale = scale + dt * b
+            if scale != 0.0:
+                tendon_mass_add(t, ts, world, i, scale)
     if has_actuators:
         for a in range(t.act_dof.shape[0]):
             d = t.act_dof[a]
+            if has_tendons:
+                te = t.act_tendon[a]
+                if te >= 0:
+                    gear = t.act_gear[a]
+                    ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
+                    bias = t.act_bias[world, a]
+                    force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * gear * ts.ten_length[world, te] \
+                        + bias[2] * gear * ts.ten_velocity[world, te]
+                    clamped = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
+                    tendon_force_to_dofs(t, ts, world, te, gear * clamped)
+                    if clamped == force and actuator_damping_implicit and bias[2] != 0.0:
+                        tendon_mass_add(t, ts, world, te, -dt * gear * gear * bias[2])
+                    continue
             gear = t.act_gear[a]
             ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
             length = gear * q[world, t.jnt_qadr[t.dof_jnt[d]]]

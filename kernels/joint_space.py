@@ -8,7 +8,8 @@ the maximal-coordinate sweeps use, with K_r = J_r Y_r:
 
 Rows, in sweep order: joint limits (one per limited hinge / slide, on the nearer bound,
 speculative inside the range like the maximal limit rows), dof friction loss (|lambda| <=
-frictionloss dt), then the contacts of the narrow phase (normal, two friction rows; their
+frictionloss dt), fixed tendon limits and tendon friction loss (the same rows with J = +-J_ten),
+then the contacts of the narrow phase (normal, two friction rows; their
 body-space Jacobians are mapped through the tree: a body's COM velocity is
 sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
 """
@@ -168,6 +169,66 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
                 r.lo = -bound
                 r.hi = bound
             s.rows[world, row] = r
+
+
+@wp.func
+def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv: int, dt: float, row0: int):
+    """Tendon limit rows (row0 .. row0 + NTL - 1) and tendon friction-loss rows (the NTF after
+    them), with J = +-J_ten: the joint limit and dof friction rows of prepare_tree_rows on the
+    tendon length (ts.ten_length / ten_velocity of the step start), with the tendon's solref /
+    solimp / margin and MuJoCo's diagApprox tendon_invweight0."""
+    ntl = t.tlimit_ten.shape[0]
+    for i in range(ntl):
+        row = row0 + i
+        te = t.tlimit_ten[i]
+        length = ts.ten_length[world, te]
+        lower = t.tlimit_lower[i]
+        upper = t.tlimit_upper[i]
+        sign = 1.0
+        gap = length - lower
+        if upper - length < length - lower:
+            sign = -1.0
+            gap = upper - length
+        r = inert_row()
+        k = float(0.0)
+        if gap < t.tlimit_margin[i]:
+            for d in range(nv):
+                ts.jac[world, row, d] = sign * t.ten_jac[te, d]
+            k = finish_row(t, ts, world, row, nv)
+        if k > 1.0e-12:
+            jv0 = sign * ts.ten_velocity[world, te]
+            aref, reg = soft_reference(t.tlimit_solref[i], t.tlimit_solimp[i], gap - t.tlimit_margin[i], jv0,
+                                       t.tlimit_invweight[i], dt, t.refsafe)
+            r.inv_k = 1.0 / (k + reg)
+            r.imp_scale = reg / (k + reg)
+            r.target = jv0 + dt * aref
+            r.target_relax = r.target
+            r.hi = BIG
+        else:
+            s.lam[world, row] = 0.0
+        s.rows[world, row] = r
+    for i in range(t.tfriction_ten.shape[0]):
+        row = row0 + ntl + i
+        te = t.tfriction_ten[i]
+        for d in range(nv):
+            ts.jac[world, row, d] = t.ten_jac[te, d]
+        k = finish_row(t, ts, world, row, nv)
+        r = inert_row()
+        if k > 1.0e-12:
+            # MuJoCo's friction loss is a soft row too: violation 0, so aref = -b v and R from
+            # solimp's d(0) (solreffriction / solimpfriction). Measured against mj_step over 300
+            # steps of tests/test_tendons.py's arm: a hard row leaves 4.7e-4 rad, this one 2.6e-6.
+            jv0 = ts.ten_velocity[world, te]
+            aref, reg = soft_reference(t.tfriction_solref[i], t.tfriction_solimp[i], 0.0, jv0,
+                                       t.tfriction_invweight[i], dt, t.refsafe)
+            bound = t.ten_frictionloss[world, te] * dt
+            r.inv_k = 1.0 / (k + reg)
+            r.imp_scale = reg / (k + reg)
+            r.target = jv0 + dt * aref
+            r.target_relax = r.target
+            r.lo = -bound
+            r.hi = bound
+        s.rows[world, row] = r
 
 
 @wp.func

@@ -4,11 +4,12 @@ Stages per step, all in one launch:
 
     forward kinematics (joint_q -> body frames) -> tree motion (cdof, velocities, bias
     accelerations) -> contacts (the maximal solver's broad and narrow phase, unchanged, on the
-    FK poses) -> mass matrix and bias forces -> passive, actuator and applied forces with the
-    implicit terms -> L^T D L factor -> free-motion velocity -> joint-space rows (limits,
-    friction loss, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel
-    sweeps -> integrate joint_q on the joint manifolds -> (last step) forward kinematics of the
-    result into body_q / body_qd
+    FK poses) -> mass matrix and bias forces -> fixed tendon lengths and velocities ->
+    passive, tendon, actuator and applied forces with the implicit terms -> L^T D L factor ->
+    free-motion velocity -> joint-space rows (limits, friction loss, fixed tendon limits and
+    friction, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel sweeps
+    -> integrate joint_q on the joint manifolds -> (last step) forward kinematics of the result
+    into body_q / body_qd (and the tendon state)
 
 The velocity update is semi-implicit Euler in joint space with the implicit terms of
 dynamics.applied_forces:  (M + A) (u' - u) = dt (f - K_dt u) + J^T lambda,  where A holds
@@ -23,9 +24,10 @@ from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import BROAD_SAP, FLAG_NONFINITE
 from .contacts import begin_contacts, finish_contacts, store_contacts
-from .dynamics import applied_forces, factor_mass, mass_and_bias, solve_mass
+from .dynamics import applied_forces, factor_mass, mass_and_bias, solve_mass, tendon_state
 from .integrate import load_body
-from .joint_space import integrate_joints, map_contact_rows, prepare_tree_rows, tree_sweep, tree_warm_start
+from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows, tree_sweep,
+                          tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
 from .narrow_phase import PAIR_FUNCS
 
@@ -33,14 +35,16 @@ from .narrow_phase import PAIR_FUNCS
 @functools.cache
 def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_planes: bool = False,
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
-                        has_actuators: bool = False, actuator_damping_implicit: bool = False):
+                        has_actuators: bool = False, actuator_damping_implicit: bool = False,
+                        has_tendons: bool = False, has_tendon_rows: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
-    exist and actuator damping is implicit (MJCF implicitfast)."""
+    exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
+    tendons (passive forces, armature, tendon actuators) and tendon limit / friction rows."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
-    has_rows = has_contacts or has_limits or has_friction
+    has_rows = has_contacts or has_limits or has_friction or has_tendon_rows
 
     @wp.kernel(enable_backward=False, module="unique")
     def step(
@@ -70,7 +74,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         world = wp.tid() + world_offset
         body_count = body_q_out.shape[1]
         nv = qd_in.shape[1]
-        nr = t.limit_jnt.shape[0] + t.friction_dof.shape[0]
+        tendon_row0 = t.limit_jnt.shape[0] + t.friction_dof.shape[0]
         gravity = m.gravity[world]
         # Copy the state once, then work in place: state_in may alias state_out.
         for k in range(q_in.shape[1]):
@@ -109,8 +113,10 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 finish_contacts(m, s, world, body_count, False)
 
             mass_and_bias(t, ts, world, body_count, nv)
+            if wp.static(has_tendons):
+                tendon_state(t, ts, q_out, ts.u, world)
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
-                           wp.static(actuator_damping_implicit), stiff_ratio)
+                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons))
             factor_mass(t, ts, world, nv)
             # Free motion: u += (M + A)^-1 dt (f - dt K u), in the work slot after the rows.
             slot = ts.minv_jt.shape[1] - 1
@@ -124,6 +130,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 if wp.static(has_limits or has_friction):
                     prepare_tree_rows(t, s, ts, q_out, qd_out, world, nv, dt, wp.static(has_limits),
                                       wp.static(has_friction))
+                if wp.static(has_tendon_rows):
+                    prepare_tendon_rows(t, s, ts, world, nv, dt, tendon_row0)
                 if wp.static(has_contacts):
                     map_contact_rows(t, s, ts, world, nv)
                 tree_warm_start(s, ts, world, nv, warm_start_factor)
@@ -139,17 +147,21 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         # Body frames and velocities of the final state (the npz contract and user reads).
         forward_kinematics(t, ts, q_out, body_q_out, world)
         tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity)
+        if wp.static(has_tendons):
+            tendon_state(t, ts, q_out, qd_out, world)
 
     stages = ["forward kinematics", "tree motion"]
     if has_contacts:
         stages += ["aabbs"] + (["plane pairs"] if has_planes else []) + (
             ["sweep and prune" if use_sap else "all pairs"] if has_bounded else []) + ["narrow phase"]
-    stages += ["mass matrix and bias", "applied forces" + (" and actuators" if has_actuators else ""),
-               "factor", "free motion"]
+    stages += ["mass matrix and bias"] + (["tendon lengths and velocities"] if has_tendons else []) + [
+        "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else ""),
+        "factor", "free motion"]
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
+            ["tendon limit and friction rows"] if has_tendon_rows else []) + (
             ["contact rows in joint space"] if has_contacts else []) + ["warm start", "gauss-seidel sweeps"]
-    stages += ["integrate joints", "forward kinematics (final)"]
+    stages += ["integrate joints", "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else [])
     step.stages = tuple(stages)
     step.pair_routines = tuple(f.key for f in contact_funcs)
     return step

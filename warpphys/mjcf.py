@@ -172,8 +172,12 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     OBJ = mujoco.mjtObj
     check_option_flags(m, source)  # a flag warpphys cannot honour raises here, first
     unsupported: list[str] = []
-    if m.ntendon:
-        unsupported.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
+    # Fixed tendons (every wrap a joint) run in the reduced solver; spatial ones nowhere yet.
+    joint_wrap = m.wrap_type == mujoco.mjtWrap.mjWRAP_JOINT
+    spatial = [_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)
+               if not joint_wrap[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]].all()]
+    if spatial:
+        unsupported.append("spatial tendons: " + ", ".join(spatial) + " (fixed tendons are supported)")
     if m.neq and not _flag_off(m, "EQUALITY", "CONSTRAINT"):
         unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
     if getattr(m, "nflex", 0):
@@ -186,6 +190,8 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     maximal: list[str] = []
     if m.nu:
         maximal.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
+    if m.ntendon:
+        maximal.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
     multi = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_jntnum[i] > 1]
     if multi:
         maximal.append("bodies with more than one joint: " + ", ".join(multi))

@@ -35,12 +35,12 @@ class ReducedSolver(Solver):
         nl, nf = tree.limit_rows, tree.friction_rows
         self.kernel = make_reduced_kernel(f.contact_types, int(self.broad_phase), f.has_plane_pairs,
                                           f.has_bounded_pairs, nl > 0, nf > 0, tree.nu > 0,
-                                          tree.implicit_actuator_damping)
+                                          tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0)
         has_contacts = len(f.contact_types) > 0
         C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
         Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
         self.contact_capacity, self.pair_capacity = C, Q
-        self.row_count = nl + nf
+        self.row_count = tree.row_count
         self.arrays = model.arrays
         self.scratch = allocate_scratch(model, C, Q, self.row_count, False)
         W, B, NV = model.world_count, model.body_count, tree.nv
@@ -60,6 +60,8 @@ class ReducedSolver(Solver):
         ts.stiff = z((W, NV), float)
         ts.jac = z((W, NR, NV), float)
         ts.minv_jt = z((W, NR + 1, NV), float)
+        ts.ten_length = z((W, tree.nt), float)
+        ts.ten_velocity = z((W, tree.nt), float)
         self.tree_scratch = ts
         self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
         self._setup_threads()
@@ -93,6 +95,14 @@ class ReducedSolver(Solver):
                               self.scratch, self.tree_scratch, state.joint_q, state.joint_qd, state.joint_q,
                               state.joint_qd, state.body_q, state.body_qd, 1.0, 0, 1.0, 1.0, wp.vec3(0.0),
                               wp.vec3(0.0), float(c.contact_margin), int(self.model.sap_axis), 1.0, 0, int(offset)])
+
+    def tendons(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+        """Fixed tendon lengths [m] and velocities [m/s] of ``state``, each (W, NT) in MuJoCo's
+        tendon order (``model.tree.tendon_names``): computed on the device from
+        ``state.joint_q`` / ``joint_qd`` (runs ``forward``, so body_q / body_qd are refreshed)."""
+        self.forward(state)
+        ts = self.tree_scratch
+        return ts.ten_length.numpy(), ts.ten_velocity.numpy()
 
     def _zero_control(self) -> Control:
         ctrl = self.__dict__.get("_zero_ctrl")

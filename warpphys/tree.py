@@ -8,7 +8,9 @@ converts. Hinge and slide coordinates are MuJoCo's raw ``qpos`` (the joint rotat
 qpos - qpos0, as in MuJoCo).
 
 Shapes: B bodies (MuJoCo bodies 1..nbody-1), NJ joints, NV dofs, NU actuators, NL limit rows,
-NF friction-loss rows; W worlds for the per-world parameters.
+NF friction-loss rows, NT fixed tendons (NTL limit and NTF friction-loss rows); W worlds for the
+per-world parameters. A fixed tendon's length is sum_k coef_k qpos_k over its joints (MuJoCo's
+ten_length: the raw qpos, not qpos - qpos0).
 """
 
 from __future__ import annotations
@@ -69,6 +71,10 @@ class Tree:
     dof_parent: np.ndarray  # (NV,) parent dof (-1: none), MuJoCo dof_parentid
     limit_joint: np.ndarray  # (NL,) joint index of each limit row
     friction_dof: np.ndarray  # (NF,) dof of each friction-loss row
+    tendon_names: list  # (NT,) MuJoCo tendon names (all fixed)
+    tendon_jac: np.ndarray  # (NT, NV) constant fixed-tendon Jacobian (length = tendon_jac @ qpos)
+    tendon_limit: np.ndarray  # (NTL,) tendon of each tendon limit row
+    tendon_friction: np.ndarray  # (NTF,) tendon of each tendon friction-loss row
     q0: np.ndarray  # (nq,) initial joint_q (keyframe 0 or qpos0)
     qd0: np.ndarray  # (nv,) initial joint_qd
     integrator: str  # what the reduced solver does for the MJCF <option integrator>
@@ -85,11 +91,27 @@ class Tree:
     def friction_rows(self) -> int:
         return int(self.friction_dof.shape[0])
 
+    @property
+    def nt(self) -> int:
+        return len(self.tendon_names)
+
+    @property
+    def tendon_rows(self) -> int:
+        """Tendon limit plus tendon friction-loss rows."""
+        return int(self.tendon_limit.shape[0] + self.tendon_friction.shape[0])
+
+    @property
+    def row_count(self) -> int:
+        """Joint-space rows before the contact rows: joint limits, dof friction, tendon limits,
+        tendon friction."""
+        return self.limit_rows + self.friction_rows + self.tendon_rows
+
 
 def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
-    for what the reduced solver does not support (ball-joint cone limits, non-joint actuator
-    transmissions, actuator dynamics, non-affine gains and biases)."""
+    for what the reduced solver does not support (ball-joint cone limits, spatial tendons,
+    polynomial or plastic tendon springs, transmissions other than a joint or a fixed tendon,
+    actuator dynamics, non-affine gains and biases, actuator-inherited damping / armature)."""
     import mujoco
 
     OBJ = mujoco.mjtObj
@@ -110,16 +132,43 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
     if grav:
         problems.append("gravcomp: " + ", ".join(grav))
-    act_dof = np.zeros(NU, np.int32)
+    NT = int(m.ntendon)
+    # Tendons: fixed ones (every wrap a joint, MuJoCo's mjWRAP_JOINT) are simulated; spatial
+    # ones (sites, geom wrapping, pulleys) are refused by name.
+    spatial = [name(OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(NT)
+               if np.any(m.wrap_type[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]] != int(mujoco.mjtWrap.mjWRAP_JOINT))]
+    if spatial:
+        problems.append("spatial tendons (sites and wrapping are not simulated; fixed tendons are): "
+                        + ", ".join(spatial))
+    for i in range(NT):
+        tn = name(OBJ.mjOBJ_TENDON, i, f"#{i}")
+        if np.any(m.tendon_stiffnesspoly[i] != 0) or np.any(m.tendon_dampingpoly[i] != 0):
+            problems.append(f"tendon {tn!r}: polynomial stiffness or damping {m.tendon_stiffnesspoly[i].tolist()},"
+                            f" {m.tendon_dampingpoly[i].tolist()} (supported: linear, the first coefficient)")
+        if m.tendon_plasticadr[i] >= 0:
+            problems.append(f"tendon {tn!r}: springyield {float(m.tendon_springyield[i])} (plastic springs are"
+                            " not simulated)")
+        if m.tendon_actfrclimited[i]:
+            problems.append(f"tendon {tn!r}: actuatorfrcrange {m.tendon_actfrcrange[i].tolist()} (supported:"
+                            " per-actuator forcerange)")
+    act_dof = np.full(NU, -1, np.int32)
+    act_tendon = np.full(NU, -1, np.int32)
     for a in range(NU):
         an = name(OBJ.mjOBJ_ACTUATOR, a, f"#{a}")
         trn = int(m.actuator_trntype[a])
         j = int(m.actuator_trnid[a, 0])
-        if trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
+        if m.actuator_damping[a] != 0 or m.actuator_armature[a] != 0 or np.any(m.actuator_dampingpoly[a] != 0):
+            problems.append(f"actuator {an!r}: damping {float(m.actuator_damping[a])} / armature"
+                            f" {float(m.actuator_armature[a])} (actuator-inherited damping and armature are not"
+                            " simulated: put them on the joint or tendon)")
+        if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+            act_tendon[a] = j
+        elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
             problems.append(f"actuator {an!r}: transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or"
-                            " slide joint)")
+                            " slide joint, a fixed tendon)")
             continue
-        act_dof[a] = int(m.jnt_dofadr[j])
+        else:
+            act_dof[a] = int(m.jnt_dofadr[j])
         if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
             problems.append(f"actuator {an!r}: dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name}"
                             " (supported: none; filter and integrator dynamics are not simulated)")
@@ -130,17 +179,19 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             problems.append(f"actuator {an!r}: biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name}"
                             " (supported: none, affine)")
         if np.any(m.actuator_gear[a, 1:] != 0):
-            problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint transmission"
-                            " uses gear[0] only)")
+            problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
+                            " transmission uses gear[0] only)")
     if problems:
         raise SceneError(f"{source}: not supported by the reduced solver: " + "; ".join(problems))
 
     integ = int(m.opt.integrator)
     IT = mujoco.mjtIntegrator
     if integ == int(IT.mjINT_EULER):
-        integrator, act_implicit = "euler (semi-implicit, joint damping implicit as in MuJoCo)", False
+        integrator, act_implicit = ("euler (semi-implicit, joint damping implicit as in MuJoCo; tendon and actuator damping"
+                                    " explicit, as MuJoCo's Euler)"), False
     elif integ == int(IT.mjINT_IMPLICITFAST):
-        integrator, act_implicit = "implicitfast (joint and actuator damping implicit)", True
+        integrator, act_implicit = ("implicitfast (joint, tendon and actuator damping implicit; a tendon's J^T b J kept on"
+                                    " the mass matrix's tree pattern, as MuJoCo)"), True
     elif integ == int(IT.mjINT_IMPLICIT):
         integrator, act_implicit = ("implicit converted to implicitfast (joint and actuator damping implicit;"
                                     " the Coriolis derivatives are left out)"), True
@@ -169,6 +220,10 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
     friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0
                              and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
+    tlimit_ten = np.array([i for i in range(NT) if m.tendon_limited[i]
+                           and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
+    tfriction_ten = np.array([i for i in range(NT) if m.tendon_frictionloss[i] > 0
+                              and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
     damping = np.zeros(NV) if off(DB.mjDSBL_DAMPER) else m.dof_damping
     stiffness = np.zeros(NJ) if off(DB.mjDSBL_SPRING) else m.jnt_stiffness
     actuation = not off(DB.mjDSBL_ACTUATION)
@@ -217,6 +272,43 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.limit_invweight = shared(m.dof_invweight0[m.jnt_dofadr[limit_joint]].astype(np.float32), float)
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
+    t.act_tendon = shared(act_tendon, int)
+    # Fixed tendons: J[i, dof] = sum of the coefficients of the tendon's joints at that dof (a
+    # hinge or slide joint has one dof; MuJoCo's compiler accepts only those in a fixed tendon).
+    ten_jac = np.zeros((NT, NV))
+    for i in range(NT):
+        for w in range(int(m.tendon_adr[i]), int(m.tendon_adr[i] + m.tendon_num[i])):
+            if int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT):
+                ten_jac[i, int(m.jnt_dofadr[int(m.wrap_objid[w])])] += float(m.wrap_prm[w])
+    ten_dof_start, ten_dof_count, ten_dof, ten_dof_coef = [], [], [], []
+    for i in range(NT):
+        nz = np.flatnonzero(ten_jac[i])
+        ten_dof_start.append(len(ten_dof))
+        ten_dof_count.append(len(nz))
+        ten_dof.extend(nz.tolist())
+        ten_dof_coef.extend(ten_jac[i, nz].tolist())
+    t.ten_dof_start = shared(np.array(ten_dof_start, np.int32), int)
+    t.ten_dof_count = shared(np.array(ten_dof_count, np.int32), int)
+    t.ten_dof = shared(np.array(ten_dof, np.int32), int)
+    t.ten_dof_coef = shared(np.array(ten_dof_coef, np.float32), float)
+    t.ten_jac = shared(ten_jac.astype(np.float32).reshape(NT, NV), float)
+    t.ten_stiffness = per_world((np.zeros(NT) if off(DB.mjDSBL_SPRING) else m.tendon_stiffness).astype(np.float32),
+                                float)
+    t.ten_lengthspring = shared(m.tendon_lengthspring.astype(np.float32).reshape(-1, 2), wp.vec2)
+    t.ten_damping = per_world((np.zeros(NT) if off(DB.mjDSBL_DAMPER) else m.tendon_damping).astype(np.float32), float)
+    t.ten_armature = per_world(m.tendon_armature.astype(np.float32), float)
+    t.ten_frictionloss = per_world(m.tendon_frictionloss.astype(np.float32), float)
+    t.tlimit_ten = shared(tlimit_ten, int)
+    t.tlimit_lower = shared(m.tendon_range[tlimit_ten, 0].astype(np.float32), float)
+    t.tlimit_upper = shared(m.tendon_range[tlimit_ten, 1].astype(np.float32), float)
+    t.tlimit_margin = shared(m.tendon_margin[tlimit_ten].astype(np.float32), float)
+    t.tlimit_solref = shared(m.tendon_solref_lim[tlimit_ten].astype(np.float32).reshape(-1, 2), wp.vec2)
+    t.tlimit_solimp = shared(m.tendon_solimp_lim[tlimit_ten].astype(np.float32).reshape(-1, 5), vec5)
+    t.tlimit_invweight = shared(m.tendon_invweight0[tlimit_ten].astype(np.float32), float)
+    t.tfriction_ten = shared(tfriction_ten, int)
+    t.tfriction_solref = shared(m.tendon_solref_fri[tfriction_ten].astype(np.float32).reshape(-1, 2), wp.vec2)
+    t.tfriction_solimp = shared(m.tendon_solimp_fri[tfriction_ten].astype(np.float32).reshape(-1, 5), vec5)
+    t.tfriction_invweight = shared(m.tendon_invweight0[tfriction_ten].astype(np.float32), float)
     t.act_gear = shared(m.actuator_gear[:, 0].astype(np.float32), float)
     t.act_gain = per_world(m.actuator_gainprm[:, 0].astype(np.float32) * actuation, float)
     bias = np.where((m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_AFFINE))[:, None] & actuation,
@@ -242,6 +334,8 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         actuator_names=[name(OBJ.mjOBJ_ACTUATOR, a, f"actuator{a}") for a in range(NU)],
         dof_body=(m.dof_bodyid - 1).astype(np.int32), dof_parent=m.dof_parentid.astype(np.int32),
         limit_joint=limit_joint, friction_dof=friction_dof,
+        tendon_names=[name(OBJ.mjOBJ_TENDON, i, f"tendon{i}") for i in range(NT)], tendon_jac=ten_jac,
+        tendon_limit=tlimit_ten, tendon_friction=tfriction_ten,
         q0=qpos_to_joint_q(m, d.qpos.copy()), qd0=d.qvel.copy(), integrator=integrator,
         implicit_actuator_damping=act_implicit, ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t)
