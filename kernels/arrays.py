@@ -67,6 +67,7 @@ class ModelArrays:
     pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
+    pair_mu: wp.array(dtype=float)  # (P,) Coulomb coefficient of the pair's contacts
     plane_pairs: wp.array(dtype=int)  # candidate pairs with a plane and a routine (pair ids)
     bounded_pairs: wp.array(dtype=int)  # the other candidate pairs with a routine (all-pairs list)
     pair_lookup: wp.array(dtype=int)  # (S * S,) pair id of shapes (i, j), either order; -1: none

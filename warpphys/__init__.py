@@ -3,10 +3,10 @@
 from .builder import Builder
 from .errors import SceneError, SimulationError, WarpphysError
 from .solver import Solver, SolverConfig
-from .types import BroadPhase, Control, JointType, Model, ShapeType, SolverType, State
+from .types import BroadPhase, Control, FrictionCombine, JointType, Model, ShapeType, SolverType, State
 
 __all__ = [
-    "BroadPhase", "Builder", "Control", "JointType", "Model", "SceneError", "SimulationError", "Solver",
+    "BroadPhase", "Builder", "Control", "FrictionCombine", "JointType", "Model", "SceneError", "SimulationError", "Solver",
     "ShapeType", "SolverConfig", "SolverType", "State", "WarpphysError", "load_mjcf", "load_usd",
 ]
 

@@ -16,7 +16,7 @@ from .kernels.arrays import ModelArrays
 from .kernels.narrow_phase import PAIR_SLOTS
 from .hull import convex_hull
 from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups, shape_radius
-from .types import Features, JointType, Model, ShapeType, check_inertia
+from .types import Features, FrictionCombine, JointType, Model, ShapeType, check_inertia
 
 
 def _vec(value, n: int, what: str) -> np.ndarray:
@@ -124,6 +124,9 @@ class Builder:
         # (parent, child) body links the maximal joints do not represent (MJCF bodies with
         # several joints): used for parent-child contact filtering only.
         self.tree_links: list = []
+        # A pair's Coulomb coefficient from its shapes' (FrictionCombine), and explicit ones.
+        self.friction_combine = FrictionCombine.GEOMETRIC_MEAN
+        self.pair_friction: dict = {}
         self.maximal_unsupported: list = []
 
     # -- bodies ----------------------------------------------------------------------------
@@ -300,9 +303,15 @@ class Builder:
         """Never collide the shapes of these two bodies (-1: the world)."""
         self.exclusions.add(frozenset((int(body_a), int(body_b))))
 
-    def add_contact_pair(self, shape_a: int, shape_b: int) -> None:
-        """Always test these two shapes, whatever the filters say (MuJoCo <pair>)."""
+    def add_contact_pair(self, shape_a: int, shape_b: int, friction: float | None = None) -> None:
+        """Always test these two shapes, whatever the filters say (MuJoCo <pair>); ``friction``
+        overrides the pair's Coulomb coefficient (else ``friction_combine`` of the two)."""
         self.contact_pairs.append((int(shape_a), int(shape_b)))
+        if friction is not None:
+            if not (np.isfinite(friction) and friction >= 0.0):
+                raise SceneError(f"contact pair ({shape_a}, {shape_b}): friction must be finite and >= 0,"
+                                 f" got {friction}")
+            self.pair_friction[frozenset((int(shape_a), int(shape_b)))] = float(friction)
 
     # -- finalize --------------------------------------------------------------------------
     def finalize(self, world_count: int = 1, device=None) -> Model:
@@ -465,6 +474,14 @@ class Builder:
         m.pair_a = shared(pairs[:, 0].astype(np.int32), int)
         m.pair_b = shared(pairs[:, 1].astype(np.int32), int)
         m.pair_kind = shared(pair_kind, int)
+        mu_s = np.array([x.friction for x in sh], np.float64).reshape(-1)
+        mu_a, mu_b = mu_s[pairs[:, 0]] if len(pairs) else mu_s[:0], mu_s[pairs[:, 1]] if len(pairs) else mu_s[:0]
+        pair_mu = np.maximum(mu_a, mu_b) if self.friction_combine == FrictionCombine.MAX else np.sqrt(mu_a * mu_b)
+        for key, mu in self.pair_friction.items():
+            i, j = sorted(key)
+            if pair_lookup[i * S + j] >= 0:
+                pair_mu[pair_lookup[i * S + j]] = mu
+        m.pair_mu = shared(pair_mu.astype(np.float32), float)
         m.plane_pairs = shared(plane_pairs, int)
         m.bounded_pairs = shared(bounded_pairs, int)
         m.pair_lookup = shared(pair_lookup, int)

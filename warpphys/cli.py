@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MJCF file (.xml), URDF (.urdf), USD stage (.usd, .usda, .usdc) or an embedded scene (chain5,"
                         " box_pile); omitted: chain5")
     r.add_argument("--strict", action="store_true",
-                   help="USD scenes: fail if the conformance report lists anything as ignored")
+                   help="MJCF and USD scenes: fail if the conformance report lists anything as ignored")
     r.add_argument("--worlds", type=_positive_int, default=1024, help="number of worlds N (1024)")
     r.add_argument("--steps", type=_positive_int, default=1000, help="steps S (1000)")
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("scene", nargs="?", default=None,
                    help="MJCF file, USD stage or embedded scene; omitted: chain5")
     i.add_argument("--strict", action="store_true",
-                   help="USD scenes: fail if the conformance report lists anything as ignored")
+                   help="MJCF and USD scenes: fail if the conformance report lists anything as ignored")
     return p
 
 
@@ -136,7 +136,7 @@ def _load(scene, world_count: int, device, strict: bool = False):
 
 
 def _load_with_report(scene, world_count: int, device, strict: bool = False):
-    """(name, model, report): report is the USD importer's ConformanceReport, None for MJCF."""
+    """(name, model, report): report is the importer's ConformanceReport (``model.report``)."""
     from .default_scene import EMBEDDED
     from .mjcf import load_mjcf
     from .usd import USD_SUFFIXES
@@ -144,7 +144,8 @@ def _load_with_report(scene, world_count: int, device, strict: bool = False):
     if scene is None:
         scene = "chain5"
     if scene in EMBEDDED and not os.path.exists(scene):
-        return f"<embedded {scene}>", load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True)[0], None
+        model = load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True, strict=strict)[0]
+        return f"<embedded {scene}>", model, model.report
     if scene.lower().endswith(USD_SUFFIXES):
         from .usd import load_usd
 
@@ -153,7 +154,8 @@ def _load_with_report(scene, world_count: int, device, strict: bool = False):
     if not scene.lower().endswith((".xml", ".urdf")):  # URDF: through MuJoCo's URDF compiler
         raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml), URDF (.urdf), USD"
                             f" ({', '.join(USD_SUFFIXES)}) or an embedded scene ({', '.join(EMBEDDED)})")
-    return scene, load_mjcf(scene, world_count, device, is_xml=False)[0], None
+    model = load_mjcf(scene, world_count, device, is_xml=False, strict=strict)[0]
+    return scene, model, model.report
 
 
 def inspect(args) -> str:
@@ -164,7 +166,15 @@ def inspect(args) -> str:
     from .kernels.constants import JOINT_BASE_ROWS
     from .types import JointType, SolverType
 
-    name, model, report = _load_with_report(args.scene, 1, "cpu", getattr(args, "strict", False))
+    from .errors import SceneError
+
+    try:
+        name, model, report = _load_with_report(args.scene, 1, "cpu", getattr(args, "strict", False))
+    except SceneError as e:
+        if getattr(e, "report", None) is not None:
+            # A refused MJCF model: what the loader made of each element, then the error line.
+            print("\n".join(e.report.lines()))
+        raise
     f = model.features
     lines = [f"scene {name}: {model.body_count} bodies, {model.joint_count} joints,"
              f" {len(model.shapes)} shapes, dt {model.timestep:g} s"]

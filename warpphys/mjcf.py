@@ -17,7 +17,7 @@ import numpy as np
 
 from .builder import Builder
 from .errors import SceneError
-from .types import JointType, ShapeType
+from .types import FrictionCombine, JointType, ShapeType
 
 
 def _name(m, objtype, i: int, fallback: str) -> str:
@@ -318,9 +318,13 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         warnings.warn(f"{source}: geoms of unsupported type skipped: " + ", ".join(skipped), stacklevel=3)
     for sig in m.exclude_signature:
         b.add_exclusion(int(sig >> 16) - 1, int(sig & 0xFFFF) - 1)
+    # MuJoCo's contact friction is the larger of the two geoms' (equal priorities), or the
+    # <pair>'s own.
+    b.friction_combine = FrictionCombine.MAX
     for p in range(m.npair):
         if m.pair_geom1[p] in shape_of_geom and m.pair_geom2[p] in shape_of_geom:
-            b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]])
+            b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]],
+                               friction=float(m.pair_friction[p, 0]))
     b.maximal_unsupported = maximal
     b.filter_parent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     _apply_option_flags(m, b)

@@ -1,8 +1,9 @@
 """Conformance report: what an importer did with every attribute and schema of a scene file.
 
-One design for every importer (USD today, MJCF later): an entry names where the item came from
-(a USD prim path or an MJCF element), the item (an attribute, relationship or applied API
-schema), a ``Status`` and a detail saying how it was converted or why it was ignored. Nothing an
+One design for every importer (USD: ``warpphys.usd``; MJCF: ``warpphys.mjcf_report``): an entry
+names where the item came from (a USD prim path or an MJCF element), the item (an attribute,
+relationship or applied API schema; an MJCF element's tag or attribute), a ``Status`` and a
+detail saying how it was converted or why it was ignored. Both loaders set ``model.report``. Nothing an
 importer reads or skips goes unlisted, so a scene never loses authored physics silently;
 ``check_strict`` turns any IGNORED entry into a one-line SceneError.
 """
@@ -21,9 +22,10 @@ class Status(enum.Enum):
     HONOURED = "honoured"  # simulated as the schema defines it
     CONVERTED = "converted"  # simulated, mapped onto something the engine has (the detail says how)
     IGNORED = "ignored"  # not simulated (the detail says why)
+    REFUSED = "refused"  # the loader raises SceneError for it (MJCF: tendons, equalities, ...)
 
 
-_RANK = {Status.HONOURED: 0, Status.CONVERTED: 1, Status.IGNORED: 2}
+_RANK = {Status.HONOURED: 0, Status.CONVERTED: 1, Status.IGNORED: 2, Status.REFUSED: 3}
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,8 @@ class ConformanceReport:
         return [head] + ["  " + e.line() for e in sorted(self._entries.values(), key=lambda e: e.source)]
 
     def check_strict(self) -> None:
-        """Raise one SceneError line if anything was ignored (``--strict``)."""
+        """Raise one SceneError line if anything was ignored (``--strict``). REFUSED items are the
+        loader's own errors, raised whether strict or not."""
         bad = self.of(Status.IGNORED)
         if bad:
             first = bad[0]

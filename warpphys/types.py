@@ -61,6 +61,13 @@ class SolverType(enum.IntEnum):
         raise ValueError(f"unknown solver {name!r}; supported: {', '.join(s.cli_name for s in cls)}")
 
 
+class FrictionCombine(enum.IntEnum):
+    """How a contact's Coulomb coefficient comes from its two shapes' frictions."""
+
+    GEOMETRIC_MEAN = 0  # sqrt(mu_a mu_b): the Builder's default (symmetric, a frictionless side wins)
+    MAX = 1  # max(mu_a, mu_b): MuJoCo's rule for geoms of equal priority (the MJCF importer's)
+
+
 class BroadPhase(enum.IntEnum):
     """Broad phase of the bounded shapes (planes are always tested pair by pair).
 

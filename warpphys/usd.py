@@ -1482,7 +1482,8 @@ def load_usd(path, world_count: int = 1, device=None, strict: bool = False):
 
     Returns:
         (model, report): the Model (``model.body_names`` are the rigid bodies' prim paths) and the
-        ConformanceReport of every physics attribute and schema on the stage.
+        ConformanceReport of every physics attribute and schema on the stage (also
+        ``model.report``, as ``load_mjcf`` sets it).
     Raises:
         SceneError naming the prim and attribute for bad input; with ``strict`` also when anything
         authored is ignored.
@@ -1490,4 +1491,6 @@ def load_usd(path, world_count: int = 1, device=None, strict: bool = False):
     builder, report = builder_from_usd(path)
     if strict:
         report.check_strict()
-    return builder.finalize(world_count, device), report
+    model = builder.finalize(world_count, device)
+    model.report = report
+    return model, report

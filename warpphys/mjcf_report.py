@@ -1,0 +1,555 @@
+"""Conformance report of an MJCF model: what warpphys does with every element of MuJoCo's compiled
+model (``warpphys.report.ConformanceReport``, the same design as the USD importer's).
+
+Sources name the element as ``kind 'name'`` (``kind #i`` when unnamed: ``geom #3``); names are
+either the element's tag (one entry per element: ``body``, ``joint``, ``geom``, ``site``,
+``camera``, ``light``, ``sensor``, ``actuator``, ``tendon``, ``equality``, ``mesh``, ``hfield``,
+``material``, ``texture``, ``key``, ``pair``, ``exclude``, ``plugin``, ...) or one of its
+attributes (``range``, ``condim``, ``user``, ...). ``option`` holds the <option> fields and
+``option/flag`` the <flag> bits. Statuses: HONOURED, CONVERTED (how), IGNORED (why; ``--strict``
+turns these into an error), REFUSED (the loader raises SceneError naming it).
+
+What counts as authored: the compiled model does not say which values a file wrote, so an
+attribute warpphys ignores is listed when its value differs from MuJoCo's default (read from a
+reference model MuJoCo compiles here, not from constants written down twice). Every MjModel field
+of the per-element arrays is classified below (``_FIELDS``); a field this table does not know (a
+later MuJoCo) is listed IGNORED wherever it differs from the default, so nothing is dropped
+unlisted. Viewer settings (<visual>, <statistic>) and buffer sizes (<size>) are not physics and
+are not listed.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .report import ConformanceReport, Status
+
+# MuJoCo defaults, read off a model MuJoCo compiles: one element of each kind, attributes unset.
+_REFERENCE_XML = """<mujoco><asset><texture name="t" type="2d" builtin="checker" width="8" height="8"/>
+<material name="m"/></asset><worldbody><body><joint name="j"/><geom size="0.1"/><site/><camera/><light/>
+</body></worldbody><actuator><motor joint="j"/></actuator><sensor><jointpos joint="j"/></sensor>
+<tendon><fixed><joint joint="j" coef="1"/></fixed></tendon><keyframe><key/></keyframe></mujoco>"""
+
+
+@functools.lru_cache(maxsize=1)
+def _reference():
+    import mujoco
+
+    return mujoco.MjModel.from_xml_string(_REFERENCE_XML)
+
+
+# Per-element MjModel arrays and what warpphys does with each. "derived": compiled bookkeeping
+# (addresses, counts, bounds) or a value the element entry itself covers; "ignored <why>": listed
+# IGNORED where it differs from MuJoCo's default; other values name the handler in _Builder.
+_FIELDS = {
+    "body": {"derived": "parentid rootid weldid jntnum jntadr dofnum dofadr treeid geomnum geomadr simple"
+                        " sameframe pos quat ipos iquat mass subtreemass inertia invweight0 bvhadr bvhnum"
+                        " contype conaffinity margin",
+             "handled": "mocapid gravcomp",
+             "ignored user": "user data is not read",
+             "ignored plugin": "engine plugins are not run"},
+    "jnt": {"derived": "type qposadr dofadr bodyid limited range solref solimp pos axis stiffness margin actuatorid",
+            "ignored group": "visual grouping only",
+            "ignored actfrclimited": "the actuator force on the joint is not clamped to actuatorfrcrange",
+            "ignored actfrcrange": "the actuator force on the joint is not clamped to actuatorfrcrange",
+            "ignored actgravcomp": "gravity compensation is not simulated",
+            "ignored stiffnesspoly": "only the linear spring term is simulated",
+            "ignored springyield": "spring plasticity is not simulated",
+            "ignored plasticadr": "spring plasticity is not simulated",
+            "ignored user": "user data is not read"},
+    "dof": {"derived": "bodyid jntid parentid treeid Madr simplenum invweight0 M0 length armature damping"
+                       " frictionloss",
+            "ignored dampingpoly": "only linear damping is simulated",
+            "ignored solref": "friction-loss rows are hard bounds (|impulse| <= frictionloss dt), not soft",
+            "ignored solimp": "friction-loss rows are hard bounds (|impulse| <= frictionloss dt), not soft"},
+    "geom": {"derived": "type contype conaffinity bodyid dataid sameframe size aabb rbound pos quat friction condim",
+             "ignored margin": "the engine's contact_margin (SolverConfig) applies to every pair",
+             "ignored gap": "the engine's contact_margin (SolverConfig) applies to every pair",
+             "ignored solref": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
+             "ignored solimp": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
+             "ignored solmix": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
+             "ignored priority": "frictions combine by the engine's rule whatever the priority",
+             "ignored group": "visual grouping only",
+             "ignored rgba": "visual only",
+             "ignored matid": "visual only",
+             "ignored castshadow": "visual only",
+             "ignored fluid": "fluid forces are not simulated",
+             "ignored adhesion": "adhesion is not simulated",
+             "ignored surfacevel": "surface velocity (conveyor contacts) is not simulated",
+             "ignored user": "user data is not read",
+             "ignored plugin": "engine plugins are not run"},
+    "site": {"derived": "bodyid type size pos quat sameframe",
+             "ignored group": "visual", "ignored rgba": "visual", "ignored matid": "visual",
+             "ignored dataid": "visual", "ignored user": "user data is not read"},
+    "cam": {"derived": "bodyid targetbodyid mode pos quat pos0 poscom0 mat0 fovy ipd resolution sensorsize"
+                       " intrinsic projection output distortion",
+            "ignored user": "user data is not read"},
+    "actuator": {"derived": "trntype dyntype gaintype biastype trnid gear gainprm biasprm ctrllimited ctrlrange"
+                            " forcelimited forcerange actadr actnum ctrladr ctrlnum outadr outnum historyadr"
+                            " length0 lengthrange acc0 dynprm actlimited actrange group cranklength"
+                            " ctrlspec",
+                 "handled": "damping armature dampingpoly",
+                 "ignored actearly": "actuator dynamics are not simulated",
+                 "ignored delay": "actuator delays are not simulated",
+                 "ignored history": "actuator delays are not simulated",
+                 "ignored user": "user data is not read",
+                 "ignored plugin": "engine plugins are not run"},
+    "tendon": {"derived": "adr num limited range margin solref_lim solimp_lim solref_fri solimp_fri frictionloss"
+                          " stiffness stiffnesspoly damping dampingpoly armature lengthspring length0 invweight0"
+                          " treenum treeid actfrclimited actfrcrange springyield plasticadr actuatorid type",
+               "ignored group": "visual", "ignored rgba": "visual", "ignored matid": "visual",
+               "ignored width": "visual", "ignored user": "user data is not read"},
+}
+
+
+def _fmt(v) -> str:
+    a = np.asarray(v)
+    if a.ndim == 0:
+        return f"{a.item():g}" if np.issubdtype(a.dtype, np.floating) else str(a.item())
+    return "[" + " ".join(f"{x:g}" if np.issubdtype(a.dtype, np.floating) else str(x) for x in a.ravel()) + "]"
+
+
+def _differs(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape != b.shape or not np.array_equal(a, b)
+
+
+class _Builder:
+    def __init__(self, m, source, builder=None, tree=None):
+        import mujoco
+
+        self.mj = mujoco
+        self.m = m
+        self.ref = _reference()
+        self.r = ConformanceReport(source)
+        self.builder = builder
+        self.tree = tree
+        D = mujoco.mjtDisableBit
+        off = lambda bit: bool(m.opt.disableflags & int(bit))  # noqa: E731
+        self.no_constraint = off(D.mjDSBL_CONSTRAINT)
+        self.no_limit = self.no_constraint or off(D.mjDSBL_LIMIT)
+        self.no_friction = self.no_constraint or off(D.mjDSBL_FRICTIONLOSS)
+        self.no_contact = self.no_constraint or off(D.mjDSBL_CONTACT)
+        self.no_damper, self.no_spring = off(D.mjDSBL_DAMPER), off(D.mjDSBL_SPRING)
+        self.no_equality = self.no_constraint or off(D.mjDSBL_EQUALITY)
+        self.no_gravity = off(D.mjDSBL_GRAVITY)
+
+    # -- helpers ---------------------------------------------------------------------------
+    def src(self, kind: str, obj, i: int) -> str:
+        n = self.mj.mj_id2name(self.m, obj, i)
+        return f"{kind} '{n}'" if n else f"{kind} #{i}"
+
+    def generic(self, prefix: str, i: int, source: str, done: set = frozenset()) -> None:
+        """The ignored and unclassified fields of element ``i`` of the ``prefix_*`` arrays,
+        listed where they differ from the reference model's first element."""
+        table = _FIELDS[prefix]
+        known = set(table.get("derived", "").split()) | set(table.get("handled", "").split())
+        why = {k.split(" ", 1)[1]: v for k, v in table.items() if k.startswith("ignored ")}
+        for attr in dir(self.m):
+            if not attr.startswith(prefix + "_"):
+                continue
+            f = attr[len(prefix) + 1:]
+            if f in known or f in done:
+                continue
+            val = getattr(self.m, attr)
+            ref = getattr(self.ref, attr, None)
+            if not isinstance(val, np.ndarray) or val.ndim == 0 or len(val) <= i:
+                continue
+            if ref is None or len(ref) == 0:
+                default = np.zeros_like(val[i])
+            else:
+                default = ref[0] if prefix != "body" else ref[min(1, len(ref) - 1)]
+            if not _differs(val[i], default):
+                continue
+            if f == "user" and not np.any(val[i]):
+                continue  # user arrays are zero-padded to nuser_*: nothing authored here
+            if f == "plugin" and int(np.asarray(val[i]).ravel()[0]) < 0:
+                continue
+            self.r.ignored(source, f, f"{f}={_fmt(val[i])}: "
+                           + why.get(f, f"MuJoCo field {attr} is not read by warpphys"))
+
+    # -- options and flags -----------------------------------------------------------------
+    def options(self) -> None:
+        import mujoco
+
+        from .mjcf import option_flag_outcomes
+
+        m, o, ref = self.m, self.m.opt, self.ref.opt
+        r = self.r
+        r.honoured("option", "timestep", f"{o.timestep:g} s: the model's dt (Model.timestep)")
+        if self.no_gravity:
+            r.honoured("option", "gravity", f"{_fmt(o.gravity)} m/s^2, 0 by <flag gravity=\"disable\"/>")
+        else:
+            r.honoured("option", "gravity", f"{_fmt(o.gravity)} m/s^2")
+        IT = mujoco.mjtIntegrator
+        integ = int(o.integrator)
+        iname = IT(integ).name.removeprefix("mjINT_").lower()
+        how = self.tree.integrator if self.tree is not None else "(not built: the model was refused)"
+        status = Status.HONOURED if integ in (int(IT.mjINT_EULER), int(IT.mjINT_IMPLICITFAST)) else Status.CONVERTED
+        r.add("option", "integrator", status, f"{iname}: reduced solver {how}; the maximal solvers step"
+              " semi-implicit Euler")
+        done = {"timestep", "gravity", "integrator", "disableflags", "enableflags"}
+        solve = "warpphys's projected Gauss-Seidel solve (SolverConfig.iterations) replaces MuJoCo's"
+        why = {
+            "cone": "no elliptic cone: each contact has two tangent rows, each bounded by mu times the normal impulse",
+            "impratio": "friction and normal rows share the engine's soft step",
+            "tolerance": solve, "ls_tolerance": solve, "ls_iterations": solve, "iterations": solve,
+            "solver": solve, "jacobian": solve,
+            "noslip_iterations": "no noslip post-pass", "noslip_tolerance": "no noslip post-pass",
+            "ccd_iterations": "warpphys's own convex collision runs its fixed iteration count",
+            "ccd_tolerance": "warpphys's own convex collision runs its fixed iteration count",
+            "sdf_iterations": "SDF geoms are not simulated", "sdf_initpoints": "SDF geoms are not simulated",
+            "density": "fluid forces are not simulated", "viscosity": "fluid forces are not simulated",
+            "wind": "fluid forces are not simulated",
+            "disableactuator": "actuator groups are not disabled: every actuator acts",
+            "fricmix": "frictions combine by the engine's rule (Builder.friction_combine)",
+            "solmix": "contacts use the engine's soft step, not a mix of the geoms' solref",
+        }
+        no_effect = {
+            "magnetic": "no effect on dynamics (magnetometer sensors only)",
+            "sleep_tolerance": "no effect without <flag sleep>, which is refused",
+            "o_margin": "no effect without <flag override>, which is refused",
+            "o_solref": "no effect without <flag override>, which is refused",
+            "o_solimp": "no effect without <flag override>, which is refused",
+            "o_friction": "no effect without <flag override>, which is refused",
+        }
+        for f in dir(o):
+            if f.startswith("_") or f in done:
+                continue
+            val, dflt = getattr(o, f), getattr(ref, f, None)
+            if callable(val) or not _differs(val, dflt):
+                continue
+            shown = _fmt(val)
+            if f == "cone":
+                shown = mujoco.mjtCone(int(val)).name.removeprefix("mjCONE_").lower()
+            elif f == "solver":
+                shown = mujoco.mjtSolver(int(val)).name.removeprefix("mjSOL_").lower()
+            elif f == "jacobian":
+                shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
+            if f in no_effect:
+                r.honoured("option", f, f"{shown}: {no_effect[f]}")
+            else:
+                r.ignored("option", f, f"{shown}: " + why.get(f, f"MuJoCo option {f} is not read by warpphys"))
+        for flag, word, action, reason in option_flag_outcomes(m):
+            status = {"honoured": Status.HONOURED, "no effect": Status.HONOURED}.get(action, Status.REFUSED)
+            detail = f"{word}d: {reason}" if action == "honoured" else f"{word}d: {action}: {reason}"
+            r.add("option/flag", flag, status, detail)
+        if m.nuserdata:
+            r.ignored("size", "nuserdata", f"{m.nuserdata}: user data is not read")
+
+    # -- contacts (model level) ------------------------------------------------------------
+    def contacts(self) -> None:
+        # Builder.friction_combine (FrictionCombine) where the Builder has one; its default rule,
+        # the geometric mean, otherwise.
+        combine = getattr(getattr(self.builder, "friction_combine", None), "name", "GEOMETRIC_MEAN")
+        self.mu_max = combine == "MAX"
+        rule = ("max, as MuJoCo's for equal priorities," if self.mu_max else "geometric mean (MuJoCo: the max)"
+                if self.builder is not None else "importer's combination (Builder.friction_combine)")
+        self.r.converted("contact", "model", "MuJoCo's soft contact (geom solref, solimp, margin) becomes the"
+                         " engine's: SolverConfig.contact_hertz, contact_damping_ratio, contact_margin; each contact"
+                         " a normal and two tangent rows bounded by mu times the normal impulse; mu is the "
+                         f"{rule} of the two shapes' friction[0]"
+                         + ("; disabled by <flag contact> / <flag constraint>" if self.no_contact else ""))
+
+    # -- bodies, joints, geoms -------------------------------------------------------------
+    def bodies(self) -> None:
+        m, OBJ, r = self.m, self.mj.mjtObj, self.r
+        r.honoured("body 'world'" if not self.mj.mj_id2name(m, OBJ.mjOBJ_BODY, 0) else self.src("body", OBJ.mjOBJ_BODY, 0),
+                   "body", "the world frame; its geoms are static shapes")
+        static = np.zeros(m.nbody, bool)
+        static[0] = True
+        for i in range(1, m.nbody):
+            s = self.src("body", OBJ.mjOBJ_BODY, i)
+            p = int(m.body_parentid[i])
+            nj = int(m.body_jntnum[i])
+            static[i] = nj == 0 and static[p]
+            if m.body_mocapid[i] >= 0:
+                r.add(s, "body", Status.REFUSED, "mocap bodies are not supported")
+            else:
+                how = ("static (welded to the world)" if static[i] else
+                       "welded to its parent (fixed joint)" if nj == 0 else f"{nj} joint(s)")
+                extra = "; the maximal solvers refuse it (several joints)" if nj > 1 else ""
+                r.honoured(s, "body", f"mass {m.body_mass[i]:.6g} kg, inertia and COM as compiled, {how}{extra}")
+            if m.body_gravcomp[i] != 0:
+                r.add(s, "gravcomp", Status.REFUSED, f"gravcomp={m.body_gravcomp[i]:g}: gravity compensation is"
+                      " not supported")
+            self.generic("body", i, s)
+
+    def joints(self) -> None:
+        m, OBJ, r = self.m, self.mj.mjtObj, self.r
+        tnames = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
+        for j in range(m.njnt):
+            s = self.src("joint", OBJ.mjOBJ_JOINT, j)
+            t = int(m.jnt_type[j])
+            q, d = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+            nd = {0: 6, 1: 3}.get(t, 1)
+            dofs = slice(d, d + nd)
+            where = {0: "", 1: f" at {_fmt(m.jnt_pos[j])}"}.get(t, f", axis {_fmt(m.jnt_axis[j])} at {_fmt(m.jnt_pos[j])}")
+            r.honoured(s, "joint", f"{tnames[t]}{where}: coordinates of the reduced solver, a joint of the maximal ones")
+            if m.jnt_limited[j]:
+                if t == 1:
+                    r.add(s, "range", Status.REFUSED, "ball joint cone limits are not supported")
+                elif self.no_limit:
+                    r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: off by <flag limit> / <flag constraint>")
+                else:
+                    r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: MuJoCo's soft limit row (solref, solimp,"
+                               " margin) in the reduced solver; the maximal solvers' limit rows use joint_hertz")
+                    r.honoured(s, "solref", f"{_fmt(m.jnt_solref[j])}: the limit row's reduced-solver softness")
+                    r.honoured(s, "solimp", f"{_fmt(m.jnt_solimp[j])}: the limit row's reduced-solver impedance")
+                    if m.jnt_margin[j] != 0:
+                        r.honoured(s, "margin", f"{m.jnt_margin[j]:g}: the limit row activates this far from the range")
+            elif m.jnt_margin[j] != 0:
+                r.honoured(s, "margin", f"{m.jnt_margin[j]:g}: no effect (the joint is not limited)")
+            if t in (2, 3):
+                ref = float(m.qpos0[q])
+                if ref != 0:
+                    r.honoured(s, "ref", f"{ref:g}: the coordinate's reference (qpos0)")
+                if m.qpos_spring[q] != ref:
+                    r.honoured(s, "springref", f"{m.qpos_spring[q]:g}: the spring's rest position")
+            if m.jnt_stiffness[j] > 0:
+                if t in (0, 1):
+                    r.add(s, "stiffness", Status.REFUSED, f"{m.jnt_stiffness[j]:g}: springs on ball or free joints"
+                          " are not supported")
+                else:
+                    r.honoured(s, "stiffness", f"{m.jnt_stiffness[j]:g} N m/rad (N/m)"
+                               + (": 0 by <flag spring>" if self.no_spring else ""))
+            for attr, arr, unit in (("damping", m.dof_damping, "implicit, as MuJoCo's Euler"),
+                                    ("armature", m.dof_armature, "added to the mass matrix diagonal")):
+                v = arr[dofs]
+                if np.any(v > 0):
+                    note = ": 0 by <flag damper>" if attr == "damping" and self.no_damper else ""
+                    maxi = "; the maximal solvers refuse it on ball and free joints" if t in (0, 1) else ""
+                    r.honoured(s, attr, f"{_fmt(v if nd > 1 else v[0])}: {unit}{note}{maxi}")
+            fl = m.dof_frictionloss[dofs]
+            if np.any(fl > 0):
+                if self.no_friction:
+                    r.honoured(s, "frictionloss", f"{_fmt(fl if nd > 1 else fl[0])}: off by <flag frictionloss>")
+                else:
+                    r.honoured(s, "frictionloss", f"{_fmt(fl if nd > 1 else fl[0])}: a friction-loss row of the"
+                               " reduced solver; the maximal solvers refuse it")
+                for dd in range(d, d + nd):
+                    self.generic("dof", dd, s)
+            else:
+                for dd in range(d, d + nd):
+                    self.generic("dof", dd, s, done={"solref", "solimp"})  # only friction-loss rows read them
+            self.generic("jnt", j, s)
+
+    def geoms(self) -> None:
+        import mujoco
+
+        from .mjcf import _GEOM_MAP
+
+        m, OBJ, r = self.m, mujoco.mjtObj, self.r
+        G = mujoco.mjtGeom
+        for g in range(m.ngeom):
+            s = self.src("geom", OBJ.mjOBJ_GEOM, g)
+            t = int(m.geom_type[g])
+            tn = G(t).name.removeprefix("mjGEOM_").lower()
+            body = self.src("body", OBJ.mjOBJ_BODY, int(m.geom_bodyid[g]))
+            collide = (m.geom_contype[g] or m.geom_conaffinity[g]) and not self.no_contact
+            filt = (f"contype {m.geom_contype[g]} conaffinity {m.geom_conaffinity[g]}"
+                    + ("" if collide else " (collides only in <pair>s)"))
+            if t not in _GEOM_MAP:
+                r.ignored(s, "geom", f"{tn} on {body}: no {tn} shape; the geom is skipped")
+                continue
+            if t == int(G.mjGEOM_MESH):
+                mid = int(m.geom_dataid[g])
+                r.converted(s, "geom", f"mesh '{mujoco.mj_id2name(m, OBJ.mjOBJ_MESH, mid) or mid}' on {body}: its"
+                            f" convex hull; {filt}")
+            else:
+                r.honoured(s, "geom", f"{tn} size {_fmt(m.geom_size[g])} on {body}; {filt}")
+            fr = m.geom_friction[g]
+            r.converted(s, "friction", f"{fr[0]:g}: the Coulomb coefficient, combined per pair by the engine's"
+                        " rule (see contact model)")
+            cd = int(m.geom_condim[g])
+            if cd == 1:
+                r.ignored(s, "condim", "1 (frictionless in MuJoCo): warpphys applies friction[0] to every contact")
+            elif cd > 3:
+                r.ignored(s, "condim", f"{cd}: torsional and rolling friction are not simulated"
+                          f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3")
+            self.generic("geom", g, s)
+
+    # -- the rest --------------------------------------------------------------------------
+    def actuators(self) -> None:
+        import mujoco
+
+        m, OBJ, r = self.m, mujoco.mjtObj, self.r
+        for a in range(m.nu):
+            s = self.src("actuator", OBJ.mjOBJ_ACTUATOR, a)
+            trn, j = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
+            problems = []
+            if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+                pass
+            elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (2, 3):
+                problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
+                                " a fixed tendon)")
+            if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
+                problems.append(f"dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name} (supported: none)")
+            if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
+                problems.append(f"gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name} (supported: fixed)")
+            if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
+                problems.append(f"biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name} (supported: none, affine)")
+            if np.any(m.actuator_gear[a, 1:] != 0):
+                problems.append(f"gear {_fmt(m.actuator_gear[a])} (a joint transmission uses gear[0] only)")
+            if m.actuator_damping[a] != 0 or m.actuator_armature[a] != 0 or np.any(m.actuator_dampingpoly[a] != 0):
+                problems.append("actuator-inherited damping / armature (put them on the joint or tendon)")
+            if problems and self.tree is None:
+                # Only for a model the loader refused: a loaded model's actuators all run.
+                r.add(s, "actuator", Status.REFUSED, "; ".join(problems))
+                continue
+            jn = (self.src("tendon", OBJ.mjOBJ_TENDON, j) if trn == int(mujoco.mjtTrn.mjTRN_TENDON)
+                  else self.src("joint", OBJ.mjOBJ_JOINT, j))
+            ranges = []
+            if m.actuator_ctrllimited[a]:
+                ranges.append(f"ctrlrange {_fmt(m.actuator_ctrlrange[a])}")
+            if m.actuator_forcelimited[a]:
+                ranges.append(f"forcerange {_fmt(m.actuator_forcerange[a])}")
+            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x (gain"
+                       f" {m.actuator_gainprm[a, 0]:g} ctrl + bias {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
+                       + (", " + ", ".join(ranges) if ranges else "")
+                       + " in the reduced solver; the maximal solvers refuse actuated models")
+            self.generic("actuator", a, s)
+
+    def listed(self) -> None:
+        """Elements warpphys refuses or ignores as a whole."""
+        import mujoco
+
+        m, OBJ, r = self.m, mujoco.mjtObj, self.r
+        ST = mujoco.mjtSensor
+        loaded = set(getattr(self.tree, "tendon_names", ()) or ())
+        for i in range(m.ntendon):
+            s = self.src("tendon", OBJ.mjOBJ_TENDON, i)
+            wraps = range(int(m.tendon_adr[i]), int(m.tendon_adr[i] + m.tendon_num[i]))
+            fixed = all(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps)
+            tn = self.mj.mj_id2name(m, OBJ.mjOBJ_TENDON, i) or f"#{i}"
+            if not fixed or (self.tree is not None and tn not in loaded):
+                r.add(s, "tendon", Status.REFUSED, "spatial tendons (sites, wrapping, pulleys) are not supported"
+                      if not fixed else "tendons are not supported")
+                continue
+            joints = ", ".join(f"{m.wrap_prm[w]:g} x " + self.src("joint", OBJ.mjOBJ_JOINT, int(m.wrap_objid[w]))
+                               for w in wraps)
+            r.honoured(s, "tendon", f"fixed: length = {joints}; limit, friction-loss rows, stiffness, damping,"
+                       " armature in the reduced solver; the maximal solvers refuse tendons")
+            self.generic("tendon", i, s)
+        for i in range(m.neq):
+            s = self.src("equality", OBJ.mjOBJ_EQUALITY, i)
+            kind = mujoco.mjtEq(int(m.eq_type[i])).name.removeprefix("mjEQ_").lower()
+            if self.no_equality:
+                r.honoured(s, "equality", f"{kind}: off by <flag equality> / <flag constraint>, as in MuJoCo")
+            else:
+                r.add(s, "equality", Status.REFUSED, f"{kind}: equality constraints are not supported")
+        for i in range(getattr(m, "nflex", 0)):
+            r.add(self.src("flex", OBJ.mjOBJ_FLEX, i), "flex", Status.REFUSED, "flex objects are not supported")
+        for i in range(m.nsensor):
+            s = self.src("sensor", OBJ.mjOBJ_SENSOR, i)
+            try:
+                tn = ST(int(m.sensor_type[i])).name.removeprefix("mjSENS_").lower()
+            except ValueError:
+                tn = str(int(m.sensor_type[i]))
+            r.ignored(s, "sensor", f"{tn}: sensors are not computed")
+            if m.nuser_sensor and np.any(m.sensor_user[i]):
+                r.ignored(s, "user", f"user={_fmt(m.sensor_user[i])}: user data is not read")
+        for i in range(m.nsite):
+            s = self.src("site", OBJ.mjOBJ_SITE, i)
+            r.ignored(s, "site", "sites are frames for sensors, tendons and visuals; nothing here reads them")
+            self.generic("site", i, s, done={"group", "rgba", "matid", "dataid"})
+        for i in range(m.ncam):
+            s = self.src("camera", OBJ.mjOBJ_CAMERA, i)
+            r.ignored(s, "camera", "visual: cameras are not rendered")
+            self.generic("cam", i, s)
+        for i in range(m.nlight):
+            r.ignored(self.src("light", OBJ.mjOBJ_LIGHT, i), "light", "visual: lights are not rendered")
+        visual = (("material", OBJ.mjOBJ_MATERIAL, m.nmat), ("texture", OBJ.mjOBJ_TEXTURE, m.ntex),
+                  ("skin", OBJ.mjOBJ_SKIN, m.nskin))
+        for kind, obj, n in visual:
+            for i in range(n):
+                r.ignored(self.src(kind, obj, i), kind, f"visual: {kind}s are not rendered")
+        for i in range(m.nmesh):
+            r.converted(self.src("mesh", OBJ.mjOBJ_MESH, i), "mesh", f"{m.mesh_vertnum[i]} vertices: its geoms"
+                        " collide as the convex hull")
+        for i in range(m.nhfield):
+            r.ignored(self.src("hfield", OBJ.mjOBJ_HFIELD, i), "hfield", "heightfields are not simulated (their"
+                      " geoms are skipped)")
+        for kind, obj, n in (("numeric", OBJ.mjOBJ_NUMERIC, m.nnumeric), ("text", OBJ.mjOBJ_TEXT, m.ntext),
+                             ("tuple", OBJ.mjOBJ_TUPLE, m.ntuple)):
+            for i in range(n):
+                r.ignored(self.src(kind, obj, i), kind, "custom data is not read")
+        for i in range(m.nplugin):
+            r.ignored(self.src("plugin", OBJ.mjOBJ_PLUGIN, i), "plugin", "engine plugins are not run")
+        for i in range(m.nkey):
+            s = self.src("key", OBJ.mjOBJ_KEY, i)
+            if i > 0:
+                r.ignored(s, "key", "only keyframe 0 sets the initial state")
+                continue
+            r.honoured(s, "key", "qpos and qvel are the initial state")
+            if m.key_time[0] != 0:
+                r.ignored(s, "time", f"{m.key_time[0]:g}: the run's time starts at 0")
+            if m.nu and np.any(m.key_ctrl[0]):
+                r.ignored(s, "ctrl", f"{_fmt(m.key_ctrl[0])}: Control.ctrl starts at zero")
+            if m.na and np.any(m.key_act[0]):
+                r.ignored(s, "act", f"{_fmt(m.key_act[0])}: actuator activations are not simulated")
+
+    def pairs(self) -> None:
+        import mujoco
+
+        m, OBJ, r, ref = self.m, mujoco.mjtObj, self.r, _reference()
+        explicit = getattr(self.builder, "pair_friction", None)  # the pair's own mu, where the Builder has them
+        for p in range(m.npair):
+            s = self.src("pair", OBJ.mjOBJ_PAIR, p)
+            g1, g2 = int(m.pair_geom1[p]), int(m.pair_geom2[p])
+            a, b = self.src("geom", OBJ.mjOBJ_GEOM, g1), self.src("geom", OBJ.mjOBJ_GEOM, g2)
+            r.honoured(s, "pair", f"{a} and {b} always tested"
+                       + ("; no contacts by <flag contact> / <flag constraint>" if self.no_contact else ""))
+            f1, f2 = float(m.geom_friction[g1, 0]), float(m.geom_friction[g2, 0])
+            mu = max(f1, f2) if self.mu_max else float(np.sqrt(f1 * f2))
+            if explicit:
+                r.honoured(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's Coulomb coefficient")
+            elif self.builder is not None and not np.isclose(m.pair_friction[p, 0], mu, rtol=1e-6, atol=0.0):
+                r.ignored(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's mu is {mu:g} from its geoms")
+            if int(m.pair_dim[p]) != 3:
+                r.ignored(s, "condim", f"{int(m.pair_dim[p])}: contacts are condim 3 with friction")
+            for f, why in (("margin", "the engine's contact_margin applies"), ("gap", "the engine's contact_margin applies")):
+                v = getattr(m, "pair_" + f)[p]
+                if v != 0:
+                    r.ignored(s, f, f"{v:g}: {why}")
+            for f, dflt in (("solref", ref.geom_solref[0]), ("solimp", ref.geom_solimp[0]),
+                            ("solreffriction", np.zeros(2))):
+                v = getattr(m, "pair_" + f)[p]
+                if _differs(v, dflt):
+                    r.ignored(s, f, f"{_fmt(v)}: contacts use the engine's soft step")
+        for k, sig in enumerate(m.exclude_signature):
+            b1, b2 = int(sig >> 16), int(sig & 0xFFFF)
+            r.honoured(f"exclude #{k}", "exclude", f"no contacts between {self.src('body', OBJ.mjOBJ_BODY, b1)}"
+                       f" and {self.src('body', OBJ.mjOBJ_BODY, b2)}")
+
+    def solvers(self) -> None:
+        if self.builder is not None and self.builder.maximal_unsupported:
+            self.r.honoured("model", "solvers", "the reduced solver runs it; the maximal solvers (jacobi,"
+                            " colored-gs, pgs) refuse: " + "; ".join(self.builder.maximal_unsupported))
+
+
+def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str | None = None) -> ConformanceReport:
+    """The conformance report of a compiled ``mujoco.MjModel``.
+
+    ``builder`` (the Builder ``warpphys.mjcf.builder_from_mjmodel`` made) and ``tree`` (the
+    reduced solver's ``warpphys.tree.Tree``) supply facts of the loaded model (the friction rule,
+    the integrator, what the maximal solvers refuse); without them (a model the loader refuses)
+    those entries say less, and elements are marked REFUSED by the reasons the loader gives;
+    ``error`` (the loader's SceneError message) is then the entry ``model load``, the
+    authoritative word. Never raises for content.
+    """
+    b = _Builder(m, source, builder, tree)
+    if error is not None:
+        b.r.add("model", "load", Status.REFUSED, error)
+    b.options()
+    b.contacts()
+    b.bodies()
+    b.joints()
+    b.geoms()
+    b.actuators()
+    b.pairs()
+    b.listed()
+    b.solvers()
+    return b.r
