@@ -10,6 +10,7 @@ MuJoCo's (w, x, y, z) to (x, y, z, w) here and in ``oracle.py`` only.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 
@@ -100,13 +101,13 @@ ENABLE_POLICY = {
 }
 
 
-def check_option_flags(m, source: str) -> list:
-    """Classify every set bit of ``m.opt.disableflags`` / ``enableflags`` (DISABLE_POLICY,
-    ENABLE_POLICY); raise SceneError (one line, naming the flag) for a flag warpphys cannot honour
-    on this model. Returns the "name: what happens" notes of the flags that are set."""
+def option_flag_outcomes(m) -> list:
+    """(flag, "disable" | "enable", action, why) for every set bit of ``m.opt.disableflags`` /
+    ``enableflags``: action "honoured", "no effect" or "refused" on this model (DISABLE_POLICY,
+    ENABLE_POLICY, with the model-dependent cases resolved)."""
     import mujoco
 
-    notes = []
+    out = []
     for enum, policy, word, value in ((mujoco.mjtDisableBit, DISABLE_POLICY, "disable", m.opt.disableflags),
                                       (mujoco.mjtEnableBit, ENABLE_POLICY, "enable", m.opt.enableflags)):
         for name, member in enum.__members__.items():
@@ -128,9 +129,19 @@ def check_option_flags(m, source: str) -> list:
             elif action == "actuators":
                 action = "no effect"
                 why = "the model has no actuators"
-            if action == "refused":
-                raise SceneError(f"{source}: <option><flag {flag}=\"{word}\"/> is not supported: {why}")
-            notes.append(f"{flag}={word}: {why}")
+            out.append((flag, word, action, why))
+    return out
+
+
+def check_option_flags(m, source: str) -> list:
+    """Classify every set bit of ``m.opt.disableflags`` / ``enableflags`` (DISABLE_POLICY,
+    ENABLE_POLICY); raise SceneError (one line, naming the flag) for a flag warpphys cannot honour
+    on this model. Returns the "name: what happens" notes of the flags that are set."""
+    notes = []
+    for flag, word, action, why in option_flag_outcomes(m):
+        if action == "refused":
+            raise SceneError(f"{source}: <option><flag {flag}=\"{word}\"/> is not supported: {why}")
+        notes.append(f"{flag}={word}: {why}")
     return notes
 
 
@@ -340,16 +351,48 @@ def _quat_wxyz_to_matrix(q) -> np.ndarray:
     ])
 
 
-def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | None = None):
+def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | None = None,
+              strict: bool = False):
     """Load an MJCF file (or XML string) into a Model of ``world_count`` worlds.
 
     Returns:
         (model, mjmodel): the warpphys Model and the compiled ``mujoco.MjModel`` (the oracle).
+        ``model.report`` is the conformance report (``warpphys.mjcf_report``): every element,
+        option and flag as honoured, converted, ignored or refused.
+
+    Raises:
+        SceneError naming the element for what warpphys refuses (the exception's ``report``
+        attribute holds the report); with ``strict`` also, in one line, when anything is ignored.
     """
-    m = compile_mjcf(source, is_xml)
-    where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
-    model = builder_from_mjmodel(m, where).finalize(world_count, device)
+    from .mjcf_report import mjcf_report
     from .tree import build_tree
 
-    model.tree = build_tree(m, world_count, model.device, where)
+    m = compile_mjcf(source, is_xml)
+    where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
+    # With strict, the import warnings wait until the report passes, so that a strict failure
+    # is one line; a refusal (SceneError) still follows its warnings.
+    held: list = []
+    ctx = warnings.catch_warnings(record=True) if strict else contextlib.nullcontext(None)
+    with ctx as caught:
+        if strict:
+            warnings.simplefilter("always")
+        try:
+            builder = builder_from_mjmodel(m, where)
+            model = builder.finalize(world_count, device)
+            model.tree = build_tree(m, world_count, model.device, where)
+        except SceneError as e:
+            e.report = mjcf_report(m, where, error=str(e))
+            held = list(caught or [])
+            error = e
+        else:
+            error = None
+            held = list(caught or [])
+    if error is None:
+        model.report = mjcf_report(m, where, builder, model.tree)
+        if strict:
+            model.report.check_strict()
+    for w in held:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if error is not None:
+        raise error
     return model, m
