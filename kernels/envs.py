@@ -1,0 +1,466 @@
+"""Device kernels of the batched environments (warpphys/envs.py): actions in, observations,
+rewards, terminations and masked resets out, one thread per world, no host synchronization.
+
+A task is one of Gymnasium's v5 MuJoCo tasks (TASK_* codes); ``make_env_kernels(task)``
+specializes the observation, reward and termination code to it. Observations follow
+Gymnasium's layout: MuJoCo's ``qpos`` order (quaternions w first), so every read of a
+coordinate goes through ``EnvArrays.qpos_index`` (qpos slot -> joint_q slot).
+
+Reset noise comes from a counter-based generator keyed by (seed, world, episode): a world's
+noise does not depend on how many worlds run or on the order the threads run in.
+"""
+
+import functools
+
+import warp as wp
+
+from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from .contacts import active_contacts, contact_row0
+from .kinematics import forward_kinematics, tree_motion
+
+TASK_INVERTED_PENDULUM = 0
+TASK_INVERTED_DOUBLE_PENDULUM = 1
+TASK_HALF_CHEETAH = 2
+TASK_HOPPER = 3
+TASK_WALKER2D = 4
+TASK_ANT = 5
+
+NOISE_UNIFORM = 0
+NOISE_NORMAL = 1
+
+# AutoresetMode codes (Gymnasium's AutoresetMode).
+AUTORESET_NEXT_STEP = 0
+AUTORESET_SAME_STEP = 1
+AUTORESET_DISABLED = 2
+
+# Columns of EnvArrays.info (W, INFO_COLUMNS): the per-step terms Gymnasium puts in `info`.
+INFO_X_POSITION = 0
+INFO_X_VELOCITY = 1
+INFO_REWARD_FORWARD = 2
+INFO_REWARD_CTRL = 3
+INFO_REWARD_SURVIVE = 4
+INFO_REWARD_CONTACT = 5
+INFO_Y_VELOCITY = 6
+INFO_DISTANCE_PENALTY = 7
+INFO_VELOCITY_PENALTY = 8
+INFO_COLUMNS = 9
+
+
+@wp.struct
+class TaskParams:
+    """Task constants (the Gymnasium v5 keyword arguments and model facts)."""
+
+    dt: float  # env step [s]: model timestep * frame_skip (Gymnasium's MujocoEnv.dt)
+    substep_dt: float  # model timestep [s] (constraint impulses -> forces)
+    skip_qpos: int  # leading qpos entries left out of the observation
+    vel_clip: float  # |qvel| clip of the observation (Hopper, Walker2d: 10; else inf)
+    forward_weight: float
+    ctrl_weight: float
+    contact_weight: float
+    healthy_reward: float
+    terminate_when_unhealthy: int
+    z_lo: float  # healthy z range (qpos[1] for Hopper / Walker2d, qpos[2] for Ant)
+    z_hi: float
+    angle_lo: float  # healthy angle range (qpos[2])
+    angle_hi: float
+    state_lo: float  # Hopper: healthy range of state_vector()[2:]
+    state_hi: float
+    contact_lo: float  # Ant: contact_force_range
+    contact_hi: float
+    include_cfrc: int  # Ant: cfrc_ext[1:] in the observation
+    site_body: int  # InvertedDoublePendulum: body of the tip site (warpphys index)
+    site_pos: wp.vec3  # its position in the body frame [m]
+    main_body: int  # Ant: the body whose xy velocity is rewarded (warpphys index)
+    main_body_is_root: int  # its frame is the free joint's position qpos[0:3]
+    max_steps: int  # TimeLimit's max_episode_steps (0: none)
+    noise_scale: float  # reset_noise_scale
+    qvel_noise: int  # NOISE_UNIFORM or NOISE_NORMAL (qpos noise is always uniform)
+
+
+@wp.struct
+class EnvArrays:
+    """Per-world buffers of a vector env (W worlds, NQ coordinates, NV dofs, NU actuators, O
+    observation entries, B bodies)."""
+
+    qpos_index: wp.array(dtype=int)  # (NQ,) joint_q slot of each MuJoCo qpos slot
+    quat_start: wp.array(dtype=int)  # (NQUAT,) first joint_q slot of each quaternion (x, y, z, w)
+    q0: wp.array(dtype=float)  # (NQ,) initial joint_q (Gymnasium's init_qpos, x, y, z, w)
+    qd0: wp.array(dtype=float)  # (NV,) initial joint_qd (init_qvel)
+    actions: wp.array2d(dtype=float)  # (W, NU) last actions (the control cost reads them)
+    obs: wp.array2d(dtype=float)  # (W, O)
+    final_obs: wp.array2d(dtype=float)  # (W, O) SAME_STEP autoreset: observation before the reset
+    reward: wp.array(dtype=float)  # (W,)
+    terminated: wp.array(dtype=wp.bool)  # (W,)
+    truncated: wp.array(dtype=wp.bool)  # (W,)
+    needs_reset: wp.array(dtype=wp.bool)  # (W,) NEXT_STEP: reset at the next step
+    elapsed: wp.array(dtype=int)  # (W,) env steps since the world's last reset
+    episode: wp.array(dtype=int)  # (W,) resets since the last seeding (the noise counter)
+    xy_before: wp.array(dtype=wp.vec2)  # (W,) rewarded position before the step [m]
+    info: wp.array2d(dtype=float)  # (W, INFO_COLUMNS)
+    cfrc: wp.array3d(dtype=float)  # (W, B, 6) Ant: MuJoCo's cfrc_ext of bodies 1..
+    qfrc_constraint0: wp.array(dtype=float)  # (W,) constraint force on dof 0 [N or N m]
+    q_prev: wp.array2d(dtype=float)  # (W, NQ) InvertedDoublePendulum: joint_q at the last substep's start
+    body_prev: wp.array2d(dtype=wp.transform)  # (W, B) its body frames
+
+
+@wp.func
+def qpos(e: EnvArrays, q: wp.array2d(dtype=float), world: int, i: int):
+    """MuJoCo qpos[i] of ``world``."""
+    return q[world, e.qpos_index[i]]
+
+
+@wp.func
+def world_rng(seed: int, world: int, episode: int):
+    """Generator state of (seed, world, episode): independent of the world count."""
+    key = wp.rand_init(seed, world)
+    return wp.rand_init(wp.randi(key), episode)
+
+
+@wp.func
+def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
+                q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+                body_qd: wp.array2d(dtype=wp.spatial_vector), world: int, seed: int):
+    """Gymnasium's reset_model for ``world``: init_qpos + U(-scale, scale) on every qpos entry
+    (drawn in qpos order), init_qvel + U(-scale, scale) or scale * N(0, 1) on every qvel
+    entry; the solver's warm start, flags and sweep order of the world back to a fresh
+    world's; body frames by forward kinematics."""
+    rng = world_rng(seed, world, e.episode[world])
+    e.episode[world] = e.episode[world] + 1
+    scale = p.noise_scale
+    nq = q.shape[1]
+    for i in range(nq):
+        k = e.qpos_index[i]
+        q[world, k] = e.q0[k] + wp.randf(rng, -scale, scale)
+    for d in range(qd.shape[1]):
+        if p.qvel_noise == 1:
+            qd[world, d] = e.qd0[d] + scale * wp.randn(rng)
+        else:
+            qd[world, d] = e.qd0[d] + wp.randf(rng, -scale, scale)
+    # MuJoCo keeps the noisy quaternion in qpos and normalizes it where it uses it; the engine
+    # stores unit quaternions, so the observation after a reset holds the normalized one.
+    for j in range(e.quat_start.shape[0]):
+        a = e.quat_start[j]
+        n = wp.sqrt(q[world, a] * q[world, a] + q[world, a + 1] * q[world, a + 1]
+                    + q[world, a + 2] * q[world, a + 2] + q[world, a + 3] * q[world, a + 3])
+        for c in range(4):
+            q[world, a + c] = q[world, a + c] / n
+    # A fresh world: zero impulses (warm start), no flags, the model's sweep order.
+    for i in range(s.lam.shape[1]):
+        s.lam[world, i] = 0.0
+    for i in range(s.block_lam_lin.shape[1]):
+        s.block_lam_lin[world, i] = wp.vec3(0.0)
+        s.block_lam_ang[world, i] = wp.vec3(0.0)
+    for i in range(s.prev_lam.shape[1]):
+        s.prev_lam[world, i] = 0.0
+    for i in range(s.pair_prev.shape[1]):
+        s.pair_prev[world, i] = -1
+    for i in range(s.sap_order.shape[1]):
+        s.sap_order[world, i] = m.sap_shapes[i]
+    s.prev_count[world] = 0
+    s.world_flags[world] = 0
+    s.contact_demand[world] = 0
+    s.pair_demand[world] = 0
+    s.contact_count[world] = 0
+    # Rows a step leaves unprepared keep their old Jacobian (times a zero impulse): clear them
+    # so a diverged world's non-finite values cannot survive its reset.
+    for r in range(ts.jac.shape[1]):
+        for d in range(ts.jac.shape[2]):
+            ts.jac[world, r, d] = 0.0
+    for r in range(ts.minv_jt.shape[1]):
+        for d in range(ts.minv_jt.shape[2]):
+            ts.minv_jt[world, r, d] = 0.0
+    forward_kinematics(t, ts, q, body_q, world)
+    tree_motion(m, t, ts, qd, body_q, body_qd, world, m.gravity[world])
+    e.xy_before[world] = rewarded_xy(e, p, q, qd, body_q, world, 0.0)
+    e.elapsed[world] = 0
+    e.reward[world] = 0.0
+    e.terminated[world] = False
+    e.truncated[world] = False
+    e.needs_reset[world] = False
+    for k in range(e.info.shape[1]):
+        e.info[world, k] = 0.0
+    for b in range(e.cfrc.shape[1]):
+        for k in range(6):
+            e.cfrc[world, b, k] = 0.0
+    e.qfrc_constraint0[world] = 0.0
+
+
+@wp.func
+def rewarded_xy(e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                body_q: wp.array2d(dtype=wp.transform), world: int, stale: float):
+    """The position whose change is the forward reward: qpos[0] (rootx), or the xy of the
+    main body's frame (Ant: data.body(main_body).xpos[:2]). Gymnasium reads xpos after
+    mj_step, where it is the kinematics of the last substep's start (mj_step integrates after
+    its forward pass): ``stale`` = that substep's dt moves a free root body back to it
+    (x - dt v, exact for Euler's position update); 0 after a reset (set_state runs mj_forward)."""
+    if p.main_body >= 0:
+        if p.main_body_is_root != 0:
+            return wp.vec2(qpos(e, q, world, 0) - stale * qd[world, 0], qpos(e, q, world, 1) - stale * qd[world, 1])
+        x = wp.transform_get_translation(body_q[world, p.main_body])
+        return wp.vec2(x[0], x[1])
+    return wp.vec2(qpos(e, q, world, 0), 0.0)
+
+
+@wp.func
+def constraint_force_dof0(s: Scratch, ts: TreeScratch, p: TaskParams, world: int):
+    """MuJoCo's qfrc_constraint[0] of the last substep: J^T lambda / dt over the joint rows and
+    the active contact rows (the converged impulse is dt times MuJoCo's constraint force)."""
+    row0 = contact_row0(s)
+    f = float(0.0)
+    if ts.jac.shape[2] > 0:
+        for r in range(row0):
+            f += ts.jac[world, r, 0] * s.lam[world, r]
+        if s.contact_key.shape[1] > 0:
+            for r in range(row0, row0 + 3 * active_contacts(s, world)):
+                f += ts.jac[world, r, 0] * s.lam[world, r]
+    return f / p.substep_dt
+
+
+@wp.func
+def external_contact_forces(m: ModelArrays, t: TreeArrays, s: Scratch, e: EnvArrays, p: TaskParams, world: int):
+    """MuJoCo's cfrc_ext of bodies 1.. (e.cfrc, (B, 6): torque [N m] then force [N], about the
+    subtree COM of the body's tree root): the contact impulses of the last substep over dt,
+    each row's J^T lambda on its bodies, at the substep-start poses the rows were built at."""
+    nb = e.cfrc.shape[1]
+    for b in range(nb):
+        for k in range(6):
+            e.cfrc[world, b, k] = 0.0
+    if s.contact_key.shape[1] == 0:
+        return
+    row0 = contact_row0(s)
+    inv_dt = 1.0 / p.substep_dt
+    for r in range(row0, row0 + 3 * active_contacts(s, world)):
+        row = s.rows[world, r]
+        lam = s.lam[world, r] * inv_dt
+        for side in range(2):
+            b = int(row.body_a)
+            lin = wp.vec3(row.ja_lin)
+            ang = wp.vec3(row.ja_ang)
+            if side == 1:
+                b = row.body_b
+                lin = row.jb_lin
+                ang = row.jb_ang
+            if b >= 0:
+                f = lin * lam
+                # Torque about the body's COM -> about its tree root's subtree COM.
+                root = t.body_root[b]
+                msum = float(0.0)
+                c = wp.vec3(0.0)
+                for k in range(nb):
+                    inv_mass = m.body_inv_mass[world, k]
+                    if t.body_root[k] == root and inv_mass > 0.0:
+                        mk = 1.0 / inv_mass
+                        msum += mk
+                        c += mk * s.com[world, k]
+                if msum > 0.0:
+                    c = c / msum
+                tau = ang * lam + wp.cross(s.com[world, b] - c, f)
+                for k in range(3):
+                    e.cfrc[world, b, k] = e.cfrc[world, b, k] + tau[k]
+                    e.cfrc[world, b, 3 + k] = e.cfrc[world, b, 3 + k] + f[k]
+
+
+@functools.cache
+def make_env_kernels(task: int):
+    """(pre_step, post_step, reset, observe) kernels specialized to ``task`` (TASK_*)."""
+
+    @wp.func
+    def observe(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
+                q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int):
+        """Gymnasium's _get_obs into e.obs[world]."""
+        nq = q.shape[1]
+        nv = qd.shape[1]
+        o = int(0)
+        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
+            e.obs[world, 0] = qpos(e, q, world, 0)
+            for i in range(1, nq):
+                e.obs[world, i] = wp.sin(qpos(e, q, world, i))
+                e.obs[world, nq - 1 + i] = wp.cos(qpos(e, q, world, i))
+            o = 2 * nq - 1
+            for d in range(nv):
+                e.obs[world, o + d] = wp.clamp(qd[world, d], -10.0, 10.0)
+            e.obs[world, o + nv] = wp.clamp(e.qfrc_constraint0[world], -10.0, 10.0)
+        else:
+            for i in range(p.skip_qpos, nq):
+                e.obs[world, o] = qpos(e, q, world, i)
+                o += 1
+            for d in range(nv):
+                e.obs[world, o] = wp.clamp(qd[world, d], -p.vel_clip, p.vel_clip)
+                o += 1
+            if wp.static(task == TASK_ANT):
+                if p.include_cfrc != 0:
+                    for b in range(e.cfrc.shape[1]):
+                        for k in range(6):
+                            e.obs[world, o] = wp.clamp(e.cfrc[world, b, k], p.contact_lo, p.contact_hi)
+                            o += 1
+
+    @wp.func
+    def finite_state(q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int):
+        ok = bool(True)
+        for i in range(q.shape[1]):
+            if not wp.isfinite(q[world, i]):
+                ok = False
+        for d in range(qd.shape[1]):
+            if not wp.isfinite(qd[world, d]):
+                ok = False
+        return ok
+
+    @wp.func
+    def evaluate(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
+                 q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                 body_q: wp.array2d(dtype=wp.transform), world: int):
+        """Observation, reward, termination and info terms after a step (Gymnasium's step)."""
+        nu = e.actions.shape[1]
+        ctrl_sq = float(0.0)
+        for a in range(nu):
+            ctrl_sq += e.actions[world, a] * e.actions[world, a]
+        ctrl_cost = p.ctrl_weight * ctrl_sq
+        xy = rewarded_xy(e, p, q, qd, body_q, world, p.substep_dt)
+        before = e.xy_before[world]
+        e.xy_before[world] = xy
+        vx = (xy[0] - before[0]) / p.dt
+        vy = (xy[1] - before[1]) / p.dt
+        reward = float(0.0)
+        terminated = bool(False)
+        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
+            e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
+        if wp.static(task == TASK_ANT):
+            external_contact_forces(m, t, s, e, p, world)
+        observe(m, t, s, ts, e, p, q, qd, world)
+        if wp.static(task == TASK_INVERTED_PENDULUM):
+            ok = bool(True)
+            for k in range(e.obs.shape[1]):
+                if not wp.isfinite(e.obs[world, k]):
+                    ok = False
+            terminated = (not ok) or wp.abs(e.obs[world, 1]) > 0.2
+            if not terminated:
+                reward = 1.0
+            e.info[world, INFO_REWARD_SURVIVE] = reward
+        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
+            # Gymnasium reads site_xpos after mj_step: the kinematics of the last substep's
+            # start, q - dt qd for these hinge and slide joints (Euler's position update).
+            for i in range(q.shape[1]):
+                e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
+            forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
+            tip = wp.transform_point(e.body_prev[world, p.site_body], p.site_pos)
+            x = tip[0]
+            y = tip[2]
+            terminated = y <= 1.0
+            v1 = qd[world, 1]
+            v2 = qd[world, 2]
+            dist_penalty = 0.01 * x * x + (y - 2.0) * (y - 2.0)
+            vel_penalty = 1.0e-3 * v1 * v1 + 5.0e-3 * v2 * v2
+            alive = float(0.0)
+            if not terminated:
+                alive = p.healthy_reward
+            reward = alive - dist_penalty - vel_penalty
+            e.info[world, INFO_REWARD_SURVIVE] = alive
+            e.info[world, INFO_DISTANCE_PENALTY] = -dist_penalty
+            e.info[world, INFO_VELOCITY_PENALTY] = -vel_penalty
+        if wp.static(task == TASK_HALF_CHEETAH):
+            forward = p.forward_weight * vx
+            reward = forward - ctrl_cost
+            e.info[world, INFO_X_POSITION] = xy[0]
+            e.info[world, INFO_X_VELOCITY] = vx
+            e.info[world, INFO_REWARD_FORWARD] = forward
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+        if wp.static(task == TASK_HOPPER or task == TASK_WALKER2D or task == TASK_ANT):
+            healthy = bool(True)
+            if wp.static(task == TASK_ANT):
+                z = qpos(e, q, world, 2)
+                healthy = finite_state(q, qd, world) and z >= p.z_lo and z <= p.z_hi
+            else:
+                z = qpos(e, q, world, 1)
+                angle = qpos(e, q, world, 2)
+                healthy = z > p.z_lo and z < p.z_hi and angle > p.angle_lo and angle < p.angle_hi
+                if wp.static(task == TASK_HOPPER):
+                    # state_vector()[2:]: qpos[2:] then qvel.
+                    for i in range(2, q.shape[1]):
+                        v = qpos(e, q, world, i)
+                        if not (v > p.state_lo and v < p.state_hi):
+                            healthy = False
+                    for d in range(qd.shape[1]):
+                        v = qd[world, d]
+                        if not (v > p.state_lo and v < p.state_hi):
+                            healthy = False
+            survive = float(0.0)
+            if healthy:
+                survive = p.healthy_reward
+            forward = p.forward_weight * vx
+            contact_cost = float(0.0)
+            if wp.static(task == TASK_ANT):
+                sq = float(0.0)
+                for b in range(e.cfrc.shape[1]):
+                    for k in range(6):
+                        f = wp.clamp(e.cfrc[world, b, k], p.contact_lo, p.contact_hi)
+                        sq += f * f
+                contact_cost = p.contact_weight * sq
+                e.info[world, INFO_Y_VELOCITY] = vy
+                e.info[world, INFO_REWARD_CONTACT] = -contact_cost
+            reward = forward + survive - ctrl_cost - contact_cost
+            terminated = (not healthy) and p.terminate_when_unhealthy != 0
+            e.info[world, INFO_X_POSITION] = qpos(e, q, world, 0)
+            e.info[world, INFO_X_VELOCITY] = vx
+            e.info[world, INFO_REWARD_FORWARD] = forward
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_SURVIVE] = survive
+        e.reward[world] = reward
+        e.terminated[world] = terminated
+        e.elapsed[world] = e.elapsed[world] + 1
+        e.truncated[world] = p.max_steps > 0 and e.elapsed[world] >= p.max_steps
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def pre_step(e: EnvArrays, p: TaskParams, actions: wp.array2d(dtype=float), ctrl: wp.array2d(dtype=float),
+                 q: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform)):
+        """Actions into the controls (MuJoCo's data.ctrl: the solver clamps them to ctrlrange,
+        the control cost reads them unclamped, as Gymnasium's does)."""
+        world = wp.tid()
+        for a in range(actions.shape[1]):
+            e.actions[world, a] = actions[world, a]
+            ctrl[world, a] = actions[world, a]
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def post_step(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
+                  q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+                  body_qd: wp.array2d(dtype=wp.spatial_vector), mode: int, seed: int):
+        """After the physics: NEXT_STEP worlds flagged at the previous step are reset instead
+        (their physics step is discarded, reward 0, not done), the others evaluated; SAME_STEP
+        worlds that finish are reset at once, their last observation kept in e.final_obs."""
+        world = wp.tid()
+        if mode == 0 and e.needs_reset[world]:
+            reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+            observe(m, t, s, ts, e, p, q, qd, world)
+            return
+        evaluate(m, t, s, ts, e, p, q, qd, body_q, world)
+        done = e.terminated[world] or e.truncated[world]
+        if mode == 0:
+            e.needs_reset[world] = done
+        if mode == 1 and done:
+            for k in range(e.obs.shape[1]):
+                e.final_obs[world, k] = e.obs[world, k]
+            term = e.terminated[world]
+            trunc = e.truncated[world]
+            reward = e.reward[world]
+            reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+            observe(m, t, s, ts, e, p, q, qd, world)
+            e.terminated[world] = term
+            e.truncated[world] = trunc
+            e.reward[world] = reward
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def reset(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
+              q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+              body_qd: wp.array2d(dtype=wp.spatial_vector), mask: wp.array(dtype=wp.bool), restart: int,
+              seed: int):
+        """Reset the worlds where mask (every world where mask is empty); ``restart``: start the
+        noise counter of those worlds over (a new seed)."""
+        world = wp.tid()
+        if mask.shape[0] > 0:
+            if not mask[world]:
+                return
+        if restart != 0:
+            e.episode[world] = 0
+        reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+        observe(m, t, s, ts, e, p, q, qd, world)
+
+    return pre_step, post_step, reset
