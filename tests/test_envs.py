@@ -1,0 +1,319 @@
+"""warpphys.envs: Gymnasium VectorEnv conventions, Gymnasium's v5 tasks as the oracle, masked
+resets and determinism.
+
+Oracle tolerances: the engine is float32 and steps the same semi-implicit Euler MuJoCo does, so
+on contact-free models the states agree to float32 rounding amplified over a few steps
+(measured: <= 1.3e-6 on these observations over 10 steps); 1e-5 leaves margin. The pendulum
+models ask for RK4, which the engine steps as Euler, so those comparisons switch the Gymnasium
+env's MuJoCo model to Euler (the task definitions, not the integrator, are what is compared).
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpphys.errors import WarpphysError
+
+gym = pytest.importorskip("gymnasium")
+mujoco = pytest.importorskip("mujoco")
+pytest.importorskip("imageio")  # gymnasium's MuJoCo envs import it (gymnasium[mujoco])
+
+import warpphys.envs as E  # noqa: E402
+
+TOL = 1e-5
+
+
+def make(env_id, n, **kw):
+    kw.setdefault("backend", E.ArrayBackend.NUMPY)
+    return E.make_vec(env_id, n, **kw)
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return make("InvertedPendulum-v5", 4, seed=11)
+
+
+def gym_env(env_id, seed, euler=False):
+    g = gym.make(env_id)
+    g.reset(seed=seed)
+    if euler:
+        g.unwrapped.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    return g
+
+
+def start_from(env, g):
+    """Put every world of ``env`` in the Gymnasium env's current state."""
+    u = g.unwrapped
+    n = env.num_envs
+    env.set_state(np.tile(u.data.qpos, (n, 1)), np.tile(u.data.qvel, (n, 1)))
+
+
+# -- API conformance ---------------------------------------------------------------------------
+
+def test_spaces_shapes_dtypes(pendulum):
+    env = pendulum
+    g = gym.make("InvertedPendulum-v5")
+    assert isinstance(env, gym.vector.VectorEnv)
+    assert env.single_observation_space.shape == g.observation_space.shape == (4,)
+    assert env.single_action_space.shape == g.action_space.shape == (1,)
+    np.testing.assert_array_equal(env.single_action_space.low, g.action_space.low)  # ctrlrange -3..3
+    np.testing.assert_array_equal(env.single_action_space.high, [3.0])
+    assert env.observation_space.shape == (4, 4) and env.action_space.shape == (4, 1)
+    assert env.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    assert env.dt == pytest.approx(g.unwrapped.dt) == pytest.approx(0.04)
+    obs, infos = env.reset(seed=3)
+    assert obs.dtype == np.float32 and obs.shape == (4, 4) and infos == {}
+    assert env.observation_space.contains(obs)
+    o, r, te, tr, info = env.step(env.action_space.sample() * 0.0)
+    assert o.shape == (4, 4) and r.shape == (4,) and r.dtype == np.float32
+    assert te.dtype == np.bool_ and tr.dtype == np.bool_ and te.shape == tr.shape == (4,)
+    np.testing.assert_array_equal(r, 1.0)  # upright, alive: reward_survive 1
+    np.testing.assert_array_equal(info["reward_survive"], 1.0)
+    assert info["_reward_survive"].all()
+
+
+def test_numpy_views_are_the_engine_buffers(pendulum):
+    env = pendulum
+    obs, _ = env.reset(seed=5)
+    # Zero copy on CPU: the returned array is a view of the Warp buffer.
+    view = env.arrays.obs.numpy()
+    assert np.shares_memory(obs, view)
+    w = make("InvertedPendulum-v5", 4, seed=5, backend=E.ArrayBackend.WARP)
+    ow, _ = w.reset(seed=5)
+    assert isinstance(ow, wp.array)
+    np.testing.assert_array_equal(ow.numpy(), obs)
+
+
+@pytest.mark.parametrize("lib", ["torch", "jax"])
+def test_dlpack_views_share_memory(lib):
+    pytest.importorskip(lib)
+    env = make("InvertedPendulum-v5", 2, seed=1, backend=E.ArrayBackend[lib.upper()])
+    obs, _ = env.reset()
+    if lib == "torch":
+        obs[0, 0] = 123.0  # write through torch, read through the engine's array
+        assert env.arrays.obs.numpy()[0, 0] == 123.0
+    else:
+        import jax.dlpack  # noqa: F401
+
+        np.testing.assert_array_equal(np.asarray(obs), env.arrays.obs.numpy())
+
+
+def test_next_step_autoreset():
+    env = make("InvertedPendulum-v5", 3, seed=2)
+    env.reset()
+    push = np.array([[3.0], [0.0], [0.0]], np.float32)  # full force tips world 0's pole over
+    for k in range(30):
+        o, r, te, tr, _ = env.step(push)
+        if te[0]:
+            break
+    assert te[0] and not te[1:].any(), "world 0 should terminate (|pole angle| > 0.2) within 30 steps"
+    assert abs(o[0, 1]) > 0.2 and r[0] == 0.0  # Gymnasium: reward = int(not terminated)
+    kept = env.state.joint_q.numpy()[1:].copy()
+    o, r, te, tr, _ = env.step(push)
+    # The step after termination resets world 0: reward 0, not done, reset observation
+    # (init_qpos + U(-0.01, 0.01), init_qvel + U(-0.01, 0.01)), its action ignored.
+    assert r[0] == 0.0 and not te[0] and not tr[0]
+    assert np.abs(o[0]).max() <= 0.01
+    assert env.arrays.elapsed.numpy()[0] == 0
+    # The same reset state as a masked reset of episode 1 of world 0 from the same seed.
+    ref = make("InvertedPendulum-v5", 3, seed=2)
+    ref.reset()
+    ro, _ = ref.reset(options={"reset_mask": np.array([True, False, False])})
+    np.testing.assert_array_equal(o[0], ro[0])
+    assert not np.array_equal(env.state.joint_q.numpy()[1:], kept)  # the others stepped
+
+
+def test_truncation_at_max_episode_steps():
+    env = make("InvertedPendulum-v5", 2, seed=4, max_episode_steps=3)
+    env.reset()
+    a = np.zeros((2, 1), np.float32)
+    flags = [env.step(a)[3].copy() for _ in range(4)]
+    np.testing.assert_array_equal([f.all() for f in flags], [False, False, True, False])
+    assert env.arrays.elapsed.numpy().tolist() == [0, 0]  # step 4 was the autoreset
+
+
+def test_same_step_autoreset_keeps_final_obs():
+    env = make("InvertedPendulum-v5", 2, seed=4, max_episode_steps=2, autoreset_mode=E.AutoresetMode.SAME_STEP)
+    env.reset()
+    a = np.zeros((2, 1), np.float32)
+    env.step(a)
+    before = env.state.joint_q.numpy().copy()
+    o, r, te, tr, info = env.step(a)
+    assert tr.all() and info["_final_obs"].all()
+    # final_obs continues the trajectory (qpos moved from the previous state), obs is the reset.
+    assert np.abs(info["final_obs"][:, :2] - before).max() < 0.05
+    assert np.abs(o).max() <= 0.01 and np.array_equal(r, [1.0, 1.0])
+
+
+# -- masked resets -------------------------------------------------------------------------------
+
+def test_masked_reset_touches_only_masked_worlds(pendulum):
+    env = pendulum
+    env.reset(seed=9)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, (4, 1)).astype(np.float32))
+    s = env.solver.scratch
+    before = {name: a.numpy().copy() for name, a in (("q", env.state.joint_q), ("qd", env.state.joint_qd),
+                                                      ("obs", env.arrays.obs), ("body_q", env.state.body_q),
+                                                      ("lam", s.lam))}
+    mask = np.array([False, True, False, True])
+    mask_dev = wp.array(mask, dtype=wp.bool, device=env.device)  # a device mask: no host sync
+    obs, _ = env.reset(options={"reset_mask": mask_dev})
+    after = {"q": env.state.joint_q.numpy(), "qd": env.state.joint_qd.numpy(), "obs": obs,
+             "body_q": env.state.body_q.numpy(), "lam": s.lam.numpy()}
+    for name in before:
+        np.testing.assert_array_equal(after[name][~mask], before[name][~mask], err_msg=name)
+    q0 = env.mjmodel.qpos0
+    assert np.abs(after["q"][mask] - q0).max() <= 0.01 and np.abs(after["qd"][mask]).max() <= 0.01
+    assert not np.array_equal(after["q"][mask], before["q"][mask])
+    np.testing.assert_array_equal(after["obs"][mask], np.concatenate([after["q"], after["qd"]], 1)[mask])
+    np.testing.assert_array_equal(after["lam"][mask], 0.0)
+
+
+# -- determinism --------------------------------------------------------------------------------
+
+def rollout(env, actions, seed):
+    env.reset(seed=seed)
+    out = []
+    for a in actions:
+        o, r, te, tr, _ = env.step(a[:env.num_envs])
+        out.append((o.copy(), r.copy(), te.copy(), tr.copy()))
+    return out
+
+
+def test_determinism_runs_and_world_counts():
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-3, 3, (40, 32, 1)).astype(np.float32)  # terminations and autoresets
+    small = make("InvertedPendulum-v5", 3)
+    big = make("InvertedPendulum-v5", 32)  # 32 worlds x 2 steps: the solver splits over threads
+    a1, a2 = rollout(small, actions, 21), rollout(small, actions, 21)
+    b = rollout(big, actions, 21)
+    assert sum(int(x[2].sum()) for x in a1) > 0, "the rollout should include terminations"
+    for x, y, z in zip(a1, a2, b):
+        for k in range(4):
+            np.testing.assert_array_equal(x[k], y[k])  # two runs
+            np.testing.assert_array_equal(x[k], z[k][:3])  # 3 worlds vs the first 3 of 32
+
+
+def test_trajectory_does_not_depend_on_world_index():
+    env = make("InvertedPendulum-v5", 6, seed=3)
+    env.reset()
+    q = env.state.joint_q.numpy()
+    qd = env.state.joint_qd.numpy()
+    env.set_state(np.repeat(q[:1], 6, 0), np.repeat(qd[:1], 6, 0))
+    rng = np.random.default_rng(2)
+    for k in range(12):  # the unstable pole falls at step 13
+        o, r, te, *_ = env.step(np.repeat(rng.uniform(-0.2, 0.2, (1, 1)), 6, 0).astype(np.float32))
+        assert not te.any(), k  # (an autoreset would draw each world's own noise)
+        for w in range(1, 6):
+            np.testing.assert_array_equal(o[w], o[0])
+
+
+# -- Gymnasium as the oracle --------------------------------------------------------------------
+
+@pytest.mark.parametrize("env_id,steps,scale", [("InvertedPendulum-v5", 10, 0.3), ("InvertedDoublePendulum-v5", 10, 0.3)])
+def test_contact_free_tasks_match_gymnasium(env_id, steps, scale):
+    g = gym_env(env_id, seed=3, euler=True)
+    env = make(env_id, 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    rng = np.random.default_rng(0)
+    for k in range(steps):
+        a = (scale * rng.uniform(g.action_space.low, g.action_space.high)).astype(np.float32)
+        og, rg, teg, _, ig = g.step(a)
+        o, r, te, _, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        assert te[0] == teg
+        for name in ("reward_survive", "distance_penalty", "velocity_penalty"):
+            if name in ig:
+                assert abs(info[name][0] - ig[name]) <= TOL * max(1.0, abs(ig[name])), name
+
+
+def test_half_cheetah_matches_gymnasium():
+    """Airborne (the cheetah lifted 0.3 m: no contact in either engine for 3 steps), the
+    actuated chain steps as MuJoCo's Euler to float32. On the ground MuJoCo's soft contacts
+    differ from the engine's rigid ones (README: contacts keep the engine's model; measured:
+    joint velocities up to ~1 rad/s apart within 2 steps of touchdown), so there the
+    observation layout and the reward formula are checked on the engine's own state."""
+    g = gym_env("HalfCheetah-v5", seed=3)
+    env = make("HalfCheetah-v5", 2, seed=0)
+    env.reset()
+    u = g.unwrapped
+    qpos = u.data.qpos.copy()
+    qpos[1] += 0.3
+    u.set_state(qpos, u.data.qvel.copy())
+    start_from(env, g)
+    rng = np.random.default_rng(0)
+    for k in range(10):
+        a = (0.3 * rng.uniform(-1, 1, 6)).astype(np.float32)
+        x_before = float(env.state.joint_q.numpy()[0, 0])
+        og, rg, *_ = g.step(a)
+        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        q = env.state.joint_q.numpy()[0]
+        qd = env.state.joint_qd.numpy()[0]
+        # Layout: qpos[1:] then qvel; reward = (x after - x before) / dt - 0.1 |a|^2.
+        np.testing.assert_array_equal(o[0], np.concatenate([q[1:], qd]).astype(np.float32))
+        expect = (q[0] - x_before) / env.dt - 0.1 * float(np.sum(a.astype(np.float64) ** 2))
+        assert abs(r[0] - expect) <= 1e-4, (k, r[0], expect)
+        assert abs(info["x_velocity"][0] - (q[0] - x_before) / env.dt) <= 1e-4
+        assert not te.any()
+        if k < 3:
+            assert u.data.ncon == 0 and env.solver.scratch.contact_count.numpy()[0] == 0, k
+            np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+            assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+
+
+def test_hopper_termination_rules_match_gymnasium():
+    g = gym_env("Hopper-v5", seed=0)
+    env = make("Hopper-v5", 3, seed=0)
+    env.reset()
+    u = g.unwrapped
+    base = u.data.qpos.copy()
+    # healthy; torso angle qpos[2] past 0.2; height qpos[1] below 0.7 (from init z 1.25)
+    cases = [base, base + np.array([0, 0, 0.3, 0, 0, 0]), base + np.array([0, -0.6, 0, 0, 0, 0])]
+    env.set_state(np.stack(cases), np.zeros((3, 6)))
+    a = np.zeros(3, np.float32)
+    o, r, te, tr, info = env.step(np.tile(a, (3, 1)))
+    for w, qpos in enumerate(cases):
+        u.set_state(qpos, np.zeros(6))
+        _, rg, teg, _, ig = g.step(a)
+        assert te[w] == teg, w
+        assert info["reward_survive"][w] == ig["reward_survive"], w
+    assert te.tolist() == [False, True, True]
+
+
+def test_ant_observation_layout():
+    g = gym.make("Ant-v5")
+    og, _ = g.reset(seed=0)
+    env = make("Ant-v5", 2, seed=0)
+    obs, _ = env.reset()
+    assert obs.shape == (2,) + og.shape == (2, 105)  # 13 qpos + 14 qvel + 13 bodies x 6 cfrc_ext
+    np.testing.assert_array_equal(obs[:, 27:], 0.0)  # cfrc_ext is zero after a reset in Gymnasium too
+    o, r, te, tr, info = env.step(np.zeros((2, 8), np.float32))
+    assert np.isfinite(o).all() and np.abs(o[:, 27:]).max() <= 1.0  # contact_force_range clip
+    assert E.make_vec("Ant-v5", 1, include_cfrc_ext_in_observation=False).single_observation_space.shape == (27,)
+
+
+# -- bad input ------------------------------------------------------------------------------------
+
+def test_bad_input_is_one_line(pendulum):
+    with pytest.raises(WarpphysError, match="unknown env_id 'Pendulum-v9'"):
+        E.make_vec("Pendulum-v9", 2)
+    with pytest.raises(WarpphysError, match="unknown keyword 'ctrl_weight'.*reset_noise_scale"):
+        E.make_vec("InvertedPendulum-v5", 2, ctrl_weight=1.0)
+    with pytest.raises(WarpphysError, match="'render_mode' is not supported"):
+        E.make_vec("InvertedPendulum-v5", 2, render_mode="human")
+    pendulum.reset(seed=0)
+    with pytest.raises(WarpphysError, match=r"actions must have shape \(4, 1\), got \(4, 2\)"):
+        pendulum.step(np.zeros((4, 2)))
+    with pytest.raises(WarpphysError, match="seed must be an int"):
+        pendulum.reset(seed=[1, 2, 3, 4])
+
+
+def test_fallback_box_sampling():
+    box = E.Box(np.full(3, -2.0, np.float32), np.full(3, 1.0, np.float32), (3,), np.dtype(np.float32))
+    x = np.stack([box.sample(np.random.default_rng(i)) for i in range(200)])
+    assert x.dtype == np.float32 and x.min() >= -2.0 and x.max() <= 1.0 and box.contains(x[0])
+    assert abs(x.mean() + 0.5) < 0.15  # uniform on [-2, 1]: mean -0.5, sd of the mean 0.87 / sqrt(600)
