@@ -253,9 +253,13 @@ def inspect(args) -> str:
                      " the engine's contact rows mapped through the tree")
         if tree.nu:
             lines.append("  actuators: " + ", ".join(tree.actuator_names))
+        if tree.nt:
+            lines.append(f"  fixed tendons: {', '.join(tree.tendon_names)} ({len(tree.tendon_limit)} limit rows,"
+                         f" {len(tree.tendon_friction)} friction-loss rows)")
         rk = make_reduced_kernel(f.contact_types, int(resolve_broad_phase(model, BroadPhase.AUTO)),
                                  f.has_plane_pairs, f.has_bounded_pairs, tree.limit_rows > 0,
-                                 tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping)
+                                 tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping,
+                                 tree.nt > 0, tree.tendon_rows > 0)
         lines.append("  stages (reduced): " + " -> ".join(rk.stages))
     if report is not None:
         lines.extend(report.lines())
