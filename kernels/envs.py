@@ -464,3 +464,56 @@ def make_env_kernels(task: int):
         observe(m, t, s, ts, e, p, q, qd, world)
 
     return pre_step, post_step, reset
+
+
+@wp.struct
+class Nominal:
+    """The model's parameters before randomization (world 0 at build time: all worlds equal)."""
+
+    mass: wp.array(dtype=float)  # (B,) [kg]
+    inertia: wp.array(dtype=wp.mat33)  # (B,) body frame about the COM [kg m^2]
+    damping: wp.array(dtype=float)  # (NV,) [N m s/rad or N s/m]
+    gain: wp.array(dtype=float)  # (NU,) actuator gain (force per unit ctrl, before the gear)
+    gravity: wp.vec3  # [m/s^2]
+
+
+RAND_DAMPING = 0
+RAND_GAIN = 1
+RAND_GRAVITY = 2
+
+
+@wp.kernel(enable_backward=False)
+def randomize_worlds(m: ModelArrays, t: TreeArrays, body_mass: wp.array2d(dtype=float), n: Nominal,
+                     mask: wp.array(dtype=wp.bool), seed: int, mass_range: wp.vec2, damping_range: wp.vec2,
+                     gain_range: wp.vec2, gravity_range: wp.vec2, mass_factor: wp.array2d(dtype=float),
+                     factor: wp.array2d(dtype=float)):
+    """Draw per-world factors U(lo, hi) (from (seed, world): independent of the world count)
+    and set each masked world's parameters to factor x nominal, with the derived ones: a body's
+    mass and inertia scale together (uniform density), inverse mass and inverse inertia follow;
+    every dof's damping, every actuator's gain and the gravity vector scale by one factor each."""
+    world = wp.tid()
+    if mask.shape[0] > 0:
+        if not mask[world]:
+            return
+    rng = wp.rand_init(seed, world)
+    for b in range(n.mass.shape[0]):
+        f = wp.randf(rng, mass_range[0], mass_range[1])
+        mass_factor[world, b] = f
+        if m.body_inv_mass[world, b] > 0.0:  # bodies welded to the world stay static
+            mass = f * n.mass[b]
+            inertia = f * n.inertia[b]
+            body_mass[world, b] = mass
+            m.body_inv_mass[world, b] = 1.0 / mass
+            m.body_inertia[world, b] = inertia
+            m.body_inv_inertia[world, b] = wp.inverse(inertia)
+    fd = wp.randf(rng, damping_range[0], damping_range[1])
+    fg = wp.randf(rng, gain_range[0], gain_range[1])
+    fgrav = wp.randf(rng, gravity_range[0], gravity_range[1])
+    factor[world, RAND_DAMPING] = fd
+    factor[world, RAND_GAIN] = fg
+    factor[world, RAND_GRAVITY] = fgrav
+    for d in range(n.damping.shape[0]):
+        t.dof_damping[world, d] = fd * n.damping[d]
+    for a in range(n.gain.shape[0]):
+        t.act_gain[world, a] = fg * n.gain[a]
+    m.gravity[world] = fgrav * n.gravity

@@ -296,6 +296,53 @@ def test_ant_observation_layout():
     assert E.make_vec("Ant-v5", 1, include_cfrc_ext_in_observation=False).single_observation_space.shape == (27,)
 
 
+# -- per-world randomization ----------------------------------------------------------------------
+
+def test_randomization_matches_mujoco_with_those_parameters():
+    """Randomized world 0 steps as MuJoCo's pendulum with the drawn factors applied to its
+    masses, inertias, damping, gain and gravity (Euler, float32 tolerance); world 1 (masked
+    out) keeps its parameters bitwise."""
+    g = gym_env("InvertedPendulum-v5", seed=1, euler=True)
+    env = make("InvertedPendulum-v5", 3, seed=0)
+    env.reset()
+    start_from(env, g)
+    ma = env.model.arrays
+    before = [a.numpy().copy() for a in (ma.body_inv_mass, ma.body_inertia, ma.body_inv_inertia, ma.gravity,
+                                         env.model.tree.arrays.dof_damping, env.model.tree.arrays.act_gain)]
+    kw = dict(mass_scale=(0.5, 1.5), damping_scale=(0.5, 2.0), actuator_gain_scale=(0.5, 1.5),
+              gravity_scale=(0.5, 1.5), mask=np.array([True, False, True]))
+    env.randomize(seed=5, **kw)
+    after = [a.numpy().copy() for a in (ma.body_inv_mass, ma.body_inertia, ma.body_inv_inertia, ma.gravity,
+                                        env.model.tree.arrays.dof_damping, env.model.tree.arrays.act_gain)]
+    for x, y in zip(before, after):
+        np.testing.assert_array_equal(x[1], y[1])
+        assert not np.array_equal(x[0], y[0])
+    f = env.randomization
+    assert f["gravity"][1] == 1.0 and 0.5 <= f["gravity"][0] <= 1.5 and f["gravity"][0] != f["gravity"][2]
+    # Derived quantities follow (float32): 1 / mass and the inverse inertia.
+    mass = env.model.body_mass.numpy()[0]
+    np.testing.assert_allclose(after[0][0], 1.0 / mass, rtol=1e-6)
+    np.testing.assert_allclose(np.einsum("bij,bjk->bik", after[1][0], after[2][0]), np.tile(np.eye(3), (2, 1, 1)),
+                               atol=1e-5)
+    env.randomize(seed=5, **kw)  # factors scale the nominal values: no compounding
+    np.testing.assert_array_equal(ma.body_inv_mass.numpy(), after[0])
+    # MuJoCo with world 0's factors.
+    u = g.unwrapped
+    fm = f["mass"][0].astype(np.float64)
+    u.model.body_mass[1:] *= fm
+    u.model.body_inertia[1:] *= fm[:, None]
+    u.model.dof_damping[:] *= f["damping"][0]
+    u.model.actuator_gainprm[:, 0] *= f["actuator_gain"][0]
+    u.model.opt.gravity[:] *= f["gravity"][0]
+    rng = np.random.default_rng(3)
+    for k in range(6):  # (the pole passes 0.2 rad at step 7)
+        a = (0.2 * rng.uniform(-3, 3, 1)).astype(np.float32)
+        og, _, teg, *_ = g.step(a)
+        o, _, te, *_ = env.step(np.tile(a, (3, 1)))
+        assert not teg and not te[0]
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+
+
 # -- bad input ------------------------------------------------------------------------------------
 
 def test_bad_input_is_one_line(pendulum):

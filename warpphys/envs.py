@@ -515,3 +515,64 @@ class VecEnv(_VectorBase):
         else:
             xy[idx] = self.state.body_q.numpy()[idx, self.params.main_body, :2]
         self.arrays.xy_before.assign(xy.astype(np.float32))
+
+    def randomize(self, *, seed: int, mass_scale=(1.0, 1.0), damping_scale=(1.0, 1.0), actuator_gain_scale=(1.0, 1.0),
+                  gravity_scale=(1.0, 1.0), mask=None) -> None:
+        """Per-world physical parameters: each world where ``mask`` ((W,) bool numpy or Warp
+        array; all if None) draws factors U(lo, hi) from (seed, world) and gets factor x
+        nominal: each body's mass and inertia (one factor per body, so the density scales;
+        inverse mass and inverse inertia recomputed), all dof damping, all actuator gains
+        (MuJoCo's gainprm[0]; bias terms unchanged) and the gravity vector (one factor each).
+        One launch on the device, no host synchronization: safe between steps, and the
+        solver's captured graph reads the new values. The drawn factors are in
+        ``randomization`` (mass (W, B), damping / gain / gravity (W,) numpy views on CPU).
+        Friction is not per world in the engine (one coefficient per shape pair) and is not
+        randomized."""
+        dev = self.device
+        nom = self.__dict__.get("_nominal")
+        if nom is None:
+            # The build-time values (every world equal then); later calls scale from these.
+            n = ke.Nominal()
+            n.mass = wp.array(self.model.body_mass.numpy()[0], dtype=float, device=dev)
+            n.inertia = wp.array(self.model.body_inertia.numpy()[0], dtype=wp.mat33, device=dev)
+            ta = self.model.tree.arrays
+            n.damping = wp.array(ta.dof_damping.numpy()[0], dtype=float, device=dev)
+            n.gain = wp.array(ta.act_gain.numpy()[0], dtype=float, device=dev)
+            n.gravity = wp.vec3(*(float(v) for v in self.model.gravity.numpy()[0]))
+            W, B = self.num_envs, self.model.body_count
+            self._mass_factor = wp.ones((W, B), dtype=float, device=dev)
+            self._factor = wp.ones((W, 3), dtype=float, device=dev)
+            nom = self.__dict__["_nominal"] = n
+        ranges = []
+        for name, r in (("mass_scale", mass_scale), ("damping_scale", damping_scale),
+                        ("actuator_gain_scale", actuator_gain_scale), ("gravity_scale", gravity_scale)):
+            lo, hi = (float(v) for v in r)
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi and (lo > 0.0 or name != "mass_scale")):
+                raise WarpphysError(f"{self.env_id}: randomize {name}={r!r}: need finite lo <= hi"
+                                    + (" and lo > 0" if name == "mass_scale" else ""))
+            ranges.append(wp.vec2(lo, hi))
+        m = self._no_mask
+        if mask is not None:
+            if isinstance(mask, wp.array):
+                m = mask
+            else:
+                mk = np.asarray(mask)
+                if mk.shape != (self.num_envs,) or mk.dtype != np.bool_:
+                    raise WarpphysError(f"{self.env_id}: randomize mask must be a ({self.num_envs},) bool array,"
+                                        f" got shape {mk.shape} dtype {mk.dtype}")
+                m = wp.array(mk, dtype=wp.bool, device=dev)
+        wp.launch(ke.randomize_worlds, dim=self.num_envs, device=dev,
+                  inputs=[self.model.arrays, self.model.tree.arrays, self.model.body_mass, nom, m,
+                          self._check_seed(seed), *ranges, self._mass_factor, self._factor])
+
+    @property
+    def randomization(self) -> dict:
+        """The factors of the last ``randomize`` (ones before any): mass (W, B), damping,
+        actuator_gain, gravity (W,)."""
+        if "_nominal" not in self.__dict__:
+            W, B = self.num_envs, self.model.body_count
+            return {"mass": np.ones((W, B), np.float32), "damping": np.ones(W, np.float32),
+                    "actuator_gain": np.ones(W, np.float32), "gravity": np.ones(W, np.float32)}
+        f = self._factor.numpy()
+        return {"mass": self._mass_factor.numpy(), "damping": f[:, ke.RAND_DAMPING],
+                "actuator_gain": f[:, ke.RAND_GAIN], "gravity": f[:, ke.RAND_GRAVITY]}
