@@ -46,24 +46,25 @@ EXPECTED = {
     # dog.xml's meshes ship in the package (dog_assets/); it stops at its spine tendons.
     ("dm_control", "dog.xml"): "tendons: lumbar_extend",
     ("dm_control", "finger.xml"): OK,
-    ("dm_control", "fish.xml"): "tendons: fins_flap, fins_sym",
+    # fish.xml's fixed tendons run; its fluid forces do not (dropped silently: KNOWN_BUGS).
+    ("dm_control", "fish.xml"): "fluid",
     ("dm_control", "hopper.xml"): OK,
     ("dm_control", "humanoid.xml"): OK,
     ("dm_control", "humanoid_CMU.xml"): OK,
-    ("dm_control", "manipulator.xml"): "tendons: grasp, coupling; equality constraints: coupling",
+    ("dm_control", "manipulator.xml"): "equality constraints: coupling",
     ("dm_control", "pendulum.xml"): OK,
-    ("dm_control", "point_mass.xml"): "tendons: t1, t2",
+    ("dm_control", "point_mass.xml"): OK,
     ("dm_control", "quadruped.xml"): "equality constraints: coupling_front_left",
     ("dm_control", "reacher.xml"): OK,
-    ("dm_control", "stacker.xml"): "tendons: grasp, coupling; equality constraints: coupling",
+    ("dm_control", "stacker.xml"): "equality constraints: coupling",
     # Fluid forces (option density / viscosity) are not simulated: this must be refused by name.
     ("dm_control", "swimmer.xml"): "fluid",
     ("dm_control", "walker.xml"): OK,
     ("gymnasium", "ant.xml"): OK,
     ("gymnasium", "half_cheetah.xml"): OK,
     ("gymnasium", "hopper.xml"): OK,
-    ("gymnasium", "humanoid.xml"): "tendons: left_hipknee, right_hipknee",
-    ("gymnasium", "humanoidstandup.xml"): "tendons: left_hipknee, right_hipknee",
+    ("gymnasium", "humanoid.xml"): OK,
+    ("gymnasium", "humanoidstandup.xml"): OK,
     ("gymnasium", "inverted_double_pendulum.xml"): OK,
     ("gymnasium", "inverted_pendulum.xml"): OK,
     ("gymnasium", "point.xml"): OK,
@@ -78,6 +79,7 @@ EXPECTED = {
 NOT_MODELS = {("dm_control", "lqr.xml")}
 # Known engine bugs, kept as strict xfails so the fix shows up as XPASS (then drop the entry).
 KNOWN_BUGS = {
+    ("dm_control", "fish.xml"): "option density=5000 is dropped silently (no fluid forces, no error)",
     ("dm_control", "swimmer.xml"): "option density=3000 is dropped silently (no fluid forces, no error)",
     ("gymnasium", "swimmer.xml"): "option density=4000 viscosity=0.1 are dropped silently (no fluid forces)",
 }
