@@ -184,3 +184,28 @@ def test_gymnasium_humanoid_com_height_after_one_second():
         assert abs(ours - d.subtree_com[1, 2]) < tol, (steps, ours, d.subtree_com[1, 2])
     solver.check()
     assert d.subtree_com[1, 2] < 0.5  # it did fall (from 0.95 m)
+
+
+def test_dm_control_point_mass_follows_mujoco():
+    """dm_control's point_mass: two slide joints driven through two fixed tendons (motors,
+    gear 0.1), joint damping, joint limits it runs into. From a perturbed start under constant
+    control it follows MuJoCo's Euler (its own integrator, dt 0.02) within 1e-4 m over 500 steps
+    (float32 rounding, as for the arm above; measured 2e-6)."""
+    suite = pytest.importorskip("dm_control.suite")
+    model, m = wpp.load_mjcf(os.path.join(os.path.dirname(suite.__file__), "point_mass.xml"), 1, "cpu")
+    assert model.tree.tendon_names == ["t1", "t2"]
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    state, control = model.state(), model.control()
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = [0.1, -0.15], [0.3, 0.2], [0.7, -0.4]
+    state.joint_q.assign(qpos_to_joint_q(m, d.qpos[None]).astype(np.float32))
+    state.joint_qd.assign(d.qvel[None].astype(np.float32))
+    control.ctrl.assign(d.ctrl[None].astype(np.float32))
+    err = 0.0
+    for _ in range(500):
+        solver.step(state, state, control, m.opt.timestep, steps=1)
+        mujoco.mj_step(m, d)
+        err = max(err, np.abs(joint_q_to_qpos(m, state.joint_q.numpy()[0]) - d.qpos).max())
+    solver.check()
+    assert err < 1e-4, err
+    assert np.abs(d.qpos).min() > 0.28  # both joints ended on their limits (range +-0.29)
