@@ -9,7 +9,8 @@ standard deviation of those 2 b returns. Returns are Gymnasium's episode returns
 rewards, max_episode_steps included).
 
 Run: ``python bench/train_ars.py`` (InvertedPendulum-v5; ``--png`` writes the learning curve,
-needs matplotlib). Prints one line per iteration and the wall time.
+needs matplotlib). Prints one line per iteration, the wall time, and the returns of the learned
+policy in Gymnasium's own env (``--gymnasium-episodes``).
 """
 
 from __future__ import annotations
@@ -44,13 +45,15 @@ def episode_returns(env, policies: np.ndarray, seed: int) -> tuple[np.ndarray, i
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="InvertedPendulum-v5")
-    ap.add_argument("--iterations", type=int, default=25)
+    ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--directions", type=int, default=16)
     ap.add_argument("--top", type=int, default=8)
     ap.add_argument("--eval-worlds", type=int, default=16)
-    ap.add_argument("--step-size", type=float, default=0.02)
-    ap.add_argument("--noise", type=float, default=0.03)
+    ap.add_argument("--step-size", type=float, default=0.5)
+    ap.add_argument("--noise", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gymnasium-episodes", type=int, default=3,
+                    help="then run the learned policy this many episodes in Gymnasium's own env (0: skip)")
     ap.add_argument("--png", default=None, help="write the learning curve here (needs matplotlib)")
     args = ap.parse_args(argv)
     import warpphys.envs as E
@@ -79,6 +82,22 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
     print(f"wall {wall:.1f} s, {env_steps} env steps over {env.num_envs} worlds; final mean return"
           f" {curve[-1][1]:.1f} (max_episode_steps {env.max_episode_steps})")
+    if args.gymnasium_episodes:
+        # The learned policy on Gymnasium's own env (MuJoCo, the model's RK4 integrator).
+        import gymnasium as gym
+
+        g = gym.make(args.task)
+        lo, hi = g.action_space.low, g.action_space.high
+        rets = []
+        for ep in range(args.gymnasium_episodes):
+            o, _ = g.reset(seed=1000 + ep)
+            total, done = 0.0, False
+            while not done:
+                o, r, te, tr, _ = g.step(np.clip(M @ o, lo, hi).astype(np.float32))
+                total += r
+                done = te or tr
+            rets.append(total)
+        print(f"the policy on gymnasium.make({args.task!r}): returns {rets}")
     if args.png:
         import matplotlib
 
@@ -91,7 +110,7 @@ def main(argv=None) -> int:
         ax.fill_between(c[:, 0], c[:, 2], c[:, 3], alpha=0.25, label="min .. max")
         ax.set_xlabel("ARS iteration")
         ax.set_ylabel("episode return")
-        ax.set_title(f"ARS, linear policy, {args.task} on warpphys.envs ({wall:.0f} s wall, 2 cores)")
+        ax.set_title(f"ARS on warpphys.envs {args.task} ({wall:.0f} s wall)", fontsize=10)
         ax.legend(loc="lower right")
         fig.tight_layout()
         fig.savefig(args.png, dpi=90)
