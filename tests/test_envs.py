@@ -296,6 +296,29 @@ def test_ant_observation_layout():
     assert E.make_vec("Ant-v5", 1, include_cfrc_ext_in_observation=False).single_observation_space.shape == (27,)
 
 
+def test_ant_contact_forces_carry_its_weight():
+    """cfrc_ext semantics ([torque, force] on each body, about the subtree COM): standing at
+    rest (60 zero-action steps from the noiseless start), the contact forces sum to the weight
+    M g upward and their torques about the COM cancel (static equilibrium), as MuJoCo's do.
+    Tolerance: the legs still creep (|qvel| <= 0.08 measured): 1% of the weight, and 0.02 N m
+    (the weight times a 2 mm lever)."""
+    env = make("Ant-v5", 2, seed=0, reset_noise_scale=0.0)
+    env.reset()
+    for _ in range(60):
+        o, r, te, tr, info = env.step(np.zeros((2, 8), np.float32))
+    weight = float(env.mjmodel.body_mass.sum()) * 9.81
+    g = gym.make("Ant-v5", reset_noise_scale=0.0)
+    g.reset(seed=0)
+    for _ in range(60):
+        *_, ig = g.step(np.zeros(8))
+    for c in (env.arrays.cfrc.numpy()[0], g.unwrapped.data.cfrc_ext[1:]):
+        np.testing.assert_allclose(c[:, 3:].sum(0), [0.0, 0.0, weight], atol=0.01 * weight)
+        np.testing.assert_allclose(c[:, :3].sum(0), 0.0, atol=0.02)
+    # The contact cost is 5e-4 sum(clip(cfrc_ext, -1, 1)^2) of those forces.
+    expect = 5e-4 * float(np.sum(np.clip(env.arrays.cfrc.numpy()[0], -1.0, 1.0) ** 2))
+    assert abs(-info["reward_contact"][0] - expect) <= 1e-7 and expect > 0.0
+
+
 # -- per-world randomization ----------------------------------------------------------------------
 
 def test_randomization_matches_mujoco_with_those_parameters():
