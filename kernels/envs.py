@@ -10,6 +10,9 @@ Reset noise comes from a counter-based generator keyed by (seed, world, episode)
 noise does not depend on how many worlds run or on the order the threads run in.
 """
 
+# ruff: noqa: UP018, RUF046, SIM102
+# (Warp: float(0.0), bool(True), int(x) declare dynamic variables that loops may reassign, a bare
+# literal is a constant; `a and b` evaluates both sides, so an empty mask is tested before indexing.)
 import functools
 
 import warp as wp

@@ -18,7 +18,7 @@ gym = pytest.importorskip("gymnasium")
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("imageio")  # gymnasium's MuJoCo envs import it (gymnasium[mujoco])
 
-import warpphys.envs as E  # noqa: E402
+import warpphys.envs as E
 
 TOL = 1e-5
 
@@ -138,7 +138,7 @@ def test_same_step_autoreset_keeps_final_obs():
     a = np.zeros((2, 1), np.float32)
     env.step(a)
     before = env.state.joint_q.numpy().copy()
-    o, r, te, tr, info = env.step(a)
+    o, r, _te, tr, info = env.step(a)
     assert tr.all() and info["_final_obs"].all()
     # final_obs continues the trajectory (qpos moved from the previous state), obs is the reset.
     assert np.abs(info["final_obs"][:, :2] - before).max() < 0.05
@@ -204,7 +204,7 @@ def test_trajectory_does_not_depend_on_world_index():
     env.set_state(np.repeat(q[:1], 6, 0), np.repeat(qd[:1], 6, 0))
     rng = np.random.default_rng(2)
     for k in range(12):  # the unstable pole falls at step 13
-        o, r, te, *_ = env.step(np.repeat(rng.uniform(-0.2, 0.2, (1, 1)), 6, 0).astype(np.float32))
+        o, _r, te, *_ = env.step(np.repeat(rng.uniform(-0.2, 0.2, (1, 1)), 6, 0).astype(np.float32))
         assert not te.any(), k  # (an autoreset would draw each world's own noise)
         for w in range(1, 6):
             np.testing.assert_array_equal(o[w], o[0])
@@ -250,7 +250,7 @@ def test_half_cheetah_matches_gymnasium():
         a = (0.3 * rng.uniform(-1, 1, 6)).astype(np.float32)
         x_before = float(env.state.joint_q.numpy()[0, 0])
         og, rg, *_ = g.step(a)
-        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        o, r, te, _tr, info = env.step(np.tile(a, (2, 1)))
         q = env.state.joint_q.numpy()[0]
         qd = env.state.joint_qd.numpy()[0]
         # Layout: qpos[1:] then qvel; reward = (x after - x before) / dt - 0.1 |a|^2.
@@ -275,10 +275,10 @@ def test_hopper_termination_rules_match_gymnasium():
     cases = [base, base + np.array([0, 0, 0.3, 0, 0, 0]), base + np.array([0, -0.6, 0, 0, 0, 0])]
     env.set_state(np.stack(cases), np.zeros((3, 6)))
     a = np.zeros(3, np.float32)
-    o, r, te, tr, info = env.step(np.tile(a, (3, 1)))
+    _o, _r, te, _tr, info = env.step(np.tile(a, (3, 1)))
     for w, qpos in enumerate(cases):
         u.set_state(qpos, np.zeros(6))
-        _, rg, teg, _, ig = g.step(a)
+        _, _rg, teg, _, ig = g.step(a)
         assert te[w] == teg, w
         assert info["reward_survive"][w] == ig["reward_survive"], w
     assert te.tolist() == [False, True, True]
@@ -291,7 +291,7 @@ def test_ant_observation_layout():
     obs, _ = env.reset()
     assert obs.shape == (2,) + og.shape == (2, 105)  # 13 qpos + 14 qvel + 13 bodies x 6 cfrc_ext
     np.testing.assert_array_equal(obs[:, 27:], 0.0)  # cfrc_ext is zero after a reset in Gymnasium too
-    o, r, te, tr, info = env.step(np.zeros((2, 8), np.float32))
+    o, _r, _te, _tr, _info = env.step(np.zeros((2, 8), np.float32))
     assert np.isfinite(o).all() and np.abs(o[:, 27:]).max() <= 1.0  # contact_force_range clip
     assert E.make_vec("Ant-v5", 1, include_cfrc_ext_in_observation=False).single_observation_space.shape == (27,)
 
@@ -305,12 +305,12 @@ def test_ant_contact_forces_carry_its_weight():
     env = make("Ant-v5", 2, seed=0, reset_noise_scale=0.0)
     env.reset()
     for _ in range(60):
-        o, r, te, tr, info = env.step(np.zeros((2, 8), np.float32))
+        _o, _r, _te, _tr, info = env.step(np.zeros((2, 8), np.float32))
     weight = float(env.mjmodel.body_mass.sum()) * 9.81
     g = gym.make("Ant-v5", reset_noise_scale=0.0)
     g.reset(seed=0)
     for _ in range(60):
-        *_, ig = g.step(np.zeros(8))
+        *_, _ig = g.step(np.zeros(8))
     for c in (env.arrays.cfrc.numpy()[0], g.unwrapped.data.cfrc_ext[1:]):
         np.testing.assert_allclose(c[:, 3:].sum(0), [0.0, 0.0, weight], atol=0.01 * weight)
         np.testing.assert_allclose(c[:, :3].sum(0), 0.0, atol=0.02)
@@ -332,8 +332,8 @@ def test_randomization_matches_mujoco_with_those_parameters():
     ma = env.model.arrays
     before = [a.numpy().copy() for a in (ma.body_inv_mass, ma.body_inertia, ma.body_inv_inertia, ma.gravity,
                                          env.model.tree.arrays.dof_damping, env.model.tree.arrays.act_gain)]
-    kw = dict(mass_scale=(0.5, 1.5), damping_scale=(0.5, 2.0), actuator_gain_scale=(0.5, 1.5),
-              gravity_scale=(0.5, 1.5), mask=np.array([True, False, True]))
+    kw = {"mass_scale": (0.5, 1.5), "damping_scale": (0.5, 2.0), "actuator_gain_scale": (0.5, 1.5),
+              "gravity_scale": (0.5, 1.5), "mask": np.array([True, False, True])}
     env.randomize(seed=5, **kw)
     after = [a.numpy().copy() for a in (ma.body_inv_mass, ma.body_inertia, ma.body_inv_inertia, ma.gravity,
                                         env.model.tree.arrays.dof_damping, env.model.tree.arrays.act_gain)]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
@@ -177,7 +177,7 @@ def _model_path(env_id: str, xml_file: str) -> str:
     return path
 
 
-def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, **kwargs) -> "VecEnv":
+def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, **kwargs) -> VecEnv:
     """A batched ``env_id`` (one of ``TASKS``) of ``num_envs`` worlds on ``device``.
 
     Keyword arguments: the task's Gymnasium v5 ones (``TASKS[env_id].kwargs``, same defaults),
@@ -310,7 +310,7 @@ class VecEnv(_VectorBase):
             obs_dim = nq - p.skip_qpos + nv + (6 * B if (spec.task == ke.TASK_ANT and p.include_cfrc) else 0)
         self.obs_dim = obs_dim
         dev = self.device
-        z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+        z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=dev)
         e = ke.EnvArrays()
         e.qpos_index = wp.array(qpos_index.astype(np.int32), dtype=int, device=dev)
         e.quat_start = wp.array(np.asarray(quat_start, np.int32), dtype=int, device=dev)
