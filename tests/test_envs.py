@@ -231,6 +231,31 @@ def test_contact_free_tasks_match_gymnasium(env_id, steps, scale):
                 assert abs(info[name][0] - ig[name]) <= TOL * max(1.0, abs(ig[name])), name
 
 
+def test_double_pendulum_limit_force_matches_gymnasium():
+    """The last observation entry is qfrc_constraint[0] clipped to +-10: drive the cart into its
+    slider limit (range 1, margin 0.01) and compare the raw constraint force with MuJoCo's.
+    Tolerance: the engine runs 4 Gauss-Seidel sweeps on the soft limit row where MuJoCo solves
+    it exactly; measured 1.0% at the impact step, 2e-5 relative once the cart rests on it."""
+    g = gym_env("InvertedDoublePendulum-v5", seed=3, euler=True)
+    u = g.unwrapped
+    qpos = u.data.qpos.copy()
+    qpos[0] = 0.9
+    u.set_state(qpos, np.array([3.0, 0.0, 0.0]))
+    env = make("InvertedDoublePendulum-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    a = np.ones(1, np.float32)
+    for k in range(4):  # the poles fall (tip below 1 m) at step 3
+        og, rg, teg, *_ = g.step(a)
+        o, r, te, *_ = env.step(np.tile(a, (2, 1)))
+        f, fg = env.arrays.qfrc_constraint0.numpy()[0], u.data.qfrc_constraint[0]
+        assert fg < -300.0 and o[0, -1] == og[-1] == -10.0
+        assert abs(f - fg) <= (0.015 if k == 0 else 1e-3) * abs(fg), (k, f, fg)
+        assert te[0] == teg and abs(r[0] - rg) <= 1e-3 * abs(rg)
+        np.testing.assert_allclose(o[0], og, atol=2e-3 if k == 0 else 5e-4, rtol=0)
+    assert teg
+
+
 def test_half_cheetah_matches_gymnasium():
     """Airborne (the cheetah lifted 0.3 m: no contact in either engine for 3 steps), the
     actuated chain steps as MuJoCo's Euler to float32. On the ground MuJoCo's soft contacts
