@@ -290,19 +290,24 @@ def test_half_cheetah_matches_gymnasium():
             assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
 
 
-def test_hopper_termination_rules_match_gymnasium():
-    g = gym_env("Hopper-v5", seed=0)
-    env = make("Hopper-v5", 3, seed=0)
+@pytest.mark.parametrize("env_id,bad_angle,bad_z", [("Hopper-v5", 0.3, -0.6), ("Walker2d-v5", 1.2, -0.5)])
+def test_termination_rules_match_gymnasium(env_id, bad_angle, bad_z):
+    """Healthy, torso angle qpos[2] past its range (Hopper 0.2, Walker2d 1.0 rad), height
+    qpos[1] below its range (from the initial 1.25 m: Hopper 0.7, Walker2d 0.8): terminated and
+    reward_survive as Gymnasium's step gives them."""
+    g = gym_env(env_id, seed=0)
+    env = make(env_id, 3, seed=0)
     env.reset()
     u = g.unwrapped
     base = u.data.qpos.copy()
-    # healthy; torso angle qpos[2] past 0.2; height qpos[1] below 0.7 (from init z 1.25)
-    cases = [base, base + np.array([0, 0, 0.3, 0, 0, 0]), base + np.array([0, -0.6, 0, 0, 0, 0])]
-    env.set_state(np.stack(cases), np.zeros((3, 6)))
-    a = np.zeros(3, np.float32)
+    da, dz = np.zeros_like(base), np.zeros_like(base)
+    da[2], dz[1] = bad_angle, bad_z
+    cases = [base, base + da, base + dz]
+    env.set_state(np.stack(cases), np.zeros((3, u.model.nv)))
+    a = np.zeros(u.model.nu, np.float32)
     _o, _r, te, _tr, info = env.step(np.tile(a, (3, 1)))
     for w, qpos in enumerate(cases):
-        u.set_state(qpos, np.zeros(6))
+        u.set_state(qpos, np.zeros(u.model.nv))
         _, _rg, teg, _, ig = g.step(a)
         assert te[w] == teg, w
         assert info["reward_survive"][w] == ig["reward_survive"], w
