@@ -196,3 +196,36 @@ def test_usd_loader_sets_model_report_too():
     model, report = wpp.load_usd(path)
     assert model.report is report
     assert len(report) > 0 and np.all([e.status in Status for e in report])
+
+
+def test_report_agrees_with_the_loader_on_the_dm_control_suite():
+    """A model that loads has no REFUSED entry; a refused one names, as REFUSED, an element its
+    SceneError names. dog.xml is left out for time (its 2,684 entries load for minutes here)."""
+    dm_control = pytest.importorskip("dm_control")
+    import glob
+    import re
+    import warnings
+
+    files = sorted(glob.glob(os.path.join(os.path.dirname(dm_control.__file__), "suite", "*.xml")))
+    files = [f for f in files if os.path.basename(f) != "dog.xml"]
+    assert len(files) >= 15
+    loaded = refused = 0
+    for f in files:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                model, m = wpp.load_mjcf(f)
+            except wpp.SceneError as e:
+                r = e.report
+                assert r.get("model", "load").detail == str(e)
+                named = [re.search(r"'(.*)'", x.source) for x in r.of(Status.REFUSED) if x.source != "model"]
+                if "no bodies" not in str(e):  # lqr.xml: a bodiless template
+                    assert any(n and n.group(1) in str(e) for n in named), (f, str(e))
+                refused += 1
+                continue
+        assert not model.report.of(Status.REFUSED), f
+        for kind, n in (("body", m.nbody), ("joint", m.njnt), ("geom", m.ngeom), ("actuator", m.nu),
+                        ("sensor", m.nsensor), ("site", m.nsite), ("tendon", m.ntendon)):
+            assert sum(e.name == kind and e.source.startswith(kind + " ") for e in model.report) == n, (f, kind)
+        loaded += 1
+    assert loaded >= 10 and refused >= 1
