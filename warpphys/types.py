@@ -255,6 +255,9 @@ class Model:
     # Why the maximal-coordinate solvers cannot run this model (e.g. bodies with several
     # joints); empty when they can. Solver raises SceneError listing these.
     maximal_unsupported: list = field(default_factory=list)
+    # Conformance report of the importer (warpphys.report.ConformanceReport): what each element
+    # of an MJCF or USD file became; None for Builder scenes.
+    report: object = None
     # Collision shapes (host side until the contact stage lands): see warpphys.shapes.
     shapes: list = field(default_factory=list)
     shape_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
