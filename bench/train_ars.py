@@ -22,8 +22,28 @@ import time
 import numpy as np
 
 
-def episode_returns(env, policies: np.ndarray, seed: int) -> tuple[np.ndarray, int]:
-    """Return of each world's first episode with its linear policy (W, NU, O); env steps run."""
+class ObsStats:
+    """Running mean and standard deviation of the observations visited (ARS V2's normalization)."""
+
+    def __init__(self, n: int):
+        self.count, self.sum, self.sumsq = 0, np.zeros(n), np.zeros(n)
+        self.mean, self.std = np.zeros(n), np.ones(n)
+
+    def add(self, obs: np.ndarray, alive: np.ndarray) -> None:
+        x = obs[alive].astype(np.float64)
+        self.count += len(x)
+        self.sum += x.sum(0)
+        self.sumsq += (x * x).sum(0)
+
+    def update(self) -> None:
+        if self.count > 1:
+            self.mean = self.sum / self.count
+            self.std = np.sqrt(np.maximum(self.sumsq / self.count - self.mean ** 2, 1e-8))
+
+
+def episode_returns(env, policies: np.ndarray, seed: int, stats: ObsStats | None = None) -> tuple[np.ndarray, int]:
+    """Return of each world's first episode with its linear policy (W, NU, O) on the normalized
+    observation (stats' mean and std; raw without stats); env steps run."""
     import warpphys.envs as E
 
     assert env.autoreset_mode == E.AutoresetMode.DISABLED
@@ -33,8 +53,11 @@ def episode_returns(env, policies: np.ndarray, seed: int) -> tuple[np.ndarray, i
     total = np.zeros(W)
     alive = np.ones(W, bool)
     steps = 0
+    mean, std = (stats.mean, stats.std) if stats is not None else (0.0, 1.0)
     while alive.any():
-        act = np.clip(np.einsum("wao,wo->wa", policies, obs), lo, hi)
+        if stats is not None:
+            stats.add(obs, alive)
+        act = np.clip(np.einsum("wao,wo->wa", policies, (obs - mean) / std), lo, hi)
         obs, rew, term, trunc, _ = env.step(act)
         total += np.where(alive, rew, 0.0)
         alive &= ~(term | trunc)
@@ -52,6 +75,7 @@ def main(argv=None) -> int:
     ap.add_argument("--step-size", type=float, default=0.5)
     ap.add_argument("--noise", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--normalize", action="store_true", help="ARS V2: policies act on normalized observations")
     ap.add_argument("--gymnasium-episodes", type=int, default=3,
                     help="then run the learned policy this many episodes in Gymnasium's own env (0: skip)")
     ap.add_argument("--png", default=None, help="write the learning curve here (needs matplotlib)")
@@ -64,12 +88,15 @@ def main(argv=None) -> int:
     nu, no = env.single_action_space.shape[0], env.single_observation_space.shape[0]
     rng = np.random.default_rng(args.seed)
     M = np.zeros((nu, no))
+    stats = ObsStats(no) if args.normalize else None
     curve, env_steps = [], 0
     t0 = time.perf_counter()
     for it in range(args.iterations):
         delta = rng.standard_normal((D, nu, no))
         pol = np.concatenate([M + args.noise * delta, M - args.noise * delta, np.repeat(M[None], Ev, 0)])
-        ret, steps = episode_returns(env, pol, seed=args.seed + it)
+        ret, steps = episode_returns(env, pol, seed=args.seed + it, stats=stats)
+        if stats is not None:
+            stats.update()
         env_steps += steps * env.num_envs
         rp, rm, re = ret[:D], ret[D:2 * D], ret[2 * D:]
         curve.append((it, float(re.mean()), float(re.min()), float(re.max()), time.perf_counter() - t0))
@@ -93,10 +120,11 @@ def main(argv=None) -> int:
             o, _ = g.reset(seed=1000 + ep)
             total, done = 0.0, False
             while not done:
-                o, r, te, tr, _ = g.step(np.clip(M @ o, lo, hi).astype(np.float32))
+                x = (o - stats.mean) / stats.std if stats is not None else o
+                o, r, te, tr, _ = g.step(np.clip(M @ x, lo, hi).astype(np.float32))
                 total += r
                 done = te or tr
-            rets.append(total)
+            rets.append(round(float(total), 1))
         print(f"the policy on gymnasium.make({args.task!r}): returns {rets}")
     if args.png:
         import matplotlib
