@@ -196,6 +196,29 @@ def test_determinism_runs_and_world_counts():
             np.testing.assert_array_equal(x[k], z[k][:3])  # 3 worlds vs the first 3 of 32
 
 
+_DIGEST_SCRIPT = """
+import hashlib, numpy as np, warpphys.envs as E
+env = E.make_vec("InvertedPendulum-v5", 4, seed=21, backend=E.ArrayBackend.NUMPY)
+env.reset()
+h = hashlib.sha256()
+rng = np.random.default_rng(5)
+for _ in range(30):
+    o, r, te, tr, _ = env.step(rng.uniform(-3, 3, (4, 1)).astype(np.float32))
+    for x in (o, r, te, tr):
+        h.update(np.ascontiguousarray(x).tobytes())
+print(h.hexdigest())
+"""
+
+
+def test_determinism_across_processes():
+    import subprocess
+    import sys
+
+    runs = [subprocess.run([sys.executable, "-c", _DIGEST_SCRIPT], capture_output=True, text=True, check=True,
+                           timeout=300).stdout.split()[-1] for _ in range(2)]
+    assert runs[0] == runs[1] and len(runs[0]) == 64
+
+
 def test_trajectory_does_not_depend_on_world_index():
     env = make("InvertedPendulum-v5", 6, seed=3)
     env.reset()
