@@ -102,8 +102,11 @@ def test_tendon_arm_follows_mujoco_step_by_step(runs, integ):
     if integ == "implicitfast":
         # Known deviation: MuJoCo solves the constraint forces with M and applies them
         # through M + dt D; the reduced solver solves its rows with M + dt D (the implicit
-        # tendon and actuator damping here), so once the limit row engages the two drift
-        # apart (measured 1.6e-4 rad by step 300). Before it, every other term is compared.
+        # tendon and actuator damping here). While t1's friction row only slips, its force is
+        # the bound either way; where it sticks the metric shows (measured 4.7e-5 rad before
+        # step `hit`), and once t2's limit row engages the two drift apart (1.6e-4 rad by
+        # step 300). The spring, damping, armature and actuator terms agree to 3e-7 until the
+        # first stick (step ~110). Compared up to the limit.
         err = err[:hit]
     assert err.max() < 1e-4, (err.max(), int(err.argmax()))
 
