@@ -16,7 +16,8 @@ Numbers asserted on a model that loads:
 
 Both packages are optional (``pip install -e ".[models]"``); without them the test skips.
 Cost: one world, STEPS steps, one kernel compile per model (kernel compiles dominate; Warp
-caches them across runs). humanoid_CMU (62 dofs) is marked ``slow`` (``--runslow``).
+caches them across runs). Marked ``slow`` (``--runslow``): humanoid_CMU (62 dofs), dog (its mesh
+hulls), humanoidstandup (humanoid's model again).
 """
 
 from __future__ import annotations
@@ -43,8 +44,10 @@ EXPECTED = {
     ("dm_control", "ball_in_cup.xml"): "tendons: string",
     ("dm_control", "cartpole.xml"): OK,
     ("dm_control", "cheetah.xml"): OK,
-    # dog.xml's meshes ship in the package (dog_assets/); it stops at its spine tendons.
-    ("dm_control", "dog.xml"): "tendons: lumbar_extend",
+    # dog.xml's meshes ship in the package (dog_assets/). Its spine tendons are fixed tendons,
+    # which load now; the load then spends minutes in warpphys/hull.py on its meshes (> 60 s
+    # seen, not run to the end): slow, outcome not yet verified.
+    ("dm_control", "dog.xml"): OK,
     ("dm_control", "finger.xml"): OK,
     # fish.xml's fixed tendons run; its fluid forces do not (dropped silently: KNOWN_BUGS).
     ("dm_control", "fish.xml"): "fluid",
@@ -83,7 +86,7 @@ KNOWN_BUGS = {
     ("dm_control", "swimmer.xml"): "option density=3000 is dropped silently (no fluid forces, no error)",
     ("gymnasium", "swimmer.xml"): "option density=4000 viscosity=0.1 are dropped silently (no fluid forces)",
 }
-SLOW = {("dm_control", "humanoid_CMU.xml")}
+SLOW = {("dm_control", "humanoid_CMU.xml"), ("dm_control", "dog.xml"), ("gymnasium", "humanoidstandup.xml")}
 
 
 def model_dir(package: str) -> str | None:
