@@ -116,6 +116,8 @@ def run_free(key: str, seconds: float = 2.0):
     d_ref = mujoco.MjData(ref_m)
     for d in (d_e, d_32, d_ref):
         d.qpos[:], d.qvel[:] = d0.qpos, d0.qvel
+    # The float32 twin starts rounded, as the reduced solver's state does.
+    d_32.qpos[:], d_32.qvel[:] = d0.qpos.astype(np.float32), d0.qvel.astype(np.float32)
     state, control = model.state(), model.control()
     set_start(solver, state, mjm, d0.qpos, d0.qvel)
     out = {k: np.zeros((steps, mjm.nbody - 1, 7)) for k in ("ours", "mj", "mj32", "ref")}
