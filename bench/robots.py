@@ -9,8 +9,9 @@ and graph capture excluded), MuJoCo's plain Python loop of mj_step (N = 1 only) 
 (these models have actuators). Next to each figure: the trajectory error (max over the first 16
 worlds and the bodies of |x_warpphys - x_mujoco| at the end of the run [m]: MuJoCo at the model's
 own integrator; with contacts the two contact models part while landing, so it is a distance
-between two simulations, not an error of one) and the deepest contact [mm] at the end (all
-worlds for warpphys, the first 16 for MuJoCo).
+between two simulations, not an error of one) and the deepest contact [mm] over the run (max
+and median over the first 16 worlds for both engines, from an untimed pass; warpphys's max over
+all N worlds too). Any contact pair counts (floor and self-contacts).
 
 Also: time to the first step with an empty Warp kernel cache (a subprocess with WARP_CACHE_PATH
 at a fresh temporary folder) for the dm_control humanoid.
@@ -136,13 +137,19 @@ def run_warpphys(path, qpos, qvel, ctrl, hold):
         solver.check()
     except wpp.errors.SimulationError as e:
         status = str(e).split(":")[0]
+    # Untimed pass: the same run one step per call, the deepest contact of every world over it.
+    reset()
+    depth = np.zeros(worlds)
     s = solver.scratch
-    depth = 0.0
-    if solver.contact_capacity:
-        count = np.minimum(s.contact_count.numpy(), solver.contact_capacity)
-        sep = s.contact_sep.numpy()
-        mask = np.arange(sep.shape[1])[None, :] < count[:, None]
-        depth = float(max(0.0, -np.where(mask, sep, np.inf).min()))
+    for c in seq:
+        wp.copy(control.ctrl, c)
+        for _ in range(hold):
+            solver.step(state, state, control, dt)
+            if solver.contact_capacity:
+                count = np.minimum(s.contact_count.numpy(), solver.contact_capacity)
+                sep = s.contact_sep.numpy()
+                mask = np.arange(sep.shape[1])[None, :] < count[:, None]
+                depth = np.maximum(depth, -np.where(mask, sep, np.inf).min(axis=1))
     return worlds * len(seq) * hold / el, state.body_q.numpy()[:, :, :3].astype(np.float64), depth, status, maximal
 
 
@@ -164,8 +171,30 @@ def run_mujoco_loop(mjm, qpos, qvel, ctrl, hold) -> float:
     return len(ctrl) * hold / timed(once)
 
 
+def mujoco_quality(mjm, qpos, qvel, ctrl, hold):
+    """Final body positions and the deepest contact over the run of the first ERR_WORLDS worlds
+    (a plain loop: rollout returns states only)."""
+    import mujoco
+
+    n = min(qpos.shape[0], ERR_WORLDS)
+    x = np.zeros((n, mjm.nbody - 1, 3))
+    depth = np.zeros(n)
+    for w in range(n):
+        d = mujoco.MjData(mjm)
+        d.qpos[:], d.qvel[:] = qpos[w], qvel[w]
+        for c in ctrl:
+            d.ctrl[:] = c[w]
+            for _ in range(hold):
+                mujoco.mj_step(mjm, d)
+                if d.ncon:
+                    depth[w] = max(depth[w], float(-d.contact.dist[:d.ncon].min()))
+        mujoco.mj_forward(mjm, d)
+        x[w] = d.xpos[1:]
+    return x, depth
+
+
 def run_mujoco_rollout(mjm, qpos, qvel, ctrl, hold, nthread=2):
-    """(world-steps/s, final body positions of the first ERR_WORLDS worlds, their deepest contact)."""
+    """(world-steps/s, final body positions of the first ERR_WORLDS worlds)."""
     import mujoco
     from mujoco import rollout
 
@@ -192,14 +221,11 @@ def run_mujoco_rollout(mjm, qpos, qvel, ctrl, hold, nthread=2):
         state = out["state"]
     n = min(worlds, ERR_WORLDS)
     x = np.zeros((n, mjm.nbody - 1, 3))
-    depth = 0.0
     for w in range(n):
         mujoco.mj_setState(mjm, d, state[w, -1], spec)
         mujoco.mj_forward(mjm, d)
         x[w] = d.xpos[1:]
-        if d.ncon:
-            depth = max(depth, float(-d.contact.dist[:d.ncon].min()))
-    return rate, x, depth
+    return rate, x
 
 
 def first_step_cold(path: str) -> dict:
@@ -264,13 +290,18 @@ def main():
                 ctrl = control_sequence(mjm, worlds, chunks, random)
                 rate, x, depth, status, maximal = run_warpphys(path, qpos, qvel, ctrl, args.hold)
                 loop = run_mujoco_loop(mjm, qpos, qvel, ctrl, args.hold) if worlds == 1 else None
-                roll, x_mj, depth_mj = run_mujoco_rollout(mjm, qpos, qvel, ctrl, args.hold)
+                roll, x_roll = run_mujoco_rollout(mjm, qpos, qvel, ctrl, args.hold)
+                x_mj, depth_mj = mujoco_quality(mjm, qpos, qvel, ctrl, args.hold)
                 n = x_mj.shape[0]
+                # The loop and rollout are the same simulation (checked here, 1e-9 m).
+                assert np.abs(x_roll - x_mj).max() < 1e-9, np.abs(x_roll - x_mj).max()
                 err = float(np.abs(x[:n] - x_mj).max())
                 row = dict(model=label, worlds=worlds, control="random" if random else "zero", reduced=rate,
                            mj_loop=loop, mj_rollout2=roll, ratio_rollout=rate / roll,
                            ratio_loop=(rate / loop if loop else None), traj_err_m=err,
-                           pen_mm=depth * 1e3, pen_mj_mm=depth_mj * 1e3, status=status, maximal="; ".join(maximal))
+                           pen_mm=float(depth[:n].max()) * 1e3, pen_mj_mm=float(depth_mj.max()) * 1e3,
+                           pen_median_mm=float(np.median(depth[:n])) * 1e3,
+                           pen_median_mj_mm=float(np.median(depth_mj)) * 1e3, pen_all_mm=float(depth.max()) * 1e3, status=status, maximal="; ".join(maximal))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     cold = None
@@ -283,18 +314,20 @@ def main():
         print(f"\n`python bench/robots.py --worlds {args.worlds} --steps {args.steps} --hold {args.hold}`; "
               f"{machine()}; {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC\n")
         print("| model | N | control | reduced [ws/s] | MuJoCo loop [ws/s] | rollout 2 thr [ws/s] |"
-              " reduced / rollout | reduced / loop | traj. dist. [m] | pen. ours / MuJoCo [mm] |")
-        print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+              " reduced / rollout | reduced / loop | traj. dist. [m] | pen. max ours / MuJoCo [mm] |"
+              " pen. median ours / MuJoCo [mm] | pen. max ours, all N [mm] |")
+        print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for r in rows:
             if isinstance(r, tuple):
-                print(f"| {r[0]} | - | - | {r[3]} | | | | | | |")
+                print(f"| {r[0]} | - | - | {r[3]} | | | | | | | | |")
                 continue
             loop = f"{r['mj_loop']:,.0f}" if r["mj_loop"] else ""
             rl = f"{r['ratio_loop']:.2f}" if r["ratio_loop"] else ""
             st = "" if r["status"] == "ok" else f" ({r['status']})"
             print(f"| {r['model']} | {r['worlds']} | {r['control']} | {r['reduced']:,.0f}{st} | {loop} |"
                   f" {r['mj_rollout2']:,.0f} | {r['ratio_rollout']:.2f} | {rl} | {r['traj_err_m']:.3f} |"
-                  f" {r['pen_mm']:.2f} / {r['pen_mj_mm']:.2f} |")
+                  f" {r['pen_mm']:.2f} / {r['pen_mj_mm']:.2f} | {r['pen_median_mm']:.2f} /"
+                  f" {r['pen_median_mj_mm']:.2f} | {r['pen_all_mm']:.2f} |")
         maximal = sorted({r["maximal"] for r in rows if isinstance(r, dict)})
         print("\nMaximal solvers: " + " | ".join(maximal))
         if cold:
