@@ -13,6 +13,9 @@ from .blocks import Block
 from .rows import Row
 
 
+vec5 = wp.types.vector(length=5, dtype=float)
+
+
 @wp.struct
 class ModelArrays:
     # Per-world body parameters (W, B).
@@ -47,6 +50,8 @@ class ModelArrays:
     shape_size: wp.array(dtype=wp.vec3)  # [m], see warpphys.shapes.SIZE_COUNT
     shape_friction: wp.array(dtype=float)
     shape_restitution: wp.array(dtype=float)
+    shape_inflate: wp.array(dtype=float)  # (S,) [m] contact surface this far outside the shape
+    # (MJCF geom margin - gap): a pair's contact rows hold it at the sum, as MuJoCo's margin does
     shape_radius: wp.array(dtype=float)  # (S,) bounding-sphere radius about the shape origin
     # [m]; < 0 for planes (unbounded)
     shape_reach: wp.array(dtype=float)  # (S,) bounding radius about the body's COM [m] (the
@@ -68,6 +73,12 @@ class ModelArrays:
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
     pair_mu: wp.array(dtype=float)  # (P,) Coulomb coefficient of the pair's contacts
+    # MuJoCo's soft contact of each pair (the reduced solver's contact rows): solref, solimp
+    # (mixed from the two geoms by solmix, or the <pair>'s own), and each body's translational
+    # invweight0 (MuJoCo's diagApprox of a contact is the sum over its two bodies).
+    pair_solref: wp.array(dtype=wp.vec2)  # (P,)
+    pair_solimp: wp.array(dtype=vec5)  # (P,)
+    body_invweight: wp.array(dtype=float)  # (B,) [1/kg]
     plane_pairs: wp.array(dtype=int)  # candidate pairs with a plane and a routine (pair ids)
     bounded_pairs: wp.array(dtype=int)  # the other candidate pairs with a routine (all-pairs list)
     pair_lookup: wp.array(dtype=int)  # (S * S,) pair id of shapes (i, j), either order; -1: none
@@ -129,9 +140,6 @@ class Scratch:
     contact_demand: wp.array(dtype=int)
     pair_demand: wp.array(dtype=int)
     body_color: wp.array2d(dtype=int)  # (W, B) color bit set of each body while coloring contacts
-
-
-vec5 = wp.types.vector(length=5, dtype=float)
 
 
 @wp.struct
@@ -226,7 +234,10 @@ class TreeScratch:
     crb_m: wp.array2d(dtype=float)  # (W, B) composite rigid body: mass [kg],
     crb_h: wp.array2d(dtype=wp.vec3)  # first moment m (c - origin) [kg m],
     crb_i: wp.array2d(dtype=wp.mat33)  # rotational inertia about the origin [kg m^2]
-    mass: wp.array3d(dtype=float)  # (W, NV, NV) M + implicit terms, then its L^T D L factor
+    mass: wp.array3d(dtype=float)  # (W, NV, NV) M (+ implicit stiffness), then its L^T D L factor
+    mass_hat: wp.array3d(dtype=float)  # (W, NV, NV) M + D (implicit damping), then its factor
+    damp: wp.array2d(dtype=float)  # (W, NV) dt times the dof's implicit damping
+    rhs: wp.array2d(dtype=float)  # (W, NV) dt f - dt^2 K u of the step
     qfrc: wp.array2d(dtype=float)  # (W, NV) generalized force of the step [N or N m]
     u: wp.array2d(dtype=float)  # (W, NV) velocity being solved
     stiff: wp.array2d(dtype=float)  # (W, NV) implicit stiffness of the step (dt^2 K goes into mass)

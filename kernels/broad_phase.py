@@ -74,7 +74,7 @@ def compute_aabbs(
     g = wp.length(m.gravity[world]) * dt * dt
     for k in range(m.shape_type.shape[0]):
         b = m.shape_body[k]
-        e = 0.5 * margin
+        e = 0.5 * margin + m.shape_inflate[k]
         if b >= 0:
             if m.body_inv_mass[world, b] > 0.0:
                 e += dt * (wp.length(s.v[world, b]) + wp.length(s.w[world, b]) * m.shape_reach[k]) + g

@@ -69,6 +69,9 @@ def write_contact(
     shapes are farther apart than the pair's ``margin`` [m]."""
     if sep > margin:
         return
+    # The rows see the gap to the shapes' inflated surfaces (MJCF geom margins); the buffer
+    # keeps the geometric separation (what the depth and penetration read-outs report).
+    gap = sep - (m.shape_inflate[sa] + m.shape_inflate[sb])
     k = s.contact_count[world]
     s.contact_count[world] = k + 1
     if k >= s.contact_key.shape[1]:
@@ -93,10 +96,10 @@ def write_contact(
     jb_ang = wp.cross(rb, n)
     vn = jacobian_velocity(a, b, -n, ja_ang, n, jb_ang, world, s.v, s.w)
     e = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
-    target = -sep / dt
+    target = -gap / dt
     soft = False
-    if sep < 0.0:
-        target = wp.min(-contact_soft[0] * sep, MAX_PUSH)
+    if gap < 0.0:
+        target = wp.min(-contact_soft[0] * gap, MAX_PUSH)
         soft = True
     if e > 0.0 and vn < -RESTITUTION_THRESHOLD:
         target = wp.max(target, -e * vn)

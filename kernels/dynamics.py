@@ -97,7 +97,7 @@ def tendon_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, i: int, f: 
 
 
 @wp.func
-def tendon_mass_add(t: TreeArrays, ts: TreeScratch, world: int, i: int, scale: float):
+def tendon_mass_add(t: TreeArrays, mass: wp.array2d(dtype=float), i: int, scale: float):
     """ts.mass += scale J_i^T J_i on the tree's ancestor pattern only (entries (a, b), b an
     ancestor of a or a itself): the tree-sparse factor stays exact, and entries coupling dofs
     of different branches are dropped, which is what MuJoCo does with a tendon's armature and
@@ -111,7 +111,7 @@ def tendon_mass_add(t: TreeArrays, ts: TreeScratch, world: int, i: int, scale: f
         while b >= 0:
             jb = t.ten_jac[i, b]
             if jb != 0.0:
-                ts.mass[world, a, b] = ts.mass[world, a, b] + ca * jb
+                mass[a, b] = mass[a, b] + ca * jb
             b = t.dof_parent[b]
 
 
@@ -120,9 +120,10 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
                    com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
                    has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool):
     """Passive springs and dampers, actuators, Control.dof_f and Control.body_f into ts.qfrc;
-    the implicit terms into the diagonal of ts.mass:
+    armature into ts.mass (MuJoCo's M), the implicit damping dt (damping + actuator damping)
+    into ts.damp, and the implicit stiffness into ts.mass too:
 
-        M_dd += armature + dt (damping + actuator damping) + dt^2 K_d
+        M_dd += armature + dt^2 K_d
 
     where K_d (joint stiffness plus actuator position gain) is taken implicitly only on dofs
     whose explicit step would be near its stability limit, dt^2 K_d >= stiff_ratio * M_dd
@@ -146,7 +147,8 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
             f = f - k * (q[world, t.jnt_qadr[j]] - t.jnt_spring_ref[j])
         ts.qfrc[world, d] = f
         ts.stiff[world, d] = k
-        ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d] + dt * t.dof_damping[world, d]
+        ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d]
+        ts.damp[world, d] = dt * t.dof_damping[world, d]
     if has_tendons:
         for i in range(t.ten_dof_start.shape[0]):
             length = ts.ten_length[world, i]
@@ -160,11 +162,8 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
             f = -t.ten_stiffness[world, i] * x - b * ts.ten_velocity[world, i]
             if f != 0.0:
                 tendon_force_to_dofs(t, ts, world, i, f)
-            scale = t.ten_armature[world, i]
-            if actuator_damping_implicit:
-                scale = scale + dt * b
-            if scale != 0.0:
-                tendon_mass_add(t, ts, world, i, scale)
+            if t.ten_armature[world, i] != 0.0:
+                tendon_mass_add(t, ts.mass[world], i, t.ten_armature[world, i])
     if has_actuators:
         for a in range(t.act_dof.shape[0]):
             d = t.act_dof[a]
@@ -178,8 +177,6 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
                         + bias[2] * gear * ts.ten_velocity[world, te]
                     clamped = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
                     tendon_force_to_dofs(t, ts, world, te, gear * clamped)
-                    if clamped == force and actuator_damping_implicit and bias[2] != 0.0:
-                        tendon_mass_add(t, ts, world, te, -dt * gear * gear * bias[2])
                     continue
             gear = t.act_gear[a]
             ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
@@ -193,7 +190,7 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
             if clamped == force:
                 ts.stiff[world, d] = ts.stiff[world, d] - gear * gear * bias[1]
                 if actuator_damping_implicit:
-                    ts.mass[world, d, d] = ts.mass[world, d, d] - dt * gear * gear * bias[2]
+                    ts.damp[world, d] = ts.damp[world, d] - dt * gear * gear * bias[2]
     for d in range(nv):
         k = ts.stiff[world, d] * dt * dt
         if k > 0.0 and k >= stiff_ratio * ts.mass[world, d, d]:
@@ -211,20 +208,99 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
 
 @wp.func
 def factor_mass(t: TreeArrays, ts: TreeScratch, world: int, nv: int):
+    """ts.mass (the constraint solve's M) factored in place."""
+    factor_tree(t.dof_parent, ts.mass[world], nv)
+
+
+@wp.func
+def factor_tree(parent: wp.array(dtype=int), mass: wp.array2d(dtype=float), nv: int):
     """In-place M = L^T D L (L unit lower triangular on the tree's ancestors): D on the diagonal,
     L below it. Leaves first, so no entry outside the ancestor pattern is ever written."""
     for kk in range(nv):
         k = nv - 1 - kk
-        dk = ts.mass[world, k, k]
-        i = t.dof_parent[k]
+        dk = mass[k, k]
+        i = parent[k]
         while i >= 0:
-            lki = ts.mass[world, k, i] / dk
+            lki = mass[k, i] / dk
             j = i
             while j >= 0:
-                ts.mass[world, i, j] = ts.mass[world, i, j] - lki * ts.mass[world, k, j]
-                j = t.dof_parent[j]
-            ts.mass[world, k, i] = lki
-            i = t.dof_parent[i]
+                mass[i, j] = mass[i, j] - lki * mass[k, j]
+                j = parent[j]
+            mass[k, i] = lki
+            i = parent[i]
+
+
+@wp.func
+def solve_tree(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp.array(dtype=float), nv: int):
+    """x = M^-1 x in place with the factor of ``factor_tree``."""
+    for ii in range(nv):
+        i = nv - 1 - ii
+        xi = x[i]
+        if xi != 0.0:
+            j = parent[i]
+            while j >= 0:
+                x[j] = x[j] - lt[i, j] * xi
+                j = parent[j]
+    for i in range(nv):
+        x[i] = x[i] / lt[i, i]
+    for i in range(nv):
+        v = x[i]
+        j = parent[i]
+        while j >= 0:
+            v = v - lt[i, j] * x[j]
+            j = parent[j]
+        x[i] = v
+
+
+@wp.func
+def implicit_step(t: TreeArrays, ts: TreeScratch, lam: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                  world: int, nv: int, dt: float, row_count: int, has_tendons: bool,
+                  actuator_damping_implicit: bool):
+    """MuJoCo's implicit-damping velocity update: with the constraint impulses lambda solved on
+    M (what MuJoCo's constraint solver uses), u' = u + (M + D)^-1 (dt f - dt^2 K u + J^T lambda)
+    where D = dt (damping + implicitfast's actuator and tendon damping) and u = qd the step-start
+    velocity. Replaces ts.u (the constraint solve's result, exact when D = 0). Measured: solving
+    the constraints on M + D instead put the Gymnasium ant's legs (damping 1, armature 1,
+    limits violated at the start) 1.2e-3 rad off MuJoCo after one step, 0.11 rad after 50."""
+    slot = ts.minv_jt.shape[1] - 1
+    mh = ts.mass_hat[world]
+    # M + D on the tree pattern, from the unfactored M kept in mass_hat by copy_mass.
+    for d in range(nv):
+        mh[d, d] = mh[d, d] + ts.damp[world, d]
+    if has_tendons and actuator_damping_implicit:
+        for i in range(t.ten_dof_start.shape[0]):
+            b = t.ten_damping[world, i]
+            if b != 0.0:
+                tendon_mass_add(t, mh, i, dt * b)
+        for a in range(t.act_dof.shape[0]):
+            te = t.act_tendon[a]
+            if te >= 0:
+                bias = t.act_bias[world, a]
+                gear = t.act_gear[a]
+                if bias[2] != 0.0:
+                    tendon_mass_add(t, mh, te, -dt * gear * gear * bias[2])
+    factor_tree(t.dof_parent, mh, nv)
+    x = ts.minv_jt[world, slot]
+    for d in range(nv):
+        x[d] = ts.rhs[world, d]
+    for r in range(row_count):
+        lr = lam[world, r]
+        if lr != 0.0:
+            for d in range(nv):
+                x[d] = x[d] + ts.jac[world, r, d] * lr
+    solve_tree(t.dof_parent, mh, x, nv)
+    for d in range(nv):
+        ts.u[world, d] = qd[world, d] + x[d]
+
+
+@wp.func
+def copy_mass(ts: TreeScratch, parent: wp.array(dtype=int), world: int, nv: int):
+    """mass_hat = mass on the tree pattern (before either is factored)."""
+    for i in range(nv):
+        j = i
+        while j >= 0:
+            ts.mass_hat[world, i, j] = ts.mass[world, i, j]
+            j = parent[j]
 
 
 @wp.func

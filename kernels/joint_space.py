@@ -17,6 +17,7 @@ sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
+from .constants import KEY_SLOTS
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
@@ -232,10 +233,22 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
 
 
 @wp.func
-def map_contact_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv: int):
-    """Map the narrow phase's contact rows (two bodies' Jacobians) into joint space; keep their
-    targets, bounds and soft step (inv_k scaled by the same mass_scale, the rigid floor on the
-    joint-space K). A contact's three rows are solved together (solve_mass3)."""
+def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, qd: wp.array2d(dtype=float),
+                     world: int, nv: int, dt: float):
+    """Map the narrow phase's contact rows (two bodies' Jacobians) into joint space; a contact's
+    three rows are solved together (solve_mass3).
+
+    The normal row is MuJoCo's soft contact once the shapes' inflated surfaces (MJCF geom
+    margins) touch: it solves (K + R) lambda = jv0 + dt aref - jv with the pair's solref /
+    solimp (aref = -b jv0 - k d gap, R = (1 - d) / d diagApprox, diagApprox the two bodies'
+    translational invweight0), so a resting contact sinks as MuJoCo's does (dm cheetah: 0.56
+    mm in both). Without it the contacts were rigid and redundant supports (the ant's four feet)
+    had no unique forces: the Gauss-Seidel order tipped the ant and walked it 4.5 cm in 3 s where
+    MuJoCo stands still. The friction rows stay rigid (stick exactly, |lambda_t| <= mu lambda_n):
+    regularized like MuJoCo's (R / impratio) they let the Gymnasium hopper creep at 0.035 rad/s
+    after 3 s where MuJoCo settles to 0.0035 (MuJoCo's pyramid spreads R over its edges). While
+    still apart the rows stay speculative and rigid (the gap may close within the step but not
+    overshoot: no tunnelling)."""
     row0 = contact_row0(s)
     for c in range(active_contacts(s, world)):
         i0 = row0 + 3 * c
@@ -248,19 +261,35 @@ def map_contact_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv:
             for d in range(nv):
                 ts.minv_jt[world, i, d] = ts.jac[world, i, d]
         solve_mass3(t, ts, world, i0, nv)
+        p = s.contact_key[world, c] // KEY_SLOTS
+        sa = m.pair_a[p]
+        sb = m.pair_b[p]
+        gap = s.contact_sep[world, c] - (m.shape_inflate[sa] + m.shape_inflate[sb])
+        rn = s.rows[world, i0]
+        diag = float(0.0)
+        if rn.body_a >= 0:
+            diag += m.body_invweight[rn.body_a]
+        if rn.body_b >= 0:
+            diag += m.body_invweight[rn.body_b]
         for k in range(3):
             i = i0 + k
             r = s.rows[world, i]
             kq = float(0.0)
+            jv0 = float(0.0)
             for d in range(nv):
                 kq += ts.jac[world, i, d] * ts.minv_jt[world, i, d]
-            mass_scale = float(1.0)
-            if r.floor_k > 0.0 and r.inv_k > 0.0:
-                mass_scale = r.inv_k / r.floor_k
-            if kq > 1.0e-12:
-                r.inv_k = mass_scale / kq
-                if r.floor_k > 0.0:
-                    r.floor_k = 1.0 / kq
+                jv0 += ts.jac[world, i, d] * qd[world, d]
+            if kq > 1.0e-12 and gap < 0.0 and k == 0:
+                aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
+                r.inv_k = 1.0 / (kq + reg)
+                r.imp_scale = reg / (kq + reg)
+                r.target = jv0 + dt * aref
+                r.target_relax = r.target
+                r.floor_k = 0.0
+            elif kq > 1.0e-12:
+                r.inv_k = 1.0 / kq
+                r.imp_scale = 0.0
+                r.floor_k = 0.0
             else:
                 r.inv_k = 0.0
                 r.imp_scale = 0.0

@@ -24,10 +24,11 @@ from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import BROAD_SAP, FLAG_NONFINITE
 from .contacts import begin_contacts, finish_contacts, store_contacts
-from .dynamics import applied_forces, factor_mass, mass_and_bias, solve_mass, tendon_state
+from .dynamics import (applied_forces, copy_mass, factor_mass, implicit_step, mass_and_bias, solve_mass,
+                       tendon_state)
 from .integrate import load_body
-from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows, tree_sweep,
-                          tree_warm_start)
+from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows,
+                          tree_row_count, tree_sweep, tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
 from .narrow_phase import PAIR_FUNCS
 
@@ -36,11 +37,13 @@ from .narrow_phase import PAIR_FUNCS
 def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_planes: bool = False,
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
-                        has_tendons: bool = False, has_tendon_rows: bool = False):
+                        has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
-    tendons (passive forces, armature, tendon actuators) and tendon limit / friction rows."""
+    tendons (passive forces, armature, tendon actuators) and tendon limit / friction rows, and
+    whether any implicit damping exists (then the constraints are solved on M and the final
+    velocity on M + D, dynamics.implicit_step)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
@@ -117,11 +120,14 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 tendon_state(t, ts, q_out, ts.u, world)
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
                            wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons))
+            if wp.static(has_damping):
+                copy_mass(ts, t.dof_parent, world, nv)
             factor_mass(t, ts, world, nv)
-            # Free motion: u += (M + A)^-1 dt (f - dt K u), in the work slot after the rows.
+            # Free motion on M: u += M^-1 (dt f - dt^2 K u), in the work slot after the rows.
             slot = ts.minv_jt.shape[1] - 1
             for d in range(nv):
-                ts.minv_jt[world, slot, d] = dt * ts.qfrc[world, d] - ts.stiff[world, d] * ts.u[world, d]
+                ts.rhs[world, d] = dt * ts.qfrc[world, d] - ts.stiff[world, d] * ts.u[world, d]
+                ts.minv_jt[world, slot, d] = ts.rhs[world, d]
             solve_mass(t, ts, world, slot, nv)
             for d in range(nv):
                 ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, slot, d]
@@ -133,10 +139,16 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 if wp.static(has_tendon_rows):
                     prepare_tendon_rows(t, s, ts, world, nv, dt, tendon_row0)
                 if wp.static(has_contacts):
-                    map_contact_rows(t, s, ts, world, nv)
+                    map_contact_rows(m, t, s, ts, qd_out, world, nv, dt)
                 tree_warm_start(s, ts, world, nv, warm_start_factor)
                 for _it in range(iterations):
                     tree_sweep(s, ts, world, nv, relaxation)
+            if wp.static(has_damping):
+                rc = int(0)
+                if wp.static(has_rows):
+                    rc = tree_row_count(s, world)
+                implicit_step(t, ts, s.lam, qd_out, world, nv, dt, rc, wp.static(has_tendons),
+                              wp.static(actuator_damping_implicit))
 
             total = integrate_joints(t, ts, q_out, qd_out, world, dt)
             if not (total < 1.0e30):
@@ -161,6 +173,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
             ["tendon limit and friction rows"] if has_tendon_rows else []) + (
             ["contact rows in joint space"] if has_contacts else []) + ["warm start", "gauss-seidel sweeps"]
+    if has_damping:
+        stages.append("implicit damping (M + D)")
     stages += ["integrate joints", "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else [])
     step.stages = tuple(stages)
     step.pair_routines = tuple(f.key for f in contact_funcs)

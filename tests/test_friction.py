@@ -62,3 +62,32 @@ def test_builder_keeps_the_geometric_mean():
     assert np.allclose(model.arrays.pair_mu.numpy(), [0.5])  # sqrt(1.0 * 0.25)
     b.friction_combine = wpp.FrictionCombine.MAX
     assert np.allclose(b.finalize(1).arrays.pair_mu.numpy(), [1.0])
+
+
+MARGIN = """<mujoco><option timestep="0.002"/><worldbody>
+  <geom name="floor" type="plane" size="5 5 .1" margin="0.01"/>
+  <body name="ball" pos="0 0 0.2"><freejoint/><geom type="sphere" size="0.1" margin="0.01"/></body>
+  </worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("solver", [wpp.SolverType.PGS, wpp.SolverType.REDUCED], ids=lambda s: s.cli_name)
+def test_geom_margins_hold_the_pair_at_their_sum(solver):
+    # MuJoCo activates a contact at the sum of the two geoms' margins (includemargin 0.02) and
+    # holds it there: the 0.1 m ball rests at z = 0.1 + 0.02 less its soft-contact sink. The
+    # reduced solver uses MuJoCo's soft contact (solref 0.02, solimp 0.9 .. 0.95): its rest
+    # height agrees with MuJoCo's to 1e-4 m; the maximal solvers' rigid floor holds it at
+    # 0.12 m within their 16 um soft push-out (g / (2 pi contact_hertz)^2).
+    model, m = wpp.load_mjcf(MARGIN, 1, "cpu", is_xml=True)
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver))
+    state, control = model.state(), model.control()
+    s.step(state, state, control, 0.002, steps=1000)
+    s.check()
+    d = mujoco.MjData(m)
+    for _ in range(1000):
+        mujoco.mj_step(m, d)
+    z, z_mj = float(state.body_q.numpy()[0, 0, 2]), float(d.xpos[1, 2])
+    assert abs(z_mj - 0.12) < 1e-3  # MuJoCo itself rests on the margin
+    if solver == wpp.SolverType.REDUCED:
+        assert abs(z - z_mj) < 1e-4, (z, z_mj)
+    else:
+        assert abs(z - 0.12) < 1e-4, (z, z_mj)

@@ -17,11 +17,11 @@ from warpphys.mjcf import DISABLE_POLICY  # noqa: E402
 from warpphys.report import Status  # noqa: E402
 
 # Every kind the engine ignores (sensor, camera, light, site, body user data, material, a second
-# keyframe, an elliptic cone, fluid density, a condim-6 geom with a margin) beside honoured ones
+# keyframe, an elliptic cone, noslip iterations, a condim-6 geom) beside honoured ones (a geom margin)
 # (a limited hinge, a motor, a fixed tendon, keyframe 0) and a converted mesh.
 XML = """<mujoco model="report">
   <compiler angle="radian"/>
-  <option cone="elliptic" timestep="0.001" density="1.2"><flag sensor="disable"/></option>
+  <option cone="elliptic" timestep="0.001" noslip_iterations="3"><flag sensor="disable"/></option>
   <asset>
     <material name="red" rgba="1 0 0 1"/>
     <mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>
@@ -70,17 +70,17 @@ def test_ignored_elements_are_listed_by_name(scene):
     r = model.report
     expected = [("sensor 'angle'", "sensor"), ("camera 'cam0'", "camera"), ("light 'lamp'", "light"),
                 ("site 'tip'", "site"), ("body 'arm'", "user"), ("material 'red'", "material"),
-                ("key 'other'", "key"), ("option", "cone"), ("option", "density"),
-                ("geom 'cube'", "condim"), ("geom 'cube'", "margin"), ("geom 'rod'", "matid")]
+                ("key 'other'", "key"), ("option", "cone"), ("option", "noslip_iterations"),
+                ("geom 'cube'", "condim"), ("geom 'rod'", "matid")]
     for source, name in expected:
         e = r.get(source, name)
         assert e is not None, (source, name)
         assert e.status == Status.IGNORED, e.line()
     assert "user=[7 8]" in r.get("body 'arm'", "user").detail
     assert r.get("option", "cone").detail.startswith("elliptic:")
-    assert r.get("option", "density").detail.startswith("1.2:")
+    assert r.get("option", "noslip_iterations").detail.startswith("3:")
     assert r.get("geom 'cube'", "condim").detail.startswith("6:")
-    assert r.get("geom 'cube'", "margin").detail.startswith("margin=0.01:")
+    assert r.get("geom 'cube'", "margin").status == Status.HONOURED  # the inflated contact surface
     # Nothing else is ignored: the list above is the model's whole set of ignored items.
     assert sorted((e.source, e.name) for e in r.of(Status.IGNORED)) == sorted(expected)
     assert not r.of(Status.REFUSED)
@@ -219,8 +219,10 @@ def test_report_agrees_with_the_loader_on_the_dm_control_suite():
                 r = e.report
                 assert r.get("model", "load").detail == str(e)
                 named = [re.search(r"'(.*)'", x.source) for x in r.of(Status.REFUSED) if x.source != "model"]
+                options = [x.name for x in r.of(Status.REFUSED) if x.source == "option"]
                 if "no bodies" not in str(e):  # lqr.xml: a bodiless template
-                    assert any(n and n.group(1) in str(e) for n in named), (f, str(e))
+                    assert any(n and n.group(1) in str(e) for n in named) or any(
+                        f"option {o}=" in str(e) or f"{o}=" in str(e) for o in options), (f, str(e))
                 refused += 1
                 continue
         assert not model.report.of(Status.REFUSED), f

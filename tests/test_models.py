@@ -49,7 +49,7 @@ EXPECTED = {
     # seen, not run to the end): slow, outcome not yet verified.
     ("dm_control", "dog.xml"): OK,
     ("dm_control", "finger.xml"): OK,
-    # fish.xml's fixed tendons run; its fluid forces do not (dropped silently: KNOWN_BUGS).
+    # fish.xml's fixed tendons run; its fluid forces are refused by name.
     ("dm_control", "fish.xml"): "fluid",
     ("dm_control", "hopper.xml"): OK,
     ("dm_control", "humanoid.xml"): OK,
@@ -81,11 +81,7 @@ EXPECTED = {
 # lqr.xml is a template (no bodies: the suite adds them in code); not a model.
 NOT_MODELS = {("dm_control", "lqr.xml")}
 # Known engine bugs, kept as strict xfails so the fix shows up as XPASS (then drop the entry).
-KNOWN_BUGS = {
-    ("dm_control", "fish.xml"): "option density=5000 is dropped silently (no fluid forces, no error)",
-    ("dm_control", "swimmer.xml"): "option density=3000 is dropped silently (no fluid forces, no error)",
-    ("gymnasium", "swimmer.xml"): "option density=4000 viscosity=0.1 are dropped silently (no fluid forces)",
-}
+KNOWN_BUGS: dict = {}
 SLOW = {("dm_control", "humanoid_CMU.xml"), ("dm_control", "dog.xml"), ("gymnasium", "humanoidstandup.xml")}
 
 

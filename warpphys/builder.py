@@ -12,7 +12,7 @@ import warp as wp
 
 from .errors import SceneError
 from .kernels import constants as kc
-from .kernels.arrays import ModelArrays
+from .kernels.arrays import ModelArrays, vec5
 from .kernels.narrow_phase import PAIR_SLOTS
 from .hull import convex_hull
 from .shapes import Shape, candidate_pairs, check_shape, pair_types, rigid_groups, shape_radius
@@ -127,6 +127,13 @@ class Builder:
         # A pair's Coulomb coefficient from its shapes' (FrictionCombine), and explicit ones.
         self.friction_combine = FrictionCombine.GEOMETRIC_MEAN
         self.pair_friction: dict = {}
+        # MuJoCo soft-contact parameters (the reduced solver's contact rows): per shape
+        # (solref, solimp, solmix) and per explicit pair; MuJoCo's defaults otherwise.
+        self.shape_solref: dict = {}
+        self.shape_solimp: dict = {}
+        self.shape_solmix: dict = {}
+        self.pair_soft: dict = {}  # frozenset(shape a, shape b) -> (solref, solimp)
+        self.body_invweight = None  # (B,) MuJoCo body_invweight0[:, 0]; None: 1 / mass
         self.maximal_unsupported: list = []
 
     # -- bodies ----------------------------------------------------------------------------
@@ -267,7 +274,7 @@ class Builder:
     def add_shape(self, type: ShapeType, body: int = -1, pos=(0.0, 0.0, 0.0), quat=(0.0, 0.0, 0.0, 1.0),
                   size=(0.0, 0.0, 0.0), friction: float = 1.0, restitution: float = 0.0,
                   collision_type: int = 1, collision_affinity: int = 1, vertices=None,
-                  name: str | None = None) -> int:
+                  name: str | None = None, margin: float = 0.0) -> int:
         """Attach a collision shape to ``body`` (-1: the world); returns the shape index.
 
         Args:
@@ -278,6 +285,8 @@ class Builder:
             friction: Coulomb coefficient; restitution: normal restitution in [0, 1].
             collision_type, collision_affinity: bit sets; two shapes may touch when
                 (type_a & affinity_b) or (type_b & affinity_a) (MuJoCo contype/conaffinity).
+            margin: [m] >= 0, the contact surface lies this far outside the shape: a pair rests
+                with its shapes margin_a + margin_b apart (MuJoCo's geom margin).
         """
         name = name or f"shape{len(self.shapes)}"
         what = f"shape {name!r}"
@@ -291,10 +300,12 @@ class Builder:
         size = np.asarray(size, dtype=np.float64).reshape(-1)
         size = np.concatenate([size, np.zeros(max(0, 3 - size.size))])[:3]
         verts = None if vertices is None else np.asarray(vertices, dtype=np.float64)
+        if not (np.isfinite(margin) and margin >= 0.0):
+            raise SceneError(f"{what}: margin must be finite and >= 0, got {margin}")
         shape = Shape(name=name, type=type, body=int(body), pos=_vec(pos, 3, f"{what} pos"),
                       quat=_quat(quat, f"{what} quat"), size=size, friction=float(friction),
                       restitution=float(restitution), collision_type=int(collision_type),
-                      collision_affinity=int(collision_affinity), vertices=verts)
+                      collision_affinity=int(collision_affinity), vertices=verts, margin=float(margin))
         check_shape(shape, body < 0 or self.bodies[body].static)
         self.shapes.append(shape)
         return len(self.shapes) - 1
@@ -435,6 +446,7 @@ class Builder:
         m.shape_X = shared(np.array([np.concatenate([x.pos, x.quat]) for x in sh], np.float32).reshape(-1, 7), wp.transform)
         m.shape_size = shared(np.array([x.size for x in sh], np.float32).reshape(-1, 3), wp.vec3)
         m.shape_friction = shared(np.array([x.friction for x in sh], np.float32), float)
+        m.shape_inflate = shared(np.array([x.margin for x in sh], np.float32), float)
         m.shape_restitution = shared(np.array([x.restitution for x in sh], np.float32), float)
         m.shape_type = shared(np.array([int(x.type) for x in sh], np.int32), int)
         m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
@@ -482,6 +494,24 @@ class Builder:
             if pair_lookup[i * S + j] >= 0:
                 pair_mu[pair_lookup[i * S + j]] = mu
         m.pair_mu = shared(pair_mu.astype(np.float32), float)
+        ref0, imp0 = (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's defaults
+        sref = np.array([self.shape_solref.get(k, ref0) for k in range(S)], np.float64).reshape(S, 2)
+        simp = np.array([self.shape_solimp.get(k, imp0) for k in range(S)], np.float64).reshape(S, 5)
+        smix = np.array([self.shape_solmix.get(k, 1.0) for k in range(S)], np.float64).reshape(S)
+        # MuJoCo mixes by solmix weight (equal weights: the mean).
+        tot = smix[pa] + smix[pb]
+        wa = np.where(tot > 0, smix[pa] / np.where(tot > 0, tot, 1.0), 0.5)[:, None]
+        pair_ref = wa * sref[pa] + (1.0 - wa) * sref[pb]
+        pair_imp = wa * simp[pa] + (1.0 - wa) * simp[pb]
+        for key, (ref, imp) in self.pair_soft.items():
+            i, j = sorted(key)
+            if pair_lookup[i * S + j] >= 0:
+                pair_ref[pair_lookup[i * S + j]], pair_imp[pair_lookup[i * S + j]] = ref, imp
+        m.pair_solref = shared(pair_ref.astype(np.float32).reshape(-1, 2), wp.vec2)
+        m.pair_solimp = shared(pair_imp.astype(np.float32).reshape(-1, 5), vec5)
+        invw = (np.asarray(self.body_invweight, np.float64) if self.body_invweight is not None
+                else np.where(static, 0.0, 1.0 / np.where(static, 1.0, mass)))
+        m.body_invweight = shared(invw.astype(np.float32).reshape(B), float)
         m.plane_pairs = shared(plane_pairs, int)
         m.bounded_pairs = shared(bounded_pairs, int)
         m.pair_lookup = shared(pair_lookup, int)

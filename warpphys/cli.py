@@ -259,7 +259,7 @@ def inspect(args) -> str:
         rk = make_reduced_kernel(f.contact_types, int(resolve_broad_phase(model, BroadPhase.AUTO)),
                                  f.has_plane_pairs, f.has_bounded_pairs, tree.limit_rows > 0,
                                  tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping,
-                                 tree.nt > 0, tree.tendon_rows > 0)
+                                 tree.nt > 0, tree.tendon_rows > 0, tree.has_implicit_damping)
         lines.append("  stages (reduced): " + " -> ".join(rk.stages))
     if report is not None:
         lines.extend(report.lines())

@@ -191,6 +191,10 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         unsupported.append("spatial tendons: " + ", ".join(spatial) + " (fixed tendons are supported)")
     if m.neq and not _flag_off(m, "EQUALITY", "CONSTRAINT"):
         unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
+    if m.opt.density > 0 or m.opt.viscosity > 0:
+        # MuJoCo's fluid model (drag and added forces from <option density viscosity wind>) is
+        # not simulated: refused rather than silently dropped (swimmer, fish).
+        unsupported.append(f"fluid forces (option density={m.opt.density:g}, viscosity={m.opt.viscosity:g})")
     if getattr(m, "nflex", 0):
         unsupported.append(f"flex objects: {m.nflex}")
     mocap = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_mocapid[i] >= 0]
@@ -324,7 +328,9 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             _GEOM_MAP[gt], int(m.geom_bodyid[g]) - 1, pos=m.geom_pos[g], quat=(q[1], q[2], q[3], q[0]),
             size=m.geom_size[g], friction=float(m.geom_friction[g, 0]),
             collision_type=int(m.geom_contype[g]), collision_affinity=int(m.geom_conaffinity[g]),
-            vertices=verts, name=gname)
+            vertices=verts, name=gname,
+            # MuJoCo holds a pair at the sum of its geoms' margins (less their gaps).
+            margin=max(0.0, float(m.geom_margin[g]) - float(m.geom_gap[g])))
     if skipped:
         warnings.warn(f"{source}: geoms of unsupported type skipped: " + ", ".join(skipped), stacklevel=3)
     for sig in m.exclude_signature:
@@ -334,8 +340,15 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     b.friction_combine = FrictionCombine.MAX
     for p in range(m.npair):
         if m.pair_geom1[p] in shape_of_geom and m.pair_geom2[p] in shape_of_geom:
-            b.add_contact_pair(shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]],
-                               friction=float(m.pair_friction[p, 0]))
+            sa, sb = shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]]
+            b.add_contact_pair(sa, sb, friction=float(m.pair_friction[p, 0]))
+            b.pair_soft[frozenset((sa, sb))] = (tuple(m.pair_solref[p]), tuple(m.pair_solimp[p]))
+    # MuJoCo's soft-contact parameters, for the reduced solver's contact rows.
+    for g, k in shape_of_geom.items():
+        b.shape_solref[k] = tuple(m.geom_solref[g])
+        b.shape_solimp[k] = tuple(m.geom_solimp[g])
+        b.shape_solmix[k] = float(getattr(m, "geom_solmix", np.ones(m.ngeom))[g])  # gone in MuJoCo 4: equal weights
+    b.body_invweight = np.array([m.body_invweight0[i, 0] for i in range(1, m.nbody)])
     b.maximal_unsupported = maximal
     b.filter_parent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     _apply_option_flags(m, b)

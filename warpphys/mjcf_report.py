@@ -65,11 +65,8 @@ _FIELDS = {
             "ignored solref": "friction-loss rows are hard bounds (|impulse| <= frictionloss dt), not soft",
             "ignored solimp": "friction-loss rows are hard bounds (|impulse| <= frictionloss dt), not soft"},
     "geom": {"derived": "type contype conaffinity bodyid dataid sameframe size aabb rbound pos quat friction condim",
-             "ignored margin": "the engine's contact_margin (SolverConfig) applies to every pair",
-             "ignored gap": "the engine's contact_margin (SolverConfig) applies to every pair",
-             "ignored solref": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
-             "ignored solimp": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
-             "ignored solmix": "contacts use the engine's soft step (SolverConfig.contact_hertz, contact_damping_ratio)",
+             "handled": "margin gap solref solimp",
+             "ignored solmix": "the two geoms' solref / solimp are averaged (equal solmix)",
              "ignored priority": "frictions combine by the engine's rule whatever the priority",
              "ignored group": "visual grouping only",
              "ignored rgba": "visual only",
@@ -201,7 +198,8 @@ class _Builder:
             "ccd_iterations": "warpphys's own convex collision runs its fixed iteration count",
             "ccd_tolerance": "warpphys's own convex collision runs its fixed iteration count",
             "sdf_iterations": "SDF geoms are not simulated", "sdf_initpoints": "SDF geoms are not simulated",
-            "density": "fluid forces are not simulated", "viscosity": "fluid forces are not simulated",
+            "density": "fluid forces are not simulated (the loader refuses a model that sets it)",
+            "viscosity": "fluid forces are not simulated (the loader refuses a model that sets it)",
             "wind": "fluid forces are not simulated",
             "disableactuator": "actuator groups are not disabled: every actuator acts",
             "fricmix": "frictions combine by the engine's rule (Builder.friction_combine)",
@@ -228,7 +226,9 @@ class _Builder:
                 shown = mujoco.mjtSolver(int(val)).name.removeprefix("mjSOL_").lower()
             elif f == "jacobian":
                 shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
-            if f in no_effect:
+            if f in ("density", "viscosity") and val > 0:
+                r.add("option", f, Status.REFUSED, f"{shown}: fluid forces are not simulated")
+            elif f in no_effect:
                 r.honoured("option", f, f"{shown}: {no_effect[f]}")
             else:
                 r.ignored("option", f, f"{shown}: " + why.get(f, f"MuJoCo option {f} is not read by warpphys"))
@@ -247,9 +247,10 @@ class _Builder:
         self.mu_max = combine == "MAX"
         rule = ("max, as MuJoCo's for equal priorities," if self.mu_max else "geometric mean (MuJoCo: the max)"
                 if self.builder is not None else "importer's combination (Builder.friction_combine)")
-        self.r.converted("contact", "model", "MuJoCo's soft contact (geom solref, solimp, margin) becomes the"
-                         " engine's: SolverConfig.contact_hertz, contact_damping_ratio, contact_margin; each contact"
-                         " a normal and two tangent rows bounded by mu times the normal impulse; mu is the "
+        self.r.converted("contact", "model", "MuJoCo's soft contact: in the reduced solver the normal row follows"
+                         " MuJoCo's solref / solimp law past the geoms' margins (the maximal solvers: contact_hertz,"
+                         " contact_damping_ratio); each contact a normal and two rigid tangent rows bounded by mu times"
+                         " the normal impulse (a Coulomb box, not MuJoCo's pyramid); mu is the "
                          f"{rule} of the two shapes' friction[0]"
                          + ("; disabled by <flag contact> / <flag constraint>" if self.no_contact else ""))
 
@@ -369,6 +370,14 @@ class _Builder:
             elif cd > 3:
                 r.ignored(s, "condim", f"{cd}: torsional and rolling friction are not simulated"
                           f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3")
+            if m.geom_margin[g] != 0 or m.geom_gap[g] != 0:
+                r.honoured(s, "margin", f"margin={m.geom_margin[g]:g} gap={m.geom_gap[g]:g}: the contact surface"
+                           " lies margin - gap outside the shape, so a pair rests at the sum (every solver)")
+            for f in ("solref", "solimp"):
+                v = getattr(m, "geom_" + f)[g]
+                if _differs(v, getattr(self.ref, "geom_" + f)[0]):
+                    r.honoured(s, f, f"{_fmt(v)}: the reduced solver's soft normal contact rows (the maximal"
+                               " solvers use contact_hertz, contact_damping_ratio)")
             self.generic("geom", g, s)
 
     # -- the rest --------------------------------------------------------------------------

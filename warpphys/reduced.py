@@ -35,7 +35,7 @@ class ReducedSolver(Solver):
         nl, nf = tree.limit_rows, tree.friction_rows
         self.kernel = make_reduced_kernel(f.contact_types, int(self.broad_phase), f.has_plane_pairs,
                                           f.has_bounded_pairs, nl > 0, nf > 0, tree.nu > 0,
-                                          tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0)
+                                          tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0, tree.has_implicit_damping)
         has_contacts = len(f.contact_types) > 0
         C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
         Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
@@ -55,6 +55,10 @@ class ReducedSolver(Solver):
         ts.crb_m = z((W, B), float)
         ts.crb_i = z((W, B), wp.mat33)
         ts.mass = z((W, NV, NV), float)
+        damped = tree.has_implicit_damping
+        ts.mass_hat = z((W, NV, NV) if damped else (0, 0, 0), float)
+        ts.damp = z((W, NV), float)
+        ts.rhs = z((W, NV), float)
         ts.qfrc = z((W, NV), float)
         ts.u = z((W, NV), float)
         ts.stiff = z((W, NV), float)

@@ -37,6 +37,7 @@ class Shape:
     collision_type: int  # bit set (MuJoCo contype)
     collision_affinity: int  # bit set (MuJoCo conaffinity)
     vertices: np.ndarray | None = None  # (N, 3) hull points in the shape frame [m]
+    margin: float = 0.0  # [m] contact surface this far outside the shape (MJCF geom margin)
 
 
 def shape_radius(shape: Shape) -> float:

@@ -79,6 +79,7 @@ class Tree:
     qd0: np.ndarray  # (nv,) initial joint_qd
     integrator: str  # what the reduced solver does for the MJCF <option integrator>
     implicit_actuator_damping: bool  # actuator velocity gains in the implicit term (implicitfast)
+    has_implicit_damping: bool  # some dof, tendon or actuator damping enters the implicit step
     ctrl_limited: np.ndarray  # (NU,) bool
     ctrl_range: np.ndarray  # (NU, 2)
     arrays: TreeArrays = field(repr=False, default=None)
@@ -337,6 +338,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         tendon_names=[name(OBJ.mjOBJ_TENDON, i, f"tendon{i}") for i in range(NT)], tendon_jac=ten_jac,
         tendon_limit=tlimit_ten, tendon_friction=tfriction_ten,
         q0=qpos_to_joint_q(m, d.qpos.copy()), qd0=d.qvel.copy(), integrator=integrator,
-        implicit_actuator_damping=act_implicit, ctrl_limited=ctrl_limited,
+        implicit_actuator_damping=act_implicit,
+        has_implicit_damping=bool(np.any(damping > 0) or (act_implicit and (
+            np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
+        ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t)
     return tree
