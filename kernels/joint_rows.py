@@ -18,7 +18,7 @@ import warp as wp
 
 from .arrays import ModelArrays, Scratch
 from .constants import JOINT_BALL, JOINT_FIXED, JOINT_HINGE, JOINT_SLIDE
-from .math import perp_basis, rotation_error, twist_angle
+from .math import nearer_bound, perp_basis, rotation_error, twist_angle
 from .blocks import make_block
 from .rows import jacobian_velocity, make_row, row_apply
 
@@ -225,13 +225,7 @@ def prepare_scalar_rows(
     if with_limit:
         # Push on the nearer bound only. While q is inside the range the row is speculative: it
         # lets q reach the bound in this step but not cross it (target = -gap / dt, lambda >= 0).
-        lower = m.joint_lower[j]
-        upper = m.joint_upper[j]
-        sign = 1.0
-        gap = q - lower
-        if upper - q < q - lower:
-            sign = -1.0
-            gap = upper - q
+        sign, gap = nearer_bound(q, m.joint_lower[j], m.joint_upper[j])
         target = -gap / dt
         target_relax = target
         if gap < 0.0:

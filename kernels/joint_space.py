@@ -21,6 +21,7 @@ from .constants import KEY_SLOTS
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
+from .math import nearer_bound, quat_exp
 from .rows import Row, row_delta
 
 BIG = wp.constant(1.0e30)
@@ -126,13 +127,7 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
             j = t.limit_jnt[i]
             d = t.jnt_dadr[j]
             qv = q[world, t.jnt_qadr[j]]
-            lower = t.limit_lower[i]
-            upper = t.limit_upper[i]
-            sign = 1.0
-            gap = qv - lower
-            if upper - qv < qv - lower:
-                sign = -1.0
-                gap = upper - qv
+            sign, gap = nearer_bound(qv, t.limit_lower[i], t.limit_upper[i])
             r = inert_row()
             # MuJoCo's soft limit, as a velocity-level row: active while gap < margin, it solves
             # (K + R) lambda = jv0 + dt aref - jv with MuJoCo's aref and regularizer R, so the
@@ -183,13 +178,7 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
         row = row0 + i
         te = t.tlimit_ten[i]
         length = ts.ten_length[world, te]
-        lower = t.tlimit_lower[i]
-        upper = t.tlimit_upper[i]
-        sign = 1.0
-        gap = length - lower
-        if upper - length < length - lower:
-            sign = -1.0
-            gap = upper - length
+        sign, gap = nearer_bound(length, t.tlimit_lower[i], t.tlimit_upper[i])
         r = inert_row()
         k = float(0.0)
         if gap < t.tlimit_margin[i]:
@@ -341,11 +330,7 @@ def tree_sweep(s: Scratch, ts: TreeScratch, world: int, nv: int, relaxation: flo
 @wp.func
 def quat_integrate_local(q: wp.quat, w: wp.vec3, dt: float):
     """q exp(dt w / 2) for a body-frame angular velocity w (MuJoCo's mju_quatIntegrate)."""
-    angle = wp.length(w) * dt
-    dq = wp.quat_identity()
-    if angle > 1.0e-12:
-        dq = wp.quat_from_axis_angle(w / wp.length(w), angle)
-    return wp.normalize(q * dq)
+    return wp.normalize(q * quat_exp(w, dt))
 
 
 @wp.func

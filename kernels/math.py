@@ -22,11 +22,29 @@ def quat_integrate(q: wp.quat, omega: wp.vec3, dt: float):
     Uses the exact exponential map q' = exp(omega dt / 2) q, then renormalizes so the unit norm
     cannot drift over long runs.
     """
+    return wp.normalize(quat_exp(omega, dt) * q)
+
+
+@wp.func
+def quat_exp(omega: wp.vec3, dt: float):
+    """exp(omega dt / 2): the rotation by the angular velocity ``omega`` [rad/s] held for ``dt``."""
     angle = wp.length(omega) * dt
     dq = wp.quat_identity()
     if angle > 1.0e-12:
         dq = wp.quat_from_axis_angle(omega / wp.length(omega), angle)
-    return wp.normalize(dq * q)
+    return dq
+
+
+@wp.func
+def nearer_bound(x: float, lower: float, upper: float):
+    """(sign, gap) of the bound of [lower, upper] nearer to x: sign +1 and gap x - lower for the
+    lower bound, -1 and upper - x for the upper (a limit row pushes along sign, gap < 0 past it)."""
+    sign = 1.0
+    gap = x - lower
+    if upper - x < x - lower:
+        sign = -1.0
+        gap = upper - x
+    return sign, gap
 
 
 @wp.func
