@@ -236,6 +236,8 @@ def solve_tree(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp.a
     for ii in range(nv):
         i = nv - 1 - ii
         xi = x[i]
+        # A constraint row's Jacobian is nonzero only on its bodies' chains: skip the zeros
+        # (measured: the humanoid's contact rows cost 34 us of its step without this).
         if xi != 0.0:
             j = parent[i]
             while j >= 0:
@@ -306,26 +308,8 @@ def copy_mass(ts: TreeScratch, parent: wp.array(dtype=int), world: int, nv: int)
 @wp.func
 def solve_mass(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
     """x = M^-1 x in place for the vector ts.minv_jt[world, slot, :], with the factor of
-    ``factor_mass``."""
-    for ii in range(nv):
-        i = nv - 1 - ii
-        xi = ts.minv_jt[world, slot, i]
-        # A constraint row's Jacobian is nonzero only on its bodies' chains: skip the zeros
-        # (measured: the humanoid's contact rows cost 34 us of its step without this).
-        if xi != 0.0:
-            j = t.dof_parent[i]
-            while j >= 0:
-                ts.minv_jt[world, slot, j] = ts.minv_jt[world, slot, j] - ts.mass[world, i, j] * xi
-                j = t.dof_parent[j]
-    for i in range(nv):
-        ts.minv_jt[world, slot, i] = ts.minv_jt[world, slot, i] / ts.mass[world, i, i]
-    for i in range(nv):
-        x = ts.minv_jt[world, slot, i]
-        j = t.dof_parent[i]
-        while j >= 0:
-            x = x - ts.mass[world, i, j] * ts.minv_jt[world, slot, j]
-            j = t.dof_parent[j]
-        ts.minv_jt[world, slot, i] = x
+    ``factor_mass`` (solve_tree on the world's own views)."""
+    solve_tree(t.dof_parent, ts.mass[world], ts.minv_jt[world, slot], nv)
 
 
 @wp.func

@@ -108,6 +108,17 @@ def soft_reference(solref: wp.vec2, solimp: vec5, pos: float, vel: float, diag: 
 
 
 @wp.func
+def soft_row(r: Row, k: float, jv0: float, aref: float, reg: float, dt: float):
+    """``r`` as MuJoCo's soft constraint (K = J M^-1 J^T = k, regularizer R = reg): the converged
+    impulse solves (K + R) lambda = jv0 + dt aref - J u, dt times MuJoCo's constraint force."""
+    r.inv_k = 1.0 / (k + reg)
+    r.imp_scale = reg / (k + reg)
+    r.target = jv0 + dt * aref
+    r.target_relax = r.target
+    return r
+
+
+@wp.func
 def inert_row():
     r = Row()
     r.body_a = -1
@@ -143,10 +154,7 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
                 jv0 = sign * qd[world, d]
                 aref, reg = soft_reference(t.limit_solref[i], t.limit_solimp[i], gap - t.limit_margin[i], jv0,
                                            t.limit_invweight[i], dt, t.refsafe)
-                r.inv_k = 1.0 / (k + reg)
-                r.imp_scale = reg / (k + reg)
-                r.target = jv0 + dt * aref
-                r.target_relax = r.target
+                r = soft_row(r, k, jv0, aref, reg, dt)
                 r.hi = BIG
             else:
                 s.lam[world, i] = 0.0
@@ -189,10 +197,7 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
             jv0 = sign * ts.ten_velocity[world, te]
             aref, reg = soft_reference(t.tlimit_solref[i], t.tlimit_solimp[i], gap - t.tlimit_margin[i], jv0,
                                        t.tlimit_invweight[i], dt, t.refsafe)
-            r.inv_k = 1.0 / (k + reg)
-            r.imp_scale = reg / (k + reg)
-            r.target = jv0 + dt * aref
-            r.target_relax = r.target
+            r = soft_row(r, k, jv0, aref, reg, dt)
             r.hi = BIG
         else:
             s.lam[world, row] = 0.0
@@ -212,10 +217,7 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
             aref, reg = soft_reference(t.tfriction_solref[i], t.tfriction_solimp[i], 0.0, jv0,
                                        t.tfriction_invweight[i], dt, t.refsafe)
             bound = t.ten_frictionloss[world, te] * dt
-            r.inv_k = 1.0 / (k + reg)
-            r.imp_scale = reg / (k + reg)
-            r.target = jv0 + dt * aref
-            r.target_relax = r.target
+            r = soft_row(r, k, jv0, aref, reg, dt)
             r.lo = -bound
             r.hi = bound
         s.rows[world, row] = r
@@ -270,10 +272,7 @@ def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
                 jv0 += ts.jac[world, i, d] * qd[world, d]
             if kq > 1.0e-12 and gap < 0.0 and k == 0:
                 aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
-                r.inv_k = 1.0 / (kq + reg)
-                r.imp_scale = reg / (kq + reg)
-                r.target = jv0 + dt * aref
-                r.target_relax = r.target
+                r = soft_row(r, kq, jv0, aref, reg, dt)
                 r.floor_k = 0.0
             elif kq > 1.0e-12:
                 r.inv_k = 1.0 / kq
