@@ -410,11 +410,29 @@ class Solver:
                 a[worlds] = value
                 arr.assign(a)
 
+    def nonfinite_worlds(self) -> np.ndarray:
+        """Indices (int64, ascending) of the worlds flagged non-finite or diverging since the last
+        ``reset``: every step reduces the world's state to one sum (maximal solvers: |x|^2 + |v|^2 +
+        |w|^2 + the quaternion of each body, kernels/integrate.py; reduced: |qpos|^2 + |qvel|^2,
+        kernels/joint_space.py) and flags the world when it is NaN, inf or above 1e30.
+        Does not raise, so a caller can keep stepping the other worlds, which never read a
+        flagged world's memory (synchronizes)."""
+        return np.nonzero(self.scratch.world_flags.numpy() & int(kc.FLAG_NONFINITE))[0]
+
     def check(self) -> None:
         """Raise SimulationError naming the worlds whose state became non-finite, or whose
         contacts or broad-phase pairs overflowed their buffers since the last reset
         (synchronizes)."""
         flags = self.scratch.world_flags.numpy()
+        # Non-finite first: a NaN pose also makes garbage contacts, and the overflow it may cause
+        # is the symptom, not the cause.
+        bad = np.nonzero(flags & int(kc.FLAG_NONFINITE))[0]
+        if bad.size:
+            shown = ", ".join(map(str, bad[:10])) + (" ..." if bad.size > 10 else "")
+            raise SimulationError(
+                f"non-finite or diverging body state (NaN, inf, or |x|^2 > 1e30) in {bad.size} world(s):"
+                f" {shown}; reduce dt, raise"
+                " iterations, or check masses, inertias and forces")
         for flag, demand, capacity, what, option in (
                 (kc.FLAG_CONTACT_OVERFLOW, self.scratch.contact_demand, self.contact_capacity, "contacts",
                  "contact_capacity"),
@@ -428,10 +446,3 @@ class Solver:
                     f"{what} overflowed the buffer of {capacity} per world in {over.size} world(s), the"
                     f" extra ones were dropped: world (most wanted in a step): {shown}; raise"
                     f" SolverConfig.{option} to at least {int(need[over].max())}")
-        bad = np.nonzero(flags & int(kc.FLAG_NONFINITE))[0]
-        if bad.size:
-            shown = ", ".join(map(str, bad[:10])) + (" ..." if bad.size > 10 else "")
-            raise SimulationError(
-                f"non-finite or diverging body state (NaN, inf, or |x|^2 > 1e30) in {bad.size} world(s):"
-                f" {shown}; reduce dt, raise"
-                " iterations, or check masses, inertias and forces")
