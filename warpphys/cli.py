@@ -131,12 +131,14 @@ def _viewing(args) -> bool:
                 or getattr(args, "usd_out", None))
 
 
-def _load(scene, world_count: int, device, strict: bool = False):
-    return _load_with_report(scene, world_count, device, strict)[:2]
+def _load(scene, world_count: int, device, strict: bool = False, solver: str = "auto"):
+    return _load_with_report(scene, world_count, device, strict, solver)[:2]
 
 
-def _load_with_report(scene, world_count: int, device, strict: bool = False):
-    """(name, model, report): report is the importer's ConformanceReport (``model.report``)."""
+def _load_with_report(scene, world_count: int, device, strict: bool = False, solver: str = "auto"):
+    """(name, model, report): report is the importer's ConformanceReport (``model.report``).
+    ``solver`` (the --solver choice) picks how a USD stage's joints are built: auto and reduced
+    compile its articulation for the reduced solver (warpphys.usd.Coordinates), the others not."""
     from .default_scene import EMBEDDED
     from .mjcf import load_mjcf
     from .usd import USD_SUFFIXES
@@ -147,9 +149,10 @@ def _load_with_report(scene, world_count: int, device, strict: bool = False):
         model = load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True, strict=strict)[0]
         return f"<embedded {scene}>", model, model.report
     if scene.lower().endswith(USD_SUFFIXES):
-        from .usd import load_usd
+        from .usd import Coordinates, load_usd
 
-        model, report = load_usd(scene, world_count, device, strict=strict)
+        coords = {"auto": Coordinates.AUTO, "reduced": Coordinates.REDUCED}.get(solver, Coordinates.MAXIMAL)
+        model, report = load_usd(scene, world_count, device, strict=strict, coordinates=coords)
         return scene, model, report
     if not scene.lower().endswith((".xml", ".urdf")):  # URDF: through MuJoCo's URDF compiler
         raise WarpphysError(f"{scene}: unsupported scene format; supported: MJCF (.xml), URDF (.urdf), USD"
@@ -274,7 +277,8 @@ def run(args) -> dict:
     from .types import BroadPhase, SolverType
 
     device = _device(args.device)
-    scene_name, model = _load(args.scene, args.worlds, device, getattr(args, "strict", False))
+    scene_name, model = _load(args.scene, args.worlds, device, getattr(args, "strict", False),
+                              getattr(args, "solver", "auto"))
     if args.out is not None:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):

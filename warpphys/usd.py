@@ -46,6 +46,7 @@ Mapping (the engine's convention is MuJoCo's: Z up, SI units, quaternions x, y, 
 
 from __future__ import annotations
 
+import enum
 import math
 import os
 from collections import deque
@@ -949,6 +950,12 @@ class _Importer:
             drive=None,
             dof=None,
         )
+        return self._joint_kind(p, spec, kind)
+
+    def _joint_kind(self, p, spec, kind):
+        """The joint's engine type, limits and drive on ``spec`` (maximal coordinates: one engine
+        joint per USD joint); None when the joint is not simulated (reported). The reduced-
+        coordinate importer (warpphys.usd_articulation) overrides it."""
         if kind == "PhysicsRevoluteJoint" or kind == "PhysicsPrismaticJoint":
             ang = kind == "PhysicsRevoluteJoint"
             ax = _AXES[str(self.value(p, "physics:axis", "X"))]
@@ -1077,8 +1084,10 @@ class _Importer:
         else:
             self.mark(p, pre + "type", Status.HONOURED, "force drive")
 
-    def _d6(self, p, spec) -> bool:
-        kind = p.GetTypeName()
+    def _d6_state(self, p) -> dict:
+        """Per D6 axis (0..5: transX..Z, rotX..Z): "free", "locked" or ("limited", low, high) in
+        USD units (degrees for rotations); marks the locked and free axes' LimitAPI items and the
+        distance limit (ignored)."""
         state = {}
         for i, ax in enumerate(_D6_AXES):
             api = f"PhysicsLimitAPI:{ax}"
@@ -1100,6 +1109,11 @@ class _Importer:
                 state[i] = ("limited", lo, hi)
         for n in ("PhysicsLimitAPI:distance", "limit:distance:physics:low", "limit:distance:physics:high"):
             self.mark(p, n, Status.IGNORED, "distance limits are not supported")
+        return state
+
+    def _d6(self, p, spec) -> bool:
+        kind = p.GetTypeName()
+        state = self._d6_state(p)
         trans_locked = all(state[i] == "locked" for i in range(3))
         rot_locked = all(state[i] == "locked" for i in range(3, 6))
         open_rot = [i for i in range(3, 6) if state[i] != "locked"]
@@ -1150,9 +1164,11 @@ class _Importer:
             raise self.error(
                 p,
                 "PhysicsLimitAPI",
-                f"D6 joint ({desc}) has no engine equivalent; supported: all"
+                f"D6 joint ({desc}) has no maximal-coordinate engine joint; supported: all"
                 " axes locked (fixed), one rotation or one translation open (hinge / slide), three"
-                " rotations open with translations locked (ball), or nothing locked",
+                " rotations open with translations locked (ball), or nothing locked; the reduced"
+                " solver runs any combination (--solver reduced or auto, load_usd(...,"
+                " coordinates=Coordinates.REDUCED))",
             )
         for i, ax in enumerate(_D6_AXES):
             api = f"PhysicsDriveAPI:{ax}"
@@ -1240,7 +1256,7 @@ class _Importer:
                 continue
             visited.add(r)
             if r >= 0:
-                self.b.add_joint_free(r, name=f"{self.body_prims[r].GetPath()}:free")
+                self._add_free(r)
             # Breadth first over the joints; those marked excludeFromArticulation (how PhysX
             # scenes name their loop closures) are taken only when no other joint grows the tree.
             queue, later = deque([r]), deque()
@@ -1266,6 +1282,9 @@ class _Importer:
             # Two bodies joined with collisionEnabled false never collide (a world end has none).
             if not s["collide"] and s["b0"] >= 0 and s["b1"] >= 0:
                 self.b.add_exclusion(s["b0"], s["b1"])
+
+    def _add_free(self, r: int):
+        self.b.add_joint_free(r, name=f"{self.body_prims[r].GetPath()}:free")
 
     def _add_joint(self, s, flip: bool):
         e0, e1 = s["e"]
@@ -1477,8 +1496,47 @@ def builder_from_usd(path: str):
     return _Importer(str(path)).build()
 
 
-def load_usd(path, world_count: int = 1, device=None, strict: bool = False):
+class Coordinates(enum.Enum):
+    """How ``load_usd`` builds a stage's joints.
+
+    MAXIMAL: one engine joint per USD joint, for the maximal-coordinate solvers (jacobi,
+    colored-gs, pgs); D6 joints with several open axes are an error. REDUCED: the articulation is
+    compiled by MuJoCo's compiler into a joint tree (``warpphys.usd_articulation``) for the
+    reduced solver (hinges, slides, balls, several joints on a body), loaded as an MJCF model is.
+    AUTO: REDUCED when the stage has a revolute, prismatic, spherical or D6 joint, else MAXIMAL
+    (the CLI's ``--solver auto``, as for MJCF articulations)."""
+
+    AUTO = "auto"
+    MAXIMAL = "maximal"
+    REDUCED = "reduced"
+
+
+def has_articulation(path: str) -> bool:
+    """Whether the stage has an enabled joint other than a fixed joint (what AUTO reads); False
+    when usd-core cannot open it (the importer then raises its own one-line error)."""
+    _, _, _, Usd, _, UsdPhysics, _ = _pxr()
+    try:
+        stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
+    except Exception:
+        return False
+    if stage is None:
+        return False
+    pred = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    for p in Usd.PrimRange(stage.GetPseudoRoot(), pred):
+        if p.IsA(UsdPhysics.Joint) and not p.IsA(UsdPhysics.FixedJoint):
+            en = p.GetAttribute("physics:jointEnabled")
+            if not en or en.Get() is None or bool(en.Get()):
+                return True
+    return False
+
+
+def load_usd(path, world_count: int = 1, device=None, strict: bool = False,
+             coordinates: Coordinates = Coordinates.MAXIMAL):
     """Load a USD stage (.usd, .usda, .usdc, .usdz) into a Model of ``world_count`` worlds.
+
+    ``coordinates`` (Coordinates): MAXIMAL (default) builds the engine joints of the maximal
+    solvers; REDUCED compiles the articulation with MuJoCo into ``model.tree`` for the reduced
+    solver (``warpphys.usd_articulation``); AUTO picks REDUCED for stages with articulations.
 
     Returns:
         (model, report): the Model (``model.body_names`` are the rigid bodies' prim paths) and the
@@ -1488,6 +1546,14 @@ def load_usd(path, world_count: int = 1, device=None, strict: bool = False):
         SceneError naming the prim and attribute for bad input; with ``strict`` also when anything
         authored is ignored.
     """
+    if not isinstance(coordinates, Coordinates):
+        raise ValueError(f"coordinates must be a warpphys.usd.Coordinates, got {coordinates!r}")
+    if coordinates == Coordinates.AUTO:
+        coordinates = Coordinates.REDUCED if has_articulation(path) else Coordinates.MAXIMAL
+    if coordinates == Coordinates.REDUCED:
+        from .usd_articulation import load_usd_reduced
+
+        return load_usd_reduced(path, world_count, device, strict)
     builder, report = builder_from_usd(path)
     if strict:
         report.check_strict()
