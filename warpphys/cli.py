@@ -108,7 +108,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MJCF file, USD stage or embedded scene; omitted: chain5")
     i.add_argument("--strict", action="store_true",
                    help="MJCF and USD scenes: fail if the conformance report lists anything as ignored")
+    _add_bench_parser(sub)
     return p
+
+
+def _add_bench_parser(sub) -> None:
+    """``warpphys bench``: the benchmark suite (warpphys/bench_suite.py)."""
+    b = sub.add_parser("bench", help="benchmark suite: throughput, speed/accuracy trade, stability envelope,"
+                                     " per-stage time; or --budget E --scene S")
+    size = b.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="small sizes, under 5 minutes on 2 cores (the default)")
+    size.add_argument("--full", action="store_true", help="the whole suite (long; resumable with --resume)")
+    b.add_argument("--suite", action="append", default=None,
+                   choices=["throughput", "trade", "envelope", "stages", "first_step"],
+                   help="run only this suite (repeatable; default all)")
+    b.add_argument("--scene", default=None, help="one scene: a suite name (chain5, box_pile, ...) or an MJCF file")
+    b.add_argument("--budget", type=_positive_float, default=None, metavar="E",
+                   help="with --scene: the fastest setting whose position error over the first second is <= E [m]")
+    b.add_argument("--worlds", type=lambda t: [_positive_int(x) for x in t.split(",")], default=None,
+                   metavar="N1,N2,...", help="world counts (throughput) / the one world count of trade and budget")
+    b.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    b.add_argument("--out", default=None, metavar="DIR",
+                   help="results.jsonl, report.md and PNG plots go here (bench_out; --budget: none unless given)")
+    b.add_argument("--resume", action="store_true", help="keep the rows in DIR/results.jsonl and measure the rest")
+    b.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def _device(name: str):
@@ -386,6 +409,11 @@ def main(argv=None) -> int:
             if args.command == "inspect":
                 print(inspect(args))
                 return 0
+            if args.command == "bench":
+                from .bench_suite import run_bench
+
+                args.argv = list(sys.argv[1:] if argv is None else argv)
+                return run_bench(args)
             summary = run(args)
     except WarpphysError as e:
         print(f"warpphys: error: {e}", file=sys.stderr)

@@ -58,7 +58,7 @@ class Setting:
 
 def steps_for(seconds: float, dt: float) -> int:
     """Outer steps that cover ``seconds`` at ``dt`` (rounded to the nearest, at least 1)."""
-    return max(1, int(round(seconds / dt)))
+    return max(1, round(seconds / dt))
 
 
 # -- metrics ---------------------------------------------------------------------------------
@@ -198,7 +198,7 @@ def reference_positions(mjm, dt: float, steps: int, max_step: float = REFERENCE_
     import mujoco
 
     m = copy.copy(mjm)
-    n = max(int(refine), int(math.ceil(dt / max_step - 1e-9)))
+    n = max(int(refine), math.ceil(dt / max_step - 1e-9))
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     m.opt.timestep = dt / n
     d = mujoco_initial(m)
