@@ -135,6 +135,9 @@ class Builder:
         self.pair_soft: dict = {}  # frozenset(shape a, shape b) -> (solref, solimp)
         self.body_invweight = None  # (B,) MuJoCo body_invweight0[:, 0]; None: 1 / mass
         self.maximal_unsupported: list = []
+        # Joint-space tree dimensions of an imported MJCF model (warpphys.memory.TreeDims, set by
+        # the loader before finalize) so the memory plan counts the tree's arrays too.
+        self.tree_dims = None
 
     # -- bodies ----------------------------------------------------------------------------
     def add_body(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0), com=(0.0, 0.0, 0.0),
@@ -398,6 +401,12 @@ class Builder:
         # most the contacts of the pair_capacity pairs with the most slots.
         pair_capacity = int(min(routed.sum(), 12 * max(len(sap_shapes), 1) + len(plane_pairs)))
         contact_capacity = int(np.sort(pair_slots[routed])[::-1][:pair_capacity].sum())
+        # Memory is planned, not discovered: refuse a world count whose arrays (model, one State
+        # and Control, the default solver's scratch and contact buffers) cannot fit, before any
+        # per-world array exists (warpphys/memory.py).
+        from .memory import check_builder
+
+        check_builder(self, W, device, B, J, S, P, len(sap_shapes), R, contact_capacity, pair_capacity)
 
         color, color_count = _color([bodies_of[c] for c in order], B)
         colored = [order[i] for i in np.argsort(color, kind="stable")]

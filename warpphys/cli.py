@@ -169,7 +169,12 @@ def _load_with_report(scene, world_count: int, device, strict: bool = False, sol
     if scene is None:
         scene = "chain5"
     if scene in EMBEDDED and not os.path.exists(scene):
-        model = load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True, strict=strict)[0]
+        from .memory import MemoryPlanError
+
+        try:
+            model = load_mjcf(EMBEDDED[scene], world_count, device, is_xml=True, strict=strict)[0]
+        except MemoryPlanError as e:  # name the scene the user gave, not the XML string
+            raise MemoryPlanError(str(e).replace("<xml string>", f"embedded scene {scene}", 1)) from None
         return f"<embedded {scene}>", model, model.report
     if scene.lower().endswith(USD_SUFFIXES):
         from .usd import Coordinates, load_usd
@@ -258,6 +263,14 @@ def inspect(args) -> str:
 
     chosen = default_solver(model)
     lines.append(f"  default solver: {chosen.cli_name} (reduced for MJCF articulations, pgs for free bodies)")
+    from .memory import available_bytes, fmt_bytes, model_plan
+
+    # The memory plan (warpphys/memory.py): what each world allocates, known before it does.
+    mplan = model_plan(model, chosen)
+    avail, where = available_bytes("cpu")
+    lines.append(f"  memory: {mplan.describe()} ({chosen.cli_name}, default buffers; shared"
+                 f" {fmt_bytes(mplan.shared_bytes)})" + (f"; {mplan.worlds_fitting(avail):,} worlds fit in the"
+                                                        f" {fmt_bytes(avail)} of {where}" if avail else ""))
     if model.maximal_unsupported:
         lines.append("  maximal solvers (jacobi, colored-gs, pgs) cannot run it: " + "; ".join(model.maximal_unsupported))
     else:
@@ -319,6 +332,13 @@ def run(args) -> dict:
         cfg["iterations"] = args.iterations
     cfg["broad_phase"] = BroadPhase.from_cli(args.broad_phase)
     cfg["contact_capacity"] = args.contact_capacity
+    # The run's memory plan: the model is resident; the solver's scratch, the state, control and
+    # the --out trajectory must fit before any of them is allocated (warpphys/memory.py).
+    from .memory import check_run, model_plan, recorded_frames
+
+    frames_count = recorded_frames(args.steps, chunk_size(args)) if args.out is not None else 0
+    run_plan = model_plan(model, solver_type, args.contact_capacity, None, frames=frames_count)
+    memory_available = check_run(run_plan, device, scene_name)
     solver = Solver(model, SolverConfig(**cfg))
     state, control = model.state(), model.control()
     if args.ctrl is not None:
@@ -343,10 +363,19 @@ def run(args) -> dict:
 
     record = args.out is not None
     chunk = chunk_size(args)
-    # .numpy() of a CPU array is a view of live memory: copy each frame.
-    frames = [state.body_q.numpy().copy()] if record else []
+    # The trajectory goes into arrays sized up front (memory.recording_entries): one copy, where a
+    # list of frames stacked at the end held three at the peak (the list, np.stack, astype).
+    W, B = model.world_count, model.body_count
+    frames = np.empty((frames_count, W, B, 7), np.float32) if record else None
     # joint_q (T, N, nq): the coordinates the reduced solver steps (MuJoCo's qpos layout).
-    joint_frames = [state.joint_q.numpy().copy()] if record and not solver_type.is_maximal else []
+    joint_frames = (np.empty((frames_count, W, state.joint_q.shape[1]), np.float32)
+                    if record and not solver_type.is_maximal else None)
+    frame = 0
+    if record:
+        frames[0] = state.body_q.numpy()
+        if joint_frames is not None:
+            joint_frames[0] = state.joint_q.numpy()
+        frame = 1
     times = [0.0] if record else []
     # Recording for viewing (rerun, USD) is timed apart from the stepping: record_s.
     viewer = RunRecording(model, args, view_worlds, dt * chunk) if _viewing(args) else None
@@ -362,9 +391,10 @@ def run(args) -> dict:
         wall += time.perf_counter() - t1
         done += n
         if record and n == chunk:
-            frames.append(state.body_q.numpy().copy())
-            if joint_frames:
-                joint_frames.append(state.joint_q.numpy().copy())
+            frames[frame] = state.body_q.numpy()
+            if joint_frames is not None:
+                joint_frames[frame] = state.joint_q.numpy()
+            frame += 1
             times.append(done * dt)
         if viewer is not None and n == chunk:
             viewer.log(state, solver, done * dt, done)
@@ -388,12 +418,15 @@ def run(args) -> dict:
         "steps_per_call": chunk, "substeps": sub, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),
         **contacts,
+        # The memory plan of this run (model, state, control, scratch, contact buffers, tree
+        # scratch, --out trajectory) and the memory it was checked against.
+        "bytes_per_world": run_plan.bytes_per_world, "memory_estimate_bytes": run_plan.total_bytes,
+        "memory_available_bytes": memory_available,
     }
     if record:
         np.savez(args.out, time=np.asarray(times, dtype=np.float64),
-                 body_q=np.stack(frames).astype(np.float32),
-                 body_names=np.asarray(model.body_names),
-                 **({"joint_q": np.stack(joint_frames).astype(np.float32)} if joint_frames else {}))
+                 body_q=frames[:frame], body_names=np.asarray(model.body_names),
+                 **({"joint_q": joint_frames[:frame]} if joint_frames is not None else {}))
         summary["out"] = args.out
     if viewer is not None:
         summary.update(viewer_fields)

@@ -377,6 +377,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
         SceneError naming the element for what warpphys refuses (the exception's ``report``
         attribute holds the report); with ``strict`` also, in one line, when anything is ignored.
     """
+    from .memory import TreeDims
     from .mjcf_report import mjcf_report
     from .tree import build_tree
 
@@ -391,6 +392,8 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
             warnings.simplefilter("always")
         try:
             builder = builder_from_mjmodel(m, where)
+            # The tree's dimensions, so that finalize's memory plan counts its arrays too.
+            builder.tree_dims = TreeDims.of_mjmodel(m)
             model = builder.finalize(world_count, device)
             model.tree = build_tree(m, world_count, model.device, where)
         except SceneError as e:

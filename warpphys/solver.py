@@ -182,22 +182,32 @@ def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
 
 
 
-def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool) -> Scratch:
+def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool,
+                     solver: SolverType | None = None) -> Scratch:
     """The per-world work arrays of a step: ``C`` contacts and ``Q`` broad-phase pairs per
-    world, ``R`` scalar rows before the contact rows, colored-GS contact order if ``colored``."""
+    world, ``R`` scalar rows before the contact rows, colored-GS contact order if ``colored``.
+    ``solver``: the arrays its kernel never reads are allocated empty (``memory.scratch_layout``:
+    the Jacobi accumulators dv / dw outside Jacobi, the joint blocks in the reduced solver);
+    None allocates all of them. ``memory.scratch_entries`` plans the same sizes."""
+    from .memory import scratch_layout
+
+    jacobi, joint_blocks = scratch_layout(solver)
     has_contacts = C > 0
     W, B, J = model.world_count, model.body_count, model.joint_count
     S, P = len(model.shapes), len(model.shape_pairs)
     dev = model.device
     z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
     s = Scratch()
-    s.blocks = z((W, J), Block)
-    s.block_lam_lin = z((W, J), wp.vec3)
-    s.block_lam_ang = z((W, J), wp.vec3)
+    Jb = J if joint_blocks else 0
+    s.blocks = z((W, Jb), Block)
+    s.block_lam_lin = z((W, Jb), wp.vec3)
+    s.block_lam_ang = z((W, Jb), wp.vec3)
     s.rows = z((W, R + 3 * C), Row)
     s.lam = z((W, R + 3 * C), float)
-    for name in ("v", "w", "dv", "dw", "com"):
+    for name in ("v", "w", "com"):
         setattr(s, name, z((W, B), wp.vec3))
+    for name in ("dv", "dw"):  # only the Jacobi sweep accumulates (kernels/solve.py)
+        setattr(s, name, z((W, B if jacobi else 0), wp.vec3))
     s.inv_inertia = z((W, B), wp.mat33)
     s.world_flags = z(W, int)
     load = model.arrays.body_joint_load.numpy()
@@ -233,6 +243,10 @@ class Solver:
     ``warpphys.reduced.ReducedSolver`` (same interface) that steps joint coordinates."""
 
     def __new__(cls, model: Model, config: SolverConfig | None = None):
+        # Memory is planned: refuse, in one line, scratch that cannot fit before any of it exists.
+        from .memory import check_solver
+
+        check_solver(model, configure(model, config))
         if cls is Solver and config is not None and config.solver == SolverType.REDUCED:
             from .reduced import ReducedSolver
 
@@ -263,7 +277,8 @@ class Solver:
             setattr(self.arrays, name, getattr(model.arrays, name))
         if c.solver == SolverType.COLORED_GS:
             self.arrays.sweep_order = wp.array(model.constraint_order_colored, dtype=int, device=model.device)
-        self.scratch = allocate_scratch(model, C, Q, model.row_count, c.solver == SolverType.COLORED_GS)
+        self.scratch = allocate_scratch(model, C, Q, model.row_count, c.solver == SolverType.COLORED_GS,
+                                        solver=c.solver)
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
         self._setup_threads()
 

@@ -1,0 +1,274 @@
+"""Memory plan (warpphys/memory.py): the estimate against the arrays the engine really allocates,
+and the refusal of a world count that cannot fit, before anything is allocated.
+
+The plan counts bytes exactly (element sizes times shapes), so the per-world comparisons are
+equalities: any difference is an allocation the plan does not know about. The kernels are never
+launched here (a Solver builds its kernel object without compiling it), so the file runs in a few
+seconds.
+"""
+
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import warp as wp
+from warpphys.kernels.arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+
+import warpphys as wpp
+from warpphys import memory
+from warpphys.default_scene import BOX_PILE_XML, CHAIN5_XML
+
+W = 3  # worlds: small, and not a divisor of any per-world size, so W * per-world is unambiguous
+
+
+def _cheetah():
+    suite = pytest.importorskip("dm_control.suite")
+    return os.path.join(os.path.dirname(suite.__file__), "cheetah.xml")
+
+
+def _per_world(arr, world_count=W) -> int:
+    assert arr.shape[0] == world_count
+    return arr.capacity // world_count
+
+
+def _actual(model, solver, state, control) -> dict:
+    """Bytes per world of every per-world array the model, the solver, a State and a Control hold,
+    keyed as the plan names them."""
+    planned = memory.per_world_names(memory.model_entries(model.body_count, model.joint_count,
+                                                          memory.TreeDims.of_tree(model.tree)
+                                                          if model.tree is not None else None))
+    out = {}
+    for name in ModelArrays.vars:
+        if name in planned:
+            out[name] = _per_world(getattr(model.arrays, name))
+    out["body_mass"] = _per_world(model.body_mass)
+    if model.tree is not None:
+        for name in TreeArrays.vars:
+            a = getattr(model.tree.arrays, name)
+            if isinstance(a, wp.array) and name in planned:
+                out[f"tree.{name}"] = _per_world(a)
+    for name in Scratch.vars:
+        out[name] = _per_world(getattr(solver.scratch, name))
+    if hasattr(solver, "tree_scratch"):
+        for name in TreeScratch.vars:
+            out[f"tree_scratch.{name}"] = _per_world(getattr(solver.tree_scratch, name))
+    for name in ("body_q", "body_qd", "joint_q", "joint_qd"):
+        if getattr(state, name) is not None:
+            out[name] = _per_world(getattr(state, name))
+    for name in ("body_f", "joint_f", "joint_target_q", "joint_target_qd", "ctrl", "dof_f"):
+        out[name] = _per_world(getattr(control, name))
+    return out
+
+
+@pytest.fixture(scope="module")
+def box_pile():
+    return wpp.load_mjcf(BOX_PILE_XML, world_count=W, is_xml=True)[0]
+
+
+@pytest.fixture(scope="module")
+def chain5():
+    return wpp.load_mjcf(CHAIN5_XML, world_count=W, is_xml=True)[0]
+
+
+@pytest.mark.parametrize("solver", [wpp.SolverType.PGS, wpp.SolverType.COLORED_GS, wpp.SolverType.JACOBI])
+def test_plan_equals_allocation_box_pile(box_pile, solver):
+    s = wpp.Solver(box_pile, wpp.SolverConfig(solver=solver))
+    p = memory.model_plan(box_pile, solver)
+    actual = _actual(box_pile, s, box_pile.state(), box_pile.control())
+    assert p.by_array() == actual
+    # Every array the solver holds is in the plan (nothing per-world left uncounted).
+    assert set(Scratch.vars) <= set(p.by_array())
+    # The box pile's 204 contacts (28 box-box pairs x 5 + 8 plane-box x 8, builder.finalize's
+    # default) make 612 rows of 140 bytes: the 85.7 KB that dominates its ~104 KB per world.
+    assert s.contact_capacity == 28 * 5 + 8 * 8
+    assert p.by_array()["rows"] == 3 * 204 * memory.row_bytes()
+    assert p.largest(1)[0][0] == "rows"
+
+
+@pytest.mark.parametrize("which", ["chain5", "cheetah"])
+def test_plan_equals_allocation_reduced(chain5, which):
+    model = chain5 if which == "chain5" else wpp.load_mjcf(_cheetah(), world_count=W)[0]
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    p = memory.model_plan(model, wpp.SolverType.REDUCED)
+    assert p.by_array() == _actual(model, s, model.state(), model.control())
+    assert set(TreeScratch.vars) <= {n.removeprefix("tree_scratch.") for n in p.by_array()}
+    if which == "cheetah":
+        # NR = the tree's rows (its limited hinges) + 3 C contact rows, each nv = 9 floats in jac,
+        # NR + 1 of them in minv_jt (the last is a work vector).
+        nr = model.tree.row_count + 3 * s.contact_capacity
+        assert p.by_array()["tree_scratch.jac"] == nr * model.tree.nv * 4
+        assert p.by_array()["tree_scratch.minv_jt"] == (nr + 1) * model.tree.nv * 4
+
+
+def test_hand_computed_sphere_on_plane():
+    """One free sphere over a plane, PGS: every per-world byte counted by hand from the array
+    shapes (float32 / int32 = 4 B, vec3 12, mat33 36, transform 28, spatial vector 24, Row 140)."""
+    b = wpp.Builder()
+    body = b.add_body(mass=1.0, inertia=(0.1, 0.1, 0.1), pos=(0.0, 0.0, 1.0))
+    b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
+    b.add_shape(wpp.ShapeType.PLANE, -1)
+    model = b.finalize(W, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    # 1 body, 0 joints, 2 shapes, 1 candidate pair (plane-sphere: 1 contact slot), no bounded
+    # pair (so no sweep-and-prune shape): contact capacity C = 1, pair capacity Q = 1.
+    assert (s.contact_capacity, s.pair_capacity) == (1, 1)
+    model_b = 4 + 36 + 36 + 12 + 12 + 4  # inv_mass, inertia, inv_inertia, com, gravity, body_mass
+    state_b = 28 + 24  # body_q, body_qd
+    control_b = 24  # body_f (no joints, no actuators)
+    scratch_b = (3 * 140 + 3 * 4  # rows and lam of one contact (normal + 2 friction rows)
+                 + 3 * 12 + 36  # v, w, com; world inverse inertia (dv, dw empty outside Jacobi)
+                 + 4 + 4  # world_flags, body_load
+                 + 2 * 2 * 12 + 2 * 4  # aabb_lo / aabb_hi and shape_margin of 2 shapes
+                 + 4 + 4  # broad_pairs (Q = 1), broad_count
+                 + 4 + 12 + 12 + 4 + 4  # contact key, point, normal, sep; contact_count
+                 + 4 + 3 * 4 + 4  # prev_key, prev_lam, prev_count
+                 + 4 + 4 + 4)  # pair_prev (1 pair), contact_demand, pair_demand
+    p = memory.model_plan(model, wpp.SolverType.PGS)
+    assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 824
+    assert sum(_actual(model, s, model.state(), model.control()).values()) == 824
+
+
+def test_finalize_plan_bounds_the_real_one(box_pile, chain5):
+    """finalize's check plans the tree from the MjModel before the tree exists (an upper bound on
+    its rows); on these scenes it is exact: the estimate that refuses is the one that allocates."""
+    seen = []
+    orig = memory.check_fits
+
+    def spy(p, device, what):
+        seen.append(p)
+        return orig(p, device, what)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(memory, "check_fits", spy)
+        m1 = wpp.load_mjcf(BOX_PILE_XML, world_count=W, is_xml=True)[0]
+        m2 = wpp.load_mjcf(CHAIN5_XML, world_count=W, is_xml=True)[0]
+    exact = [memory.model_plan(m1), memory.model_plan(m2)]
+    assert [p.bytes_per_world for p in seen] == [p.bytes_per_world for p in exact]
+
+
+def _limited_available(monkeypatch, nbytes):
+    monkeypatch.setattr(memory, "available_bytes", lambda device=None: (int(nbytes), "test limit"))
+
+
+def test_solver_refuses_scratch_that_does_not_fit(box_pile, monkeypatch):
+    cfg = wpp.SolverConfig(solver=wpp.SolverType.PGS)
+    need = W * memory.solver_plan(box_pile, cfg.validated()).bytes_per_world
+    # Exactly enough builds; one byte less is refused, in one line, before any scratch exists.
+    _limited_available(monkeypatch, need)
+    wpp.Solver(box_pile, cfg)
+    _limited_available(monkeypatch, need - 1)
+    with pytest.raises(memory.MemoryPlanError) as e:
+        wpp.Solver(box_pile, cfg)
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert f"{W} worlds need an estimated {memory.fmt_bytes(need)}" in msg
+    assert "test limit" in msg and "pgs solver's scratch" in msg and "at most 2 worlds fit" in msg
+
+
+def test_finalize_refuses_at_the_boundary(monkeypatch):
+    b = wpp.Builder()
+    body = b.add_body(mass=1.0, inertia=(0.1, 0.1, 0.1), pos=(0.0, 0.0, 1.0))
+    b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
+    b.add_shape(wpp.ShapeType.PLANE, -1)
+    # 824 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 48 + S * 160
+    # = 16 + 48 + 320 = 384 B (finalize's estimate of the pair lookup and tables).
+    need = 1000 * 824 + 384
+    _limited_available(monkeypatch, need)
+    assert b.finalize(1000, "cpu").world_count == 1000
+    _limited_available(monkeypatch, need - 1)
+    with pytest.raises(memory.MemoryPlanError, match=r"<builder>: 1000 worlds need an estimated 824\.4 KB"
+                                                     r" \(824 B per world: .*at most 999 worlds fit"):
+        b.finalize(1000, "cpu")
+
+
+def test_huge_world_count_is_refused_fast_without_allocating():
+    """The issue's case: 10^8 box piles (10.4 TB) used to die in a numpy traceback."""
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    t0 = time.perf_counter()
+    with pytest.raises(memory.MemoryPlanError) as e:
+        wpp.load_mjcf(BOX_PILE_XML, world_count=100_000_000, is_xml=True)
+    elapsed = time.perf_counter() - t0
+    msg = str(e.value)
+    assert "\n" not in msg and "100000000 worlds need an estimated 10.4 TB" in msg and "available" in msg
+    # Refused from the dimensions alone: well under a second (loading one world takes ~0.1 s
+    # here), and the process peak did not grow by the 10 MB a single per-world array of 10^8
+    # floats would take.
+    assert elapsed < 2.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0 < 10_000
+
+
+def test_cli_refusal_is_one_line(tmp_path):
+    env = dict(os.environ)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "warpphys", "run", "box_pile", "--worlds", "100000000", "--steps",
+                        "10"], check=False, capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 1
+    err = [line for line in r.stderr.splitlines() if line.startswith("warpphys:")]
+    assert len(err) == 1 and "Traceback" not in r.stderr
+    assert err[0].startswith("warpphys: error: embedded scene box_pile: 100000000 worlds need an estimated")
+    assert time.perf_counter() - t0 < 60.0
+    # The --out trajectory is planned too: 10^6 frames of 1000 box piles (224 MB per world) are
+    # refused after the model loads, before the solver allocates.
+    r = subprocess.run([sys.executable, "-m", "warpphys", "run", "box_pile", "--worlds", "1000", "--steps",
+                        "1000000", "--out", str(tmp_path / "x.npz")], check=False, capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 1 and "recording 224.0 MB" in r.stderr and "loaded model holds" in r.stderr
+
+
+def test_inspect_prints_the_plan(box_pile):
+    from argparse import Namespace
+
+    from warpphys.cli import inspect
+
+    text = inspect(Namespace(scene="box_pile", strict=False))
+    line = next(line for line in text.splitlines() if line.strip().startswith("memory:"))
+    p = memory.model_plan(box_pile, wpp.SolverType.PGS)
+    assert f"memory: {p.describe()} (pgs, default buffers" in line
+    assert "worlds fit in the" in line
+
+
+def test_cli_json_fields(tmp_path):
+    from warpphys.cli import build_parser, run
+
+    out = tmp_path / "t.npz"
+    args = build_parser().parse_args(["run", "chain5", "--worlds", "4", "--steps", "6", "--record-every", "2",
+                                      "--out", str(out)])
+    summary = run(args)
+    model = wpp.load_mjcf(CHAIN5_XML, world_count=4, is_xml=True)[0]
+    base = memory.model_plan(model, wpp.SolverType.REDUCED)
+    # --out keeps T = 1 + 6 / 2 = 4 frames of 5 poses (28 B) and 5 joint coordinates (4 B).
+    assert summary["bytes_per_world"] == base.bytes_per_world + 4 * (5 * 28 + 5 * 4)
+    assert summary["memory_estimate_bytes"] == 4 * summary["bytes_per_world"] + base.shared_bytes
+    assert summary["memory_available_bytes"] > summary["memory_estimate_bytes"]
+    d = np.load(out)
+    assert d["body_q"].shape == (4, 4, 5, 7) and d["body_q"].dtype == np.float32
+    assert d["joint_q"].shape == (4, 4, 5) and d["time"].tolist() == pytest.approx([0.0, 0.004, 0.008, 0.012])
+
+
+def test_available_bytes_reads_the_system():
+    avail, what = memory.available_bytes("cpu")
+    with open("/proc/meminfo") as f:
+        total = next(int(line.split()[1]) * 1024 for line in f if line.startswith("MemTotal:"))
+    assert 0 < avail <= total and ("available" in what or "cgroup" in what)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["chain5", "box_pile"])
+def test_estimate_matches_resident_growth(scene):
+    """Resident memory growth per world between 1024 and 8192 worlds (fresh processes, after the
+    solver, a State and a Control exist and 10 steps ran) against the plan. Measured on the
+    2-core machine (bench/RESULTS.md): 1.003x (box pile) and 1.04-1.05x (chain5: small arrays
+    round up to pages and the allocator's headers) between 1024 and 16384; 10% bounds that."""
+    rows = []
+    for n in (1024, 8192):
+        r = subprocess.run([sys.executable, "-m", "warpphys.memory", scene, "--worlds", str(n), "--one"],
+                           capture_output=True, text=True, check=True, timeout=300)
+        import json
+
+        rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    slope = (rows[1]["rss_after_steps_bytes"] - rows[0]["rss_after_steps_bytes"]) / (8192 - 1024)
+    assert slope == pytest.approx(rows[0]["bytes_per_world"], rel=0.10)

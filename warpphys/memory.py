@@ -1,0 +1,578 @@
+"""Memory plan: the bytes a run needs, known before anything is allocated.
+
+Every per-world array the engine allocates has a size fixed by the scene's dimensions (bodies
+B, joints J, shapes S, candidate pairs P, rows R, contact capacity C, broad-phase capacity Q,
+and the joint-space tree's nq, nv, nu, NT and rows). This module computes those sizes from the
+dimensions alone, so that
+
+* ``Builder.finalize`` refuses a world count that cannot fit, in one line, before it allocates
+  (``MemoryPlanError``), and the solvers do the same before their scratch;
+* ``warpphys inspect`` prints the bytes a world needs and ``warpphys run --json`` reports
+  ``bytes_per_world``, ``memory_estimate_bytes`` and ``memory_available_bytes``.
+
+A plan is a list of entries (array name, part, bytes per world); the parts are:
+
+    model         per-world model parameters (masses, inertias, joint and tree parameters)
+    state         body_q, body_qd (and joint_q, joint_qd for a tree)
+    control       body_f, joint_f, drive targets, ctrl, dof_f
+    scratch       the step's work arrays sized by bodies, joints, shapes and joint rows
+    contacts      the buffers sized by the contact and pair capacities (contact rows included)
+    tree_scratch  the reduced solver's joint-space work arrays (warpphys/reduced.py)
+    recording     the trajectory ``warpphys run --out`` keeps in memory until it writes the npz
+
+Arrays shared by all worlds (topology, shapes, hull vertices) are ``shared_bytes``. The plan
+counts arrays, not the process: Python, Warp and the kernel compiler take a few hundred MB
+beside it (measured with ``python -m warpphys.memory``, bench/RESULTS.md).
+
+Where an allocation changes (a new scratch array, a new shape), the table here changes with it:
+tests/test_memory.py compares every entry with the arrays a solver really holds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from dataclasses import dataclass, field
+
+from .errors import WarpphysError
+
+PARTS = ("model", "state", "control", "scratch", "contacts", "tree_scratch", "recording")
+
+# Element sizes [bytes] of the device types (float32 and int32 everywhere).
+F = 4
+I = 4
+VEC2, VEC3, MAT33, TRANSFORM, SPATIAL = 8, 12, 36, 28, 24
+VEC5 = 20
+
+
+def _struct_size(struct) -> int:
+    """Bytes of one element of a Warp struct array (its C layout)."""
+    return int(ctypes.sizeof(struct.ctype))
+
+
+def row_bytes() -> int:
+    from .kernels.rows import Row
+
+    return _struct_size(Row)
+
+
+def block_bytes() -> int:
+    from .kernels.blocks import Block
+
+    return _struct_size(Block)
+
+
+class MemoryPlanError(WarpphysError, MemoryError):
+    """A world count whose arrays cannot fit in the memory available (raised before allocating)."""
+
+
+@dataclass(frozen=True)
+class TreeDims:
+    """Dimensions of a joint-space tree (warpphys.tree.Tree) that size its arrays.
+
+    ``rows`` are the joint-space rows before the contact rows (joint limits, dof friction loss,
+    tendon limits and friction loss); ``damped``: the tree keeps the damped mass matrix M + D."""
+
+    nq: int
+    nv: int
+    nu: int
+    njnt: int
+    nt: int
+    rows: int
+    damped: bool
+
+    @classmethod
+    def of_tree(cls, tree) -> TreeDims:
+        return cls(nq=int(tree.nq), nv=int(tree.nv), nu=int(tree.nu), njnt=len(tree.joint_names),
+                   nt=int(tree.nt), rows=int(tree.row_count), damped=bool(tree.has_implicit_damping))
+
+    @classmethod
+    def of_mjmodel(cls, m) -> TreeDims:
+        """An upper bound from a compiled ``mujoco.MjModel`` before the tree is built: every limited
+        joint, dof with friction loss and limited or frictional tendon makes a row (the disable
+        flags can only remove rows), and the damped matrix is kept where any damping exists."""
+        import numpy as np
+
+        rows = int(np.count_nonzero(m.jnt_limited) + np.count_nonzero(m.dof_frictionloss > 0)
+                   + np.count_nonzero(m.tendon_limited) + np.count_nonzero(m.tendon_frictionloss > 0))
+        damped = bool(np.any(m.dof_damping > 0) or np.any(m.tendon_damping > 0)
+                      or (m.nu and np.any(m.actuator_biasprm[:, 2] != 0)))
+        return cls(nq=int(m.nq), nv=int(m.nv), nu=int(m.nu), njnt=int(m.njnt), nt=int(m.ntendon), rows=rows,
+                   damped=damped)
+
+
+@dataclass(frozen=True)
+class MemoryPlan:
+    """Bytes of the arrays of ``world_count`` worlds: ``entries`` (name, part, bytes per world)
+    and ``shared_bytes`` (arrays without a world dimension)."""
+
+    world_count: int
+    entries: tuple
+    shared_bytes: int = 0
+    notes: tuple = field(default=())
+
+    @property
+    def bytes_per_world(self) -> int:
+        return int(sum(b for _, _, b in self.entries))
+
+    @property
+    def total_bytes(self) -> int:
+        return int(self.world_count * self.bytes_per_world + self.shared_bytes)
+
+    def by_part(self) -> dict:
+        """Bytes per world of each part (PARTS order; parts without arrays left out)."""
+        out = {p: 0 for p in PARTS}
+        for _, part, b in self.entries:
+            out[part] += int(b)
+        return {p: b for p, b in out.items() if b}
+
+    def by_array(self, part: str | None = None) -> dict:
+        """Bytes per world of each array (an array split over two parts, e.g. ``rows``, summed)."""
+        out: dict = {}
+        for name, p, b in self.entries:
+            if part is None or p == part:
+                out[name] = out.get(name, 0) + int(b)
+        return out
+
+    def largest(self, n: int = 3) -> list:
+        """The ``n`` arrays that take the most bytes per world, as (name, bytes)."""
+        return sorted(self.by_array().items(), key=lambda kv: -kv[1])[:n]
+
+    def with_worlds(self, world_count: int) -> MemoryPlan:
+        return MemoryPlan(int(world_count), self.entries, self.shared_bytes, self.notes)
+
+    def plus(self, other: MemoryPlan) -> MemoryPlan:
+        return MemoryPlan(self.world_count, self.entries + other.entries, self.shared_bytes + other.shared_bytes,
+                          self.notes + other.notes)
+
+    def describe(self) -> str:
+        """``103.8 KB per world: model 1.5 KB, ..., contacts 98.2 KB; largest rows 85.7 KB, lam 2.4 KB``."""
+        parts = ", ".join(f"{p} {fmt_bytes(b)}" for p, b in self.by_part().items())
+        big = ", ".join(f"{n} {fmt_bytes(b)}" for n, b in self.largest(2))
+        return f"{fmt_bytes(self.bytes_per_world)} per world: {parts}; largest {big}"
+
+    def worlds_fitting(self, available: int) -> int:
+        per = self.bytes_per_world
+        return max(0, int((available - self.shared_bytes) // per)) if per else 0
+
+
+def fmt_bytes(n: float) -> str:
+    """Bytes with a decimal unit: 812 B, 101.7 KB, 1.63 GB."""
+    n = float(n)
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if abs(n) < 1000.0 or unit == "PB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000.0
+    return f"{n:.1f} PB"
+
+
+# -- the tables --------------------------------------------------------------------------------
+def model_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
+    """Per-world arrays of ``Builder.finalize`` (ModelArrays, Model.body_mass) and of
+    ``tree.build_tree`` (TreeArrays)."""
+    e = [("body_inv_mass", "model", B * F), ("body_inertia", "model", B * MAT33),
+         ("body_inv_inertia", "model", B * MAT33), ("body_com", "model", B * VEC3),
+         ("gravity", "model", VEC3), ("body_mass", "model", B * F)]
+    e += [(f"joint_{n}", "model", J * F) for n in ("stiffness", "spring_ref", "damping", "armature",
+                                                    "target_ke", "target_kd")]
+    if tree is not None:
+        e += [("tree.jnt_stiffness", "model", tree.njnt * F)]
+        e += [(f"tree.dof_{n}", "model", tree.nv * F) for n in ("armature", "damping", "frictionloss")]
+        e += [(f"tree.ten_{n}", "model", tree.nt * F) for n in ("stiffness", "damping", "armature", "frictionloss")]
+        e += [("tree.act_gain", "model", tree.nu * F), ("tree.act_bias", "model", tree.nu * VEC3)]
+    return e
+
+
+def state_entries(B: int, tree: TreeDims | None = None) -> list:
+    """One ``Model.state()``."""
+    e = [("body_q", "state", B * TRANSFORM), ("body_qd", "state", B * SPATIAL)]
+    if tree is not None:
+        e += [("joint_q", "state", tree.nq * F), ("joint_qd", "state", tree.nv * F)]
+    return e
+
+
+def control_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
+    """One ``Model.control()``."""
+    nu, nv = (tree.nu, tree.nv) if tree is not None else (0, 0)
+    return [("body_f", "control", B * SPATIAL), ("joint_f", "control", J * F),
+            ("joint_target_q", "control", J * F), ("joint_target_qd", "control", J * F),
+            ("ctrl", "control", nu * F), ("dof_f", "control", nv * F)]
+
+
+# What ReducedSolver.__init__ passes to allocate_scratch as ``solver``: None today (every array
+# allocated). When it passes SolverType.REDUCED (the hook named in issue 7's note), set this to
+# SolverType.REDUCED too: tests/test_memory.py compares the plan with the arrays it holds.
+REDUCED_SCRATCH_SOLVER = None
+
+
+def scratch_layout(solver) -> tuple:
+    """(jacobi, joint_blocks) of ``allocate_scratch(..., solver=solver)``: whether the Jacobi
+    accumulators dv / dw (read only by the Jacobi sweep, kernels/solve.py) and the joint
+    equality blocks with their impulses (maximal solvers only; the reduced step has no joint
+    rows, joints are its coordinates) are allocated. None: both (every kernel's layout)."""
+    from .types import SolverType
+
+    if solver is None:
+        return True, True
+    return solver == SolverType.JACOBI, solver != SolverType.REDUCED
+
+
+def scratch_entries(B: int, J: int, S: int, P: int, n_sap: int, R: int, C: int, Q: int, colored: bool,
+                    solver=None) -> list:
+    """Per-world arrays of ``solver.allocate_scratch`` (kernels.arrays.Scratch): ``R`` joint rows
+    before the contact rows, ``C`` contacts, ``Q`` broad-phase pairs, ``n_sap`` shapes in the
+    sweep and prune list; ``colored``: colored GS's contact order; ``solver``: the layout
+    (``scratch_layout``)."""
+    has_contacts = C > 0
+    Sc, Pc = (S, P) if has_contacts else (0, 0)
+    row, blk = row_bytes(), block_bytes()
+    jacobi, joint_blocks = scratch_layout(solver)
+    Jb = J if joint_blocks else 0
+    e = [("blocks", "scratch", Jb * blk), ("block_lam_lin", "scratch", Jb * VEC3),
+         ("block_lam_ang", "scratch", Jb * VEC3),
+         ("rows", "scratch", R * row), ("rows", "contacts", 3 * C * row),
+         ("lam", "scratch", R * F), ("lam", "contacts", 3 * C * F)]
+    e += [(n, "scratch", B * VEC3) for n in ("v", "w", "com")]
+    e += [(n, "scratch", (B if jacobi else 0) * VEC3) for n in ("dv", "dw")]
+    e += [("inv_inertia", "scratch", B * MAT33), ("world_flags", "scratch", I), ("body_load", "scratch", B * I),
+          ("aabb_lo", "scratch", Sc * VEC3), ("aabb_hi", "scratch", Sc * VEC3), ("shape_margin", "scratch", Sc * F),
+          ("sap_order", "scratch", n_sap * I),
+          ("broad_pairs", "contacts", Q * I), ("broad_count", "scratch", I),
+          ("contact_key", "contacts", C * I), ("contact_point", "contacts", C * VEC3),
+          ("contact_normal", "contacts", C * VEC3), ("contact_sep", "contacts", C * F),
+          ("contact_order", "contacts", (C if colored else 0) * I),
+          ("contact_color", "contacts", (C if colored else 0) * I), ("contact_count", "scratch", I),
+          ("prev_key", "contacts", C * I), ("prev_lam", "contacts", 3 * C * F), ("prev_count", "scratch", I),
+          ("pair_prev", "contacts", Pc * I), ("contact_demand", "scratch", I), ("pair_demand", "scratch", I),
+          ("body_color", "scratch", (B if colored else 0) * I)]
+    return e
+
+
+def tree_scratch_entries(B: int, tree: TreeDims, C: int) -> list:
+    """Per-world arrays of the reduced solver's TreeScratch (``ReducedSolver.__init__``):
+    NR = tree rows + 3 C joint-space rows, each with a Jacobian row and an M^-1 J^T row."""
+    nv, nr = tree.nv, tree.rows + 3 * C
+    e = [(f"tree_scratch.{n}", "tree_scratch", B * VEC3)
+         for n in ("origin", "cvel_ang", "cvel_lin", "cacc_ang", "cacc_lin", "frc_ang", "frc_lin", "crb_h")]
+    e += [(f"tree_scratch.{n}", "tree_scratch", nv * VEC3)
+          for n in ("cdof_ang", "cdof_lin", "cdofdot_ang", "cdofdot_lin")]
+    e += [("tree_scratch.crb_m", "tree_scratch", B * F), ("tree_scratch.crb_i", "tree_scratch", B * MAT33),
+          ("tree_scratch.mass", "tree_scratch", nv * nv * F),
+          ("tree_scratch.mass_hat", "tree_scratch", (nv * nv if tree.damped else 0) * F)]
+    e += [(f"tree_scratch.{n}", "tree_scratch", nv * F) for n in ("damp", "rhs", "qfrc", "u", "stiff")]
+    e += [("tree_scratch.jac", "tree_scratch", nr * nv * F),
+          ("tree_scratch.minv_jt", "tree_scratch", (nr + 1) * nv * F),
+          ("tree_scratch.ten_length", "tree_scratch", tree.nt * F),
+          ("tree_scratch.ten_velocity", "tree_scratch", tree.nt * F)]
+    return e
+
+
+def recording_entries(frames: int, B: int, nq: int = 0) -> list:
+    """``warpphys run --out``: ``frames`` (T) float32 body poses (B, 7) and joint_q (nq) per world,
+    held until the npz is written."""
+    return [("recording.body_q", "recording", frames * B * 7 * F),
+            ("recording.joint_q", "recording", frames * nq * F)]
+
+
+def recorded_frames(steps: int, record_every: int) -> int:
+    """T of ``warpphys run --out``: the initial state and every ``record_every``-th step."""
+    return 1 + int(steps) // int(record_every)
+
+
+# -- plans of models and solvers --------------------------------------------------------------
+def _is_reduced(solver) -> bool:
+    from .types import SolverType
+
+    return solver == SolverType.REDUCED
+
+
+def plan(world_count: int, B: int, J: int, S: int, P: int, n_sap: int, R: int, C: int, Q: int, solver,
+         tree: TreeDims | None = None, frames: int = 0, shared_bytes: int = 0,
+         parts=("model", "state", "control", "scratch")) -> MemoryPlan:
+    """The plan of a run from dimensions alone: ``solver`` a SolverType (its scratch: ``R`` is the
+    maximal joint rows, the tree's rows for REDUCED), ``tree`` the joint-space tree's dimensions
+    (MJCF models), ``frames`` recorded frames (``--out``). ``parts``: which of model, state,
+    control and scratch (solver scratch, contact buffers and the reduced solver's tree scratch) to
+    count."""
+    from .types import SolverType
+
+    reduced = _is_reduced(solver)
+    e: list = []
+    if "model" in parts:
+        e += model_entries(B, J, tree)
+    if "state" in parts:
+        e += state_entries(B, tree)
+    if "control" in parts:
+        e += control_entries(B, J, tree)
+    if "scratch" in parts:
+        rows = tree.rows if (reduced and tree is not None) else R
+        layout = REDUCED_SCRATCH_SOLVER if reduced else solver
+        e += scratch_entries(B, J, S, P, n_sap, rows, C, Q, solver == SolverType.COLORED_GS, layout)
+        if reduced and tree is not None:
+            e += tree_scratch_entries(B, tree, C)
+    if frames:
+        e += recording_entries(frames, B, tree.nq if (tree is not None and reduced) else 0)
+    return MemoryPlan(int(world_count), tuple(e), int(shared_bytes))
+
+
+def per_world_names(entries) -> set:
+    """Attribute names (ModelArrays / TreeArrays fields) of the per-world arrays in ``entries``."""
+    return {n.removeprefix("tree.") for n, _, _ in entries}
+
+
+def shared_bytes_of(model) -> int:
+    """Bytes of ``model``'s arrays shared by all worlds (ModelArrays and TreeArrays fields that the
+    per-world tables do not list: topology, shapes, pairs, hull vertices)."""
+    import warp as wp
+
+    tree = TreeDims.of_tree(model.tree) if model.tree is not None else None
+    per_world = per_world_names(model_entries(model.body_count, model.joint_count, tree))
+    total = 0
+    bundles = [model.arrays] + ([model.tree.arrays] if model.tree is not None else [])
+    for bundle in bundles:
+        for name in bundle._cls.vars:
+            a = getattr(bundle, name)
+            if isinstance(a, wp.array) and name not in per_world:
+                total += int(a.capacity)
+    return total
+
+
+def model_plan(model, solver=None, contact_capacity: int | None = None, pair_capacity: int | None = None,
+               frames: int = 0, parts=("model", "state", "control", "scratch")) -> MemoryPlan:
+    """The plan of ``model`` (finalized) stepped by ``solver`` (a SolverType; None: the default
+    solver, ``warpphys.solver.default_solver``) at the given capacities (None: the model's)."""
+    from .solver import default_solver
+
+    if solver is None:
+        solver = default_solver(model)
+    tree = TreeDims.of_tree(model.tree) if model.tree is not None else None
+    has_contacts = len(model.features.contact_types) > 0
+    C = (model.contact_capacity if contact_capacity is None else int(contact_capacity)) if has_contacts else 0
+    Q = (model.pair_capacity if pair_capacity is None else int(pair_capacity)) if has_contacts else 0
+    shared = shared_bytes_of(model)
+    return plan(model.world_count, model.body_count, model.joint_count, len(model.shapes),
+                len(model.shape_pairs), int(model.arrays.sap_shapes.shape[0]), model.row_count, C, Q, solver,
+                tree, frames, shared, parts)
+
+
+def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap: int, R: int, C: int,
+                  Q: int) -> None:
+    """``Builder.finalize``'s check before it allocates: the model's arrays, one State and Control
+    and the default solver's scratch (REDUCED where the loader gave the tree's dimensions and
+    the scene is articulated, as ``solver.default_solver`` decides; PGS otherwise) at the
+    default capacities must fit. Shared arrays: the (S * S,) pair lookup and the pair tables."""
+    from .types import JointType, SolverType
+
+    tree = builder.tree_dims
+    articulated = bool(builder.maximal_unsupported) or any(
+        j.type in (JointType.BALL, JointType.SLIDE, JointType.HINGE) for j in builder.joints)
+    solver = SolverType.REDUCED if (tree is not None and articulated) else SolverType.PGS
+    shared = S * S * I + P * (4 * I + F + VEC2 + VEC5) + S * 160
+    p = plan(W, B, J, S, P, n_sap, R, C, Q, solver, tree, shared_bytes=shared)
+    check_fits(p, device, f"{builder.source}")
+
+
+def solver_plan(model, config) -> MemoryPlan:
+    """What a solver of ``model`` with the validated ``config`` allocates (scratch, contact buffers,
+    tree scratch), before it allocates it."""
+    return model_plan(model, config.solver, config.contact_capacity, config.pair_capacity, parts=("scratch",))
+
+
+def check_solver(model, config) -> None:
+    """The solvers' check before they allocate (``Solver.__new__``, so the reduced solver too):
+    the scratch, contact buffers and tree scratch of ``config`` (validated) must fit in what is
+    available now (the model's arrays are already resident)."""
+    p = solver_plan(model, config)
+    check_fits(MemoryPlan(p.world_count, p.entries, 0), model.device,
+               f"{model.source}: the {config.solver.cli_name} solver's scratch")
+
+
+# -- what is available ------------------------------------------------------------------------
+def _meminfo_available() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def _cgroup_available() -> int | None:
+    """Limit minus usage of this process's memory cgroup (v2, then v1), None without a limit."""
+    for limit_path, usage_path in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_path) as f:
+                text = f.read().strip()
+            if text == "max":
+                return None
+            limit = int(text)
+            if limit >= 1 << 60:  # v1's "no limit"
+                return None
+            with open(usage_path) as f:
+                usage = int(f.read().strip())
+            return max(0, limit - usage)
+        except (OSError, ValueError):
+            continue
+    return None
+
+
+def available_bytes(device=None) -> tuple:
+    """(bytes, what) of the memory a new allocation on ``device`` can take: for the CPU the system
+    RAM available (/proc/meminfo MemAvailable, else os.sysconf's available pages), lowered to the
+    memory cgroup's remaining limit when one is set; for CUDA the device's free memory (Warp).
+    ``bytes`` is None where nothing can be read (then nothing is refused)."""
+    import warp as wp
+
+    dev = wp.get_device(device)
+    if dev.is_cuda:
+        return int(dev.free_memory), f"free memory on {dev.alias}"
+    avail, what = _meminfo_available(), "system RAM available (/proc/meminfo MemAvailable)"
+    if avail is None:
+        try:
+            avail = int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+            what = "system RAM available (os.sysconf SC_AVPHYS_PAGES)"
+        except (ValueError, OSError, AttributeError):
+            avail = None
+    cg = _cgroup_available()
+    if cg is not None and (avail is None or cg < avail):
+        avail, what = cg, "memory left under this process's cgroup limit"
+    return avail, what
+
+
+def check_fits(p: MemoryPlan, device, what: str) -> None:
+    """Raise MemoryPlanError, one line naming the estimate and the memory available, when the
+    arrays of plan ``p`` cannot fit on ``device`` (reads the available memory now, so call it
+    right before allocating)."""
+    avail, where = available_bytes(device)
+    if avail is None or p.total_bytes <= avail:
+        return
+    fit = p.worlds_fitting(avail)
+    raise MemoryPlanError(
+        f"{what}: {p.world_count} worlds need an estimated {fmt_bytes(p.total_bytes)} ({p.describe()})"
+        f" but {fmt_bytes(avail)} of {where}; at most {fit} worlds fit")
+
+
+def check_run(p: MemoryPlan, device, what: str) -> int | None:
+    """``warpphys run``'s check once the model is loaded (its arrays, the ``model`` part and the
+    shared bytes, are resident): the rest of plan ``p`` must fit in what is available now.
+    Raises MemoryPlanError naming the whole estimate; returns the memory the run had, available
+    now plus what the model holds (None where nothing can be read). On CUDA the ``recording``
+    part (host numpy arrays) is checked against the system RAM instead."""
+    import warp as wp
+
+    dev = wp.get_device(device)
+    parts = p.by_part()
+    held = p.world_count * parts.get("model", 0) + p.shared_bytes
+    host = p.world_count * parts.get("recording", 0) if dev.is_cuda else 0
+    avail, where = available_bytes(dev)
+    if host:
+        host_avail, host_where = available_bytes("cpu")
+        if host_avail is not None and host > host_avail:
+            raise MemoryPlanError(
+                f"{what}: the --out trajectory of {p.world_count} worlds needs an estimated {fmt_bytes(host)}"
+                f" of host memory but {fmt_bytes(host_avail)} of {host_where}; record fewer frames"
+                " (--record-every) or fewer worlds")
+    if avail is None:
+        return None
+    if p.total_bytes - held - host <= avail:
+        return int(avail + held)
+    fit = MemoryPlan(p.world_count, p.entries, p.shared_bytes).worlds_fitting(avail + held + host)
+    raise MemoryPlanError(
+        f"{what}: {p.world_count} worlds need an estimated {fmt_bytes(p.total_bytes)} ({p.describe()}) but"
+        f" {fmt_bytes(avail + held)} is available ({fmt_bytes(avail)} of {where}, plus {fmt_bytes(held)} the"
+        f" loaded model holds); at most {fit} worlds fit")
+
+
+# -- measurement: python -m warpphys.memory ----------------------------------------------------
+def _rss_bytes() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def _hwm_bytes() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def measure(scene: str, world_count: int, steps: int = 10, solver=None) -> dict:
+    """Resident memory growth of loading ``scene`` in ``world_count`` worlds, building the default
+    solver, a State and a Control and stepping ``steps`` steps, against the plan. Run each
+    world count in a fresh process (the allocator keeps freed pages): ``python -m
+    warpphys.memory``."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    from .cli import _load
+    from .solver import Solver, SolverConfig, default_solver
+
+    rss0 = _rss_bytes()
+    _, model = _load(scene, world_count, "cpu")
+    solver_type = default_solver(model) if solver is None else solver
+    # Kernel build first with one world (its compiler memory is not the worlds'), then the run.
+    rss1 = _rss_bytes()
+    s = Solver(model, SolverConfig(solver=solver_type))
+    state, control = model.state(), model.control()
+    rss2 = _rss_bytes()
+    s.step(state, state, control, model.timestep, steps=steps)
+    wp.synchronize()
+    rss3 = _rss_bytes()
+    p = model_plan(model, solver_type)
+    return {"scene": scene, "worlds": world_count, "solver": solver_type.cli_name,
+            "bytes_per_world": p.bytes_per_world, "estimate_bytes": p.total_bytes,
+            "rss_load_bytes": rss1 - rss0, "rss_alloc_bytes": rss2 - rss0, "rss_after_steps_bytes": rss3 - rss0,
+            "peak_rss_bytes": _hwm_bytes(), "parts": p.by_part(), "largest": p.largest(4)}
+
+
+def _main(argv=None) -> int:
+    import argparse
+    import json
+    import subprocess
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m warpphys.memory",
+                                 description="estimated against measured resident memory per world")
+    ap.add_argument("scenes", nargs="*", default=["chain5", "box_pile"])
+    ap.add_argument("--worlds", default="1024,16384")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.one:
+        print(json.dumps(measure(a.scenes[0], int(a.worlds), a.steps)))
+        return 0
+    for scene in a.scenes:
+        rows = []
+        for w in [int(x) for x in a.worlds.split(",")]:
+            out = subprocess.run([sys.executable, "-m", "warpphys.memory", scene, "--worlds", str(w), "--steps",
+                                  str(a.steps), "--one"], capture_output=True, text=True, check=True)
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(f"{scene} ({rows[0]['solver']}): estimate {fmt_bytes(rows[0]['bytes_per_world'])} per world;"
+              f" parts {', '.join(f'{k} {fmt_bytes(v)}' for k, v in rows[0]['parts'].items())}")
+        for r in rows:
+            print(f"  {r['worlds']:7d} worlds: estimate {fmt_bytes(r['estimate_bytes'])}, resident growth"
+                  f" after load {fmt_bytes(r['rss_load_bytes'])}, after solver + state + control"
+                  f" {fmt_bytes(r['rss_alloc_bytes'])}, after {a.steps} steps {fmt_bytes(r['rss_after_steps_bytes'])}"
+                  f" (process peak {fmt_bytes(r['peak_rss_bytes'])})")
+        if len(rows) >= 2:
+            r0, r1 = rows[0], rows[-1]
+            dw = r1["worlds"] - r0["worlds"]
+            for key in ("rss_alloc_bytes", "rss_after_steps_bytes"):
+                per = (r1[key] - r0[key]) / dw
+                print(f"  measured per world ({key.removeprefix('rss_').removesuffix('_bytes')}, slope"
+                      f" {r0['worlds']}..{r1['worlds']}): {fmt_bytes(per)} = {per / r0['bytes_per_world']:.3f}"
+                      " x the estimate")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
