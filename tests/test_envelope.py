@@ -48,7 +48,9 @@ def test_explicit_stiff_spring_unstable_implicit_stable(spring_rows):
         # Implicit past omega dt = 1 (implicit_stiffness_ratio = 1): dissipative, never grows.
         assert r["stable"] and not r["nonfinite"] and r["energy_growth"] <= 1.0 + 1e-3, r
     s = {x["solver"]: x for x in E.summarize(spring_rows)}
-    assert s["reduced-explicit"]["last_stable"] == 36100.0 and s["reduced-explicit"]["first_unstable"] == 44100.0
+    assert (
+        s["reduced-explicit"]["last_stable"] == 36100.0 and s["reduced-explicit"]["first_unstable"] == 44100.0
+    )
     assert s["reduced"]["last_stable"] == 1e6 and s["reduced"]["first_unstable"] is None
     table = E.envelope_table(spring_rows)
     assert "| spring |" in table and "reduced-explicit | 3.61e+04 | 4.41e+04 |" in table
@@ -63,28 +65,52 @@ def test_explicit_spring_growth_matches_mujoco(spring_rows):
         m = mujoco.MjModel.from_xml_string(E._spring_xml(False))
         m.jnt_stiffness[0] = k
         d = mujoco.MjData(m)
-        e = [0.5 * k * E.SPRING_X0 ** 2]
+        e = [0.5 * k * E.SPRING_X0**2]
         with np.errstate(all="ignore"):
             for _ in range(200):
                 mujoco.mj_step(m, d)
                 e.append(0.5 * d.qvel[0] ** 2 + 0.5 * k * (d.qpos[0] - E.SPRING_X0) ** 2)
         e = np.array(e)
         n = len(e)
-        growth = e[-(n // 4):].max() / e[:n // 4].max()
+        growth = e[-(n // 4) :].max() / e[: n // 4].max()
         # MuJoCo resets a diverging simulation to qpos0 and counts a bad-qacc warning.
         diverged = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
         assert diverged == (k > 40000.0), k  # omega dt = 2 at k = 40000 (closed form above)
         ours = rows[k]
         if not diverged:
-            assert not ours["nonfinite"] and abs(ours["energy_growth"] / growth - 1.0) < 1e-3, (k, ours, growth)
+            assert not ours["nonfinite"] and abs(ours["energy_growth"] / growth - 1.0) < 1e-3, (
+                k,
+                ours,
+                growth,
+            )
         else:
             assert ours["nonfinite"] or ours["energy_growth"] > 1e6, (k, ours, growth)
 
 
 def test_summary_and_table_by_hand():
-    rows = [dict(case="c", solver="s", parameter="p", criterion="crit", value=v, stable=ok, drift_m=d)
-            for v, ok, d in ((1.0, True, 0.001), (10.0, True, 0.002), (100.0, False, 0.05))]
-    rows.append(dict(case="c", solver="t", parameter="p", criterion="crit", value=1.0, stable=False, nonfinite=True))
+    rows = [
+        {
+            "case": "c",
+            "solver": "s",
+            "parameter": "p",
+            "criterion": "crit",
+            "value": v,
+            "stable": ok,
+            "drift_m": d,
+        }
+        for v, ok, d in ((1.0, True, 0.001), (10.0, True, 0.002), (100.0, False, 0.05))
+    ]
+    rows.append(
+        {
+            "case": "c",
+            "solver": "t",
+            "parameter": "p",
+            "criterion": "crit",
+            "value": 1.0,
+            "stable": False,
+            "nonfinite": True,
+        }
+    )
     s = {x["solver"]: x for x in E.summarize(rows)}
     assert (s["s"]["last_stable"], s["s"]["first_unstable"]) == (10.0, 100.0)
     assert s["s"]["why"] == "drift 0.05 m"
@@ -125,8 +151,12 @@ BAD = 2
 
 def _two_boxes(worlds):
     # The mass-ratio stack's scene family (floor, boxes): the envelope's compiled kernels.
-    xml = E._mjcf("nan", E._FLOOR + E._box("light", (0, 0, 0.1), 0.1, 1.0)
-                  + E._box("heavy", (0.02, 0, 0.31), 0.1, 3.0, (np.cos(0.1), 0, 0, np.sin(0.1))))
+    xml = E._mjcf(
+        "nan",
+        E._FLOOR
+        + E._box("light", (0, 0, 0.1), 0.1, 1.0)
+        + E._box("heavy", (0.02, 0, 0.31), 0.1, 3.0, (np.cos(0.1), 0, 0, np.sin(0.1))),
+    )
     return wpp.load_mjcf(xml, worlds, "cpu")[0]
 
 
@@ -150,8 +180,11 @@ def _run(solver_type, inject):
     return solver, out
 
 
-@pytest.mark.parametrize("solver_type", [wpp.SolverType.JACOBI, wpp.SolverType.COLORED_GS, wpp.SolverType.PGS,
-                                         wpp.SolverType.REDUCED], ids=lambda s: s.cli_name)
+@pytest.mark.parametrize(
+    "solver_type",
+    [wpp.SolverType.JACOBI, wpp.SolverType.COLORED_GS, wpp.SolverType.PGS, wpp.SolverType.REDUCED],
+    ids=lambda s: s.cli_name,
+)
 @pytest.mark.parametrize("value", [np.nan, np.inf], ids=["nan", "inf"])
 def test_nonfinite_world_is_named_and_others_run_unchanged(solver_type, value):
     ref_solver, ref = _run(solver_type, None)
