@@ -69,6 +69,13 @@ class ModelArrays:
     face_vert_start: wp.array(dtype=int)
     face_vert_count: wp.array(dtype=int)
     face_vert: wp.array(dtype=int)
+    # Heightfields (kernels/heightfield.py, warpphys/heightfield.py): shape k's nrow x ncol grid
+    # (S,) starts at hfield_start[k] in hfield_data (H,), MuJoCo's normalized elevations
+    # (row-major; height = shape_size[k].z * data [m]); -1 / 0 for other shapes.
+    hfield_start: wp.array(dtype=int)
+    hfield_rows: wp.array(dtype=int)
+    hfield_cols: wp.array(dtype=int)
+    hfield_data: wp.array(dtype=float)
     pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none

@@ -22,6 +22,7 @@ from .broad_phase import shape_pose
 from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
                      collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
+from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -366,3 +367,6 @@ PAIR_FUNCS = {
 }
 PAIR_FUNCS.update({t: collide_convex for t in CONVEX_PAIRS})
 PAIR_FUNCS.update({t: collide_convex_curved for t in CURVED_PAIRS})
+# Heightfields (kernels/heightfield.py): each primitive and hulls against the terrain grid.
+PAIR_FUNCS.update(HFIELD_PAIR_FUNCS)
+PAIR_SLOTS.update(HFIELD_PAIR_SLOTS)

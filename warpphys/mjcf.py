@@ -53,7 +53,7 @@ _JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: Joint
 # mjtGeom -> ShapeType (plane 0, sphere 2, capsule 3, ellipsoid 4, cylinder 5, box 6, mesh 7 as
 # its hull).
 _GEOM_MAP = {0: ShapeType.PLANE, 2: ShapeType.SPHERE, 3: ShapeType.CAPSULE, 4: ShapeType.ELLIPSOID,
-             5: ShapeType.CYLINDER, 6: ShapeType.BOX, 7: ShapeType.HULL}
+             5: ShapeType.CYLINDER, 6: ShapeType.BOX, 7: ShapeType.HULL, 1: ShapeType.HFIELD}
 
 # <option><flag>: what warpphys does with each MuJoCo disable bit (mjtDisableBit) and enable bit
 # (mjtEnableBit) that is set. "honoured": applied when the model is built (and by the solvers,
@@ -320,17 +320,27 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             skipped.append(f"{gname} ({mujoco.mjtGeom(gt).name.removeprefix('mjGEOM_').lower()})")
             continue
         verts = None
+        size = m.geom_size[g]
+        if gt == int(mujoco.mjtGeom.mjGEOM_HFIELD):
+            size = m.hfield_size[int(m.geom_dataid[g])][:3]  # (sx, sy, elevation of data 1) [m]
         if gt == int(mujoco.mjtGeom.mjGEOM_MESH):
             mid = int(m.geom_dataid[g])
             verts = m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
         q = m.geom_quat[g]
         shape_of_geom[g] = b.add_shape(
             _GEOM_MAP[gt], int(m.geom_bodyid[g]) - 1, pos=m.geom_pos[g], quat=(q[1], q[2], q[3], q[0]),
-            size=m.geom_size[g], friction=float(m.geom_friction[g, 0]),
+            size=size, friction=float(m.geom_friction[g, 0]),
             collision_type=int(m.geom_contype[g]), collision_affinity=int(m.geom_conaffinity[g]),
             vertices=verts, name=gname,
             # MuJoCo holds a pair at the sum of its geoms' margins (less their gaps).
             margin=max(0.0, float(m.geom_margin[g]) - float(m.geom_gap[g])))
+        if gt == int(mujoco.mjtGeom.mjGEOM_HFIELD):
+            # The compiled grid, which MuJoCo steps (a file may leave it zero for the task to fill
+            # at run time: Model.set_heightfield, warpphys.heightfield.sync_from_mjmodel).
+            hid = int(m.geom_dataid[g])
+            adr, nr, nc = int(m.hfield_adr[hid]), int(m.hfield_nrow[hid]), int(m.hfield_ncol[hid])
+            b.shapes[shape_of_geom[g]].heights = np.array(m.hfield_data[adr:adr + nr * nc]).reshape(nr, nc)
+            b.shapes[shape_of_geom[g]].hfield_id = hid
     if skipped:
         warnings.warn(f"{source}: geoms of unsupported type skipped: " + ", ".join(skipped), stacklevel=3)
     for sig in m.exclude_signature:
@@ -378,6 +388,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
         attribute holds the report); with ``strict`` also, in one line, when anything is ignored.
     """
     from .memory import TreeDims
+    from .heightfield import attach as attach_heightfields
     from .mjcf_report import mjcf_report
     from .tree import build_tree
 
@@ -395,6 +406,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
             # The tree's dimensions, so that finalize's memory plan counts its arrays too.
             builder.tree_dims = TreeDims.of_mjmodel(m)
             model = builder.finalize(world_count, device)
+            attach_heightfields(model)
             model.tree = build_tree(m, world_count, model.device, where)
         except SceneError as e:
             e.report = mjcf_report(m, where, error=str(e))

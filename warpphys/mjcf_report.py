@@ -479,8 +479,10 @@ class _Builder:
             r.converted(self.src("mesh", OBJ.mjOBJ_MESH, i), "mesh", f"{m.mesh_vertnum[i]} vertices: its geoms"
                         " collide as the convex hull")
         for i in range(m.nhfield):
-            r.ignored(self.src("hfield", OBJ.mjOBJ_HFIELD, i), "hfield", "heightfields are not simulated (their"
-                      " geoms are skipped)")
+            r.converted(self.src("hfield", OBJ.mjOBJ_HFIELD, i), "hfield", f"{m.hfield_nrow[i]} x {m.hfield_ncol[i]}"
+                        " grid: its geoms collide as the triangulated surface (MuJoCo's diagonal split) with a"
+                        " solid below, the compiled hfield_data as MuJoCo steps it (Model.set_heightfield"
+                        " replaces it); at most 16 contacts per pair (MuJoCo: 50)")
         for kind, obj, n in (("numeric", OBJ.mjOBJ_NUMERIC, m.nnumeric), ("text", OBJ.mjOBJ_TEXT, m.ntext),
                              ("tuple", OBJ.mjOBJ_TUPLE, m.ntuple)):
             for i in range(n):

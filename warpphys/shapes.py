@@ -21,7 +21,8 @@ from .types import ShapeType
 # the local z axis), box (half extents), plane (none: the local z axis is its normal), hull (none:
 # its vertices are given), ellipsoid (semi-axes along the local x, y, z axes).
 SIZE_COUNT = {ShapeType.PLANE: 0, ShapeType.SPHERE: 1, ShapeType.CAPSULE: 2, ShapeType.CYLINDER: 2,
-              ShapeType.BOX: 3, ShapeType.HULL: 0, ShapeType.ELLIPSOID: 3}
+              ShapeType.BOX: 3, ShapeType.HULL: 0, ShapeType.ELLIPSOID: 3, ShapeType.HFIELD: 3}
+# Heightfield: (half extent x, half extent y, elevation of data 1); its grid is Shape.heights.
 
 
 @dataclass
@@ -38,6 +39,7 @@ class Shape:
     collision_affinity: int  # bit set (MuJoCo conaffinity)
     vertices: np.ndarray | None = None  # (N, 3) hull points in the shape frame [m]
     margin: float = 0.0  # [m] contact surface this far outside the shape (MJCF geom margin)
+    heights: np.ndarray | None = None  # (nrow, ncol) heightfield data in [0, 1] (MuJoCo's layout)
 
 
 def shape_radius(shape: Shape) -> float:
@@ -53,6 +55,8 @@ def shape_radius(shape: Shape) -> float:
         return float(np.linalg.norm(size))
     if t == ShapeType.ELLIPSOID:
         return float(np.max(size))  # the longest semi-axis
+    if t == ShapeType.HFIELD:
+        return float(np.linalg.norm(size))  # corners of the grid at full elevation
     return float(np.linalg.norm(shape.vertices, axis=1).max())
 
 
@@ -64,6 +68,9 @@ def check_shape(shape: Shape, body_static: bool) -> None:
                          f"{shape.size[:n].tolist()}")
     if shape.type == ShapeType.PLANE and not body_static:
         raise SceneError(f"{what}: planes are infinite and must be static (world or static body)")
+    if shape.type == ShapeType.HFIELD and not body_static:
+        raise SceneError(f"{what}: heightfields must be static (world or static body); supported on"
+                         " moving bodies: sphere, capsule, cylinder, box, hull, ellipsoid")
     if shape.type == ShapeType.HULL:
         v = shape.vertices
         if v is None or v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):

@@ -17,6 +17,7 @@ import warp as wp
 from .errors import SceneError
 from .kernels import constants as kc
 from .kernels.arrays import ControlArrays, ModelArrays
+from .kernels.heightfield import SHAPE_HFIELD
 
 
 class JointType(enum.IntEnum):
@@ -99,6 +100,7 @@ class ShapeType(enum.IntEnum):
     BOX = kc.SHAPE_BOX
     HULL = kc.SHAPE_HULL
     ELLIPSOID = kc.SHAPE_ELLIPSOID
+    HFIELD = SHAPE_HFIELD  # MJCF heightfield: a static grid of elevations (warpphys.heightfield)
 
 
 @dataclass(frozen=True)
@@ -376,6 +378,14 @@ class Model:
         a = arr.numpy()
         a[self._worlds(worlds), j] = value
         arr.assign(a)
+
+    def set_heightfield(self, shape, data) -> None:
+        """Replace the (nrow, ncol) elevation grid, in [0, 1] (MuJoCo's hfield_data; height = size
+        z times it), of heightfield shape ``shape`` (index or name) in every world, from the next
+        step on (warpphys.heightfield.set_heightfield)."""
+        from .heightfield import set_heightfield
+
+        set_heightfield(self, shape, data)
 
     def joint_has_drive(self, j: int) -> bool:
         return bool(self.arrays.joint_drive.numpy()[j])
