@@ -731,3 +731,250 @@ def test_newton_cartpole_swings_as_its_mjcf_twin_in_mujoco(tmp_path):
     solver.check()
     assert swing > 0.1  # the poles do swing (rad)
     assert e_ours <= 2.0 * e_mj + 1e-4, (e_ours, e_mj, swing)
+
+
+# -- reduced coordinates (warpphys.usd_articulation) ------------------------------------------
+from warpphys.usd import Coordinates  # noqa: E402
+from warpphys.usd_articulation import _rot as _axis_rot  # noqa: E402
+from warpphys.usd_articulation import compile_usd, decompose  # noqa: E402
+
+
+def _reduced_run(model, steps, chunk=50):
+    """joint_q (steps // chunk + 1, W, nq) and body_q of the reduced solver every ``chunk`` steps."""
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    state, control = model.state(), model.control()
+    jq, bq = [state.joint_q.numpy().copy()], [state.body_q.numpy().copy()]
+    for _ in range(steps // chunk):
+        solver.step(state, state, control, model.timestep, steps=chunk)
+        jq.append(state.joint_q.numpy().copy())
+        bq.append(state.body_q.numpy().copy())
+    solver.check()
+    return np.array(jq), np.array(bq)
+
+
+def test_decompose_inverts_every_hinge_sequence():
+    """decompose(R_a(q0) R_b(q1) [R_c(q2)], order) returns q for every ordered choice of 1-3 axes
+    (angles within +-80 deg, away from the gimbal lock at 90): exact up to double rounding."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3):
+        for order in itertools.permutations(range(3), n):
+            q = rng.uniform(-1.4, 1.4, n)
+            R = np.eye(3)
+            for k, a in zip(order, q):
+                R = R @ _axis_rot(k, a)
+            np.testing.assert_allclose(decompose(R, list(order)), q, atol=1e-12, err_msg=str(order))
+
+
+@pytest.mark.parametrize("name", ["pendulum", "cartpole"])
+def test_twin_reduced_trajectory_matches_the_mjcf_twin(name):
+    """scenes/NAME.usda compiled through MuJoCo (Coordinates.REDUCED) against scenes/NAME.xml,
+    both in the reduced solver for 1 s (500 steps of 2 ms): the same tree (nq, nv, joint types)
+    and joint_q within 1e-6 (rad / m). Where it comes from: the USD masses and inertias pass
+    through usd-core's float32 mass rules (~1e-7 relative, test above), and a 1e-7 relative change
+    of the pendulum's inertia moves its phase by ~1e-7 x the ~3 rad travelled; the rest is float32
+    rounding of the two runs. Measured: 4.5e-8 on joint_q, 6e-8 on body_q (float32 ulps of ~1 rad
+    and ~1 m); the 1e-6 bound leaves 15x for other platforms' rounding."""
+    mu, report = load_usd(scene_path(f"{name}.usda"), coordinates=Coordinates.REDUCED)
+    mj, _ = wpp.load_mjcf(scene_path(f"{name}.xml"))
+    assert not report.of(Status.IGNORED), report.lines()
+    assert [n.rsplit("/", 1)[-1] for n in mu.body_names] == mj.body_names
+    assert (mu.tree.nq, mu.tree.nv, mu.tree.nu) == (mj.tree.nq, mj.tree.nv, mj.tree.nu)
+    np.testing.assert_allclose(mu.tree.q0, mj.tree.q0, atol=1e-7)
+    ju, bu = _reduced_run(mu, 500)
+    jm, bm = _reduced_run(mj, 500)
+    assert np.abs(jm[-1] - jm[0]).max() > 0.05  # it swings (rad or m)
+    print(name, "max |joint_q USD - MJCF|", np.abs(ju - jm).max(), "body_q", np.abs(bu - bm).max())
+    np.testing.assert_allclose(ju, jm, atol=1e-6)
+    np.testing.assert_allclose(bu, bm, atol=1e-6)
+
+
+def _quatf(R):
+    from warpphys.usd import _matrix_to_quat
+
+    x, y, z, w = _matrix_to_quat(R)
+    return Gf.Quatf(float(w), float(x), float(y), float(z))
+
+
+# A universal joint: a 0.1 x 0.2 x 1 m box (1000 kg/m^3: 20 kg, COM 0.5 m below the joint)
+# hanging from the world at (0, 0, 1) by a D6 joint whose frame is turned 30 deg about z;
+# translations and rotZ locked, rotX limited to [-80, 70] deg (never reached: the swing stays
+# within 0.5 rad), a drive on rotY (1 N m/deg = 57.3 N m/rad, 0.1 N m s/deg, target 10 deg),
+# started at rotX = 0.3 rad, rotY = -0.2 rad through the link's authored orientation.
+UNIVERSAL_TWIN = """<mujoco model="universal_twin">
+  <compiler angle="radian"/>
+  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="link" pos="0 0 1" euler="0 0 0.5235987755982988">
+      <joint name="rotX" type="hinge" axis="1 0 0" limited="true" range="-1.3962634015954636 1.2217304763960306"/>
+      <joint name="rotY" type="hinge" axis="0 1 0" damping="5.729577951308232"/>
+      <inertial pos="0 0 -0.5" mass="20" diaginertia="1.7333333333 1.6833333333 0.0833333333"/>
+    </body>
+  </worldbody>
+  <actuator><position joint="rotY" kp="57.29577951308232"/></actuator>
+  <keyframe><key qpos="0.3 -0.2" ctrl="0.17453292519943295"/></keyframe>
+</mujoco>
+"""
+
+
+def _universal_stage(tmp_path, flipped: bool):
+    """The universal-joint pendulum above; ``flipped`` authors the same joint from the link's
+    side (body0 = the link, body1 = the world): its transform is the inverse, so its axes are
+    listed rotY first, the limit is [-70, 80] deg and the target -10 deg."""
+    st, path = _stage(tmp_path, "universal_flipped.usda" if flipped else "universal.usda")
+    Rz = _axis_rot(2, math.pi / 6)
+    x = _body(st, "/link", (0, 0, 1))
+    x.AddOrientOp().Set(_quatf(Rz @ _axis_rot(0, 0.3) @ _axis_rot(1, -0.2)))
+    c = _collider(UsdGeom.Cube, st, "/link/box", size=1.0)
+    c.AddTranslateOp().Set(Gf.Vec3d(0, 0, -0.5))
+    c.AddScaleOp().Set(Gf.Vec3f(0.1, 0.2, 1.0))
+    j = UsdPhysics.Joint.Define(st, "/joint")
+    world, link = (1, 0) if flipped else (0, 1)
+    getattr(j, f"CreateBody{link}Rel")().SetTargets(["/link"])
+    getattr(j, f"CreateLocalPos{world}Attr")(Gf.Vec3f(0, 0, 1))
+    getattr(j, f"CreateLocalRot{world}Attr")(_quatf(Rz))
+    getattr(j, f"CreateLocalPos{link}Attr")(Gf.Vec3f(0, 0, 0))
+    getattr(j, f"CreateLocalRot{link}Attr")(Gf.Quatf(1, 0, 0, 0))
+    prim = j.GetPrim()
+
+    def limit(ax, lo, hi):
+        lim = UsdPhysics.LimitAPI.Apply(prim, ax)
+        lim.CreateLowAttr(lo)
+        lim.CreateHighAttr(hi)
+
+    def drive(sign):
+        d = UsdPhysics.DriveAPI.Apply(prim, "rotY")
+        d.CreateStiffnessAttr(1.0)
+        d.CreateDampingAttr(0.1)
+        d.CreateTargetPositionAttr(sign * 10.0)
+
+    for ax in ("transX", "transY", "transZ", "rotZ"):
+        limit(ax, 1.0, -1.0)
+    if flipped:
+        drive(-1.0)  # rotY first: the inverse transform R_y(-b) R_x(-a)
+        limit("rotX", -70.0, 80.0)
+    else:
+        limit("rotX", -80.0, 70.0)
+        drive(1.0)
+    st.Save()
+    return path
+
+
+def test_d6_universal_joint_swings_as_a_two_hinge_mjcf_twin_in_mujoco(tmp_path):
+    """A D6 joint with two open rotations (the universal joint above) in the reduced solver
+    against UNIVERSAL_TWIN (two hinges, written by hand from the USD values) stepped by MuJoCo for
+    1 s from the same start: joint angles within 3e-6 rad. Both integrate the same equations with
+    semi-implicit Euler at 2 ms (joint damping implicit, the position gain explicit in both: omega
+    dt = 0.006); the difference is float32 rounding (~1e-7 a step) and the float32 inertia of the
+    USD mass rules: measured 1.8e-7; 3e-6 leaves 15x. The same joint authored from the other side
+    (flipped) compiles to the same MuJoCo joints and runs the same trajectory within 1e-6."""
+    import mujoco
+
+    path = _universal_stage(tmp_path, False)
+    m, imp = compile_usd(path)
+    assert [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, k) for k in range(m.njnt)] == [
+        "/joint:rotX", "/joint:rotY"]
+    assert imp.report.get("/joint", "PhysicsJoint").status == Status.CONVERTED
+    assert imp.report.get("/joint", "limit:rotX:physics:low").status == Status.CONVERTED
+    assert imp.report.get("/joint", "drive:rotY:physics:stiffness").status == Status.HONOURED
+    assert not imp.report.of(Status.IGNORED), imp.report.lines()
+    twin = mujoco.MjModel.from_xml_string(UNIVERSAL_TWIN)
+    np.testing.assert_allclose(m.jnt_range, twin.jnt_range, atol=1e-6)
+    np.testing.assert_allclose(m.jnt_axis, twin.jnt_axis, atol=1e-7)
+    np.testing.assert_allclose(m.body_mass, twin.body_mass, rtol=F32)
+    np.testing.assert_allclose(m.key_qpos[0], twin.key_qpos[0], atol=1e-6)
+
+    model, report = load_usd(path, world_count=2, coordinates=Coordinates.REDUCED)
+    assert model.tree.actuator_names == ["/joint:rotY"]
+    ours, bq = _reduced_run(model, 500)
+    d = mujoco.MjData(twin)
+    mujoco.mj_resetDataKeyframe(twin, d, 0)
+    ref = [d.qpos.copy()]
+    for _ in range(10):
+        for _ in range(50):
+            mujoco.mj_step(twin, d)
+        ref.append(d.qpos.copy())
+    ref = np.array(ref)
+    assert np.ptp(ref[:, 0]) > 0.3 and np.ptp(ref[:, 1]) > 0.2  # both axes swing
+    assert np.abs(ref[:, 0]).max() < 1.2  # the rotX limit is never reached
+    err = np.abs(ours[:, 0] - ref).max()
+    print("universal: max |q - q_MuJoCo|", err)
+    assert err < 3e-6
+    # The flipped authoring: the same model, the same motion.
+    flipped = _universal_stage(tmp_path, True)
+    mf, impf = compile_usd(flipped)
+    np.testing.assert_allclose(mf.jnt_range, m.jnt_range, atol=1e-6)
+    np.testing.assert_allclose(mf.jnt_axis, m.jnt_axis, atol=1e-7)
+    np.testing.assert_allclose(mf.actuator_biasprm, m.actuator_biasprm, atol=1e-5)
+    np.testing.assert_allclose(mf.key_qpos, m.key_qpos, atol=1e-6)
+    assert impf.report.get("/joint", "physics:body0").status == Status.CONVERTED
+    model_f, _ = load_usd(flipped, world_count=2, coordinates=Coordinates.REDUCED)
+    ours_f, _ = _reduced_run(model_f, 500)
+    np.testing.assert_allclose(ours_f, ours, atol=1e-6)
+    # The maximal path has no such joint: one line naming it and the way out.
+    with pytest.raises(wpp.SceneError, match=r"prim /joint PhysicsLimitAPI: D6 joint .*--solver reduced"):
+        load_usd(path)
+
+
+def _newton_asset(name):
+    return next((p for p in _newton_assets() if os.path.basename(p) == name), None)
+
+
+# (asset, hinge joints, drives): Newton's humanoid has 2- and 3-rotation D6 joints (hips, waist,
+# ankles, shoulders) beside its revolute knees, elbows and abdomen; the ant revolute hips and
+# ankles only.
+NEWTON_ARTICULATIONS = [("humanoid.usda", 21, 16), ("ant.usda", 8, 8)]
+
+
+@pytest.mark.parametrize("name,hinges,drives", NEWTON_ARTICULATIONS)
+def test_newton_articulation_runs_reduced_as_mujoco_steps_its_compiled_model(name, hinges, drives):
+    """Newton's humanoid.usda / ant.usda in reduced coordinates: a floating base plus one MuJoCo
+    hinge per open rotation, one actuator per drive; the keyframe's forward kinematics puts every
+    body at its authored pose within 1e-4 (m, quaternion components): the humanoid's abdomen_x
+    frames are 3.3e-5 rad apart at the authored pose (reported as converted), which moves the
+    bodies below it by 3.1e-5 m (measured; the ant: 6e-8). Then 0.4 s of the reduced solver against
+    MuJoCo stepping the compiled model (MuJoCo as the oracle on the same model; the assets have no
+    ground, so they fall and nothing touches): qpos within 2e-5, float32 rounding over 200 steps
+    (measured 1.0e-6 humanoid, 4.7e-7 ant; 20x margin)."""
+    import mujoco
+    from warpphys.tree import joint_q_to_qpos
+
+    path = _newton_asset(name)
+    if path is None:
+        pytest.skip(f"newton package (its {name}) not installed")
+    m, imp = compile_usd(path)
+    assert m.nu == drives and sum(int(t) == 3 for t in m.jnt_type) == hinges
+    assert int(m.jnt_type[0]) == 0 and m.nq == 7 + hinges  # the floating base
+    model, report = load_usd(path, world_count=2, coordinates=Coordinates.REDUCED)
+    assert model.tree.nq == m.nq and model.tree.nu == drives
+    assert model.maximal_unsupported or name == "ant.usda"
+    # Every UsdPhysics item is simulated (honoured or converted); what is ignored is other schemas'
+    # (PhysX, Warp, MuJoCo's) or custom attributes in the physics namespace.
+    from warpphys.usd import _schema_family
+
+    for e in report.of(Status.IGNORED):
+        assert _schema_family(e.name) != "UsdPhysics" or "custom attribute" in e.detail, e.line()
+    authored = {x.name: np.concatenate([x.pos, x.quat]) for x in imp.b.bodies}
+    for k, bn in enumerate(model.body_names):
+        a, q0 = authored[bn], model.body_q0[k]
+        assert np.abs(a[:3] - q0[:3]).max() < 1e-4, bn
+        assert min(np.abs(a[3:] - q0[3:]).max(), np.abs(a[3:] + q0[3:]).max()) < 1e-4, bn
+    ours, _ = _reduced_run(model, 200)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    ref = [d.qpos.copy()]
+    ncon = 0
+    if name == "humanoid.usda":
+        assert report.get("/nv_humanoid/joints/abdomen_x", "physics:localRot0").status == Status.CONVERTED
+    for _ in range(4):
+        for _ in range(50):
+            mujoco.mj_step(m, d)
+            ncon = max(ncon, d.ncon)
+        ref.append(d.qpos.copy())
+    assert ncon == 0
+    qpos = joint_q_to_qpos(m, ours[:, 0].astype(np.float64))
+    assert ref[-1][2] < ref[0][2] - 0.5  # falls (no ground)
+    err = np.abs(qpos - np.array(ref)).max()
+    print(name, "max |qpos - MuJoCo|", err)
+    assert err < 2e-5

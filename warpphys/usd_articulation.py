@@ -102,6 +102,7 @@ class ArticulationImporter(_Importer):
         super().__init__(path)
         self.edges = []  # dicts: parent, child (importer body indices, -1 world), X_p, X_c, flip, spec
         self.free_roots = []
+        self.joint_qd = {}  # MuJoCo joint name -> initial velocity from an authored joint state
 
     # -- joints: per-coordinate specs ---------------------------------------------------------------
     def _joint_kind(self, p, spec, kind):
@@ -120,7 +121,8 @@ class ArticulationImporter(_Importer):
                 return spec
             i = ax + (3 if ang else 0)
             drive = self._drive_r(p, "angular" if ang else "linear", ang)
-            spec.update(type=JointType.HINGE, dofs=[dict(i=i, limit=lim, drive=drive)])
+            spec.update(type=JointType.HINGE, dofs=[dict(i=i, limit=lim, drive=drive,
+                                                         state=self._state_r(p, "angular" if ang else "linear", ang))])
             self.mark(p, kind, Status.HONOURED, f"a MuJoCo {'hinge' if ang else 'slide'} joint")
             return spec
         if kind == "PhysicsSphericalJoint":
@@ -191,7 +193,7 @@ class ArticulationImporter(_Importer):
                 )
                 self.mark(p, f"PhysicsLimitAPI:{ax}", Status.CONVERTED if multi else Status.HONOURED,
                           f"{ax} limited" + (" (on its angle in the hinge sequence)" if multi else ""))
-            dofs.append(dict(i=i, limit=lim, drive=self._drive_r(p, ax, i >= 3)))
+            dofs.append(dict(i=i, limit=lim, drive=self._drive_r(p, ax, i >= 3), state=self._state_r(p, ax, i >= 3)))
         for i in range(6):
             if i not in open_t + rot:
                 self._drive_unused(p, _D6_AXES[i], f"{_D6_AXES[i]} is locked")
@@ -234,6 +236,26 @@ class ArticulationImporter(_Importer):
                       f"{v * f:g} {unit} from the frames' alignment: MuJoCo's soft joint limit (solref 0.02 s)"
                       + ("" if exact else " on this axis's angle in the hinge sequence"))
         return (out[0], out[1]), False
+
+    def _state_r(self, p, inst: str, ang: bool):
+        """The joint state (PhysicsJointStateAPI:inst) of a coordinate: (position, velocity) in SI,
+        each None where unauthored; the initial coordinate and velocity of the MuJoCo joint."""
+        pre = f"state:{inst}:physics:"
+        f_x = _DEG if ang else self.mpu
+        out = []
+        for nm in ("position", "velocity"):
+            if self.authored(p, pre + nm):
+                v = float(self.value(p, pre + nm, 0.0)) * f_x
+                out.append(v)
+                self.mark(p, pre + nm, Status.HONOURED,
+                          f"initial joint {nm} {v:g} {'rad' if ang else 'm'}{'/s' if nm == 'velocity' else ''}")
+            else:
+                out.append(None)
+        f = float(self.value(p, pre + "appliedForce", 0.0))
+        self.mark(p, pre + "appliedForce", Status.HONOURED if f == 0 else Status.IGNORED,
+                  "0: no force" if f == 0 else f"{f:g}: a held joint force is not simulated")
+        self.mark(p, f"PhysicsJointStateAPI:{inst}", Status.HONOURED, "the coordinate's initial state")
+        return tuple(out)
 
     def _drive_unused(self, p, inst, why):
         api = f"PhysicsDriveAPI:{inst}"
@@ -422,7 +444,19 @@ class ArticulationImporter(_Importer):
                 kw["damping"] = drv["kd"]
             body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE if i < 3 else mujoco.mjtJoint.mjJNT_HINGE,
                            pos=[float(x) for x in p_c], axis=[float(x) for x in R_c[:, i % 3]], **kw)
+            pos0, vel0 = d.get("state", (None, None))
+            if pos0 is not None:
+                # An authored joint state sets the coordinate; the bodies' poses follow from it.
+                off = abs(pos0 - usd_value[i])
+                if off > (POSE_TOL_M if i < 3 else POSE_TOL_RAD):
+                    inst = _D6_AXES[i] if s.get("axis_names") else ("linear" if i < 3 else "angular")
+                    self.report.converted(prim.GetPath(), f"state:{inst}:physics:position",
+                                          f"{pos0:g}: the initial coordinate, {off:.3g} from the bodies'"
+                                          " authored pose (the joint state wins: the child starts there)")
+                usd_value[i] = pos0
             values[name] = sign * usd_value[i]
+            if vel0 is not None:
+                self.joint_qd[name] = sign * vel0
             if drv and (drv["ke"] > 0 or drv["qd"] != 0 or np.isfinite(fmax)):
                 ke, kd = drv["ke"], drv["kd"]
                 # force = gain ctrl + b0 + b1 q + b2 qd, q in MuJoCo's sign: the target flips with it.
@@ -499,7 +533,10 @@ def compile_usd(path: str):
         v = np.atleast_1d(np.asarray(v, np.float64))
         qpos[a:a + v.size] = v
     m.key_qpos[0] = qpos
-    m.key_qvel[0] = _initial_qvel(m, imp, qpos)
+    qvel = _initial_qvel(m, imp, qpos)
+    for name, v in imp.joint_qd.items():
+        qvel[int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)])] = v
+    m.key_qvel[0] = qvel
     return m, imp
 
 
