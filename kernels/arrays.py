@@ -219,6 +219,25 @@ class TreeArrays:
     tfriction_solref: wp.array(dtype=wp.vec2)  # (NTF,) MJCF solreffriction of the tendon
     tfriction_solimp: wp.array(dtype=vec5)  # (NTF,) MJCF solimpfriction
     tfriction_invweight: wp.array(dtype=float)  # (NTF,) tendon_invweight0
+    # MJCF equality constraints (NE of them; kernels/equality.py, warpphys/equality.py): rows
+    # eq_row[e] .. + 3 (connect), 6 (weld), 1 (joint, tendon) after the tendon rows.
+    eq_type: wp.array(dtype=int)  # (NE,) MuJoCo mjtEq: 0 connect, 1 weld, 2 joint, 3 tendon
+    eq_row: wp.array(dtype=int)  # (NE,) first row, counted from the first equality row
+    eq_body_a: wp.array(dtype=int)  # (NE,) connect / weld bodies (-1: the world)
+    eq_body_b: wp.array(dtype=int)
+    eq_anchor_a: wp.array(dtype=wp.vec3)  # (NE,) anchor point in body a's / b's frame [m]
+    eq_anchor_b: wp.array(dtype=wp.vec3)
+    eq_quat_a: wp.array(dtype=wp.quat)  # (NE,) weld frame on body a / b (relpose or site frames)
+    eq_quat_b: wp.array(dtype=wp.quat)
+    eq_torquescale: wp.array(dtype=float)  # (NE,) weld rotation residual scale [m/rad]
+    eq_obj_a: wp.array(dtype=int)  # (NE,) joint or fixed tendon a (joint, tendon equalities)
+    eq_obj_b: wp.array(dtype=int)  # (NE,) joint or fixed tendon b (-1: none)
+    eq_ref: wp.array(dtype=wp.vec2)  # (NE,) reference value of a and b (qpos0, tendon_length0)
+    eq_poly: wp.array(dtype=vec5)  # (NE,) polynomial coefficients c0 .. c4
+    eq_solref: wp.array(dtype=wp.vec2)  # (NE,) MJCF solref
+    eq_solimp: wp.array(dtype=vec5)  # (NE,) MJCF solimp
+    eq_invweight: wp.array(dtype=wp.vec2)  # (NE,) diagApprox (translational, rotational rows)
+    eq_active: wp.array2d(dtype=int)  # (W, NE) 1: active (MJCF active, MuJoCo eq_active), 0: off
 
 
 @wp.struct

@@ -7,7 +7,7 @@ Stages per step, all in one launch:
     FK poses) -> mass matrix and bias forces -> fixed tendon lengths and velocities ->
     passive, tendon, actuator and applied forces with the implicit terms -> L^T D L factor ->
     free-motion velocity -> joint-space rows (limits, friction loss, fixed tendon limits and
-    friction, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel sweeps
+    friction, equality constraints, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel sweeps
     -> integrate joint_q on the joint manifolds -> (last step) forward kinematics of the result
     into body_q / body_qd (and the tendon state)
 
@@ -24,8 +24,10 @@ from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import BROAD_SAP, FLAG_NONFINITE
 from .contacts import begin_contacts, finish_contacts, store_contacts
-from .dynamics import (applied_forces, copy_mass, factor_mass, implicit_step, mass_and_bias, solve_mass,
+from .fluid import fluid_forces
+from .dynamics import (applied_forces, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias,
                        tendon_state)
+from .equality import prepare_equality_rows
 from .integrate import load_body
 from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows,
                           tree_row_count, tree_sweep, tree_warm_start)
@@ -37,17 +39,21 @@ from .narrow_phase import PAIR_FUNCS
 def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_planes: bool = False,
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
-                        has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False):
+                        has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False, has_fluid: bool | None = None,
+                        has_equality: bool | None = None):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
     tendons (passive forces, armature, tendon actuators) and tendon limit / friction rows, and
     whether any implicit damping exists (then the constraints are solved on M and the final
-    velocity on M + D, dynamics.implicit_step)."""
+    velocity on M + D, dynamics.implicit_step), and whether equality-constraint rows exist
+    (kernels/equality.py; None, a caller that does not say: compiled in, the loop runs over the
+    model's t.eq_type, empty without equalities)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
-    has_rows = has_contacts or has_limits or has_friction or has_tendon_rows
+    has_eq_rows = has_equality is not False
+    has_rows = has_contacts or has_limits or has_friction or has_tendon_rows or has_eq_rows
 
     @wp.kernel(enable_backward=False, module="unique")
     def step(
@@ -138,6 +144,9 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                                       wp.static(has_friction))
                 if wp.static(has_tendon_rows):
                     prepare_tendon_rows(t, s, ts, world, nv, dt, tendon_row0)
+                if wp.static(has_eq_rows):
+                    prepare_equality_rows(t, s, ts, q_out, qd_out, body_q_out, world, nv, dt,
+                                          tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0], gravity)
                 if wp.static(has_contacts):
                     map_contact_rows(m, t, s, ts, qd_out, world, nv, dt)
                 tree_warm_start(s, ts, world, nv, warm_start_factor)
@@ -172,10 +181,13 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
             ["tendon limit and friction rows"] if has_tendon_rows else []) + (
+            ["equality rows"] if has_eq_rows else []) + (
             ["contact rows in joint space"] if has_contacts else []) + ["warm start", "gauss-seidel sweeps"]
     if has_damping:
         stages.append("implicit damping (M + D)")
     stages += ["integrate joints", "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else [])
+    if has_fluid is not False:
+        stages.insert(stages.index("factor"), "fluid forces")
     step.stages = tuple(stages)
     step.pair_routines = tuple(f.key for f in contact_funcs)
     return step

@@ -159,19 +159,20 @@ def test_inspect_prints_the_report(scene, capsys):
 
 
 def test_refused_model_reports_why_and_inspect_still_prints_it(tmp_path, capsys):
+    # (Equality constraints, the refused example until they ran in the reduced solver, load now:
+    # tests/test_equality.py.) Mocap bodies are refused.
     xml = ("<mujoco><worldbody><body name='a'><freejoint/><geom size='0.1'/></body>"
-           "<body name='b' pos='1 0 0'><freejoint/><geom size='0.1'/></body></worldbody>"
-           "<equality><connect name='glue' body1='a' body2='b' anchor='0 0 0'/></equality></mujoco>")
-    path = tmp_path / "eq.xml"
+           "<body name='hand' mocap='true' pos='1 0 0'><geom size='0.1'/></body></worldbody></mujoco>")
+    path = tmp_path / "mocap.xml"
     path.write_text(xml)
-    with pytest.raises(wpp.SceneError, match="equality constraints: glue") as e:
+    with pytest.raises(wpp.SceneError, match="mocap bodies: hand") as e:
         wpp.load_mjcf(str(path))
     r = e.value.report
-    assert r.get("equality 'glue'", "equality").status == Status.REFUSED
+    assert r.get("body 'hand'", "body").status == Status.REFUSED
     assert r.get("model", "load").detail == str(e.value)
     assert cli.main(["inspect", str(path)]) == 1
     out, err = capsys.readouterr()
-    assert "refused   equality 'glue' equality: connect" in out
+    assert "refused   body 'hand' body: mocap bodies are not supported" in out
     assert err.strip() == f"warpphys: error: {e.value}"
 
 

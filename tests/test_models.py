@@ -49,19 +49,20 @@ EXPECTED = {
     # seen, not run to the end): slow, outcome not yet verified.
     ("dm_control", "dog.xml"): OK,
     ("dm_control", "finger.xml"): OK,
-    # fish.xml's fixed tendons run; its fluid forces are refused by name.
-    ("dm_control", "fish.xml"): "fluid",
+    # fish.xml's fixed tendons and its fluid forces (inertia-box model) run.
+    ("dm_control", "fish.xml"): OK,
     ("dm_control", "hopper.xml"): OK,
     ("dm_control", "humanoid.xml"): OK,
     ("dm_control", "humanoid_CMU.xml"): OK,
-    ("dm_control", "manipulator.xml"): "equality constraints: coupling",
+    ("dm_control", "manipulator.xml"): OK,  # its tendon equality runs (tests/test_equality.py)
     ("dm_control", "pendulum.xml"): OK,
     ("dm_control", "point_mass.xml"): OK,
-    ("dm_control", "quadruped.xml"): "equality constraints: coupling_front_left",
+    # quadruped.xml's four tendon equalities load now; its filter actuators are refused.
+    ("dm_control", "quadruped.xml"): "actuator 'yaw_front_left': dyntype mjDYN_FILTER",
     ("dm_control", "reacher.xml"): OK,
-    ("dm_control", "stacker.xml"): "equality constraints: coupling",
-    # Fluid forces (option density / viscosity) are not simulated: this must be refused by name.
-    ("dm_control", "swimmer.xml"): "fluid",
+    ("dm_control", "stacker.xml"): OK,  # its tendon equality runs (tests/test_equality.py)
+    # Fluid forces (option density / viscosity): MuJoCo's inertia-box model, reduced solver.
+    ("dm_control", "swimmer.xml"): OK,
     ("dm_control", "walker.xml"): OK,
     ("gymnasium", "ant.xml"): OK,
     ("gymnasium", "half_cheetah.xml"): OK,

@@ -189,12 +189,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
                if not joint_wrap[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]].all()]
     if spatial:
         unsupported.append("spatial tendons: " + ", ".join(spatial) + " (fixed tendons are supported)")
-    if m.neq and not _flag_off(m, "EQUALITY", "CONSTRAINT"):
-        unsupported.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
-    if m.opt.density > 0 or m.opt.viscosity > 0:
-        # MuJoCo's fluid model (drag and added forces from <option density viscosity wind>) is
-        # not simulated: refused rather than silently dropped (swimmer, fish).
-        unsupported.append(f"fluid forces (option density={m.opt.density:g}, viscosity={m.opt.viscosity:g})")
+    # MuJoCo's inertia-box fluid model runs in the reduced solver (warpphys/fluid.py); its
+    # ellipsoid model is refused by name.
+    from .fluid import check_fluid
+
+    unsupported += check_fluid(m)
     if getattr(m, "nflex", 0):
         unsupported.append(f"flex objects: {m.nflex}")
     mocap = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_mocapid[i] >= 0]
@@ -205,8 +204,15 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     maximal: list[str] = []
     if m.nu:
         maximal.append("actuators: " + ", ".join(_name(m, OBJ.mjOBJ_ACTUATOR, i, f"#{i}") for i in range(m.nu)))
+    from .fluid import maximal_reason
+
+    maximal += maximal_reason(m)
     if m.ntendon:
         maximal.append("tendons: " + ", ".join(_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)))
+    if m.neq and not _flag_off(m, "EQUALITY", "CONSTRAINT"):
+        # Connect, weld, joint and tendon equalities are soft rows of the reduced solver
+        # (warpphys/equality.py); the maximal sweeps have no row for them.
+        maximal.append("equality constraints: " + ", ".join(_name(m, OBJ.mjOBJ_EQUALITY, i, f"#{i}") for i in range(m.neq)))
     multi = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_jntnum[i] > 1]
     if multi:
         maximal.append("bodies with more than one joint: " + ", ".join(multi))

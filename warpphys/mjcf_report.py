@@ -167,6 +167,28 @@ class _Builder:
             self.r.ignored(source, f, f"{f}={_fmt(val[i])}: "
                            + why.get(f, f"MuJoCo field {attr} is not read by warpphys"))
 
+    def equality_detail(self, i: int, kind: str) -> str:
+        """What the reduced solver does with equality i (warpphys/equality.py)."""
+        m, OBJ = self.m, self.mj.mjtObj
+        o1, o2 = int(m.eq_obj1id[i]), int(m.eq_obj2id[i])
+        if kind in ("connect", "weld"):
+            obj = OBJ.mjOBJ_SITE if int(m.eq_objtype[i]) == int(OBJ.mjOBJ_SITE) else OBJ.mjOBJ_BODY
+            word = "site" if obj == OBJ.mjOBJ_SITE else "body"
+            what = (f"{self.src(word, obj, o1)} to " + ("the world" if obj == OBJ.mjOBJ_BODY and o2 == 0
+                                                       else self.src(word, obj, o2)))
+            rows = "3 rows (anchor points)" if kind == "connect" else (
+                f"6 rows (anchor points, rotation x torquescale {float(m.eq_data[i, 10]):g})")
+        else:
+            obj = OBJ.mjOBJ_JOINT if kind == "joint" else OBJ.mjOBJ_TENDON
+            c = ", ".join(f"{v:g}" for v in m.eq_data[i, :5])
+            what = self.src(kind, obj, o1) + (f" = poly({self.src(kind, obj, o2)}), coefficients {c}" if o2 >= 0
+                                             else f" held at its reference + {float(m.eq_data[i, 0]):g}")
+            rows = "1 row"
+        active = "active" if m.eq_active0[i] else "inactive at start (active=false; warpphys.equality.set_active)"
+        return (f"{kind}: {what}; {rows}; {active}; MuJoCo's soft equality in the reduced solver's Gauss-Seidel"
+                f" (solref {_fmt(m.eq_solref[i])}, solimp {_fmt(m.eq_solimp[i])}: aref, Jdot qd and R as"
+                " MuJoCo); the maximal solvers refuse it")
+
     # -- options and flags -----------------------------------------------------------------
     def options(self) -> None:
         import mujoco
@@ -447,8 +469,11 @@ class _Builder:
             kind = mujoco.mjtEq(int(m.eq_type[i])).name.removeprefix("mjEQ_").lower()
             if self.no_equality:
                 r.honoured(s, "equality", f"{kind}: off by <flag equality> / <flag constraint>, as in MuJoCo")
+            elif kind in ("connect", "weld", "joint", "tendon"):
+                r.honoured(s, "equality", self.equality_detail(i, kind))
             else:
-                r.add(s, "equality", Status.REFUSED, f"{kind}: equality constraints are not supported")
+                r.add(s, "equality", Status.REFUSED, f"{kind}: not supported (supported: connect, weld, joint,"
+                      " tendon)")
         for i in range(getattr(m, "nflex", 0)):
             r.add(self.src("flex", OBJ.mjOBJ_FLEX, i), "flex", Status.REFUSED, "flex objects are not supported")
         for i in range(m.nsensor):

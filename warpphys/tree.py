@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from .equality import build_equalities
 from .errors import SceneError
 from .kernels.arrays import TreeArrays, vec5
 
@@ -83,6 +84,7 @@ class Tree:
     ctrl_limited: np.ndarray  # (NU,) bool
     ctrl_range: np.ndarray  # (NU, 2)
     arrays: TreeArrays = field(repr=False, default=None)
+    equality: object = field(repr=False, default=None)  # warpphys.equality.Equalities (names, rows)
 
     @property
     def limit_rows(self) -> int:
@@ -102,10 +104,15 @@ class Tree:
         return int(self.tendon_limit.shape[0] + self.tendon_friction.shape[0])
 
     @property
+    def equality_rows(self) -> int:
+        """Equality-constraint rows (connect 3, weld 6, joint and tendon 1 each)."""
+        return 0 if self.equality is None else int(self.equality.row_count)
+
+    @property
     def row_count(self) -> int:
         """Joint-space rows before the contact rows: joint limits, dof friction, tendon limits,
-        tendon friction."""
-        return self.limit_rows + self.friction_rows + self.tendon_rows
+        tendon friction, equalities."""
+        return self.limit_rows + self.friction_rows + self.tendon_rows + self.equality_rows
 
 
 def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
@@ -326,6 +333,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.act_force_lo = shared(np.where(force_limited, m.actuator_forcerange[:, 0], -big).astype(np.float32), float)
     t.act_force_hi = shared(np.where(force_limited, m.actuator_forcerange[:, 1], big).astype(np.float32), float)
 
+    # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
+    equality = build_equalities(m, t, W, dev, source)
+
     d = mujoco.MjData(m)
     if m.nkey:
         mujoco.mj_resetDataKeyframe(m, d, 0)
@@ -342,5 +352,5 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         has_implicit_damping=bool(np.any(damping > 0) or (act_implicit and (
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
-        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t)
+        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality)
     return tree
