@@ -978,3 +978,70 @@ def test_newton_articulation_runs_reduced_as_mujoco_steps_its_compiled_model(nam
     err = np.abs(qpos - np.array(ref)).max()
     print(name, "max |qpos - MuJoCo|", err)
     assert err < 2e-5
+
+
+def test_reduced_velocity_drive_and_max_force_follow_the_discrete_closed_form(tmp_path):
+    """Two 1 kg boxes on prismatic joints along x from the world (gravity along -z does no work
+    on them), each with a velocity drive (stiffness 0, damping 2 N s/m, target 1 m/s). The first
+    becomes joint damping (implicit) plus an actuator whose bias kd v* pushes it (explicit):
+    v_{n+1} (1 + dt kd/m) = v_n + dt kd v*/m, so v_n = v* (1 - r^n), r = 1 / (1 + dt kd/m).
+    The second has maxForce 0.5 N: the whole drive is in the actuator, clamped, so it ramps at
+    F/m = 0.5 m/s^2 while kd (v* - v) > F (until v = 0.75 m/s): v_n = n dt F/m. After 250 steps
+    of 2 ms both match to 1e-6 m/s (float32 rounding of ~0.5 m/s summed over 250 steps)."""
+    st, path = _stage(tmp_path)
+    for k, name in enumerate(("free", "clamped")):
+        x = _body(st, f"/{name}", (0, 2.0 * k, 1))
+        _collider(UsdGeom.Cube, st, f"/{name}/c", size=0.1)  # 1 kg at 1000 kg/m^3
+        j = UsdPhysics.PrismaticJoint.Define(st, f"/{name}_slide")
+        j.CreateBody1Rel().SetTargets([str(x.GetPath())])
+        j.CreateAxisAttr("X")
+        j.CreateLocalPos0Attr(Gf.Vec3f(0, 2.0 * k, 1))
+        d = UsdPhysics.DriveAPI.Apply(j.GetPrim(), "linear")
+        d.CreateStiffnessAttr(0.0)
+        d.CreateDampingAttr(2.0)
+        d.CreateTargetVelocityAttr(1.0)
+        if name == "clamped":
+            d.CreateMaxForceAttr(0.5)
+    st.Save()
+    model, report = load_usd(path, coordinates=Coordinates.REDUCED)
+    assert model.tree.actuator_names == ["/free_slide", "/clamped_slide"]
+    assert report.get("/clamped_slide", "drive:linear:physics:maxForce").status == Status.HONOURED
+    np.testing.assert_allclose(model.body_mass.numpy()[0], [1.0, 1.0], rtol=F32)
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    state, control = model.state(), model.control()
+    dt, n = 0.002, 250
+    solver.step(state, state, control, dt, steps=n)
+    solver.check()
+    v = state.joint_qd.numpy()[0]
+    r = 1.0 / (1.0 + dt * 2.0 / 1.0)
+    np.testing.assert_allclose(v, [1.0 - r**n, n * dt * 0.5], atol=1e-6)
+
+
+def test_cli_runs_usd_articulations_in_reduced_coordinates(tmp_path, capsys):
+    """`warpphys run` on a USD stage: --solver auto picks reduced for a stage with joints (the
+    pendulum twin) and pgs for a pile (box_stack10); Newton's humanoid runs reduced with the npz
+    contract (body_names the prim paths, joint_q (T, N, nq)); --solver pgs on it is one error
+    line naming the universal joint."""
+    import json
+
+    from warpphys.cli import main
+
+    def run(*argv):
+        assert main(["run", *argv, "--worlds", "2", "--steps", "10", "--json"]) == 0
+        return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+    assert run(scene_path("pendulum.usda"))["solver"] == "reduced"
+    assert run(scene_path("pendulum.usda"), "--solver", "pgs")["solver"] == "pgs"
+    assert run(scene_path("box_stack10.usda"))["solver"] == "pgs"
+    path = _newton_asset("humanoid.usda")
+    if path is None:
+        pytest.skip("newton package (its humanoid.usda) not installed")
+    out = str(tmp_path / "h.npz")
+    s = run(path, "--out", out)
+    assert s["solver"] == "reduced" and s["bodies"] == 16
+    z = np.load(out)
+    assert z["body_names"][0] == "/nv_humanoid/torso" and z["joint_q"].shape == (11, 2, 28)
+    assert z["body_q"].shape == (11, 2, 16, 7)  # the initial state and each of 10 steps
+    assert main(["run", path, "--solver", "pgs", "--steps", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "D6 joint" in err[0] and "--solver reduced" in err[0], err
