@@ -76,6 +76,12 @@ class ModelArrays:
     hfield_rows: wp.array(dtype=int)
     hfield_cols: wp.array(dtype=int)
     hfield_data: wp.array(dtype=float)
+    # Fluid forces (kernels/fluid.py, warpphys/fluid.py; empty without <option density viscosity>):
+    # each body's equivalent inertia box sides (B,) [m] (0: no force), its inertia frame in the
+    # body frame (B,), and the medium (2,): (density [kg/m^3], viscosity [Pa s], 0), wind [m/s].
+    fluid_box: wp.array(dtype=wp.vec3)
+    fluid_iquat: wp.array(dtype=wp.quat)
+    fluid_medium: wp.array(dtype=wp.vec3)
     pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none

@@ -126,6 +126,10 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 tendon_state(t, ts, q_out, ts.u, world)
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
                            wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons))
+            if wp.static(has_fluid is not False):
+                # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
+                # a no-op for a model without fluid, whose m.fluid_box is empty).
+                fluid_forces(m, t, s, ts, body_q_out, world)
             if wp.static(has_damping):
                 copy_mass(ts, t.dof_parent, world, nv)
             factor_mass(t, ts, world, nv)

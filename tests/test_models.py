@@ -75,7 +75,7 @@ EXPECTED = {
     ("gymnasium", "pusher.xml"): OK,
     ("gymnasium", "pusher_v5.xml"): OK,
     ("gymnasium", "reacher.xml"): OK,
-    ("gymnasium", "swimmer.xml"): "fluid",
+    ("gymnasium", "swimmer.xml"): OK,
     ("gymnasium", "walker2d.xml"): OK,
     ("gymnasium", "walker2d_v5.xml"): OK,
 }

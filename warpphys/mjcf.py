@@ -394,6 +394,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
         attribute holds the report); with ``strict`` also, in one line, when anything is ignored.
     """
     from .memory import TreeDims
+    from .fluid import attach as attach_fluid
     from .heightfield import attach as attach_heightfields
     from .mjcf_report import mjcf_report
     from .tree import build_tree
@@ -413,6 +414,7 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
             builder.tree_dims = TreeDims.of_mjmodel(m)
             model = builder.finalize(world_count, device)
             attach_heightfields(model)
+            attach_fluid(model, m)
             model.tree = build_tree(m, world_count, model.device, where)
         except SceneError as e:
             e.report = mjcf_report(m, where, error=str(e))

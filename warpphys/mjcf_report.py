@@ -248,8 +248,10 @@ class _Builder:
                 shown = mujoco.mjtSolver(int(val)).name.removeprefix("mjSOL_").lower()
             elif f == "jacobian":
                 shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
-            if f in ("density", "viscosity") and val > 0:
-                r.add("option", f, Status.REFUSED, f"{shown}: fluid forces are not simulated")
+            if f in ("density", "viscosity", "wind"):
+                r.converted("option", f, f"{shown}: MuJoCo's inertia-box fluid forces (kernels/fluid.py), applied"
+                            " by the reduced solver from the step-start velocities (explicit; MuJoCo's implicit"
+                            " integrators also take their velocity derivative); the maximal solvers refuse them")
             elif f in no_effect:
                 r.honoured("option", f, f"{shown}: {no_effect[f]}")
             else:
