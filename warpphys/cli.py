@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--steps", type=_positive_int, default=1000, help="steps S (1000)")
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
     r.add_argument("--solver", choices=["auto", "jacobi", "colored-gs", "pgs", "reduced"], default="auto",
-                   help="auto: reduced for MJCF articulations, pgs for free bodies (see README)")
+                   help="auto: reduced for MJCF and USD articulations, pgs for free bodies (see README)")
     r.add_argument("--substeps", type=_positive_int, default=1,
                    help="engine steps per step S, each of dt / K (1)")
     r.add_argument("--ctrl", type=_float_list, default=None, metavar="U1,U2,...",
@@ -262,7 +262,8 @@ def inspect(args) -> str:
     from .solver import default_solver
 
     chosen = default_solver(model)
-    lines.append(f"  default solver: {chosen.cli_name} (reduced for MJCF articulations, pgs for free bodies)")
+    lines.append(f"  default solver: {chosen.cli_name} (reduced for MJCF and USD articulations, pgs for free"
+                 " bodies)")
     from .memory import available_bytes, fmt_bytes, model_plan
 
     # The memory plan (warpphys/memory.py): what each world allocates, known before it does.

@@ -160,7 +160,9 @@ def configure(model: Model, config: SolverConfig | None) -> SolverConfig:
 
 def default_solver(model: Model) -> SolverType:
     """The solver a scene gets when none is named (CLI ``--solver auto``): REDUCED for an MJCF
-    model with an articulated tree (a hinge, slide or ball joint, or anything the maximal
+    model, or a USD stage whose articulation MuJoCo compiled (``warpphys.usd.Coordinates.AUTO``
+    does so for a stage with a revolute, prismatic, spherical or D6 joint; a maximal USD model has
+    no tree), with an articulated tree (a hinge, slide or ball joint, or anything the maximal
     solvers cannot run, such as actuators or bodies with several joints), PGS otherwise (free
     bodies and piles). Why: at the models' own timesteps (5-20 ms) the reduced solver matches
     MuJoCo's trajectories to float32 rounding on contact-free chains (tests/test_reduced.py),
