@@ -12,6 +12,8 @@ Warm start matches contacts between steps by key (pair id, feature): ``s.pair_pr
 the pair's first contact of the previous step, whose few features are scanned for the key.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
@@ -25,7 +27,7 @@ MAX_PUSH = wp.constant(3.0)  # [m/s] cap of the penetration recovery velocity
 
 
 @wp.func
-def contact_row0(s: Scratch):
+def contact_row0(s: Any):
     """Row index of contact 0 (the joints' scalar rows come first)."""
     return s.rows.shape[1] - 3 * s.contact_key.shape[1]
 
@@ -129,7 +131,7 @@ def write_contact(
 
 
 @wp.func
-def active_contacts(s: Scratch, world: int):
+def active_contacts(s: Any, world: int):
     """Contacts in the buffer this step (the demand, capped at the capacity)."""
     return wp.min(s.contact_count[world], s.contact_key.shape[1])
 

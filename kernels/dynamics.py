@@ -15,14 +15,17 @@ tree's mass matrix has no other nonzeros and its L^T D L factor has no fill-in (
 solve cost O(NV depth) instead of O(NV^3).
 """
 
+from typing import Any
+
 import warp as wp
 
 from .arrays import ControlArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
+from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, svbottom, svtop
 
 
 @wp.func
-def mass_and_bias(t: TreeArrays, ts: TreeScratch, world: int, body_count: int, nv: int):
+def mass_and_bias(t: Any, ts: Any, world: int, body_count: int, nv: int):
     """Composite inertias and subtree forces (leaves to root), then M (lower triangle of the
     tree's ancestors) into ts.mass and -bias into ts.qfrc."""
     for b in range(body_count):
@@ -49,23 +52,22 @@ def mass_and_bias(t: TreeArrays, ts: TreeScratch, world: int, body_count: int, n
         b = t.dof_body[i]
         sa = ts.cdof_ang[world, i]
         sl = ts.cdof_lin[world, i]
-        ts.qfrc[world, i] = -(wp.dot(sa, ts.frc_ang[world, b]) + wp.dot(sl, ts.frc_lin[world, b]))
+        ts.qfrc[world, i] = -(dot3(sa, ts.frc_ang[world, b]) + dot3(sl, ts.frc_lin[world, b]))
         fa, fl = inertia_mul(ts.crb_m[world, b], ts.crb_h[world, b], ts.crb_i[world, b], sa, sl)
         j = i
         while j >= 0:
-            ts.mass[world, i, j] = wp.dot(ts.cdof_ang[world, j], fa) + wp.dot(ts.cdof_lin[world, j], fl)
+            ts.mass[world, i, j] = dot3(ts.cdof_ang[world, j], fa) + dot3(ts.cdof_lin[world, j], fl)
             j = t.dof_parent[j]
 
 
 @wp.func
-def body_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, b: int, com: wp.vec3, f: wp.vec3,
-                       tau: wp.vec3):
+def body_force_to_dofs(t: Any, ts: Any, world: int, b: int, com: Any, f: Any, tau: Any):
     """Add J^T (f, tau) of a world force f [N] at point ``com`` and torque tau [N m] on body b
     to ts.qfrc."""
-    n_o = tau + wp.cross(com - ts.origin[world, b], f)
+    n_o = tau + cross3(com - ts.origin[world, b], f)
     d = t.body_last_dof[b]
     while d >= 0:
-        ts.qfrc[world, d] = ts.qfrc[world, d] + wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(ts.cdof_lin[world, d], f)
+        ts.qfrc[world, d] = ts.qfrc[world, d] + dot3(ts.cdof_ang[world, d], n_o) + dot3(ts.cdof_lin[world, d], f)
         d = t.dof_parent[d]
 
 
@@ -88,12 +90,12 @@ def tendon_state(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), v: 
 
 
 @wp.func
-def tendon_force_to_dofs(t: TreeArrays, ts: TreeScratch, world: int, i: int, f: float):
+def tendon_force_to_dofs(t: Any, ts: Any, world: int, i: int, f: Any):
     """ts.qfrc += J_i^T f for a force f [N] along tendon i."""
     start = t.ten_dof_start[i]
     for k in range(start, start + t.ten_dof_count[i]):
         d = t.ten_dof[k]
-        ts.qfrc[world, d] = ts.qfrc[world, d] + t.ten_dof_coef[k] * f
+        ts.qfrc[world, d] = ts.qfrc[world, d] + f * t.ten_dof_coef[k]
 
 
 @wp.func
@@ -116,6 +118,100 @@ def tendon_mass_add(t: TreeArrays, mass: wp.array2d(dtype=float), i: int, scale:
 
 
 @wp.func
+def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: float):
+    """The first part of the step's applied forces (see ``applied_forces``): dof damping,
+    Control.dof_f and hinge / slide springs into ts.qfrc, their stiffness into ts.stiff,
+    armature into ts.mass and dt damping into ts.damp."""
+    for d in range(nv):
+        j = t.dof_jnt[d]
+        jt = t.jnt_type[j]
+        u = ts.u[world, d]
+        f = ts.qfrc[world, d] + c.dof_f[world, d] - fmul(t.dof_damping[world, d], u)
+        k = bc(0.0, u)
+        if jt >= 2:  # hinge or slide: a scalar spring on the coordinate
+            k = t.jnt_stiffness[world, j]
+            f = f - fmul(k, q[world, t.jnt_qadr[j]] - bc(t.jnt_spring_ref[j], u))
+        ts.qfrc[world, d] = f
+        ts.stiff[world, d] = k
+        ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d]
+        ts.damp[world, d] = t.dof_damping[world, d] * dt
+
+
+@wp.func
+def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
+    """Fixed tendon springs (outside the dead band), dampers and armature (``applied_forces``)."""
+    for i in range(t.ten_dof_start.shape[0]):
+        length = ts.ten_length[world, i]
+        spring = t.ten_lengthspring[i]
+        x = float(0.0)
+        if length > spring[1]:
+            x = length - spring[1]
+        elif length < spring[0]:
+            x = length - spring[0]
+        b = t.ten_damping[world, i]
+        f = -t.ten_stiffness[world, i] * x - b * ts.ten_velocity[world, i]
+        if f != 0.0:
+            tendon_force_to_dofs(t, ts, world, i, f)
+        if t.ten_armature[world, i] != 0.0:
+            tendon_mass_add(t, ts.mass[world], i, t.ten_armature[world, i])
+
+
+@wp.func
+def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actuator_damping_implicit: bool,
+                    has_tendons: bool):
+    """Actuator forces (``applied_forces``): force = gain ctrl + bias . (1, length, velocity),
+    clamped, along the joint (or, with has_tendons, the tendon) times the gear; an unclamped
+    force's position and velocity gains go into ts.stiff / ts.damp for the implicit terms."""
+    for a in range(t.act_dof.shape[0]):
+        d = t.act_dof[a]
+        gear = t.act_gear[a]
+        if has_tendons:
+            te = t.act_tendon[a]
+            if te >= 0:
+                like = ts.ten_length[world, te]
+                ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
+                bias = t.act_bias[world, a]
+                force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1] * gear, ts.ten_length[world, te]) \
+                    + fmul(bias[2] * gear, ts.ten_velocity[world, te])
+                clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
+                tendon_force_to_dofs(t, ts, world, te, clamped * gear)
+                continue
+        like = ts.u[world, d]
+        ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
+        length = q[world, t.jnt_qadr[t.dof_jnt[d]]] * gear
+        vel = ts.u[world, d] * gear
+        bias = t.act_bias[world, a]
+        force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1], length) + fmul(bias[2], vel)
+        clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
+        ts.qfrc[world, d] = ts.qfrc[world, d] + clamped * gear
+        # A clamped force does not change with the state: no implicit term for it.
+        free = eq(clamped, force)
+        ts.stiff[world, d] = pick(free, ts.stiff[world, d] - bias[1] * (gear * gear), ts.stiff[world, d])
+        if actuator_damping_implicit:
+            ts.damp[world, d] = pick(free, ts.damp[world, d] - bias[2] * (dt * gear * gear), ts.damp[world, d])
+
+
+@wp.func
+def implicit_stiffness(c: Any, ts: Any, com: Any, t: Any, world: int, body_count: int, nv: int, dt: float,
+                       stiff_ratio: float):
+    """The last part of ``applied_forces``: the implicit stiffness into ts.mass and
+    Control.body_f into ts.qfrc."""
+    for d in range(nv):
+        k = ts.stiff[world, d] * dt * dt
+        mdd = ts.mass[world, d, d]
+        on = both(gt(k, bc(0.0, k)), ge(k, mdd * stiff_ratio))
+        ts.mass[world, d, d] = pick(on, mdd + k, mdd)
+        ts.stiff[world, d] = pick(on, k, bc(0.0, k))
+    for b in range(body_count):
+        bf = c.body_f[world, b]
+        ft = svtop(bf)
+        fb = svbottom(bf)
+        n2 = dot3(ft, ft) + dot3(fb, fb)
+        if any_(gt(n2, bc(0.0, n2))):
+            body_force_to_dofs(t, ts, world, b, com[world, b], ft, fb)
+
+
+@wp.func
 def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
                    com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
                    has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool):
@@ -135,85 +231,38 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
     with actuator_damping_implicit (implicitfast), the damper dt b J^T J and a tendon
     actuator's velocity gain -dt gear^2 bias_2 J^T J, all on the tree pattern
     (tendon_mass_add). MuJoCo's Euler keeps tendon damping explicit, and neither integrator
-    takes tendon springs or tendon actuator position gains implicitly: nor does this one."""
-    for d in range(nv):
-        j = t.dof_jnt[d]
-        jt = t.jnt_type[j]
-        u = ts.u[world, d]
-        f = ts.qfrc[world, d] + c.dof_f[world, d] - t.dof_damping[world, d] * u
-        k = float(0.0)
-        if jt >= 2:  # hinge or slide: a scalar spring on the coordinate
-            k = t.jnt_stiffness[world, j]
-            f = f - k * (q[world, t.jnt_qadr[j]] - t.jnt_spring_ref[j])
-        ts.qfrc[world, d] = f
-        ts.stiff[world, d] = k
-        ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d]
-        ts.damp[world, d] = dt * t.dof_damping[world, d]
+    takes tendon springs or tendon actuator position gains implicitly: nor does this one.
+    (The scalar kernels' entry point; the lane kernel calls the parts without tendons.)"""
+    passive_forces(t, c, ts, q, world, nv, dt)
     if has_tendons:
-        for i in range(t.ten_dof_start.shape[0]):
-            length = ts.ten_length[world, i]
-            spring = t.ten_lengthspring[i]
-            x = float(0.0)
-            if length > spring[1]:
-                x = length - spring[1]
-            elif length < spring[0]:
-                x = length - spring[0]
-            b = t.ten_damping[world, i]
-            f = -t.ten_stiffness[world, i] * x - b * ts.ten_velocity[world, i]
-            if f != 0.0:
-                tendon_force_to_dofs(t, ts, world, i, f)
-            if t.ten_armature[world, i] != 0.0:
-                tendon_mass_add(t, ts.mass[world], i, t.ten_armature[world, i])
+        tendon_forces(t, ts, world)
     if has_actuators:
-        for a in range(t.act_dof.shape[0]):
-            d = t.act_dof[a]
-            if has_tendons:
-                te = t.act_tendon[a]
-                if te >= 0:
-                    gear = t.act_gear[a]
-                    ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
-                    bias = t.act_bias[world, a]
-                    force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * gear * ts.ten_length[world, te] \
-                        + bias[2] * gear * ts.ten_velocity[world, te]
-                    clamped = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
-                    tendon_force_to_dofs(t, ts, world, te, gear * clamped)
-                    continue
-            gear = t.act_gear[a]
-            ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
-            length = gear * q[world, t.jnt_qadr[t.dof_jnt[d]]]
-            vel = gear * ts.u[world, d]
-            bias = t.act_bias[world, a]
-            force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * length + bias[2] * vel
-            clamped = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
-            ts.qfrc[world, d] = ts.qfrc[world, d] + gear * clamped
-            # A clamped force does not change with the state: no implicit term for it.
-            if clamped == force:
-                ts.stiff[world, d] = ts.stiff[world, d] - gear * gear * bias[1]
-                if actuator_damping_implicit:
-                    ts.damp[world, d] = ts.damp[world, d] - dt * gear * gear * bias[2]
-    for d in range(nv):
-        k = ts.stiff[world, d] * dt * dt
-        if k > 0.0 and k >= stiff_ratio * ts.mass[world, d, d]:
-            ts.mass[world, d, d] = ts.mass[world, d, d] + k
-        else:
-            k = 0.0
-        ts.stiff[world, d] = k
-    for b in range(body_count):
-        bf = c.body_f[world, b]
-        ft = wp.spatial_top(bf)
-        fb = wp.spatial_bottom(bf)
-        if wp.dot(ft, ft) + wp.dot(fb, fb) > 0.0:
-            body_force_to_dofs(t, ts, world, b, com[world, b], ft, fb)
+        actuator_forces(t, c, ts, q, world, dt, actuator_damping_implicit, has_tendons)
+    implicit_stiffness(c, ts, com, t, world, body_count, nv, dt, stiff_ratio)
 
 
 @wp.func
-def factor_mass(t: TreeArrays, ts: TreeScratch, world: int, nv: int):
+def free_motion(t: Any, ts: Any, world: int, nv: int, dt: float):
+    """The unconstrained velocity: u += M^-1 (dt f - dt^2 K u) (ts.rhs keeps the right-hand
+    side for implicit_solve), with the factor of ``factor_mass``; the last minv_jt slot is the
+    work vector."""
+    slot = ts.minv_jt.shape[1] - 1
+    for d in range(nv):
+        ts.rhs[world, d] = ts.qfrc[world, d] * dt - fmul(ts.stiff[world, d], ts.u[world, d])
+        ts.minv_jt[world, slot, d] = ts.rhs[world, d]
+    solve_mass(t, ts, world, slot, nv)
+    for d in range(nv):
+        ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, slot, d]
+
+
+@wp.func
+def factor_mass(t: Any, ts: Any, world: int, nv: int):
     """ts.mass (the constraint solve's M) factored in place."""
     factor_tree(t.dof_parent, ts.mass[world], nv)
 
 
 @wp.func
-def factor_tree(parent: wp.array(dtype=int), mass: wp.array2d(dtype=float), nv: int):
+def factor_tree(parent: wp.array(dtype=int), mass: Any, nv: int):
     """In-place M = L^T D L (L unit lower triangular on the tree's ancestors): D on the diagonal,
     L below it. Leaves first, so no entry outside the ancestor pattern is ever written."""
     for kk in range(nv):
@@ -221,35 +270,35 @@ def factor_tree(parent: wp.array(dtype=int), mass: wp.array2d(dtype=float), nv: 
         dk = mass[k, k]
         i = parent[k]
         while i >= 0:
-            lki = mass[k, i] / dk
+            lki = fdiv(mass[k, i], dk)
             j = i
             while j >= 0:
-                mass[i, j] = mass[i, j] - lki * mass[k, j]
+                mass[i, j] = mass[i, j] - fmul(lki, mass[k, j])
                 j = parent[j]
             mass[k, i] = lki
             i = parent[i]
 
 
 @wp.func
-def solve_tree(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp.array(dtype=float), nv: int):
+def solve_tree(parent: wp.array(dtype=int), lt: Any, x: Any, nv: int):
     """x = M^-1 x in place with the factor of ``factor_tree``."""
     for ii in range(nv):
         i = nv - 1 - ii
         xi = x[i]
         # A constraint row's Jacobian is nonzero only on its bodies' chains: skip the zeros
         # (measured: the humanoid's contact rows cost 34 us of its step without this).
-        if xi != 0.0:
+        if nonzero(xi):
             j = parent[i]
             while j >= 0:
-                x[j] = x[j] - lt[i, j] * xi
+                x[j] = x[j] - fmul(lt[i, j], xi)
                 j = parent[j]
     for i in range(nv):
-        x[i] = x[i] / lt[i, i]
+        x[i] = fdiv(x[i], lt[i, i])
     for i in range(nv):
         v = x[i]
         j = parent[i]
         while j >= 0:
-            v = v - lt[i, j] * x[j]
+            v = v - fmul(lt[i, j], x[j])
             j = parent[j]
         x[i] = v
 
@@ -263,40 +312,59 @@ def implicit_step(t: TreeArrays, ts: TreeScratch, lam: wp.array2d(dtype=float), 
     where D = dt (damping + implicitfast's actuator and tendon damping) and u = qd the step-start
     velocity. Replaces ts.u (the constraint solve's result, exact when D = 0). Measured: solving
     the constraints on M + D instead put the Gymnasium ant's legs (damping 1, armature 1,
-    limits violated at the start) 1.2e-3 rad off MuJoCo after one step, 0.11 rad after 50."""
+    limits violated at the start) 1.2e-3 rad off MuJoCo after one step, 0.11 rad after 50.
+    (The scalar kernels' entry point; the lane kernel calls the parts without tendons.)"""
+    implicit_damping(ts, world, nv)
+    if has_tendons and actuator_damping_implicit:
+        tendon_implicit_damping(t, ts, world, dt)
+    implicit_solve(t, ts, lam, qd, world, nv, row_count)
+
+
+@wp.func
+def implicit_damping(ts: Any, world: int, nv: int):
+    """M + D on the tree pattern into mass_hat, from the unfactored M kept there by copy_mass."""
+    for d in range(nv):
+        ts.mass_hat[world, d, d] = ts.mass_hat[world, d, d] + ts.damp[world, d]
+
+
+@wp.func
+def tendon_implicit_damping(t: TreeArrays, ts: TreeScratch, world: int, dt: float):
+    """implicitfast's tendon damping and tendon actuator velocity gains in M + D."""
+    mh = ts.mass_hat[world]
+    for i in range(t.ten_dof_start.shape[0]):
+        b = t.ten_damping[world, i]
+        if b != 0.0:
+            tendon_mass_add(t, mh, i, dt * b)
+    for a in range(t.act_dof.shape[0]):
+        te = t.act_tendon[a]
+        if te >= 0:
+            bias = t.act_bias[world, a]
+            gear = t.act_gear[a]
+            if bias[2] != 0.0:
+                tendon_mass_add(t, mh, te, -dt * gear * gear * bias[2])
+
+
+@wp.func
+def implicit_solve(t: Any, ts: Any, lam: Any, qd: Any, world: int, nv: int, row_count: int):
+    """Factor M + D and set u = qd + (M + D)^-1 (rhs + J^T lambda) (``implicit_step``)."""
     slot = ts.minv_jt.shape[1] - 1
     mh = ts.mass_hat[world]
-    # M + D on the tree pattern, from the unfactored M kept in mass_hat by copy_mass.
-    for d in range(nv):
-        mh[d, d] = mh[d, d] + ts.damp[world, d]
-    if has_tendons and actuator_damping_implicit:
-        for i in range(t.ten_dof_start.shape[0]):
-            b = t.ten_damping[world, i]
-            if b != 0.0:
-                tendon_mass_add(t, mh, i, dt * b)
-        for a in range(t.act_dof.shape[0]):
-            te = t.act_tendon[a]
-            if te >= 0:
-                bias = t.act_bias[world, a]
-                gear = t.act_gear[a]
-                if bias[2] != 0.0:
-                    tendon_mass_add(t, mh, te, -dt * gear * gear * bias[2])
     factor_tree(t.dof_parent, mh, nv)
     x = ts.minv_jt[world, slot]
     for d in range(nv):
         x[d] = ts.rhs[world, d]
     for r in range(row_count):
         lr = lam[world, r]
-        if lr != 0.0:
+        if nonzero(lr):
             for d in range(nv):
-                x[d] = x[d] + ts.jac[world, r, d] * lr
+                x[d] = x[d] + fmul(ts.jac[world, r, d], lr)
     solve_tree(t.dof_parent, mh, x, nv)
     for d in range(nv):
         ts.u[world, d] = qd[world, d] + x[d]
 
 
 @wp.func
-def copy_mass(ts: TreeScratch, parent: wp.array(dtype=int), world: int, nv: int):
+def copy_mass(ts: Any, parent: wp.array(dtype=int), world: int, nv: int):
     """mass_hat = mass on the tree pattern (before either is factored)."""
     for i in range(nv):
         j = i
@@ -306,7 +374,7 @@ def copy_mass(ts: TreeScratch, parent: wp.array(dtype=int), world: int, nv: int)
 
 
 @wp.func
-def solve_mass(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
+def solve_mass(t: Any, ts: Any, world: int, slot: int, nv: int):
     """x = M^-1 x in place for the vector ts.minv_jt[world, slot, :], with the factor of
     ``factor_mass`` (solve_tree on the world's own views)."""
     solve_tree(t.dof_parent, ts.mass[world], ts.minv_jt[world, slot], nv)

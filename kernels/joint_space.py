@@ -14,15 +14,18 @@ body-space Jacobians are mapped through the tree: a body's COM velocity is
 sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
 """
 
+from typing import Any
+
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
+from .lanes import L, any_, bc, fdiv, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul, qnormalize, recip, pick
 from .constants import KEY_SLOTS
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
 from .math import nearer_bound, quat_exp
-from .rows import Row, row_delta
+from .rows import Row, RowLanes, row_delta
 
 BIG = wp.constant(1.0e30)
 
@@ -42,21 +45,22 @@ def body_jacobian_add(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, r:
 
 
 @wp.func
-def finish_row(t: TreeArrays, ts: TreeScratch, world: int, r: int, nv: int):
+def finish_row(t: Any, ts: Any, world: int, r: int, nv: int):
     """Y_r = M^-1 J_r^T and K_r = J_r Y_r (0 when the row moves no dof)."""
     for d in range(nv):
         ts.minv_jt[world, r, d] = ts.jac[world, r, d]
     solve_mass(t, ts, world, r, nv)
-    k = float(0.0)
+    k = bc(0.0, ts.u[world, 0])
     for d in range(nv):
-        k += ts.jac[world, r, d] * ts.minv_jt[world, r, d]
+        k = k + fmul(ts.jac[world, r, d], ts.minv_jt[world, r, d])
     return k
 
 
 @wp.func
-def clear_row(ts: TreeScratch, world: int, r: int, nv: int):
+def clear_row(ts: Any, world: int, r: int, nv: int):
+    z = bc(0.0, ts.u[world, 0])
     for d in range(nv):
-        ts.jac[world, r, d] = 0.0
+        ts.jac[world, r, d] = z
 
 
 @wp.func
@@ -108,12 +112,24 @@ def soft_reference(solref: wp.vec2, solimp: vec5, pos: float, vel: float, diag: 
 
 
 @wp.func
-def soft_row(r: Row, k: float, jv0: float, aref: float, reg: float, dt: float):
+def soft_reference(solref: wp.vec2, solimp: vec5, pos: lane, vel: lane, diag: float, dt: float, refsafe: float):
+    """``soft_reference`` of each world of a lane group (kernels/lanes.py)."""
+    aref = lane()
+    reg = lane()
+    for i in range(L):
+        a, r = soft_reference(solref, solimp, pos[i], vel[i], diag, dt, refsafe)
+        aref[i] = a
+        reg[i] = r
+    return aref, reg
+
+
+@wp.func
+def soft_row(r: Any, k: Any, jv0: Any, aref: Any, reg: Any, dt: float):
     """``r`` as MuJoCo's soft constraint (K = J M^-1 J^T = k, regularizer R = reg): the converged
     impulse solves (K + R) lambda = jv0 + dt aref - J u, dt times MuJoCo's constraint force."""
-    r.inv_k = 1.0 / (k + reg)
-    r.imp_scale = reg / (k + reg)
-    r.target = jv0 + dt * aref
+    r.inv_k = recip(k + reg)
+    r.imp_scale = fdiv(reg, k + reg)
+    r.target = jv0 + aref * dt
     r.target_relax = r.target
     return r
 
@@ -128,8 +144,43 @@ def inert_row():
 
 
 @wp.func
-def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(dtype=float),
-                      qd: wp.array2d(dtype=float), world: int, nv: int, dt: float, with_limits: bool,
+def blank_row(like: float):
+    """An inert row of the kind of ``like``: a Row for a scalar world, a RowLanes for a lane group."""
+    return inert_row()
+
+
+@wp.func
+def blank_row(like: lane):
+    r = RowLanes()
+    r.normal_row = -1
+    return r
+
+
+@wp.func
+def keep_row(on: bool, r: Row, other: Row):
+    """r where the mask holds, else other (per world of a lane group for RowLanes)."""
+    out = other
+    if on:
+        out = r
+    return out
+
+
+@wp.func
+def keep_row(on: lane, r: RowLanes, other: RowLanes):
+    out = other
+    out.inv_k = pick(on, r.inv_k, other.inv_k)
+    out.imp_scale = pick(on, r.imp_scale, other.imp_scale)
+    out.target = pick(on, r.target, other.target)
+    out.target_relax = pick(on, r.target_relax, other.target_relax)
+    out.lo = pick(on, r.lo, other.lo)
+    out.hi = pick(on, r.hi, other.hi)
+    out.mu = pick(on, r.mu, other.mu)
+    out.floor_k = pick(on, r.floor_k, other.floor_k)
+    return out
+
+
+@wp.func
+def prepare_tree_rows(t: Any, s: Any, ts: Any, q: Any, qd: Any, world: int, nv: int, dt: float, with_limits: bool,
                       with_friction: bool):
     """Limit and friction-loss rows (rows 0 .. NL + NF - 1 of s.rows)."""
     nl = t.limit_jnt.shape[0]
@@ -138,40 +189,47 @@ def prepare_tree_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, q: wp.array2d(
             j = t.limit_jnt[i]
             d = t.jnt_dadr[j]
             qv = q[world, t.jnt_qadr[j]]
+            zero = bc(0.0, qv)
             sign, gap = nearer_bound(qv, t.limit_lower[i], t.limit_upper[i])
-            r = inert_row()
+            r = blank_row(qv)
             # MuJoCo's soft limit, as a velocity-level row: active while gap < margin, it solves
             # (K + R) lambda = jv0 + dt aref - jv with MuJoCo's aref and regularizer R, so the
             # converged impulse is dt times MuJoCo's limit force (jv0: step-start velocity).
             # Inactive rows get no Jacobian (measured: preparing all six of the cheetah's limit
-            # rows cost 1.8 us of its 11 us step).
-            k = float(0.0)
-            if gap < t.limit_margin[i]:
+            # rows cost 1.8 us of its 11 us step); a lane group prepares a row when any of its
+            # worlds needs it and masks the others.
+            k = zero
+            near = lt(gap, bc(t.limit_margin[i], qv))
+            if any_(near):
                 clear_row(ts, world, i, nv)
                 ts.jac[world, i, d] = sign
-                k = finish_row(t, ts, world, i, nv)
-            if k > 1.0e-12:
-                jv0 = sign * qd[world, d]
-                aref, reg = soft_reference(t.limit_solref[i], t.limit_solimp[i], gap - t.limit_margin[i], jv0,
-                                           t.limit_invweight[i], dt, t.refsafe)
-                r = soft_row(r, k, jv0, aref, reg, dt)
-                r.hi = BIG
-            else:
-                s.lam[world, i] = 0.0
+                k = pick(near, finish_row(t, ts, world, i, nv), zero)
+            on = gt(k, bc(1.0e-12, qv))
+            if any_(on):
+                jv0 = fmul(sign, qd[world, d])
+                aref, reg = soft_reference(t.limit_solref[i], t.limit_solimp[i], gap - bc(t.limit_margin[i], qv),
+                                           jv0, t.limit_invweight[i], dt, t.refsafe)
+                active = soft_row(blank_row(qv), k, jv0, aref, reg, dt)
+                active.hi = bc(BIG, qv)
+                r = keep_row(on, active, r)
+            s.lam[world, i] = pick(on, s.lam[world, i], zero)
             s.rows[world, i] = r
     if with_friction:
         for i in range(t.friction_dof.shape[0]):
             row = nl + i
             d = t.friction_dof[i]
             clear_row(ts, world, row, nv)
-            ts.jac[world, row, d] = 1.0
+            ts.jac[world, row, d] = bc(1.0, ts.u[world, 0])
             k = finish_row(t, ts, world, row, nv)
-            r = inert_row()
-            if k > 1.0e-12:
+            r = blank_row(k)
+            on = gt(k, bc(1.0e-12, k))
+            if any_(on):
                 bound = t.dof_frictionloss[world, d] * dt
-                r.inv_k = 1.0 / k
-                r.lo = -bound
-                r.hi = bound
+                active = blank_row(k)
+                active.inv_k = recip(k)
+                active.lo = -bound
+                active.hi = bound
+                r = keep_row(on, active, r)
             s.rows[world, row] = r
 
 
@@ -286,82 +344,84 @@ def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
 
 
 @wp.func
-def tree_row_count(s: Scratch, world: int):
+def tree_row_count(s: Any, world: int):
     return contact_row0(s) + 3 * active_contacts(s, world)
 
 
 @wp.func
-def apply_row(ts: TreeScratch, world: int, r: int, d_lambda: float, nv: int):
+def apply_row(ts: Any, world: int, r: int, d_lambda: Any, nv: int):
     for d in range(nv):
-        ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, r, d] * d_lambda
+        ts.u[world, d] = ts.u[world, d] + fmul(ts.minv_jt[world, r, d], d_lambda)
 
 
 @wp.func
-def tree_warm_start(s: Scratch, ts: TreeScratch, world: int, nv: int, factor: float):
+def tree_warm_start(s: Any, ts: Any, world: int, nv: int, factor: float):
     for r in range(tree_row_count(s, world)):
         lam = s.lam[world, r] * factor
         s.lam[world, r] = lam
-        if lam != 0.0:
+        if nonzero(lam):
             apply_row(ts, world, r, lam, nv)
 
 
 @wp.func
-def tree_sweep(s: Scratch, ts: TreeScratch, world: int, nv: int, relaxation: float):
+def tree_sweep(s: Any, ts: Any, world: int, nv: int, relaxation: float):
     """One projected Gauss-Seidel sweep over the rows (a contact's normal row before its
-    friction rows, so their Coulomb bound follows the same sweep's normal impulse)."""
+    friction rows, so their Coulomb bound follows the same sweep's normal impulse). A lane
+    group sweeps a row when any of its worlds has it active: the others' rows are inert
+    (inv_k = imp_scale = 0, lambda = lo = hi = 0), so their update is exactly zero."""
     for r in range(tree_row_count(s, world)):
         row = s.rows[world, r]
-        if row.inv_k > 0.0:
+        if any_(gt(row.inv_k, bc(0.0, row.inv_k))):
             if row.normal_row >= 0:
-                bound = row.mu * s.lam[world, row.normal_row]
+                bound = fmul(row.mu, s.lam[world, row.normal_row])
                 row.lo = -bound
                 row.hi = bound
-            jv = float(0.0)
+            jv = bc(0.0, row.inv_k)
             for d in range(nv):
-                jv += ts.jac[world, r, d] * ts.u[world, d]
+                jv = jv + fmul(ts.jac[world, r, d], ts.u[world, d])
             lam = s.lam[world, r]
             dl = row_delta(row, lam, jv, True, relaxation)
-            if dl != 0.0:
+            if nonzero(dl):
                 s.lam[world, r] = lam + dl
                 apply_row(ts, world, r, dl, nv)
 
 
 @wp.func
-def quat_integrate_local(q: wp.quat, w: wp.vec3, dt: float):
+def quat_integrate_local(q: Any, w: Any, dt: float):
     """q exp(dt w / 2) for a body-frame angular velocity w (MuJoCo's mju_quatIntegrate)."""
-    return wp.normalize(q * quat_exp(w, dt))
+    return qnormalize(qmul(q, quat_exp(w, dt)))
 
 
 @wp.func
-def write_quat(q: wp.array2d(dtype=float), world: int, a: int, v: wp.quat):
+def write_quat(q: Any, world: int, a: int, v: Any):
     for k in range(4):
         q[world, a + k] = v[k]
 
 
 @wp.func
-def integrate_joints(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
-                     world: int, dt: float):
-    """q += dt u on the joints' manifolds (MuJoCo's mj_integratePos); qd = u."""
+def integrate_joints(t: Any, ts: Any, q: Any, qd: Any, world: int, dt: float):
+    """q += dt u on the joints' manifolds (MuJoCo's mj_integratePos); qd = u. Returns the sum of
+    squares of the new state (the NaN / overflow check)."""
     for j in range(t.jnt_type.shape[0]):
         jt = t.jnt_type[j]
         a = t.jnt_qadr[j]
         d = t.jnt_dadr[j]
         if jt == JNT_HINGE or jt == JNT_SLIDE:
-            q[world, a] = q[world, a] + dt * ts.u[world, d]
+            q[world, a] = q[world, a] + ts.u[world, d] * dt
         elif jt == JNT_BALL:
-            w = wp.vec3(ts.u[world, d], ts.u[world, d + 1], ts.u[world, d + 2])
-            qq = wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3])
+            w = mk3(ts.u[world, d], ts.u[world, d + 1], ts.u[world, d + 2])
+            qq = mkq(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3])
             write_quat(q, world, a, quat_integrate_local(qq, w, dt))
         elif jt == JNT_FREE:
             for k in range(3):
-                q[world, a + k] = q[world, a + k] + dt * ts.u[world, d + k]
-            w = wp.vec3(ts.u[world, d + 3], ts.u[world, d + 4], ts.u[world, d + 5])
-            qq = wp.quat(q[world, a + 3], q[world, a + 4], q[world, a + 5], q[world, a + 6])
+                q[world, a + k] = q[world, a + k] + ts.u[world, d + k] * dt
+            w = mk3(ts.u[world, d + 3], ts.u[world, d + 4], ts.u[world, d + 5])
+            qq = mkq(q[world, a + 3], q[world, a + 4], q[world, a + 5], q[world, a + 6])
             write_quat(q, world, a + 3, quat_integrate_local(qq, w, dt))
-    total = float(0.0)
+    total = bc(0.0, q[world, 0])
     for d in range(ts.u.shape[1]):
         qd[world, d] = ts.u[world, d]
-        total += ts.u[world, d] * ts.u[world, d]
+        total = total + fmul(ts.u[world, d], ts.u[world, d])
     for k in range(q.shape[1]):
-        total += q[world, k] * q[world, k]
+        total = total + fmul(q[world, k], q[world, k])
     return total

@@ -16,9 +16,12 @@ its subtree COM for the same reason). For dof d:
 and the body's spatial velocity is the sum of cdof_d qd_d over the dofs above and at it.
 """
 
+from typing import Any
+
 import warp as wp
 
-from .arrays import ModelArrays, TreeArrays, TreeScratch
+from .lanes import (bc, bc3, bcq, cross3, gt, mk3, mkq, mv33, qaxis_angle, qmat, qmul, qnormalize, qrot, recip,
+                    rot_inertia, pick, smul3, svmake, xmake, xpoint, xpos, xrot, zero3)
 
 JNT_FREE = wp.constant(0)
 JNT_BALL = wp.constant(1)
@@ -38,90 +41,92 @@ def joint_dofs(jt: int):
 
 
 @wp.func
-def read_quat(q: wp.array2d(dtype=float), world: int, a: int):
+def read_quat(q: Any, world: int, a: int):
     """Unit quaternion stored (x, y, z, w) at q[world, a : a + 4]."""
-    return wp.normalize(wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3]))
+    return qnormalize(mkq(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3]))
 
 
 @wp.func
-def cross_motion(wa: wp.vec3, va: wp.vec3, wb: wp.vec3, vb: wp.vec3):
+def cross_motion(wa: Any, va: Any, wb: Any, vb: Any):
     """Spatial motion cross product (wa, va) x (wb, vb) = (wa x wb, wa x vb + va x wb)."""
-    return wp.cross(wa, wb), wp.cross(wa, vb) + wp.cross(va, wb)
+    return cross3(wa, wb), cross3(wa, vb) + cross3(va, wb)
 
 
 @wp.func
-def cross_force(wa: wp.vec3, va: wp.vec3, nb: wp.vec3, fb: wp.vec3):
+def cross_force(wa: Any, va: Any, nb: Any, fb: Any):
     """Spatial force cross product (wa, va) x* (nb, fb) = (wa x nb + va x fb, wa x fb)."""
-    return wp.cross(wa, nb) + wp.cross(va, fb), wp.cross(wa, fb)
+    return cross3(wa, nb) + cross3(va, fb), cross3(wa, fb)
 
 
 @wp.func
-def forward_kinematics(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
-                       body_q: wp.array2d(dtype=wp.transform), world: int):
+def forward_kinematics(t: Any, ts: Any, q: Any, body_q: Any, world: int):
     """Body frames (W, B) from joint_q; also each dof's world axis (ts.cdof_ang; zero for a
-    translation) and anchor or translation direction (ts.cdof_lin), for ``tree_motion``."""
+    translation) and anchor or translation direction (ts.cdof_lin), for ``tree_motion``.
+    Generic over a scalar world and a lane group (kernels/lanes.py): ``world`` indexes the
+    world or the lane group."""
+    like = q[world, 0]
     for b in range(body_q.shape[1]):
-        pos = t.body_pos[b]
-        rot = t.body_quat[b]
+        pos = bc3(t.body_pos[b], like)
+        rot = bcq(t.body_quat[b], like)
         p = t.body_parent[b]
         if p >= 0:
             xp = body_q[world, p]
-            pos = wp.transform_point(xp, pos)
-            rot = wp.transform_get_rotation(xp) * rot
+            pos = xpoint(xp, t.body_pos[b])
+            rot = qmul(xrot(xp), rot)
         j0 = t.body_jnt_start[b]
         for j in range(j0, j0 + t.body_jnt_count[b]):
             jt = t.jnt_type[j]
             a = t.jnt_qadr[j]
             d = t.jnt_dadr[j]
             if jt == JNT_FREE:
-                pos = wp.vec3(q[world, a], q[world, a + 1], q[world, a + 2])
+                pos = mk3(q[world, a], q[world, a + 1], q[world, a + 2])
                 rot = read_quat(q, world, a + 3)
-                anchor = pos + wp.quat_rotate(rot, t.jnt_pos[j])
+                anchor = pos + qrot(rot, bc3(t.jnt_pos[j], like))
                 for k in range(3):
                     e = wp.vec3(0.0)
                     e[k] = 1.0
-                    ts.cdof_ang[world, d + k] = wp.vec3(0.0)
-                    ts.cdof_lin[world, d + k] = e
-                    ts.cdof_ang[world, d + 3 + k] = wp.quat_rotate(rot, e)
+                    ts.cdof_ang[world, d + k] = zero3(like)
+                    ts.cdof_lin[world, d + k] = bc3(e, like)
+                    ts.cdof_ang[world, d + 3 + k] = qrot(rot, bc3(e, like))
                     ts.cdof_lin[world, d + 3 + k] = anchor
             elif jt == JNT_BALL:
-                anchor = pos + wp.quat_rotate(rot, t.jnt_pos[j])
-                rot = rot * read_quat(q, world, a)
-                pos = anchor - wp.quat_rotate(rot, t.jnt_pos[j])
+                anchor = pos + qrot(rot, bc3(t.jnt_pos[j], like))
+                rot = qmul(rot, read_quat(q, world, a))
+                pos = anchor - qrot(rot, bc3(t.jnt_pos[j], like))
                 for k in range(3):
                     e = wp.vec3(0.0)
                     e[k] = 1.0
-                    ts.cdof_ang[world, d + k] = wp.quat_rotate(rot, e)
+                    ts.cdof_ang[world, d + k] = qrot(rot, bc3(e, like))
                     ts.cdof_lin[world, d + k] = anchor
             elif jt == JNT_HINGE:
-                anchor = pos + wp.quat_rotate(rot, t.jnt_pos[j])
-                ts.cdof_ang[world, d] = wp.quat_rotate(rot, t.jnt_axis[j])
+                anchor = pos + qrot(rot, bc3(t.jnt_pos[j], like))
+                ts.cdof_ang[world, d] = qrot(rot, bc3(t.jnt_axis[j], like))
                 ts.cdof_lin[world, d] = anchor
-                rot = rot * wp.quat_from_axis_angle(t.jnt_axis[j], q[world, a] - t.jnt_q0[j])
-                pos = anchor - wp.quat_rotate(rot, t.jnt_pos[j])
+                rot = qmul(rot, qaxis_angle(t.jnt_axis[j], q[world, a] - bc(t.jnt_q0[j], like)))
+                pos = anchor - qrot(rot, bc3(t.jnt_pos[j], like))
             else:
-                axis = wp.quat_rotate(rot, t.jnt_axis[j])
-                ts.cdof_ang[world, d] = wp.vec3(0.0)
+                axis = qrot(rot, bc3(t.jnt_axis[j], like))
+                ts.cdof_ang[world, d] = zero3(like)
                 ts.cdof_lin[world, d] = axis
-                pos = pos + axis * (q[world, a] - t.jnt_q0[j])
-        body_q[world, b] = wp.transform(pos, wp.normalize(rot))
+                pos = pos + smul3(q[world, a] - bc(t.jnt_q0[j], like), axis)
+        body_q[world, b] = xmake(pos, qnormalize(rot))
 
 
 @wp.func
-def tree_motion(m: ModelArrays, t: TreeArrays, ts: TreeScratch, qd: wp.array2d(dtype=float),
-                body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector),
-                world: int, gravity: wp.vec3):
+def tree_motion(m: Any, t: Any, ts: Any, qd: Any, body_q: Any, body_qd: Any, world: int, gravity: Any,
+                com_out: Any):
     """After ``forward_kinematics``: per-tree origins, the dofs' motion vectors cdof and their
     rates cdofdot, body spatial velocities and bias accelerations (qacc = 0, the world
-    accelerating at -g), the bodies' own spatial inertias about the origin (into ts.crb_*), and
-    the bodies' COM and angular velocities (body_qd)."""
+    accelerating at -g), the bodies' own spatial inertias about the origin (into ts.crb_*), the
+    bodies' COM and angular velocities (body_qd) and world COMs (com_out, (W, B) [m])."""
+    like = gravity[0]
     for b in range(body_q.shape[1]):
-        origin = wp.transform_get_translation(body_q[world, t.body_root[b]])
+        origin = xpos(body_q[world, t.body_root[b]])
         ts.origin[world, b] = origin
         p = t.body_parent[b]
-        w = wp.vec3(0.0)
-        v = wp.vec3(0.0)
-        aw = wp.vec3(0.0)
+        w = zero3(like)
+        v = zero3(like)
+        aw = zero3(like)
         av = -gravity
         if p >= 0:
             w = ts.cvel_ang[world, p]
@@ -141,7 +146,7 @@ def tree_motion(m: ModelArrays, t: TreeArrays, ts: TreeScratch, qd: wp.array2d(d
                 d = d0 + k
                 a = ts.cdof_ang[world, d]
                 if jt != JNT_SLIDE and k >= first_rot:
-                    ts.cdof_lin[world, d] = wp.cross(a, origin - ts.cdof_lin[world, d])
+                    ts.cdof_lin[world, d] = cross3(a, origin - ts.cdof_lin[world, d])
             # A free joint's translations are constant world directions (rate 0); they move the
             # frame of its rotations. A ball's (or free rotation's) three axes turn with the body
             # itself, and sum_k qd_k (v x cdof_k) over them equals using the velocity before the
@@ -149,10 +154,10 @@ def tree_motion(m: ModelArrays, t: TreeArrays, ts: TreeScratch, qd: wp.array2d(d
             for k in range(n):
                 d = d0 + k
                 if k < first_rot:
-                    ts.cdofdot_ang[world, d] = wp.vec3(0.0)
-                    ts.cdofdot_lin[world, d] = wp.vec3(0.0)
-                    w = w + ts.cdof_ang[world, d] * qd[world, d]
-                    v = v + ts.cdof_lin[world, d] * qd[world, d]
+                    ts.cdofdot_ang[world, d] = zero3(like)
+                    ts.cdofdot_lin[world, d] = zero3(like)
+                    w = w + smul3(qd[world, d], ts.cdof_ang[world, d])
+                    v = v + smul3(qd[world, d], ts.cdof_lin[world, d])
             wr = w
             vr = v
             for k in range(first_rot, n):
@@ -160,10 +165,10 @@ def tree_motion(m: ModelArrays, t: TreeArrays, ts: TreeScratch, qd: wp.array2d(d
                 da, dl = cross_motion(wr, vr, ts.cdof_ang[world, d], ts.cdof_lin[world, d])
                 ts.cdofdot_ang[world, d] = da
                 ts.cdofdot_lin[world, d] = dl
-                w = w + ts.cdof_ang[world, d] * qd[world, d]
-                v = v + ts.cdof_lin[world, d] * qd[world, d]
-                aw = aw + da * qd[world, d]
-                av = av + dl * qd[world, d]
+                w = w + smul3(qd[world, d], ts.cdof_ang[world, d])
+                v = v + smul3(qd[world, d], ts.cdof_lin[world, d])
+                aw = aw + smul3(qd[world, d], da)
+                av = av + smul3(qd[world, d], dl)
         ts.cvel_ang[world, b] = w
         ts.cvel_lin[world, b] = v
         ts.cacc_ang[world, b] = aw
@@ -171,19 +176,19 @@ def tree_motion(m: ModelArrays, t: TreeArrays, ts: TreeScratch, qd: wp.array2d(d
         # The body's spatial inertia about the origin: mass, first moment h = m c and
         # I_O = I_com + m (|c|^2 1 - c c^T), c = COM - origin.
         x = body_q[world, b]
-        com = wp.transform_point(x, m.body_com[world, b])
+        com = xpoint(x, m.body_com[world, b])
+        com_out[world, b] = com
         inv_m = m.body_inv_mass[world, b]
-        mass = wp.where(inv_m > 0.0, 1.0 / inv_m, 0.0)
-        rot = wp.quat_to_matrix(wp.transform_get_rotation(x))
+        mass = pick(gt(inv_m, bc(0.0, like)), recip(inv_m), bc(0.0, like))
+        rot = qmat(xrot(x))
         c = com - origin
         ts.crb_m[world, b] = mass
-        ts.crb_h[world, b] = c * mass
-        ts.crb_i[world, b] = rot * m.body_inertia[world, b] * wp.transpose(rot) + mass * (
-            wp.dot(c, c) * wp.identity(n=3, dtype=float) - wp.outer(c, c))
-        body_qd[world, b] = wp.spatial_vector(v + wp.cross(w, c), w)
+        ts.crb_h[world, b] = smul3(mass, c)
+        ts.crb_i[world, b] = rot_inertia(rot, m.body_inertia[world, b], mass, c)
+        body_qd[world, b] = svmake(v + cross3(w, c), w)
 
 
 @wp.func
-def inertia_mul(mass: float, h: wp.vec3, i_o: wp.mat33, w: wp.vec3, v: wp.vec3):
+def inertia_mul(mass: Any, h: Any, i_o: Any, w: Any, v: Any):
     """Spatial inertia (mass, h, I_O) times motion (w, v): (I_O w + h x v, m v - h x w)."""
-    return i_o * w + wp.cross(h, v), mass * v - wp.cross(h, w)
+    return mv33(i_o, w) + cross3(h, v), smul3(mass, v) - cross3(h, w)

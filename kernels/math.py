@@ -2,6 +2,8 @@
 
 import warp as wp
 
+from .lanes import L, lane, lane3, laneq
+
 
 @wp.func
 def perp_basis(n: wp.vec3):
@@ -36,6 +38,17 @@ def quat_exp(omega: wp.vec3, dt: float):
 
 
 @wp.func
+def quat_exp(omega: lane3, dt: float):
+    """``quat_exp`` of each world of a lane group."""
+    r = laneq()
+    for i in range(L):
+        q = quat_exp(wp.vec3(omega[0, i], omega[1, i], omega[2, i]), dt)
+        for k in range(4):
+            r[k, i] = q[k]
+    return r
+
+
+@wp.func
 def nearer_bound(x: float, lower: float, upper: float):
     """(sign, gap) of the bound of [lower, upper] nearer to x: sign +1 and gap x - lower for the
     lower bound, -1 and upper - x for the upper (a limit row pushes along sign, gap < 0 past it)."""
@@ -44,6 +57,18 @@ def nearer_bound(x: float, lower: float, upper: float):
     if upper - x < x - lower:
         sign = -1.0
         gap = upper - x
+    return sign, gap
+
+
+@wp.func
+def nearer_bound(x: lane, lower: float, upper: float):
+    """``nearer_bound`` of each world of a lane group (kernels/lanes.py)."""
+    sign = lane()
+    gap = lane()
+    for i in range(L):
+        si, gi = nearer_bound(x[i], lower, upper)
+        sign[i] = si
+        gap[i] = gi
     return sign, gap
 
 

@@ -93,7 +93,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
         for _k in range(step_count):
             forward_kinematics(t, ts, q_out, body_q_out, world)
-            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity)
+            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com)
             for b in range(body_count):
                 load_body(m, s, body_q_out, body_qd_out, world, b)
             for d in range(nv):
@@ -134,13 +134,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 copy_mass(ts, t.dof_parent, world, nv)
             factor_mass(t, ts, world, nv)
             # Free motion on M: u += M^-1 (dt f - dt^2 K u), in the work slot after the rows.
-            slot = ts.minv_jt.shape[1] - 1
-            for d in range(nv):
-                ts.rhs[world, d] = dt * ts.qfrc[world, d] - ts.stiff[world, d] * ts.u[world, d]
-                ts.minv_jt[world, slot, d] = ts.rhs[world, d]
-            solve_mass(t, ts, world, slot, nv)
-            for d in range(nv):
-                ts.u[world, d] = ts.u[world, d] + ts.minv_jt[world, slot, d]
+            free_motion(t, ts, world, nv, dt)
 
             if wp.static(has_rows):
                 if wp.static(has_limits or has_friction):
@@ -171,7 +165,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
         # Body frames and velocities of the final state (the npz contract and user reads).
         forward_kinematics(t, ts, q_out, body_q_out, world)
-        tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity)
+        tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com)
         if wp.static(has_tendons):
             tendon_state(t, ts, q_out, qd_out, world)
 

@@ -15,7 +15,11 @@ applied differ.
 Body index -1 is the static world; such a side contributes nothing.
 """
 
+from typing import Any
+
 import warp as wp
+
+from .lanes import bc, clamp_, gt, lane, max_, fmul, pick
 
 
 @wp.struct
@@ -45,6 +49,22 @@ class Row:
     # Rigid floor (a soft contact's normal row): 1 / (J M^-1 J^T) > 0 keeps every update from
     # leaving the row approaching (J u < 0), so the soft step shapes only the push-out.
     floor_k: float
+
+
+@wp.struct
+class RowLanes:
+    """The fields of ``Row`` that a joint-space row of the reduced solver uses, for a lane group
+    of worlds (kernels/lanes.py): the lanes' Jacobians live in TreeScratch.jac."""
+
+    inv_k: lane
+    imp_scale: lane
+    target: lane
+    target_relax: lane
+    lo: lane
+    hi: lane
+    normal_row: int
+    mu: lane
+    floor_k: lane
 
 
 @wp.func
@@ -121,15 +141,15 @@ def row_velocity(r: Row, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d
 
 
 @wp.func
-def row_delta(r: Row, lam: float, jv: float, use_bias: bool, relaxation: float):
-    """Projected impulse change of one row given its current J u and accumulated impulse."""
+def row_delta(r: Any, lam: Any, jv: Any, use_bias: bool, relaxation: float):
+    """Projected impulse change of one row given its current J u and accumulated impulse (a
+    scalar world's Row or a lane group's RowLanes)."""
     target = r.target_relax
     if use_bias:
         target = r.target
-    d = relaxation * (r.inv_k * (target - jv) - r.imp_scale * lam)
-    if r.floor_k > 0.0:
-        d = wp.max(d, -relaxation * r.floor_k * jv)
-    return wp.clamp(lam + d, r.lo, r.hi) - lam
+    d = (fmul(r.inv_k, target - jv) - fmul(r.imp_scale, lam)) * relaxation
+    d = pick(gt(r.floor_k, bc(0.0, lam)), max_(d, fmul(r.floor_k * (-relaxation), jv)), d)
+    return clamp_(lam + d, r.lo, r.hi) - lam
 
 
 @wp.func

@@ -12,7 +12,9 @@ import numpy as np
 import warp as wp
 
 from .errors import SceneError
+from .kernels import reduced_lanes as kl
 from .kernels.arrays import TreeScratch
+from .kernels.lanes import LANES
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
 from .types import Control, Model, State
@@ -68,9 +70,99 @@ class ReducedSolver(Solver):
         ts.ten_velocity = z((W, tree.nt), float)
         self.tree_scratch = ts
         self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
+        self.lane_blockers = lane_blockers(model, tree)
+        requested = getattr(c, "lanes", None)
+        if requested is None:
+            self.lanes = LANES if not self.lane_blockers else 1
+        elif requested == 1:
+            self.lanes = 1
+        elif requested == LANES:
+            if self.lane_blockers:
+                raise SceneError(f"{model.source}: SolverConfig.lanes={requested}: this model cannot step in lanes yet ("
+                                 + "; ".join(self.lane_blockers) + "); use lanes=None (auto) or 1")
+            self.lanes = LANES
+        else:
+            raise ValueError(f"SolverConfig.lanes={requested!r}: supported are None (auto), 1 (one world per thread)"
+                             f" and {LANES} (this CPU's lane width; WARPPHYS_LANES=8|16 at import changes it)")
         self._setup_threads()
+        if self.lanes > 1:
+            self._setup_lanes()
+
+    def _setup_lanes(self) -> None:
+        """Lane-group copies of the per-world arrays (kernels/reduced_lanes.py) and the thread
+        split over lane groups (G = ceil(W / L))."""
+        model, tree = self.model, self.tree
+        W, B, NV, NQ, L = model.world_count, model.body_count, tree.nv, tree.nq, self.lanes
+        G = (W + L - 1) // L
+        dev = model.device
+        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+        f = self.tree.arrays
+        tl = kl.TreeArraysLanes()
+        for key in kl.TreeArraysLanes.cls.__annotations__:
+            v = getattr(f, key)
+            if key in kl.TREE_PER_WORLD:
+                lt = kl.TreeArraysLanes.cls.__annotations__[key].dtype
+                v = z((G,) + tuple(v.shape[1:]), lt)
+            setattr(tl, key, v)
+        bl = kl.BodiesLanes()
+        bl.body_inv_mass = z((G, B), kl.lane)
+        bl.body_inertia = z((G, B), kl.lane33)
+        bl.body_com = z((G, B), kl.lane3)
+        bl.gravity = z(G, kl.lane3)
+        cl = kl.ControlLanes()
+        cl.ctrl = z((G, tree.nu), kl.lane)
+        cl.dof_f = z((G, NV), kl.lane)
+        cl.body_f = z((G, B), kl.lane6)
+        sl = kl.StateLanes()
+        sl.q = z((G, NQ), kl.lane)
+        sl.qd = z((G, NV), kl.lane)
+        sl.body_q = z((G, B), kl.lanex)
+        sl.body_qd = z((G, B), kl.lane6)
+        R = self.row_count
+        sc = kl.ScratchLanes()
+        sc.rows = z((G, R), kl.RowLanes)
+        sc.lam = z((G, R), kl.lane)
+        sc.com = z((G, B), kl.lane3)
+        sc.contact_key = z((G, 0), int)
+        sc.contact_count = z(G, int)
+        ts = kl.TreeScratchLanes()
+        for key, ty in kl.TreeScratchLanes.cls.__annotations__.items():
+            shape = getattr(self.tree_scratch, key).shape
+            setattr(ts, key, z((G,) + tuple(shape[1:]) if shape[0] else shape, ty.dtype))
+        self._lanes = (bl, tl, cl, sl, sc, ts)
+        self.tree_scratch_lanes = ts
+        self.kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
+                                                  tree.implicit_actuator_damping, tree.has_implicit_damping)
+        self.group_count = G
+        threads = len(self._split)
+        threads = max(1, min(threads, G))
+        bounds = np.linspace(0, G, threads + 1).round().astype(int)
+        self._split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._whole = [(0, G)]
+
+    def _launch_lanes(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
+        offset, count = chunk
+        c = self.config
+        bl, tl, cl, sl, sc, ts = self._lanes
+        W, dev = self.model.world_count, self.model.device
+        wp.launch(kl.pack_inputs, dim=count, device=dev,
+                  inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
+                          bl, tl, cl, sl, W, offset])
+        if steps > 0:
+            wp.launch(self.kernel, dim=count, device=dev,
+                      inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, float(dt), int(c.iterations),
+                              self.relaxation, float(c.warm_start), float(c.implicit_stiffness_ratio), int(steps),
+                              offset])
+        else:
+            wp.launch(self.kernel, dim=count, device=dev,
+                      inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, 1.0, 0, 1.0, 1.0, 1.0, 0, offset])
+        wp.launch(kl.unpack_state, dim=count, device=dev,
+                  inputs=[sl, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd, W, offset])
 
     def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
+        if self.lanes > 1:
+            self._launch_lanes(chunk, state_in, state_out, control, dt, steps)
+            return
         offset, count = chunk
         c = self.config
         if state_in.joint_q is None or state_out.joint_q is None:
@@ -91,6 +183,10 @@ class ReducedSolver(Solver):
         """Recompute ``state.body_q`` / ``body_qd`` from its joint coordinates (a zero-length step:
         use after writing joint_q / joint_qd by hand)."""
         # A launch with step_count 0 runs only the final forward kinematics.
+        if self.lanes > 1:
+            for chunk in self._whole:
+                self._launch_lanes(chunk, state, state, self._zero_control(), 1.0, 0)
+            return
         for chunk in self._whole:
             offset, count = chunk
             c = self.config
@@ -113,3 +209,22 @@ class ReducedSolver(Solver):
         if ctrl is None:
             ctrl = self.__dict__["_zero_ctrl"] = self.model.control()
         return ctrl
+
+
+def lane_blockers(model: Model, tree) -> list[str]:
+    """Why ``model`` cannot step in SIMD lanes (kernels/reduced_lanes.py) yet; empty when it
+    can. The solver then runs the one-world-per-thread kernel (same physics functions)."""
+    out = []
+    if not model.device.is_cpu:
+        out.append("the device is CUDA (GPU threads are the lanes: one world per thread)")
+    if len(model.features.contact_types) > 0:
+        out.append("contacts are not in lanes yet")
+    if tree.nt > 0:
+        out.append("tendons are not in lanes yet")
+    eq = getattr(tree.arrays, "eq_type", None)
+    if eq is not None and eq.shape[0] > 0:
+        out.append("equality constraints are not in lanes yet")
+    fluid = getattr(model.arrays, "fluid_box", None)
+    if fluid is not None and fluid.shape[0] > 0:
+        out.append("fluid forces are not in lanes yet")
+    return out

@@ -75,6 +75,9 @@ class SolverConfig:
             stability limit omega dt = 2; 1.0 is omega dt >= 1 about the dof's own inertia).
             Below that the step is MuJoCo's semi-implicit Euler with explicit springs. 0: always
             implicit; inf: never (MuJoCo's Euler even where it diverges).
+        lanes: REDUCED only, CPU: worlds per thread in SIMD lanes (kernels/lanes.py). None: this
+            CPU's lane width (16 with AVX-512, else 8; WARPPHYS_LANES overrides at import) when the
+            model can step in lanes (ReducedSolver.lane_blockers), else 1; 1: one world per thread.
     """
 
     solver: SolverType = SolverType.PGS
@@ -93,6 +96,7 @@ class SolverConfig:
     threads: int | None = None
     graph: bool = True
     implicit_stiffness_ratio: float = 1.0
+    lanes: int | None = None
 
     def validated(self) -> "SolverConfig":
         if not isinstance(self.solver, SolverType):

@@ -1,0 +1,589 @@
+"""World lanes: the math of a step written once for one world (scalars) and for a lane group of
+L worlds in SIMD lanes.
+
+A lane group holds the same quantity of L worlds: a per-world scalar is a ``lane``
+(``wp.types.vector(length=L)``), a vec3 a ``lane3`` (a 3 x L matrix: row k holds component k
+of every world), a quaternion a ``laneq`` (4 x L, rows x, y, z, w), a 3x3 matrix a ``lane33``
+(9 x L, row-major entries), a transform a ``lanex`` (7 x L: position, then quaternion) and a
+spatial vector a ``lane6`` (6 x L). Addition, subtraction, negation and scaling by a float shared
+by all worlds are Warp's own infix operators on both kinds; everything else goes through the
+overloaded functions below, which are Warp's builtins for scalar worlds and lane-wise code for
+lane groups. The physics (kernels/kinematics.py, dynamics.py, joint_space.py) calls only these,
+with ``typing.Any`` arguments, so one source compiles into the one-world-per-thread kernel (CUDA,
+and the CPU for small world counts) and into the lane-group kernel (the CPU), and the two agree
+to float32 rounding (tests/test_lanes.py).
+
+Branches on per-world data become masks: a comparison returns a bool for a scalar world and a
+lane of 0 / 1 for a lane group, ``select`` blends, and ``any_`` lets a lane group skip work that
+no lane needs (a limit row no world touches), exactly where the scalar code skipped it.
+
+The lane width is fixed when this module is imported: 16 on a CPU with AVX-512 (one register
+holds 16 float32), 8 otherwise (AVX2), overridden by the environment variable
+``WARPPHYS_LANES`` (8 or 16). ``../shared/lanes`` measured 8-13x per core from 16 lanes on this
+machine's AVX-512.
+"""
+
+import os
+
+import warp as wp
+
+
+def _cpu_lanes() -> int:
+    env = os.environ.get("WARPPHYS_LANES", "").strip()
+    if env:
+        if env not in ("8", "16"):
+            raise ValueError(f"WARPPHYS_LANES={env!r}: supported lane widths are 8 and 16")
+        return int(env)
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return 16 if " avx512f" in line else 8
+    except OSError:
+        pass
+    return 8
+
+
+LANES = _cpu_lanes()
+L = LANES
+
+lane = wp.types.vector(length=L, dtype=wp.float32)
+lane3 = wp.types.matrix(shape=(3, L), dtype=wp.float32)
+laneq = wp.types.matrix(shape=(4, L), dtype=wp.float32)
+lane33 = wp.types.matrix(shape=(9, L), dtype=wp.float32)
+lanex = wp.types.matrix(shape=(7, L), dtype=wp.float32)
+lane6 = wp.types.matrix(shape=(6, L), dtype=wp.float32)
+
+
+# ---------------------------------------------------------------- scalars (float | lane)
+
+@wp.func
+def fmul(a: float, b: float):
+    return a * b
+
+
+@wp.func
+def fmul(a: lane, b: lane):
+    return wp.cw_mul(a, b)
+
+
+@wp.func
+def fdiv(a: float, b: float):
+    return a / b
+
+
+@wp.func
+def fdiv(a: lane, b: lane):
+    return wp.cw_div(a, b)
+
+
+@wp.func
+def recip(a: float):
+    return 1.0 / a
+
+
+@wp.func
+def recip(a: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = 1.0 / a[i]
+    return r
+
+
+@wp.func
+def sqrt_(a: float):
+    return wp.sqrt(a)
+
+
+@wp.func
+def sqrt_(a: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.sqrt(a[i])
+    return r
+
+
+@wp.func
+def bc(c: float, like: float):
+    """The shared value c as a value of the kind of ``like`` (a scalar world or a lane group)."""
+    return c
+
+
+@wp.func
+def bc(c: float, like: lane):
+    return lane(c)
+
+
+@wp.func
+def lt(a: float, b: float):
+    return a < b
+
+
+@wp.func
+def lt(a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(a[i] < b[i], 1.0, 0.0)
+    return r
+
+
+@wp.func
+def gt(a: float, b: float):
+    return a > b
+
+
+@wp.func
+def gt(a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(a[i] > b[i], 1.0, 0.0)
+    return r
+
+
+@wp.func
+def ge(a: float, b: float):
+    return a >= b
+
+
+@wp.func
+def ge(a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(a[i] >= b[i], 1.0, 0.0)
+    return r
+
+
+@wp.func
+def eq(a: float, b: float):
+    return a == b
+
+
+@wp.func
+def eq(a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(a[i] == b[i], 1.0, 0.0)
+    return r
+
+
+@wp.func
+def both(a: bool, b: bool):
+    return a and b
+
+
+@wp.func
+def both(a: lane, b: lane):
+    return wp.cw_mul(a, b)
+
+
+@wp.func
+def any_(m: bool):
+    """True when the mask holds for the world (scalar) or for some lane of the group."""
+    return m
+
+
+@wp.func
+def any_(m: lane):
+    return wp.max(m) > 0.0
+
+
+@wp.func
+def nonzero(a: float):
+    return a != 0.0
+
+
+@wp.func
+def nonzero(a: lane):
+    """True when some lane is not zero."""
+    return wp.max(wp.abs(a)) > 0.0
+
+
+@wp.func
+def pick(m: bool, a: float, b: float):
+    """a where the mask holds, else b (exact: no blending arithmetic)."""
+    return wp.where(m, a, b)
+
+
+@wp.func
+def pick(m: lane, a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(m[i] != 0.0, a[i], b[i])
+    return r
+
+
+@wp.func
+def clamp_(x: float, lo: float, hi: float):
+    return wp.clamp(x, lo, hi)
+
+
+@wp.func
+def clamp_(x: lane, lo: lane, hi: lane):
+    return wp.min(wp.max(x, lo), hi)
+
+
+@wp.func
+def max_(a: float, b: float):
+    return wp.max(a, b)
+
+
+@wp.func
+def max_(a: lane, b: lane):
+    return wp.max(a, b)
+
+
+@wp.func
+def finite_total(a: float):
+    """A NaN / overflow check value: true when the world's state is finite and below 1e30."""
+    return a < 1.0e30
+
+
+@wp.func
+def lane_of(a: float, i: int):
+    return a
+
+
+@wp.func
+def lane_of(a: lane, i: int):
+    return a[i]
+
+
+# ---------------------------------------------------------------- vec3 (wp.vec3 | lane3)
+
+@wp.func
+def mk3(x: float, y: float, z: float):
+    return wp.vec3(x, y, z)
+
+
+@wp.func
+def mk3(x: lane, y: lane, z: lane):
+    r = lane3()
+    r[0] = x
+    r[1] = y
+    r[2] = z
+    return r
+
+
+@wp.func
+def bc3(v: wp.vec3, like: float):
+    return v
+
+
+@wp.func
+def bc3(v: wp.vec3, like: lane):
+    r = lane3()
+    r[0] = lane(v[0])
+    r[1] = lane(v[1])
+    r[2] = lane(v[2])
+    return r
+
+
+@wp.func
+def zero3(like: float):
+    return wp.vec3(0.0)
+
+
+@wp.func
+def zero3(like: lane):
+    return lane3()
+
+
+@wp.func
+def dot3(a: wp.vec3, b: wp.vec3):
+    return wp.dot(a, b)
+
+
+@wp.func
+def dot3(a: lane3, b: lane3):
+    return wp.cw_mul(a[0], b[0]) + wp.cw_mul(a[1], b[1]) + wp.cw_mul(a[2], b[2])
+
+
+@wp.func
+def dot3(a: wp.vec3, b: lane3):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@wp.func
+def cross3(a: wp.vec3, b: wp.vec3):
+    return wp.cross(a, b)
+
+
+@wp.func
+def cross3(a: lane3, b: lane3):
+    return mk3(wp.cw_mul(a[1], b[2]) - wp.cw_mul(a[2], b[1]), wp.cw_mul(a[2], b[0]) - wp.cw_mul(a[0], b[2]),
+               wp.cw_mul(a[0], b[1]) - wp.cw_mul(a[1], b[0]))
+
+
+@wp.func
+def smul3(s: float, v: wp.vec3):
+    """Per-world scalar times per-world vector."""
+    return v * s
+
+
+@wp.func
+def smul3(s: lane, v: lane3):
+    return mk3(wp.cw_mul(s, v[0]), wp.cw_mul(s, v[1]), wp.cw_mul(s, v[2]))
+
+
+@wp.func
+def add3(a: wp.vec3, b: wp.vec3):
+    return a + b
+
+
+@wp.func
+def add3(a: lane3, b: wp.vec3):
+    """A per-world vector plus a shared one."""
+    return mk3(a[0] + lane(b[0]), a[1] + lane(b[1]), a[2] + lane(b[2]))
+
+
+# ---------------------------------------------------------------- quaternions (wp.quat | laneq)
+
+@wp.func
+def mkq(x: float, y: float, z: float, w: float):
+    return wp.quat(x, y, z, w)
+
+
+@wp.func
+def mkq(x: lane, y: lane, z: lane, w: lane):
+    r = laneq()
+    r[0] = x
+    r[1] = y
+    r[2] = z
+    r[3] = w
+    return r
+
+
+@wp.func
+def bcq(q: wp.quat, like: float):
+    return q
+
+
+@wp.func
+def bcq(q: wp.quat, like: lane):
+    return mkq(lane(q[0]), lane(q[1]), lane(q[2]), lane(q[3]))
+
+
+@wp.func
+def qmul(a: wp.quat, b: wp.quat):
+    return a * b
+
+
+@wp.func
+def qmul(a: laneq, b: laneq):
+    # Hamilton product, (x, y, z, w) storage.
+    ax = a[0]
+    ay = a[1]
+    az = a[2]
+    aw = a[3]
+    bx = b[0]
+    by = b[1]
+    bz = b[2]
+    bw = b[3]
+    return mkq(wp.cw_mul(aw, bx) + wp.cw_mul(ax, bw) + wp.cw_mul(ay, bz) - wp.cw_mul(az, by),
+               wp.cw_mul(aw, by) - wp.cw_mul(ax, bz) + wp.cw_mul(ay, bw) + wp.cw_mul(az, bx),
+               wp.cw_mul(aw, bz) + wp.cw_mul(ax, by) - wp.cw_mul(ay, bx) + wp.cw_mul(az, bw),
+               wp.cw_mul(aw, bw) - wp.cw_mul(ax, bx) - wp.cw_mul(ay, by) - wp.cw_mul(az, bz))
+
+
+@wp.func
+def qrot(q: wp.quat, v: wp.vec3):
+    return wp.quat_rotate(q, v)
+
+
+@wp.func
+def qrot(q: laneq, v: lane3):
+    # v' = v (2 w^2 - 1) + 2 w (u x v) + 2 u (u . v), u = (x, y, z): Warp's quat_rotate.
+    u = mk3(q[0], q[1], q[2])
+    w = q[3]
+    c = wp.cw_mul(w, w) * 2.0 - lane(1.0)
+    return smul3(c, v) + smul3(w * 2.0, cross3(u, v)) + smul3(dot3(u, v) * 2.0, u)
+
+
+@wp.func
+def qnormalize(q: wp.quat):
+    return wp.normalize(q)
+
+
+@wp.func
+def qnormalize(q: laneq):
+    n2 = wp.cw_mul(q[0], q[0]) + wp.cw_mul(q[1], q[1]) + wp.cw_mul(q[2], q[2]) + wp.cw_mul(q[3], q[3])
+    inv = lane()
+    for i in range(L):
+        n = wp.sqrt(n2[i])
+        inv[i] = wp.where(n > 0.0, 1.0 / n, 0.0)
+    return mkq(wp.cw_mul(q[0], inv), wp.cw_mul(q[1], inv), wp.cw_mul(q[2], inv), wp.cw_mul(q[3], inv))
+
+
+@wp.func
+def qaxis_angle(axis: wp.vec3, angle: float):
+    return wp.quat_from_axis_angle(axis, angle)
+
+
+@wp.func
+def qaxis_angle(axis: wp.vec3, angle: lane):
+    s = lane()
+    c = lane()
+    for i in range(L):
+        h = angle[i] * 0.5
+        s[i] = wp.sin(h)
+        c[i] = wp.cos(h)
+    n = wp.normalize(axis)
+    return mkq(s * n[0], s * n[1], s * n[2], c)
+
+
+@wp.func
+def qmat(q: wp.quat):
+    return wp.quat_to_matrix(q)
+
+
+@wp.func
+def qmat(q: laneq):
+    # Warp's quat_to_matrix: the columns are the rotated unit axes.
+    ex = qrot(q, bc3(wp.vec3(1.0, 0.0, 0.0), q[0]))
+    ey = qrot(q, bc3(wp.vec3(0.0, 1.0, 0.0), q[0]))
+    ez = qrot(q, bc3(wp.vec3(0.0, 0.0, 1.0), q[0]))
+    r = lane33()
+    for k in range(3):
+        r[3 * k + 0] = ex[k]
+        r[3 * k + 1] = ey[k]
+        r[3 * k + 2] = ez[k]
+    return r
+
+
+# ---------------------------------------------------------------- 3x3 matrices (wp.mat33 | lane33)
+
+@wp.func
+def bc33(m: wp.mat33, like: float):
+    return m
+
+
+@wp.func
+def bc33(m: wp.mat33, like: lane):
+    r = lane33()
+    for i in range(3):
+        for j in range(3):
+            r[3 * i + j] = lane(m[i, j])
+    return r
+
+
+@wp.func
+def mv33(m: wp.mat33, v: wp.vec3):
+    return m * v
+
+
+@wp.func
+def mv33(m: lane33, v: lane3):
+    return mk3(wp.cw_mul(m[0], v[0]) + wp.cw_mul(m[1], v[1]) + wp.cw_mul(m[2], v[2]),
+               wp.cw_mul(m[3], v[0]) + wp.cw_mul(m[4], v[1]) + wp.cw_mul(m[5], v[2]),
+               wp.cw_mul(m[6], v[0]) + wp.cw_mul(m[7], v[1]) + wp.cw_mul(m[8], v[2]))
+
+
+@wp.func
+def rot_inertia(r: wp.mat33, i: wp.mat33, mass: float, c: wp.vec3):
+    """R I R^T + m (|c|^2 1 - c c^T): a body's rotational inertia about a point c away from its COM."""
+    return r * i * wp.transpose(r) + mass * (wp.dot(c, c) * wp.identity(n=3, dtype=float) - wp.outer(c, c))
+
+
+@wp.func
+def rot_inertia(r: lane33, i: lane33, mass: lane, c: lane3):
+    ri = lane33()
+    for a in range(3):
+        for b in range(3):
+            ri[3 * a + b] = wp.cw_mul(r[3 * a], i[b]) + wp.cw_mul(r[3 * a + 1], i[3 + b]) + wp.cw_mul(r[3 * a + 2],
+                                                                                                    i[6 + b])
+    out = lane33()
+    cc = dot3(c, c)
+    for a in range(3):
+        for b in range(3):
+            v = wp.cw_mul(ri[3 * a], r[3 * b]) + wp.cw_mul(ri[3 * a + 1], r[3 * b + 1]) + wp.cw_mul(
+                ri[3 * a + 2], r[3 * b + 2]) - wp.cw_mul(mass, wp.cw_mul(c[a], c[b]))
+            if a == b:
+                v = v + wp.cw_mul(mass, cc)
+            out[3 * a + b] = v
+    return out
+
+
+# ---------------------------------------------------------------- transforms and spatial vectors
+
+@wp.func
+def xmake(p: wp.vec3, q: wp.quat):
+    return wp.transform(p, q)
+
+
+@wp.func
+def xmake(p: lane3, q: laneq):
+    r = lanex()
+    for k in range(3):
+        r[k] = p[k]
+    for k in range(4):
+        r[3 + k] = q[k]
+    return r
+
+
+@wp.func
+def xpos(x: wp.transform):
+    return wp.transform_get_translation(x)
+
+
+@wp.func
+def xpos(x: lanex):
+    return mk3(x[0], x[1], x[2])
+
+
+@wp.func
+def xrot(x: wp.transform):
+    return wp.transform_get_rotation(x)
+
+
+@wp.func
+def xrot(x: lanex):
+    return mkq(x[3], x[4], x[5], x[6])
+
+
+@wp.func
+def xpoint(x: wp.transform, p: wp.vec3):
+    return wp.transform_point(x, p)
+
+
+@wp.func
+def xpoint(x: lanex, p: wp.vec3):
+    return qrot(xrot(x), bc3(p, x[0])) + xpos(x)
+
+
+@wp.func
+def xpoint(x: lanex, p: lane3):
+    return qrot(xrot(x), p) + xpos(x)
+
+
+@wp.func
+def svmake(top: wp.vec3, bottom: wp.vec3):
+    return wp.spatial_vector(top, bottom)
+
+
+@wp.func
+def svmake(top: lane3, bottom: lane3):
+    r = lane6()
+    for k in range(3):
+        r[k] = top[k]
+        r[3 + k] = bottom[k]
+    return r
+
+
+@wp.func
+def svtop(x: wp.spatial_vector):
+    return wp.spatial_top(x)
+
+
+@wp.func
+def svtop(x: lane6):
+    return mk3(x[0], x[1], x[2])
+
+
+@wp.func
+def svbottom(x: wp.spatial_vector):
+    return wp.spatial_bottom(x)
+
+
+@wp.func
+def svbottom(x: lane6):
+    return mk3(x[3], x[4], x[5])
