@@ -26,10 +26,11 @@ def spring_rows():
 def test_rows_carry_the_contract(spring_rows):
     # The keys warpphys bench renders (issue 12, item 4).
     for r in spring_rows:
-        for key in ("case", "solver", "parameter", "value", "stable", "criterion"):
+        for key in ("case", "solver", "engine", "parameter", "value", "stable", "criterion"):
             assert key in r, (key, r)
         assert isinstance(r["stable"], bool) and isinstance(r["criterion"], str) and r["criterion"]
     assert {r["solver"] for r in spring_rows} == {"reduced", "reduced-explicit"}
+    assert {r["engine"] for r in spring_rows} == {"warpphys"}
 
 
 def test_explicit_stiff_spring_unstable_implicit_stable(spring_rows):

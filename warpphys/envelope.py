@@ -905,6 +905,7 @@ def run_case(case: Case, variant: Variant, quick: bool) -> list:
             "parameter": case.parameter,
             "criterion": case.criterion,
             "sweep": case.sweep.value,
+            "engine": "mujoco" if variant.solver is None else "warpphys",
         }
         row.update(m)
         row["stable"] = bool(row["stable"])
@@ -926,8 +927,9 @@ def run_envelope(quick: bool = False, progress: Callable | None = None, cases=No
         variants: solver labels to run (default: each case's own list).
 
     Returns:
-        One dict per value tried: ``case``, ``solver``, ``parameter`` (what is swept, with its
-        unit), ``value``, ``stable`` (bool), ``criterion`` (the stated numeric rule), ``sweep``
+        One dict per value tried: ``case``, ``solver``, ``engine`` ("warpphys", or "mujoco" for
+        the MuJoCo baseline), ``parameter`` (what is swept, with its unit), ``value``, ``stable``
+        (bool), ``criterion`` (the stated numeric rule), ``sweep``
         ("models": stopped at the first failure; "worlds": all values at once), ``nonfinite``
         (flagged by the step), the case's measured numbers (``penetration_m``, ``drift_m``,
         ``energy_gain``, ``energy_growth``, ``momentum_change``, ``axis_error_rad``, ...),
