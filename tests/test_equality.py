@@ -337,6 +337,25 @@ def test_maximal_solvers_refuse_and_report_lists_equalities():
     assert entry.status == Status.HONOURED and entry.detail.startswith("weld")
 
 
+def test_cli_inspect_and_run(tmp_path, capsys):
+    """`warpphys inspect` names the equalities and their rows and lists each in the report;
+    `warpphys run` steps the model on the reduced solver (the auto choice) with the rows counted
+    in the --json `rows` (6 weld rows, no other joint-space rows, no contacts)."""
+    import json
+
+    from warpphys import cli
+
+    path = tmp_path / "weld.xml"
+    path.write_text(WELD)
+    assert cli.main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "equality constraints: glue (weld): 6 soft rows" in out
+    assert "honoured  equality 'glue' equality: weld: body 'box' to body 'arm'; 6 rows" in out
+    assert cli.main(["run", str(path), "--worlds", "2", "--steps", "20", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["solver"] == "reduced" and info["rows"] == 6
+
+
 # --------------------------------------------------------------------------------------------
 # (d) dm_control
 # --------------------------------------------------------------------------------------------

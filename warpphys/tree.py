@@ -104,6 +104,11 @@ class Tree:
         return int(self.tendon_limit.shape[0] + self.tendon_friction.shape[0])
 
     @property
+    def eq_count(self) -> int:
+        """Equality constraints the reduced solver steps (active or not; 0 when disabled)."""
+        return 0 if self.equality is None else len(self.equality.names)
+
+    @property
     def equality_rows(self) -> int:
         """Equality-constraint rows (connect 3, weld 6, joint and tendon 1 each)."""
         return 0 if self.equality is None else int(self.equality.row_count)
