@@ -301,17 +301,11 @@ def inspect(args) -> str:
             lines.append("  equality constraints: " + ", ".join(
                 f"{n} ({t.name.lower()})" for n, t in zip(eqs.names, eqs.types))
                 + f": {tree.equality_rows} soft rows (MuJoCo's solref / solimp) in the Gauss-Seidel sweep")
-        rk = reduced_kernel(model, resolve_broad_phase(model, BroadPhase.AUTO))
+        rk = make_reduced_kernel(f.contact_types, int(resolve_broad_phase(model, BroadPhase.AUTO)),
+                                 f.has_plane_pairs, f.has_bounded_pairs, tree.limit_rows > 0,
+                                 tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping,
+                                 tree.nt > 0, tree.tendon_rows > 0, tree.has_implicit_damping)
         lines.append("  stages (reduced): " + " -> ".join(rk.stages))
-        blockers = lane_blockers(model, tree)
-        if blockers:
-            lines.append("  lanes: 1 world per thread (" + "; ".join(blockers) + ")")
-        else:
-            lk = make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
-                                          tree.implicit_actuator_damping, tree.has_implicit_damping)
-            lines.append(f"  lanes: {LANES} worlds per CPU thread in SIMD lanes (kernels/reduced_lanes.py;"
-                         " SolverConfig.lanes=1 for one world per thread)")
-            lines.append("  stages (reduced, lanes): " + " -> ".join(lk.stages))
     if report is not None:
         lines.extend(report.lines())
     return "\n".join(lines)
