@@ -203,3 +203,37 @@ def test_nonfinite_world_is_named_and_others_run_unchanged(solver_type, value):
     # The flag is sticky until the world is reset.
     solver.reset([BAD])
     assert solver.nonfinite_worlds().tolist() == []
+
+
+def test_mujoco_baseline_rows_are_mujoco():
+    # The MUJOCO variant (MjRun) reads MuJoCo's state through warpphys.oracle into a float32
+    # State: its spring rows must be MuJoCo's own Euler run (computed directly here in float64),
+    # to float32 rounding of the state (1e-5 relative on an energy ratio).
+    rows = {r["value"]: r for r in E.run_envelope(True, cases=["spring"], variants=["mujoco"])}
+    assert {r["engine"] for r in rows.values()} == {"mujoco"}
+    for k in (2500.0, 36100.0):
+        m = mujoco.MjModel.from_xml_string(E._spring_xml(False))
+        m.jnt_stiffness[0] = k
+        d = mujoco.MjData(m)
+        e = [0.5 * k * E.SPRING_X0**2]
+        for _ in range(200):
+            mujoco.mj_step(m, d)
+            e.append(0.5 * d.qvel[0] ** 2 + 0.5 * k * (d.qpos[0] - E.SPRING_X0) ** 2)
+        e = np.array(e)
+        growth = e[-(len(e) // 4) :].max() / e[: len(e) // 4].max()
+        assert rows[k]["stable"] and abs(rows[k]["energy_growth"] / growth - 1.0) < 1e-5, (k, rows[k], growth)
+    assert rows[44100.0]["nonfinite"] and not rows[44100.0]["stable"]  # MuJoCo's bad-qacc reset counts
+
+
+def test_depth_measurement_against_mujoco():
+    # A 1 kg box resting on the floor for 1 s: the reduced solver's contact follows MuJoCo's soft
+    # normal law, so the depth read from the solver's contact buffer (Run.depth) equals the one
+    # read from MuJoCo's contact dist (MjRun.depth): 1.08e-4 m; float32 solve against float64,
+    # 1e-3 relative.
+    xml = E._mjcf("rest", E._FLOOR + E._box("b", (0, 0, 0.1), 0.1, 1.0))
+    depth = {}
+    for v in (E.REDUCED, E.MUJOCO):
+        run = E.make_run(E._load(xml), v)
+        depth[v.label] = run.steps(0.002, 500, 50, lambda r: r.depth()[0])[-1]
+    assert 5e-5 < depth["mujoco"] < 2e-4, depth
+    assert abs(depth["reduced"] / depth["mujoco"] - 1.0) < 1e-3, depth

@@ -274,8 +274,18 @@ class MjRun:
         self._sync()
 
     def _sync(self) -> None:
+        import mujoco
+
         from .oracle import mj_body_q, mj_body_qd
 
+        for m, d in zip(self.mjmodels, self.data):
+            # mj_step leaves xpos / cvel at the step's start (its forward pass runs before the
+            # integration): recompute them at the new qpos / qvel, as the warpphys solvers report
+            # the state at the end of the step. Collision and the solve are left alone, so
+            # d.contact stays the last step's (the start-of-step contacts, as Run.depth reads).
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
         self.state.body_q.assign(
             np.stack([mj_body_q(m, d) for m, d in zip(self.mjmodels, self.data)]).astype(np.float32)
         )
