@@ -1045,3 +1045,82 @@ def test_cli_runs_usd_articulations_in_reduced_coordinates(tmp_path, capsys):
     assert main(["run", path, "--solver", "pgs", "--steps", "1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "D6 joint" in err[0] and "--solver reduced" in err[0], err
+
+
+@pytest.mark.parametrize("flipped", [False, True], ids=["world_body0", "link_body0"])
+def test_compiled_d6_joints_reproduce_the_usd_joint_transform(tmp_path, flipped):
+    """The MuJoCo joints a D6 compiles to move the link exactly as UsdPhysics defines the joint:
+    frame1 = frame0 Trans(t) R_a1(q1) R_a2(q2), t along frame0's open axes, the rotations in the
+    authored LimitAPI order (here rotZ then rotX; transY and rotY locked), with turned and offset
+    joint frames on both sides. For random coordinates u (USD's), qpos = u (or -u when the link is
+    body0 and the joint is inverted); after mj_kinematics, frame0^-1 frame1 equals the transform
+    of u within 1e-9 (double rounding)."""
+    import mujoco
+
+    st, path = _stage(tmp_path)
+    _body(st, "/link", (0.2, 0.1, 0.8))
+    _collider(UsdGeom.Sphere, st, "/link/c", radius=0.1)
+    Rw, tw = _axis_rot(2, 0.4) @ _axis_rot(0, 0.2), np.array([0.3, -0.2, 1.0])
+    Rl, tl = _axis_rot(1, 0.3), np.array([0.1, 0.05, -0.2])
+    j = UsdPhysics.Joint.Define(st, "/j")
+    wk, lk = (1, 0) if flipped else (0, 1)
+    getattr(j, f"CreateBody{lk}Rel")().SetTargets(["/link"])
+    getattr(j, f"CreateLocalPos{wk}Attr")(Gf.Vec3f(*tw.tolist()))
+    getattr(j, f"CreateLocalRot{wk}Attr")(_quatf(Rw))
+    getattr(j, f"CreateLocalPos{lk}Attr")(Gf.Vec3f(*tl.tolist()))
+    getattr(j, f"CreateLocalRot{lk}Attr")(_quatf(Rl))
+    for ax, lo, hi in (("transY", 1, -1), ("rotY", 1, -1), ("transZ", -0.5, 0.5), ("rotZ", -90, 90),
+                       ("rotX", -90, 90)):
+        lim = UsdPhysics.LimitAPI.Apply(j.GetPrim(), ax)
+        lim.CreateLowAttr(float(lo))
+        lim.CreateHighAttr(float(hi))
+    st.Save()
+    m, imp = compile_usd(path)
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, k) for k in range(m.njnt)]
+    order = ["/j:transX", "/j:transZ", "/j:rotZ", "/j:rotX"]
+    assert names == (order[::-1] if flipped else order)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    # Frames as float32 USD attributes hold them: compare against what the stage stores.
+    Rw, Rl = (_quat_to_m(j.GetPrim().GetAttribute(f"physics:localRot{k}").Get()) for k in (wk, lk))
+    tw, tl = (np.array(j.GetPrim().GetAttribute(f"physics:localPos{k}").Get(), np.float64) for k in (wk, lk))
+    for _ in range(5):
+        u = dict(zip(order, rng.uniform(-0.8, 0.8, 4)))
+        for n, v in u.items():
+            d.qpos[m.jnt_qposadr[names.index(n)]] = -v if flipped else v
+        mujoco.mj_kinematics(m, d)
+        Rb, tb = d.xmat[1].reshape(3, 3), d.xpos[1]
+        fw, fl = (Rw, tw), (Rb @ Rl, Rb @ tl + tb)
+        (R0, t0), (R1, t1) = (fl, fw) if flipped else (fw, fl)
+        RJ, tJ = R0.T @ R1, R0.T @ (t1 - t0)
+        np.testing.assert_allclose(tJ, [u["/j:transX"], 0.0, u["/j:transZ"]], atol=1e-9)
+        np.testing.assert_allclose(RJ, _axis_rot(2, u["/j:rotZ"]) @ _axis_rot(0, u["/j:rotX"]), atol=1e-9)
+
+
+def _quat_to_m(q):
+    im = q.GetImaginary()
+    from warpphys.usd import _quat_to_matrix
+
+    return _quat_to_matrix([im[0], im[1], im[2], q.GetReal()])
+
+
+@pytest.mark.skipif(not _newton_assets(), reason="newton package (its example assets) not installed")
+@pytest.mark.parametrize("path", _newton_assets(), ids=os.path.basename)
+def test_newton_example_assets_load_reduced_or_fail_clearly(path):
+    """Each of Newton's assets loads in reduced coordinates too (MuJoCo compiles its tree), or
+    fails with one SceneError line naming the file; a loaded one has one tree body per rigid body
+    and the tree's coordinate count is 7 per floating base plus one per hinge or slide plus 4 per
+    ball (MuJoCo's qpos layout)."""
+    try:
+        model, report = load_usd(path, coordinates=Coordinates.REDUCED)
+    except wpp.SceneError as e:
+        assert path in str(e) and "\n" not in str(e)
+        return
+    stage = Usd.Stage.Open(path)
+    pred = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    rigid = sorted(str(q.GetPath()) for q in Usd.PrimRange(stage.GetPseudoRoot(), pred)
+                   if q.HasAPI(UsdPhysics.RigidBodyAPI))
+    assert sorted(model.body_names) == rigid
+    m, _ = compile_usd(path)
+    sizes = {0: 7, 1: 4, 2: 1, 3: 1}
+    assert model.tree.nq == sum(sizes[int(t)] for t in m.jnt_type) and m.nbody - 1 == len(rigid)
