@@ -269,29 +269,36 @@ def test_envelope_missing_is_skipped_with_a_line(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().out.startswith("envelope: skipped (warpphys.envelope is not there yet")
 
 
-def test_envelope_rows_are_recorded(tmp_path, monkeypatch):
+def test_envelope_rows_are_recorded_and_summarized(tmp_path, monkeypatch):
+    """Rows of warpphys.envelope.run_envelope go to results.jsonl as they are; the report gives
+    per case and solver the last stable value before the first failing one (10, 100 pass, 1000
+    fails: 100 and 1000; a pass after the failure does not move the envelope)."""
     import types
 
     from warpphys import bench_suite as B
 
     calls = []
 
+    def row(solver, value, stable):
+        return {"case": "mass ratio", "solver": solver, "parameter": "ratio", "value": value, "stable": stable,
+                "criterion": "no NaN"}
+
     def fake(quick, progress=None):
         calls.append(quick)
         progress(1, 2, "case")
-        return [{"case": "mass ratio", "solver": "pgs", "parameter": "ratio", "value": 1000, "stable": True,
-                 "criterion": "no NaN"}]
+        return [row("pgs", 10, True), row("pgs", 100, True), row("pgs", 1000, False), row("pgs", 10000, True),
+                row("jacobi", 10, False)]
 
     monkeypatch.setitem(sys.modules, "warpphys.envelope", types.SimpleNamespace(run_envelope=fake))
     rec = B.Recorder(str(tmp_path), False, {})
     B.run_envelope(rec, True, lambda s: None)
     assert calls == [True]
     rows = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
-    assert rows == [{"suite": "envelope", "engine": "warpphys", "case": "mass ratio", "solver": "pgs",
-                     "parameter": "ratio", "value": 1000, "stable": True, "criterion": "no NaN"}]
+    assert rows[2] == {"suite": "envelope", "engine": "warpphys", **row("pgs", 1000, False)} and len(rows) == 5
     md = B.markdown_report(rec.rows, {"command": "c", "date": "d", "machine": "m", "device": "cpu",
                                       "device_name": "x", "load_start": 0.0})
-    assert "| mass ratio | pgs | ratio | 1000 | yes | no NaN |" in md
+    assert "| mass ratio | ratio | no NaN | pgs | 100 | 1000 |" in md
+    assert "| mass ratio | ratio | no NaN | jacobi | - | 10 |" in md
 
 
 # -- stage probe ------------------------------------------------------------------------------

@@ -79,7 +79,8 @@ EXTERNAL_SCENES = {"ant": ("gymnasium", ("envs", "mujoco", "assets", "ant.xml"))
 SIZES = {
     Preset.QUICK: {
         "throughput_scenes": ["chain5", "box_pile"], "worlds": [64, 1024], "steps": 100, "repeat": 1,
-        "trade": {"chain5": {"iterations": [2, 4, 16], "dts": [1 / 60, 1 / 500, 1 / 2000], "substeps": [1]},
+        "trade": {"chain5": {"iterations": [2, 4, 16], "dts": [1 / 60, 1 / 120, 1 / 250, 1 / 500, 1 / 2000],
+                             "substeps": [1]},
                   "box_stack10": {"iterations": [4, 16], "dts": [1 / 60, 1 / 500], "substeps": [1],
                                   "solvers": ["pgs", "colored-gs"]}},
         "trade_worlds": 256, "stage_scenes": ["chain5", "box_pile"], "stage_worlds": 256,
@@ -100,6 +101,10 @@ SIZES = {
 # The --budget sweep (one scene): every solver, iterations 1-16, dt 1/60-1/2000, 1 and 2 substeps.
 BUDGET_GRID = {"iterations": [1, 2, 4, 8, 16], "dts": [1 / 60, 1 / 120, 1 / 250, 1 / 500, 1 / 1000, 1 / 2000],
                "substeps": [1, 2]}
+# "At MuJoCo's own accuracy": an error at most MuJoCo's times (1 + this). The reduced solver steps
+# MuJoCo's Euler in float32: on chain5 its error is 2.06260e-2 m against MuJoCo's 2.06247e-2 m
+# (6e-5 relative, float32 rounding), which is the same accuracy.
+MUJOCO_ACCURACY_RTOL = 1e-3
 # Timed stepping per measured rate [s]: calls are repeated until this much has passed and the
 # fastest call is kept (noise on a shared machine only ever slows a call down).
 MIN_TIME_S = 0.2
@@ -142,12 +147,13 @@ def total_memory_bytes() -> int:
 def scenes_dir() -> str:
     """The shipped scenes: package data ``warpphys.scenes`` in an install, ``scenes/`` in the repo."""
     try:
-        from importlib.resources import files
+        import importlib
 
-        path = str(files("warpphys.scenes"))
-        if os.path.isfile(os.path.join(path, "chain5.xml")):
-            return path
-    except (ModuleNotFoundError, TypeError):
+        # A namespace package (data only): its __path__ names the folder.
+        for path in importlib.import_module("warpphys.scenes").__path__:
+            if os.path.isfile(os.path.join(path, "chain5.xml")):
+                return path
+    except ModuleNotFoundError:
         pass
     return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scenes")
 
@@ -251,11 +257,18 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
     return out
 
 
-def mujoco_memory(m) -> int:
+def mujoco_memory(m, steps: int = 20) -> int:
+    """Peak bytes one MjData uses: its buffer plus the arena and stack high-water marks after
+    ``steps`` steps from the initial state (MuJoCo allocates a fixed arena, 13 MB by default,
+    of which a small model uses a fraction)."""
     import mujoco
 
     d = mujoco.MjData(m)
-    return int(d.nbuffer + d.narena)
+    if m.nkey:
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return int(d.nbuffer + d.maxuse_arena + d.maxuse_stack)
 
 
 def time_mujoco_loop(path: str, worlds: int, steps: int) -> dict:
@@ -317,7 +330,7 @@ def time_newton(path: str, worlds: int, steps: int, solver_name: str, device: st
     solver = getattr(newton.solvers, solver_name)(model)
     s0, s1 = model.state(), model.state()
     control = model.control()
-    dt = 0.002
+    dt = _scene_dt(path)
     contacts = model.collide(s0)
     t1 = time.perf_counter()
     solver.step(s0, s1, control, contacts, dt)
@@ -383,6 +396,8 @@ class Recorder:
     def __init__(self, out_dir: str | None, resume: bool, common: dict):
         self.rows: list = []
         self.common = common
+        # Fields added to every warpphys row of a (scene, solver): the first-step figures.
+        self.common_by: dict = {}
         self.path = None
         self._done: dict = {}
         if out_dir is not None:
@@ -402,7 +417,8 @@ class Recorder:
         return self._done.get(row_key(key))
 
     def add(self, row: dict) -> dict:
-        row = {**self.common, **row}
+        extra = self.common_by.get((row.get("scene"), row.get("solver")), {}) if row.get("engine") == "warpphys" else {}
+        row = {**self.common, **extra, **row}
         self.rows.append(row)
         self._done[row_key(row)] = row
         if self.path is not None:
@@ -479,7 +495,7 @@ def run_throughput(rec: Recorder, scenes: list, worlds: list, steps: int, repeat
                          "ratio_to_rollout": ratio})
             if newton:
                 for ns in ("SolverXPBD", "SolverFeatherstone"):
-                    key = dict(base, engine="newton", solver=ns, iterations=None, dt=0.002)
+                    key = dict(base, engine="newton", solver=ns, iterations=None, dt=roll["dt"])
                     if rec.have(**key) is not None:
                         continue
                     try:
@@ -587,8 +603,8 @@ def run_envelope(rec: Recorder, quick: bool, log) -> None:
         rec.add({"suite": "envelope", "engine": "warpphys", **r})
 
 
-def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: int = 200, steps: int = 20,
-                repeat: int = 3) -> dict:
+def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: int = 200, steps: int = 40,
+                repeat: int = 5) -> dict:
     """Per-stage time of a maximal step [s per world-step] on ``path``: the real solver first steps
     ``warm_steps`` (contacts present), then the stage probe is launched from that state with each
     prefix of the stage list for ``steps`` steps, the best of ``repeat`` interleaved rounds; a
@@ -744,7 +760,7 @@ def _fmt_rate(v) -> str:
 
 
 def _fmt_err(v) -> str:
-    if v is None:
+    if v is None or v != v:
         return "-"
     return "diverged" if not np.isfinite(v) else f"{v:.2e}"
 
@@ -758,7 +774,7 @@ def mujoco_accuracy_pick(rows: list) -> dict | None:
     ours = [r for r in rows if r.get("engine") == "warpphys"]
     if not mj or not np.isfinite(mj[0].get("error_m", math.nan)):
         return None
-    best = T.fastest_within(ours, mj[0]["error_m"])
+    best = T.fastest_within(ours, mj[0]["error_m"] * (1.0 + MUJOCO_ACCURACY_RTOL))
     if best is None:
         return {"mujoco": mj[0], "pick": None}
     return {"mujoco": mj[0], "pick": best, "ratio": best["sim_s_per_s"] / mj[0]["sim_s_per_s"]}
@@ -782,6 +798,23 @@ def headline(rows: list) -> list:
         out.append((scene, n, b["solver"], b["world_steps_per_s"], roll["world_steps_per_s"],
                     b["world_steps_per_s"] / roll["world_steps_per_s"]))
     return out
+
+
+def envelope_summary(rows: list) -> list:
+    """Per (case, solver), in the sweep's order: ``last_stable`` (the last value whose row is
+    stable before the first unstable one) and ``first_failing`` ('-' where none)."""
+    out: dict = {}
+    for r in rows:
+        key = (r.get("case"), r.get("solver"))
+        e = out.setdefault(key, {"case": key[0], "solver": key[1], "parameter": r.get("parameter"),
+                                 "criterion": r.get("criterion"), "last_stable": "-", "first_failing": "-"})
+        if e["first_failing"] != "-":
+            continue
+        if r.get("stable"):
+            e["last_stable"] = r.get("value")
+        else:
+            e["first_failing"] = r.get("value")
+    return list(out.values())
 
 
 def markdown_report(rows: list, meta: dict) -> str:
@@ -862,11 +895,12 @@ def markdown_report(rows: list, meta: dict) -> str:
         L.append("")
     ev = [r for r in rows if r.get("suite") == "envelope"]
     if ev:
-        L += ["## Stability envelope", "", "| case | solver | parameter | value | stable | criterion |",
-              "|---|---|---|---|---|---|"]
-        for r in ev:
-            L.append(f"| {r.get('case')} | {r.get('solver')} | {r.get('parameter')} | {r.get('value')} |"
-                     f" {'yes' if r.get('stable') else 'no'} | {r.get('criterion')} |")
+        L += ["## Stability envelope (warpphys.envelope)", "",
+              "Per case and solver: the last value that passed the criterion and the first that failed"
+              " (- : none in the sweep).", "",
+              "| case | parameter | criterion | solver | last stable | first failing |", "|---|---|---|---|---|---|"]
+        for row in envelope_summary(ev):
+            L.append("| {case} | {parameter} | {criterion} | {solver} | {last_stable} | {first_failing} |".format(**row))
         L.append("")
     elif meta.get("envelope_skipped"):
         L += ["## Stability envelope", "", meta["envelope_skipped"], ""]
@@ -993,7 +1027,9 @@ def budget_query(scene: str, budget: float, worlds: int = 256, device: str = "cp
     for r in front:
         log(f"| {r['solver']} | {r['iterations']} | {r['dt']:.4g} | {r['substeps']} | {r['error_m']:.3e} |"
             f" {r['sim_s_per_s']:,.0f} | {r['world_steps_per_s']:,.0f} |")
-    scene_arg = path if scene not in SCENE_FILES else os.path.relpath(path) if os.path.isabs(path) else path
+    # The scene as the user can type it from here: relative when it lies under the current folder.
+    rel = os.path.relpath(os.path.abspath(path))
+    scene_arg = path if rel.startswith("..") else rel
     cmd = (f"warpphys run {scene_arg} --solver {pick['solver']} --iterations {pick['iterations']} --dt {pick['dt']!r}"
            f" --substeps {pick['substeps']} --steps {pick['steps']} --worlds 1 --out traj.npz")
     return {"scene": scene_label(scene), "budget_m": budget, "solver": pick["solver"], "iterations": pick["iterations"],
@@ -1036,6 +1072,14 @@ def run_bench(args) -> int:
     rec = Recorder(out_dir, args.resume, common)
     scenes = [args.scene] if args.scene else None
     worlds = args.worlds or sizes["worlds"]
+    if Part.FIRST_STEP in parts:
+        # First, so that the throughput rows of the same (scene, solver) carry its figures.
+        pairs = list(sizes["first_step"]) if not scenes else [(scenes[0], "pgs")]
+        run_first_step(rec, pairs, device, log)
+        for r in rec.rows:
+            if r.get("suite") == "first_step" and "cold_s" in r:
+                rec.common_by[(r["scene"], r["solver"])] = {"first_step_cold_s": r["cold_s"],
+                                                            "first_step_warm_s": r["warm_s"]}
     if Part.THROUGHPUT in parts:
         run_throughput(rec, scenes or sizes["throughput_scenes"], worlds, sizes["steps"], sizes["repeat"], device,
                        sizes["newton"] and importlib.util.find_spec("newton") is not None, log)
@@ -1060,9 +1104,6 @@ def run_bench(args) -> int:
             log("stages: timed on the CPU thread split only; skipped on --device cuda")
         else:
             run_stages(rec, scenes or sizes["stage_scenes"], sizes["stage_worlds"], device, log)
-    if Part.FIRST_STEP in parts:
-        pairs = [(s, v) for s, v in sizes["first_step"]] if not scenes else [(scenes[0], "pgs")]
-        run_first_step(rec, pairs, device, log)
     meta["load_end"] = os.getloadavg()[0]
     meta["wall_s"] = time.perf_counter() - t0
     made = [] if args.no_plots else plots(rec.rows, out_dir)

@@ -332,22 +332,33 @@ def measure(scene: Scene, setting: Setting, seconds: float = 1.0, conservation_s
 
 
 def mujoco_euler_error(scene: Scene, seconds: float = 1.0) -> dict:
-    """MuJoCo's own integrator at the scene's own dt against the same reference: the accuracy
-    row of the baseline (contact-free scenes only; ``error_m`` nan otherwise)."""
+    """MuJoCo's own integrator at the scene's own dt, measured as ``measure`` measures warpphys:
+    the accuracy row of the baseline. Contact-free: the position error against the same
+    reference; contacts: the deepest penetration over the last half (MuJoCo's contact
+    ``dist`` < 0) and, for a box column, the rest-height error at the end."""
     import mujoco
 
-    if scene.kind["contacts"]:
-        return {"error_m": math.nan, "error_metric": None}
-    dt = float(scene.mjm.opt.timestep)
+    m = scene.mjm
+    dt = float(m.opt.timestep)
     steps = steps_for(seconds, dt)
-    d = mujoco_initial(scene.mjm)
+    d = mujoco_initial(m)
     xs = [d.xpos[1:].copy()]
-    for _ in range(steps):
-        mujoco.mj_step(scene.mjm, d)
-        mujoco.mj_kinematics(scene.mjm, d)
+    pen = 0.0
+    for k in range(steps):
+        mujoco.mj_step(m, d)
+        mujoco.mj_kinematics(m, d)
         xs.append(d.xpos[1:].copy())
+        if 2 * k >= steps and d.ncon:
+            pen = max(pen, float(-d.contact.dist[:d.ncon].min()))
+    out = {"dt": dt, "steps": steps}
+    if scene.kind["contacts"]:
+        out["penetration_m"] = pen
+        if scene.kind["column"] is not None:
+            e = float(np.abs(xs[-1][:, 2] - scene.kind["column"]).max())
+            return {**out, "rest_height_error_m": e, "error_m": e, "error_metric": "rest_height_error_m"}
+        return {**out, "error_m": pen, "error_metric": "penetration_m"}
     e = max_position_error(np.stack(xs), scene.reference(dt, steps))
-    return {"error_m": e, "pos_error_m": e, "error_metric": "pos_error_m", "dt": dt, "steps": steps}
+    return {**out, "error_m": e, "pos_error_m": e, "error_metric": "pos_error_m"}
 
 
 def error_of_npz(npz_path: str, scene_path: str) -> float:
