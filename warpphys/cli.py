@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=_positive_float, default=None, help="time step [s] (the scene's)")
     r.add_argument("--solver", choices=["auto", "jacobi", "colored-gs", "pgs", "reduced"], default="auto",
                    help="auto: reduced for MJCF and USD articulations, pgs for free bodies (see README)")
+    r.add_argument("--lanes", default="auto", metavar="auto|1|L",
+                   help="reduced solver on the CPU: worlds per thread in SIMD lanes (auto: this CPU's"
+                        " width when the model can step in lanes, else 1)")
     r.add_argument("--substeps", type=_positive_int, default=1,
                    help="engine steps per step S, each of dt / K (1)")
     r.add_argument("--ctrl", type=_float_list, default=None, metavar="U1,U2,...",
@@ -283,7 +286,9 @@ def inspect(args) -> str:
             lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
     tree = model.tree
     if tree is not None:
-        from .kernels.reduced_step import make_reduced_kernel
+        from .kernels.lanes import LANES
+        from .kernels.reduced_lanes import make_reduced_lane_kernel
+        from .reduced import lane_blockers, reduced_kernel
 
         lines.append(f"reduced solver (joint space): nq {tree.nq}, nv {tree.nv}, {tree.nu} actuators,"
                      f" {tree.limit_rows} limit rows, {tree.friction_rows} friction-loss rows")
@@ -301,11 +306,17 @@ def inspect(args) -> str:
             lines.append("  equality constraints: " + ", ".join(
                 f"{n} ({t.name.lower()})" for n, t in zip(eqs.names, eqs.types))
                 + f": {tree.equality_rows} soft rows (MuJoCo's solref / solimp) in the Gauss-Seidel sweep")
-        rk = make_reduced_kernel(f.contact_types, int(resolve_broad_phase(model, BroadPhase.AUTO)),
-                                 f.has_plane_pairs, f.has_bounded_pairs, tree.limit_rows > 0,
-                                 tree.friction_rows > 0, tree.nu > 0, tree.implicit_actuator_damping,
-                                 tree.nt > 0, tree.tendon_rows > 0, tree.has_implicit_damping)
+        rk = reduced_kernel(model, resolve_broad_phase(model, BroadPhase.AUTO))
         lines.append("  stages (reduced): " + " -> ".join(rk.stages))
+        blockers = lane_blockers(model, tree)
+        if blockers:
+            lines.append("  lanes: 1 world per thread (" + "; ".join(blockers) + ")")
+        else:
+            lk = make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
+                                          tree.implicit_actuator_damping, tree.has_implicit_damping)
+            lines.append(f"  lanes: {LANES} worlds per CPU thread in SIMD lanes (kernels/reduced_lanes.py;"
+                         " SolverConfig.lanes=1 for one world per thread)")
+            lines.append("  stages (reduced, lanes): " + " -> ".join(lk.stages))
     if report is not None:
         lines.extend(report.lines())
     return "\n".join(lines)
@@ -337,6 +348,13 @@ def run(args) -> dict:
     if args.iterations is not None:
         cfg["iterations"] = args.iterations
     cfg["broad_phase"] = BroadPhase.from_cli(args.broad_phase)
+    if args.lanes != "auto":
+        try:
+            cfg["lanes"] = int(args.lanes)
+        except ValueError:
+            raise WarpphysError(f"--lanes {args.lanes!r}: expected auto or an integer (1, or this CPU's lane width)")
+        if cfg["lanes"] != 1 and solver_type is not SolverType.REDUCED:
+            raise WarpphysError(f"--lanes {args.lanes}: lanes apply to --solver reduced only (got {solver_type.cli_name})")
     cfg["contact_capacity"] = args.contact_capacity
     # The run's memory plan: the model is resident; the solver's scratch, the state, control and
     # the --out trajectory must fit before any of them is allocated (warpphys/memory.py).
@@ -420,6 +438,7 @@ def run(args) -> dict:
     summary = {
         "scene": scene_name, "worlds": model.world_count, "steps": args.steps, "dt": dt,
         "solver": solver_type.cli_name, "iterations": solver.config.iterations,
+        "lanes": int(getattr(solver, "lanes", 1)),
         "device": str(device), "bodies": model.body_count, "rows": solver.row_count,
         "steps_per_call": chunk, "substeps": sub, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),

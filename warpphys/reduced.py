@@ -35,9 +35,7 @@ class ReducedSolver(Solver):
         c = self.config
         self.broad_phase = resolve_broad_phase(model, c.broad_phase)
         nl, nf = tree.limit_rows, tree.friction_rows
-        self.kernel = make_reduced_kernel(f.contact_types, int(self.broad_phase), f.has_plane_pairs,
-                                          f.has_bounded_pairs, nl > 0, nf > 0, tree.nu > 0,
-                                          tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0, tree.has_implicit_damping)
+        self.kernel = reduced_kernel(model, self.broad_phase)
         has_contacts = len(f.contact_types) > 0
         C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
         Q = (model.pair_capacity if c.pair_capacity is None else int(c.pair_capacity)) if has_contacts else 0
@@ -209,6 +207,20 @@ class ReducedSolver(Solver):
         if ctrl is None:
             ctrl = self.__dict__["_zero_ctrl"] = self.model.control()
         return ctrl
+
+
+def reduced_kernel(model: Model, broad_phase):
+    """The scalar (one world per thread) reduced step kernel specialized to what ``model``
+    contains (kernels/reduced_step.py): contact pair types, broad phase, limits, friction loss,
+    actuators, tendons, damping, fluid forces, equality rows."""
+    tree, f = model.tree, model.features
+    fluid = getattr(model.arrays, "fluid_box", None)
+    eq = getattr(tree.arrays, "eq_type", None)
+    return make_reduced_kernel(f.contact_types, int(broad_phase), f.has_plane_pairs, f.has_bounded_pairs,
+                               tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
+                               tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0,
+                               tree.has_implicit_damping, has_fluid=fluid is not None and fluid.shape[0] > 0,
+                               has_equality=eq is not None and eq.shape[0] > 0)
 
 
 def lane_blockers(model: Model, tree) -> list[str]:

@@ -1,0 +1,223 @@
+"""SIMD world lanes (kernels/lanes.py, kernels/reduced_lanes.py): the reduced solver steps L
+worlds per CPU thread in vector lanes with the same physics functions as its one-world-per-
+thread kernel. A layout change, not new physics: these tests check that the lane kernel gives
+each world what the scalar kernel gives it (to float32 rounding), that a world's result does
+not depend on its lane, its group or the world count (bitwise), and that what lanes cannot run
+yet is refused or falls back in the open.
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpphys as wpp
+from warpphys.errors import SceneError
+from warpphys.kernels.lanes import LANES
+from warpphys.solver import Solver, SolverConfig
+from warpphys.types import SolverType
+
+# Every lane feature in one contact-free model: hinge chain, slide, ball and free joints, limits
+# (one starting past its bound), friction loss, damping, armature, a joint spring, position and
+# motor actuators (one force-clamped), gravity.
+LANE_XML = """
+<mujoco model="lane_features">
+  <option timestep="0.005"/>
+  <default><geom contype="0" conaffinity="0" density="800"/></default>
+  <worldbody>
+    <body name="a" pos="0 0 1">
+      <joint name="j0" type="hinge" axis="0 1 0" damping="0.05" armature="0.01" range="-1 1" limited="true"
+             frictionloss="0.02"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>
+      <body name="b" pos="0.3 0 0">
+        <joint name="j1" type="hinge" axis="0 0 1" stiffness="3" springref="0.2" range="-0.3 0.3" limited="true"/>
+        <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.025"/>
+        <body name="c" pos="0.25 0 0">
+          <joint name="s2" type="slide" axis="1 0 0" range="-0.05 0.1" limited="true" damping="1"/>
+          <geom type="box" size="0.04 0.03 0.02"/>
+          <body name="d" pos="0.05 0 0">
+            <joint name="ball" type="ball" damping="0.01"/>
+            <geom type="box" pos="0 0 -0.1" size="0.06 0.05 0.1"/>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="free" pos="1 0 2">
+      <freejoint/>
+      <geom type="box" size="0.1 0.05 0.03"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <position name="p0" joint="j0" kp="20" kv="0.5"/>
+    <motor name="m1" joint="j1" gear="2" ctrlrange="-1 1" forcerange="-0.5 0.5" ctrllimited="true" forcelimited="true"/>
+    <motor name="m2" joint="s2" gear="1"/>
+  </actuator>
+</mujoco>
+"""
+
+STEPS = 200
+
+
+def prepared(worlds, lanes, seed=0):
+    model, mjm = wpp.load_mjcf(LANE_XML, world_count=worlds, is_xml=True)
+    solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+    state, control = model.state(), model.control()
+    rng = np.random.default_rng(seed)
+    q = state.joint_q.numpy() + 0.05 * rng.standard_normal(state.joint_q.shape).astype(np.float32)
+    for j in range(mjm.njnt):
+        a = mjm.jnt_qposadr[j] + (3 if mjm.jnt_type[j] == 0 else 0)
+        if mjm.jnt_type[j] in (0, 1):
+            q[:, a:a + 4] /= np.linalg.norm(q[:, a:a + 4], axis=1, keepdims=True)
+    state.joint_q.assign(q)
+    state.joint_qd.assign((0.5 * rng.standard_normal(state.joint_qd.shape)).astype(np.float32))
+    control.ctrl.assign(rng.uniform(-1.5, 1.5, control.ctrl.shape).astype(np.float32))
+    return model, mjm, solver, state, control
+
+
+def run(worlds, lanes, steps=STEPS, seed=0):
+    model, mjm, solver, state, control = prepared(worlds, lanes, seed)
+    solver.step(state, state, control, mjm.opt.timestep, steps=steps)
+    solver.check()
+    return solver, state.joint_q.numpy(), state.joint_qd.numpy(), state.body_q.numpy()
+
+
+@pytest.fixture(scope="module")
+def lane_and_scalar():
+    """The same 37 worlds (two full lane groups of 16 and a padded one), lanes and scalar."""
+    return run(37, None), run(37, 1)
+
+
+def test_lane_kernel_is_used(lane_and_scalar):
+    (lane_solver, *_), (scalar_solver, *_) = lane_and_scalar
+    assert lane_solver.lanes == LANES and LANES in (8, 16)
+    assert scalar_solver.lanes == 1
+    assert lane_solver.lane_blockers == []
+
+
+def test_lanes_match_scalar_to_float32_rounding(lane_and_scalar):
+    """Lane and scalar kernels run the same functions; they differ only in how Warp's builtins
+    and the lane code round (a quaternion rotation, a normalization: a few ulp per operation),
+    and the difference then grows with the motion's sensitivity. Over 200 steps of 5 ms (limits
+    hit, a clamped actuator, friction loss, ball and free joints): joint_q and body_q within
+    2e-4 (~1600 ulp of the state's magnitude ~1; measured 3.3e-5), joint_qd within 2e-4 of
+    max |qd| (measured 1e-4 of 10.6 rad/s)."""
+    (_, ql, qdl, bl), (_, qs, qds, bs) = lane_and_scalar
+    assert np.isfinite(ql).all() and np.isfinite(qs).all()
+    assert np.abs(ql - qs).max() <= 2e-4, np.abs(ql - qs).max()
+    assert np.abs(bl - bs).max() <= 2e-4, np.abs(bl - bs).max()
+    assert np.abs(qdl - qds).max() <= 2e-4 * np.abs(qds).max(), np.abs(qdl - qds).max()
+
+
+def test_one_step_as_accurate_as_scalar_against_float64():
+    """One step from the same 37 states, against MuJoCo's float64 mj_step (Euler) of each: the
+    lane kernel's velocities are no further from it than the scalar kernel's (1.5x, plus 1e-6
+    rad/s). Both are float32; on this model the light capsule's spin axis (I_zz ~ 1e-5 kg m^2
+    at 40 rad/s) amplifies rounding to ~1e-3 rad/s in both, and where a limit is violated at the
+    start both differ from MuJoCo by the same soft-row discretization."""
+    import mujoco
+
+    from warpphys.tree import joint_q_to_qpos
+
+    model, mjm, solver, state, control = prepared(37, None)
+    q0, qd0, c0 = state.joint_q.numpy(), state.joint_qd.numpy(), control.ctrl.numpy()
+    (_, _, qdl, _), (_, _, qds, _) = run(37, None, steps=1), run(37, 1, steps=1)
+    err_l, err_s = [], []
+    d = mujoco.MjData(mjm)
+    for w in range(37):
+        mujoco.mj_resetData(mjm, d)
+        d.qpos[:] = joint_q_to_qpos(mjm, q0[w].astype(np.float64))
+        d.qvel[:] = qd0[w]
+        d.ctrl[:] = c0[w]
+        mujoco.mj_step(mjm, d)
+        err_l.append(np.abs(qdl[w] - d.qvel).max())
+        err_s.append(np.abs(qds[w] - d.qvel).max())
+    print(f"\none step vs float64: lanes {max(err_l):.3g}, scalar {max(err_s):.3g}")
+    assert max(err_l) <= 1.5 * max(err_s) + 1e-6, (max(err_l), max(err_s))
+
+
+def test_motion_is_not_trivial(lane_and_scalar):
+    """The comparison above is between moving, distinct worlds: the start moved by > 0.05 and
+    worlds differ from each other."""
+    model, mjm, solver, state, control = prepared(37, None)
+    q0 = state.joint_q.numpy()
+    (_, ql, _, _), _ = lane_and_scalar
+    assert np.abs(ql - q0).max() > 0.05
+    assert np.abs(ql[1] - ql[0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("worlds", [1, 15, 17, 64])
+def test_world_result_independent_of_lane_and_count(worlds):
+    """World k of a W-world lane run equals the same start run alone (W = 1: a padded group of
+    one real world) bitwise: lane position, group and padding never reach a world's result.
+    Worlds of run W hold the starts of run 37 (seed 0) cycled; compare the first world, the
+    last, and for W > 16 the first world of the last (padded) group."""
+    _, q37, qd37, b37 = run(37, None)
+    model, mjm, solver, state, control = prepared(37, None)
+    q0, qd0, c0 = state.joint_q.numpy(), state.joint_qd.numpy(), control.ctrl.numpy()
+    idx = np.arange(worlds) % 37
+    model, mjm = wpp.load_mjcf(LANE_XML, world_count=worlds, is_xml=True)
+    solver = Solver(model, SolverConfig(solver=SolverType.REDUCED))
+    state, control = model.state(), model.control()
+    state.joint_q.assign(q0[idx])
+    state.joint_qd.assign(qd0[idx])
+    control.ctrl.assign(c0[idx])
+    solver.step(state, state, control, mjm.opt.timestep, steps=STEPS)
+    q, qd, b = state.joint_q.numpy(), state.joint_qd.numpy(), state.body_q.numpy()
+    check = {0, worlds - 1} | ({(worlds - 1) // LANES * LANES} if worlds > LANES else set())
+    for w in check:
+        assert np.array_equal(q[w], q37[idx[w]]), (worlds, w)
+        assert np.array_equal(qd[w], qd37[idx[w]]), (worlds, w)
+        assert np.array_equal(b[w], b37[idx[w]]), (worlds, w)
+
+
+def test_per_world_parameters_changed_between_calls():
+    """Per-world parameters written after the solver was built (joint damping of world 3,
+    gravity of world 5) reach the lane kernel (it packs them every call) as they reach the
+    scalar one: lanes and scalar agree to the rounding bound above, and world 3 and 5 differ
+    from world 0 while having the same start."""
+    out = {}
+    for lanes in (None, 1):
+        model, mjm = wpp.load_mjcf(LANE_XML, world_count=8, is_xml=True)
+        solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+        state, control = model.state(), model.control()
+        solver.step(state, state, control, mjm.opt.timestep, steps=1)
+        damping = model.tree.arrays.dof_damping.numpy()
+        damping[3, :] = 5.0
+        model.tree.arrays.dof_damping.assign(damping)
+        gravity = model.arrays.gravity.numpy()
+        gravity[5] = (0.0, 3.0, -9.81)
+        model.arrays.gravity.assign(gravity)
+        solver.step(state, state, control, mjm.opt.timestep, steps=100)
+        out[lanes] = state.joint_q.numpy()
+    ql, qs = out[None], out[1]
+    assert np.abs(ql - qs).max() <= 2e-4
+    assert np.abs(ql[3] - ql[0]).max() > 1e-2 and np.abs(ql[5] - ql[0]).max() > 1e-2
+    assert np.array_equal(ql[1], ql[0])
+
+
+def test_nonfinite_world_flagged_alone():
+    """A NaN in world 6's state is flagged for world 6 only; the 15 other worlds of its lane
+    group step exactly as without it."""
+    base = run(16, None, steps=20)
+    model, mjm, solver, state, control = prepared(16, None)
+    q = state.joint_q.numpy()
+    q[6, 0] = np.nan
+    state.joint_q.assign(q)
+    solver.step(state, state, control, mjm.opt.timestep, steps=20)
+    assert list(solver.nonfinite_worlds()) == [6]
+    qn = state.joint_q.numpy()
+    others = [w for w in range(16) if w != 6]
+    assert np.array_equal(qn[others], base[1][others])
+
+
+def test_lane_requests_refused_clearly():
+    """lanes=L on a model lanes cannot run names why; an unsupported width names what is."""
+    xml = LANE_XML.replace('<default><geom contype="0" conaffinity="0" density="800"/></default>',
+                           '<default><geom density="800"/></default>').replace(
+        "<worldbody>", '<worldbody><geom name="floor" type="plane" size="5 5 0.1"/>')
+    model, _ = wpp.load_mjcf(xml, world_count=2, is_xml=True)
+    with pytest.raises(SceneError, match="contacts are not in lanes yet"):
+        Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=LANES))
+    auto = Solver(model, SolverConfig(solver=SolverType.REDUCED))
+    assert auto.lanes == 1 and any("contacts" in b for b in auto.lane_blockers)
+    with pytest.raises(ValueError, match="supported are None"):
+        Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=3))
