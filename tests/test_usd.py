@@ -177,8 +177,8 @@ def test_density_derived_mass_com_and_inertia_match_the_hand_formula(tmp_path):
 def test_capsule_and_hull_mass_properties():
     """Capsule r 0.05, half length 0.1 (exact: cylinder + hemispheres, MuJoCo's formula) against a
     dense hull of its surface points; a unit cube hull against V = 1, I = 1/6 (unit density)."""
-    from warpphys.usd import _unit_inertia
     from warpphys.types import ShapeType
+    from warpphys.usd import _unit_inertia
 
     vol, I = hull_mass_properties(
         np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float), "cube"
@@ -690,6 +690,7 @@ def test_newton_cartpole_swings_as_its_mjcf_twin_in_mujoco(tmp_path):
     within 1e-6 and the COM paths within the oracle tolerance of tests/test_oracle_mujoco.py,
     2 e_mj + 1e-4 m, e_mj being MuJoCo's own Euler error against its RK4 at dt / 10."""
     import mujoco
+
     from warpphys.diagnostics import body_com
     from warpphys.oracle import mj_body_q, mj_body_qd, perturbed_start, reference_model, write_state
 
@@ -885,9 +886,9 @@ def test_d6_universal_joint_swings_as_a_two_hinge_mjcf_twin_in_mujoco(tmp_path):
     np.testing.assert_allclose(m.body_mass, twin.body_mass, rtol=F32)
     np.testing.assert_allclose(m.key_qpos[0], twin.key_qpos[0], atol=1e-6)
 
-    model, report = load_usd(path, world_count=2, coordinates=Coordinates.REDUCED)
+    model, _ = load_usd(path, world_count=2, coordinates=Coordinates.REDUCED)
     assert model.tree.actuator_names == ["/joint:rotY"]
-    ours, bq = _reduced_run(model, 500)
+    ours, _ = _reduced_run(model, 500)
     d = mujoco.MjData(twin)
     mujoco.mj_resetDataKeyframe(twin, d, 0)
     ref = [d.qpos.copy()]
@@ -938,6 +939,7 @@ def test_newton_articulation_runs_reduced_as_mujoco_steps_its_compiled_model(nam
     ground, so they fall and nothing touches): qpos within 2e-5, float32 rounding over 200 steps
     (measured 1.0e-6 humanoid, 4.7e-7 ant; 20x margin)."""
     import mujoco
+
     from warpphys.tree import joint_q_to_qpos
 
     path = _newton_asset(name)
@@ -1075,7 +1077,7 @@ def test_compiled_d6_joints_reproduce_the_usd_joint_transform(tmp_path, flipped)
         lim.CreateLowAttr(float(lo))
         lim.CreateHighAttr(float(hi))
     st.Save()
-    m, imp = compile_usd(path)
+    m, _ = compile_usd(path)
     names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, k) for k in range(m.njnt)]
     order = ["/j:transX", "/j:transZ", "/j:rotZ", "/j:rotX"]
     assert names == (order[::-1] if flipped else order)
@@ -1112,7 +1114,7 @@ def test_newton_example_assets_load_reduced_or_fail_clearly(path):
     and the tree's coordinate count is 7 per floating base plus one per hinge or slide plus 4 per
     ball (MuJoCo's qpos layout)."""
     try:
-        model, report = load_usd(path, coordinates=Coordinates.REDUCED)
+        model, _ = load_usd(path, coordinates=Coordinates.REDUCED)
     except wpp.SceneError as e:
         assert path in str(e) and "\n" not in str(e)
         return

@@ -1514,10 +1514,10 @@ class Coordinates(enum.Enum):
 def has_articulation(path: str) -> bool:
     """Whether the stage has an enabled joint other than a fixed joint (what AUTO reads); False
     when usd-core cannot open it (the importer then raises its own one-line error)."""
-    _, _, _, Usd, _, UsdPhysics, _ = _pxr()
+    _, _, Tf, Usd, _, UsdPhysics, _ = _pxr()
     try:
         stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
-    except Exception:
+    except Tf.ErrorException:
         return False
     if stage is None:
         return False
@@ -1547,7 +1547,7 @@ def load_usd(path, world_count: int = 1, device=None, strict: bool = False,
         authored is ignored.
     """
     if not isinstance(coordinates, Coordinates):
-        raise ValueError(f"coordinates must be a warpphys.usd.Coordinates, got {coordinates!r}")
+        raise TypeError(f"coordinates must be a warpphys.usd.Coordinates, got {coordinates!r}")
     if coordinates == Coordinates.AUTO:
         coordinates = Coordinates.REDUCED if has_articulation(path) else Coordinates.MAXIMAL
     if coordinates == Coordinates.REDUCED:

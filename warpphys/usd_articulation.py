@@ -50,7 +50,7 @@ import numpy as np
 from .errors import SceneError
 from .report import Status
 from .types import JointType, ShapeType
-from .usd import _AXES, _D6_AXES, _DEG, _Importer, _apis, _matrix_to_quat, _quat_to_matrix
+from .usd import _AXES, _D6_AXES, _DEG, _apis, _Importer, _matrix_to_quat, _quat_to_matrix
 
 ONE_SIDED = 1e10  # [rad or m] the open side of a one-sided limit: never reached
 # Authored pose vs the joint: how far the authored relative pose of a joint's bodies may be off
@@ -524,7 +524,7 @@ def compile_usd(path: str):
     sp.add_key(name="usd_authored")
     try:
         m = sp.compile()
-    except Exception as e:  # mujoco raises ValueError with the compiler's message
+    except ValueError as e:  # MuJoCo's compiler errors: its message names the element
         raise SceneError(f"{path}: MuJoCo could not compile the articulation: {' '.join(str(e).split())}") from None
     qpos = m.qpos0.copy()
     for name, v in values.items():
