@@ -81,7 +81,27 @@ TENDON = """
   <equality><tendon name="tcouple" tendon1="t1" tendon2="t2" polycoef="0 0.7 0.2 0 0"/></equality>
 </mujoco>"""
 
-MODELS = {"connect": CONNECT, "weld": WELD, "joint": JOINT, "tendon": TENDON}
+# Site semantics (the sites' frames are the anchors and the weld's frames) and two equalities
+# in one model (row offsets): body a hangs from a world site, body b is welded to a by sites.
+SITES = """
+<mujoco model="sites"><option timestep="0.002"/>
+  <worldbody>
+    <site name="hook" pos="0 0 1.2"/>
+    <body name="a" pos="0 0 1"><freejoint/>
+      <geom type="box" size="0.05 0.05 0.15" mass="1" contype="0" conaffinity="0"/>
+      <site name="a_top" pos="0 0 0.15" quat="0.9 0.1 0.3 0"/>
+      <site name="a_bot" pos="0.02 0 -0.15" quat="0.8 0 0.2 0.1"/></body>
+    <body name="b" pos="0.05 0 0.7"><freejoint/>
+      <geom type="sphere" size="0.08" mass="0.7" contype="0" conaffinity="0"/>
+      <site name="b_top" pos="0 0 0.1" quat="0.7 0.3 0 0.2"/></body>
+  </worldbody>
+  <equality>
+    <connect name="hang" site1="a_top" site2="hook"/>
+    <weld name="stick" site1="b_top" site2="a_bot" torquescale="2"/>
+  </equality>
+</mujoco>"""
+
+MODELS = {"connect": CONNECT, "weld": WELD, "joint": JOINT, "tendon": TENDON, "sites": SITES}
 
 
 def load(xml: str, worlds: int = 1, **config):
@@ -130,7 +150,7 @@ def test_rows_match_mujoco(key):
     d = perturbed_start(mjm, seed=3)
     set_start(solver, state, mjm, d.qpos, d.qvel)
     rows = equality_rows(d)
-    assert solver.tree.equality_rows == len(rows) == {"connect": 3, "weld": 6, "joint": 1, "tendon": 1}[key]
+    assert solver.tree.equality_rows == len(rows) == {"connect": 3, "weld": 6, "joint": 1, "tendon": 1, "sites": 9}[key]
     np.testing.assert_allclose(weq.residuals(solver, state)[0], d.efc_pos[rows], atol=1e-6)
 
     solver.step(state, state, control, mjm.opt.timestep)
