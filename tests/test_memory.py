@@ -15,14 +15,17 @@ import time
 
 import numpy as np
 import pytest
-import warp as wp
-from warpphys.kernels.arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from warpphys.kernels.arrays import TreeScratch
 
 import warpphys as wpp
 from warpphys import memory
 from warpphys.default_scene import BOX_PILE_XML, CHAIN5_XML
 
-W = 3  # worlds: small, and not a divisor of any per-world size, so W * per-world is unambiguous
+W = 3  # worlds of the small models below
+# The plan against the allocation: everything held at W2 worlds minus everything held at W1,
+# over W2 - W1, is each array's bytes per world, whatever holds it (shared arrays cancel). Both
+# are multiples of every lane width (8, 16), so lane-group copies scale by W too.
+W1, W2 = 16, 32
 
 
 def _cheetah():
@@ -30,38 +33,52 @@ def _cheetah():
     return os.path.join(os.path.dirname(suite.__file__), "cheetah.xml")
 
 
-def _per_world(arr, world_count=W) -> int:
-    assert arr.shape[0] == world_count
-    return arr.capacity // world_count
-
-
-def _actual(model, solver, state, control) -> dict:
-    """Bytes per world of every per-world array the model, the solver, a State and a Control hold,
-    keyed as the plan names them."""
-    planned = memory.per_world_names(memory.model_entries(model.body_count, model.joint_count,
-                                                          memory.TreeDims.of_tree(model.tree)
-                                                          if model.tree is not None else None))
+def _held(model, solver, state, control) -> dict:
+    """Bytes of every array the model (and its Tree), the solver, a State and a Control hold, named
+    as the plan names them (``scratch.rows`` -> ``rows``); names the plan does not have stay."""
     out = {}
-    for name in ModelArrays.vars:
-        if name in planned:
-            out[name] = _per_world(getattr(model.arrays, name))
-    out["body_mass"] = _per_world(model.body_mass)
+    for k, v in memory.held_arrays(model).items():
+        out[k.removeprefix("arrays.")] = v
     if model.tree is not None:
-        for name in TreeArrays.vars:
-            a = getattr(model.tree.arrays, name)
-            if isinstance(a, wp.array) and name in planned:
-                out[f"tree.{name}"] = _per_world(a)
-    for name in Scratch.vars:
-        out[name] = _per_world(getattr(solver.scratch, name))
-    if hasattr(solver, "tree_scratch"):
-        for name in TreeScratch.vars:
-            out[f"tree_scratch.{name}"] = _per_world(getattr(solver.tree_scratch, name))
-    for name in ("body_q", "body_qd", "joint_q", "joint_qd"):
-        if getattr(state, name) is not None:
-            out[name] = _per_world(getattr(state, name))
-    for name in ("body_f", "joint_f", "joint_target_q", "joint_target_qd", "ctrl", "dof_f"):
-        out[name] = _per_world(getattr(control, name))
+        for k, v in memory.held_arrays(model.tree).items():
+            out["tree." + k.removeprefix("arrays.")] = v
+    # ReducedSolver._lanes: (bodies, tree, control, state, scratch, tree scratch) lane structs.
+    lanes = ("bodies", "tree", "control", "state", "scratch", "tree_scratch")
+    for k, v in memory.held_arrays(solver, exclude=model).items():
+        if k.startswith("_lanes["):
+            i, field = k.removeprefix("_lanes[").split("].", 1)
+            k = f"lanes.{lanes[int(i)]}.{field}"
+        else:
+            k = k.removeprefix("scratch.")
+        out[k] = out.get(k, 0) + v
+    out.update(memory.held_arrays(state))
+    for k, v in memory.held_arrays(control).items():
+        if not k.startswith("_arrays."):  # Control.arrays()' bundle: the same arrays
+            out[k] = v
     return out
+
+
+def _measured_per_world(load, solver_type) -> tuple:
+    """(plan at W2, measured bytes per world of each array, nonzero only)."""
+    held = {}
+    for n in (W1, W2):
+        model = load(n)
+        s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type))
+        held[n] = _held(model, s, model.state(), model.control())
+        p = memory.model_plan(model, solver_type)
+    per = {k: (held[W2].get(k, 0) - held[W1].get(k, 0)) / (W2 - W1) for k in set(held[W1]) | set(held[W2])}
+    return p, {k: v for k, v in per.items() if v}
+
+
+def _assert_plan_is_allocation(p, measured):
+    planned = {k: v for k, v in p.by_array().items() if v}
+    unplanned = {k: v for k, v in measured.items() if k not in planned}
+    assert not unplanned, f"per-world arrays the memory plan does not know (bytes per world): {unplanned}"
+    assert planned == measured
+
+
+def _load_xml(xml):
+    return lambda n: wpp.load_mjcf(xml, world_count=n, is_xml=True)[0]
 
 
 @pytest.fixture(scope="module")
@@ -75,33 +92,60 @@ def chain5():
 
 
 @pytest.mark.parametrize("solver", [wpp.SolverType.PGS, wpp.SolverType.COLORED_GS, wpp.SolverType.JACOBI])
-def test_plan_equals_allocation_box_pile(box_pile, solver):
-    s = wpp.Solver(box_pile, wpp.SolverConfig(solver=solver))
-    p = memory.model_plan(box_pile, solver)
-    actual = _actual(box_pile, s, box_pile.state(), box_pile.control())
-    assert p.by_array() == actual
-    # Every array the solver holds is in the plan (nothing per-world left uncounted).
-    assert set(Scratch.vars) <= set(p.by_array())
+def test_plan_equals_allocation_box_pile(solver):
+    p, measured = _measured_per_world(_load_xml(BOX_PILE_XML), solver)
+    _assert_plan_is_allocation(p, measured)
     # The box pile's 204 contacts (28 box-box pairs x 5 + 8 plane-box x 8, builder.finalize's
     # default) make 612 rows of 140 bytes: the 85.7 KB that dominates its ~104 KB per world.
-    assert s.contact_capacity == 28 * 5 + 8 * 8
-    assert p.by_array()["rows"] == 3 * 204 * memory.row_bytes()
+    assert p.by_array()["rows"] == 3 * (28 * 5 + 8 * 8) * memory.row_bytes() == 85680
     assert p.largest(1)[0][0] == "rows"
+    # Only the Jacobi sweep keeps its accumulators (2 x 8 bodies x 12 B).
+    assert p.by_array()["dv"] + p.by_array()["dw"] == (192 if solver == wpp.SolverType.JACOBI else 0)
 
 
 @pytest.mark.parametrize("which", ["chain5", "cheetah"])
-def test_plan_equals_allocation_reduced(chain5, which):
-    model = chain5 if which == "chain5" else wpp.load_mjcf(_cheetah(), world_count=W)[0]
-    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
-    p = memory.model_plan(model, wpp.SolverType.REDUCED)
-    assert p.by_array() == _actual(model, s, model.state(), model.control())
+def test_plan_equals_allocation_reduced(which):
+    load = _load_xml(CHAIN5_XML) if which == "chain5" else (lambda n: wpp.load_mjcf(_cheetah(), world_count=n)[0])
+    p, measured = _measured_per_world(load, wpp.SolverType.REDUCED)
+    _assert_plan_is_allocation(p, measured)
     assert set(TreeScratch.vars) <= {n.removeprefix("tree_scratch.") for n in p.by_array()}
     if which == "cheetah":
+        model = load(W)
+        s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
         # NR = the tree's rows (its limited hinges) + 3 C contact rows, each nv = 9 floats in jac,
         # NR + 1 of them in minv_jt (the last is a work vector).
         nr = model.tree.row_count + 3 * s.contact_capacity
         assert p.by_array()["tree_scratch.jac"] == nr * model.tree.nv * 4
         assert p.by_array()["tree_scratch.minv_jt"] == (nr + 1) * model.tree.nv * 4
+
+
+def test_reduced_slim_scratch_is_bitwise_the_same(chain5, monkeypatch):
+    """The hook offered to ReducedSolver (allocate_scratch(..., solver=SolverType.REDUCED)): the
+    joint blocks, their impulses and the Jacobi accumulators come out empty, the trajectory is
+    bitwise the same (the reduced step never reads them) and the plan follows (memory
+    .REDUCED_SCRATCH_SLIM). chain5: 5 blocks of 200 B + 2 x 5 vec3 impulses + 2 x 5 vec3
+    accumulators = 1240 B per world less."""
+    from warpphys import reduced
+
+    def run():
+        s = wpp.Solver(chain5, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+        state, control = chain5.state(), chain5.control()
+        s.step(state, state, control, chain5.timestep, steps=50)
+        s.check()
+        return s, state.joint_q.numpy().copy(), state.body_q.numpy().copy()
+
+    _, q_full, x_full = run()
+    p_full = memory.model_plan(chain5, wpp.SolverType.REDUCED)
+    orig = reduced.allocate_scratch
+    monkeypatch.setattr(reduced, "allocate_scratch", lambda *a, **k: orig(*a, solver=wpp.SolverType.REDUCED, **k))
+    monkeypatch.setattr(memory, "REDUCED_SCRATCH_SLIM", True)
+    slim, q_slim, x_slim = run()
+    assert slim.scratch.blocks.shape == (W, 0) and slim.scratch.dv.shape == (W, 0)
+    assert np.array_equal(q_full, q_slim) and np.array_equal(x_full, x_slim)
+    p_slim = memory.model_plan(chain5, wpp.SolverType.REDUCED)
+    assert p_full.bytes_per_world - p_slim.bytes_per_world == 1240
+    p, measured = _measured_per_world(_load_xml(CHAIN5_XML), wpp.SolverType.REDUCED)
+    _assert_plan_is_allocation(p, measured)
 
 
 def test_hand_computed_sphere_on_plane():
@@ -129,7 +173,9 @@ def test_hand_computed_sphere_on_plane():
                  + 4 + 4 + 4)  # pair_prev (1 pair), contact_demand, pair_demand
     p = memory.model_plan(model, wpp.SolverType.PGS)
     assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 824
-    assert sum(_actual(model, s, model.state(), model.control()).values()) == 824
+    held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS)), m.state(), m.control())
+            for n, m in ((n, b.finalize(n, "cpu")) for n in (W1, W2))}
+    assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 824
 
 
 def test_finalize_plan_bounds_the_real_one(box_pile, chain5):

@@ -18,6 +18,7 @@ A plan is a list of entries (array name, part, bytes per world); the parts are:
     scratch       the step's work arrays sized by bodies, joints, shapes and joint rows
     contacts      the buffers sized by the contact and pair capacities (contact rows included)
     tree_scratch  the reduced solver's joint-space work arrays (warpphys/reduced.py)
+    lanes         the reduced solver's lane-group copies in SIMD lanes (reduced_lane_entries)
     recording     the trajectory ``warpphys run --out`` keeps in memory until it writes the npz
 
 Arrays shared by all worlds (topology, shapes, hull vertices) are ``shared_bytes``. The plan
@@ -32,11 +33,11 @@ from __future__ import annotations
 
 import ctypes
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .errors import WarpphysError
 
-PARTS = ("model", "state", "control", "scratch", "contacts", "tree_scratch", "recording")
+PARTS = ("model", "state", "control", "scratch", "contacts", "tree_scratch", "lanes", "recording")
 
 # Element sizes [bytes] of the device types (float32 and int32 everywhere).
 F = 4
@@ -80,25 +81,29 @@ class TreeDims:
     nt: int
     rows: int
     damped: bool
+    ne: int = 0  # equality constraints (their per-world active flags)
 
     @classmethod
     def of_tree(cls, tree) -> TreeDims:
         return cls(nq=int(tree.nq), nv=int(tree.nv), nu=int(tree.nu), njnt=len(tree.joint_names),
-                   nt=int(tree.nt), rows=int(tree.row_count), damped=bool(tree.has_implicit_damping))
+                   nt=int(tree.nt), rows=int(tree.row_count), damped=bool(tree.has_implicit_damping),
+                   ne=int(getattr(tree, "eq_count", 0)))
 
     @classmethod
     def of_mjmodel(cls, m) -> TreeDims:
         """An upper bound from a compiled ``mujoco.MjModel`` before the tree is built: every limited
-        joint, dof with friction loss and limited or frictional tendon makes a row (the disable
-        flags can only remove rows), and the damped matrix is kept where any damping exists."""
+        joint, dof with friction loss, limited or frictional tendon and equality makes its rows
+        (connect 3, weld 6, joint and tendon 1; the disable flags can only remove rows), and the
+        damped matrix is kept where any damping exists."""
         import numpy as np
 
+        eq_rows = sum({0: 3, 1: 6, 2: 1, 3: 1}.get(int(t), 6) for t in m.eq_type)
         rows = int(np.count_nonzero(m.jnt_limited) + np.count_nonzero(m.dof_frictionloss > 0)
-                   + np.count_nonzero(m.tendon_limited) + np.count_nonzero(m.tendon_frictionloss > 0))
+                   + np.count_nonzero(m.tendon_limited) + np.count_nonzero(m.tendon_frictionloss > 0) + eq_rows)
         damped = bool(np.any(m.dof_damping > 0) or np.any(m.tendon_damping > 0)
                       or (m.nu and np.any(m.actuator_biasprm[:, 2] != 0)))
         return cls(nq=int(m.nq), nv=int(m.nv), nu=int(m.nu), njnt=int(m.njnt), nt=int(m.ntendon), rows=rows,
-                   damped=damped)
+                   damped=damped, ne=int(m.neq))
 
 
 @dataclass(frozen=True)
@@ -109,11 +114,10 @@ class MemoryPlan:
     world_count: int
     entries: tuple
     shared_bytes: int = 0
-    notes: tuple = field(default=())
 
     @property
     def bytes_per_world(self) -> int:
-        return int(sum(b for _, _, b in self.entries))
+        return round(sum(b for _, _, b in self.entries))
 
     @property
     def total_bytes(self) -> int:
@@ -123,27 +127,23 @@ class MemoryPlan:
         """Bytes per world of each part (PARTS order; parts without arrays left out)."""
         out = {p: 0 for p in PARTS}
         for _, part, b in self.entries:
-            out[part] += int(b)
-        return {p: b for p, b in out.items() if b}
+            out[part] += b
+        return {p: _num(b) for p, b in out.items() if b}
 
     def by_array(self, part: str | None = None) -> dict:
         """Bytes per world of each array (an array split over two parts, e.g. ``rows``, summed)."""
         out: dict = {}
         for name, p, b in self.entries:
             if part is None or p == part:
-                out[name] = out.get(name, 0) + int(b)
-        return out
+                out[name] = out.get(name, 0) + b
+        return {k: _num(v) for k, v in out.items()}
 
     def largest(self, n: int = 3) -> list:
         """The ``n`` arrays that take the most bytes per world, as (name, bytes)."""
         return sorted(self.by_array().items(), key=lambda kv: -kv[1])[:n]
 
     def with_worlds(self, world_count: int) -> MemoryPlan:
-        return MemoryPlan(int(world_count), self.entries, self.shared_bytes, self.notes)
-
-    def plus(self, other: MemoryPlan) -> MemoryPlan:
-        return MemoryPlan(self.world_count, self.entries + other.entries, self.shared_bytes + other.shared_bytes,
-                          self.notes + other.notes)
+        return MemoryPlan(int(world_count), self.entries, self.shared_bytes)
 
     def describe(self) -> str:
         """``103.8 KB per world: model 1.5 KB, ..., contacts 98.2 KB; largest rows 85.7 KB, lam 2.4 KB``."""
@@ -154,6 +154,11 @@ class MemoryPlan:
     def worlds_fitting(self, available: int) -> int:
         per = self.bytes_per_world
         return max(0, int((available - self.shared_bytes) // per)) if per else 0
+
+
+def _num(b):
+    """Bytes as an int where whole (lane entries can be a fraction of a byte per world)."""
+    return int(b) if float(b).is_integer() else float(b)
 
 
 def fmt_bytes(n: float) -> str:
@@ -180,6 +185,7 @@ def model_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
         e += [(f"tree.dof_{n}", "model", tree.nv * F) for n in ("armature", "damping", "frictionloss")]
         e += [(f"tree.ten_{n}", "model", tree.nt * F) for n in ("stiffness", "damping", "armature", "frictionloss")]
         e += [("tree.act_gain", "model", tree.nu * F), ("tree.act_bias", "model", tree.nu * VEC3)]
+        e += [("tree.eq_active", "model", tree.ne * I)]
     return e
 
 
@@ -199,10 +205,11 @@ def control_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
             ("ctrl", "control", nu * F), ("dof_f", "control", nv * F)]
 
 
-# What ReducedSolver.__init__ passes to allocate_scratch as ``solver``: None today (every array
-# allocated). When it passes SolverType.REDUCED (the hook named in issue 7's note), set this to
-# SolverType.REDUCED too: tests/test_memory.py compares the plan with the arrays it holds.
-REDUCED_SCRATCH_SOLVER = None
+# Whether ReducedSolver.__init__ passes ``solver=SolverType.REDUCED`` to allocate_scratch (then
+# the joint blocks and the Jacobi accumulators, which the reduced step never reads, are empty:
+# 30% of a chain5 world). False today: reduced.py allocates every array. Flip it with that call
+# (tests/test_memory.py compares the plan with the arrays the solver holds).
+REDUCED_SCRATCH_SLIM = False
 
 
 def scratch_layout(solver) -> tuple:
@@ -306,7 +313,7 @@ def plan(world_count: int, B: int, J: int, S: int, P: int, n_sap: int, R: int, C
         e += control_entries(B, J, tree)
     if "scratch" in parts:
         rows = tree.rows if (reduced and tree is not None) else R
-        layout = REDUCED_SCRATCH_SOLVER if reduced else solver
+        layout = (solver if REDUCED_SCRATCH_SLIM else None) if reduced else solver
         e += scratch_entries(B, J, S, P, n_sap, rows, C, Q, solver == SolverType.COLORED_GS, layout)
         if reduced and tree is not None:
             e += tree_scratch_entries(B, tree, C)
@@ -337,10 +344,104 @@ def shared_bytes_of(model) -> int:
     return total
 
 
+# Solver layouts planned elsewhere (e.g. lane-group copies of per-world arrays): callables
+# ``fn(model, solver_type, C, Q, config) -> [(name, part, bytes per world), ...]`` whose entries
+# join every plan of a built model (model_plan, solver_plan: the solvers' check and the CLI's).
+# ``config`` is the SolverConfig when one is known, else None (the solver's defaults).
+SOLVER_ENTRY_HOOKS: list = []
+
+
+def register_solver_entries(fn):
+    """Add ``fn`` to SOLVER_ENTRY_HOOKS (usable as a decorator); returns ``fn``."""
+    SOLVER_ENTRY_HOOKS.append(fn)
+    return fn
+
+
+def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False, device=None,
+               requested=None) -> int:
+    """Worlds per lane group the reduced solver will use: ``requested`` (SolverConfig.lanes) or, for
+    None, the CPU's width (kernels.lanes.LANES) where nothing blocks lanes (ReducedSolver's
+    lane_blockers for a built model; without one, from the dimensions: CPU, no contacts, tendons
+    or equalities); 1 for an engine without lanes."""
+    try:
+        from .kernels.lanes import LANES
+        from .reduced import lane_blockers
+    except ImportError:
+        return 1
+    if requested is not None:
+        return int(requested)
+    if model is not None:
+        return LANES if not lane_blockers(model, model.tree) else 1
+    import warp as wp
+
+    ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.nt == 0 and tree.ne == 0
+    return LANES if ok else 1
+
+
+def lane_entries(B: int, tree: TreeDims, C: int, L: int) -> list:
+    """The lane-group copies of the reduced solver in SIMD lanes (``ReducedSolver._setup_lanes``,
+    kernels/reduced_lanes.py): the per-world tree parameters, bodies, control, state, the row
+    scratch and the whole tree scratch again, packed in groups of L worlds (G = ceil(W / L)).
+    Bytes per world are a lane element's size over L; the last group's padding (at most L - 1
+    worlds' worth) is left out. Empty for L = 1 (one world per thread)."""
+    if L <= 1:
+        return []
+    import warp as wp
+
+    from .kernels import reduced_lanes as kl
+
+    def per_lane(dtype) -> float:
+        size = _struct_size(dtype) if hasattr(dtype, "ctype") else wp.types.type_size_in_bytes(dtype)
+        return size / L
+
+    NV, NQ, NU, R = tree.nv, tree.nq, tree.nu, tree.rows
+    inner = {"jnt_stiffness": tree.njnt, "dof_armature": NV, "dof_damping": NV, "dof_frictionloss": NV,
+             "act_gain": NU, "act_bias": NU, "ten_stiffness": tree.nt, "ten_damping": tree.nt,
+             "ten_armature": tree.nt, "ten_frictionloss": tree.nt}
+    tl = kl.TreeArraysLanes.cls.__annotations__
+    e = [(f"lanes.tree.{key}", "lanes", inner[key] * per_lane(tl[key].dtype)) for key in kl.TREE_PER_WORLD]
+    e += [("lanes.bodies.body_inv_mass", "lanes", B * per_lane(kl.lane)),
+          ("lanes.bodies.body_inertia", "lanes", B * per_lane(kl.lane33)),
+          ("lanes.bodies.body_com", "lanes", B * per_lane(kl.lane3)),
+          ("lanes.bodies.gravity", "lanes", per_lane(kl.lane3)),
+          ("lanes.control.ctrl", "lanes", NU * per_lane(kl.lane)),
+          ("lanes.control.dof_f", "lanes", NV * per_lane(kl.lane)),
+          ("lanes.control.body_f", "lanes", B * per_lane(kl.lane6)),
+          ("lanes.state.q", "lanes", NQ * per_lane(kl.lane)),
+          ("lanes.state.qd", "lanes", NV * per_lane(kl.lane)),
+          ("lanes.state.body_q", "lanes", B * per_lane(kl.lanex)),
+          ("lanes.state.body_qd", "lanes", B * per_lane(kl.lane6)),
+          ("lanes.scratch.rows", "lanes", R * per_lane(kl.RowLanes)),
+          ("lanes.scratch.lam", "lanes", R * per_lane(kl.lane)),
+          ("lanes.scratch.com", "lanes", B * per_lane(kl.lane3)),
+          ("lanes.scratch.contact_count", "lanes", I / L)]
+    # The tree scratch in lanes: each array's per-world shape, a lane element per scalar one.
+    from .kernels.arrays import TreeScratch
+
+    scalar = {n.removeprefix("tree_scratch."): b for n, _, b in tree_scratch_entries(B, tree, C)}
+    elem = {wp.float32: F, wp.vec3: VEC3, wp.mat33: MAT33}
+    for key, ty in kl.TreeScratchLanes.cls.__annotations__.items():
+        count = scalar[key] // elem[TreeScratch.cls.__annotations__[key].dtype]
+        e.append((f"lanes.tree_scratch.{key}", "lanes", count * per_lane(ty.dtype)))
+    return e
+
+
+@register_solver_entries
+def reduced_lane_entries(model, solver, C, Q, config) -> list:
+    """SOLVER_ENTRY_HOOKS entry: ``lane_entries`` of a built model's reduced solver."""
+    from .types import SolverType
+
+    if solver != SolverType.REDUCED or model.tree is None:
+        return []
+    L = lane_width(model, requested=getattr(config, "lanes", None) if config is not None else None)
+    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L)
+
+
 def model_plan(model, solver=None, contact_capacity: int | None = None, pair_capacity: int | None = None,
-               frames: int = 0, parts=("model", "state", "control", "scratch")) -> MemoryPlan:
+               frames: int = 0, parts=("model", "state", "control", "scratch"), config=None) -> MemoryPlan:
     """The plan of ``model`` (finalized) stepped by ``solver`` (a SolverType; None: the default
-    solver, ``warpphys.solver.default_solver``) at the given capacities (None: the model's)."""
+    solver, ``warpphys.solver.default_solver``) at the given capacities (None: the model's);
+    ``config``: the SolverConfig, for the SOLVER_ENTRY_HOOKS."""
     from .solver import default_solver
 
     if solver is None:
@@ -350,9 +451,13 @@ def model_plan(model, solver=None, contact_capacity: int | None = None, pair_cap
     C = (model.contact_capacity if contact_capacity is None else int(contact_capacity)) if has_contacts else 0
     Q = (model.pair_capacity if pair_capacity is None else int(pair_capacity)) if has_contacts else 0
     shared = shared_bytes_of(model)
-    return plan(model.world_count, model.body_count, model.joint_count, len(model.shapes),
-                len(model.shape_pairs), int(model.arrays.sap_shapes.shape[0]), model.row_count, C, Q, solver,
-                tree, frames, shared, parts)
+    p = plan(model.world_count, model.body_count, model.joint_count, len(model.shapes),
+             len(model.shape_pairs), int(model.arrays.sap_shapes.shape[0]), model.row_count, C, Q, solver,
+             tree, frames, shared, parts)
+    if "scratch" in parts and SOLVER_ENTRY_HOOKS:
+        extra = tuple(e for fn in SOLVER_ENTRY_HOOKS for e in fn(model, solver, C, Q, config))
+        p = MemoryPlan(p.world_count, p.entries + extra, p.shared_bytes)
+    return p
 
 
 def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap: int, R: int, C: int,
@@ -369,13 +474,17 @@ def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap
     solver = SolverType.REDUCED if (tree is not None and articulated) else SolverType.PGS
     shared = S * S * I + P * (4 * I + F + VEC2 + VEC5) + S * 160
     p = plan(W, B, J, S, P, n_sap, R, C, Q, solver, tree, shared_bytes=shared)
+    if solver == SolverType.REDUCED:
+        lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device))
+        p = MemoryPlan(p.world_count, p.entries + tuple(lanes), p.shared_bytes)
     check_fits(p, device, f"{builder.source}")
 
 
 def solver_plan(model, config) -> MemoryPlan:
     """What a solver of ``model`` with the validated ``config`` allocates (scratch, contact buffers,
     tree scratch), before it allocates it."""
-    return model_plan(model, config.solver, config.contact_capacity, config.pair_capacity, parts=("scratch",))
+    return model_plan(model, config.solver, config.contact_capacity, config.pair_capacity, parts=("scratch",),
+                      config=config)
 
 
 def check_solver(model, config) -> None:
@@ -385,6 +494,50 @@ def check_solver(model, config) -> None:
     p = solver_plan(model, config)
     check_fits(MemoryPlan(p.world_count, p.entries, 0), model.device,
                f"{model.source}: the {config.solver.cli_name} solver's scratch")
+
+
+def held_arrays(obj, exclude=None) -> dict:
+    """{name: bytes} of every Warp array ``obj`` holds: its attributes, the fields of the Warp
+    structs among them, lists, tuples and dicts of arrays; an array reached twice counts once,
+    and arrays that ``exclude`` (e.g. the model) holds are left out. The measured side of the plan
+    (tests/test_memory.py): a solver's held bytes at two world counts differ by its per-world
+    bytes."""
+    import warp as wp
+
+    out: dict = {}
+    seen: set = set()
+
+    def key(a):
+        return (a.ptr, a.capacity) if a.ptr else ("id", id(a))
+
+    def visit(name, v, depth, sink):
+        if isinstance(v, wp.array):
+            k = key(v)
+            if k not in seen:
+                seen.add(k)
+                if sink is not None:
+                    sink[name] = sink.get(name, 0) + int(v.capacity)
+        elif depth < 3 and hasattr(v, "_cls") and hasattr(v._cls, "vars"):  # a Warp struct instance
+            for f in v._cls.vars:
+                visit(f"{name}.{f}", getattr(v, f), depth + 1, sink)
+        elif depth < 3 and isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                visit(f"{name}[{i}]", x, depth + 1, sink)
+        elif depth < 3 and isinstance(v, dict):
+            for k, x in v.items():
+                visit(f"{name}[{k!r}]", x, depth + 1, sink)
+
+    if exclude is not None:
+        others = [exclude] + [v for v in vars(exclude).values() if hasattr(v, "__dict__") and not isinstance(
+            v, wp.array) and not hasattr(v, "_cls")]
+        for o in others:  # the model and the objects it holds (its Tree)
+            for k, v in vars(o).items():
+                visit(k, v, 0, None)
+    for k, v in vars(obj).items():
+        if v is exclude:
+            continue
+        visit(k, v, 0, out)
+    return out
 
 
 # -- what is available ------------------------------------------------------------------------
@@ -505,10 +658,10 @@ def _hwm_bytes() -> int:
 
 
 def measure(scene: str, world_count: int, steps: int = 10, solver=None) -> dict:
-    """Resident memory growth of loading ``scene`` in ``world_count`` worlds, building the default
-    solver, a State and a Control and stepping ``steps`` steps, against the plan. Run each
-    world count in a fresh process (the allocator keeps freed pages): ``python -m
-    warpphys.memory``."""
+    """Resident memory growth (VmRSS) of loading ``scene`` in ``world_count`` worlds, building the
+    default solver, a State and a Control and stepping ``steps`` steps, against the plan; the
+    kernel is compiled and run on one world before the first reading. Run each world count in a
+    fresh process (the allocator keeps freed pages): ``python -m warpphys.memory``."""
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
@@ -516,10 +669,16 @@ def measure(scene: str, world_count: int, steps: int = 10, solver=None) -> dict:
     from .cli import _load
     from .solver import Solver, SolverConfig, default_solver
 
+    # The kernel is built and loaded first, on one world: the compiler's and the loaded module's
+    # memory are the process's, not the worlds' (the kernel does not depend on the world count).
+    _, one = _load(scene, 1, "cpu")
+    solver_type = default_solver(one) if solver is None else solver
+    s1 = Solver(one, SolverConfig(solver=solver_type))
+    st1, ctl1 = one.state(), one.control()
+    s1.step(st1, st1, ctl1, one.timestep, steps=steps)
+    wp.synchronize()
     rss0 = _rss_bytes()
     _, model = _load(scene, world_count, "cpu")
-    solver_type = default_solver(model) if solver is None else solver
-    # Kernel build first with one world (its compiler memory is not the worlds'), then the run.
     rss1 = _rss_bytes()
     s = Solver(model, SolverConfig(solver=solver_type))
     state, control = model.state(), model.control()
