@@ -17,7 +17,9 @@ stiffness or initial velocity) run all values at once, and a failing world never
 others (world results are independent of each other, tests/test_envelope.py).
 
 Cases (dt = 2 ms unless the case sweeps it; the tolerances are the engine's stated accuracy at
-that step: README "Accuracy and speed, in short", 0.02-1 mm penetration, 1 cm joint sag at 1000:1):
+that step: README "Accuracy and speed, in short", 0.02-1 mm penetration, 1 cm joint sag at 1000:1).
+Durations are the full sweep's; ``quick`` runs fewer values (``Case.quick_values``) and halves the
+runs of the mass-ratio, stack, rod, spin and gimbal cases (each row carries its ``duration_s``):
 
 =================  ===========================================  ====================================
 case               scene                                        unstable when
@@ -131,7 +133,8 @@ class Case:
 _FLOOR = '<geom name="floor" type="plane" size="20 20 0.1"/>'
 # Scenes of the box family keep one static box so that every one of them has the same pair
 # types (box-plane, box-box) and so the same compiled step kernel per solver; the far box
-# never meets anything (a Warp CPU kernel compile is ~10-40 s, the sweep itself ~1 s).
+# never meets anything (a step-kernel compile measured 2-6 s on this 2-core CPU, a quick sweep
+# of one case and solver ~0.1-1 s).
 _FAR_BOX = '<geom name="far" type="box" size="0.1 0.1 0.1" pos="15 15 0.1"/>'
 
 
