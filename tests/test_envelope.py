@@ -46,7 +46,8 @@ def test_explicit_stiff_spring_unstable_implicit_stable(spring_rows):
         assert not r["stable"] and (r["nonfinite"] or r["energy_growth"] > 1e6), r
     for k in (2500.0, 36100.0, 44100.0, 1e6):
         r = rows[("reduced", k)]
-        # Implicit past omega dt = 1 (implicit_stiffness_ratio = 1): dissipative, never grows.
+        # implicit_stiffness_ratio = 1: explicit below omega dt = 1 (bounded, k = 2500), implicit
+        # from there on (dissipative): the energy peaks never grow.
         assert r["stable"] and not r["nonfinite"] and r["energy_growth"] <= 1.0 + 1e-3, r
     s = {x["solver"]: x for x in E.summarize(spring_rows)}
     assert (
