@@ -25,10 +25,12 @@ Mapping (the engine's convention is MuJoCo's: Z up, SI units, quaternions x, y, 
   cannot take, like a non-uniform one on a sphere, is an error naming the prim). Instance proxies
   are traversed; ``over`` prims compose as USD composes them (an ``over`` with no ``def`` is not
   part of the scene and is reported).
-* Joints: Revolute -> hinge, Prismatic -> slide, Spherical -> ball, Fixed -> fixed (a body fixed to
-  the world becomes static), a generic PhysicsJoint (D6) by its LimitAPI axes (locked when low >
-  high): all locked -> fixed, one rotation or translation free -> hinge or slide, three rotations
-  free -> ball, nothing locked -> no constraint; other combinations are an error. Joint frames from
+* Joints (``Coordinates.MAXIMAL``; ``REDUCED`` compiles them with MuJoCo instead, see
+  ``warpphys.usd_articulation``): Revolute -> hinge, Prismatic -> slide, Spherical -> ball,
+  Fixed -> fixed (a body fixed to the world becomes static), a generic PhysicsJoint (D6) by its
+  LimitAPI axes (locked when low > high): all locked -> fixed, one rotation or translation free ->
+  hinge or slide, three rotations free -> ball, nothing locked -> no constraint; other
+  combinations are an error (the reduced path runs them). Joint frames from
   ``localPos0/1`` (in the body's scaled local space) and ``localRot0/1``. The joints form a tree
   rooted at the world (or at a floating base: the ArticulationRootAPI body of a component, else
   its first body); a joint whose body1 is the tree parent is flipped (its coordinate changes
