@@ -18,14 +18,20 @@ v(p) = v_com + w x (p - com)); the weld's rotation rows 0.5 torquescale imag(con
 w_b) Q_a); joint and tendon rows e_a - poly'(y) e_b (or the tendon Jacobians).
 
 The soft model is MuJoCo's for equalities (the limit rows' joint_space.soft_reference, with the
-equality's solref / solimp): per row aref = -b (J qd) - k d r_i and R = (1 - d) / d diagApprox_i,
-where d is the impedance of |r| over the whole constraint (the norm of the 3 or 6 residuals for
-connect and weld, as MuJoCo's getposdim does) and diagApprox_i is the translational invweight0
-of both bodies (connect, the weld's first 3 rows), the rotational one (the weld's last 3), the
-dof_invweight0 (joint) or tendon_invweight0 (tendon) of both objects. The row solves
+equality's solref / solimp): per row aref = -b (J qd) - k d r_i - (Jdot qd)_i and
+R = (1 - d) / d diagApprox_i, where d is the impedance of |r| over the whole constraint (the
+norm of the 3 or 6 residuals for connect and weld, as MuJoCo's getposdim does), Jdot qd is
+taken for connect and weld only (MuJoCo 4: J qacc = aref - Jdot qd; point_bias, rotation_bias),
+and diagApprox_i is the translational invweight0 of both bodies (connect, the weld's first 3
+rows), the rotational one (the weld's last 3), the dof_invweight0 (joint) or tendon_invweight0
+(tendon) of both objects. The row solves
 (K + R) lambda = J qd + dt aref - J u without bounds, so the converged impulse is dt times
 MuJoCo's equality force. An equality whose eq_active flag is 0 gives inert rows (lambda 0).
 """
+
+# Warp needs float(0.0) / int(1) to declare a local that a branch or loop reassigns (a bare
+# literal is a constant): ruff's literal rewrites would break the kernels.
+# ruff: noqa: UP018, RUF046
 
 import warp as wp
 

@@ -28,7 +28,7 @@ import pytest
 import warpphys as wpp
 from warpphys import equality as weq
 from warpphys.errors import SceneError
-from warpphys.oracle import mj_body_q, perturbed_start, reference_model  # noqa: F401
+from warpphys.oracle import mj_body_q, perturbed_start, reference_model
 from warpphys.report import Status
 from warpphys.tree import qpos_to_joint_q
 
@@ -179,7 +179,7 @@ def run_oracle(key, seconds=1.0):
         model, mjm, solver = load(xml, iterations=iters)
         runs[name] = (model, solver)
     dt = float(mjm.opt.timestep)
-    steps = int(round(seconds / dt))
+    steps = round(seconds / dt)
     d0 = perturbed_start(mjm, seed=3)
     ref_m = mujoco.MjModel.from_xml_string(xml)
     ref_m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
@@ -345,10 +345,36 @@ def test_inactive_equality_and_set_active():
         weq.set_active(model, "nail", True)
 
 
+def test_disabled_by_flag_and_spatial_tendon_refused():
+    """<flag equality="disable"/>: no equality rows (MuJoCo drops them), the report says so, and
+    the pinned body falls freely: z_n = z_0 - g dt^2 n (n + 1) / 2 over 50 steps (semi-implicit
+    Euler; 1e-5 m of float32). A tendon equality on a spatial tendon is refused by name (its rows
+    would need the configuration-dependent tendon Jacobian)."""
+    xml = SAG_CONNECT.replace('<option timestep="0.002"/>', '<option timestep="0.002"><flag equality="disable"/></option>')
+    model, _, solver = load(xml)
+    assert model.tree.eq_count == 0 and solver.row_count == 0
+    assert "off by <flag equality>" in model.report.get("equality 'pin'", "equality").detail
+    state, control = model.state(), model.control()
+    z0 = float(state.body_q.numpy()[0, 0, 2])
+    solver.step(state, state, control, 0.002, steps=50)
+    assert abs(float(state.body_q.numpy()[0, 0, 2]) - (z0 - G * 0.002 ** 2 * 50 * 51 / 2)) <= 1e-5
+
+    from warpphys.kernels.arrays import TreeArrays
+
+    rope = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><site name='s0' pos='0 0 1'/><body name='a' pos='0 0 0.5'><joint name='h'"
+        " type='hinge' axis='0 1 0'/><geom size='.05' mass='1'/><site name='s1'/></body></worldbody>"
+        "<tendon><spatial name='rope'><site site='s0'/><site site='s1'/></spatial></tendon>"
+        "<equality><tendon name='keep' tendon1='rope'/></equality></mujoco>")
+    with pytest.raises(SceneError, match="equality 'keep': tendon 'rope' is spatial") as e:
+        weq.build_equalities(rope, TreeArrays(), 1, "cpu", "rope.xml")
+    assert "\n" not in str(e.value) and str(e.value).startswith("rope.xml: ")
+
+
 def test_maximal_solvers_refuse_and_report_lists_equalities():
     """The maximal sweeps have no equality rows: Solver(PGS) is a one-line SceneError naming the
     equality; the conformance report lists each equality as honoured, with its kind."""
-    model, mjm = wpp.load_mjcf(WELD, world_count=1, device="cpu", is_xml=True)
+    model, _ = wpp.load_mjcf(WELD, world_count=1, device="cpu", is_xml=True)
     assert wpp.solver.default_solver(model) == wpp.SolverType.REDUCED
     with pytest.raises(SceneError) as e:
         wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
