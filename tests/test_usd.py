@@ -1126,3 +1126,37 @@ def test_newton_example_assets_load_reduced_or_fail_clearly(path):
     m, _ = compile_usd(path)
     sizes = {0: 7, 1: 4, 2: 1, 3: 1}
     assert model.tree.nq == sum(sizes[int(t)] for t in m.jnt_type) and m.nbody - 1 == len(rigid)
+
+
+@pytest.mark.skipif(_newton_cartpole() is None, reason="newton package (its cartpole.usda) not installed")
+def test_newton_cartpole_reduced_steps_as_its_mjcf_twin_in_mujoco(tmp_path):
+    """Newton's cartpole.usda in reduced coordinates against NEWTON_CARTPOLE_TWIN (written from the
+    USD values, above) stepped by MuJoCo, from the perturbed start of the PGS test, 1 s: the same
+    coordinates (slide, hinge, hinge) and qpos within 1e-5. The reduced solver steps MuJoCo's
+    Euler in float32 (the USD masses and inertias are authored, so equal to float32 rounding);
+    measured 7.7e-7 over 500 steps of a double pendulum on a cart (chaotic, so the float32
+    difference grows with time; 1e-5 is 13x), where the maximal solver needs 2 e_mj + 1e-4 m."""
+    import mujoco
+    from warpphys.oracle import perturbed_start
+    from warpphys.tree import joint_q_to_qpos, qpos_to_joint_q
+
+    twin = tmp_path / "newton_cartpole_twin.xml"
+    twin.write_text(NEWTON_CARTPOLE_TWIN)
+    mjm = mujoco.MjModel.from_xml_path(str(twin))
+    model, report = load_usd(_newton_cartpole(), coordinates=Coordinates.REDUCED)
+    assert model.tree.joint_names == ["/cartPole/railCartJoint", "/cartPole/cartPoleJoint", "/cartPole/polePoleJoint"]
+    d = perturbed_start(mjm, seed=2)
+    state, control = model.state(), model.control()
+    state.joint_q.assign(qpos_to_joint_q(mjm, d.qpos[None]).astype(np.float32))
+    state.joint_qd.assign(d.qvel[None].astype(np.float32))
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    err = swing = 0.0
+    for _ in range(10):
+        solver.step(state, state, control, mjm.opt.timestep, steps=50)
+        for _ in range(50):
+            mujoco.mj_step(mjm, d)
+        err = max(err, np.abs(joint_q_to_qpos(mjm, state.joint_q.numpy()[0]) - d.qpos).max())
+        swing = max(swing, abs(d.qpos[2]))
+    solver.check()
+    print("newton cartpole reduced: max |qpos - MuJoCo|", err)
+    assert swing > 0.1 and err < 1e-5
