@@ -986,7 +986,8 @@ def test_reduced_velocity_drive_and_max_force_follow_the_discrete_closed_form(tm
     """Two 1 kg boxes on prismatic joints along x from the world (gravity along -z does no work
     on them), each with a velocity drive (stiffness 0, damping 2 N s/m, target 1 m/s). The first
     becomes joint damping (implicit) plus an actuator whose bias kd v* pushes it (explicit):
-    v_{n+1} (1 + dt kd/m) = v_n + dt kd v*/m, so v_n = v* (1 - r^n), r = 1 / (1 + dt kd/m).
+    v_{n+1} (1 + dt kd/m) = v_n + dt kd v*/m, so v_n = v* (1 - r^n) + v_0 r^n, r = 1 / (1 + dt kd/m),
+    from its authored initial velocity v_0 = 0.3 m/s (physics:velocity, projected onto the slide).
     The second has maxForce 0.5 N: the whole drive is in the actuator, clamped, so it ramps at
     F/m = 0.5 m/s^2 while kd (v* - v) > F (until v = 0.75 m/s): v_n = n dt F/m. After 250 steps
     of 2 ms both match to 1e-6 m/s (float32 rounding of ~0.5 m/s summed over 250 steps)."""
@@ -994,6 +995,8 @@ def test_reduced_velocity_drive_and_max_force_follow_the_discrete_closed_form(tm
     for k, name in enumerate(("free", "clamped")):
         x = _body(st, f"/{name}", (0, 2.0 * k, 1))
         _collider(UsdGeom.Cube, st, f"/{name}/c", size=0.1)  # 1 kg at 1000 kg/m^3
+        if name == "free":
+            UsdPhysics.RigidBodyAPI(x.GetPrim()).CreateVelocityAttr(Gf.Vec3f(0.3, 0, 0))
         j = UsdPhysics.PrismaticJoint.Define(st, f"/{name}_slide")
         j.CreateBody1Rel().SetTargets([str(x.GetPath())])
         j.CreateAxisAttr("X")
@@ -1016,7 +1019,8 @@ def test_reduced_velocity_drive_and_max_force_follow_the_discrete_closed_form(tm
     solver.check()
     v = state.joint_qd.numpy()[0]
     r = 1.0 / (1.0 + dt * 2.0 / 1.0)
-    np.testing.assert_allclose(v, [1.0 - r**n, n * dt * 0.5], atol=1e-6)
+    np.testing.assert_allclose(model.tree.qd0, [0.3, 0.0], atol=1e-7)
+    np.testing.assert_allclose(v, [1.0 - r**n + 0.3 * r**n, n * dt * 0.5], atol=1e-6)
 
 
 def test_cli_runs_usd_articulations_in_reduced_coordinates(tmp_path, capsys):

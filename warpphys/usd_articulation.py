@@ -19,7 +19,7 @@ Mapping (one MuJoCo body per RigidBodyAPI prim, named by its prim path; coordina
   static bodies (disabled, kinematic, fixed to the world) are world children without joints.
   Mass, COM and full inertia as the UsdPhysics mass rules give them (explicit inertial).
 * Joints: Revolute -> hinge, Prismatic -> slide, Spherical and a D6 with three free rotations
-  (translations locked, no rotation limited) -> ball, Fixed -> no joint (the child is welded to its
+  (translations locked, no rotation limited or driven) -> ball, Fixed -> no joint (the child is welded to its
   parent, exact), a D6 with any other combination -> one slide per open translation (X, Y, Z) then
   one hinge per open rotation, in the order the joint's PhysicsLimitAPI / PhysicsDriveAPI instances
   are authored (the order of the MJCF joints the asset came from, as Newton's importer reads it);
@@ -166,11 +166,12 @@ class ArticulationImporter(_Importer):
         if all(state[i] == "free" for i in range(6)):
             self.mark(p, kind, Status.CONVERTED, "D6 joint with no axis locked or limited: no constraint")
             return None
-        if not open_t and len(open_r) == 3 and all(state[i] == "free" for i in open_r):
+        driven = any(f"PhysicsDriveAPI:{_D6_AXES[i]}" in _apis(p) for i in open_r)
+        if not open_t and len(open_r) == 3 and all(state[i] == "free" for i in open_r) and not driven:
             spec["type"] = JointType.BALL
             self.mark(p, kind, Status.CONVERTED, f"D6 joint ({desc}): a MuJoCo ball joint")
-            for ax in _D6_AXES:
-                self._drive_unused(p, ax, "a ball joint has no per-axis drive")
+            for ax in _D6_AXES[:3]:
+                self._drive_unused(p, ax, f"{ax} is locked")
             return spec
         # Hinge order: the authored order of the axes' LimitAPI / DriveAPI instances.
         seen = []
