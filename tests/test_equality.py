@@ -101,7 +101,24 @@ SITES = """
   </equality>
 </mujoco>"""
 
-MODELS = {"connect": CONNECT, "weld": WELD, "joint": JOINT, "tendon": TENDON, "sites": SITES}
+# A closed kinematic loop: a connect between two bodies of one chain (shared dofs on both sides
+# of the Jacobian), a planar four-bar (the out-of-plane row has no Jacobian: inert, as MuJoCo's
+# row carries no force).
+LOOP = """
+<mujoco model="loop"><option timestep="0.002"/>
+  <worldbody>
+    <body name="l1" pos="0 0 1"><joint name="j1" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1" contype="0" conaffinity="0"/>
+      <body name="l2" pos="0.3 0 0"><joint name="j2" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.02" mass="0.7" contype="0" conaffinity="0"/>
+        <body name="l3" pos="0 0 -0.3"><joint name="j3" type="hinge" axis="0 1 0"/>
+          <geom type="capsule" fromto="0 0 0 -0.3 0 0" size="0.02" mass="0.5" contype="0" conaffinity="0"/>
+        </body></body></body>
+  </worldbody>
+  <equality><connect name="close" body1="l3" body2="l1" anchor="-0.3 0 0"/></equality>
+</mujoco>"""
+
+MODELS = {"connect": CONNECT, "weld": WELD, "joint": JOINT, "tendon": TENDON, "sites": SITES, "loop": LOOP}
 
 
 def load(xml: str, worlds: int = 1, **config):
@@ -150,7 +167,7 @@ def test_rows_match_mujoco(key):
     d = perturbed_start(mjm, seed=3)
     set_start(solver, state, mjm, d.qpos, d.qvel)
     rows = equality_rows(d)
-    assert solver.tree.equality_rows == len(rows) == {"connect": 3, "weld": 6, "joint": 1, "tendon": 1, "sites": 9}[key]
+    assert solver.tree.equality_rows == len(rows) == {"connect": 3, "weld": 6, "joint": 1, "tendon": 1, "sites": 9, "loop": 3}[key]
     np.testing.assert_allclose(weq.residuals(solver, state)[0], d.efc_pos[rows], atol=1e-6)
 
     solver.step(state, state, control, mjm.opt.timestep)
@@ -158,12 +175,16 @@ def test_rows_match_mujoco(key):
     jac = solver.tree_scratch.jac.numpy()[0, r0:r0 + len(rows)]
     np.testing.assert_allclose(jac, d.efc_J.reshape(d.nefc, mjm.nv)[rows], atol=1e-5)
     prepared = solver.scratch.rows.numpy()[0, r0:r0 + len(rows)]
-    reg = prepared["imp_scale"] / prepared["inv_k"]
-    np.testing.assert_allclose(reg, d.efc_R[rows], rtol=1e-5)
+    # A row that moves no dof (the loop's out-of-plane row) is inert; MuJoCo's has J = 0 too
+    # (checked above), so it carries no force there either.
+    live = prepared["inv_k"] > 0.0
+    assert live.sum() == (np.abs(d.efc_J.reshape(d.nefc, mjm.nv)[rows]).max(axis=1) > 1e-6).sum()
+    reg = prepared["imp_scale"][live] / prepared["inv_k"][live]
+    np.testing.assert_allclose(reg, d.efc_R[rows][live], rtol=1e-5)
     # target = J qd + dt aref (joint_space.soft_row)
-    aref = (prepared["target"] - jac @ d.qvel) / mjm.opt.timestep
+    aref = (prepared["target"][live] - jac[live] @ d.qvel) / mjm.opt.timestep
     scale = np.abs(d.efc_aref[rows]).max()
-    assert np.abs(aref - d.efc_aref[rows]).max() <= 1e-4 * scale, (aref, d.efc_aref[rows])
+    assert np.abs(aref - d.efc_aref[rows][live]).max() <= 1e-4 * scale, (aref, d.efc_aref[rows])
 
 
 # --------------------------------------------------------------------------------------------
