@@ -600,13 +600,14 @@ def run_envelope(rec: Recorder, quick: bool, log) -> None:
         return
     bar = Progress(1, "envelope")
     for r in envelope(quick, progress=bar):
-        rec.add({"suite": "envelope", "engine": "warpphys", **r})
+        engine = "mujoco" if str(r.get("solver", "")).startswith("mujoco") else "warpphys"
+        rec.add({"suite": "envelope", "engine": engine, **r})
 
 
-def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: int = 200, steps: int = 40,
+def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: int | None = None, steps: int = 40,
                 repeat: int = 5) -> dict:
     """Per-stage time of a maximal step [s per world-step] on ``path``: the real solver first steps
-    ``warm_steps`` (contacts present), then the stage probe is launched from that state with each
+    ``warm_steps`` (default: 1000 with contacts, the pile at rest; 100 without), then the stage probe is launched from that state with each
     prefix of the stage list for ``steps`` steps, the best of ``repeat`` interleaved rounds; a
     stage's time is its prefix's time minus the previous one's (clamped at 0: noise). Also the
     production kernel's time over the same steps (``full_s``) and the probe's (``probe_full_s``)."""
@@ -620,6 +621,12 @@ def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: in
     solver = Solver(model, SolverConfig(solver=solver_type, graph=False))
     state, control = model.state(), model.control()
     dt = model.timestep
+    if warm_steps is None:
+        # From a settled pile: the prefixes before 'integrate positions' repeat a frozen state, so
+        # that stage's difference also carries what a moving state costs more (new contacts,
+        # warm-start misses). Measured on box_pile, pgs, 256 worlds: 2.5 us after 200 steps (still
+        # falling), 0.9 us after 1500 (resting). Contact-free scenes need no settling.
+        warm_steps = 1000 if len(model.features.contact_types) else 100
     solver.step(state, state, control, dt, steps=warm_steps)
     wp.synchronize_device(device)
     start = model.state()
