@@ -1164,3 +1164,39 @@ def test_newton_cartpole_reduced_steps_as_its_mjcf_twin_in_mujoco(tmp_path):
     solver.check()
     print("newton cartpole reduced: max |qpos - MuJoCo|", err)
     assert swing > 0.1 and err < 1e-5
+
+
+@pytest.mark.parametrize("flipped", [False, True], ids=["world_body0", "link_body0"])
+def test_spherical_joint_keyframe_puts_the_link_at_its_authored_pose(tmp_path, flipped):
+    """A spherical joint with turned frames on both sides and the link authored at an arbitrary
+    orientation about the joint point (the joint holds: frames' origins coincide) compiles to a
+    MuJoCo ball whose keyframe quaternion reproduces that pose: forward kinematics of keyframe 0
+    gives the authored body frame within 1e-6 (float32 USD attributes), from either side."""
+    import mujoco
+
+    st, path = _stage(tmp_path)
+    Rw, tw = _axis_rot(2, 0.4) @ _axis_rot(0, 0.2), np.array([0.3, -0.2, 1.0])
+    Rl, tl = _axis_rot(1, 0.3), np.array([0.0, 0.0, 0.25])
+    R_link = _axis_rot(0, 0.7) @ _axis_rot(2, -1.1) @ _axis_rot(1, 0.4)
+    # The link's origin such that its joint point (tl in the link) sits on the world's (tw).
+    t_link = tw - R_link @ tl
+    x = _body(st, "/link", t_link.tolist())
+    x.AddOrientOp().Set(_quatf(R_link))
+    _collider(UsdGeom.Sphere, st, "/link/c", radius=0.1)
+    j = UsdPhysics.SphericalJoint.Define(st, "/ball")
+    wk, lk = (1, 0) if flipped else (0, 1)
+    getattr(j, f"CreateBody{lk}Rel")().SetTargets(["/link"])
+    getattr(j, f"CreateLocalPos{wk}Attr")(Gf.Vec3f(*tw.tolist()))
+    getattr(j, f"CreateLocalRot{wk}Attr")(_quatf(Rw))
+    getattr(j, f"CreateLocalPos{lk}Attr")(Gf.Vec3f(*tl.tolist()))
+    getattr(j, f"CreateLocalRot{lk}Attr")(_quatf(Rl))
+    st.Save()
+    m, imp = compile_usd(path)
+    assert int(m.jnt_type[0]) == 1 and m.nq == 4  # one ball joint
+    assert imp.report.get("/ball", "physics:localPos0") is None or imp.report.get(
+        "/ball", "physics:localPos0").status == Status.HONOURED  # the authored pose satisfies it
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_kinematics(m, d)
+    np.testing.assert_allclose(d.xpos[1], t_link, atol=1e-6)
+    np.testing.assert_allclose(d.xmat[1].reshape(3, 3), R_link, atol=1e-6)
