@@ -64,7 +64,7 @@ JOINT = """
     <body name="b" pos="0 0.5 1"><joint name="hb" type="hinge" axis="0 1 0"/>
       <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="2" contype="0" conaffinity="0"/></body>
   </worldbody>
-  <equality><joint name="couple" joint1="ha" joint2="hb" polycoef="0.1 -0.8 0.3 0 0"
+  <equality><joint name="couple" joint1="ha" joint2="hb" polycoef="0.1 -0.8 0.3 0.2 -0.1"
     solimp="0.9 0.95 0.05 0.5 2"/></equality>
 </mujoco>"""
 
@@ -242,8 +242,10 @@ def test_oracle_from_perturbed_start(key):
     0.1 - 0.3 m or rad).
     Converged (50 sweeps): body poses follow MuJoCo's Euler step by step within the float32
     tolerance of tests/test_reduced.py, 8 max(e32, n 2^-24) (e32: MuJoCo's own trajectory
-    against its twin rounded to float32 every step), and so do the residuals. Measured: connect
-    4e-7 m, weld 7e-6 m, joint and tendon < 1e-6 rad, against a tolerance of 2.4e-4.
+    against its twin rounded to float32 every step), and so do the residuals. Measured (position m /
+    rotation rad): connect 3e-7 / 1.4e-4 (the free capsule's spin, float32 quaternion
+    renormalization), weld 7e-6 / 1.1e-5, joint - / 1.8e-6, tendon 8e-7 / 3.4e-6, sites 2.7e-6 /
+    7.7e-5, loop 4.7e-7 / 1.5e-6, against a tolerance of 2.4e-4.
     Default (4 sweeps): within 3 x MuJoCo's Euler error against RK4 at dt / 10 plus that
     tolerance, poses and residuals (the weld's 6 coupled rows are the slowest to converge:
     measured 2.9 mm from MuJoCo's Euler, whose own error against RK4 is 8.5 mm)."""
@@ -262,8 +264,12 @@ def test_oracle_from_perturbed_start(key):
     assert np.abs(res["conv"] - res["mj"]).max() <= r_tol, msg
     r_mj = np.abs(res["mj"] - res["ref"]).max()
     assert np.abs(res["ours"] - res["ref"]).max() <= 3.0 * r_mj + r_tol, (msg, r_mj)
-    # The constraint acts: the residual falls from its perturbed start to under a tenth of it.
-    assert np.abs(res["mj"][-1]).max() < 0.1 * np.abs(res["mj"][0]).max()
+    # The constraint acts (so the agreement above is about its rows): over the last 0.5 s the
+    # residual stays under half its perturbed start. Measured max-over-last-half / start:
+    # connect 0.003, weld 0.075, joint 0.30 (the quartic coupling holds 0.03 rad under gravity),
+    # tendon 0.014, sites 0.007, loop 0.006.
+    r_mj = np.abs(res["mj"]).max(axis=1)
+    assert r_mj[n // 2:].max() < 0.5 * r_mj[0], (r_mj[0], r_mj[n // 2:].max())
 
 
 # --------------------------------------------------------------------------------------------
