@@ -370,7 +370,8 @@ def qmul(a: wp.quat, b: wp.quat):
 
 @wp.func
 def qmul(a: laneq, b: laneq):
-    # Hamilton product, (x, y, z, w) storage.
+    # Hamilton product, (x, y, z, w) storage, in the operation order of Warp's quat mul (so a
+    # lane rounds exactly as a scalar world does).
     ax = a[0]
     ay = a[1]
     az = a[2]
@@ -379,9 +380,9 @@ def qmul(a: laneq, b: laneq):
     by = b[1]
     bz = b[2]
     bw = b[3]
-    return mkq(wp.cw_mul(aw, bx) + wp.cw_mul(ax, bw) + wp.cw_mul(ay, bz) - wp.cw_mul(az, by),
-               wp.cw_mul(aw, by) - wp.cw_mul(ax, bz) + wp.cw_mul(ay, bw) + wp.cw_mul(az, bx),
-               wp.cw_mul(aw, bz) + wp.cw_mul(ax, by) - wp.cw_mul(ay, bx) + wp.cw_mul(az, bw),
+    return mkq(wp.cw_mul(aw, bx) + wp.cw_mul(bw, ax) + wp.cw_mul(ay, bz) - wp.cw_mul(by, az),
+               wp.cw_mul(aw, by) + wp.cw_mul(bw, ay) + wp.cw_mul(az, bx) - wp.cw_mul(bz, ax),
+               wp.cw_mul(aw, bz) + wp.cw_mul(bw, az) + wp.cw_mul(ax, by) - wp.cw_mul(bx, ay),
                wp.cw_mul(aw, bw) - wp.cw_mul(ax, bx) - wp.cw_mul(ay, by) - wp.cw_mul(az, bz))
 
 
@@ -392,11 +393,16 @@ def qrot(q: wp.quat, v: wp.vec3):
 
 @wp.func
 def qrot(q: laneq, v: lane3):
-    # v' = v (2 w^2 - 1) + 2 w (u x v) + 2 u (u . v), u = (x, y, z): Warp's quat_rotate.
+    # v' = v (2 w^2 - 1) + 2 u (u . v) + 2 w (u x v), u = (x, y, z), in the operation order of
+    # Warp's quat_rotate.
     u = mk3(q[0], q[1], q[2])
     w = q[3]
-    c = wp.cw_mul(w, w) * 2.0 - lane(1.0)
-    return smul3(c, v) + smul3(w * 2.0, cross3(u, v)) + smul3(dot3(u, v) * 2.0, u)
+    c = wp.cw_mul(w * 2.0, w) - lane(1.0)
+    d = (wp.cw_mul(u[0], v[0]) + wp.cw_mul(u[1], v[1]) + wp.cw_mul(u[2], v[2])) * 2.0
+    x = cross3(u, v)
+    return mk3(wp.cw_mul(v[0], c) + wp.cw_mul(u[0], d) + wp.cw_mul(x[0], w) * 2.0,
+               wp.cw_mul(v[1], c) + wp.cw_mul(u[1], d) + wp.cw_mul(x[1], w) * 2.0,
+               wp.cw_mul(v[2], c) + wp.cw_mul(u[2], d) + wp.cw_mul(x[2], w) * 2.0)
 
 
 @wp.func
@@ -427,8 +433,8 @@ def qaxis_angle(axis: wp.vec3, angle: lane):
         h = angle[i] * 0.5
         s[i] = wp.sin(h)
         c[i] = wp.cos(h)
-    n = wp.normalize(axis)
-    return mkq(s * n[0], s * n[1], s * n[2], c)
+    # As Warp's quat_from_axis_angle: the axis is taken as given (unit), not renormalized.
+    return mkq(s * axis[0], s * axis[1], s * axis[2], c)
 
 
 @wp.func
@@ -480,8 +486,23 @@ def mv33(m: lane33, v: lane3):
 
 @wp.func
 def rot_inertia(r: wp.mat33, i: wp.mat33, mass: float, c: wp.vec3):
-    """R I R^T + m (|c|^2 1 - c c^T): a body's rotational inertia about a point c away from its COM."""
-    return r * i * wp.transpose(r) + mass * (wp.dot(c, c) * wp.identity(n=3, dtype=float) - wp.outer(c, c))
+    """R I R^T + m (|c|^2 1 - c c^T): a body's rotational inertia about a point c away from its
+    COM. Written out (not Warp's mat33 product, which fuses multiply-adds) so the lane version
+    rounds the same."""
+    ri = wp.mat33()
+    for a in range(3):
+        for b in range(3):
+            ri[a, b] = r[a, 0] * i[0, b] + r[a, 1] * i[1, b] + r[a, 2] * i[2, b]
+    out = wp.mat33()
+    cc = wp.dot(c, c)
+    for a in range(3):
+        for b in range(3):
+            e = ri[a, 0] * r[b, 0] + ri[a, 1] * r[b, 1] + ri[a, 2] * r[b, 2]
+            diag = float(0.0)
+            if a == b:
+                diag = cc
+            out[a, b] = e + mass * (diag - c[a] * c[b])
+    return out
 
 
 @wp.func
@@ -495,11 +516,12 @@ def rot_inertia(r: lane33, i: lane33, mass: lane, c: lane3):
     cc = dot3(c, c)
     for a in range(3):
         for b in range(3):
-            v = wp.cw_mul(ri[3 * a], r[3 * b]) + wp.cw_mul(ri[3 * a + 1], r[3 * b + 1]) + wp.cw_mul(
-                ri[3 * a + 2], r[3 * b + 2]) - wp.cw_mul(mass, wp.cw_mul(c[a], c[b]))
+            e = wp.cw_mul(ri[3 * a], r[3 * b]) + wp.cw_mul(ri[3 * a + 1], r[3 * b + 1]) + wp.cw_mul(
+                ri[3 * a + 2], r[3 * b + 2])
+            diag = lane()
             if a == b:
-                v = v + wp.cw_mul(mass, cc)
-            out[3 * a + b] = v
+                diag = cc
+            out[3 * a + b] = e + wp.cw_mul(mass, diag - wp.cw_mul(c[a], c[b]))
     return out
 
 

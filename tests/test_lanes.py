@@ -1,7 +1,7 @@
 """SIMD world lanes (kernels/lanes.py, kernels/reduced_lanes.py): the reduced solver steps L
 worlds per CPU thread in vector lanes with the same physics functions as its one-world-per-
 thread kernel. A layout change, not new physics: these tests check that the lane kernel gives
-each world what the scalar kernel gives it (to float32 rounding), that a world's result does
+each world exactly what the scalar kernel gives it (bitwise), that a world's result does
 not depend on its lane, its group or the world count (bitwise), and that what lanes cannot run
 yet is refused or falls back in the open.
 """
@@ -93,45 +93,18 @@ def test_lane_kernel_is_used(lane_and_scalar):
     assert lane_solver.lane_blockers == []
 
 
-def test_lanes_match_scalar_to_float32_rounding(lane_and_scalar):
-    """Lane and scalar kernels run the same functions; they differ only in how Warp's builtins
-    and the lane code round (a quaternion rotation, a normalization: a few ulp per operation),
-    and the difference then grows with the motion's sensitivity. Over 200 steps of 5 ms (limits
-    hit, a clamped actuator, friction loss, ball and free joints): joint_q and body_q within
-    2e-4 (~1600 ulp of the state's magnitude ~1; measured 3.3e-5), joint_qd within 2e-4 of
-    max |qd| (measured 1e-4 of 10.6 rad/s)."""
+def test_lanes_equal_scalar_bitwise(lane_and_scalar):
+    """The lane kernel runs the scalar kernel's functions on lane groups, and every lane-wise
+    operation (kernels/lanes.py) performs the scalar operation's arithmetic in the same order
+    (Warp's quaternion product and rotation; the inertia about the origin written out in both,
+    since Warp's mat33 product fuses multiply-adds). So each world gets exactly what the scalar
+    kernel gives it: joint_q, joint_qd and body_q bitwise equal after 200 steps of 5 ms with
+    limits hit, a clamped actuator, friction loss, ball and free joints."""
     (_, ql, qdl, bl), (_, qs, qds, bs) = lane_and_scalar
-    assert np.isfinite(ql).all() and np.isfinite(qs).all()
-    assert np.abs(ql - qs).max() <= 2e-4, np.abs(ql - qs).max()
-    assert np.abs(bl - bs).max() <= 2e-4, np.abs(bl - bs).max()
-    assert np.abs(qdl - qds).max() <= 2e-4 * np.abs(qds).max(), np.abs(qdl - qds).max()
-
-
-def test_one_step_as_accurate_as_scalar_against_float64():
-    """One step from the same 37 states, against MuJoCo's float64 mj_step (Euler) of each: the
-    lane kernel's velocities are no further from it than the scalar kernel's (1.5x, plus 1e-6
-    rad/s). Both are float32; on this model the light capsule's spin axis (I_zz ~ 1e-5 kg m^2
-    at 40 rad/s) amplifies rounding to ~1e-3 rad/s in both, and where a limit is violated at the
-    start both differ from MuJoCo by the same soft-row discretization."""
-    import mujoco
-
-    from warpphys.tree import joint_q_to_qpos
-
-    model, mjm, solver, state, control = prepared(37, None)
-    q0, qd0, c0 = state.joint_q.numpy(), state.joint_qd.numpy(), control.ctrl.numpy()
-    (_, _, qdl, _), (_, _, qds, _) = run(37, None, steps=1), run(37, 1, steps=1)
-    err_l, err_s = [], []
-    d = mujoco.MjData(mjm)
-    for w in range(37):
-        mujoco.mj_resetData(mjm, d)
-        d.qpos[:] = joint_q_to_qpos(mjm, q0[w].astype(np.float64))
-        d.qvel[:] = qd0[w]
-        d.ctrl[:] = c0[w]
-        mujoco.mj_step(mjm, d)
-        err_l.append(np.abs(qdl[w] - d.qvel).max())
-        err_s.append(np.abs(qds[w] - d.qvel).max())
-    print(f"\none step vs float64: lanes {max(err_l):.3g}, scalar {max(err_s):.3g}")
-    assert max(err_l) <= 1.5 * max(err_s) + 1e-6, (max(err_l), max(err_s))
+    assert np.isfinite(ql).all()
+    assert np.array_equal(ql, qs), np.abs(ql - qs).max()
+    assert np.array_equal(qdl, qds), np.abs(qdl - qds).max()
+    assert np.array_equal(bl, bs), np.abs(bl - bs).max()
 
 
 def test_motion_is_not_trivial(lane_and_scalar):
@@ -172,8 +145,8 @@ def test_world_result_independent_of_lane_and_count(worlds):
 def test_per_world_parameters_changed_between_calls():
     """Per-world parameters written after the solver was built (joint damping of world 3,
     gravity of world 5) reach the lane kernel (it packs them every call) as they reach the
-    scalar one: lanes and scalar agree to the rounding bound above, and world 3 and 5 differ
-    from world 0 while having the same start."""
+    scalar one: lanes and scalar agree bitwise, and world 3 and 5 differ from world 0 while
+    having the same start."""
     out = {}
     for lanes in (None, 1):
         model, mjm = wpp.load_mjcf(LANE_XML, world_count=8, is_xml=True)
@@ -189,7 +162,7 @@ def test_per_world_parameters_changed_between_calls():
         solver.step(state, state, control, mjm.opt.timestep, steps=100)
         out[lanes] = state.joint_q.numpy()
     ql, qs = out[None], out[1]
-    assert np.abs(ql - qs).max() <= 2e-4
+    assert np.array_equal(ql, qs)
     assert np.abs(ql[3] - ql[0]).max() > 1e-2 and np.abs(ql[5] - ql[0]).max() > 1e-2
     assert np.array_equal(ql[1], ql[0])
 

@@ -14,6 +14,8 @@ high) and ``VecEnv`` is a plain class with the same methods.
 
 from __future__ import annotations
 
+import dataclasses
+
 import enum
 import os
 from dataclasses import dataclass
@@ -235,6 +237,12 @@ class VecEnv(_VectorBase):
         config = kwargs.get("solver_config") or SolverConfig(solver=SolverType.REDUCED)
         if config.solver != SolverType.REDUCED:
             raise WarpphysError(f"{env_id}: solver_config.solver must be SolverType.REDUCED, got {config.solver!r}")
+        if config.lanes not in (None, 1):
+            raise WarpphysError(f"{env_id}: solver_config.lanes={config.lanes}: the batched tasks step one world per"
+                                " thread (their reward and observation kernels read the solver's per-world"
+                                " constraint impulses and contact rows, which the lane layout keeps in lanes)")
+        # One world per thread: see the error above (kernels/envs.py reads Scratch / TreeScratch).
+        config = dataclasses.replace(config, lanes=1)
 
         path = _model_path(env_id, kwargs.get("xml_file", spec.xml_file))
         self.model, self.mjmodel = load_mjcf(path, world_count=W, device=device)
