@@ -948,6 +948,8 @@ def test_newton_articulation_runs_reduced_as_mujoco_steps_its_compiled_model(nam
     m, imp = compile_usd(path)
     assert m.nu == drives and sum(int(t) == 3 for t in m.jnt_type) == hinges
     assert int(m.jnt_type[0]) == 0 and m.nq == 7 + hinges  # the floating base
+    # The ant authors physxJoint:armature = 0.01 on every joint (PhysX's armature is MuJoCo's).
+    np.testing.assert_allclose(m.dof_armature[6:], 0.01 if name == "ant.usda" else 0.0, rtol=1e-6)
     model, report = load_usd(path, world_count=2, coordinates=Coordinates.REDUCED)
     assert model.tree.nq == m.nq and model.tree.nu == drives
     assert model.maximal_unsupported or name == "ant.usda"

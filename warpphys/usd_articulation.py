@@ -107,6 +107,18 @@ class ArticulationImporter(_Importer):
     # -- joints: per-coordinate specs ---------------------------------------------------------------
     def _joint_kind(self, p, spec, kind):
         spec["dofs"] = []
+        # PhysX's joint armature (PhysxJointAPI) is MuJoCo's: inertia added to each coordinate's
+        # mass-matrix diagonal. The maximal path has no such term and reports it ignored.
+        arm = self.value(p, "physxJoint:armature")
+        spec["armature"] = 0.0
+        if arm is not None:
+            arm = float(arm)
+            if not (np.isfinite(arm) and arm >= 0):
+                raise self.error(p, "physxJoint:armature", f"must be finite and >= 0, got {arm}")
+            spec["armature"] = arm
+            self.mark(p, "physxJoint:armature", Status.HONOURED,
+                      f"{arm:g} (stage units): MuJoCo armature on each of the joint's coordinates"
+                      " (kg m^2 for rotations, kg for translations after unit scaling)")
         if kind in ("PhysicsRevoluteJoint", "PhysicsPrismaticJoint"):
             ang = kind == "PhysicsRevoluteJoint"
             ax = _AXES[str(self.value(p, "physics:axis", "X"))]
@@ -408,7 +420,8 @@ class ArticulationImporter(_Importer):
             return
         if s["type"] == JointType.BALL:
             name = s["name"]
-            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_BALL, pos=[float(x) for x in p_c])
+            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_BALL, pos=[float(x) for x in p_c],
+                           armature=s.get("armature", 0.0) * self.kpu * self.mpu**2)
             values[name] = _wxyz(_matrix_to_quat(R_c @ R_j @ R_c.T))
             self._pose_check(prim, t_j, 0.0, "the ball joint")
             return
@@ -439,6 +452,8 @@ class ArticulationImporter(_Importer):
                 lo, hi = d["limit"]
                 kw.update(limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                           range=[-hi, -lo] if flip else [lo, hi])
+            if s.get("armature", 0.0) > 0:
+                kw["armature"] = s["armature"] * self.kpu * (self.mpu**2 if i >= 3 else 1.0)
             drv = d["drive"]
             fmax = drv["fmax"] if drv else float("inf")
             if drv and not np.isfinite(fmax):
