@@ -51,6 +51,19 @@ def test_position_error_exact_is_zero_and_known_shift_is_its_length():
         T.max_position_error(ref[:3], ref)
 
 
+def test_rotation_error_known_angle():
+    """A quarter-turn about z against the identity is pi / 2; q and -q are the same rotation; a
+    0.3 rad turn about x at one time of one body is the largest."""
+    ident = np.tile([0.0, 0.0, 0.0, 1.0], (5, 2, 1))
+    assert T.max_rotation_error(ident, ident) == 0.0
+    assert T.max_rotation_error(-ident, ident) == 0.0
+    q = ident.copy()
+    q[2, 1] = [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]
+    assert T.max_rotation_error(q, ident) == pytest.approx(math.pi / 2, rel=1e-12)
+    q[2, 1] = [math.sin(0.15), 0.0, 0.0, math.cos(0.15)]
+    assert T.max_rotation_error(q, ident) == pytest.approx(0.3, rel=1e-9)
+
+
 def test_reference_is_exact_on_free_fall(free_fall):
     """RK4 integrates x'' = g exactly (a quadratic): the reference is x0 - g t^2 / 2 to rounding."""
     import mujoco
@@ -202,6 +215,8 @@ def test_budget_out_of_reach_is_one_line(capsys):
                                             r" was 0\.00\d+ m \(pgs, 4 iterations, dt 0\.002 s"):
         budget_query("chain5", 1e-6, worlds=4, grid=TINY_GRID, log=lambda s: None)
     capsys.readouterr()
+    with pytest.raises(WarpphysError, match="box_stack10 has contacts; the budget is a body position error"):
+        budget_query("box_stack10", 0.01, worlds=4, grid=TINY_GRID, log=lambda s: None)
     assert main(["bench", "--budget", "0.01"]) == 1
     err = capsys.readouterr().err.strip()
     assert err == "warpphys: error: --budget needs --scene SCENE (a contact-free MJCF scene, e.g. chain5)"

@@ -284,7 +284,7 @@ def time_mujoco_loop(path: str, worlds: int, steps: int) -> dict:
         for d in datas:
             mujoco.mj_step(m, d)
     return {"world_steps_per_s": worlds * steps / (time.perf_counter() - t), "dt": float(m.opt.timestep),
-            "mem_per_world_bytes": mujoco_memory(m), "steps": steps}
+            "mem_per_world_bytes": mujoco_memory(m), "steps": steps, "integrator": integrator_name(m)}
 
 
 def time_mujoco_rollout(path: str, worlds: int, steps: int, nthread: int | None = None, repeat: int = 1) -> dict:
@@ -313,7 +313,16 @@ def time_mujoco_rollout(path: str, worlds: int, steps: int, nthread: int | None 
             el = time.perf_counter() - t
             best, total, count = min(best, el), total + el, count + 1
     return {"world_steps_per_s": worlds * steps / best, "dt": float(m.opt.timestep), "nthread": nthread,
-            "mem_per_world_bytes": mujoco_memory(m)}
+            "mem_per_world_bytes": mujoco_memory(m), "integrator": integrator_name(m)}
+
+
+def integrator_name(m) -> str:
+    """MuJoCo's integrator of the model (``opt.integrator``) in lower case: euler, rk4, implicit,
+    implicitfast. The reduced solver steps RK4 models as Euler (README), so a MuJoCo row of an
+    RK4 model does up to 4x the work of an Euler step."""
+    import mujoco
+
+    return mujoco.mjtIntegrator(int(m.opt.integrator)).name.removeprefix("mjINT_").lower()
 
 
 def time_newton(path: str, worlds: int, steps: int, solver_name: str, device: str = "cpu") -> dict:
@@ -544,9 +553,8 @@ def trade_rows(rec: Recorder, name: str, grid: dict, worlds: int, device: str, l
     if row is None:
         acc = T.mujoco_euler_error(scene)
         r = time_mujoco_rollout(path, worlds, rate_steps)
-        integrator = ["euler", "rk4", "implicit", "implicitfast"][int(scene.mjm.opt.integrator)]
         row = rec.add({**key, **{k: v for k, v in acc.items() if k != "dt"}, "device": "cpu",
-                       "integrator": integrator, **T.with_speed({"dt": mj_dt}, r["world_steps_per_s"])})
+                       "integrator": integrator_name(scene.mjm), **T.with_speed({"dt": mj_dt}, r["world_steps_per_s"])})
     rows.append(row)
     rates: dict = {}
     bar = bar or Progress(len(settings), f"trade {label}")
@@ -767,7 +775,7 @@ def _fmt_rate(v) -> str:
 
 
 def _fmt_err(v) -> str:
-    if v is None or v != v:
+    if v is None or math.isnan(v):
         return "-"
     return "diverged" if not np.isfinite(v) else f"{v:.2e}"
 
@@ -844,14 +852,18 @@ def markdown_report(rows: list, meta: dict) -> str:
               " first step (in process) |", "|---|---|---|---|---|---|---|---|---|"]
         for r in th:
             if "refused" in r:
-                cell = "refused: " + r["refused"].split(";")[0][-90:]
+                msg = r["refused"].split(";")[0]
+                # The loader's message starts with the scene's path: keep what follows it.
+                msg = msg.split(": ", 1)[1] if ": " in msg and msg.split(": ", 1)[0].endswith(".xml") else msg
+                cell = "refused: " + msg[:100]
                 L.append(f"| {r['scene']} | {r['worlds']} | {r['engine']} | {r['solver']} | - | {cell} | | | |")
                 continue
             rate = _fmt_rate(r.get("world_steps_per_s")) + (" (diverged)" if "diverged" in r else "")
             ratio = r.get("ratio_to_rollout")
             mem = r.get("mem_per_world_bytes")
             first = r.get("first_step_s")
-            L.append(f"| {r['scene']} | {r['worlds']} | {r['engine']} | {r.get('solver') or '-'} |"
+            engine = r["engine"] + (f" ({r['integrator']})" if r.get("integrator", "euler") != "euler" else "")
+            L.append(f"| {r['scene']} | {r['worlds']} | {engine} | {r.get('solver') or '-'} |"
                      f" {r.get('iterations') or '-'} | {rate} | {'-' if ratio is None else f'{ratio:.2f}'} |"
                      f" {'-' if mem is None else f'{mem / 1024:.1f} KiB'} |"
                      f" {'-' if first is None else f'{first:.2f} s'} |")
@@ -876,27 +888,28 @@ def markdown_report(rows: list, meta: dict) -> str:
             ours = [r for r in rs if r["engine"] == "warpphys"]
             metric = next((r.get("error_metric") for r in rs if r.get("error_metric")), "error_m")
             front = T.pareto_front(ours)
+            unit = "rad" if metric.endswith("_rad") else "m"
             L += ["", f"### {scene} ({rs[0]['worlds']} worlds; error: {metric})", "",
-                  "| solver | iterations | dt [s] | substeps | error [m] | sim s / s | world-steps/s |"
-                  " joint sep. [m] | energy drift [J] |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  (f"| solver | iterations | dt [s] | substeps | error [{unit}] | sim s / s | world-steps/s |"
+                   " joint sep. [m] | energy drift [J] | angular momentum drift [kg m^2/s] |"),
+                  "|---|---|---|---|---|---|---|---|---|---|"]
             for r in [x for x in rs if x["engine"] != "warpphys"] + front:
                 name = r["solver"] or f"MuJoCo {r.get('integrator', '')} (rollout)"
                 L.append(f"| {name} | {r.get('iterations') or '-'} | {r['dt']:.3g} | {r.get('substeps', 1)} |"
                          f" {_fmt_err(r.get('error_m'))} | {_fmt_rate(r.get('sim_s_per_s'))} |"
                          f" {_fmt_rate(r.get('world_steps_per_s'))} | {_fmt_err(r.get('joint_sep_m'))} |"
-                         f" {_fmt_err(r.get('energy_drift_J'))} |")
+                         f" {_fmt_err(r.get('energy_drift_J'))} | {_fmt_err(r.get('angular_momentum_drift'))} |")
             n_div = sum(1 for r in ours if not np.isfinite(r.get("error_m", math.nan)))
             L.append("")
             L.append(f"{len(front)} of {len(ours)} settings on the front; {n_div} diverged or refused.")
             pick = mujoco_accuracy_pick(rs)
             if pick is not None and pick["pick"] is not None:
                 p = pick["pick"]
-                L.append(f"At MuJoCo's own accuracy ({pick['mujoco']['error_m']:.2e} m): {p['solver']}, {p['iterations']}"
+                L.append(f"At MuJoCo's own accuracy ({pick['mujoco']['error_m']:.2e} {unit}): {p['solver']}, {p['iterations']}"
                          f" iterations, dt {p['dt']:.3g} s, {p['substeps']} substep(s) at {pick['ratio']:.2f}x"
                          " MuJoCo's rollout in simulated seconds per second.")
             elif pick is not None:
-                L.append(f"No setting of the sweep reaches MuJoCo's own accuracy ({pick['mujoco']['error_m']:.2e} m).")
+                L.append(f"No setting of the sweep reaches MuJoCo's own accuracy ({pick['mujoco']['error_m']:.2e} {unit}).")
             if os.path.exists(os.path.join(meta.get("out_dir") or "", f"pareto_{scene}.png")):
                 L.append(f"\n![{scene} Pareto front](pareto_{scene}.png)")
         L.append("")
@@ -966,7 +979,8 @@ def plots(rows: list, out_dir: str) -> list:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("simulated seconds per wall second (all worlds)")
-        ax.set_ylabel(f"error [m] ({rs[-1].get('error_metric') or 'error_m'})")
+        metric = rs[-1].get("error_metric") or "error_m"
+        ax.set_ylabel(f"error [{'rad' if metric.endswith('_rad') else 'm'}] ({metric})")
         ax.set_title(f"{scene}: speed / accuracy trade, {rs[0]['worlds']} worlds")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
@@ -1013,11 +1027,16 @@ def budget_query(scene: str, budget: float, worlds: int = 256, device: str = "cp
     if path is None:
         raise WarpphysError(f"--scene {scene}: needs {EXTERNAL_SCENES[scene][0]}, which is not installed")
     rec = rec or Recorder(None, False, {})
+    from .mjcf import compile_mjcf
+
+    if T.scene_kind(compile_mjcf(path, False))["contacts"]:
+        raise WarpphysError(f"--budget: {scene_label(scene)} has contacts; the budget is a body position error"
+                            " against a MuJoCo RK4 reference, defined for contact-free scenes")
     rows = trade_rows(rec, scene, grid or BUDGET_GRID, worlds, device, log)
-    if rows and rows[0].get("error_metric") != "pos_error_m" and rows[-1].get("error_metric") != "pos_error_m":
-        raise WarpphysError(f"--budget: {scene_label(scene)} has contacts; the budget is a position error against a"
-                            " MuJoCo RK4 reference, defined for contact-free scenes")
-    ours = [r for r in rows if r.get("engine") == "warpphys"]
+    # The budget is the position error whatever the scene's trade ranks by (a spinning body: its
+    # orientation): the rows are re-keyed on it.
+    ours = [{**r, "error_m": r.get("pos_error_m", math.nan) if "diverged" not in r else math.inf}
+            for r in rows if r.get("engine") == "warpphys"]
     pick = T.fastest_within(ours, budget)
     if pick is None:
         finite = [r for r in ours if np.isfinite(r.get("error_m", math.nan))]

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SimulationError, WarpphysError
-from .types import SolverType
+from .types import JointType, SolverType
 
 # The reference integrates at most this step [s] and at least REFERENCE_REFINE times finer than
 # the setting's dt. RK4's error is O(h^4): on chain5 the 1e-4 s reference and one at 2.5e-5 s
@@ -193,6 +193,13 @@ def reference_positions(mjm, dt: float, steps: int, max_step: float = REFERENCE_
     """(steps + 1, B, 3) body-frame positions [m] (``xpos``, world body excluded) of MuJoCo RK4 at
     a step h = dt / n (n the smallest integer >= ``refine`` with h <= ``max_step``), sampled at
     t = k dt, k = 0 .. steps, from the scene's initial state. ``mjm`` is not modified."""
+    return reference_poses(mjm, dt, steps, max_step, refine)[..., :3]
+
+
+def reference_poses(mjm, dt: float, steps: int, max_step: float = REFERENCE_STEP,
+                    refine: int = REFERENCE_REFINE) -> np.ndarray:
+    """(steps + 1, B, 7) body-frame poses of the reference (as ``reference_positions``): ``xpos``
+    then ``xquat`` as x, y, z, w (the engine's ``body_q`` layout)."""
     import copy
 
     import mujoco
@@ -202,14 +209,31 @@ def reference_positions(mjm, dt: float, steps: int, max_step: float = REFERENCE_
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     m.opt.timestep = dt / n
     d = mujoco_initial(m)
-    out = np.empty((steps + 1, m.nbody - 1, 3))
-    out[0] = d.xpos[1:]
+    out = np.empty((steps + 1, m.nbody - 1, 7))
+
+    def pose():
+        return np.concatenate([d.xpos[1:], d.xquat[1:, 1:4], d.xquat[1:, 0:1]], axis=1)
+
+    out[0] = pose()
     for k in range(steps):
         for _ in range(n):
             mujoco.mj_step(m, d)
         mujoco.mj_kinematics(m, d)
-        out[k + 1] = d.xpos[1:]
+        out[k + 1] = pose()
     return out
+
+
+def max_rotation_error(quats: np.ndarray, reference: np.ndarray) -> float:
+    """Largest rotation angle [rad] between ``quats`` and ``reference`` orientations, both
+    (T, B, 4) x, y, z, w unit quaternions, over all times and bodies: 2 acos |<q, q_ref>|
+    (inf if one is not finite)."""
+    q = np.asarray(quats, np.float64)
+    r = np.asarray(reference, np.float64)
+    if not np.isfinite(q).all():
+        return math.inf
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    dot = np.clip(np.abs((q * r).sum(-1)), 0.0, 1.0)
+    return float((2.0 * np.arccos(dot)).max(initial=0.0))
 
 
 @dataclass
@@ -239,7 +263,7 @@ def simulate(model, setting: Setting, steps: int, sample_joints_every: int = 10)
     qs = [state.body_q.numpy()[0].copy()]
     qds = [state.body_qd.numpy()[0].copy()]
     sep = pen = 0.0
-    check_joints = setting.solver.is_maximal and model.joint_count > 0
+    check_joints = setting.solver.is_maximal and any(int(t) != int(JointType.FREE) for t in model.joint_type_np)
     for k in range(steps):
         solver.step(state, state, control, h, steps=setting.substeps)
         qs.append(state.body_q.numpy()[0].copy())
@@ -276,9 +300,14 @@ class Scene:
         self._refs: dict = {}
 
     def reference(self, dt: float, steps: int) -> np.ndarray:
+        """(steps + 1, B, 3) reference positions [m] at dt (cached)."""
+        return self.reference_poses(dt, steps)[..., :3]
+
+    def reference_poses(self, dt: float, steps: int) -> np.ndarray:
+        """(steps + 1, B, 7) reference poses at dt (cached; ``reference_poses``)."""
         key = (float(dt), int(steps))
         if key not in self._refs:
-            self._refs[key] = reference_positions(self.mjm, dt, steps)
+            self._refs[key] = reference_poses(self.mjm, dt, steps)
         return self._refs[key]
 
 
@@ -296,7 +325,7 @@ def measure(scene: Scene, setting: Setting, seconds: float = 1.0, conservation_s
         return {**out, "refused": str(e), "error_m": math.nan, "error_metric": None}
     if run.diverged:
         out["diverged"] = run.diverged
-    if setting.solver.is_maximal and scene.model.joint_count:
+    if setting.solver.is_maximal and any(int(t) != int(JointType.FREE) for t in scene.model.joint_type_np):
         out["joint_sep_m"] = run.joint_sep
     if kind["contacts"]:
         out["penetration_m"] = run.penetration
@@ -307,9 +336,14 @@ def measure(scene: Scene, setting: Setting, seconds: float = 1.0, conservation_s
         else:
             out.update(error_m=run.penetration if not run.diverged else math.inf, error_metric="penetration_m")
     else:
-        ref = scene.reference(setting.dt, steps)
-        out["pos_error_m"] = max_position_error(run.body_q[:, :, :3], ref)
-        out.update(error_m=out["pos_error_m"], error_metric="pos_error_m")
+        ref = scene.reference_poses(setting.dt, steps)
+        out["pos_error_m"] = max_position_error(run.body_q[:, :, :3], ref[..., :3])
+        out["rot_error_rad"] = max_rotation_error(run.body_q[:, :, 3:], ref[..., 3:])
+        if _still(ref):
+            # Bodies that stay where they are (a spinning free body): the orientation is the trade.
+            out.update(error_m=out["rot_error_rad"], error_metric="rot_error_rad")
+        else:
+            out.update(error_m=out["pos_error_m"], error_metric="pos_error_m")
     if run.diverged:
         out["error_m"] = math.inf
     m = scene.model
@@ -331,6 +365,11 @@ def measure(scene: Scene, setting: Setting, seconds: float = 1.0, conservation_s
     return out
 
 
+def _still(ref: np.ndarray) -> bool:
+    """The reference's body frames do not move (below 1 um): rank by orientation instead."""
+    return float(np.abs(ref[..., :3] - ref[:1, :, :3]).max(initial=0.0)) < 1e-6
+
+
 def mujoco_euler_error(scene: Scene, seconds: float = 1.0) -> dict:
     """MuJoCo's own integrator at the scene's own dt, measured as ``measure`` measures warpphys:
     the accuracy row of the baseline. Contact-free: the position error against the same
@@ -342,12 +381,16 @@ def mujoco_euler_error(scene: Scene, seconds: float = 1.0) -> dict:
     dt = float(m.opt.timestep)
     steps = steps_for(seconds, dt)
     d = mujoco_initial(m)
-    xs = [d.xpos[1:].copy()]
+
+    def pose():
+        return np.concatenate([d.xpos[1:], d.xquat[1:, 1:4], d.xquat[1:, 0:1]], axis=1)
+
+    xs = [pose()]
     pen = 0.0
     for k in range(steps):
         mujoco.mj_step(m, d)
         mujoco.mj_kinematics(m, d)
-        xs.append(d.xpos[1:].copy())
+        xs.append(pose())
         if 2 * k >= steps and d.ncon:
             pen = max(pen, float(-d.contact.dist[:d.ncon].min()))
     out = {"dt": dt, "steps": steps}
@@ -357,8 +400,13 @@ def mujoco_euler_error(scene: Scene, seconds: float = 1.0) -> dict:
             e = float(np.abs(xs[-1][:, 2] - scene.kind["column"]).max())
             return {**out, "rest_height_error_m": e, "error_m": e, "error_metric": "rest_height_error_m"}
         return {**out, "error_m": pen, "error_metric": "penetration_m"}
-    e = max_position_error(np.stack(xs), scene.reference(dt, steps))
-    return {**out, "error_m": e, "pos_error_m": e, "error_metric": "pos_error_m"}
+    xs = np.stack(xs)
+    ref = scene.reference_poses(dt, steps)
+    e = max_position_error(xs[..., :3], ref[..., :3])
+    rot = max_rotation_error(xs[..., 3:], ref[..., 3:])
+    if _still(ref):
+        return {**out, "pos_error_m": e, "rot_error_rad": rot, "error_m": rot, "error_metric": "rot_error_rad"}
+    return {**out, "error_m": e, "pos_error_m": e, "rot_error_rad": rot, "error_metric": "pos_error_m"}
 
 
 def error_of_npz(npz_path: str, scene_path: str) -> float:
