@@ -28,7 +28,7 @@ import pytest
 import warpphys as wpp
 from warpphys import equality as weq
 from warpphys.errors import SceneError
-from warpphys.oracle import mj_body_q, perturbed_start, reference_model
+from warpphys.oracle import mj_body_q, perturbed_start
 from warpphys.report import Status
 from warpphys.tree import qpos_to_joint_q
 
@@ -443,10 +443,15 @@ def dm_model(name: str) -> str:
 def test_dm_control_equalities_hold(name):
     """manipulator / stacker: the fingers are coupled by a tendon equality (ten_length(coupling)
     = tendon_length0, solref 0.005). From oracle.perturbed_start (seed 3; the coupling starts
-    0.08 m violated), 1 s at the model's dt = 1 ms, default solver settings: our equality
-    residual follows MuJoCo's Euler within 3 x MuJoCo's own Euler-vs-RK4 (dt / 10) difference
-    of that residual plus 1e-5 m (float32 of the 0.1 m finger tendon over 1000 steps: 1000 2^-24
-    x 0.1 m ~ 6e-6). Measured: 5e-5 m against MuJoCo's Euler; |r| after 0.1 s 0.039 m in both."""
+    0.078 / 0.073 m violated), 1 s at the model's dt = 1 ms, default solver settings, sampled
+    every 10 steps: our equality residual follows MuJoCo's Euler within the float32 tolerance of
+    test_oracle_from_perturbed_start, 8 max(e32, n 2^-24) with e32 the residual's divergence
+    from MuJoCo's twin rounded to float32 every step (n = 1000: 4.8e-4 m at least). Measured:
+    4.3e-7 m (manipulator), 6.2e-5 m (stacker). MuJoCo's own Euler-vs-RK4 rule is no bound
+    here: the coupling's timeconst is 5 steps, RK4 at dt / 10 closes the residual within 10 ms
+    while Euler rings through zero for ~0.1 s, 0.077 m apart, the size of the residual itself.
+    The equality acts: after 0.1 s |r| stays under 0.6 of its first sample (measured 0.51 /
+    0.54: Euler's ring decays)."""
     path = dm_model(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
@@ -456,21 +461,23 @@ def test_dm_control_equalities_hold(name):
     state, control = model.state(), model.control()
     d0 = perturbed_start(mjm, seed=3)
     set_start(solver, state, mjm, d0.qpos, d0.qvel)
-    ref_m = reference_model(path, float(mjm.opt.timestep), refine=10)
-    d, d_ref = mujoco.MjData(mjm), mujoco.MjData(ref_m)
-    for dd in (d, d_ref):
-        dd.qpos[:], dd.qvel[:] = d0.qpos, d0.qvel
-    ours, mj, ref = [], [], []
+    d, d_32 = mujoco.MjData(mjm), mujoco.MjData(mjm)
+    d.qpos[:], d.qvel[:] = d0.qpos, d0.qvel
+    d_32.qpos[:], d_32.qvel[:] = d0.qpos.astype(np.float32), d0.qvel.astype(np.float32)
+    ours, mj, mj32 = [], [], []
     for _ in range(100):
         solver.step(state, state, control, mjm.opt.timestep, steps=10)
         mujoco.mj_step(mjm, d, 10)
-        mujoco.mj_step(ref_m, d_ref, 100)
+        for _k in range(10):
+            mujoco.mj_step(mjm, d_32)
+            d_32.qpos[:], d_32.qvel[:] = d_32.qpos.astype(np.float32), d_32.qvel.astype(np.float32)
         mujoco.mj_forward(mjm, d)
-        mujoco.mj_forward(ref_m, d_ref)
+        mujoco.mj_forward(mjm, d_32)
         ours.append(weq.residuals(solver, state)[0, 0])
         mj.append(d.efc_pos[equality_rows(d)][0])
-        ref.append(d_ref.efc_pos[equality_rows(d_ref)][0])
+        mj32.append(d_32.efc_pos[equality_rows(d_32)][0])
     solver.check()
-    ours, mj, ref = np.array(ours), np.array(mj), np.array(ref)
-    e_mj = np.abs(mj - ref).max()
-    assert np.abs(ours - mj).max() <= 3.0 * e_mj + 1e-5, (np.abs(ours - mj).max(), e_mj)
+    ours, mj, mj32 = np.array(ours), np.array(mj), np.array(mj32)
+    tol = 8.0 * max(np.abs(mj32 - mj).max(), 1000 * F32)
+    assert np.abs(ours - mj).max() <= tol, (np.abs(ours - mj).max(), tol)
+    assert abs(mj[0]) > 0.05 and np.abs(ours[10:]).max() <= 0.6 * abs(ours[0]), (ours[0], np.abs(ours[10:]).max())
