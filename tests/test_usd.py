@@ -1143,14 +1143,16 @@ def test_newton_cartpole_reduced_steps_as_its_mjcf_twin_in_mujoco(tmp_path):
     measured 7.7e-7 over 500 steps of a double pendulum on a cart (chaotic, so the float32
     difference grows with time; 1e-5 is 13x), where the maximal solver needs 2 e_mj + 1e-4 m."""
     import mujoco
+
     from warpphys.oracle import perturbed_start
     from warpphys.tree import joint_q_to_qpos, qpos_to_joint_q
 
     twin = tmp_path / "newton_cartpole_twin.xml"
     twin.write_text(NEWTON_CARTPOLE_TWIN)
     mjm = mujoco.MjModel.from_xml_path(str(twin))
-    model, report = load_usd(_newton_cartpole(), coordinates=Coordinates.REDUCED)
-    assert model.tree.joint_names == ["/cartPole/railCartJoint", "/cartPole/cartPoleJoint", "/cartPole/polePoleJoint"]
+    model, _ = load_usd(_newton_cartpole(), coordinates=Coordinates.REDUCED)
+    assert model.tree.joint_names == [
+        "/cartPole/railCartJoint", "/cartPole/cartPoleJoint", "/cartPole/polePoleJoint"]
     d = perturbed_start(mjm, seed=2)
     state, control = model.state(), model.control()
     state.joint_q.assign(qpos_to_joint_q(mjm, d.qpos[None]).astype(np.float32))
