@@ -95,7 +95,7 @@ def test_measured_error_of_semi_implicit_euler_free_fall(free_fall):
     that bounds the position's rounding drift by 500 * 4.8e-7 m/s * 1 s / 2 = 1.2e-4 m. The
     engine's figure is also checked against the float32 recurrence itself, to 1e-9 m."""
     scene = T.Scene("free_fall", free_fall)
-    assert scene.kind == {"contacts": False, "conservative": True, "free_zero_g": False, "column": None}
+    assert scene.kind == {"contacts": False, "conservative": True, "free_zero_g": False, "column": None, "slide": None}
     for dt in (0.002, 1 / 60):
         r = T.measure(scene, T.Setting(SolverType.PGS, 4, dt, 1), conservation_seconds=0)
         assert r["steps"] == round(1 / dt) and r["error_metric"] == "pos_error_m"
@@ -132,6 +132,28 @@ def test_box_column_rest_heights():
     np.testing.assert_allclose(rest, 0.1 + 0.2 * np.arange(10), atol=1e-12)
     for name in ("box_pile.xml", "chain5.xml"):
         assert T.box_column_rest_heights(mujoco.MjModel.from_xml_path(scene_path(name))) is None
+
+
+def test_slide_distance_closed_form():
+    """The suite's slide scene: a box at 2 m/s on friction 0.5 stops after v0^2 / (2 mu g) =
+    4 / 9.81 = 0.40775 m (the continuous closed form the metric compares with). Semi-implicit
+    Euler with a rigid Coulomb bound steps v_k = v0 - mu g k dt until it would turn negative (then
+    0), so it slides dt sum_k v_k: that is v0 dt / 2 short when v0 / (mu g dt) is whole. The
+    measured error matches the discrete sum; the tolerance, 2e-4 m, covers the Gauss-Seidel sweeps'
+    friction bound following the normal impulse of the same sweep (4 iterations; 1e-5 m at 2 ms,
+    7e-5 m at 1/60 s measured)."""
+    from warpphys.bench_suite import scene_path
+
+    scene = T.Scene("slide", scene_path("slide"))
+    d, u, b = scene.kind["slide"]
+    assert d == pytest.approx(4.0 / (2 * 0.5 * G), rel=1e-12) and list(u) == [1.0, 0.0, 0.0] and b == 0
+    a = 0.5 * G
+    for dt in (1 / 60, 0.002):
+        n = math.floor(2.0 / (a * dt))
+        discrete = dt * sum(2.0 - a * k * dt for k in range(1, n + 1))
+        r = T.measure(scene, T.Setting(SolverType.PGS, 4, dt, 1))
+        assert r["error_metric"] == "slide_error_m"
+        assert abs(r["error_m"] - (d - discrete)) < 2e-4
 
 
 # -- Pareto front and budget ------------------------------------------------------------------

@@ -73,6 +73,19 @@ SCENE_FILES = {"chain5": "chain5.xml", "pendulum": "pendulum.xml", "double_pendu
                "free_spin": "free_spin.xml", "box_pile": "box_pile.xml", "box_stack10": "box_stack10.xml",
                "mixed_pile": "mixed_pile.xml", "sphere_pile": "sphere_pile.xml"}
 EXTERNAL_SCENES = {"ant": ("gymnasium", ("envs", "mujoco", "assets", "ant.xml"))}
+# Analytic contact scenes of the trade, written where the suite needs a file (suite_scene_dir()).
+# slide: a 0.1 m box on a plane, friction 0.5, started at 2 m/s: it stops after
+# v0^2 / (2 mu g) = 0.4077 m, at t = v0 / (mu g) = 0.41 s, well inside the measured second.
+EMBEDDED_SCENES = {"slide": """<mujoco model="slide">
+  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1" friction="0.5 0.005 0.0001"/>
+    <body name="box" pos="0 0 0.05"><freejoint/>
+      <geom type="box" size="0.05 0.05 0.05" density="1000" friction="0.5 0.005 0.0001"/></body>
+  </worldbody>
+  <keyframe><key qpos="0 0 0.05 1 0 0 0" qvel="2 0 0 0 0 0"/></keyframe>
+</mujoco>
+"""}
 
 # What each preset runs. Throughput world counts: the issue's 1, 64, 1024, 4096 (16384 in full,
 # where memory allows); quick keeps 64 and 1024 and 100 steps.
@@ -82,7 +95,8 @@ SIZES = {
         "trade": {"chain5": {"iterations": [2, 4, 16], "dts": [1 / 60, 1 / 120, 1 / 250, 1 / 500, 1 / 2000],
                              "substeps": [1]},
                   "box_stack10": {"iterations": [4, 16], "dts": [1 / 60, 1 / 500], "substeps": [1],
-                                  "solvers": ["pgs", "colored-gs"]}},
+                                  "solvers": ["pgs", "colored-gs"]},
+                  "slide": {"iterations": [4], "dts": [1 / 60, 1 / 500], "substeps": [1], "solvers": ["pgs"]}},
         "trade_worlds": 256, "stage_scenes": ["chain5", "box_pile"], "stage_worlds": 256,
         "first_step": [("chain5", "pgs")], "newton": False,
     },
@@ -91,7 +105,8 @@ SIZES = {
         "worlds": [1, 64, 1024, 4096, 16384], "steps": 200, "repeat": 2,
         "trade": {name: {"iterations": [1, 2, 4, 8, 16, 32, 64],
                          "dts": [1 / 60, 1 / 120, 1 / 250, 1 / 500, 1 / 1000, 1 / 2000], "substeps": [1, 2, 4]}
-                  for name in ("chain5", "pendulum", "double_pendulum", "free_spin", "box_stack10", "box_pile")},
+                  for name in ("chain5", "pendulum", "double_pendulum", "free_spin", "box_stack10", "box_pile",
+                               "slide")},
         "trade_worlds": 1024, "stage_scenes": ["chain5", "box_pile", "box_stack10", "mixed_pile"],
         "stage_worlds": 1024,
         "first_step": [(s, v) for s in ("chain5", "box_pile") for v in ("pgs", "colored-gs", "jacobi", "reduced")],
@@ -163,6 +178,14 @@ def scene_path(name: str) -> str | None:
     package is not installed. Raises WarpphysError for an unknown name or a missing file."""
     if name in SCENE_FILES:
         return os.path.join(scenes_dir(), SCENE_FILES[name])
+    if name in EMBEDDED_SCENES:
+        folder = os.path.join(tempfile.gettempdir(), f"warpphys_bench_scenes_{os.getuid() if hasattr(os, 'getuid') else 0}")
+        os.makedirs(folder, exist_ok=True)
+        path = os.path.join(folder, name + ".xml")
+        if not os.path.exists(path) or open(path).read() != EMBEDDED_SCENES[name]:
+            with open(path, "w") as f:
+                f.write(EMBEDDED_SCENES[name])
+        return path
     if name in EXTERNAL_SCENES:
         pkg, rel = EXTERNAL_SCENES[name]
         spec = importlib.util.find_spec(pkg)
@@ -174,7 +197,7 @@ def scene_path(name: str) -> str | None:
             raise WarpphysError(f"--scene {name}: no such file")
         return name
     raise WarpphysError(f"--scene {name}: unknown scene; supported: an MJCF file (.xml) or one of "
-                        + ", ".join(list(SCENE_FILES) + list(EXTERNAL_SCENES)))
+                        + ", ".join(list(SCENE_FILES) + list(EMBEDDED_SCENES) + list(EXTERNAL_SCENES)))
 
 
 def scene_label(name: str) -> str:

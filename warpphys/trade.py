@@ -12,7 +12,9 @@ state (MJCF keyframe 0, else qpos0, as ``load_mjcf`` starts), on one world:
 * maximal solvers: the joint anchor separation [m] (constraint violation) over the run;
 * contact scenes: the deepest penetration [m] over the last half of the run, and for a column of
   boxes resting on a plane (``box_stack10``) the rest-height error [m] against the exact rest
-  heights (each box's centre at the sum of the heights below plus its half height);
+  heights (each box's centre at the sum of the heights below plus its half height); for a box
+  sliding to rest (the suite's ``slide``) the error of its slide distance against
+  v0^2 / (2 mu g);
 * conservative scenes (no damping, no contacts, no actuators): the energy drift [J] over 10 s;
 * free bodies in zero gravity: the drift of linear [kg m/s] and angular momentum [kg m^2/s].
 
@@ -154,6 +156,35 @@ def box_column_rest_heights(mjm) -> np.ndarray | None:
     return rest
 
 
+def slide_distance(mjm):
+    """(distance [m], unit direction (3,), body index) of a box sliding to rest on a z = 0 plane:
+    one free body with one centred box geom resting on the plane (its centre at the half height,
+    unrotated), started by keyframe 0 with a horizontal velocity v0 and no spin. Coulomb friction
+    mu (the larger of the two geoms' coefficients, MuJoCo's rule) decelerates it by mu g, so it
+    stops after d = v0^2 / (2 mu g). None if the scene is not such a slide."""
+    import mujoco
+
+    if mjm.nbody != 2 or mjm.njnt != 1 or int(mjm.jnt_type[0]) != int(mujoco.mjtJoint.mjJNT_FREE) or not mjm.nkey:
+        return None
+    g = -float(mjm.opt.gravity[2])
+    if g <= 0 or np.linalg.norm(mjm.opt.gravity[:2]) > 0:
+        return None
+    box = [i for i in range(mjm.ngeom) if mjm.geom_bodyid[i] == 1]
+    plane = [i for i in range(mjm.ngeom) if mjm.geom_bodyid[i] == 0]
+    if len(box) != 1 or len(plane) != 1 or int(mjm.geom_type[box[0]]) != int(mujoco.mjtGeom.mjGEOM_BOX) \
+            or int(mjm.geom_type[plane[0]]) != int(mujoco.mjtGeom.mjGEOM_PLANE):
+        return None
+    qpos, qvel = mjm.key_qpos[0], mjm.key_qvel[0]
+    if abs(qpos[2] - mjm.geom_size[box[0], 2]) > 1e-9 or np.abs(qpos[3:7] - [1, 0, 0, 0]).max() > 0 \
+            or np.abs(qvel[2:]).max() > 0 or np.abs(mjm.geom_pos[box[0]]).max() > 0:
+        return None
+    v0 = float(np.linalg.norm(qvel[:2]))
+    if v0 == 0:
+        return None
+    mu = float(max(mjm.geom_friction[box[0], 0], mjm.geom_friction[plane[0], 0]))
+    return v0 * v0 / (2.0 * mu * g), np.array([qvel[0], qvel[1], 0.0]) / v0, 0
+
+
 def scene_kind(mjm) -> dict:
     """Which metrics apply to a MuJoCo model: ``contacts`` (any colliding geom pair),
     ``conservative`` (no contacts, damping, friction loss, actuators or springs), ``free_zero_g``
@@ -171,7 +202,8 @@ def scene_kind(mjm) -> dict:
     free = mjm.njnt > 0 and all(int(t) == int(mujoco.mjtJoint.mjJNT_FREE) for t in mjm.jnt_type)
     return {"contacts": bool(collide), "conservative": not collide and not passive and mjm.nu == 0,
             "free_zero_g": bool(free and not collide and np.linalg.norm(mjm.opt.gravity) == 0),
-            "column": box_column_rest_heights(mjm) if collide else None}
+            "column": box_column_rest_heights(mjm) if collide else None,
+            "slide": slide_distance(mjm) if collide else None}
 
 
 # -- trajectories ----------------------------------------------------------------------------
@@ -329,7 +361,12 @@ def measure(scene: Scene, setting: Setting, seconds: float = 1.0, conservation_s
         out["joint_sep_m"] = run.joint_sep
     if kind["contacts"]:
         out["penetration_m"] = run.penetration
-        if kind["column"] is not None:
+        if kind["slide"] is not None:
+            d, u, b = kind["slide"]
+            moved = float(np.dot(run.body_q[-1, b, :3].astype(np.float64) - run.body_q[0, b, :3], u))
+            out["slide_error_m"] = abs(moved - d) if np.isfinite(moved) else math.inf
+            out.update(error_m=out["slide_error_m"], error_metric="slide_error_m")
+        elif kind["column"] is not None:
             rest = np.abs(run.body_q[-1, :, 2].astype(np.float64) - kind["column"]).max()
             out["rest_height_error_m"] = float(rest) if np.isfinite(rest) else math.inf
             out.update(error_m=out["rest_height_error_m"], error_metric="rest_height_error_m")
@@ -396,6 +433,10 @@ def mujoco_euler_error(scene: Scene, seconds: float = 1.0) -> dict:
     out = {"dt": dt, "steps": steps}
     if scene.kind["contacts"]:
         out["penetration_m"] = pen
+        if scene.kind["slide"] is not None:
+            dist, u, b = scene.kind["slide"]
+            e = abs(float(np.dot(xs[-1][b, :3] - xs[0][b, :3], u)) - dist)
+            return {**out, "slide_error_m": e, "error_m": e, "error_metric": "slide_error_m"}
         if scene.kind["column"] is not None:
             e = float(np.abs(xs[-1][:, 2] - scene.kind["column"]).max())
             return {**out, "rest_height_error_m": e, "error_m": e, "error_metric": "rest_height_error_m"}
