@@ -305,7 +305,8 @@ def inspect(args) -> str:
             eqs = tree.equality
             lines.append("  equality constraints: " + ", ".join(
                 f"{n} ({t.name.lower()})" for n, t in zip(eqs.names, eqs.types))
-                + f": {tree.equality_rows} soft rows (MuJoCo's solref / solimp) in the Gauss-Seidel sweep")
+                + f": {tree.equality_rows} soft row{'s' if tree.equality_rows > 1 else ''} (MuJoCo's solref / solimp)"
+                " in the Gauss-Seidel sweep")
         rk = reduced_kernel(model, resolve_broad_phase(model, BroadPhase.AUTO))
         lines.append("  stages (reduced): " + " -> ".join(rk.stages))
         blockers = lane_blockers(model, tree)

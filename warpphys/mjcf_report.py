@@ -185,8 +185,9 @@ class _Builder:
                                              else f" held at its reference + {float(m.eq_data[i, 0]):g}")
             rows = "1 row"
         active = "active" if m.eq_active0[i] else "inactive at start (active=false; warpphys.equality.set_active)"
+        aref = "aref with Jdot qd" if kind in ("connect", "weld") else "aref"
         return (f"{kind}: {what}; {rows}; {active}; MuJoCo's soft equality in the reduced solver's Gauss-Seidel"
-                f" (solref {_fmt(m.eq_solref[i])}, solimp {_fmt(m.eq_solimp[i])}: aref, Jdot qd and R as"
+                f" (solref {_fmt(m.eq_solref[i])}, solimp {_fmt(m.eq_solimp[i])}: {aref} and R as"
                 " MuJoCo); the maximal solvers refuse it")
 
     # -- options and flags -----------------------------------------------------------------
