@@ -2,9 +2,8 @@
 and the refusal of a world count that cannot fit, before anything is allocated.
 
 The plan counts bytes exactly (element sizes times shapes), so the per-world comparisons are
-equalities: any difference is an allocation the plan does not know about. The kernels are never
-launched here (a Solver builds its kernel object without compiling it), so the file runs in a few
-seconds.
+equalities: any difference is an allocation the plan does not know about. Building a Solver does
+not compile its kernel; only two tests step, both with chain5's reduced kernel (compiled once).
 """
 
 import os
