@@ -304,16 +304,17 @@ def test_available_bytes_reads_the_system():
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", ["chain5", "box_pile"])
 def test_estimate_matches_resident_growth(scene):
-    """Resident memory growth per world between 1024 and 8192 worlds (fresh processes, after the
+    """Resident memory growth per world between 1024 and 16384 worlds (fresh processes, after the
     solver, a State and a Control exist and 10 steps ran) against the plan. Measured on the
-    2-core machine (bench/RESULTS.md): 1.003x (box pile) and 1.04-1.05x (chain5: small arrays
-    round up to pages and the allocator's headers) between 1024 and 16384; 10% bounds that."""
+    2-core machine (bench/RESULTS.md): 1.004x (box pile) and 1.035x (chain5 in lanes: small arrays
+    round up to pages and the allocator's headers) between 1024 and 16384; 10% bounds that (a few
+    MB of allocator noise, e.g. the thread pool's arenas, against chain5's 94 MB of slope)."""
     rows = []
-    for n in (1024, 8192):
+    for n in (1024, 16384):
         r = subprocess.run([sys.executable, "-m", "warpphys.memory", scene, "--worlds", str(n), "--one"],
                            capture_output=True, text=True, check=True, timeout=300)
         import json
 
         rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    slope = (rows[1]["rss_after_steps_bytes"] - rows[0]["rss_after_steps_bytes"]) / (8192 - 1024)
+    slope = (rows[1]["rss_after_steps_bytes"] - rows[0]["rss_after_steps_bytes"]) / (16384 - 1024)
     assert slope == pytest.approx(rows[0]["bytes_per_world"], rel=0.10)
