@@ -296,6 +296,21 @@ def test_report_ratios_and_front():
     assert "3 of 4 settings on the front; 0 diverged or refused." in md
 
 
+def test_array_bytes_counts_each_array_once():
+    """10 float32 (40 B) held twice and a (3, 4) vec3 array (12 x 12 B = 144 B) one level down:
+    184 B, the shared array once."""
+    import types
+
+    import warp as wp
+
+    from warpphys.bench_suite import array_bytes
+
+    a = wp.zeros(10, dtype=float, device="cpu")
+    b = wp.zeros((3, 4), dtype=wp.vec3, device="cpu")
+    holder = types.SimpleNamespace(a=a, again=a, inner=types.SimpleNamespace(b=b))
+    assert array_bytes(holder, a) == 40 + 144
+
+
 def test_envelope_missing_is_skipped_with_a_line(tmp_path, monkeypatch, capsys):
     from warpphys import bench_suite as B
 

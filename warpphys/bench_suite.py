@@ -182,7 +182,11 @@ def scene_path(name: str) -> str | None:
         folder = os.path.join(tempfile.gettempdir(), f"warpphys_bench_scenes_{os.getuid() if hasattr(os, 'getuid') else 0}")
         os.makedirs(folder, exist_ok=True)
         path = os.path.join(folder, name + ".xml")
-        if not os.path.exists(path) or open(path).read() != EMBEDDED_SCENES[name]:
+        written = None
+        if os.path.exists(path):
+            with open(path) as f:
+                written = f.read()
+        if written != EMBEDDED_SCENES[name]:
             with open(path, "w") as f:
                 f.write(EMBEDDED_SCENES[name])
         return path
@@ -270,9 +274,10 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
         best, total, count = min(best, el), total + el, count + 1
     out = {"world_steps_per_s": worlds * steps / best, "first_step_s": first, "load_s": t1 - t0,
            "iterations": int(solver.config.iterations), "dt": dt,
-           "mem_per_world_bytes": array_bytes(model.arrays, state, control, solver.scratch,
-                                              getattr(solver, "tree_scratch", None),
-                                              getattr(model.tree, "arrays", None)) / worlds}
+           # Every Warp array the solver holds (scratch, lanes, graphs' arrays), the model's and
+           # the state's, each counted once.
+           "mem_per_world_bytes": array_bytes(solver, model.arrays, getattr(model.tree, "arrays", None), state,
+                                              control) / worlds}
     try:
         solver.check()
     except SimulationError as e:
@@ -861,8 +866,8 @@ def markdown_report(rows: list, meta: dict) -> str:
     L = ["# warpphys bench report", "",
          f"- command: `{meta['command']}`", f"- date: {meta['date']}", f"- machine: {meta['machine']}",
          f"- device: {meta['device']} ({meta['device_name']})",
-         f"- load average (1 min) at start / end: {meta['load_start']:.1f} / {meta.get('load_end', math.nan):.1f}"
-         " (other processes share the cores when it exceeds the core count: read ratios, not rates)",
+         (f"- load average (1 min) at start / end: {meta['load_start']:.1f} / {meta.get('load_end', math.nan):.1f}"
+         " (other processes share the cores when it exceeds the core count: read ratios, not rates)"),
          f"- wall time: {meta.get('wall_s', math.nan):.0f} s", ""]
     th = [r for r in rows if r.get("suite") == "throughput"]
     if th:
@@ -871,8 +876,8 @@ def markdown_report(rows: list, meta: dict) -> str:
         for scene, n, s, v, roll, ratio in headline(rows):
             L.append(f"| {scene} | {n} | {s} | {v:,.0f} | {roll:,.0f} | {ratio:.2f}x |")
         L += ["", "## Throughput (world-steps/s; ratio to MuJoCo's rollout in the same run)", "",
-              "| scene | worlds | engine | solver | iterations | world-steps/s | x rollout | memory / world |"
-              " first step (in process) |", "|---|---|---|---|---|---|---|---|---|"]
+              ("| scene | worlds | engine | solver | iterations | world-steps/s | x rollout | memory / world |"
+              " first step (in process) |"), "|---|---|---|---|---|---|---|---|---|"]
         for r in th:
             if "refused" in r:
                 msg = r["refused"].split(";")[0]
@@ -904,8 +909,8 @@ def markdown_report(rows: list, meta: dict) -> str:
     tr = [r for r in rows if r.get("suite") == "trade"]
     if tr:
         L += ["## The trade: error against speed, Pareto front per scene", "",
-              "Speed is simulated seconds per wall second over all worlds (world-steps/s x dt), so settings"
-              " with different dt compare; error as named per scene (`warpphys.trade`)."]
+              ("Speed is simulated seconds per wall second over all worlds (world-steps/s x dt), so settings"
+              " with different dt compare; error as named per scene (`warpphys.trade`).")]
         for scene in dict.fromkeys(r["scene"] for r in tr):
             rs = [r for r in tr if r["scene"] == scene]
             ours = [r for r in rs if r["engine"] == "warpphys"]
@@ -939,8 +944,8 @@ def markdown_report(rows: list, meta: dict) -> str:
     ev = [r for r in rows if r.get("suite") == "envelope"]
     if ev:
         L += ["## Stability envelope (warpphys.envelope)", "",
-              "Per case and solver: the last value that passed the criterion and the first that failed"
-              " (- : none in the sweep).", "",
+              ("Per case and solver: the last value that passed the criterion and the first that failed"
+              " (- : none in the sweep)."), "",
               "| case | parameter | criterion | solver | last stable | first failing |", "|---|---|---|---|---|---|"]
         for row in envelope_summary(ev):
             L.append("| {case} | {parameter} | {criterion} | {solver} | {last_stable} | {first_failing} |".format(**row))
@@ -950,9 +955,9 @@ def markdown_report(rows: list, meta: dict) -> str:
     sg = [r for r in rows if r.get("suite") == "stages"]
     if sg:
         L += ["## Where the time goes (maximal solvers; stage-truncated launches of one probe kernel)", "",
-              "A stage's time is the probe's time with the stages up to it minus the time up to the previous one"
+              ("A stage's time is the probe's time with the stages up to it minus the time up to the previous one"
               " (kernels/stage_probe.py), from a state the solver stepped into, per world-step; `(total)` is the"
-              " production kernel over the same steps, next to the probe's full run (the guards' cost).", "",
+              " production kernel over the same steps, next to the probe's full run (the guards' cost)."), "",
               "| scene | solver | worlds | stage | group | us / world-step | share |", "|---|---|---|---|---|---|---|"]
         for key in dict.fromkeys((r["scene"], r["solver"]) for r in sg):
             rs = [r for r in sg if (r["scene"], r["solver"]) == key]
