@@ -36,6 +36,8 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
         kw["iterations"] = iterations
     solver = wpp.Solver(model, wpp.SolverConfig(**kw))
     state, control = model.state(), model.control()
+    solver.compile()  # the reduced solver in lanes: wait for the lane kernel (else the first
+    # timed calls may run in the scalar layout while it builds)
     solver.step(state, state, control, model.timestep, steps=steps_per_call)  # compile + capture
     wp.synchronize_device(device)
     t = time.perf_counter()

@@ -150,11 +150,14 @@ def pack2(src: wp.array2d(dtype=wp.spatial_vector), dst: wp.array2d(dtype=lane6)
 
 @wp.kernel(enable_backward=False)
 def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(dtype=float),
-                qd: wp.array2d(dtype=float), bl: BodiesLanes, tl: TreeArraysLanes, cl: ControlLanes, sl: StateLanes,
-                count: int, group_offset: int):
+                qd: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), bl: BodiesLanes, tl: TreeArraysLanes,
+                cl: ControlLanes, sl: StateLanes, sc: ScratchLanes, count: int, group_offset: int):
     """Copy the per-world inputs of a call into lanes (lane group per thread; padding lanes
-    repeat world count - 1)."""
+    repeat world count - 1): state, control, per-world parameters and the warm-start impulses
+    (Scratch.lam stays the impulses' home between calls, so reset() and a switch between the
+    layouts see one copy)."""
     g = wp.tid() + group_offset
+    pack2(lam, sc.lam, g, count)
     pack2(q, sl.q, g, count)
     pack2(qd, sl.qd, g, count)
     pack2(c.ctrl, cl.ctrl, g, count)
@@ -178,14 +181,16 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
 
 
 @wp.kernel(enable_backward=False)
-def unpack_state(sl: StateLanes, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+def unpack_state(sl: StateLanes, sc: ScratchLanes, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
                  body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector),
-                 count: int, group_offset: int):
-    """Copy the real worlds of a lane group back into the (W, ...) state."""
+                 lam: wp.array2d(dtype=float), count: int, group_offset: int):
+    """Copy the real worlds of a lane group back into the (W, ...) state and Scratch.lam."""
     g = wp.tid() + group_offset
     for i in range(L):
         w = g * L + i
         if w < count:
+            for k in range(lam.shape[1]):
+                lam[w, k] = sc.lam[g, k][i]
             for k in range(q.shape[1]):
                 q[w, k] = sl.q[g, k][i]
             for k in range(qd.shape[1]):

@@ -75,6 +75,7 @@ def prepared(worlds, lanes, seed=0):
 
 def run(worlds, lanes, steps=STEPS, seed=0):
     model, mjm, solver, state, control = prepared(worlds, lanes, seed)
+    solver.compile()  # in lanes: wait for the lane kernel, so every step runs in lanes
     solver.step(state, state, control, mjm.opt.timestep, steps=steps)
     solver.check()
     return solver, state.joint_q.numpy(), state.joint_qd.numpy(), state.body_q.numpy()
@@ -88,7 +89,7 @@ def lane_and_scalar():
 
 def test_lane_kernel_is_used(lane_and_scalar):
     (lane_solver, *_), (scalar_solver, *_) = lane_and_scalar
-    assert lane_solver.lanes == LANES and LANES in (8, 16)
+    assert lane_solver.lanes == LANES and LANES in (8, 16) and lane_solver.lanes_active
     assert scalar_solver.lanes == 1
     assert lane_solver.lane_blockers == []
 
@@ -129,6 +130,7 @@ def test_world_result_independent_of_lane_and_count(worlds):
     idx = np.arange(worlds) % 37
     model, mjm = wpp.load_mjcf(LANE_XML, world_count=worlds, is_xml=True)
     solver = Solver(model, SolverConfig(solver=SolverType.REDUCED))
+    solver.compile()
     state, control = model.state(), model.control()
     state.joint_q.assign(q0[idx])
     state.joint_qd.assign(qd0[idx])
@@ -194,3 +196,21 @@ def test_lane_requests_refused_clearly():
     assert auto.lanes == 1 and any("contacts" in b for b in auto.lane_blockers)
     with pytest.raises(ValueError, match="supported are None"):
         Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=3))
+
+
+def test_scalar_first_steps_then_lanes_bitwise():
+    """Time to the first step: the solver steps with the scalar kernel while the lane kernel
+    builds in the background, and switches between two calls (ReducedSolver.compile waits for
+    it). A run that switches after 100 of 200 steps equals the all-scalar run bitwise (the
+    warm-start impulses live in Scratch.lam across the switch)."""
+    model, mjm, solver, state, control = prepared(37, None)
+    solver._start_lane_build = lambda: None  # hold the build: the first 100 steps run scalar
+    solver.step(state, state, control, mjm.opt.timestep, steps=100)
+    assert not solver.lanes_active
+    del solver._start_lane_build
+    solver.compile()
+    assert solver.lanes_active
+    solver.step(state, state, control, mjm.opt.timestep, steps=100)
+    _, q_scalar, qd_scalar, _ = run(37, 1, steps=200)
+    assert np.array_equal(state.joint_q.numpy(), q_scalar)
+    assert np.array_equal(state.joint_qd.numpy(), qd_scalar)

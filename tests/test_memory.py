@@ -133,18 +133,20 @@ def test_reduced_slim_scratch_is_bitwise_the_same(chain5, monkeypatch):
         s.check()
         return s, state.joint_q.numpy().copy(), state.body_q.numpy().copy()
 
-    _, q_full, x_full = run()
-    p_full = memory.model_plan(chain5, wpp.SolverType.REDUCED)
-    orig = reduced.allocate_scratch
-    monkeypatch.setattr(reduced, "allocate_scratch", lambda *a, **k: orig(*a, solver=wpp.SolverType.REDUCED, **k))
-    monkeypatch.setattr(memory, "REDUCED_SCRATCH_SLIM", True)
+    # ReducedSolver allocates the slim scratch (the hook is applied); the full one for comparison.
     slim, q_slim, x_slim = run()
     assert slim.scratch.blocks.shape == (W, 0) and slim.scratch.dv.shape == (W, 0)
-    assert np.array_equal(q_full, q_slim) and np.array_equal(x_full, x_slim)
     p_slim = memory.model_plan(chain5, wpp.SolverType.REDUCED)
-    assert p_full.bytes_per_world - p_slim.bytes_per_world == 1240
     p, measured = _measured_per_world(_load_xml(CHAIN5_XML), wpp.SolverType.REDUCED)
     _assert_plan_is_allocation(p, measured)
+    orig = reduced.allocate_scratch
+    monkeypatch.setattr(reduced, "allocate_scratch", lambda *a, **k: orig(*a, **{**k, "solver": None}))
+    monkeypatch.setattr(memory, "REDUCED_SCRATCH_SLIM", False)
+    full, q_full, x_full = run()
+    assert full.scratch.blocks.shape == (W, 5)
+    assert np.array_equal(q_full, q_slim) and np.array_equal(x_full, x_slim)
+    p_full = memory.model_plan(chain5, wpp.SolverType.REDUCED)
+    assert p_full.bytes_per_world - p_slim.bytes_per_world == 1240
 
 
 def test_hand_computed_sphere_on_plane():

@@ -408,12 +408,17 @@ def run(args) -> dict:
         viewer.log(state, None, 0.0, 0)
     wall = 0.0
     done = 0
+    # In lanes the run starts with the scalar kernel while the lane kernel builds in the
+    # background (same results bitwise); lanes_from_step says where the switch happened.
+    lanes_from = 0 if getattr(solver, "lanes_active", False) else None
     while done < args.steps:
         n = min(chunk, args.steps - done)
         t1 = time.perf_counter()
         solver.step(state, state, control, dt_engine, steps=n * sub)
         wp.synchronize_device(device)
         wall += time.perf_counter() - t1
+        if lanes_from is None and getattr(solver, "lanes_active", False):
+            lanes_from = done
         done += n
         if record and n == chunk:
             frames[frame] = state.body_q.numpy()
@@ -439,7 +444,7 @@ def run(args) -> dict:
     summary = {
         "scene": scene_name, "worlds": model.world_count, "steps": args.steps, "dt": dt,
         "solver": solver_type.cli_name, "iterations": solver.config.iterations,
-        "lanes": int(getattr(solver, "lanes", 1)),
+        "lanes": int(getattr(solver, "lanes", 1)), "lanes_from_step": lanes_from,
         "device": str(device), "bodies": model.body_count, "rows": solver.row_count,
         "steps_per_call": chunk, "substeps": sub, "wall_s": wall, "compile_s": compile_s,
         "world_steps_per_s": model.world_count * args.steps / wall if wall > 0 else float("inf"),

@@ -207,9 +207,9 @@ def control_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
 
 # Whether ReducedSolver.__init__ passes ``solver=SolverType.REDUCED`` to allocate_scratch (then
 # the joint blocks and the Jacobi accumulators, which the reduced step never reads, are empty:
-# 30% of a chain5 world). False today: reduced.py allocates every array. Flip it with that call
-# (tests/test_memory.py compares the plan with the arrays the solver holds).
-REDUCED_SCRATCH_SLIM = False
+# 30% of a chain5 world). It does (tests/test_memory.py compares the plan with the arrays the
+# solver holds).
+REDUCED_SCRATCH_SLIM = True
 
 
 def scratch_layout(solver) -> tuple:

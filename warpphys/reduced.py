@@ -8,6 +8,8 @@ derived (forward kinematics) after every call, so reads and the npz contract are
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import warp as wp
 
@@ -17,7 +19,7 @@ from .kernels.arrays import TreeScratch
 from .kernels.lanes import LANES
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
-from .types import Control, Model, State
+from .types import Control, Model, SolverType, State
 
 
 class ReducedSolver(Solver):
@@ -42,7 +44,9 @@ class ReducedSolver(Solver):
         self.contact_capacity, self.pair_capacity = C, Q
         self.row_count = tree.row_count
         self.arrays = model.arrays
-        self.scratch = allocate_scratch(model, C, Q, self.row_count, False)
+        # Only the arrays the reduced step reads (no joint blocks, block impulses or Jacobi
+        # accumulators; warpphys/memory.py plans the same).
+        self.scratch = allocate_scratch(model, C, Q, self.row_count, False, solver=SolverType.REDUCED)
         W, B, NV = model.world_count, model.body_count, tree.nv
         NR = self.row_count + 3 * C
         dev = model.device
@@ -83,6 +87,7 @@ class ReducedSolver(Solver):
             raise ValueError(f"SolverConfig.lanes={requested!r}: supported are None (auto), 1 (one world per thread)"
                              f" and {LANES} (this CPU's lane width; WARPPHYS_LANES=8|16 at import changes it)")
         self._setup_threads()
+        self._lanes_on = False
         if self.lanes > 1:
             self._setup_lanes()
 
@@ -129,14 +134,73 @@ class ReducedSolver(Solver):
             setattr(ts, key, z((G,) + tuple(shape[1:]) if shape[0] else shape, ty.dtype))
         self._lanes = (bl, tl, cl, sl, sc, ts)
         self.tree_scratch_lanes = ts
-        self.kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
-                                                  tree.implicit_actuator_damping, tree.has_implicit_damping)
+        self.scalar_kernel = self.kernel
+        self.lane_kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
+                                                       tree.implicit_actuator_damping, tree.has_implicit_damping)
         self.group_count = G
-        threads = len(self._split)
-        threads = max(1, min(threads, G))
+        threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
-        self._split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        self._whole = [(0, G)]
+        self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._world_split, self._world_whole = self._split, self._whole
+        # Time to the first step: the lane kernel compiles several times slower than the scalar
+        # one (bench/RESULTS.md), and both give every world bitwise the same result
+        # (tests/test_lanes.py), so the solver steps with the scalar kernel while a background
+        # thread builds the lane kernel, and switches between two calls once it is loaded.
+        # The build starts after the first step (Warp builds one module at a time, and the
+        # first step needs the scalar kernel).
+        self._lanes_ready = threading.Event()
+        self._lane_error = None
+        self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=True)
+
+    def _load_lanes(self) -> None:
+        try:
+            dev = self.model.device
+            wp.force_load(device=dev, modules=[kl.pack_inputs.module, self.lane_kernel.module])
+        except Exception as e:  # reported by the next step / compile, which then stays scalar
+            self._lane_error = e
+        self._lanes_ready.set()
+
+    def _maybe_switch(self) -> None:
+        """Between calls: switch to the lane kernel once it is loaded (results are bitwise the
+        same in both layouts)."""
+        if self.lanes > 1 and not self._lanes_on and self._lanes_ready.is_set():
+            if self._lane_error is not None:
+                raise RuntimeError(f"{self.model.source}: building the lane kernel failed: {self._lane_error}")
+            self._lanes_on = True
+            self.kernel = self.lane_kernel
+            self._split, self._whole = self._group_split, [(0, self.group_count)]
+            self._graphs.clear()
+
+    def _capture_modules(self) -> list:
+        if self._lanes_on:
+            return [kl.pack_inputs.module, self.lane_kernel.module]
+        return [self.kernel.module]
+
+    @property
+    def lanes_active(self) -> bool:
+        """True once steps run in lanes (the lane kernel is loaded; see ``compile``)."""
+        return self._lanes_on
+
+    def compile(self, wait_for_lanes: bool = True) -> None:
+        """Build and load the step kernel now (otherwise the first step does it). In lanes, the
+        lane kernel builds in a background thread from construction on and steps run with the
+        scalar kernel until it is loaded (bitwise the same results); ``wait_for_lanes`` waits
+        for it, so every following step runs in lanes."""
+        kernel = self.scalar_kernel if self.lanes > 1 else self.kernel
+        wp.force_load(device=self.model.device, modules=[kernel.module])
+        if self.lanes > 1 and wait_for_lanes:
+            self._start_lane_build()
+            self._lanes_ready.wait()
+            self._maybe_switch()
+
+    def _start_lane_build(self) -> None:
+        if self.lanes > 1 and self._lane_thread.ident is None:
+            self._lane_thread.start()
+
+    def step(self, state_in: State, state_out: State, control: Control, dt: float, steps: int = 1) -> None:
+        self._maybe_switch()
+        super().step(state_in, state_out, control, dt, steps)
+        self._start_lane_build()
 
     def _launch_lanes(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
         offset, count = chunk
@@ -145,7 +209,7 @@ class ReducedSolver(Solver):
         W, dev = self.model.world_count, self.model.device
         wp.launch(kl.pack_inputs, dim=count, device=dev,
                   inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
-                          bl, tl, cl, sl, W, offset])
+                          self.scratch.lam, bl, tl, cl, sl, sc, W, offset])
         if steps > 0:
             wp.launch(self.kernel, dim=count, device=dev,
                       inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, float(dt), int(c.iterations),
@@ -155,10 +219,11 @@ class ReducedSolver(Solver):
             wp.launch(self.kernel, dim=count, device=dev,
                       inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, 1.0, 0, 1.0, 1.0, 1.0, 0, offset])
         wp.launch(kl.unpack_state, dim=count, device=dev,
-                  inputs=[sl, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd, W, offset])
+                  inputs=[sl, sc, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd,
+                          self.scratch.lam, W, offset])
 
     def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
-        if self.lanes > 1:
+        if self._lanes_on:
             self._launch_lanes(chunk, state_in, state_out, control, dt, steps)
             return
         offset, count = chunk
@@ -181,7 +246,8 @@ class ReducedSolver(Solver):
         """Recompute ``state.body_q`` / ``body_qd`` from its joint coordinates (a zero-length step:
         use after writing joint_q / joint_qd by hand)."""
         # A launch with step_count 0 runs only the final forward kinematics.
-        if self.lanes > 1:
+        self._maybe_switch()
+        if self._lanes_on:
             for chunk in self._whole:
                 self._launch_lanes(chunk, state, state, self._zero_control(), 1.0, 0)
             return

@@ -323,6 +323,10 @@ class Solver:
                     int(self.model.sap_axis), int(steps), int(offset)],
         )
 
+    def _capture_modules(self) -> list:
+        """The Warp modules ``_launch`` launches from (loaded before a graph capture)."""
+        return [self.kernel.module]
+
     def _run(self, fn, count: int):
         if count == 1:
             fn(0)
@@ -349,7 +353,11 @@ class Solver:
         if graphs is None:
             graphs = []
             for chunk in chunks:
-                with wp.ScopedCapture(device=self.model.device, force_module_load=True) as cap:
+                # Load what the launches use, then capture without Warp's force_module_load
+                # (which builds every module defined so far, e.g. a lane kernel another
+                # thread is building: measured 36 s instead of 6 s to chain5's first step).
+                wp.force_load(device=self.model.device, modules=self._capture_modules())
+                with wp.ScopedCapture(device=self.model.device, force_module_load=False) as cap:
                     self._launch(chunk, state_in, state_out, control, dt, steps)
                 graphs.append(cap.graph)
             # Keep the captured arrays alive with the graph: the key holds ids only. A handful of
@@ -415,7 +423,9 @@ class Solver:
 
     def compile(self) -> None:
         """Build and load the step kernel now (otherwise the first step does it)."""
-        self.kernel.module.load(self.model.device)
+        # force_load picks the block size a launch on this device uses (a plain Module.load
+        # on the CPU builds a second, unused variant).
+        wp.force_load(device=self.model.device, modules=[self.kernel.module])
 
     def reset(self, worlds=None) -> None:
         """Forget warm-start impulses and error flags of ``worlds`` (all if None), e.g. after the
