@@ -268,6 +268,26 @@ def test_recorder_resume(tmp_path):
     assert fresh.rows == [] and (tmp_path / "results.jsonl").read_text() == ""
 
 
+def test_resume_measures_nothing_twice(tmp_path, monkeypatch):
+    """A trade sweep written to results.jsonl and read back with resume returns the same rows
+    without measuring: every measuring function is replaced by one that fails."""
+    from warpphys import bench_suite as B
+
+    grid = {"solvers": ["pgs"], "iterations": [4], "dts": [1 / 60], "substeps": [1]}
+    first = B.trade_rows(B.Recorder(str(tmp_path), False, {}), "chain5", grid, 4, "cpu", lambda s: None)
+    assert [r["engine"] for r in first] == ["mujoco-rollout", "warpphys"]
+
+    def fail(*a, **k):
+        raise AssertionError("measured again")
+
+    for name in ("time_warpphys", "time_mujoco_rollout"):
+        monkeypatch.setattr(B, name, fail)
+    monkeypatch.setattr(T, "measure", fail)
+    monkeypatch.setattr(T, "mujoco_euler_error", fail)
+    again = B.trade_rows(B.Recorder(str(tmp_path), True, {}), "chain5", grid, 4, "cpu", lambda s: None)
+    assert again == json.loads(json.dumps(first))
+
+
 def test_report_ratios_and_front():
     """The headline ratio is the best warpphys rate over the rollout's at the largest world
     count (250 / 100 = 2.50x; the 64-world row does not count); the trade table lists MuJoCo's
