@@ -21,7 +21,7 @@ import warp as wp
 
 from .arrays import ControlArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
-from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, svbottom, svtop
+from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
 
 
 @wp.func
@@ -381,7 +381,7 @@ def solve_mass(t: Any, ts: Any, world: int, slot: int, nv: int):
 
 
 @wp.func
-def solve_mass3(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
+def solve_mass3(t: Any, ts: Any, world: int, slot: int, nv: int):
     """``solve_mass`` for the three vectors in slots slot .. slot + 2 at once (a contact's
     normal and friction rows share their bodies' chains): one walk of the factor serves all
     three."""
@@ -389,26 +389,27 @@ def solve_mass3(t: TreeArrays, ts: TreeScratch, world: int, slot: int, nv: int):
 
 
 @wp.func
-def solve_lower3(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp.array2d(dtype=float), slot: int,
-                 nv: int):
+def solve_lower3(parent: wp.array(dtype=int), lt: Any, x: Any, slot: int, nv: int):
     # Works on the world's own 2D views: their strides are locals the compiler keeps in
     # registers, where indexing the (W, ., .) arrays reloads them around every store.
     for ii in range(nv):
         i = nv - 1 - ii
-        xi = wp.vec3(x[slot, i], x[slot + 1, i], x[slot + 2, i])
-        if wp.dot(xi, xi) != 0.0:
+        x0 = x[slot, i]
+        x1 = x[slot + 1, i]
+        x2 = x[slot + 2, i]
+        if nonzero(fmul(x0, x0) + fmul(x1, x1) + fmul(x2, x2)):
             j = parent[i]
             while j >= 0:
                 l = lt[i, j]
-                x[slot, j] = x[slot, j] - l * xi[0]
-                x[slot + 1, j] = x[slot + 1, j] - l * xi[1]
-                x[slot + 2, j] = x[slot + 2, j] - l * xi[2]
+                x[slot, j] = x[slot, j] - fmul(l, x0)
+                x[slot + 1, j] = x[slot + 1, j] - fmul(l, x1)
+                x[slot + 2, j] = x[slot + 2, j] - fmul(l, x2)
                 j = parent[j]
     for i in range(nv):
-        inv = 1.0 / lt[i, i]
-        x[slot, i] = x[slot, i] * inv
-        x[slot + 1, i] = x[slot + 1, i] * inv
-        x[slot + 2, i] = x[slot + 2, i] * inv
+        inv = recip(lt[i, i])
+        x[slot, i] = fmul(x[slot, i], inv)
+        x[slot + 1, i] = fmul(x[slot + 1, i], inv)
+        x[slot + 2, i] = fmul(x[slot + 2, i], inv)
     for i in range(nv):
         a = x[slot, i]
         b = x[slot + 1, i]
@@ -416,9 +417,9 @@ def solve_lower3(parent: wp.array(dtype=int), lt: wp.array2d(dtype=float), x: wp
         j = parent[i]
         while j >= 0:
             l = lt[i, j]
-            a = a - l * x[slot, j]
-            b = b - l * x[slot + 1, j]
-            c = c - l * x[slot + 2, j]
+            a = a - fmul(l, x[slot, j])
+            b = b - fmul(l, x[slot + 1, j])
+            c = c - fmul(l, x[slot + 2, j])
             j = parent[j]
         x[slot, i] = a
         x[slot + 1, i] = b

@@ -19,7 +19,7 @@ from typing import Any
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
-from .lanes import L, any_, bc, fdiv, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul, qnormalize, recip, pick
+from .lanes import L, any_, bc, both, cross3, dot3, fdiv, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul, qnormalize, recip, pick
 from .constants import KEY_SLOTS
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
@@ -31,16 +31,15 @@ BIG = wp.constant(1.0e30)
 
 
 @wp.func
-def body_jacobian_add(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, r: int, b: int,
-                      j_lin: wp.vec3, j_ang: wp.vec3):
+def body_jacobian_add(t: Any, s: Any, ts: Any, world: int, r: int, b: int, j_lin: Any, j_ang: Any):
     """J_r += (j_lin, j_ang) mapped from body b's (COM velocity, angular velocity) to its dofs."""
     if b >= 0:
         arm = s.com[world, b] - ts.origin[world, b]
         d = t.body_last_dof[b]
         while d >= 0:
             sa = ts.cdof_ang[world, d]
-            ts.jac[world, r, d] = ts.jac[world, r, d] + wp.dot(j_lin, ts.cdof_lin[world, d] + wp.cross(sa, arm)) \
-                + wp.dot(j_ang, sa)
+            ts.jac[world, r, d] = ts.jac[world, r, d] + dot3(j_lin, ts.cdof_lin[world, d] + cross3(sa, arm)) \
+                + dot3(j_ang, sa)
             d = t.dof_parent[d]
 
 
@@ -124,12 +123,19 @@ def soft_reference(solref: wp.vec2, solimp: vec5, pos: lane, vel: lane, diag: fl
 
 
 @wp.func
+def soft_terms(k: Any, jv0: Any, aref: Any, reg: Any, dt: float):
+    """inv_k, imp_scale and target of ``soft_row``."""
+    return recip(k + reg), fdiv(reg, k + reg), jv0 + aref * dt
+
+
+@wp.func
 def soft_row(r: Any, k: Any, jv0: Any, aref: Any, reg: Any, dt: float):
     """``r`` as MuJoCo's soft constraint (K = J M^-1 J^T = k, regularizer R = reg): the converged
     impulse solves (K + R) lambda = jv0 + dt aref - J u, dt times MuJoCo's constraint force."""
-    r.inv_k = recip(k + reg)
-    r.imp_scale = fdiv(reg, k + reg)
-    r.target = jv0 + aref * dt
+    inv_k, imp_scale, target = soft_terms(k, jv0, aref, reg, dt)
+    r.inv_k = inv_k
+    r.imp_scale = imp_scale
+    r.target = target
     r.target_relax = r.target
     return r
 
@@ -315,32 +321,51 @@ def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
         sb = m.pair_b[p]
         gap = s.contact_sep[world, c] - (m.shape_inflate[sa] + m.shape_inflate[sb])
         rn = s.rows[world, i0]
-        diag = float(0.0)
-        if rn.body_a >= 0:
-            diag += m.body_invweight[rn.body_a]
-        if rn.body_b >= 0:
-            diag += m.body_invweight[rn.body_b]
-        for k in range(3):
-            i = i0 + k
-            r = s.rows[world, i]
-            kq = float(0.0)
-            jv0 = float(0.0)
-            for d in range(nv):
-                kq += ts.jac[world, i, d] * ts.minv_jt[world, i, d]
-                jv0 += ts.jac[world, i, d] * qd[world, d]
-            if kq > 1.0e-12 and gap < 0.0 and k == 0:
+        map_contact(m, t, s, ts, qd, world, i0, nv, dt, gap, contact_diag(m, rn.body_a, rn.body_b), p)
+
+
+@wp.func
+def contact_diag(m: ModelArrays, a: int, b: int):
+    """MuJoCo's diagApprox of a contact between bodies a and b: their translational invweight0."""
+    diag = float(0.0)
+    if a >= 0:
+        diag += m.body_invweight[a]
+    if b >= 0:
+        diag += m.body_invweight[b]
+    return diag
+
+
+@wp.func
+def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, i0: int, nv: int, dt: float, gap: Any,
+                diag: float, p: int):
+    """The three joint-space rows i0 .. i0 + 2 of a contact of pair p whose Jacobians (ts.jac)
+    and M^-1 J^T (ts.minv_jt) are in place: the normal row MuJoCo's soft contact while the
+    inflated surfaces overlap (gap < 0), else rigid and speculative (target -gap / dt set by the
+    narrow phase); the friction rows rigid (``map_contact_rows``). A lane group computes both
+    kinds and keeps each lane's own."""
+    for k in range(3):
+        i = i0 + k
+        r = s.rows[world, i]
+        kq = bc(0.0, gap)
+        jv0 = bc(0.0, gap)
+        for d in range(nv):
+            kq = kq + fmul(ts.jac[world, i, d], ts.minv_jt[world, i, d])
+            jv0 = jv0 + fmul(ts.jac[world, i, d], qd[world, d])
+        zero = bc(0.0, gap)
+        pos = gt(kq, bc(1.0e-12, gap))
+        r.inv_k = pick(pos, recip(kq), zero)
+        r.imp_scale = zero
+        r.floor_k = zero
+        if k == 0:
+            soft = both(pos, lt(gap, zero))
+            if any_(soft):
                 aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
-                r = soft_row(r, kq, jv0, aref, reg, dt)
-                r.floor_k = 0.0
-            elif kq > 1.0e-12:
-                r.inv_k = 1.0 / kq
-                r.imp_scale = 0.0
-                r.floor_k = 0.0
-            else:
-                r.inv_k = 0.0
-                r.imp_scale = 0.0
-                r.floor_k = 0.0
-            s.rows[world, i] = r
+                inv_k, imp_scale, target = soft_terms(kq, jv0, aref, reg, dt)
+                r.inv_k = pick(soft, inv_k, r.inv_k)
+                r.imp_scale = pick(soft, imp_scale, zero)
+                r.target = pick(soft, target, r.target)
+                r.target_relax = pick(soft, target, r.target_relax)
+        s.rows[world, i] = r
 
 
 @wp.func

@@ -12,6 +12,8 @@ diagonal extremes and the deepest point; an edge contact: 1), plane-ellipsoid (1
 point); every other convex pair (cylinders, hulls, ellipsoids, capsule-box) through convex.py.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .arrays import ModelArrays, Scratch
@@ -23,6 +25,7 @@ from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
                      collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
+from .lanes import bc, dot3, smul3
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -46,15 +49,30 @@ def plane_frame(m: ModelArrays, body_q: wp.array2d(dtype=wp.transform), world: i
 
 
 @wp.func
+def plane_point_contact(n: Any, p0: Any, q: Any, r: float):
+    """Contact of a point q [m] inflated by radius r (a sphere's center, a capsule's end: r; a
+    box corner: 0) with the plane through p0 with unit normal n: the point midway in the overlap
+    and the separation [m] (< 0: penetration). One world or a lane group (kernels/lanes.py)."""
+    sep = dot3(n, q - p0) - bc(r, q[0])
+    return q - smul3(bc(r, q[0]) + sep * 0.5, n), sep
+
+
+@wp.func
+def box_corner(half: wp.vec3, k: int):
+    """Corner k (0..7) of a box of half extents ``half``, in its frame."""
+    return wp.vec3(half[0] * (2.0 * float(k & 1) - 1.0), half[1] * (2.0 * float((k >> 1) & 1) - 1.0),
+                   half[2] * (2.0 * float((k >> 2) & 1) - 1.0))
+
+
+@wp.func
 def collide_plane_sphere(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
     sb: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
     n, p0 = plane_frame(m, body_q, world, sa)
     c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    r = m.shape_size[sb][0]
-    sep = wp.dot(n, c - p0) - r
-    write_contact(m, s, world, p, 0, sa, sb, c - n * (r + 0.5 * sep), n, sep, margin, dt, contact_soft)
+    point, sep = plane_point_contact(n, p0, c, m.shape_size[sb][0])
+    write_contact(m, s, world, p, 0, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
 @wp.func
@@ -68,10 +86,8 @@ def collide_plane_capsule(
     h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
     c = wp.transform_get_translation(xb)
     for k in range(2):
-        end = c + h * (2.0 * float(k) - 1.0)
-        sep = wp.dot(n, end - p0) - r
-        write_contact(m, s, world, p, k, sa, sb, end - n * (r + 0.5 * sep), n, sep, margin, dt,
-                      contact_soft)
+        point, sep = plane_point_contact(n, p0, c + h * (2.0 * float(k) - 1.0), r)
+        write_contact(m, s, world, p, k, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
 @wp.func
@@ -84,14 +100,8 @@ def collide_plane_box(
     half = m.shape_size[sb]
     # The manifold is every corner within the margin: a resting box stands on its four corners.
     for k in range(8):
-        corner = wp.vec3(
-            half[0] * (2.0 * float(k & 1) - 1.0),
-            half[1] * (2.0 * float((k >> 1) & 1) - 1.0),
-            half[2] * (2.0 * float((k >> 2) & 1) - 1.0),
-        )
-        q = wp.transform_point(xb, corner)
-        sep = wp.dot(n, q - p0)
-        write_contact(m, s, world, p, k, sa, sb, q - n * (0.5 * sep), n, sep, margin, dt, contact_soft)
+        point, sep = plane_point_contact(n, p0, wp.transform_point(xb, box_corner(half, k)), 0.0)
+        write_contact(m, s, world, p, k, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
 @wp.func
