@@ -585,7 +585,11 @@ def trade_rows(rec: Recorder, name: str, grid: dict, worlds: int, device: str, l
                        "integrator": integrator_name(scene.mjm), **T.with_speed({"dt": mj_dt}, r["world_steps_per_s"])})
     rows.append(row)
     rates: dict = {}
-    bar = bar or Progress(len(settings), f"trade {label}")
+    if bar is None:
+        bar = Progress(len(settings), f"trade {label}")
+    else:  # run_trade counted the whole grid; settings that step the same were dropped
+        naive = len(solvers) * len(grid["iterations"]) * len(grid["dts"]) * len(grid["substeps"])
+        bar.total = max(1, bar.total - (naive - len(settings)))
     for st in settings:
         bar(f"{label} {st.solver.cli_name} it={st.iterations} dt={st.dt:.3g} x{st.substeps}")
         key = dict(base, engine="warpphys", **st.as_dict())
