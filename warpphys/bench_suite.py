@@ -368,14 +368,26 @@ def time_newton(path: str, worlds: int, steps: int, solver_name: str, device: st
     s0, s1 = model.state(), model.state()
     control = model.control()
     dt = _scene_dt(path)
-    contacts = model.collide(s0)
+    pipe = newton.CollisionPipeline(model) if hasattr(newton, "CollisionPipeline") else None
+    if pipe is not None:  # Newton 1.8: Model.collide is deprecated for the pipeline
+        contacts = pipe.contacts()
+
+        def collide(state, contacts):
+            pipe.collide(state, contacts)
+            return contacts
+    else:
+        contacts = None
+
+        def collide(state, contacts):
+            return model.collide(state, contacts)
+    contacts = collide(s0, contacts)
     t1 = time.perf_counter()
     solver.step(s0, s1, control, contacts, dt)
     wp.synchronize_device(device)
     first = time.perf_counter() - t1
     t = time.perf_counter()
     for _ in range(steps):
-        contacts = model.collide(s0, contacts)
+        contacts = collide(s0, contacts)
         solver.step(s0, s1, control, contacts, dt)
         s0, s1 = s1, s0
     wp.synchronize_device(device)
