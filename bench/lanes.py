@@ -2,8 +2,10 @@
 
     python bench/lanes.py [--worlds 1,64,1024,4096,16384] [--steps 200] [--scenes chain5,...] [--cold]
 
-For each contact-free tree scene (the reduced solver steps these in lanes: chain5, the double
-pendulum, cart-pole, the ball pendulum, Gymnasium's inverted double pendulum) and world count:
+For each scene the reduced solver steps in lanes (contact-free trees: chain5, the double
+pendulum, cart-pole, the ball pendulum, Gymnasium's inverted double pendulum; robots whose
+contacts are plane-sphere / capsule / box: dm_control's walker, Gymnasium's ant, half cheetah and
+walker2d) and world count:
 world-steps/s of the reduced solver in lanes (SolverConfig.lanes=None: this CPU's width) and in
 the scalar layout (lanes=1), MuJoCo's Python loop over MjData and ``mujoco.rollout`` on 2
 threads, all in this process one after another; ratios lanes / scalar and lanes / rollout.
@@ -31,16 +33,21 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def scene_path(name: str) -> str | None:
-    if name == "gym_inverted_double_pendulum":
-        try:
+    """scenes/NAME.xml, gym_NAME (Gymnasium's MuJoCo assets) or dm_NAME (dm_control's suite)."""
+    try:
+        if name.startswith("gym_"):
             import gymnasium
 
-            p = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
-                             "inverted_double_pendulum.xml")
-            return p if os.path.exists(p) else None
-        except ImportError:
-            return None
-    return os.path.join(ROOT, "scenes", f"{name}.xml")
+            p = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", name[4:] + ".xml")
+        elif name.startswith("dm_"):
+            import dm_control
+
+            p = os.path.join(os.path.dirname(dm_control.__file__), "suite", name[3:] + ".xml")
+        else:
+            p = os.path.join(ROOT, "scenes", f"{name}.xml")
+    except ImportError:
+        return None
+    return p if os.path.exists(p) else None
 
 
 def time_lanes(path: str, worlds: int, steps: int, lanes, per_call: int) -> tuple[float, int]:
@@ -84,7 +91,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--worlds", default="1,64,1024,4096,16384")
     ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--scenes", default="chain5,double_pendulum,cartpole,ball_pendulum,gym_inverted_double_pendulum")
+    ap.add_argument("--scenes", default="chain5,double_pendulum,cartpole,ball_pendulum,gym_inverted_double_pendulum,"
+                                        "dm_walker,gym_ant,gym_half_cheetah,gym_walker2d")
     ap.add_argument("--per-call", action="store_true", help="also time 1 step per Solver.step call")
     ap.add_argument("--cold", action="store_true", help="time to first step with an empty kernel cache")
     ap.add_argument("--json", action="store_true", help="also print one JSON line per row")

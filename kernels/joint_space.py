@@ -173,7 +173,7 @@ def keep_row(on: bool, r: Row, other: Row):
 
 @wp.func
 def keep_row(on: lane, r: RowLanes, other: RowLanes):
-    out = other
+    out = r  # the shared fields (normal_row) are r's
     out.inv_k = pick(on, r.inv_k, other.inv_k)
     out.imp_scale = pick(on, r.imp_scale, other.imp_scale)
     out.target = pick(on, r.target, other.target)

@@ -27,7 +27,14 @@ import os
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
-from .constants import FLAG_NONFINITE
+from .arrays import Scratch
+from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_SPHERE
+from .dynamics import solve_mass3
+from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
+from .lanes import any_, bc, bc3, bcq, cross3, dot3, fmul, ge, gt, pick, qmul, qrot, smul3, sqrt_, svbottom, svtop, xpoint, xpos, xrot
+from .math import perp_basis
+from .narrow_phase import box_corner, plane_point_contact
+from .rows import Row
 from .dynamics import (actuator_forces, copy_mass, factor_mass, implicit_damping, implicit_solve, implicit_stiffness,
                        free_motion, mass_and_bias, passive_forces)
 from .joint_space import integrate_joints, prepare_tree_rows, tree_row_count, tree_sweep, tree_warm_start
@@ -86,13 +93,30 @@ class ControlLanes:
 
 @wp.struct
 class ScratchLanes:
-    """The rows of the lane kernel: limit rows, then friction-loss rows (no contacts yet)."""
+    """The rows of the lane kernel: limit rows, friction-loss rows, then three rows for each
+    contact slot (a fixed feature of a plane pair: a sphere, a capsule end, a box corner), inert
+    in the lanes whose feature is farther than the pair's margin."""
 
-    rows: wp.array2d(dtype=RowLanes)  # (G, R)
-    lam: wp.array2d(dtype=lane)  # (G, R) accumulated impulses (warm start)
+    rows: wp.array2d(dtype=RowLanes)  # (G, R + 3 J)
+    lam: wp.array2d(dtype=lane)  # (G, R + 3 J) accumulated impulses (warm start)
     com: wp.array2d(dtype=lane3)  # (G, B) body COMs of the step [m]
-    contact_key: wp.array2d(dtype=int)  # (G, 0): no contact rows
-    contact_count: wp.array(dtype=int)  # (G,) zeros
+    contact_key: wp.array2d(dtype=int)  # (G, J): shape only (contact_row0)
+    contact_count: wp.array(dtype=int)  # (G,) J: every slot is swept (inactive lanes inert)
+    shape_margin: wp.array2d(dtype=lane)  # (G, S) speculative reach of each shape [m]
+    slot_point: wp.array2d(dtype=lane3)  # (G, J) contact point of the step [m]
+    slot_sep: wp.array2d(dtype=lane)  # (G, J) separation [m] (< 0: penetration)
+    slot_on: wp.array2d(dtype=lane)  # (G, J) 1 where the feature is within the pair's margin
+
+
+@wp.struct
+class SlotTable:
+    """Contact slots of the lane kernel, shared by all worlds: slot j is feature slot_feature[j]
+    of candidate pair slot_pair[j] (a plane on the world and a sphere, capsule or box);
+    pair_slot0 (P,) is a pair's first slot, -1 for pairs without slots."""
+
+    slot_pair: wp.array(dtype=int)
+    slot_feature: wp.array(dtype=int)
+    pair_slot0: wp.array(dtype=int)
 
 
 @wp.struct
@@ -151,13 +175,17 @@ def pack2(src: wp.array2d(dtype=wp.spatial_vector), dst: wp.array2d(dtype=lane6)
 @wp.kernel(enable_backward=False)
 def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(dtype=float),
                 qd: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), bl: BodiesLanes, tl: TreeArraysLanes,
-                cl: ControlLanes, sl: StateLanes, sc: ScratchLanes, count: int, group_offset: int):
+                cl: ControlLanes, sl: StateLanes, sc: ScratchLanes, joint_rows: int, count: int, group_offset: int):
     """Copy the per-world inputs of a call into lanes (lane group per thread; padding lanes
     repeat world count - 1): state, control, per-world parameters and the warm-start impulses
-    (Scratch.lam stays the impulses' home between calls, so reset() and a switch between the
-    layouts see one copy)."""
+    (Scratch.lam stays the joint rows' impulses' home between calls, so reset() and a switch
+    between the layouts see one copy; contact slots keep theirs in lanes)."""
     g = wp.tid() + group_offset
-    pack2(lam, sc.lam, g, count)
+    for k in range(joint_rows):
+        lv = lane()
+        for i in range(L):
+            lv[i] = lam[wp.min(g * L + i, count - 1), k]
+        sc.lam[g, k] = lv
     pack2(q, sl.q, g, count)
     pack2(qd, sl.qd, g, count)
     pack2(c.ctrl, cl.ctrl, g, count)
@@ -183,13 +211,13 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
 @wp.kernel(enable_backward=False)
 def unpack_state(sl: StateLanes, sc: ScratchLanes, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
                  body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector),
-                 lam: wp.array2d(dtype=float), count: int, group_offset: int):
+                 lam: wp.array2d(dtype=float), joint_rows: int, count: int, group_offset: int):
     """Copy the real worlds of a lane group back into the (W, ...) state and Scratch.lam."""
     g = wp.tid() + group_offset
     for i in range(L):
         w = g * L + i
         if w < count:
-            for k in range(lam.shape[1]):
+            for k in range(joint_rows):
                 lam[w, k] = sc.lam[g, k][i]
             for k in range(q.shape[1]):
                 q[w, k] = sl.q[g, k][i]
@@ -203,15 +231,129 @@ def unpack_state(sl: StateLanes, sc: ScratchLanes, q: wp.array2d(dtype=float), q
                 body_qd[w, b] = wp.spatial_vector(v[0, i], v[1, i], v[2, i], v[3, i], v[4, i], v[5, i])
 
 
+BIG = wp.constant(1.0e30)
+
+
+@wp.func
+def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLanes, st: StateLanes, g: int,
+                  margin: float, dt: float, gravity: lane3, row0: int):
+    """The narrow phase of the lane kernel (after forward kinematics): each shape's speculative
+    reach (broad_phase.compute_aabbs' formula), then every slot's point and separation
+    (narrow_phase.plane_point_contact, as the scalar routines), whether it is within the pair's
+    margin, and its rows' step-start targets (contacts.write_contact's: -gap / dt for the normal
+    row, the friction rows bounded by mu times the normal impulse); inactive lanes get inert rows
+    and no impulse. No broad phase: every feature within the margin is a contact, which is what
+    the scalar broad and narrow phase find (the bounding sphere never passes a plane a feature
+    does not)."""
+    like = gravity[0]
+    zero = bc(0.0, like)
+    g2 = sqrt_(dot3(gravity, gravity)) * dt * dt
+    for k in range(m.shape_type.shape[0]):
+        b = m.shape_body[k]
+        e = bc(0.5 * margin + m.shape_inflate[k], like)
+        if b >= 0:
+            qd = st.body_qd[g, b]
+            v = svtop(qd)
+            w = svbottom(qd)
+            reach = (sqrt_(dot3(v, v)) + sqrt_(dot3(w, w)) * m.shape_reach[k]) * dt + g2
+            e = pick(gt(bl.body_inv_mass[g, b], zero), e + reach, e)
+        s.shape_margin[g, k] = e
+    for j in range(tab.slot_pair.shape[0]):
+        p = tab.slot_pair[j]
+        f = tab.slot_feature[j]
+        sa = m.pair_a[p]
+        sb = m.pair_b[p]
+        xa = m.shape_X[sa]  # the plane is on the world: its frame is the shape frame
+        n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+        p0 = wp.transform_get_translation(xa)
+        xbody = st.body_q[g, m.shape_body[sb]]
+        xs = m.shape_X[sb]
+        pos = xpoint(xbody, wp.transform_get_translation(xs))
+        rot = qmul(xrot(xbody), bcq(wp.transform_get_rotation(xs), like))
+        size = m.shape_size[sb]
+        q = pos
+        r = float(0.0)
+        tb = m.shape_type[sb]
+        if tb == SHAPE_SPHERE:
+            r = size[0]
+        elif tb == SHAPE_CAPSULE:
+            r = size[0]
+            q = pos + qrot(rot, bc3(wp.vec3(0.0, 0.0, size[1]), like)) * (2.0 * float(f) - 1.0)
+        else:
+            q = qrot(rot, bc3(box_corner(size, f), like)) + pos
+        point, sep = plane_point_contact(bc3(n, like), bc3(p0, like), q, r)
+        on = ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep)
+        s.slot_point[g, j] = point
+        s.slot_sep[g, j] = sep
+        s.slot_on[g, j] = on
+        gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], like)
+        i0 = row0 + 3 * j
+        rn = blank_row(like)
+        rn.target = -gap / dt
+        rn.hi = bc(BIG, like)
+        s.rows[g, i0] = rn
+        mu = bc(m.pair_mu[p], like)
+        for k in range(1, 3):
+            rt = blank_row(like)
+            rt.normal_row = i0
+            rt.mu = mu
+            s.rows[g, i0 + k] = rt
+        for k in range(3):
+            s.lam[g, i0 + k] = pick(on, s.lam[g, i0 + k], zero)
+
+
+@wp.func
+def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: ScratchLanes, ts: TreeScratchLanes,
+                      st: StateLanes, g: int, nv: int, dt: float, row0: int):
+    """Joint-space rows of every slot some lane of the group touches (joint_space.map_contact,
+    the scalar path's function), masked to the lanes within the margin."""
+    for j in range(tab.slot_pair.shape[0]):
+        on = s.slot_on[g, j]
+        i0 = row0 + 3 * j
+        if any_(gt(on, bc(0.0, on))):
+            p = tab.slot_pair[j]
+            sa = m.pair_a[p]
+            sb = m.pair_b[p]
+            n = wp.transform_vector(m.shape_X[sa], wp.vec3(0.0, 0.0, 1.0))
+            t1, t2 = perp_basis(n)
+            point = s.slot_point[g, j]
+            a = m.shape_body[sa]
+            b = m.shape_body[sb]
+            for k in range(3):
+                d = n
+                if k == 1:
+                    d = t1
+                elif k == 2:
+                    d = t2
+                i = i0 + k
+                clear_row(ts, g, i, nv)
+                db = bc3(d, on)
+                # contacts.write_contact's Jacobian: -d at body a's side, +d at body b's.
+                if a >= 0:
+                    body_jacobian_add(t, s, ts, g, i, a, -db, -cross3(point - s.com[g, a], db))
+                body_jacobian_add(t, s, ts, g, i, b, db, cross3(point - s.com[g, b], db))
+                for dd in range(nv):
+                    ts.minv_jt[g, i, dd] = ts.jac[g, i, dd]
+            solve_mass3(t, ts, g, i0, nv)
+            gap = s.slot_sep[g, j] - bc(m.shape_inflate[sa] + m.shape_inflate[sb], on)
+            map_contact(m, t, s, ts, st.qd, g, i0, nv, dt, gap, contact_diag(m, a, b), p)
+            for k in range(3):
+                s.rows[g, i0 + k] = keep_row(on, s.rows[g, i0 + k], blank_row(on))
+
+
 @functools.cache
 def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = False, has_actuators: bool = False,
-                             actuator_damping_implicit: bool = False, has_damping: bool = False):
+                             actuator_damping_implicit: bool = False, has_damping: bool = False,
+                             has_contacts: bool = False):
     """Lane-group step kernel of a contact-free, tendon-free tree: the stages of
     kernels/reduced_step.py's kernel without contacts and tendons, same functions, same order."""
-    has_rows = has_limits or has_friction
+    has_rows = has_limits or has_friction or has_contacts
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"max_unroll": MAX_UNROLL})
     def step_lanes(
+        m: ModelArrays,
+        tab: SlotTable,
+        margin: float,
         bl: BodiesLanes,
         t: TreeArraysLanes,
         c: ControlLanes,
@@ -231,9 +373,12 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         body_count = st.body_q.shape[1]
         nv = st.qd.shape[1]
         gravity = bl.gravity[g]
+        row0 = s.rows.shape[1] - 3 * tab.slot_pair.shape[0]
         for _k in range(step_count):
             forward_kinematics(t, ts, st.q, st.body_q, g)
             tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com)
+            if wp.static(has_contacts):
+                lane_contacts(m, bl, tab, s, st, g, margin, dt, gravity, row0)
             for d in range(nv):
                 ts.u[g, d] = st.qd[g, d]
             mass_and_bias(t, ts, g, body_count, nv)
@@ -246,7 +391,11 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
             factor_mass(t, ts, g, nv)
             free_motion(t, ts, g, nv, dt)
             if wp.static(has_rows):
-                prepare_tree_rows(t, s, ts, st.q, st.qd, g, nv, dt, wp.static(has_limits), wp.static(has_friction))
+                if wp.static(has_limits or has_friction):
+                    prepare_tree_rows(t, s, ts, st.q, st.qd, g, nv, dt, wp.static(has_limits),
+                                      wp.static(has_friction))
+                if wp.static(has_contacts):
+                    lane_contact_rows(m, t, tab, s, ts, st, g, nv, dt, row0)
                 tree_warm_start(s, ts, g, nv, warm_start_factor)
                 for _it in range(iterations):
                     tree_sweep(s, ts, g, nv, relaxation)
@@ -265,13 +414,103 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         forward_kinematics(t, ts, st.q, st.body_q, g)
         tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com)
 
-    stages = ["pack inputs (W -> lanes)", "forward kinematics", "tree motion", "mass matrix and bias",
+    stages = ["pack inputs (W -> lanes)", "forward kinematics", "tree motion"] + (
+        ["plane contact slots (margins, points, separations)"] if has_contacts else []) + ["mass matrix and bias",
               "applied forces" + (" and actuators" if has_actuators else ""), "factor", "free motion"]
     if has_rows:
-        stages += ["limit and friction rows", "warm start", "gauss-seidel sweeps"]
+        stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
+            ["contact rows in joint space (active slots)"] if has_contacts else []) + ["warm start",
+                                                                                       "gauss-seidel sweeps"]
     if has_damping:
         stages.append("implicit damping (M + D)")
     stages += ["integrate joints", "forward kinematics (final)", "unpack state (lanes -> W)"]
     step_lanes.stages = tuple(stages)
     step_lanes.pair_routines = ()
     return step_lanes
+
+
+@wp.kernel(enable_backward=False)
+def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch, joint_rows: int, count: int,
+                    group_offset: int):
+    """The contacts of the last step into the scalar buffers, in the order the scalar narrow phase
+    writes them (pair, then feature), for Solver.contacts / contact_forces and the run summary:
+    key, point, normal, separation, the three rows' bodies, Jacobians and impulses, the count and
+    the demand (FLAG_CONTACT_OVERFLOW past the buffer, as the scalar path)."""
+    g = wp.tid() + group_offset
+    row0 = s.rows.shape[1] - 3 * s.contact_key.shape[1]
+    for i in range(L):
+        w = g * L + i
+        if w < count:
+            n = int(0)
+            for j in range(tab.slot_pair.shape[0]):
+                if sc.slot_on[g, j][i] > 0.0:
+                    if n < s.contact_key.shape[1]:
+                        p = tab.slot_pair[j]
+                        sa = m.pair_a[p]
+                        sb = m.pair_b[p]
+                        nrm = wp.transform_vector(m.shape_X[sa], wp.vec3(0.0, 0.0, 1.0))
+                        x = sc.slot_point[g, j]
+                        point = wp.vec3(x[0, i], x[1, i], x[2, i])
+                        s.contact_key[w, n] = p * KEY_SLOTS + tab.slot_feature[j]
+                        s.contact_point[w, n] = point
+                        s.contact_normal[w, n] = nrm
+                        s.contact_sep[w, n] = sc.slot_sep[g, j][i]
+                        t1, t2 = perp_basis(nrm)
+                        a = m.shape_body[sa]
+                        b = m.shape_body[sb]
+                        for k in range(3):
+                            d = nrm
+                            if k == 1:
+                                d = t1
+                            elif k == 2:
+                                d = t2
+                            r = Row()
+                            r.body_a = a
+                            r.body_b = b
+                            r.ja_lin = -d
+                            r.ja_ang = -wp.cross(point - x_com(sc, g, i, a), d)
+                            r.jb_lin = d
+                            r.jb_ang = wp.cross(point - x_com(sc, g, i, b), d)
+                            r.normal_row = -1
+                            if k > 0:
+                                r.normal_row = row0 + 3 * n
+                            s.rows[w, row0 + 3 * n + k] = r
+                            s.lam[w, row0 + 3 * n + k] = sc.lam[g, joint_rows + 3 * j + k][i]
+                    n += 1
+            s.contact_count[w] = n
+            s.contact_demand[w] = wp.max(s.contact_demand[w], n)
+            if n > s.contact_key.shape[1]:
+                s.world_flags[w] = s.world_flags[w] | FLAG_CONTACT_OVERFLOW
+
+
+@wp.func
+def x_com(sc: ScratchLanes, g: int, i: int, b: int):
+    """World COM of body b in lane i of group g (the origin for the world, b = -1)."""
+    c = wp.vec3(0.0)
+    if b >= 0:
+        x = sc.com[g, b]
+        c = wp.vec3(x[0, i], x[1, i], x[2, i])
+    return c
+
+
+@wp.kernel(enable_backward=False)
+def contacts_to_lanes(s: Scratch, tab: SlotTable, sc: ScratchLanes, joint_rows: int, count: int,
+                      group_offset: int):
+    """At the switch from the scalar kernel: the previous step's contact impulses (Scratch.prev_*,
+    what the scalar narrow phase would warm-start from, by key) into the lane slots."""
+    g = wp.tid() + group_offset
+    for j in range(tab.slot_pair.shape[0]):
+        for k in range(3):
+            sc.lam[g, joint_rows + 3 * j + k] = lane()
+    for i in range(L):
+        w = g * L + i
+        if w < count:
+            for c in range(s.prev_count[w]):
+                key = s.prev_key[w, c]
+                j0 = tab.pair_slot0[key // KEY_SLOTS]
+                if j0 >= 0:
+                    j = j0 + key % KEY_SLOTS
+                    for k in range(3):
+                        v = sc.lam[g, joint_rows + 3 * j + k]
+                        v[i] = s.prev_lam[w, 3 * c + k]
+                        sc.lam[g, joint_rows + 3 * j + k] = v

@@ -19,7 +19,7 @@ from .kernels.arrays import TreeScratch
 from .kernels.lanes import LANES
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
-from .types import Control, Model, SolverType, State
+from .types import Control, Model, ShapeType, SolverType, State
 
 
 class ReducedSolver(Solver):
@@ -122,21 +122,39 @@ class ReducedSolver(Solver):
         sl.body_q = z((G, B), kl.lanex)
         sl.body_qd = z((G, B), kl.lane6)
         R = self.row_count
+        pairs, features, slot0 = contact_slots(model)
+        J = len(pairs)
+        tab = kl.SlotTable()
+        tab.slot_pair = wp.array(np.asarray(pairs, np.int32), dtype=int, device=dev)
+        tab.slot_feature = wp.array(np.asarray(features, np.int32), dtype=int, device=dev)
+        tab.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
+        self.slot_table = tab
+        self.slot_count = J
         sc = kl.ScratchLanes()
-        sc.rows = z((G, R), kl.RowLanes)
-        sc.lam = z((G, R), kl.lane)
+        sc.rows = z((G, R + 3 * J), kl.RowLanes)
+        sc.lam = z((G, R + 3 * J), kl.lane)
         sc.com = z((G, B), kl.lane3)
-        sc.contact_key = z((G, 0), int)
-        sc.contact_count = z(G, int)
+        sc.contact_key = z((G, J), int)
+        sc.contact_count = wp.array(np.full(G, J, np.int32), dtype=int, device=dev)
+        sc.shape_margin = z((G, model.arrays.shape_type.shape[0] if J else 0), kl.lane)
+        sc.slot_point = z((G, J), kl.lane3)
+        sc.slot_sep = z((G, J), kl.lane)
+        sc.slot_on = z((G, J), kl.lane)
         ts = kl.TreeScratchLanes()
+        NR = R + 3 * J
         for key, ty in kl.TreeScratchLanes.cls.__annotations__.items():
-            shape = getattr(self.tree_scratch, key).shape
-            setattr(ts, key, z((G,) + tuple(shape[1:]) if shape[0] else shape, ty.dtype))
+            shape = tuple(getattr(self.tree_scratch, key).shape)
+            if key == "jac":
+                shape = (W, NR, NV)
+            elif key == "minv_jt":
+                shape = (W, NR + 1, NV)
+            setattr(ts, key, z((G,) + shape[1:] if shape[0] else shape, ty.dtype))
         self._lanes = (bl, tl, cl, sl, sc, ts)
         self.tree_scratch_lanes = ts
         self.scalar_kernel = self.kernel
         self.lane_kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
-                                                       tree.implicit_actuator_damping, tree.has_implicit_damping)
+                                                       tree.implicit_actuator_damping, tree.has_implicit_damping,
+                                                       J > 0)
         self.group_count = G
         threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
@@ -168,6 +186,11 @@ class ReducedSolver(Solver):
                 raise RuntimeError(f"{self.model.source}: building the lane kernel failed: {self._lane_error}")
             self._lanes_on = True
             self.kernel = self.lane_kernel
+            if self.slot_count:
+                # The scalar steps' contact impulses (by feature key) into the lane slots.
+                wp.launch(kl.contacts_to_lanes, dim=self.group_count, device=self.model.device,
+                          inputs=[self.scratch, self.slot_table, self._lanes[4], self.row_count,
+                                  self.model.world_count, 0])
             self._split, self._whole = self._group_split, [(0, self.group_count)]
             self._graphs.clear()
 
@@ -193,6 +216,19 @@ class ReducedSolver(Solver):
             self._lanes_ready.wait()
             self._maybe_switch()
 
+    def reset(self, worlds=None) -> None:
+        super().reset(worlds)
+        if self.lanes > 1 and self.slot_count:
+            # The lane slots' contact impulses (the joint rows' live in Scratch.lam).
+            lam = self._lanes[4].lam
+            if worlds is None:
+                lam.fill_(0.0)
+            else:
+                a = lam.numpy()
+                w = np.arange(self.model.world_count)[worlds]
+                a[w // self.lanes, self.row_count:, w % self.lanes] = 0.0
+                lam.assign(a)
+
     def _start_lane_build(self) -> None:
         if self.lanes > 1 and self._lane_thread.ident is None:
             self._lane_thread.start()
@@ -207,20 +243,23 @@ class ReducedSolver(Solver):
         c = self.config
         bl, tl, cl, sl, sc, ts = self._lanes
         W, dev = self.model.world_count, self.model.device
+        R = self.row_count
         wp.launch(kl.pack_inputs, dim=count, device=dev,
                   inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
-                          self.scratch.lam, bl, tl, cl, sl, sc, W, offset])
+                          self.scratch.lam, bl, tl, cl, sl, sc, R, W, offset])
+        head = [self.arrays, self.slot_table, float(c.contact_margin), bl, tl, cl, sc, ts, sl, self.scratch.world_flags]
         if steps > 0:
             wp.launch(self.kernel, dim=count, device=dev,
-                      inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, float(dt), int(c.iterations),
-                              self.relaxation, float(c.warm_start), float(c.implicit_stiffness_ratio), int(steps),
-                              offset])
+                      inputs=head + [float(dt), int(c.iterations), self.relaxation, float(c.warm_start),
+                                     float(c.implicit_stiffness_ratio), int(steps), offset])
         else:
-            wp.launch(self.kernel, dim=count, device=dev,
-                      inputs=[bl, tl, cl, sc, ts, sl, self.scratch.world_flags, 1.0, 0, 1.0, 1.0, 1.0, 0, offset])
+            wp.launch(self.kernel, dim=count, device=dev, inputs=head + [1.0, 0, 1.0, 1.0, 1.0, 0, offset])
         wp.launch(kl.unpack_state, dim=count, device=dev,
                   inputs=[sl, sc, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd,
-                          self.scratch.lam, W, offset])
+                          self.scratch.lam, R, W, offset])
+        if self.slot_count and steps > 0:
+            wp.launch(kl.unpack_contacts, dim=count, device=dev,
+                      inputs=[self.arrays, self.slot_table, sc, self.scratch, R, W, offset])
 
     def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
         if self._lanes_on:
@@ -295,8 +334,7 @@ def lane_blockers(model: Model, tree) -> list[str]:
     out = []
     if not model.device.is_cpu:
         out.append("the device is CUDA (GPU threads are the lanes: one world per thread)")
-    if len(model.features.contact_types) > 0:
-        out.append("contacts are not in lanes yet")
+    out.extend(contact_lane_blockers(model))
     if tree.nt > 0:
         out.append("tendons are not in lanes yet")
     eq = getattr(tree.arrays, "eq_type", None)
@@ -306,3 +344,57 @@ def lane_blockers(model: Model, tree) -> list[str]:
     if fluid is not None and fluid.shape[0] > 0:
         out.append("fluid forces are not in lanes yet")
     return out
+
+
+# Plane pairs the lane kernel steps, with their contact slots (narrow_phase.PAIR_SLOTS).
+LANE_PLANE_SLOTS = {int(ShapeType.SPHERE): 1, int(ShapeType.CAPSULE): 2, int(ShapeType.BOX): 8}
+
+
+def _pair_arrays(model: Model):
+    a = model.arrays
+    return (a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy(), a.shape_type.numpy(), a.shape_body.numpy(),
+            a.plane_pairs.numpy(), a.shape_restitution.numpy())
+
+
+def contact_lane_blockers(model: Model) -> list[str]:
+    """Why the contacts of ``model`` cannot step in lanes: the lane kernel has fixed slots for a
+    plane on the world against spheres, capsules and boxes (what the dm_control and Gymnasium
+    walkers touch the floor with); other pairs need the scalar narrow phase."""
+    if len(model.features.contact_types) == 0:
+        return []
+    pa, pb, kind, stype, sbody, plane_pairs, rest = _pair_arrays(model)
+    out = []
+    plane_set = set(int(p) for p in plane_pairs)
+    other = sorted({(ShapeType(int(stype[pa[p]])).name.lower(), ShapeType(int(stype[pb[p]])).name.lower())
+                    for p in range(len(pa)) if kind[p] >= 0 and p not in plane_set})
+    if other:
+        out.append("contact pairs other than plane-sphere / capsule / box are not in lanes yet: "
+                   + ", ".join(f"{x}-{y}" for x, y in other))
+    bad = sorted({ShapeType(int(stype[pb[p]])).name.lower() for p in plane_set
+                  if kind[p] >= 0 and int(stype[pb[p]]) not in LANE_PLANE_SLOTS})
+    if bad:
+        out.append("plane contacts with " + ", ".join(bad) + " are not in lanes yet")
+    if any(kind[p] >= 0 and sbody[pa[p]] >= 0 for p in plane_set):
+        out.append("a plane on a moving body is not in lanes yet")
+    if (rest > 0).any():
+        out.append("restitution is not in lanes yet")
+    return out
+
+
+def contact_slots(model: Model):
+    """(slot_pair, slot_feature, pair_slot0 (P,)) of the lane kernel's contact slots, in the
+    scalar narrow phase's order (candidate plane pairs in order, then features)."""
+    if len(model.features.contact_types) == 0:
+        return [], [], np.full(max(1, len(model.arrays.pair_a.numpy())), -1, np.int32)
+    pa, pb, kind, stype, sbody, plane_pairs, rest = _pair_arrays(model)
+    pairs, features = [], []
+    slot0 = np.full(max(1, len(pa)), -1, np.int32)
+    for p in plane_pairs:
+        p = int(p)
+        if kind[p] < 0:
+            continue
+        slot0[p] = len(pairs)
+        for f in range(LANE_PLANE_SLOTS[int(stype[pb[p]])]):
+            pairs.append(p)
+            features.append(f)
+    return pairs, features, slot0
