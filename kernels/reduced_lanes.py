@@ -106,6 +106,7 @@ class ScratchLanes:
     slot_point: wp.array2d(dtype=lane3)  # (G, J) contact point of the step [m]
     slot_sep: wp.array2d(dtype=lane)  # (G, J) separation [m] (< 0: penetration)
     slot_on: wp.array2d(dtype=lane)  # (G, J) 1 where the feature is within the pair's margin
+    com0: wp.array2d(dtype=lane3)  # (G, B) body COMs at the start of the last step (the rows' arms)
 
 
 @wp.struct
@@ -248,6 +249,8 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
     like = gravity[0]
     zero = bc(0.0, like)
     g2 = sqrt_(dot3(gravity, gravity)) * dt * dt
+    for b in range(s.com.shape[1]):
+        s.com0[g, b] = s.com[g, b]
     for k in range(m.shape_type.shape[0]):
         b = m.shape_body[k]
         e = bc(0.5 * margin + m.shape_inflate[k], like)
@@ -488,7 +491,7 @@ def x_com(sc: ScratchLanes, g: int, i: int, b: int):
     """World COM of body b in lane i of group g (the origin for the world, b = -1)."""
     c = wp.vec3(0.0)
     if b >= 0:
-        x = sc.com[g, b]
+        x = sc.com0[g, b]
         c = wp.vec3(x[0, i], x[1, i], x[2, i])
     return c
 

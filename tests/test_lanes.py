@@ -185,17 +185,92 @@ def test_nonfinite_world_flagged_alone():
 
 
 def test_lane_requests_refused_clearly():
-    """lanes=L on a model lanes cannot run names why; an unsupported width names what is."""
-    xml = LANE_XML.replace('<default><geom contype="0" conaffinity="0" density="800"/></default>',
-                           '<default><geom density="800"/></default>').replace(
-        "<worldbody>", '<worldbody><geom name="floor" type="plane" size="5 5 0.1"/>')
+    """lanes=L on a model lanes cannot run names why (here a capsule-box contact pair); an
+    unsupported width names what is."""
+    xml = CONTACT_XML.replace('<geom name="arm" type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="1"'
+                              ' conaffinity="0"/>', '<geom name="arm" type="capsule" fromto="0 0 0 0.4 0 0" size="0.04"/>')
+    xml = xml.replace('<geom name="tip" type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="1"'
+                      ' conaffinity="0"/>', '<geom name="tip" type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>')
     model, _ = wpp.load_mjcf(xml, world_count=2, is_xml=True)
-    with pytest.raises(SceneError, match="contacts are not in lanes yet"):
+    with pytest.raises(SceneError, match="contact pairs other than plane.*: capsule-box"):
         Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=LANES))
     auto = Solver(model, SolverConfig(solver=SolverType.REDUCED))
-    assert auto.lanes == 1 and any("contacts" in b for b in auto.lane_blockers)
+    assert auto.lanes == 1 and any("capsule-box" in b for b in auto.lane_blockers)
     with pytest.raises(ValueError, match="supported are None"):
         Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=3))
+
+
+# Plane contacts in lanes: a hinged capsule arm and a box on a slide fall onto the floor (sphere,
+# capsule and box slots; the geoms collide with the floor only).
+CONTACT_XML = """
+<mujoco model="lane_contacts">
+  <option timestep="0.005"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1" contype="0" conaffinity="1" friction="0.8"/>
+    <body name="base" pos="0 0 0.5">
+      <joint name="lift" type="slide" axis="0 0 1" damping="0.5"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <geom name="block" type="box" size="0.1 0.08 0.05" contype="1" conaffinity="0"/>
+      <body name="arm" pos="0.1 0 0">
+        <joint name="shoulder" type="hinge" axis="0 1 0" range="-1.5 1.5" limited="true"/>
+        <geom name="arm" type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="1" conaffinity="0"/>
+        <body name="tip" pos="0.4 0 0">
+          <joint name="elbow" type="hinge" axis="0 1 0" damping="0.05"/>
+          <geom name="tip" type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="1" conaffinity="0"/>
+          <geom name="ball" type="sphere" pos="0.3 0 0" size="0.05" contype="1" conaffinity="0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="shoulder" gear="5" ctrlrange="-1 1" ctrllimited="true"/></actuator>
+</mujoco>
+"""
+
+
+def contact_run(worlds, lanes, steps, hold=False):
+    model, mjm = wpp.load_mjcf(CONTACT_XML, world_count=worlds, is_xml=True)
+    solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+    state, control = model.state(), model.control()
+    rng = np.random.default_rng(4)
+    q = state.joint_q.numpy() + 0.3 * rng.standard_normal(state.joint_q.shape).astype(np.float32)
+    state.joint_q.assign(q)
+    control.ctrl.assign(rng.uniform(-1, 1, control.ctrl.shape).astype(np.float32))
+    if hold:
+        solver._start_lane_build = lambda: None
+        solver.step(state, state, control, mjm.opt.timestep, steps=steps // 2)
+        assert not solver.lanes_active
+        del solver._start_lane_build
+        solver.compile()
+        solver.step(state, state, control, mjm.opt.timestep, steps=steps - steps // 2)
+    else:
+        solver.compile()
+        solver.step(state, state, control, mjm.opt.timestep, steps=steps)
+    solver.check()
+    return solver, state
+
+
+def test_plane_contacts_in_lanes_bitwise():
+    """Contacts of a plane on the world with spheres, capsules and boxes step in lanes (fixed
+    slots per feature, masked where a world's feature is beyond the margin) with the scalar
+    path's geometry and rows: 37 worlds, 300 steps of falling, landing and sliding are bitwise
+    the scalar kernel's, contact buffers included (Solver.contacts of world 5); a run that
+    switches from the scalar kernel to lanes at step 150 (contact impulses carried over) too."""
+    lane_solver, lane_state = contact_run(37, None, 300)
+    scalar_solver, scalar_state = contact_run(37, 1, 300)
+    assert lane_solver.lanes_active and lane_solver.slot_count == 8 + 2 + 2 + 1  # box, 2 capsules, sphere
+    for name in ("joint_q", "joint_qd", "body_q"):
+        a, b = getattr(lane_state, name).numpy(), getattr(scalar_state, name).numpy()
+        assert np.array_equal(a, b), (name, np.abs(a - b).max())
+    counts = scalar_solver.scratch.contact_count.numpy()
+    assert counts.max() >= 3  # worlds resting on several features
+    assert np.array_equal(lane_solver.scratch.contact_count.numpy(), counts)
+    cl, cs = lane_solver.contacts(5), scalar_solver.contacts(5)
+    for key in ("pair", "feature", "point", "normal", "depth", "force"):
+        assert np.array_equal(cl[key], cs[key]), key
+    assert np.array_equal(lane_solver.contact_forces(), scalar_solver.contact_forces())
+    _, switched = contact_run(37, None, 300, hold=True)
+    assert np.array_equal(switched.joint_q.numpy(), scalar_state.joint_q.numpy())
+    assert np.array_equal(switched.joint_qd.numpy(), scalar_state.joint_qd.numpy())
 
 
 def test_scalar_first_steps_then_lanes_bitwise():

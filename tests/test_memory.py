@@ -320,3 +320,13 @@ def test_estimate_matches_resident_growth(scene):
         rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
     slope = (rows[1]["rss_after_steps_bytes"] - rows[0]["rss_after_steps_bytes"]) / (16384 - 1024)
     assert slope == pytest.approx(rows[0]["bytes_per_world"], rel=0.10)
+
+
+def test_plan_equals_allocation_reduced_lanes_with_contacts():
+    """The reduced solver in lanes with plane contact slots (tests/test_lanes.py's arm and box
+    on a floor): the plan lists every lane array the solver holds, bytes per world exact."""
+    from .test_lanes import CONTACT_XML
+
+    p, measured = _measured_per_world(_load_xml(CONTACT_XML), wpp.SolverType.REDUCED)
+    assert any(k.startswith("lanes.scratch.slot_point") for k in measured)
+    _assert_plan_is_allocation(p, measured)

@@ -378,12 +378,15 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
     return LANES if ok else 1
 
 
-def lane_entries(B: int, tree: TreeDims, C: int, L: int) -> list:
+def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0) -> list:
     """The lane-group copies of the reduced solver in SIMD lanes (``ReducedSolver._setup_lanes``,
     kernels/reduced_lanes.py): the per-world tree parameters, bodies, control, state, the row
     scratch and the whole tree scratch again, packed in groups of L worlds (G = ceil(W / L)).
     Bytes per world are a lane element's size over L; the last group's padding (at most L - 1
-    worlds' worth) is left out. Empty for L = 1 (one world per thread)."""
+    worlds' worth) is left out. Empty for L = 1 (one world per thread). With contacts (C > 0:
+    the plane pairs' contact slots, as many as the default contact capacity for the plane-only
+    models lanes run) the slot rows and the per-slot points, separations and masks, the shapes'
+    margins (S shapes) and the step-start COMs."""
     if L <= 1:
         return []
     import warp as wp
@@ -411,10 +414,17 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int) -> list:
           ("lanes.state.qd", "lanes", NV * per_lane(kl.lane)),
           ("lanes.state.body_q", "lanes", B * per_lane(kl.lanex)),
           ("lanes.state.body_qd", "lanes", B * per_lane(kl.lane6)),
-          ("lanes.scratch.rows", "lanes", R * per_lane(kl.RowLanes)),
-          ("lanes.scratch.lam", "lanes", R * per_lane(kl.lane)),
+          ("lanes.scratch.rows", "lanes", (R + 3 * C) * per_lane(kl.RowLanes)),
+          ("lanes.scratch.lam", "lanes", (R + 3 * C) * per_lane(kl.lane)),
           ("lanes.scratch.com", "lanes", B * per_lane(kl.lane3)),
           ("lanes.scratch.contact_count", "lanes", I / L)]
+    if C > 0:
+        e += [("lanes.scratch.contact_key", "lanes", C * I / L),
+              ("lanes.scratch.shape_margin", "lanes", S * per_lane(kl.lane)),
+              ("lanes.scratch.slot_point", "lanes", C * per_lane(kl.lane3)),
+              ("lanes.scratch.slot_sep", "lanes", C * per_lane(kl.lane)),
+              ("lanes.scratch.slot_on", "lanes", C * per_lane(kl.lane)),
+              ("lanes.scratch.com0", "lanes", B * per_lane(kl.lane3))]
     # The tree scratch in lanes: each array's per-world shape, a lane element per scalar one.
     from .kernels.arrays import TreeScratch
 
@@ -434,7 +444,7 @@ def reduced_lane_entries(model, solver, C, Q, config) -> list:
     if solver != SolverType.REDUCED or model.tree is None:
         return []
     L = lane_width(model, requested=getattr(config, "lanes", None) if config is not None else None)
-    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L)
+    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L, int(model.arrays.shape_type.shape[0]))
 
 
 def model_plan(model, solver=None, contact_capacity: int | None = None, pair_capacity: int | None = None,

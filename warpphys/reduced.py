@@ -140,6 +140,7 @@ class ReducedSolver(Solver):
         sc.slot_point = z((G, J), kl.lane3)
         sc.slot_sep = z((G, J), kl.lane)
         sc.slot_on = z((G, J), kl.lane)
+        sc.com0 = z((G, B if J else 0), kl.lane3)
         ts = kl.TreeScratchLanes()
         NR = R + 3 * J
         for key, ty in kl.TreeScratchLanes.cls.__annotations__.items():
