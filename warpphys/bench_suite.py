@@ -236,7 +236,7 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
                   device: str = "cpu", repeat: int = 1) -> dict:
     """One warpphys measurement: ``steps`` outer steps (``substeps`` engine steps each) in one
     ``Solver.step`` call, the best of ``repeat`` timed calls after a first untimed call (compile,
-    load, graph capture: ``first_step_s``). Returns world_steps_per_s, first_step_s,
+    load, lane kernel, graph capture: ``first_step_s``). Returns world_steps_per_s, first_step_s,
     mem_per_world_bytes, iterations, dt, or ``refused`` / ``diverged`` with the error line."""
     import warp as wp
 
@@ -257,6 +257,10 @@ def time_warpphys(path: str, worlds: int, steps: int, solver_type, iterations=No
     n = int(steps) * int(substeps)
     h = dt / substeps
     t1 = time.perf_counter()
+    # The reduced solver in SIMD lanes builds its lane kernel in a background thread and steps
+    # the scalar kernel meanwhile: compile() waits for it, so the timed calls run in lanes and no
+    # build competes with them for the cores. first_step_s therefore includes that build.
+    solver.compile()
     solver.step(state, state, control, h, steps=n)
     wp.synchronize_device(device)
     first = time.perf_counter() - t1
