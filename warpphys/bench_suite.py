@@ -1161,8 +1161,11 @@ def run_bench(args) -> int:
             log("throughput: Newton is not installed; skipped")
         if not sizes["newton"]:
             meta["notes"].append("Newton (installed or not) runs in --full only: its kernels compile for minutes"
-                                 " on a cold cache. MuJoCo Warp is not run (mujoco_warp "
-                                 + ("installed" if importlib.util.find_spec("mujoco_warp") else "not installed") + ").")
+                                 " on a cold cache.")
+        # MuJoCo Warp has no timing path here yet: it was not installed where the suite was built,
+        # so nothing could check one. Said in the report rather than skipped silently.
+        meta["notes"].append("MuJoCo Warp is not measured by this suite yet (mujoco_warp "
+                             + ("installed" if importlib.util.find_spec("mujoco_warp") else "not installed") + ").")
     if Part.TRADE in parts:
         grids = sizes["trade"]
         if scenes:
