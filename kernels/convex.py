@@ -34,7 +34,11 @@ from clipping the shapes' support features.
    ends. Otherwise the pair has one contact, at the support points along the normal.
 """
 
+from typing import Any
+
 import warp as wp
+
+from .lanes import bc, clamp_, dot3, fdiv, gt, pick, smul3
 
 from .arrays import ModelArrays, Scratch
 from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
@@ -317,14 +321,13 @@ def refine_curved(m: ModelArrays, xa: wp.transform, sa: int, xb: wp.transform, s
 
 
 @wp.func
-def closest_on_segment(p: wp.vec3, a: wp.vec3, b: wp.vec3):
-    """Point of segment [a, b] closest to p."""
+def closest_on_segment(p: Any, a: Any, b: Any):
+    """Point of segment [a, b] closest to p (one world or a lane group, kernels/lanes.py)."""
     ab = b - a
-    denom = wp.dot(ab, ab)
-    t = float(0.0)
-    if denom > 1.0e-12:
-        t = wp.clamp(wp.dot(p - a, ab) / denom, 0.0, 1.0)
-    return a + ab * t
+    denom = dot3(ab, ab)
+    zero = bc(0.0, denom)
+    t = pick(gt(denom, bc(1.0e-12, denom)), clamp_(fdiv(dot3(p - a, ab), denom), zero, bc(1.0, denom)), zero)
+    return a + smul3(t, ab)
 
 
 @wp.func

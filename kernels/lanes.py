@@ -609,3 +609,66 @@ def svbottom(x: wp.spatial_vector):
 @wp.func
 def svbottom(x: lane6):
     return mk3(x[3], x[4], x[5])
+
+
+@wp.func
+def len3(v: wp.vec3):
+    return wp.length(v)
+
+
+@wp.func
+def len3(v: lane3):
+    """Warp's length of each lane's vector (its range-safe sum of squares, exactly)."""
+    r = lane()
+    for i in range(L):
+        r[i] = wp.length(wp.vec3(v[0, i], v[1, i], v[2, i]))
+    return r
+
+
+@wp.func
+def norm3(v: wp.vec3):
+    return wp.normalize(v)
+
+
+@wp.func
+def norm3(v: lane3):
+    """Warp's normalize of each lane's vector, exactly."""
+    r = lane3()
+    for i in range(L):
+        n = wp.normalize(wp.vec3(v[0, i], v[1, i], v[2, i]))
+        for k in range(3):
+            r[k, i] = n[k]
+    return r
+
+
+@wp.func
+def div3(v: wp.vec3, s: float):
+    return v / s
+
+
+@wp.func
+def div3(v: lane3, s: lane):
+    return mk3(wp.cw_div(v[0], s), wp.cw_div(v[1], s), wp.cw_div(v[2], s))
+
+
+@wp.func
+def pick3(m: bool, a: wp.vec3, b: wp.vec3):
+    out = b
+    if m:
+        out = a
+    return out
+
+
+@wp.func
+def pick3(m: lane, a: lane3, b: lane3):
+    return mk3(pick(m, a[0], b[0]), pick(m, a[1], b[1]), pick(m, a[2], b[2]))
+
+
+@wp.func
+def abs_(a: float):
+    return wp.abs(a)
+
+
+@wp.func
+def abs_(a: lane):
+    return wp.abs(a)

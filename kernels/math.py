@@ -18,6 +18,19 @@ def perp_basis(n: wp.vec3):
 
 
 @wp.func
+def perp_basis(n: lane3):
+    """``perp_basis`` of each world of a lane group (kernels/lanes.py)."""
+    t1 = lane3()
+    t2 = lane3()
+    for i in range(L):
+        a, b = perp_basis(wp.vec3(n[0, i], n[1, i], n[2, i]))
+        for k in range(3):
+            t1[k, i] = a[k]
+            t2[k, i] = b[k]
+    return t1, t2
+
+
+@wp.func
 def quat_integrate(q: wp.quat, omega: wp.vec3, dt: float):
     """Rotate ``q`` by the world-frame angular velocity ``omega`` [rad/s] held for ``dt`` [s].
 

@@ -25,7 +25,7 @@ from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
                      collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
-from .lanes import bc, dot3, smul3
+from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -131,14 +131,37 @@ def write_sphere_contact(
     cb: wp.vec3, rb: float, margin: float, dt: float, contact_soft: wp.vec3,
 ):
     """Contact between two spheres (or swept-sphere closest points) centered ca and cb."""
+    point, n, sep = sphere_pair_contact(ca, ra, cb, rb)
+    write_contact(m, s, world, p, feature, sa, sb, point, n, sep, margin, dt, contact_soft)
+
+
+@wp.func
+def sphere_pair_contact(ca: Any, ra: float, cb: Any, rb: float):
+    """Point midway in the overlap, unit normal from a to b (+z when the centers coincide) and
+    separation [m] of spheres (ca, ra) and (cb, rb); one world or a lane group."""
     d = cb - ca
-    dist = wp.length(d)
-    n = wp.vec3(0.0, 0.0, 1.0)
-    if dist > 1.0e-9:
-        n = d / dist
-    sep = dist - ra - rb
-    write_contact(m, s, world, p, feature, sa, sb, ca + n * (ra + 0.5 * sep), n, sep, margin, dt,
-                  contact_soft)
+    dist = len3(d)
+    n = pick3(gt(dist, bc(1.0e-9, dist)), div3(d, dist), bc3(wp.vec3(0.0, 0.0, 1.0), dist))
+    sep = dist - bc(ra, dist) - bc(rb, dist)
+    return ca + smul3(bc(ra, dist) + sep * 0.5, n), n, sep
+
+
+@wp.func
+def capsule_capsule_points(a0: Any, a1: Any, b0: Any, b1: Any):
+    """The closest points (pa, pb) of segments [a0, a1] and [b0, b1] (alternate projections:
+    three rounds are exact for crossing segments and within round-off otherwise), the end of
+    segment a farthest from pa, and whether the segments are near-parallel (|cos| > 0.99: then
+    the contact is a line and the far end makes a second contact)."""
+    pa = closest_on_segment((b0 + b1) * 0.5, a0, a1)
+    pb = closest_on_segment(pa, b0, b1)
+    for _it in range(3):
+        pa = closest_on_segment(pb, a0, a1)
+        pb = closest_on_segment(pa, b0, b1)
+    da = norm3(a1 - a0)
+    db = norm3(b1 - b0)
+    far = pick3(gt(len3(a1 - pa), len3(a0 - pa)), a1, a0)
+    parallel = gt(abs_(dot3(da, db)), bc(0.99, pa[0]))
+    return pa, pb, far, parallel
 
 
 @wp.func
@@ -162,22 +185,12 @@ def collide_capsule_capsule(
     b0, b1 = capsule_ends(m, shape_pose(m, body_q, world, sb), sb)
     ra = m.shape_size[sa][0]
     rb = m.shape_size[sb][0]
-    # Slot 0: the closest points of the two segments (alternate projections converge for
-    # segments; three rounds are exact for crossing segments and within round-off otherwise).
-    pa = closest_on_segment(0.5 * (b0 + b1), a0, a1)
-    pb = closest_on_segment(pa, b0, b1)
-    for _it in range(3):
-        pa = closest_on_segment(pb, a0, a1)
-        pb = closest_on_segment(pa, b0, b1)
+    # Slot 0: the closest points of the two segments. Slot 1: for near-parallel capsules the
+    # contact is a line; its other end comes from the end of segment a farthest from pa, so a
+    # capsule lying on another does not pivot on one point.
+    pa, pb, far, parallel = capsule_capsule_points(a0, a1, b0, b1)
     write_sphere_contact(m, s, world, p, 0, sa, sb, pa, ra, pb, rb, margin, dt, contact_soft)
-    # Slot 1: for near-parallel capsules the contact is a line; its other end comes from the end
-    # of segment a farthest from pa, so a capsule lying on another does not pivot on one point.
-    da = wp.normalize(a1 - a0)
-    db = wp.normalize(b1 - b0)
-    far = a0
-    if wp.length(a1 - pa) > wp.length(a0 - pa):
-        far = a1
-    if wp.abs(wp.dot(da, db)) > 0.99:
+    if parallel:
         write_sphere_contact(m, s, world, p, 1, sa, sb, far, ra, closest_on_segment(far, b0, b1), rb,
                              margin, dt, contact_soft)
 

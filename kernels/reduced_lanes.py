@@ -28,18 +28,20 @@ import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .arrays import Scratch
-from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_SPHERE
+from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE
 from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
-from .lanes import any_, bc, bc3, bcq, cross3, dot3, fmul, ge, gt, pick, qmul, qrot, smul3, sqrt_, svbottom, svtop, xpoint, xpos, xrot
+from .convex import closest_on_segment
+from .lanes import (any_, bc, bc3, bcq, both, cross3, dot3, fmul, ge, gt, lane_of, len3, pick, qmul, qrot, smul3, sqrt_,
+                    svbottom, svtop, xpoint, xpos, xrot)
 from .math import perp_basis
-from .narrow_phase import box_corner, plane_point_contact
+from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
 from .dynamics import (actuator_forces, copy_mass, factor_mass, implicit_damping, implicit_solve, implicit_stiffness,
                        free_motion, mass_and_bias, passive_forces)
 from .joint_space import integrate_joints, prepare_tree_rows, tree_row_count, tree_sweep, tree_warm_start
 from .kinematics import forward_kinematics, tree_motion
-from .lanes import L, lane, lane3, lane6, lane33, lanex
+from .lanes import L, lane, lane3, lane6, lane33, laneq, lanex
 from .rows import RowLanes
 
 # TreeArrays fields that hold per-world parameters (W, ...): lanes in TreeArraysLanes. The rest
@@ -106,14 +108,15 @@ class ScratchLanes:
     slot_point: wp.array2d(dtype=lane3)  # (G, J) contact point of the step [m]
     slot_sep: wp.array2d(dtype=lane)  # (G, J) separation [m] (< 0: penetration)
     slot_on: wp.array2d(dtype=lane)  # (G, J) 1 where the feature is within the pair's margin
+    slot_normal: wp.array2d(dtype=lane3)  # (G, J) unit normal from the pair's first shape to its second
     com0: wp.array2d(dtype=lane3)  # (G, B) body COMs at the start of the last step (the rows' arms)
 
 
 @wp.struct
 class SlotTable:
     """Contact slots of the lane kernel, shared by all worlds: slot j is feature slot_feature[j]
-    of candidate pair slot_pair[j] (a plane on the world and a sphere, capsule or box);
-    pair_slot0 (P,) is a pair's first slot, -1 for pairs without slots."""
+    of candidate pair slot_pair[j] (a plane on the world and a sphere, capsule or box; or two of
+    spheres and capsules); pair_slot0 (P,) is a pair's first slot, -1 for pairs without slots."""
 
     slot_pair: wp.array(dtype=int)
     slot_feature: wp.array(dtype=int)
@@ -236,6 +239,58 @@ BIG = wp.constant(1.0e30)
 
 
 @wp.func
+def lane_shape_pose(m: ModelArrays, st: StateLanes, g: int, k: int, like: lane):
+    """(position, rotation) of shape k in each lane: broad_phase.shape_pose's body frame times
+    shape frame (the shape frame itself on the world)."""
+    xs = m.shape_X[k]
+    b = m.shape_body[k]
+    pos = bc3(wp.transform_get_translation(xs), like)
+    rot = bcq(wp.transform_get_rotation(xs), like)
+    if b >= 0:
+        xbody = st.body_q[g, b]
+        pos = xpoint(xbody, wp.transform_get_translation(xs))
+        rot = qmul(xrot(xbody), rot)
+    return pos, rot
+
+
+@wp.func
+def lane_capsule_ends(m: ModelArrays, pos: lane3, rot: laneq, k: int):
+    h = qrot(rot, bc3(wp.vec3(0.0, 0.0, m.shape_size[k][1]), pos[0]))
+    return pos - h, pos + h
+
+
+@wp.func
+def lane_bounded_contact(m: ModelArrays, st: StateLanes, g: int, sa: int, sb: int, f: int, like: lane):
+    """Feature f of a sphere-sphere, sphere-capsule or capsule-capsule pair in each lane: point,
+    normal, separation and whether the feature exists (narrow_phase's routines: the same
+    functions). The pair's shapes are ordered by type (a sphere before a capsule)."""
+    pa, qa = lane_shape_pose(m, st, g, sa, like)
+    pb, qb = lane_shape_pose(m, st, g, sb, like)
+    ra = m.shape_size[sa][0]
+    rb = m.shape_size[sb][0]
+    ta = m.shape_type[sa]
+    tb = m.shape_type[sb]
+    exists = bc(1.0, like)
+    ca = pa
+    cb = pb
+    if ta == SHAPE_SPHERE and tb == SHAPE_CAPSULE:
+        e0, e1 = lane_capsule_ends(m, pb, qb, sb)
+        cb = closest_on_segment(pa, e0, e1)
+    elif ta == SHAPE_CAPSULE:
+        a0, a1 = lane_capsule_ends(m, pa, qa, sa)
+        b0, b1 = lane_capsule_ends(m, pb, qb, sb)
+        x, y, far, parallel = capsule_capsule_points(a0, a1, b0, b1)
+        ca = x
+        cb = y
+        if f == 1:
+            ca = far
+            cb = closest_on_segment(far, b0, b1)
+            exists = parallel
+    point, n, sep = sphere_pair_contact(ca, ra, cb, rb)
+    return point, n, sep, exists
+
+
+@wp.func
 def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLanes, st: StateLanes, g: int,
                   margin: float, dt: float, gravity: lane3, row0: int):
     """The narrow phase of the lane kernel (after forward kinematics): each shape's speculative
@@ -266,27 +321,33 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
         f = tab.slot_feature[j]
         sa = m.pair_a[p]
         sb = m.pair_b[p]
-        xa = m.shape_X[sa]  # the plane is on the world: its frame is the shape frame
-        n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-        p0 = wp.transform_get_translation(xa)
-        xbody = st.body_q[g, m.shape_body[sb]]
-        xs = m.shape_X[sb]
-        pos = xpoint(xbody, wp.transform_get_translation(xs))
-        rot = qmul(xrot(xbody), bcq(wp.transform_get_rotation(xs), like))
-        size = m.shape_size[sb]
-        q = pos
-        r = float(0.0)
-        tb = m.shape_type[sb]
-        if tb == SHAPE_SPHERE:
-            r = size[0]
-        elif tb == SHAPE_CAPSULE:
-            r = size[0]
-            q = pos + qrot(rot, bc3(wp.vec3(0.0, 0.0, size[1]), like)) * (2.0 * float(f) - 1.0)
+        point = bc3(wp.vec3(0.0), like)
+        nl = bc3(wp.vec3(0.0, 0.0, 1.0), like)
+        sep = zero
+        exists = bc(1.0, like)
+        if m.shape_type[sa] == SHAPE_PLANE:
+            xa = m.shape_X[sa]  # the plane is on the world: its frame is the shape frame
+            n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+            p0 = wp.transform_get_translation(xa)
+            pos, rot = lane_shape_pose(m, st, g, sb, like)
+            size = m.shape_size[sb]
+            q = pos
+            r = float(0.0)
+            tb = m.shape_type[sb]
+            if tb == SHAPE_SPHERE:
+                r = size[0]
+            elif tb == SHAPE_CAPSULE:
+                r = size[0]
+                q = pos + qrot(rot, bc3(wp.vec3(0.0, 0.0, size[1]), like)) * (2.0 * float(f) - 1.0)
+            else:
+                q = qrot(rot, bc3(box_corner(size, f), like)) + pos
+            nl = bc3(n, like)
+            point, sep = plane_point_contact(nl, bc3(p0, like), q, r)
         else:
-            q = qrot(rot, bc3(box_corner(size, f), like)) + pos
-        point, sep = plane_point_contact(bc3(n, like), bc3(p0, like), q, r)
-        on = ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep)
+            point, nl, sep, exists = lane_bounded_contact(m, st, g, sa, sb, f, like)
+        on = both(ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep), gt(exists, zero))
         s.slot_point[g, j] = point
+        s.slot_normal[g, j] = nl
         s.slot_sep[g, j] = sep
         s.slot_on[g, j] = on
         gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], like)
@@ -317,7 +378,7 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
             p = tab.slot_pair[j]
             sa = m.pair_a[p]
             sb = m.pair_b[p]
-            n = wp.transform_vector(m.shape_X[sa], wp.vec3(0.0, 0.0, 1.0))
+            n = s.slot_normal[g, j]
             t1, t2 = perp_basis(n)
             point = s.slot_point[g, j]
             a = m.shape_body[sa]
@@ -330,11 +391,10 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
                     d = t2
                 i = i0 + k
                 clear_row(ts, g, i, nv)
-                db = bc3(d, on)
                 # contacts.write_contact's Jacobian: -d at body a's side, +d at body b's.
                 if a >= 0:
-                    body_jacobian_add(t, s, ts, g, i, a, -db, -cross3(point - s.com[g, a], db))
-                body_jacobian_add(t, s, ts, g, i, b, db, cross3(point - s.com[g, b], db))
+                    body_jacobian_add(t, s, ts, g, i, a, -d, -cross3(point - s.com[g, a], d))
+                body_jacobian_add(t, s, ts, g, i, b, d, cross3(point - s.com[g, b], d))
                 for dd in range(nv):
                     ts.minv_jt[g, i, dd] = ts.jac[g, i, dd]
             solve_mass3(t, ts, g, i0, nv)
@@ -451,7 +511,8 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
                         p = tab.slot_pair[j]
                         sa = m.pair_a[p]
                         sb = m.pair_b[p]
-                        nrm = wp.transform_vector(m.shape_X[sa], wp.vec3(0.0, 0.0, 1.0))
+                        nx = sc.slot_normal[g, j]
+                        nrm = wp.vec3(nx[0, i], nx[1, i], nx[2, i])
                         x = sc.slot_point[g, j]
                         point = wp.vec3(x[0, i], x[1, i], x[2, i])
                         s.contact_key[w, n] = p * KEY_SLOTS + tab.slot_feature[j]

@@ -371,7 +371,7 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
     if requested is not None:
         return int(requested)
     if model is not None:
-        return LANES if not lane_blockers(model, model.tree) else 1
+        return LANES if not lane_blockers(model, model.tree) and model.world_count >= LANES // 2 else 1
     import warp as wp
 
     ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.nt == 0 and tree.ne == 0

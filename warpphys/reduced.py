@@ -19,7 +19,7 @@ from .kernels.arrays import TreeScratch
 from .kernels.lanes import LANES
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
-from .types import Control, Model, ShapeType, SolverType, State
+from .types import BroadPhase, Control, Model, ShapeType, SolverType, State
 
 
 class ReducedSolver(Solver):
@@ -72,10 +72,13 @@ class ReducedSolver(Solver):
         ts.ten_velocity = z((W, tree.nt), float)
         self.tree_scratch = ts
         self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
-        self.lane_blockers = lane_blockers(model, tree)
+        self.lane_blockers = lane_blockers(model, tree, self.broad_phase)
         requested = getattr(c, "lanes", None)
         if requested is None:
-            self.lanes = LANES if not self.lane_blockers else 1
+            # A lane group costs one to five scalar world-steps (bench/RESULTS.md: chain5 4.4,
+            # dm walker 1.1), so below half a group one world per thread is as fast or faster;
+            # the results are bitwise the same either way.
+            self.lanes = LANES if not self.lane_blockers and model.world_count >= LANES // 2 else 1
         elif requested == 1:
             self.lanes = 1
         elif requested == LANES:
@@ -140,6 +143,7 @@ class ReducedSolver(Solver):
         sc.slot_point = z((G, J), kl.lane3)
         sc.slot_sep = z((G, J), kl.lane)
         sc.slot_on = z((G, J), kl.lane)
+        sc.slot_normal = z((G, J), kl.lane3)
         sc.com0 = z((G, B if J else 0), kl.lane3)
         ts = kl.TreeScratchLanes()
         NR = R + 3 * J
@@ -329,13 +333,13 @@ def reduced_kernel(model: Model, broad_phase):
                                has_equality=eq is not None and eq.shape[0] > 0)
 
 
-def lane_blockers(model: Model, tree) -> list[str]:
+def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     """Why ``model`` cannot step in SIMD lanes (kernels/reduced_lanes.py) yet; empty when it
     can. The solver then runs the one-world-per-thread kernel (same physics functions)."""
     out = []
     if not model.device.is_cpu:
         out.append("the device is CUDA (GPU threads are the lanes: one world per thread)")
-    out.extend(contact_lane_blockers(model))
+    out.extend(contact_lane_blockers(model, broad_phase))
     if tree.nt > 0:
         out.append("tendons are not in lanes yet")
     eq = getattr(tree.arrays, "eq_type", None)
@@ -347,55 +351,64 @@ def lane_blockers(model: Model, tree) -> list[str]:
     return out
 
 
-# Plane pairs the lane kernel steps, with their contact slots (narrow_phase.PAIR_SLOTS).
+# Pairs the lane kernel steps, with their contact slots (narrow_phase.PAIR_SLOTS): a plane on the
+# world against spheres, capsules and boxes; spheres and capsules against each other.
 LANE_PLANE_SLOTS = {int(ShapeType.SPHERE): 1, int(ShapeType.CAPSULE): 2, int(ShapeType.BOX): 8}
+LANE_PAIR_SLOTS = {(int(ShapeType.SPHERE), int(ShapeType.SPHERE)): 1, (int(ShapeType.SPHERE), int(ShapeType.CAPSULE)): 1,
+                   (int(ShapeType.CAPSULE), int(ShapeType.CAPSULE)): 2}
 
 
 def _pair_arrays(model: Model):
     a = model.arrays
     return (a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy(), a.shape_type.numpy(), a.shape_body.numpy(),
-            a.plane_pairs.numpy(), a.shape_restitution.numpy())
+            a.plane_pairs.numpy(), a.bounded_pairs.numpy(), a.shape_restitution.numpy())
 
 
-def contact_lane_blockers(model: Model) -> list[str]:
+def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
     """Why the contacts of ``model`` cannot step in lanes: the lane kernel has fixed slots for a
-    plane on the world against spheres, capsules and boxes (what the dm_control and Gymnasium
-    walkers touch the floor with); other pairs need the scalar narrow phase."""
+    plane on the world against spheres, capsules and boxes, and for sphere / capsule pairs (what
+    the dm_control and Gymnasium walkers touch the floor and themselves with), in the all-pairs
+    broad phase's order; other pairs need the scalar narrow phase."""
     if len(model.features.contact_types) == 0:
         return []
-    pa, pb, kind, stype, sbody, plane_pairs, rest = _pair_arrays(model)
-    out = []
+    pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
+    name = lambda p: ShapeType(int(stype[pa[p]])).name.lower() + "-" + ShapeType(int(stype[pb[p]])).name.lower()  # noqa: E731
     plane_set = set(int(p) for p in plane_pairs)
-    other = sorted({(ShapeType(int(stype[pa[p]])).name.lower(), ShapeType(int(stype[pb[p]])).name.lower())
-                    for p in range(len(pa)) if kind[p] >= 0 and p not in plane_set})
-    if other:
-        out.append("contact pairs other than plane-sphere / capsule / box are not in lanes yet: "
-                   + ", ".join(f"{x}-{y}" for x, y in other))
-    bad = sorted({ShapeType(int(stype[pb[p]])).name.lower() for p in plane_set
-                  if kind[p] >= 0 and int(stype[pb[p]]) not in LANE_PLANE_SLOTS})
+    out = []
+    bad = sorted({name(p) for p in range(len(pa)) if kind[p] >= 0 and (
+        (p in plane_set and int(stype[pb[p]]) not in LANE_PLANE_SLOTS)
+        or (p not in plane_set and (int(stype[pa[p]]), int(stype[pb[p]])) not in LANE_PAIR_SLOTS))})
     if bad:
-        out.append("plane contacts with " + ", ".join(bad) + " are not in lanes yet")
+        out.append("contact pairs other than plane-sphere / capsule / box and sphere / capsule pairs are not in"
+                   " lanes yet: " + ", ".join(bad))
     if any(kind[p] >= 0 and sbody[pa[p]] >= 0 for p in plane_set):
         out.append("a plane on a moving body is not in lanes yet")
     if (rest > 0).any():
         out.append("restitution is not in lanes yet")
+    bp = resolve_broad_phase(model, BroadPhase.AUTO) if broad_phase is None else broad_phase
+    if len(bounded) and bp == BroadPhase.SAP:
+        out.append("the sweep-and-prune broad phase orders contacts per world; lanes need the all-pairs order")
     return out
 
 
 def contact_slots(model: Model):
     """(slot_pair, slot_feature, pair_slot0 (P,)) of the lane kernel's contact slots, in the
-    scalar narrow phase's order (candidate plane pairs in order, then features)."""
+    scalar narrow phase's order (candidate plane pairs in order, then the all-pairs broad
+    phase's bounded pairs in order; each pair's features in order)."""
+    npair = max(1, len(model.arrays.pair_a.numpy()))
     if len(model.features.contact_types) == 0:
-        return [], [], np.full(max(1, len(model.arrays.pair_a.numpy())), -1, np.int32)
-    pa, pb, kind, stype, sbody, plane_pairs, rest = _pair_arrays(model)
+        return [], [], np.full(npair, -1, np.int32)
+    pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
     pairs, features = [], []
-    slot0 = np.full(max(1, len(pa)), -1, np.int32)
-    for p in plane_pairs:
+    slot0 = np.full(npair, -1, np.int32)
+    for p in list(plane_pairs) + list(bounded):
         p = int(p)
         if kind[p] < 0:
             continue
+        ta, tb = int(stype[pa[p]]), int(stype[pb[p]])
+        n = LANE_PLANE_SLOTS[tb] if ta == int(ShapeType.PLANE) else LANE_PAIR_SLOTS[(ta, tb)]
         slot0[p] = len(pairs)
-        for f in range(LANE_PLANE_SLOTS[int(stype[pb[p]])]):
+        for f in range(n):
             pairs.append(p)
             features.append(f)
     return pairs, features, slot0
