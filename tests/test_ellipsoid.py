@@ -157,7 +157,8 @@ def test_rocking_ellipsoid_period_closed_form_and_mujoco(drop_scene):
 def test_ellipsoid_type_code_is_appended_and_mjcf_maps_it():
     # Existing codes stay put (pairs of older scenes keep their order); the MJCF ellipsoid geom
     # becomes an ELLIPSOID shape with MuJoCo's semi-axes.
-    assert [int(t) for t in ShapeType] == [0, 1, 2, 3, 4, 5, 6] and ShapeType.ELLIPSOID == 6
+    # (HFIELD, 7, was appended after it.)
+    assert [int(t) for t in ShapeType][:7] == [0, 1, 2, 3, 4, 5, 6] and ShapeType.ELLIPSOID == 6
     model, m = wpp.load_mjcf(scene_path("ellipsoid_drop.xml"), 1, "cpu")
     ell = [sh for sh in model.shapes if sh.type == ShapeType.ELLIPSOID]
     assert len(ell) == 3
