@@ -393,9 +393,9 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
         SceneError naming the element for what warpphys refuses (the exception's ``report``
         attribute holds the report); with ``strict`` also, in one line, when anything is ignored.
     """
-    from .memory import TreeDims
     from .fluid import attach as attach_fluid
     from .heightfield import attach as attach_heightfields
+    from .memory import TreeDims
     from .mjcf_report import mjcf_report
     from .tree import build_tree
 
