@@ -32,8 +32,7 @@ from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_C
 from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
 from .convex import closest_on_segment
-from .lanes import (any_, bc, bc3, bcq, both, cross3, dot3, fmul, ge, gt, lane_of, len3, pick, qmul, qrot, smul3, sqrt_,
-                    svbottom, svtop, xpoint, xpos, xrot)
+from .lanes import any_, bc, bc3, bcq, both, cross3, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
 from .math import perp_basis
 from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
@@ -303,7 +302,7 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
     does not)."""
     like = gravity[0]
     zero = bc(0.0, like)
-    g2 = sqrt_(dot3(gravity, gravity)) * dt * dt
+    g2 = len3(gravity) * dt * dt
     for b in range(s.com.shape[1]):
         s.com0[g, b] = s.com[g, b]
     for k in range(m.shape_type.shape[0]):
@@ -313,7 +312,7 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
             qd = st.body_qd[g, b]
             v = svtop(qd)
             w = svbottom(qd)
-            reach = (sqrt_(dot3(v, v)) + sqrt_(dot3(w, w)) * m.shape_reach[k]) * dt + g2
+            reach = (len3(v) + len3(w) * m.shape_reach[k]) * dt + g2
             e = pick(gt(bl.body_inv_mass[g, b], zero), e + reach, e)
         s.shape_margin[g, k] = e
     for j in range(tab.slot_pair.shape[0]):

@@ -8,7 +8,6 @@ yet is refused or falls back in the open.
 
 import numpy as np
 import pytest
-import warp as wp
 
 import warpphys as wpp
 from warpphys.errors import SceneError

@@ -36,7 +36,6 @@ class ReducedSolver(Solver):
         f = model.features
         c = self.config
         self.broad_phase = resolve_broad_phase(model, c.broad_phase)
-        nl, nf = tree.limit_rows, tree.friction_rows
         self.kernel = reduced_kernel(model, self.broad_phase)
         has_contacts = len(f.contact_types) > 0
         C = (model.contact_capacity if c.contact_capacity is None else int(c.contact_capacity)) if has_contacts else 0
