@@ -358,7 +358,7 @@ def register_solver_entries(fn):
 
 
 def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False, device=None,
-               requested=None) -> int:
+               requested=None, world_count: int | None = None) -> int:
     """Worlds per lane group the reduced solver will use: ``requested`` (SolverConfig.lanes) or, for
     None, the CPU's width (kernels.lanes.LANES) where nothing blocks lanes (ReducedSolver's
     lane_blockers for a built model; without one, from the dimensions: CPU, no contacts, tendons
@@ -375,6 +375,7 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
     import warp as wp
 
     ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.nt == 0 and tree.ne == 0
+    ok = ok and (world_count is None or world_count >= LANES // 2)
     return LANES if ok else 1
 
 
@@ -424,6 +425,7 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0) -> list:
               ("lanes.scratch.slot_point", "lanes", C * per_lane(kl.lane3)),
               ("lanes.scratch.slot_sep", "lanes", C * per_lane(kl.lane)),
               ("lanes.scratch.slot_on", "lanes", C * per_lane(kl.lane)),
+              ("lanes.scratch.slot_normal", "lanes", C * per_lane(kl.lane3)),
               ("lanes.scratch.com0", "lanes", B * per_lane(kl.lane3))]
     # The tree scratch in lanes: each array's per-world shape, a lane element per scalar one.
     from .kernels.arrays import TreeScratch
@@ -485,7 +487,7 @@ def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap
     shared = S * S * I + P * (4 * I + F + VEC2 + VEC5) + S * 160
     p = plan(W, B, J, S, P, n_sap, R, C, Q, solver, tree, shared_bytes=shared)
     if solver == SolverType.REDUCED:
-        lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device))
+        lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device, world_count=W))
         p = MemoryPlan(p.world_count, p.entries + tuple(lanes), p.shared_bytes)
     check_fits(p, device, f"{builder.source}")
 
