@@ -173,7 +173,7 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
         for d in range(ts.minv_jt.shape[2]):
             ts.minv_jt[world, r, d] = 0.0
     forward_kinematics(t, ts, q, body_q, world)
-    tree_motion(m, t, ts, qd, body_q, body_qd, world, m.gravity[world], s.com)
+    tree_motion(m, t, ts, qd, body_q, body_qd, world, m.gravity[world], s.com, False)
     e.xy_before[world] = rewarded_xy(e, p, q, qd, body_q, world, 0.0)
     e.elapsed[world] = 0
     e.reward[world] = 0.0

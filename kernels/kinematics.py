@@ -114,11 +114,13 @@ def forward_kinematics(t: Any, ts: Any, q: Any, body_q: Any, world: int):
 
 @wp.func
 def tree_motion(m: Any, t: Any, ts: Any, qd: Any, body_q: Any, body_qd: Any, world: int, gravity: Any,
-                com_out: Any):
+                com_out: Any, store_com: bool):
     """After ``forward_kinematics``: per-tree origins, the dofs' motion vectors cdof and their
     rates cdofdot, body spatial velocities and bias accelerations (qacc = 0, the world
     accelerating at -g), the bodies' own spatial inertias about the origin (into ts.crb_*), the
-    bodies' COM and angular velocities (body_qd) and world COMs (com_out, (W, B) [m])."""
+    bodies' COM and angular velocities (body_qd) and, with store_com, world COMs (com_out,
+    (W, B) [m]; the final kinematics of a call keeps the last step's COMs there: the contact
+    rows and the batched environments' contact forces were built at them)."""
     like = gravity[0]
     for b in range(body_q.shape[1]):
         origin = xpos(body_q[world, t.body_root[b]])
@@ -177,7 +179,8 @@ def tree_motion(m: Any, t: Any, ts: Any, qd: Any, body_q: Any, body_qd: Any, wor
         # I_O = I_com + m (|c|^2 1 - c c^T), c = COM - origin.
         x = body_q[world, b]
         com = xpoint(x, m.body_com[world, b])
-        com_out[world, b] = com
+        if store_com:
+            com_out[world, b] = com
         inv_m = m.body_inv_mass[world, b]
         mass = pick(gt(inv_m, bc(0.0, like)), recip(inv_m), bc(0.0, like))
         rot = qmat(xrot(x))

@@ -177,13 +177,23 @@ def pack2(src: wp.array2d(dtype=wp.spatial_vector), dst: wp.array2d(dtype=lane6)
 
 @wp.kernel(enable_backward=False)
 def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(dtype=float),
-                qd: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), bl: BodiesLanes, tl: TreeArraysLanes,
-                cl: ControlLanes, sl: StateLanes, sc: ScratchLanes, joint_rows: int, count: int, group_offset: int):
+                qd: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), prev_count: wp.array(dtype=int),
+                bl: BodiesLanes, tl: TreeArraysLanes, cl: ControlLanes, sl: StateLanes, sc: ScratchLanes,
+                joint_rows: int, count: int, group_offset: int):
     """Copy the per-world inputs of a call into lanes (lane group per thread; padding lanes
     repeat world count - 1): state, control, per-world parameters and the warm-start impulses
     (Scratch.lam stays the joint rows' impulses' home between calls, so reset() and a switch
     between the layouts see one copy; contact slots keep theirs in lanes)."""
     g = wp.tid() + group_offset
+    # A world whose Scratch.prev_count is 0 had no contact last step or was reset since (Solver
+    # .reset, the batched environments' resets): its contact slots start without impulses, as
+    # the scalar warm start (previous_impulses) would.
+    for k in range(joint_rows, sc.lam.shape[1]):
+        lv = sc.lam[g, k]
+        for i in range(L):
+            if prev_count[wp.min(g * L + i, count - 1)] == 0:
+                lv[i] = 0.0
+        sc.lam[g, k] = lv
     for k in range(joint_rows):
         lv = lane()
         for i in range(L):
@@ -212,16 +222,21 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
 
 
 @wp.kernel(enable_backward=False)
-def unpack_state(sl: StateLanes, sc: ScratchLanes, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
-                 body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector),
-                 lam: wp.array2d(dtype=float), joint_rows: int, count: int, group_offset: int):
-    """Copy the real worlds of a lane group back into the (W, ...) state and Scratch.lam."""
+def unpack_state(sl: StateLanes, sc: ScratchLanes, tsl: TreeScratchLanes, q: wp.array2d(dtype=float),
+                 qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+                 body_qd: wp.array2d(dtype=wp.spatial_vector), lam: wp.array2d(dtype=float),
+                 jac: wp.array3d(dtype=float), joint_rows: int, count: int, group_offset: int):
+    """Copy the real worlds of a lane group back into the (W, ...) state, Scratch.lam and the
+    joint rows' Jacobians (TreeScratch.jac: what the batched environments' constraint-force
+    observations read after a step)."""
     g = wp.tid() + group_offset
     for i in range(L):
         w = g * L + i
         if w < count:
             for k in range(joint_rows):
                 lam[w, k] = sc.lam[g, k][i]
+                for d in range(jac.shape[2]):
+                    jac[w, k, d] = tsl.jac[g, k, d][i]
             for k in range(q.shape[1]):
                 q[w, k] = sl.q[g, k][i]
             for k in range(qd.shape[1]):
@@ -438,7 +453,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         row0 = s.rows.shape[1] - 3 * tab.slot_pair.shape[0]
         for _k in range(step_count):
             forward_kinematics(t, ts, st.q, st.body_q, g)
-            tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com)
+            tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, True)
             if wp.static(has_contacts):
                 lane_contacts(m, bl, tab, s, st, g, margin, dt, gravity, row0)
             for d in range(nv):
@@ -474,7 +489,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
                     if w < world_flags.shape[0]:
                         world_flags[w] = world_flags[w] | FLAG_NONFINITE
         forward_kinematics(t, ts, st.q, st.body_q, g)
-        tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com)
+        tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, False)
 
     stages = ["pack inputs (W -> lanes)", "forward kinematics", "tree motion"] + (
         ["plane contact slots (margins, points, separations)"] if has_contacts else []) + ["mass matrix and bias",
@@ -492,8 +507,8 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
 
 
 @wp.kernel(enable_backward=False)
-def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch, joint_rows: int, count: int,
-                    group_offset: int):
+def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch, tsl: TreeScratchLanes,
+                    jac: wp.array3d(dtype=float), joint_rows: int, count: int, group_offset: int):
     """The contacts of the last step into the scalar buffers, in the order the scalar narrow phase
     writes them (pair, then feature), for Solver.contacts / contact_forces and the run summary:
     key, point, normal, separation, the three rows' bodies, Jacobians and impulses, the count and
@@ -539,8 +554,14 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
                                 r.normal_row = row0 + 3 * n
                             s.rows[w, row0 + 3 * n + k] = r
                             s.lam[w, row0 + 3 * n + k] = sc.lam[g, joint_rows + 3 * j + k][i]
+                            for d in range(jac.shape[2]):
+                                jac[w, row0 + 3 * n + k, d] = tsl.jac[g, joint_rows + 3 * j + k, d][i]
                     n += 1
             s.contact_count[w] = n
+            s.prev_count[w] = n
+            for b in range(s.com.shape[1]):
+                x = sc.com0[g, b]
+                s.com[w, b] = wp.vec3(x[0, i], x[1, i], x[2, i])
             s.contact_demand[w] = wp.max(s.contact_demand[w], n)
             if n > s.contact_key.shape[1]:
                 s.world_flags[w] = s.world_flags[w] | FLAG_CONTACT_OVERFLOW

@@ -93,7 +93,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
         for _k in range(step_count):
             forward_kinematics(t, ts, q_out, body_q_out, world)
-            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com)
+            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com, True)
             for b in range(body_count):
                 load_body(m, s, body_q_out, body_qd_out, world, b)
             for d in range(nv):
@@ -165,7 +165,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
         # Body frames and velocities of the final state (the npz contract and user reads).
         forward_kinematics(t, ts, q_out, body_q_out, world)
-        tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com)
+        tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com, False)
         if wp.static(has_tendons):
             tendon_state(t, ts, q_out, qd_out, world)
 

@@ -288,3 +288,34 @@ def test_scalar_first_steps_then_lanes_bitwise():
     _, q_scalar, qd_scalar, _ = run(37, 1, steps=200)
     assert np.array_equal(state.joint_q.numpy(), q_scalar)
     assert np.array_equal(state.joint_qd.numpy(), qd_scalar)
+
+
+@pytest.mark.parametrize("env_id", ["InvertedDoublePendulum-v5", "Ant-v5", "Hopper-v5"])
+def test_batched_environments_in_lanes_bitwise(env_id):
+    """The batched Gymnasium tasks in lanes (16 worlds, the default) give bitwise the
+    observations, rewards and terminations of one world per thread over 60 steps with random
+    actions and autoresets: the lane solver leaves in Scratch / TreeScratch what the task kernels
+    read (constraint impulses and Jacobians: InvertedDoublePendulum's qfrc_constraint; contact
+    rows and COMs: the ant's cfrc_ext), and a reset world's contact impulses start from zero."""
+    pytest.importorskip("gymnasium")
+    from warpphys import envs
+
+    out = {}
+    for lanes in (None, 1):
+        env = envs.make_vec(env_id, 16, seed=3, solver_config=SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+        env.solver.compile()
+        assert env.solver.lanes_active == (lanes is None)
+        rng = np.random.default_rng(0)
+        obs, _ = env.reset(seed=3)
+        rows = [np.array(obs)]
+        resets = 0
+        for _ in range(60):
+            a = rng.uniform(-1, 1, (16, env.single_action_space.shape[0])).astype(np.float32)
+            obs, rew, term, trunc, _ = env.step(a)
+            resets += int(np.asarray(term).sum())
+            rows += [np.array(obs), np.array(rew), np.array(term)]
+        out[lanes] = (rows, resets)
+    for a, b in zip(out[None][0], out[1][0]):
+        assert np.array_equal(a, b)
+    if env_id != "Ant-v5":
+        assert out[1][1] > 0  # some worlds terminated and were reset within the run

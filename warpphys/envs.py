@@ -14,7 +14,6 @@ high) and ``VecEnv`` is a plain class with the same methods.
 
 from __future__ import annotations
 
-import dataclasses
 
 import enum
 import os
@@ -237,12 +236,10 @@ class VecEnv(_VectorBase):
         config = kwargs.get("solver_config") or SolverConfig(solver=SolverType.REDUCED)
         if config.solver != SolverType.REDUCED:
             raise WarpphysError(f"{env_id}: solver_config.solver must be SolverType.REDUCED, got {config.solver!r}")
-        if config.lanes not in (None, 1):
-            raise WarpphysError(f"{env_id}: solver_config.lanes={config.lanes}: the batched tasks step one world per"
-                                " thread (their reward and observation kernels read the solver's per-world"
-                                " constraint impulses and contact rows, which the lane layout keeps in lanes)")
-        # One world per thread: see the error above (kernels/envs.py reads Scratch / TreeScratch).
-        config = dataclasses.replace(config, lanes=1)
+        # In SIMD lanes where the model allows (ReducedSolver: bitwise the same results); after
+        # every call the lane solver leaves in Scratch / TreeScratch what the observation,
+        # reward and reset kernels read (impulses, contact rows, joint-row Jacobians, COMs), and a
+        # reset world's Scratch.prev_count = 0 clears its lane contact impulses.
 
         path = _model_path(env_id, kwargs.get("xml_file", spec.xml_file))
         self.model, self.mjmodel = load_mjcf(path, world_count=W, device=device)

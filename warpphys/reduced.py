@@ -220,19 +220,6 @@ class ReducedSolver(Solver):
             self._lanes_ready.wait()
             self._maybe_switch()
 
-    def reset(self, worlds=None) -> None:
-        super().reset(worlds)
-        if self.lanes > 1 and self.slot_count:
-            # The lane slots' contact impulses (the joint rows' live in Scratch.lam).
-            lam = self._lanes[4].lam
-            if worlds is None:
-                lam.fill_(0.0)
-            else:
-                a = lam.numpy()
-                w = np.arange(self.model.world_count)[worlds]
-                a[w // self.lanes, self.row_count:, w % self.lanes] = 0.0
-                lam.assign(a)
-
     def _start_lane_build(self) -> None:
         if self.lanes > 1 and self._lane_thread.ident is None:
             self._lane_thread.start()
@@ -250,7 +237,7 @@ class ReducedSolver(Solver):
         R = self.row_count
         wp.launch(kl.pack_inputs, dim=count, device=dev,
                   inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
-                          self.scratch.lam, bl, tl, cl, sl, sc, R, W, offset])
+                          self.scratch.lam, self.scratch.prev_count, bl, tl, cl, sl, sc, R, W, offset])
         head = [self.arrays, self.slot_table, float(c.contact_margin), bl, tl, cl, sc, ts, sl, self.scratch.world_flags]
         if steps > 0:
             wp.launch(self.kernel, dim=count, device=dev,
@@ -259,11 +246,11 @@ class ReducedSolver(Solver):
         else:
             wp.launch(self.kernel, dim=count, device=dev, inputs=head + [1.0, 0, 1.0, 1.0, 1.0, 0, offset])
         wp.launch(kl.unpack_state, dim=count, device=dev,
-                  inputs=[sl, sc, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd,
-                          self.scratch.lam, R, W, offset])
+                  inputs=[sl, sc, ts, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd,
+                          self.scratch.lam, self.tree_scratch.jac, R, W, offset])
         if self.slot_count and steps > 0:
             wp.launch(kl.unpack_contacts, dim=count, device=dev,
-                      inputs=[self.arrays, self.slot_table, sc, self.scratch, R, W, offset])
+                      inputs=[self.arrays, self.slot_table, sc, self.scratch, ts, self.tree_scratch.jac, R, W, offset])
 
     def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
         if self._lanes_on:
