@@ -169,10 +169,13 @@ class ReducedSolver(Solver):
         # (tests/test_lanes.py), so the solver steps with the scalar kernel while a background
         # thread builds the lane kernel, and switches between two calls once it is loaded.
         # The build starts after the first step (Warp builds one module at a time, and the
-        # first step needs the scalar kernel).
+        # first step needs the scalar kernel). Not a daemon thread: a run that ends first waits
+        # for the build at exit, so the kernel cache holds it for the next run (a killed build
+        # left a partial module folder and every short run started over: measured with
+        # `warpphys run chain5 --steps 200` four times on an empty cache).
         self._lanes_ready = threading.Event()
         self._lane_error = None
-        self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=True)
+        self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=False)
 
     def _load_lanes(self) -> None:
         try:
