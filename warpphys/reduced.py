@@ -74,9 +74,9 @@ class ReducedSolver(Solver):
         self.lane_blockers = lane_blockers(model, tree, self.broad_phase)
         requested = getattr(c, "lanes", None)
         if requested is None:
-            # A lane group costs one to five scalar world-steps (bench/RESULTS.md: chain5 4.4,
-            # dm walker 1.1), so below half a group one world per thread is as fast or faster;
-            # the results are bitwise the same either way.
+            # At 16 worlds (one group on one thread) lanes ran 3.6x (chain5) and 14x (dm walker)
+            # the scalar kernel on two threads (bench/lanes.py --worlds 1,16, shared machine), so
+            # half a group still wins; below it one world per thread. Bitwise the same either way.
             self.lanes = LANES if not self.lane_blockers and model.world_count >= LANES // 2 else 1
         elif requested == 1:
             self.lanes = 1
