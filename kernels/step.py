@@ -19,6 +19,7 @@ once) or PGS / SOR (blocks root to leaf, then scalar rows).
 phase the scene contains; a scene without contact pairs compiles no collision stage at all.
 """
 
+# ruff: noqa: SIM102  (wp.static(...) is resolved at compile time, the stop test at run time: they stay nested)
 import functools
 
 import warp as wp
@@ -32,6 +33,23 @@ from .narrow_phase import PAIR_FUNCS
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
+
+
+# Stages of a step in order, the values of the step kernel's ``stop`` argument.
+STAGE_LOAD = wp.constant(1)
+STAGE_JOINT_ROWS = wp.constant(2)
+STAGE_AABBS = wp.constant(3)
+STAGE_PLANE_PAIRS = wp.constant(4)
+STAGE_BROAD = wp.constant(5)
+STAGE_NARROW = wp.constant(6)
+STAGE_INTEGRATE_VELOCITY = wp.constant(7)
+STAGE_JOINT_FORCES = wp.constant(8)
+STAGE_WARM_START = wp.constant(9)
+STAGE_SWEEPS = wp.constant(10)
+STAGE_INTEGRATE_POSITION = wp.constant(11)
+STAGE_KEEP_CONTACTS = wp.constant(12)
+STAGE_STORE = wp.constant(13)
+STAGE_ALL = wp.constant(13)
 
 
 @functools.cache
@@ -73,7 +91,11 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         sap_axis: int,
         step_count: int,
         world_offset: int,
+        stop: int,
     ):
+        # ``stop``: the last stage (STAGE_*) each step runs; the solver passes STAGE_ALL, the
+        # per-stage timing of ``warpphys bench --suite stages`` (kernels/stage_probe.py) smaller
+        # values. One integer compare per stage per step, so one kernel serves both.
         world = wp.tid() + world_offset
         bias_rate = soft[0]
         body_count = body_q_in.shape[1]
@@ -86,67 +108,79 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
             body_qd_out[world, b] = body_qd_in[world, b]
 
         for _k in range(step_count):
-            for b in range(body_count):
-                load_body(m, s, body_q_out, body_qd_out, world, b)
+            if stop >= STAGE_LOAD:
+                for b in range(body_count):
+                    load_body(m, s, body_q_out, body_qd_out, world, b)
 
             # Blocks and rows are prepared from the step-start poses and velocities.
-            for j in range(joint_count):
-                jt = m.joint_type[j]
-                for t in range(wp.static(len(row_types))):
-                    if jt == wp.static(row_types[t]):
-                        prepare_joint(m, s, body_q_out, c.joint_target_q, c.joint_target_qd, world, j,
-                                      jt, dt, bias_rate, wp.static(has_limit or has_drive))
+            if stop >= STAGE_JOINT_ROWS:
+                for j in range(joint_count):
+                    jt = m.joint_type[j]
+                    for t in range(wp.static(len(row_types))):
+                        if jt == wp.static(row_types[t]):
+                            prepare_joint(m, s, body_q_out, c.joint_target_q, c.joint_target_qd, world, j,
+                                          jt, dt, bias_rate, wp.static(has_limit or has_drive))
 
             if wp.static(has_contacts):
-                begin_contacts(s, world)
-                compute_aabbs(m, s, body_q_out, world, margin, dt)
+                if stop >= STAGE_AABBS:
+                    begin_contacts(s, world)
+                    compute_aabbs(m, s, body_q_out, world, margin, dt)
                 if wp.static(has_planes):
-                    broad_planes(m, s, body_q_out, world)
+                    if stop >= STAGE_PLANE_PAIRS:
+                        broad_planes(m, s, body_q_out, world)
                 if wp.static(has_bounded):
-                    if wp.static(use_sap):
-                        broad_sap(m, s, world, sap_axis)
-                    else:
-                        broad_all_pairs(m, s, world)
-                for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
-                    p = s.broad_pairs[world, i]
-                    sa = m.pair_a[p]
-                    sb = m.pair_b[p]
-                    kind = m.pair_kind[p]
-                    pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
-                    for t in range(wp.static(len(contact_funcs))):
-                        if kind == t:
-                            wp.static(contact_funcs[t])(m, s, body_q_out, world, p, sa, sb, pair_margin, dt,
-                                                       contact_soft)
-                finish_contacts(m, s, world, body_count, wp.static(colored))
+                    if stop >= STAGE_BROAD:
+                        if wp.static(use_sap):
+                            broad_sap(m, s, world, sap_axis)
+                        else:
+                            broad_all_pairs(m, s, world)
+                if stop >= STAGE_NARROW:
+                    for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+                        p = s.broad_pairs[world, i]
+                        sa = m.pair_a[p]
+                        sb = m.pair_b[p]
+                        kind = m.pair_kind[p]
+                        pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+                        for t in range(wp.static(len(contact_funcs))):
+                            if kind == t:
+                                wp.static(contact_funcs[t])(m, s, body_q_out, world, p, sa, sb, pair_margin,
+                                                           dt, contact_soft)
+                    finish_contacts(m, s, world, body_count, wp.static(colored))
 
-            for b in range(body_count):
-                integrate_velocity(m, c, s, body_q_out, world, b, dt)
+            if stop >= STAGE_INTEGRATE_VELOCITY:
+                for b in range(body_count):
+                    integrate_velocity(m, c, s, body_q_out, world, b, dt)
 
             # Joint forces act through the coordinate's own Jacobian: u += M^-1 J^T (tau dt).
             if wp.static(has_scalar):
-                for j in range(joint_count):
-                    tau = c.joint_f[world, j]
-                    jt = m.joint_type[j]
-                    if tau != 0.0 and (jt == JOINT_HINGE or jt == JOINT_SLIDE):
-                        apply_joint_force(m, s, body_q_out, world, j, tau * dt)
+                if stop >= STAGE_JOINT_FORCES:
+                    for j in range(joint_count):
+                        tau = c.joint_f[world, j]
+                        jt = m.joint_type[j]
+                        if tau != 0.0 and (jt == JOINT_HINGE or jt == JOINT_SLIDE):
+                            apply_joint_force(m, s, body_q_out, world, j, tau * dt)
 
             if wp.static(len(row_types) > 0 or has_contacts):
-                warm_start(m, s, world, warm_start_factor)
-                for it in range(iterations):
-                    sweep(m, s, world, body_count, True, relaxation, soft, wp.static(colored))
+                if stop >= STAGE_WARM_START:
+                    warm_start(m, s, world, warm_start_factor)
+                if stop >= STAGE_SWEEPS:
+                    for it in range(iterations):
+                        sweep(m, s, world, body_count, True, relaxation, soft, wp.static(colored))
 
-            for b in range(body_count):
-                integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
-
-            if wp.static(len(row_types) > 0 or has_contacts):
-                for it in range(relax_iterations):
-                    sweep(m, s, world, body_count, False, relaxation, soft, wp.static(colored))
+            if stop >= STAGE_INTEGRATE_POSITION:
+                for b in range(body_count):
+                    integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
+                if wp.static(len(row_types) > 0 or has_contacts):
+                    for it in range(relax_iterations):
+                        sweep(m, s, world, body_count, False, relaxation, soft, wp.static(colored))
 
             if wp.static(has_contacts):
-                store_contacts(s, world)
+                if stop >= STAGE_KEEP_CONTACTS:
+                    store_contacts(s, world)
 
-            for b in range(body_count):
-                store_velocity(s, body_q_out, body_qd_out, world, b)
+            if stop >= STAGE_STORE:
+                for b in range(body_count):
+                    store_velocity(s, body_q_out, body_qd_out, world, b)
 
     # What this kernel contains, for introspection and tests: the stages in order and the pair
     # routines compiled into the narrow phase.
@@ -172,5 +206,26 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
         stages.append("keep contacts")
     stages.append("store")
     step.stages = tuple(stages)
+    # The same stages as the ``stop`` values that end after each (colored GS colors its contacts
+    # inside the narrow phase's finish_contacts, so the two share a number).
+    numbered = [(STAGE_LOAD, "load bodies")] + ([(STAGE_JOINT_ROWS, "joint rows")] if row_types else [])
+    if has_contacts:
+        numbered.append((STAGE_AABBS, "aabbs"))
+        if has_planes:
+            numbered.append((STAGE_PLANE_PAIRS, "plane pairs"))
+        if has_bounded:
+            numbered.append((STAGE_BROAD, "sweep and prune" if use_sap else "all pairs"))
+        numbered.append((STAGE_NARROW, "narrow phase + contact coloring" if colored else "narrow phase"))
+    numbered.append((STAGE_INTEGRATE_VELOCITY, "integrate velocities"))
+    if has_scalar:
+        numbered.append((STAGE_JOINT_FORCES, "joint forces"))
+    if row_types or has_contacts:
+        numbered += [(STAGE_WARM_START, "warm start"),
+                     (STAGE_SWEEPS, "jacobi sweeps" if solver == SOLVER_JACOBI else "sequential sweeps")]
+    numbered.append((STAGE_INTEGRATE_POSITION, "integrate positions"))
+    if has_contacts:
+        numbered.append((STAGE_KEEP_CONTACTS, "keep contacts"))
+    numbered.append((STAGE_STORE, "store"))
+    step.numbered_stages = tuple(numbered)
     step.pair_routines = tuple(f.key for f in contact_funcs)
     return step

@@ -403,7 +403,8 @@ def test_stage_probe_full_run_is_the_step_kernel_bitwise(pile):
     of the same state (and the same warm start) stepped 20 steps by each agree bitwise."""
     model, solver, state, control = pile
     sp, kernel, launcher = _probe(model, solver)
-    assert [name for _, name in kernel.stages] == [s for s in solver.kernel.stages]
+    assert kernel is solver.kernel  # the probe is the solver's own kernel
+    assert [name for _, name in kernel.numbered_stages] == [s for s in solver.kernel.stages]
     assert solver.contacts(0)["depth"].size > 0
     a, b = model.state(), model.state()
     a.assign(state)

@@ -701,7 +701,7 @@ def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: in
         wp.synchronize_device(device)
         return time.perf_counter() - t
 
-    stops = [n for n, _ in probe.stages]
+    stops = [n for n, _ in probe.numbered_stages]
     launches.run(work, control, dt, steps, stops[-1])  # compile and load
     wp.synchronize_device(device)
     best = {k: math.inf for k in stops}
@@ -712,7 +712,7 @@ def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: in
             best[k] = min(best[k], timed(lambda k=k: launches.run(work, control, dt, steps, k)))
     ws = worlds * steps
     out, prev = [], 0.0
-    for n, name in probe.stages:
+    for n, name in probe.numbered_stages:
         t = best[n] / ws
         out.append({"stage": name, "group": sp.STAGE_GROUP[n], "s_per_world_step": max(0.0, t - prev),
                     "prefix_s_per_world_step": t})
@@ -721,34 +721,16 @@ def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: in
 
 
 class StageLauncher:
-    """Launches a stage probe kernel with a maximal Solver's arguments (the list of
-    ``Solver._launch``) plus ``stop``, over the solver's CPU thread split."""
+    """Runs a maximal Solver's own launch (``Solver._launch``) truncated at ``stop``, over the
+    solver's CPU thread split."""
 
     def __init__(self, solver, probe):
         self.solver, self.probe = solver, probe
 
     def run(self, state, control, dt, steps, stop):
-        import warp as wp
-
-        from .solver import soft_step
-
         s = self.solver
-        c = s.config
         chunks = s._chunks_for(int(steps))
-
-        def launch(i):
-            offset, count = chunks[i]
-            wp.launch(self.probe, dim=count, device=s.model.device,
-                      inputs=[s.arrays, control.arrays(), s.scratch, state.body_q, state.body_qd, state.body_q,
-                              state.body_qd, float(dt), int(c.iterations), int(c.relax_iterations), s.relaxation,
-                              float(c.warm_start),
-                              soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz,
-                                        c.joint_damping_ratio, dt),
-                              soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
-                                        c.contact_damping_ratio, dt), float(c.contact_margin),
-                              int(s.model.sap_axis), int(steps), int(offset), int(stop)])
-
-        s._run(launch, len(chunks))
+        s._run(lambda i: s._launch(chunks[i], state, state, control, dt, steps, stop=int(stop)), len(chunks))
 
 
 def run_stages(rec: Recorder, scenes: list, worlds: int, device: str, log) -> None:

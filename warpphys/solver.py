@@ -19,6 +19,7 @@ from .kernels import constants as kc
 from .kernels.arrays import ModelArrays, Scratch
 from .kernels.blocks import Block
 from .kernels.rows import Row
+from .kernels import step as kstep
 from .kernels.step import make_step_kernel
 from .types import BroadPhase, Control, Model, SolverType, State
 
@@ -308,7 +309,10 @@ class Solver:
         return self._split
 
     # -- stepping --------------------------------------------------------------------------
-    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int):
+    def _launch(self, chunk, state_in: State, state_out: State, control: Control, dt: float, steps: int,
+                stop: int = int(kstep.STAGE_ALL)):
+        """One launch of the step kernel over ``chunk`` (offset, count) worlds; ``stop`` < STAGE_ALL
+        truncates each step after that stage (the per-stage timing of warpphys bench)."""
         offset, count = chunk
         c = self.config
         wp.launch(
@@ -320,7 +324,7 @@ class Solver:
                               c.joint_damping_ratio, dt),
                     soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
                               c.contact_damping_ratio, dt), float(c.contact_margin),
-                    int(self.model.sap_axis), int(steps), int(offset)],
+                    int(self.model.sap_axis), int(steps), int(offset), int(stop)],
         )
 
     def _capture_modules(self) -> list:
