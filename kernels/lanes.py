@@ -91,19 +91,6 @@ def recip(a: lane):
 
 
 @wp.func
-def sqrt_(a: float):
-    return wp.sqrt(a)
-
-
-@wp.func
-def sqrt_(a: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.sqrt(a[i])
-    return r
-
-
-@wp.func
 def bc(c: float, like: float):
     """The shared value c as a value of the kind of ``like`` (a scalar world or a lane group)."""
     return c
@@ -232,22 +219,6 @@ def max_(a: lane, b: lane):
     return wp.max(a, b)
 
 
-@wp.func
-def finite_total(a: float):
-    """A NaN / overflow check value: true when the world's state is finite and below 1e30."""
-    return a < 1.0e30
-
-
-@wp.func
-def lane_of(a: float, i: int):
-    return a
-
-
-@wp.func
-def lane_of(a: lane, i: int):
-    return a[i]
-
-
 # ---------------------------------------------------------------- vec3 (wp.vec3 | lane3)
 
 @wp.func
@@ -323,17 +294,6 @@ def smul3(s: float, v: wp.vec3):
 @wp.func
 def smul3(s: lane, v: lane3):
     return mk3(wp.cw_mul(s, v[0]), wp.cw_mul(s, v[1]), wp.cw_mul(s, v[2]))
-
-
-@wp.func
-def add3(a: wp.vec3, b: wp.vec3):
-    return a + b
-
-
-@wp.func
-def add3(a: lane3, b: wp.vec3):
-    """A per-world vector plus a shared one."""
-    return mk3(a[0] + lane(b[0]), a[1] + lane(b[1]), a[2] + lane(b[2]))
 
 
 # ---------------------------------------------------------------- quaternions (wp.quat | laneq)
@@ -457,19 +417,6 @@ def qmat(q: laneq):
 
 
 # ---------------------------------------------------------------- 3x3 matrices (wp.mat33 | lane33)
-
-@wp.func
-def bc33(m: wp.mat33, like: float):
-    return m
-
-
-@wp.func
-def bc33(m: wp.mat33, like: lane):
-    r = lane33()
-    for i in range(3):
-        for j in range(3):
-            r[3 * i + j] = lane(m[i, j])
-    return r
 
 
 @wp.func

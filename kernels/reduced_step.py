@@ -93,7 +93,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
 
         for _k in range(step_count):
             forward_kinematics(t, ts, q_out, body_q_out, world)
-            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com, True)
+            # load_body stores the COMs (with the inverse inertias and velocities the contacts use).
+            tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com, False)
             for b in range(body_count):
                 load_body(m, s, body_q_out, body_qd_out, world, b)
             for d in range(nv):

@@ -978,17 +978,7 @@ class _Importer:
         elif kind == "PhysicsSphericalJoint":
             spec["type"] = JointType.BALL
             self.mark(p, kind, Status.HONOURED, "ball joint")
-            self.mark(p, "physics:axis", Status.HONOURED, "cone axis (used by cone limits only)")
-            for a in ("physics:coneAngle0Limit", "physics:coneAngle1Limit"):
-                v = float(self.value(p, a, -1.0))
-                self.mark(
-                    p,
-                    a,
-                    Status.IGNORED if v >= 0 else Status.HONOURED,
-                    f"{v:g} deg: ball-joint cone limits are not supported (the joint is unlimited)"
-                    if v >= 0
-                    else "no cone limit",
-                )
+            self._mark_cone_limits(p)
         elif kind == "PhysicsFixedJoint":
             spec["type"] = JointType.FIXED
             self.mark(p, kind, Status.HONOURED, "fixed joint")
@@ -1032,6 +1022,21 @@ class _Importer:
             return True
         spec["limit"] = (lo_e, hi_e)
         return False
+
+    def _mark_cone_limits(self, p) -> None:
+        """Report a spherical joint's cone axis and cone limits (ball-joint cone limits are not
+        simulated: an authored limit is ignored, in the report)."""
+        self.mark(p, "physics:axis", Status.HONOURED, "cone axis (used by cone limits only)")
+        for a in ("physics:coneAngle0Limit", "physics:coneAngle1Limit"):
+            v = float(self.value(p, a, -1.0))
+            self.mark(
+                p,
+                a,
+                Status.IGNORED if v >= 0 else Status.HONOURED,
+                f"{v:g} deg: ball-joint cone limits are not supported (the joint is unlimited)"
+                if v >= 0
+                else "no cone limit",
+            )
 
     def _drive(self, p, spec, inst: str, ang: bool):
         pre = f"drive:{inst}:physics:"

@@ -140,17 +140,7 @@ class ArticulationImporter(_Importer):
         if kind == "PhysicsSphericalJoint":
             spec["type"] = JointType.BALL
             self.mark(p, kind, Status.HONOURED, "a MuJoCo ball joint")
-            self.mark(p, "physics:axis", Status.HONOURED, "cone axis (used by cone limits only)")
-            for a in ("physics:coneAngle0Limit", "physics:coneAngle1Limit"):
-                v = float(self.value(p, a, -1.0))
-                self.mark(
-                    p,
-                    a,
-                    Status.IGNORED if v >= 0 else Status.HONOURED,
-                    f"{v:g} deg: ball-joint cone limits are not supported (the joint is unlimited)"
-                    if v >= 0
-                    else "no cone limit",
-                )
+            self._mark_cone_limits(p)
             return spec
         if kind == "PhysicsFixedJoint":
             spec["type"] = JointType.FIXED
