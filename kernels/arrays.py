@@ -200,6 +200,13 @@ class TreeArrays:
     act_ctrl_hi: wp.array(dtype=float)
     act_force_lo: wp.array(dtype=float)  # (NU,) force clamp [N or N m]
     act_force_hi: wp.array(dtype=float)
+    # Actuator activations (kernels/activation.py; State.act (W, NA) holds them).
+    act_adr: wp.array(dtype=int)  # (NU,) slot in State.act (-1: dyntype none, the force takes ctrl)
+    act_dyn: wp.array(dtype=int)  # (NU,) MuJoCo mjtDyn: 0 none, 1 integrator, 2 filter, 3 filterexact
+    act_tau: wp.array(dtype=float)  # (NU,) filter time constant dynprm[0] [s] (>= 1e-15)
+    act_early: wp.array(dtype=int)  # (NU,) 1: the force takes the next act (MJCF actearly)
+    act_lo: wp.array(dtype=float)  # (NU,) actrange clamp (+-3e38 where not actlimited)
+    act_hi: wp.array(dtype=float)
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
     # (MuJoCo's raw qpos), velocity J . qd with the constant Jacobian J (NT, NV). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).

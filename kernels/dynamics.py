@@ -19,6 +19,7 @@ from typing import Any
 
 import warp as wp
 
+from .activation import actuator_input
 from .arrays import ControlArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
 from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
@@ -158,10 +159,12 @@ def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
 
 @wp.func
 def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actuator_damping_implicit: bool,
-                    has_tendons: bool):
+                    has_tendons: bool, has_act: bool, act: Any):
     """Actuator forces (``applied_forces``): force = gain ctrl + bias . (1, length, velocity),
     clamped, along the joint (or, with has_tendons, the tendon) times the gear; an unclamped
-    force's position and velocity gains go into ts.stiff / ts.damp for the implicit terms."""
+    force's position and velocity gains go into ts.stiff / ts.damp for the implicit terms.
+    With has_act, an actuator with dynamics takes its activation (``act`` (W, NA), State.act)
+    in place of ctrl (kernels/activation.py actuator_input)."""
     for a in range(t.act_dof.shape[0]):
         d = t.act_dof[a]
         gear = t.act_gear[a]
@@ -170,6 +173,8 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
             if te >= 0:
                 like = ts.ten_length[world, te]
                 ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
+                if has_act:
+                    ctrl = actuator_input(t, act, world, a, ctrl, dt)
                 bias = t.act_bias[world, a]
                 force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1] * gear, ts.ten_length[world, te]) \
                     + fmul(bias[2] * gear, ts.ten_velocity[world, te])
@@ -178,6 +183,8 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
                 continue
         like = ts.u[world, d]
         ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
+        if has_act:
+            ctrl = actuator_input(t, act, world, a, ctrl, dt)
         length = q[world, t.jnt_qadr[t.dof_jnt[d]]] * gear
         vel = ts.u[world, d] * gear
         bias = t.act_bias[world, a]
@@ -214,7 +221,8 @@ def implicit_stiffness(c: Any, ts: Any, com: Any, t: Any, world: int, body_count
 @wp.func
 def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
                    com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
-                   has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool):
+                   has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool,
+                   has_act: bool, act: wp.array2d(dtype=float)):
     """Passive springs and dampers, actuators, Control.dof_f and Control.body_f into ts.qfrc;
     armature into ts.mass (MuJoCo's M), the implicit damping dt (damping + actuator damping)
     into ts.damp, and the implicit stiffness into ts.mass too:
@@ -237,7 +245,7 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
     if has_tendons:
         tendon_forces(t, ts, world)
     if has_actuators:
-        actuator_forces(t, c, ts, q, world, dt, actuator_damping_implicit, has_tendons)
+        actuator_forces(t, c, ts, q, world, dt, actuator_damping_implicit, has_tendons, has_act, act)
     implicit_stiffness(c, ts, com, t, world, body_count, nv, dt, stiff_ratio)
 
 

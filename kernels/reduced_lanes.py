@@ -461,7 +461,8 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
             mass_and_bias(t, ts, g, body_count, nv)
             passive_forces(t, c, ts, st.q, g, nv, dt)
             if wp.static(has_actuators):
-                actuator_forces(t, c, ts, st.q, g, dt, wp.static(actuator_damping_implicit), False)
+                # Activations are not in lanes (warpphys/reduced.py lane_blockers): st.q stands in.
+                actuator_forces(t, c, ts, st.q, g, dt, wp.static(actuator_damping_implicit), False, False, st.q)
             implicit_stiffness(c, ts, s.com, t, g, body_count, nv, dt, stiff_ratio)
             if wp.static(has_damping):
                 copy_mass(ts, t.dof_parent, g, nv)

@@ -20,6 +20,7 @@ import functools
 
 import warp as wp
 
+from .activation import advance_activations
 from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import BROAD_SAP, FLAG_NONFINITE
@@ -40,7 +41,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
                         has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False, has_fluid: bool | None = None,
-                        has_equality: bool | None = None):
+                        has_equality: bool | None = None, has_act: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
@@ -48,7 +49,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     whether any implicit damping exists (then the constraints are solved on M and the final
     velocity on M + D, dynamics.implicit_step), and whether equality-constraint rows exist
     (kernels/equality.py; None, a caller that does not say: compiled in, the loop runs over the
-    model's t.eq_type, empty without equalities)."""
+    model's t.eq_type, empty without equalities), and whether actuators have activation states
+    (kernels/activation.py: State.act in act_in / act_out, (W, NA); without, both are unread)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
@@ -66,6 +68,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         qd_in: wp.array2d(dtype=float),
         q_out: wp.array2d(dtype=float),
         qd_out: wp.array2d(dtype=float),
+        act_in: wp.array2d(dtype=float),
+        act_out: wp.array2d(dtype=float),
         body_q_out: wp.array2d(dtype=wp.transform),
         body_qd_out: wp.array2d(dtype=wp.spatial_vector),
         dt: float,
@@ -90,6 +94,9 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             q_out[world, k] = q_in[world, k]
         for d in range(nv):
             qd_out[world, d] = qd_in[world, d]
+        if wp.static(has_act):
+            for k in range(act_in.shape[1]):
+                act_out[world, k] = act_in[world, k]
 
         for _k in range(step_count):
             forward_kinematics(t, ts, q_out, body_q_out, world)
@@ -126,7 +133,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             if wp.static(has_tendons):
                 tendon_state(t, ts, q_out, ts.u, world)
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
-                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons))
+                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
+                           wp.static(has_act), act_out)
             if wp.static(has_fluid is not False):
                 # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
                 # a no-op for a model without fluid, whose m.fluid_box is empty).
@@ -159,6 +167,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                               wp.static(actuator_damping_implicit))
 
             total = integrate_joints(t, ts, q_out, qd_out, world, dt)
+            if wp.static(has_act):
+                advance_activations(t, c, act_out, world, dt)
             if not (total < 1.0e30):
                 s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE
             if wp.static(has_contacts):
@@ -184,7 +194,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             ["contact rows in joint space"] if has_contacts else []) + ["warm start", "gauss-seidel sweeps"]
     if has_damping:
         stages.append("implicit damping (M + D)")
-    stages += ["integrate joints", "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else [])
+    stages += ["integrate joints"] + (["actuator activations"] if has_act else []) + [
+        "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else [])
     if has_fluid is not False:
         stages.insert(stages.index("factor"), "fluid forces")
     step.stages = tuple(stages)

@@ -82,12 +82,13 @@ class TreeDims:
     rows: int
     damped: bool
     ne: int = 0  # equality constraints (their per-world active flags)
+    na: int = 0  # actuator activation states (State.act)
 
     @classmethod
     def of_tree(cls, tree) -> TreeDims:
         return cls(nq=int(tree.nq), nv=int(tree.nv), nu=int(tree.nu), njnt=len(tree.joint_names),
                    nt=int(tree.nt), rows=int(tree.row_count), damped=bool(tree.has_implicit_damping),
-                   ne=int(getattr(tree, "eq_count", 0)))
+                   ne=int(getattr(tree, "eq_count", 0)), na=int(getattr(tree, "na", 0)))
 
     @classmethod
     def of_mjmodel(cls, m) -> TreeDims:
@@ -103,7 +104,7 @@ class TreeDims:
         damped = bool(np.any(m.dof_damping > 0) or np.any(m.tendon_damping > 0)
                       or (m.nu and np.any(m.actuator_biasprm[:, 2] != 0)))
         return cls(nq=int(m.nq), nv=int(m.nv), nu=int(m.nu), njnt=int(m.njnt), nt=int(m.ntendon), rows=rows,
-                   damped=damped, ne=int(m.neq))
+                   damped=damped, ne=int(m.neq), na=int(m.na))
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,7 @@ def state_entries(B: int, tree: TreeDims | None = None) -> list:
     e = [("body_q", "state", B * TRANSFORM), ("body_qd", "state", B * SPATIAL)]
     if tree is not None:
         e += [("joint_q", "state", tree.nq * F), ("joint_qd", "state", tree.nv * F)]
+        e += [("act", "state", tree.na * F)]
     return e
 
 

@@ -13,6 +13,7 @@ import threading
 import numpy as np
 import warp as wp
 
+from .activation import has_activations
 from .errors import SceneError
 from .kernels import reduced_lanes as kl
 from .kernels.arrays import TreeScratch
@@ -267,7 +268,7 @@ class ReducedSolver(Solver):
             self.kernel, dim=count, device=self.model.device,
             inputs=[self.arrays, self.tree.arrays, control.arrays(), self.scratch, self.tree_scratch,
                     state_in.joint_q, state_in.joint_qd, state_out.joint_q, state_out.joint_qd,
-                    state_out.body_q, state_out.body_qd, float(dt), int(c.iterations), self.relaxation,
+                    self._act(state_in), self._act(state_out), state_out.body_q, state_out.body_qd, float(dt), int(c.iterations), self.relaxation,
                     float(c.warm_start),
                     soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz, c.joint_damping_ratio, dt),
                     soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
@@ -290,7 +291,7 @@ class ReducedSolver(Solver):
             wp.launch(self.kernel, dim=count, device=self.model.device,
                       inputs=[self.arrays, self.tree.arrays, self._zero_control().arrays(),
                               self.scratch, self.tree_scratch, state.joint_q, state.joint_qd, state.joint_q,
-                              state.joint_qd, state.body_q, state.body_qd, 1.0, 0, 1.0, 1.0, wp.vec3(0.0),
+                              state.joint_qd, self._act(state), self._act(state), state.body_q, state.body_qd, 1.0, 0, 1.0, 1.0, wp.vec3(0.0),
                               wp.vec3(0.0), float(c.contact_margin), int(self.model.sap_axis), 1.0, 0, int(offset)])
 
     def tendons(self, state: State) -> tuple[np.ndarray, np.ndarray]:
@@ -300,6 +301,21 @@ class ReducedSolver(Solver):
         self.forward(state)
         ts = self.tree_scratch
         return ts.ten_length.numpy(), ts.ten_velocity.numpy()
+
+    def _act(self, state: State) -> wp.array:
+        """``state.act`` (W, NA) for the kernel: required when the model has activation states,
+        an empty (W, 0) array when it has none (the kernel then never reads it)."""
+        act = getattr(state, "act", None)
+        if act is not None:
+            return act
+        if self.tree.na > 0:
+            raise ValueError(f"{self.model.source}: the model's actuators have {self.tree.na} activation states"
+                             " (State.act (W, na)); this State has none: use model.state()")
+        empty = self.__dict__.get("_no_act")
+        if empty is None:
+            empty = self.__dict__["_no_act"] = wp.zeros((self.model.world_count, 0), dtype=float,
+                                                        device=self.model.device)
+        return empty
 
     def _zero_control(self) -> Control:
         ctrl = self.__dict__.get("_zero_ctrl")
@@ -319,7 +335,7 @@ def reduced_kernel(model: Model, broad_phase):
                                tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
                                tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0,
                                tree.has_implicit_damping, has_fluid=fluid is not None and fluid.shape[0] > 0,
-                               has_equality=eq is not None and eq.shape[0] > 0)
+                               has_equality=eq is not None and eq.shape[0] > 0, has_act=has_activations(tree))
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
@@ -337,6 +353,8 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     fluid = getattr(model.arrays, "fluid_box", None)
     if fluid is not None and fluid.shape[0] > 0:
         out.append("fluid forces are not in lanes yet")
+    if has_activations(tree):
+        out.append("actuator activations (filter / integrator dynamics) are not in lanes yet")
     return out
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from .activation import activation_problems, build_activations
 from .equality import build_equalities
 from .errors import SceneError
 from .kernels.arrays import TreeArrays, vec5
@@ -85,6 +86,8 @@ class Tree:
     ctrl_range: np.ndarray  # (NU, 2)
     arrays: TreeArrays = field(repr=False, default=None)
     equality: object = field(repr=False, default=None)  # warpphys.equality.Equalities (names, rows)
+    na: int = 0  # actuator activation states (MuJoCo's na; State.act is (W, na))
+    act0: np.ndarray = field(repr=False, default=None)  # (na,) initial act (keyframe 0 or zeros)
 
     @property
     def limit_rows(self) -> int:
@@ -124,7 +127,8 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
     for what the reduced solver does not support (ball-joint cone limits, spatial tendons,
     polynomial or plastic tendon springs, transmissions other than a joint or a fixed tendon,
-    actuator dynamics, non-affine gains and biases, actuator-inherited damping / armature)."""
+    muscle, PID, DC-motor and user actuator dynamics, non-affine gains and biases,
+    actuator-inherited damping / armature)."""
     import mujoco
 
     OBJ = mujoco.mjtObj
@@ -182,9 +186,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             continue
         else:
             act_dof[a] = int(m.jnt_dofadr[j])
-        if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
-            problems.append(f"actuator {an!r}: dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name}"
-                            " (supported: none; filter and integrator dynamics are not simulated)")
+        problems.extend(activation_problems(m, a, an))
         if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
             problems.append(f"actuator {an!r}: gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}"
                             " (supported: fixed)")
@@ -338,6 +340,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.act_force_lo = shared(np.where(force_limited, m.actuator_forcerange[:, 0], -big).astype(np.float32), float)
     t.act_force_hi = shared(np.where(force_limited, m.actuator_forcerange[:, 1], big).astype(np.float32), float)
 
+    # Actuator activations (MuJoCo's act): integrator, filter and exact-filter dynamics.
+    build_activations(m, t, shared)
+
     # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
     equality = build_equalities(m, t, W, dev, source)
 
@@ -357,5 +362,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         has_implicit_damping=bool(np.any(damping > 0) or (act_implicit and (
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
-        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality)
+        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
+        na=int(m.na), act0=d.act.copy())
     return tree

@@ -129,12 +129,15 @@ class State:
             solver steps these and derives body_q / body_qd from them.
         joint_qd: (W, nv) float, generalized velocities in MuJoCo's qvel layout (free joint:
             linear velocity of its anchor in world axes, then angular velocity in body axes).
+        act: (W, na) float, actuator activations (MuJoCo's act: integrator, filter and exact
+            filter dynamics, in MuJoCo's order), for models with a tree (na may be 0).
     """
 
     body_q: wp.array
     body_qd: wp.array
     joint_q: wp.array | None = None
     joint_qd: wp.array | None = None
+    act: wp.array | None = None
 
     def assign(self, other: "State") -> None:
         """Copy ``other`` into this state (device to device)."""
@@ -143,6 +146,8 @@ class State:
         if self.joint_q is not None and other.joint_q is not None:
             wp.copy(self.joint_q, other.joint_q)
             wp.copy(self.joint_qd, other.joint_qd)
+        if self.act is not None and other.act is not None and self.act.shape[1] > 0:
+            wp.copy(self.act, other.act)
 
 
 @dataclass
@@ -279,6 +284,10 @@ class Model:
                                      dtype=float, device=self.device)
             state.joint_qd = wp.array(np.ascontiguousarray(np.broadcast_to(self.tree.qd0, (W, self.tree.nv))),
                                       dtype=float, device=self.device)
+            na = int(getattr(self.tree, "na", 0))
+            act0 = self.tree.act0 if na else np.zeros(0)
+            state.act = wp.array(np.ascontiguousarray(np.broadcast_to(act0, (W, na)), dtype=np.float32),
+                                 dtype=float, device=self.device)
         return state
 
     def control(self) -> Control:
