@@ -1,9 +1,9 @@
 """Convex hulls on the host: a point cloud becomes the vertices and the polygonal faces that the
 hull contact routines use (support points, reference faces to clip against).
 
-``convex_hull`` is incremental (Clarkson-Shor style): start from a tetrahedron of extreme
-points, add each outside point by deleting the faces it sees and fanning the horizon to it.
-O(N F), fine for the few hundred points of a collision mesh. Coplanar triangles are merged into
+``convex_hull`` is quickhull: start from a tetrahedron of extreme points, add the farthest
+point of a face's outside set by deleting the faces it sees and fanning the horizon to it,
+reassigning only the deleted faces' points (0.3 s for a 35k-vertex mesh). Coplanar triangles are merged into
 one polygon face (a box-like hull rests on 4 corners, not on a triangle's 3), each face's loop
 ordered counter-clockwise about its outward normal.
 """
@@ -30,8 +30,9 @@ class Hull:
 
 
 def _plane(p, a, b, c):
-    n = np.cross(p[b] - p[a], p[c] - p[a])
-    ln = np.linalg.norm(n)
+    (ux, uy, uz), (vx, vy, vz) = (p[b] - p[a]).tolist(), (p[c] - p[a]).tolist()
+    n = np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
+    ln = float(np.sqrt(n @ n))
     n = n / ln if ln > 0 else n
     return n, float(n @ p[a])
 
@@ -55,39 +56,77 @@ def convex_hull(points, what: str = "hull") -> Hull:
     if scale == 0.0 or abs(heights[i3]) <= 1e-9 * scale * np.linalg.norm(n0) or len({i0, i1, i2, i3}) < 4:
         raise SceneError(f"{what}: the points are coplanar or collinear; a hull needs volume")
     inside = p[[i0, i1, i2, i3]].mean(axis=0)
-    faces = []
+    # Quickhull (Barber, Dobkin, Huhdanpaa 1996): every point outside the hull belongs to the
+    # outside set of one face it sees; a face's farthest point is added next, the faces it sees
+    # are deleted, the horizon is fanned to it, and only the deleted faces' points are assigned
+    # again, so points inside never come back. (Adding the points by distance from the centre,
+    # the earlier loop, re-made most of a 35k-vertex skin mesh's faces: minutes per dm_control
+    # dog.xml mesh, 0.3 s now.) Face planes live in growing arrays with an alive mask, so each
+    # new point tests every live face at once.
+    tris: list = []
+    normals = np.zeros((64, 3))
+    offsets = np.zeros(64)
+    alive = np.zeros(64, bool)
+    outside: list = []
 
-    def add(a, b, c):
+    def add(a, b, c, pts):
+        nonlocal normals, offsets, alive
         n, d = _plane(p, a, b, c)
         if n @ inside > d:  # orient outward
             a, b = b, a
             n, d = -n, -d
-        faces.append([a, b, c, n, d])
+        f = len(tris)
+        if f == len(alive):
+            normals = np.concatenate([normals, np.zeros_like(normals)])
+            offsets = np.concatenate([offsets, np.zeros_like(offsets)])
+            alive = np.concatenate([alive, np.zeros_like(alive)])
+        tris.append((a, b, c))
+        normals[f], offsets[f], alive[f] = n, d, True
+        dist = p[pts] @ n - d
+        mine = dist > eps
+        outside.append((pts[mine], dist[mine]))
+        return pts[~mine]
 
+    rest = np.setdiff1d(np.arange(len(p)), [i0, i1, i2, i3])
     for a, b, c in ((i0, i1, i2), (i0, i1, i3), (i0, i2, i3), (i1, i2, i3)):
-        add(a, b, c)
-    for k in np.argsort(-np.linalg.norm(p - inside, axis=1)):
-        if k in (i0, i1, i2, i3):
+        rest = add(a, b, c, rest)
+    todo = [f for f in range(4) if len(outside[f][0])]
+    while todo:
+        f = todo.pop()
+        if not alive[f] or not len(outside[f][0]):
             continue
-        visible = [f for f in faces if f[3] @ p[k] - f[4] > eps]
-        if not visible:
-            continue
+        pts, dist = outside[f]
+        k = int(pts[int(np.argmax(dist))])
+        F = len(tris)
+        visible = np.flatnonzero(alive[:F] & (normals[:F] @ p[k] - offsets[:F] > eps))
         edges = set()
-        for f in visible:
-            edges.update(((f[0], f[1]), (f[1], f[2]), (f[2], f[0])))
+        for v in visible:
+            a, b, c = tris[v]
+            edges.update(((a, b), (b, c), (c, a)))
         horizon = [(a, b) for a, b in edges if (b, a) not in edges]
-        faces = [f for f in faces if not any(f is v for v in visible)]
+        orphans = np.concatenate([outside[v][0] for v in visible])
+        orphans = orphans[orphans != k]
+        for v in visible:
+            alive[v] = False
+            outside[v] = (orphans[:0], dist[:0])
         for a, b in horizon:
-            n, d = _plane(p, a, b, int(k))
-            faces.append([a, b, int(k), n, d])
-    # Merge coplanar triangles into polygons.
+            orphans = add(a, b, k, orphans)
+            if len(outside[-1][0]):
+                todo.append(len(tris) - 1)
+    faces = [[*tris[f], normals[f], float(offsets[f])] for f in range(len(tris)) if alive[f]]
+    # Merge coplanar triangles into polygons (each joins the first group on its plane; the
+    # groups' planes as arrays: one test per triangle).
     groups: list = []
+    tol = 1e-6 * max(scale, 1e-12)
+    gn = np.zeros((len(faces), 3))
+    gd = np.zeros(len(faces))
     for f in faces:
-        for g in groups:
-            if g[0] @ f[3] > 1.0 - 1e-6 and abs(g[1] - f[4]) <= 1e-6 * max(scale, 1e-12):
-                g[2].update(f[:3])
-                break
+        ng = len(groups)
+        match = np.flatnonzero((gn[:ng] @ f[3] > 1.0 - 1e-6) & (np.abs(gd[:ng] - f[4]) <= tol))
+        if len(match):
+            groups[int(match[0])][2].update(f[:3])
         else:
+            gn[ng], gd[ng] = f[3], f[4]
             groups.append([f[3], f[4], set(f[:3])])
     used = sorted({v for g in groups for v in g[2]})
     index = {v: i for i, v in enumerate(used)}
