@@ -39,7 +39,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from common import machine  # noqa: E402
 
 MODELS = [("dm_control", "cheetah.xml"), ("dm_control", "hopper.xml"), ("dm_control", "walker.xml"),
-          ("dm_control", "humanoid.xml"), ("gymnasium", "ant.xml"), ("gymnasium", "humanoid.xml")]
+          ("dm_control", "humanoid.xml"), ("gymnasium", "ant.xml"), ("gymnasium", "humanoid.xml"),
+          ("dm_control", "manipulator.xml"), ("dm_control", "quadruped.xml")]
 ERR_WORLDS = 16
 # The machine is shared and a short run is noisy: each rate is the median of repeated runs of
 # the same --steps from the same start, repeated until MIN_TIME_S have passed (at least 3 runs).
@@ -114,6 +115,8 @@ def run_warpphys(path, qpos, qvel, ctrl, hold):
     def reset():
         wp.copy(state.joint_q, q0)
         wp.copy(state.joint_qd, qd0)
+        if state.act is not None:
+            state.act.zero_()  # MuJoCo's rollout starts from a fresh MjData's act: zeros
         solver.reset()
 
     reset()
