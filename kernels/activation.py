@@ -15,6 +15,7 @@ import warp as wp
 from .lanes import bc, clamp_, fdiv
 
 DYN_INTEGRATOR = wp.constant(1)
+DYN_FILTER = wp.constant(2)
 DYN_FILTEREXACT = wp.constant(3)
 
 
@@ -24,8 +25,12 @@ def next_activation(t: Any, a: int, act: Any, ctrl: Any, dt: float):
     ``act`` under the clamped control ``ctrl``, clamped to actrange (where actlimited)."""
     tau = t.act_tau[a]
     dyn = t.act_dyn[a]
-    act_dot = ctrl
-    if dyn != DYN_INTEGRATOR:
+    # act_dot: 0 where the host froze the activations (<flag actuation="disable">: MuJoCo
+    # computes no act_dot then and mj_advance keeps act, clamped), ctrl (integrator) or the filter's.
+    act_dot = bc(0.0, act)
+    if dyn == DYN_INTEGRATOR:
+        act_dot = ctrl
+    elif dyn >= DYN_FILTER:
         act_dot = fdiv(ctrl - act, bc(tau, act))
     # Euler (integrator, filter), or the exact step of the linear filter: act_dot tau (1 - e^(-dt/tau))
     # is (ctrl - act) (1 - e^(-dt/tau)) in MuJoCo's order of operations.

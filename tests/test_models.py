@@ -44,9 +44,9 @@ EXPECTED = {
     ("dm_control", "ball_in_cup.xml"): "tendons: string",
     ("dm_control", "cartpole.xml"): OK,
     ("dm_control", "cheetah.xml"): OK,
-    # dog.xml's meshes ship in the package (dog_assets/). Its spine tendons are fixed tendons,
-    # which load now; the load then spends minutes in warpphys/hull.py on its meshes (> 60 s
-    # seen, not run to the end): slow, outcome not yet verified.
+    # dog.xml's meshes ship in the package (dog_assets/); its fixed spine tendons and filter
+    # actuators run. Slow: loading takes 23 s (quickhull of its 162 meshes, up to 35k vertices)
+    # and the kernel compile 62 s (measured on a shared 2-core machine).
     ("dm_control", "dog.xml"): OK,
     ("dm_control", "finger.xml"): OK,
     # fish.xml's fixed tendons and its fluid forces (inertia-box model) run.
@@ -57,8 +57,8 @@ EXPECTED = {
     ("dm_control", "manipulator.xml"): OK,  # its tendon equality runs (tests/test_equality.py)
     ("dm_control", "pendulum.xml"): OK,
     ("dm_control", "point_mass.xml"): OK,
-    # quadruped.xml's four tendon equalities load now; its filter actuators are refused.
-    ("dm_control", "quadruped.xml"): "actuator 'yaw_front_left': dyntype mjDYN_FILTER",
+    # quadruped.xml: heightfield terrain (zero in the file), tendon equalities, filter actuators.
+    ("dm_control", "quadruped.xml"): OK,
     ("dm_control", "reacher.xml"): OK,
     ("dm_control", "stacker.xml"): OK,  # its tendon equality runs (tests/test_equality.py)
     # Fluid forces (option density / viscosity): MuJoCo's inertia-box model, reduced solver.

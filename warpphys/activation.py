@@ -36,11 +36,13 @@ def activation_problems(m, a: int, name: str) -> list[str]:
     return []
 
 
-def build_activations(m, t, shared) -> None:
+def build_activations(m, t, shared, actuation: bool = True) -> None:
     """The activation arrays of TreeArrays ``t`` (kernels/arrays.py), from the compiled model:
     act_adr (NU,) slot in State.act (-1: no dynamics), act_dyn (NU,) DYN_* code, act_tau (NU,)
     filter time constant [s], act_early (NU,) 1 where actearly, act_lo / act_hi (NU,) actrange
-    (+-3e38 where not actlimited). ``shared(array, dtype)`` makes a device array."""
+    (+-3e38 where not actlimited). ``shared(array, dtype)`` makes a device array. Without
+    ``actuation`` (<flag actuation="disable">) the activations keep their values: MuJoCo
+    computes no act_dot then (act_dyn 0 with a slot: act_dot = 0, act only clamped)."""
     NU = int(m.nu)
     dyn = np.asarray(m.actuator_dyntype, np.int32).reshape(NU)
     has = dyn != DYN_NONE
@@ -52,7 +54,7 @@ def build_activations(m, t, shared) -> None:
     # MuJoCo floors tau at mjMINVAL (1e-15): a zero dynprm[0] filter follows its control in one step.
     tau = np.maximum(np.asarray(m.actuator_dynprm, np.float64).reshape(NU, -1)[:, 0], 1e-15)
     t.act_adr = shared(adr, int)
-    t.act_dyn = shared(np.where(has, dyn, DYN_NONE).astype(np.int32), int)
+    t.act_dyn = shared(np.where(has & actuation, dyn, DYN_NONE).astype(np.int32), int)
     t.act_tau = shared(tau.astype(np.float32), float)
     t.act_early = shared((np.asarray(m.actuator_actearly, bool).reshape(NU) & has).astype(np.int32), int)
     t.act_lo = shared(np.where(limited, rng[:, 0], -big).astype(np.float32), float)

@@ -341,7 +341,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.act_force_hi = shared(np.where(force_limited, m.actuator_forcerange[:, 1], big).astype(np.float32), float)
 
     # Actuator activations (MuJoCo's act): integrator, filter and exact-filter dynamics.
-    build_activations(m, t, shared)
+    build_activations(m, t, shared, actuation)
 
     # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
     equality = build_equalities(m, t, W, dev, source)
