@@ -260,3 +260,124 @@ def test_report_lists_the_hfield_converted(scene):
     assert model.shapes[0].type == wpp.ShapeType.HFIELD
     assert model.report.get("hfield 'h'", "hfield").status == Status.CONVERTED
     assert not [e for e in model.report.of(Status.IGNORED) if "hfield" in e.line()]
+
+
+# --------------------------------------------------------------------------------------------
+# dm_control's quadruped on its terrain (the hfield its file leaves zero), MuJoCo as the oracle
+# --------------------------------------------------------------------------------------------
+QUAD_T = 3.0  # s at the model's own dt (5 ms)
+QUAD_CTRL = np.tile([0.3, 0.4, -0.2], 4)  # yaw, lift, extend per leg: the filter actuators' targets
+# Bounds on the torso after 3 s (position [m], tilt between the two torso orientations [rad]).
+# MuJoCo's own integration error is far below them: its Euler and RK4 runs of the same drop end
+# 4e-6 m / 5e-4 rad apart on the flat terrain and 5 mm / 0.030 rad on the bumpy one (asserted
+# below as at most a fifth of each bound). What separates the engines is the contact model
+# (a rigid Coulomb box against MuJoCo's soft pyramid: the feet slide to different stances, the
+# legs rest 0.02-0.1 rad apart at the same servo targets), measured at 30 Gauss-Seidel sweeps
+# (converged: 100 sweeps move the torso by < 0.1 mm flat): flat 19.1 mm lower, tilt 0.038 rad,
+# xy 1e-6 m (both stand symmetric: bound 1 mm); bumpy xy 50 mm, z 19 mm, tilt 0.12 rad. Each
+# other bound is that measurement plus MuJoCo's Euler-vs-RK4 spread, rounded up by 30%.
+QUAD_BOUNDS = {"flat": dict(xy=1e-3, z=0.025, tilt=0.05), "bumpy": dict(xy=0.07, z=0.035, tilt=0.2)}
+
+
+def quadruped_path():
+    import importlib.util
+    import os
+
+    spec = importlib.util.find_spec("dm_control")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return os.path.join(spec.submodule_search_locations[0], "suite", "quadruped.xml")
+
+
+@pytest.fixture(scope="module")
+def quadruped():
+    path = quadruped_path()
+    if path is None:
+        pytest.skip("dm_control is not installed")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # sensors, cameras: reported ignored
+        model, mjm = wpp.load_mjcf(path, world_count=1, device="cpu")
+    # 30 sweeps: with the default 4 the quadruped's tendon-equality and contact rows do not
+    # converge (the stance drifts 12 cm in 3 s; the solve is the engine's, not this test's topic).
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, iterations=30))
+    return path, model, mjm, solver
+
+
+def quadruped_bumps(mjm) -> np.ndarray:
+    """(201, 201) heights in [0, 1] for the quadruped's 60 x 60 m, 5 m-elevation terrain: gentle
+    bumps 2-6 cm above its floor plane near the origin (1.3-2 m wavelengths, asymmetric in x
+    and y), so every foot lands on a slope."""
+    nr, nc, sx = int(mjm.hfield_nrow[0]), int(mjm.hfield_ncol[0]), float(mjm.hfield_size[0, 0])
+    y = np.linspace(-sx, sx, nr)[:, None]
+    x = np.linspace(-sx, sx, nc)[None, :]
+    return 0.006 + 0.004 * (1 + np.sin(3.1 * x + 0.4) * np.cos(4.7 * y - 0.3))
+
+
+def quadruped_start(mjm, lift):
+    """qpos0 with the torso raised by ``lift`` [m] and the model's ball (which the file drops
+    on the torso; dm_control's tasks remove it) put on the floor 7 m away."""
+    import mujoco
+
+    q = mjm.qpos0.copy()
+    q[2] += lift
+    ball = int(mjm.jnt_qposadr[mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, "ball_root")])
+    q[ball:ball + 3] = (5.0, 5.0, 0.8)
+    return q
+
+
+def torso_gap(a, b):
+    """(xy distance, |dz|, tilt angle) between two qpos' torso poses (free joint first)."""
+    xy = float(np.linalg.norm(a[:2] - b[:2]))
+    dot = min(1.0, abs(float(np.dot(a[3:7], b[3:7])) / np.linalg.norm(a[3:7]) / np.linalg.norm(b[3:7])))
+    return xy, abs(float(a[2] - b[2])), 2.0 * float(np.arccos(dot))
+
+
+@pytest.mark.parametrize("terrain", ["flat", "bumpy"])
+def test_quadruped_settles_on_its_terrain_like_mujoco(quadruped, terrain):
+    """dm_control's quadruped (filter actuators, fixed tendons with tendon equalities, the
+    heightfield its file leaves zero) dropped under constant controls: on the file's zero
+    terrain (the floor plane holds it; the hfield lies 1 cm below) and on bumps filled at run
+    time through Model.set_heightfield and the same data in MuJoCo's hfield_data, the torso
+    after 3 s is where MuJoCo's is, within QUAD_BOUNDS (derivation there)."""
+    import mujoco
+
+    path, model, mjm, solver = quadruped
+    nr, nc = int(mjm.hfield_nrow[0]), int(mjm.hfield_ncol[0])
+    heights = np.zeros((nr, nc)) if terrain == "flat" else quadruped_bumps(mjm)
+    lift = 0.0 if terrain == "flat" else 0.1
+    model.set_heightfield("terrain", heights)
+    st, c = model.state(), model.control()
+    st.joint_q.assign(qpos_to_joint_q(mjm, quadruped_start(mjm, lift)[None]).astype(np.float32))
+    c.ctrl.assign(QUAD_CTRL[None].astype(np.float32))
+    solver.reset()
+    n = int(round(QUAD_T / mjm.opt.timestep))
+    solver.step(st, st, c, mjm.opt.timestep, steps=n)
+    solver.check()
+    ours = joint_q_to_qpos(mjm, st.joint_q.numpy()[0].astype(np.float64))
+
+    def mj_run(integrator):
+        m = mujoco.MjModel.from_xml_path(path)
+        m.hfield_data[:] = heights.ravel()
+        m.opt.integrator = integrator
+        d = mujoco.MjData(m)
+        d.qpos[:] = quadruped_start(m, lift)
+        d.ctrl[:] = QUAD_CTRL
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        return d
+
+    d = mj_run(mujoco.mjtIntegrator.mjINT_EULER)
+    d_rk4 = mj_run(mujoco.mjtIntegrator.mjINT_RK4)
+    bound = QUAD_BOUNDS[terrain]
+    spread = torso_gap(d.qpos, d_rk4.qpos)
+    gap = torso_gap(ours, d.qpos)
+    msg = f"{terrain}: ours vs MuJoCo xy, dz, tilt {gap}; MuJoCo Euler vs RK4 {spread}"
+    for (key, b), g, s in zip(bound.items(), gap, spread):
+        assert s <= b / 5, msg  # MuJoCo's own integration error is small next to the bound
+        assert g <= b, msg
+    # Both stand on their legs (the torso frame rests 0.57 m up at qpos0), on the terrain's top.
+    assert ours[2] > 0.5 and d.qpos[2] > 0.5, msg
+    # The activations reached their (clamped) controls: 3 s is 30 filter time constants.
+    np.testing.assert_allclose(st.act.numpy()[0], d.act, atol=1e-6)
