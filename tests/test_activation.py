@@ -154,3 +154,17 @@ def test_unsupported_dynamics_are_refused_by_name(actuator, dyn):
     msg = str(e.value)
     name = actuator.split('name="')[1].split('"')[0]
     assert "\n" not in msg and f"actuator {name!r}: dyntype {dyn}" in msg, msg
+
+
+def test_report_lists_the_dynamics(runs):
+    """The conformance report lists each actuator's dynamics as honoured (actearly included)
+    and the keyframe's act as the initial State.act; nothing is ignored."""
+    from warpphys.report import Status
+
+    rep = runs["model"].report
+    line = rep.get("actuator 'exact_early'", "actuator").line()
+    assert rep.get("actuator 'exact_early'", "actuator").status == Status.HONOURED
+    assert "exact filter" in line and "actearly" in line and "gain 3 act" in line, line
+    assert "step-start act" in rep.get("actuator 'filter'", "actuator").line()
+    assert rep.get("key #0", "act").status == Status.HONOURED
+    assert not rep.of(Status.IGNORED), [e.line() for e in rep.of(Status.IGNORED)]

@@ -52,7 +52,7 @@ def build_activations(m, t, shared, actuation: bool = True) -> None:
     limited = np.asarray(m.actuator_actlimited, bool).reshape(NU) & has
     rng = np.asarray(m.actuator_actrange, np.float64).reshape(NU, 2)
     # MuJoCo floors tau at mjMINVAL (1e-15): a zero dynprm[0] filter follows its control in one step.
-    tau = np.maximum(np.asarray(m.actuator_dynprm, np.float64).reshape(NU, -1)[:, 0], 1e-15)
+    tau = np.maximum(np.asarray(m.actuator_dynprm, np.float64).reshape(NU, -1)[:, 0] if NU else np.zeros(0), 1e-15)
     t.act_adr = shared(adr, int)
     t.act_dyn = shared(np.where(has & actuation, dyn, DYN_NONE).astype(np.int32), int)
     t.act_tau = shared(tau.astype(np.float32), float)

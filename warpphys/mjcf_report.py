@@ -24,6 +24,8 @@ import functools
 
 import numpy as np
 
+from .activation import activation_problems
+from .activation import describe as describe_activation
 from .report import ConformanceReport, Status
 
 # MuJoCo defaults, read off a model MuJoCo compiles: one element of each kind, attributes unset.
@@ -87,8 +89,7 @@ _FIELDS = {
                             " forcelimited forcerange actadr actnum ctrladr ctrlnum outadr outnum historyadr"
                             " length0 lengthrange acc0 dynprm actlimited actrange group cranklength"
                             " ctrlspec",
-                 "handled": "damping armature dampingpoly",
-                 "ignored actearly": "actuator dynamics are not simulated",
+                 "handled": "damping armature dampingpoly actearly",
                  "ignored delay": "actuator delays are not simulated",
                  "ignored history": "actuator delays are not simulated",
                  "ignored user": "user data is not read",
@@ -419,8 +420,7 @@ class _Builder:
             elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (2, 3):
                 problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
                                 " a fixed tendon)")
-            if int(m.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
-                problems.append(f"dyntype {mujoco.mjtDyn(int(m.actuator_dyntype[a])).name} (supported: none)")
+            problems += [p.split(": ", 1)[1] for p in activation_problems(m, a, "")]
             if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
                 problems.append(f"gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name} (supported: fixed)")
             if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
@@ -440,9 +440,11 @@ class _Builder:
                 ranges.append(f"ctrlrange {_fmt(m.actuator_ctrlrange[a])}")
             if m.actuator_forcelimited[a]:
                 ranges.append(f"forcerange {_fmt(m.actuator_forcerange[a])}")
+            dyn = describe_activation(m, a)
             r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x (gain"
-                       f" {m.actuator_gainprm[a, 0]:g} ctrl + bias {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
-                       + (", " + ", ".join(ranges) if ranges else "")
+                       f" {m.actuator_gainprm[a, 0]:g} {'act' if dyn else 'ctrl'} + bias"
+                       f" {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
+                       + (", " + ", ".join(ranges) if ranges else "") + (", " + dyn if dyn else "")
                        + " in the reduced solver; the maximal solvers refuse actuated models")
             self.generic("actuator", a, s)
 
@@ -528,7 +530,7 @@ class _Builder:
             if m.nu and np.any(m.key_ctrl[0]):
                 r.ignored(s, "ctrl", f"{_fmt(m.key_ctrl[0])}: Control.ctrl starts at zero")
             if m.na and np.any(m.key_act[0]):
-                r.ignored(s, "act", f"{_fmt(m.key_act[0])}: actuator activations are not simulated")
+                r.honoured(s, "act", f"{_fmt(m.key_act[0])}: the initial State.act (actuator activations)")
 
     def pairs(self) -> None:
         import mujoco
