@@ -104,6 +104,8 @@ class EnvArrays:
     qfrc_constraint0: wp.array(dtype=float)  # (W,) constraint force on dof 0 [N or N m]
     q_prev: wp.array2d(dtype=float)  # (W, NQ) InvertedDoublePendulum: joint_q at the last substep's start
     body_prev: wp.array2d(dtype=wp.transform)  # (W, B) its body frames
+    act: wp.array2d(dtype=float)  # (W, NA) the env State's actuator activations (State.act itself)
+    act0: wp.array(dtype=float)  # (NA,) their reset value (MuJoCo's mj_resetData: zeros)
 
 
 @wp.func
@@ -147,6 +149,10 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
                     + q[world, a + 2] * q[world, a + 2] + q[world, a + 3] * q[world, a + 3])
         for c in range(4):
             q[world, a + c] = q[world, a + c] / n
+    # Actuator activations back to their initial value (a model with filter / integrator
+    # actuators; Gymnasium's reset_model leaves mj_resetData's zeros).
+    for k in range(e.act.shape[1]):
+        e.act[world, k] = e.act0[k]
     # A fresh world: zero impulses (warm start), no flags, the model's sweep order.
     for i in range(s.lam.shape[1]):
         s.lam[world, i] = 0.0

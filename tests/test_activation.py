@@ -168,3 +168,36 @@ def test_report_lists_the_dynamics(runs):
     assert "step-start act" in rep.get("actuator 'filter'", "actuator").line()
     assert rep.get("key #0", "act").status == Status.HONOURED
     assert not rep.of(Status.IGNORED), [e.line() for e in rep.of(Status.IGNORED)]
+
+
+def test_env_reset_restores_act(tmp_path):
+    """warpphys.envs: a reset world's activations go back to MuJoCo's mj_resetData value (zero);
+    the other worlds keep theirs. InvertedPendulum-v5 on its own model file with the motor made
+    a filter actuator (tau 0.1 s): after 5 env steps of action 1 (frame skip 2, dt 0.02 s) the
+    act is the Euler filter's closed form 1 - (1 - dt / tau)^10, to the float32 bound above."""
+    import os
+
+    E = pytest.importorskip("warpphys.envs")
+    try:
+        assets = E.gymnasium_assets()
+    except Exception as e:  # gymnasium missing: WarpphysError naming it
+        pytest.skip(str(e))
+    src = open(os.path.join(assets, "inverted_pendulum.xml")).read()
+    motor = '<motor ctrllimited="true" ctrlrange="-3 3" gear="100" joint="slider" name="slide"/>'
+    assert motor in src
+    path = tmp_path / "filtered_pendulum.xml"
+    path.write_text(src.replace(motor, '<general ctrllimited="true" ctrlrange="-3 3" gear="100" joint="slider"'
+                                       ' name="slide" dyntype="filter" dynprm="0.1"/>'))
+    env = E.make_vec("InvertedPendulum-v5", 3, device="cpu", seed=0, xml_file=str(path),
+                     backend=E.ArrayBackend.NUMPY)
+    env.reset()
+    for _ in range(5):
+        env.step(np.ones((3, 1), np.float32))
+    dt = env.timestep
+    n = 5 * env.frame_skip
+    expect = 1.0 - (1.0 - dt / 0.1) ** n
+    act = env.state.act.numpy()[:, 0].copy()
+    assert np.all(np.abs(act - expect) <= 4 * (n + 1) * 2.0 ** -24), (act, expect)
+    env.reset(options={"reset_mask": np.array([False, True, False])})
+    after = env.state.act.numpy()[:, 0]
+    assert after[1] == 0.0 and after[0] == act[0] and after[2] == act[2], (act, after)

@@ -337,6 +337,8 @@ class VecEnv(_VectorBase):
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
         e.q_prev = z((W, nq if idp else 0))
         e.body_prev = z((W, B if idp else 0), wp.transform)
+        e.act = self.state.act  # reset_world writes e.act0 into the reset worlds' activations
+        e.act0 = z(tree.na)
         self.arrays = e
         self._actions_in = z((W, nu))
         self._no_mask = wp.zeros(0, dtype=wp.bool, device=dev)
