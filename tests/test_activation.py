@@ -170,6 +170,7 @@ def test_report_lists_the_dynamics(runs):
     assert not rep.of(Status.IGNORED), [e.line() for e in rep.of(Status.IGNORED)]
 
 
+@pytest.mark.filterwarnings("ignore:.*run as semi-implicit Euler")
 def test_env_reset_restores_act(tmp_path):
     """warpphys.envs: a reset world's activations go back to MuJoCo's mj_resetData value (zero);
     the other worlds keep theirs. InvertedPendulum-v5 on its own model file with the motor made
