@@ -133,6 +133,23 @@ def test_act_and_motion_follow_mujoco(runs):
         np.testing.assert_allclose(gap_ours, gap, atol=2 * STEPS * 2e-7)
 
 
+def test_state_from_mujoco_carries_act(runs):
+    """warpphys.oracle.write_mj_state copies MuJoCo's act with qpos and qvel (world 1 only)."""
+    from warpphys.oracle import write_mj_state
+
+    m = runs["m"]
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.arange(6) * 0.1
+    d.qvel[:] = -np.arange(6) * 0.2
+    d.act[:] = [0.5, -0.25, 0.125, 1.0, -0.3, 0.3]
+    st = runs["model"].state()
+    write_mj_state(st, m, d, worlds=[1])
+    np.testing.assert_array_equal(st.act.numpy()[1], d.act.astype(np.float32))
+    np.testing.assert_array_equal(st.act.numpy()[0], m.key_act[0].astype(np.float32))
+    np.testing.assert_array_equal(st.joint_q.numpy()[1], d.qpos.astype(np.float32))
+    np.testing.assert_array_equal(st.joint_qd.numpy()[1], d.qvel.astype(np.float32))
+
+
 def test_activation_memory_and_lanes(runs):
     from warpphys.memory import model_plan
 

@@ -63,3 +63,20 @@ def reference_model(path: str, dt: float, refine: int = 10):
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     m.opt.timestep = dt / refine
     return m
+
+
+def write_mj_state(state, mjm, mjd, worlds=None) -> None:
+    """Overwrite ``worlds`` (indices; all if None) of a reduced-solver ``state`` with MuJoCo's
+    ``mjd.qpos`` (quaternions reordered to x, y, z, w), ``qvel`` and ``act`` (the actuator
+    activations) (host copy; run ``solver.forward(state)`` after it for body_q / body_qd)."""
+    from .tree import qpos_to_joint_q
+
+    W = state.joint_q.shape[0]
+    idx = np.arange(W) if worlds is None else np.atleast_1d(np.asarray(worlds, np.int64))
+    for arr, value in ((state.joint_q, qpos_to_joint_q(mjm, np.asarray(mjd.qpos)[None])[0]),
+                       (state.joint_qd, np.asarray(mjd.qvel)), (state.act, np.asarray(mjd.act))):
+        if arr is None or arr.shape[1] == 0:
+            continue
+        a = arr.numpy().copy()
+        a[idx] = value
+        arr.assign(a.astype(np.float32))
