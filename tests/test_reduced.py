@@ -471,10 +471,15 @@ COM_TOL = 0.04  # m
 # shared between contacts differs (a Coulomb box instead of MuJoCo's pyramid, our contact points),
 # so the bound is twice MuJoCo's own deepest contact, or 1 mm where MuJoCo's is shallower.
 PENETRATION_MAX = 1e-3  # m
-# Known deviation: the Gymnasium ant (hips undamped but for damping 1, feet on soft normal rows
-# with rigid friction) keeps swinging its hips at 0.03-0.06 rad/s for 3-6 s where MuJoCo's
-# comes to rest (0.003 rad/s); its positions, COM height and penetration still agree above.
-KNOWN_UNSETTLED = {"gym/ant.xml": "the ant's hips keep swinging at ~0.03 rad/s after 3 s (MuJoCo 0.003)"}
+# The Gymnasium ant at zero control does not settle from every start, in MuJoCo either: its legs
+# rest on their ankle limits with the hips free (damping 1), and body yaw with counter-rotating
+# hips is a slow mode that some landings leave unstable. Measured, max |qvel| at 3 s from
+# perturbed_start seeds 0..6 (qpos 0.05, qvel 0.1): MuJoCo Euler 0.185 0.131 0.0033 0.123 0.057
+# 0.054 0.127, the reduced solver 0.165 0.128 0.026 0.136 0.036 0.052 0.156 (seed 2, the start of
+# the test above, is one where MuJoCo's comes to rest and ours keeps swinging; seed 4 the other
+# way). So the ant's settling is compared over those starts (test_ant_settling_over_starts), not
+# from one.
+ENSEMBLE_SETTLE = {"gym/ant.xml": range(7)}
 
 
 @pytest.mark.parametrize("key", CONTACT_MODELS)
@@ -499,8 +504,6 @@ def test_contact_model_settles_like_mujoco(key):
     set_start(solver, state, mjm, d0.qpos, d0.qvel)
     dw = mujoco.MjData(mjm)
     pen = pen_mj = 0.0
-    speed, speed_mj = [], []
-    com, com_mj = [], []
     for k in range(n):
         solver.step(state, state, control, dt)
         mujoco.mj_step(mjm, d)
@@ -524,10 +527,44 @@ def test_contact_model_settles_like_mujoco(key):
     assert dx <= POSITION_TOL.get(key, DEFAULT_POSITION_TOL), msg
     assert dz <= COM_TOL, msg
     assert pen <= max(PENETRATION_MAX, 2.0 * pen_mj), msg
-    if key in KNOWN_UNSETTLED:
-        # Still true today; the day the model settles this fails and the entry must go.
-        assert settle > max(2.0 * settle_mj, 0.01), msg
-        pytest.xfail(KNOWN_UNSETTLED[key])
-    assert settle <= max(2.0 * settle_mj, 0.01), msg
+    if key not in ENSEMBLE_SETTLE:
+        assert settle <= max(2.0 * settle_mj, 0.01), msg
     with pytest.raises(SceneError, match="actuators"):
         wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+
+
+@pytest.mark.parametrize("key", sorted(ENSEMBLE_SETTLE))
+def test_ant_settling_over_starts(key):
+    """Settling of a model whose rest is not determined by one start (ENSEMBLE_SETTLE): one
+    world per start (perturbed_start seeds, as above), 3 s at zero control, against MuJoCo's
+    Euler from the same starts. Asserted: the median over starts of max |qvel| at 3 s within a
+    factor 2 of MuJoCo's (measured 0.128 vs 0.123 rad/s; a solver that pumped or dissipated
+    energy in the hip-yaw mode moves every start the same way and shifts the median), and as many
+    starts at rest (max |qvel| < 0.03) as MuJoCo's within one (measured 1 and 1)."""
+    path = model_path(key)
+    seeds = list(ENSEMBLE_SETTLE[key])
+    model, mjm, solver = load(path, worlds=len(seeds))
+    if mjm.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        mjm.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    dt = float(mjm.opt.timestep)
+    n = int(round(3.0 / dt))
+    starts = [perturbed_start(mjm, seed=s, qpos_noise=0.05, qvel_noise=0.1) for s in seeds]
+    state, control = model.state(), model.control()
+    state.joint_q.assign(np.stack([qpos_to_joint_q(mjm, d.qpos) for d in starts]).astype(np.float32))
+    state.joint_qd.assign(np.stack([d.qvel for d in starts]).astype(np.float32))
+    solver.forward(state)
+    solver.step(state, state, control, dt, steps=n)
+    solver.check()
+    ours = np.abs(state.joint_qd.numpy()).max(axis=1)
+    theirs = []
+    for d in starts:
+        for _ in range(n):
+            mujoco.mj_step(mjm, d)
+        theirs.append(float(np.abs(d.qvel).max()))
+    theirs = np.array(theirs)
+    msg = f"{key}: max |qvel| at 3 s per start, ours {np.round(ours, 4)}, MuJoCo {np.round(theirs, 4)}"
+    print("\n" + msg)
+    assert np.isfinite(ours).all(), msg
+    ratio = float(np.median(ours) / np.median(theirs))
+    assert 0.5 <= ratio <= 2.0, msg
+    assert abs(int((ours < 0.03).sum()) - int((theirs < 0.03).sum())) <= 1, msg
