@@ -315,7 +315,12 @@ def collide_box_box(
     hb = m.shape_size[sb]
     d = wp.transform_get_translation(xb) - wp.transform_get_translation(xa)
     # Separating axes: 3 + 3 face normals, 9 edge-edge cross products; keep the least overlap,
-    # preferring faces (an edge axis must beat the best face by 5%) for stable face manifolds.
+    # preferring faces (an edge axis must beat the best face by 5% of its magnitude) for stable
+    # face manifolds. The margin is |best|, not 0.95 best: while the boxes are still apart (best
+    # < 0, a speculative contact) 0.95 best is the easier bound, and two aligned boxes, whose edge
+    # crosses repeat the face normals, got one edge-edge point at the middle of the longer
+    # edge instead of the face manifold (a 1 cm box at 10 m/s went through a 5 mm wall:
+    # `python -m warpphys.envelope --case tunnelling`).
     best = float(1.0e30)
     kind = int(0)
     index = int(0)
@@ -337,7 +342,7 @@ def collide_box_box(
             if ln > 1.0e-6:
                 axis = axis / ln
                 overlap = box_overlap(ra, ha, rb, hb, d, axis)
-                if overlap < 0.95 * best - 1.0e-4:
+                if overlap < best - 0.05 * wp.abs(best) - 1.0e-4:
                     best = overlap
                     kind = 2
                     index = 3 * i + j

@@ -178,3 +178,34 @@ def test_fast_sphere_does_not_tunnel_through_a_thin_wall(solver):
     s.check()
     assert x > wall_x - half_t - r - 1e-3  # it reached the wall and stopped there
     assert abs(float(state.body_qd.numpy()[0, 0, 0])) < 0.05
+
+
+@pytest.mark.parametrize("solver", wpp.SolverType.maximal(), ids=lambda s: s.cli_name)
+def test_fast_box_does_not_tunnel_through_a_thin_box_wall(solver):
+    # The box-box version of the test above: a 1 cm cube at 30 m/s moves 6 cm a step (dt = 2
+    # ms) toward a 5 mm box wall, faces aligned. Separating-axis selection once preferred an
+    # edge-edge axis (the cross of two face axes repeats the face normal) over the face while
+    # the boxes were still apart, and the one edge-edge point sat 25 cm off the cube, so the
+    # cube flew through. Now the speculative face manifold (4 corners) stops it: it stays on the
+    # near side every step and reaches the wall (its face at wall_x - half_t - h, within 1 mm:
+    # the soft push-out's penetration). The contact is inelastic (e = 0), but 4 sweeps do not
+    # make the four corners' impulses equal after a 30 m/s impact: the cube leaves with a small
+    # spin and rebound (measured 0.2 m/s, 0.7% of the impact speed), bounded here by 2%.
+    h, v, wall_x, half_t = 0.005, 30.0, 1.0, 0.0025
+    b = wpp.Builder()
+    b.gravity = (0.0, 0.0, 0.0)
+    b.add_shape(ShapeType.BOX, -1, pos=(wall_x, 0.0, 0.0), size=(half_t, 0.5, 0.5))
+    body = b.add_body(mass=0.01, inertia=[0.01 * (2 * h) ** 2 / 6.0] * 3, pos=(0.0, 0.0, 0.0), lin_vel=(v, 0.0, 0.0))
+    b.add_shape(ShapeType.BOX, body, size=(h, h, h))
+    model = b.finalize(1, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver))
+    state, control = model.state(), model.control()
+    x_max = -1.0
+    for _ in range(50):
+        s.step(state, state, control, DT)
+        x = float(state.body_q.numpy()[0, 0, 0])
+        assert x < wall_x - half_t - h + 1e-3, x
+        x_max = max(x_max, x)
+    s.check()
+    assert x_max > wall_x - half_t - h - 1e-3  # it reached the wall
+    assert abs(float(state.body_qd.numpy()[0, 0, 0])) < 0.02 * v
