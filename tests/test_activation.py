@@ -82,7 +82,8 @@ def runs():
         for k in range(STEPS):
             mujoco.mj_step(m, d)
             mj_act[k + 1, w], mj_q[k + 1, w] = d.act, d.qpos
-    return dict(model=model, m=m, solver=solver, act=np.array(acts), q=np.array(qs), mj_act=mj_act, mj_q=mj_q)
+    return {"model": model, "m": m, "solver": solver, "act": np.array(acts), "q": np.array(qs), "mj_act": mj_act,
+            "mj_q": mj_q}
 
 
 def closed_form(kind, a0, u, n):
@@ -196,11 +197,14 @@ def test_env_reset_restores_act(tmp_path):
     import os
 
     E = pytest.importorskip("warpphys.envs")
+    from warpphys.errors import WarpphysError
+
     try:
         assets = E.gymnasium_assets()
-    except Exception as e:  # gymnasium missing: WarpphysError naming it
+    except WarpphysError as e:  # gymnasium missing: the error names it
         pytest.skip(str(e))
-    src = open(os.path.join(assets, "inverted_pendulum.xml")).read()
+    with open(os.path.join(assets, "inverted_pendulum.xml")) as f:
+        src = f.read()
     motor = '<motor ctrllimited="true" ctrlrange="-3 3" gear="100" joint="slider" name="slide"/>'
     assert motor in src
     path = tmp_path / "filtered_pendulum.xml"

@@ -28,11 +28,11 @@ def activation_problems(m, a: int, name: str) -> list[str]:
 
     dyn = int(m.actuator_dyntype[a])
     if dyn not in SUPPORTED:
-        return [f"actuator {name!r}: dyntype {mujoco.mjtDyn(dyn).name} (supported: none, integrator, filter,"
-                " filterexact; muscle, PID, DC-motor and user dynamics are not simulated)"]
+        return [(f"actuator {name!r}: dyntype {mujoco.mjtDyn(dyn).name} (supported: none, integrator, filter,"
+                 " filterexact; muscle, PID, DC-motor and user dynamics are not simulated)")]
     if dyn != DYN_NONE and int(m.actuator_actnum[a]) != 1:
-        return [f"actuator {name!r}: {int(m.actuator_actnum[a])} activation states (supported: one per actuator"
-                " with dynamics; actuator plugins are not run)"]
+        return [(f"actuator {name!r}: {int(m.actuator_actnum[a])} activation states (supported: one per actuator"
+                 " with dynamics; actuator plugins are not run)")]
     return []
 
 
