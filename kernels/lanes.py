@@ -68,6 +68,11 @@ def fmul(a: lane, b: lane):
 
 
 @wp.func
+def fmul(a: lane, b: float):
+    return a * b
+
+
+@wp.func
 def fdiv(a: float, b: float):
     return a / b
 

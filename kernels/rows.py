@@ -19,7 +19,7 @@ from typing import Any
 
 import warp as wp
 
-from .lanes import bc, clamp_, gt, lane, max_, fmul, pick
+from .lanes import bc, clamp_, dot3, gt, lane, lane3, max_, fmul, pick, smul3
 
 
 @wp.struct
@@ -122,15 +122,16 @@ def make_row(
 
 @wp.func
 def jacobian_velocity(
-    body_a: int, body_b: int, ja_lin: wp.vec3, ja_ang: wp.vec3, jb_lin: wp.vec3, jb_ang: wp.vec3,
-    world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3),
+    body_a: int, body_b: int, ja_lin: Any, ja_ang: Any, jb_lin: Any, jb_ang: Any, world: int, v: Any, w: Any,
 ):
-    """J u for a Jacobian given by parts."""
-    s = float(0.0)
+    """J u for a Jacobian given by parts: one world (vec3 parts, v / w (W, B) of vec3) or a lane
+    group (lane3 parts, v / w (G, B) of lane3, ``world`` the group; the bodies are the same in
+    every lane, as in a contact slot of kernels/step_lanes.py)."""
+    s = bc(0.0, ja_lin[0])
     if body_a >= 0:
-        s += wp.dot(ja_lin, v[world, body_a]) + wp.dot(ja_ang, w[world, body_a])
+        s = s + (dot3(ja_lin, v[world, body_a]) + dot3(ja_ang, w[world, body_a]))
     if body_b >= 0:
-        s += wp.dot(jb_lin, v[world, body_b]) + wp.dot(jb_ang, w[world, body_b])
+        s = s + (dot3(jb_lin, v[world, body_b]) + dot3(jb_ang, w[world, body_b]))
     return s
 
 
@@ -144,12 +145,19 @@ def row_velocity(r: Row, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d
 def row_delta(r: Any, lam: Any, jv: Any, use_bias: bool, relaxation: float):
     """Projected impulse change of one row given its current J u and accumulated impulse (a
     scalar world's Row or a lane group's RowLanes)."""
+    return row_delta_in(r, lam, jv, r.lo, r.hi, use_bias, relaxation)
+
+
+@wp.func
+def row_delta_in(r: Any, lam: Any, jv: Any, lo: Any, hi: Any, use_bias: bool, relaxation: Any):
+    """``row_delta`` with the bounds given (a friction row's follow its normal impulse);
+    ``relaxation`` is shared (float) or per lane (a Jacobi weight in kernels/step_lanes.py)."""
     target = r.target_relax
     if use_bias:
         target = r.target
-    d = (fmul(r.inv_k, target - jv) - fmul(r.imp_scale, lam)) * relaxation
-    d = pick(gt(r.floor_k, bc(0.0, lam)), max_(d, fmul(r.floor_k * (-relaxation), jv)), d)
-    return clamp_(lam + d, r.lo, r.hi) - lam
+    d = fmul(fmul(r.inv_k, target - jv) - fmul(r.imp_scale, lam), relaxation)
+    d = pick(gt(r.floor_k, bc(0.0, lam)), max_(d, fmul(fmul(r.floor_k, -relaxation), jv)), d)
+    return clamp_(lam + d, lo, hi) - lam
 
 
 @wp.func
@@ -157,9 +165,43 @@ def row_apply(
     r: Row, d_lambda: float, world: int, v: wp.array2d(dtype=wp.vec3), w: wp.array2d(dtype=wp.vec3)
 ):
     """Change the bodies' velocities by M^-1 J^T d_lambda."""
-    if r.body_a >= 0:
-        v[world, r.body_a] = v[world, r.body_a] + r.ma_lin * d_lambda
-        w[world, r.body_a] = w[world, r.body_a] + r.ma_ang * d_lambda
-    if r.body_b >= 0:
-        v[world, r.body_b] = v[world, r.body_b] + r.mb_lin * d_lambda
-        w[world, r.body_b] = w[world, r.body_b] + r.mb_ang * d_lambda
+    apply_impulse(r.body_a, r.body_b, r.ma_lin, r.ma_ang, r.mb_lin, r.mb_ang, d_lambda, world, v, w)
+
+
+@wp.func
+def apply_impulse(
+    body_a: int, body_b: int, ma_lin: Any, ma_ang: Any, mb_lin: Any, mb_ang: Any, d_lambda: Any, world: int,
+    v: Any, w: Any,
+):
+    """u += M^-1 J^T d_lambda by parts, for one world or a lane group (as jacobian_velocity)."""
+    if body_a >= 0:
+        v[world, body_a] = v[world, body_a] + smul3(d_lambda, ma_lin)
+        w[world, body_a] = w[world, body_a] + smul3(d_lambda, ma_ang)
+    if body_b >= 0:
+        v[world, body_b] = v[world, body_b] + smul3(d_lambda, mb_lin)
+        w[world, body_b] = w[world, body_b] + smul3(d_lambda, mb_ang)
+
+
+@wp.struct
+class RowSlot:
+    """The float fields of ``Row`` for a lane group of worlds: one contact row of a contact slot
+    (kernels/step_lanes.py), whose bodies are the slot's, the same in every lane. Only floats, in
+    this order, so that lane i of a field is one float32 at a fixed offset (ROW_SLOT_*) and the
+    pack can write one world's value without copying the struct."""
+
+    ja_lin: lane3
+    ja_ang: lane3
+    jb_lin: lane3
+    jb_ang: lane3
+    ma_lin: lane3
+    ma_ang: lane3
+    mb_lin: lane3
+    mb_ang: lane3
+    inv_k: lane
+    imp_scale: lane
+    target: lane
+    target_relax: lane
+    lo: lane
+    hi: lane
+    mu: lane
+    floor_k: lane

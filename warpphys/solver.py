@@ -9,6 +9,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import os
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,9 +77,10 @@ class SolverConfig:
             stability limit omega dt = 2; 1.0 is omega dt >= 1 about the dof's own inertia).
             Below that the step is MuJoCo's semi-implicit Euler with explicit springs. 0: always
             implicit; inf: never (MuJoCo's Euler even where it diverges).
-        lanes: REDUCED only, CPU: worlds per thread in SIMD lanes (kernels/lanes.py). None: this
-            CPU's lane width (16 with AVX-512, else 8; WARPPHYS_LANES overrides at import) when the
-            model can step in lanes (ReducedSolver.lane_blockers), else 1; 1: one world per thread.
+        lanes: CPU: worlds per thread in SIMD lanes (kernels/lanes.py), for REDUCED, and for PGS
+            and JACOBI on free bodies with contacts (kernels/step_lanes.py). None: this CPU's lane
+            width (16 with AVX-512, else 8; WARPPHYS_LANES overrides at import) when the model can
+            step in lanes (``solver.lane_blockers``), else 1; 1: one world per thread.
     """
 
     solver: SolverType = SolverType.PGS
@@ -189,6 +191,22 @@ def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
 
 
 
+def choose_lanes(model: Model, requested, blockers: list, width: int) -> int:
+    """Worlds per CPU thread in SIMD lanes for SolverConfig.lanes = ``requested``: None (auto)
+    gives ``width`` where nothing blocks and from width / 2 worlds on (see ReducedSolver), else 1."""
+    if requested is None:
+        return width if not blockers and model.world_count >= width // 2 else 1
+    if requested == 1:
+        return 1
+    if requested == width:
+        if blockers:
+            raise SceneError(f"{model.source}: SolverConfig.lanes={requested}: this model cannot step in lanes yet ("
+                             + "; ".join(blockers) + "); use lanes=None (auto) or 1")
+        return width
+    raise ValueError(f"SolverConfig.lanes={requested!r}: supported are None (auto), 1 (one world per thread)"
+                     f" and {width} (this CPU's lane width; WARPPHYS_LANES=8|16 at import changes it)")
+
+
 def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool,
                      solver: SolverType | None = None) -> Scratch:
     """The per-world work arrays of a step: ``C`` contacts and ``Q`` broad-phase pairs per
@@ -288,6 +306,63 @@ class Solver:
                                         solver=c.solver)
         self.relaxation = 1.0 if self.config.relaxation is None else float(self.config.relaxation)
         self._setup_threads()
+        self._setup_maximal_lanes()
+
+    # -- SIMD world lanes (PGS, Jacobi on free bodies with contacts; warpphys/maximal_lanes.py) ----
+    def _setup_maximal_lanes(self) -> None:
+        from .kernels.lanes import LANES
+        from .kernels.step_lanes import make_step_lane_kernel
+        from .maximal_lanes import allocate_slot_lanes, maximal_lane_blockers
+
+        model, c = self.model, self.config
+        self.lane_blockers = maximal_lane_blockers(model, c.solver, self.broad_phase)
+        self.lanes = choose_lanes(model, c.lanes, self.lane_blockers, LANES)
+        self._lanes_on = False
+        if self.lanes == 1:
+            return
+        f = model.features
+        self._slot_lanes, self.slot_count, self.group_count = allocate_slot_lanes(
+            model, self.contact_capacity, c.solver == SolverType.JACOBI, self.lanes)
+        self.scalar_kernel = self.kernel
+        self.lane_kernel = make_step_lane_kernel(int(c.solver), f.contact_types, f.has_plane_pairs,
+                                                 f.has_bounded_pairs)
+        G = self.group_count
+        threads = max(1, min(len(self._split), G))
+        bounds = np.linspace(0, G, threads + 1).round().astype(int)
+        self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        # As the reduced solver (warpphys/reduced.py): the scalar kernel steps while a background
+        # thread builds the lane kernel; the switch between two calls moves nothing (both kernels
+        # read and write the same scalar Scratch). Not a daemon: a run that ends first finishes
+        # the build at exit, so the kernel cache holds it for the next run.
+        self._lanes_ready = threading.Event()
+        self._lane_error = None
+        self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=False)
+
+    def _load_lanes(self) -> None:
+        try:
+            wp.force_load(device=self.model.device, modules=[self.lane_kernel.module])
+        except Exception as e:  # reported by the next step / compile, which then stays scalar
+            self._lane_error = e
+        self._lanes_ready.set()
+
+    def _maybe_switch(self) -> None:
+        """Between calls: switch to the lane kernel once it is loaded."""
+        if self.lanes > 1 and not self._lanes_on and self._lanes_ready.is_set():
+            if self._lane_error is not None:
+                raise RuntimeError(f"{self.model.source}: building the lane kernel failed: {self._lane_error}")
+            self._lanes_on = True
+            self.kernel = self.lane_kernel
+            self._split, self._whole = self._group_split, [(0, self.group_count)]
+            self._graphs.clear()
+
+    def _start_lane_build(self) -> None:
+        if self.lanes > 1 and self._lane_thread.ident is None:
+            self._lane_thread.start()
+
+    @property
+    def lanes_active(self) -> bool:
+        """True once steps run in lanes (the lane kernel is loaded; see ``compile``)."""
+        return self._lanes_on
 
     def _setup_threads(self) -> None:
         W, dev = self.model.world_count, self.model.device
@@ -315,6 +390,17 @@ class Solver:
         truncates each step after that stage (the per-stage timing of warpphys bench)."""
         offset, count = chunk
         c = self.config
+        if self._lanes_on:
+            # ``chunk`` counts lane groups here (the thread split over groups).
+            wp.launch(
+                self.kernel, dim=count, device=self.model.device,
+                inputs=[self.arrays, control.arrays(), self.scratch, self._slot_lanes, state_in.body_q,
+                        state_in.body_qd, state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
+                        int(c.relax_iterations), self.relaxation, float(c.warm_start),
+                        soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
+                                  c.contact_damping_ratio, dt), float(c.contact_margin), int(steps), int(offset),
+                        int(stop)])
+            return
         wp.launch(
             self.kernel, dim=count, device=self.model.device,
             inputs=[self.arrays, control.arrays(), self.scratch, state_in.body_q, state_in.body_qd,
@@ -348,6 +434,13 @@ class Solver:
         if int(steps) < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
         self._last_dt = float(dt)
+        self._maybe_switch()
+        try:
+            self._step_chunks(state_in, state_out, control, dt, steps)
+        finally:
+            self._start_lane_build()
+
+    def _step_chunks(self, state_in: State, state_out: State, control: Control, dt: float, steps: int) -> None:
         chunks = self._chunks_for(int(steps))
         if not self.config.graph:
             self._run(lambda i: self._launch(chunks[i], state_in, state_out, control, dt, steps), len(chunks))
@@ -425,11 +518,19 @@ class Solver:
         n = int(min(self.scratch.broad_count.numpy()[world], self.pair_capacity))
         return self.model.shape_pairs[self.scratch.broad_pairs.numpy()[world, :n]].reshape(-1, 2)
 
-    def compile(self) -> None:
-        """Build and load the step kernel now (otherwise the first step does it)."""
+    def compile(self, wait_for_lanes: bool = True) -> None:
+        """Build and load the step kernel now (otherwise the first step does it). In lanes, the
+        lane kernel builds in a background thread and steps run with the scalar kernel until it is
+        loaded (bitwise the same results); ``wait_for_lanes`` waits for it, so every following
+        step runs in lanes."""
         # force_load picks the block size a launch on this device uses (a plain Module.load
         # on the CPU builds a second, unused variant).
-        wp.force_load(device=self.model.device, modules=[self.kernel.module])
+        kernel = self.scalar_kernel if self.lanes > 1 else self.kernel
+        wp.force_load(device=self.model.device, modules=[kernel.module])
+        if self.lanes > 1 and wait_for_lanes:
+            self._start_lane_build()
+            self._lanes_ready.wait()
+            self._maybe_switch()
 
     def reset(self, worlds=None) -> None:
         """Forget warm-start impulses and error flags of ``worlds`` (all if None), e.g. after the

@@ -1,0 +1,127 @@
+"""Host side of the maximal solvers (PGS, Jacobi) in SIMD world lanes (kernels/step_lanes.py):
+which models can step in lanes, the contact slot table, the lane arrays and their memory plan.
+
+The Solver (warpphys/solver.py) builds the lane kernel in a background thread while the scalar
+kernel steps, and switches between two calls (both give every world bitwise the same result, and
+both read and write the same scalar Scratch, so a switch moves nothing).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .types import BroadPhase, Model, ShapeType, SolverType
+
+
+def maximal_lane_blockers(model: Model, solver: SolverType, broad_phase: BroadPhase) -> list[str]:
+    """Why ``model`` cannot step in lanes with the maximal ``solver``; empty when it can."""
+    from .kernels.narrow_phase import PAIR_SLOTS
+
+    out = []
+    if not model.device.is_cpu:
+        out.append("the device is CUDA (GPU threads are the lanes: one world per thread)")
+    if solver == SolverType.COLORED_GS:
+        out.append("colored Gauss-Seidel sweeps each world's contacts in its own color order (one world per"
+                   " thread; pgs and jacobi run in lanes)")
+    if int(model.arrays.sweep_order.shape[0]) > 0 or model.row_count > 0:
+        out.append("joint constraints (hinge, slide, ball, fixed joints, limits, drives) of the maximal solvers"
+                   " are not in lanes yet (free bodies are)")
+    if len(model.features.contact_types) == 0:
+        out.append("no contacts: the maximal lane kernel is a contact solve (free bodies without contact"
+                   " need no sweep)")
+    a = model.arrays
+    if len(a.bounded_pairs.numpy()) and broad_phase == BroadPhase.SAP:
+        out.append("the sweep-and-prune broad phase orders contacts per world; lanes need the all-pairs order")
+    stype = a.shape_type.numpy()
+    bad = sorted({(ShapeType(int(stype[x])).name.lower() + "-" + ShapeType(int(stype[y])).name.lower())
+                  for x, y, k in zip(a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy())
+                  if k >= 0 and (int(stype[x]), int(stype[y])) not in _LANE_PAIR_SLOTS(PAIR_SLOTS)})
+    if bad:
+        out.append("heightfield contacts are not in lanes yet: " + ", ".join(bad))
+    return out
+
+
+def _LANE_PAIR_SLOTS(pair_slots: dict) -> dict:
+    """Pair types with fixed slots: every routine of kernels/narrow_phase.py and convex.py, whose
+    feature numbers are < PAIR_SLOTS (heightfield features index grid cells: not slotted)."""
+    from .kernels.heightfield import HFIELD_PAIR_SLOTS
+
+    return {k: v for k, v in pair_slots.items() if k not in HFIELD_PAIR_SLOTS}
+
+
+def slot_table(model: Model):
+    """(slot_body_a, slot_body_b, pair_slot0) of the contact slots, in the scalar contact buffer's
+    order: the candidate plane pairs in order, then the bounded pairs (all-pairs order), each
+    pair's features 0 .. PAIR_SLOTS - 1 (a routine writes its features in ascending order)."""
+    from .kernels.narrow_phase import PAIR_SLOTS
+
+    a = model.arrays
+    pa, pb, kind = a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy()
+    stype, sbody = a.shape_type.numpy(), a.shape_body.numpy()
+    slot0 = np.full(max(1, len(pa)), -1, np.int32)
+    body_a, body_b = [], []
+    for p in list(a.plane_pairs.numpy()) + list(a.bounded_pairs.numpy()):
+        p = int(p)
+        if kind[p] < 0:
+            continue
+        n = PAIR_SLOTS[(int(stype[pa[p]]), int(stype[pb[p]]))]
+        slot0[p] = len(body_a)
+        body_a += [int(sbody[pa[p]])] * n
+        body_b += [int(sbody[pb[p]])] * n
+    return np.asarray(body_a, np.int32), np.asarray(body_b, np.int32), slot0
+
+
+def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
+    """The lane arrays of kernels/step_lanes.SlotLanes (G = ceil(W / L) groups)."""
+    import warp as wp
+
+    from .kernels import step_lanes as ksl
+    from .kernels.lanes import lane, lane3
+    from .kernels.rows import RowSlot
+
+    W, B, dev = model.world_count, model.body_count, model.device
+    G = (W + L - 1) // L
+    body_a, body_b, slot0 = slot_table(model)
+    NS = len(body_a)
+    z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+    sl = ksl.SlotLanes()
+    sl.rows = z((G, 3 * NS), RowSlot)
+    assert sl.rows.strides[1] == int(ksl.ROW_SLOT_FLOATS) * 4, "RowSlot is not 32 lanes of float32"
+    # Flat float views of the same memory: the pack writes one lane of a field as one float.
+    sl.rows_f = wp.array(ptr=sl.rows.ptr, dtype=float, shape=(G * 3 * NS * int(ksl.ROW_SLOT_FLOATS),), device=dev)
+    sl.lam = z((G, 3 * NS), lane)
+    sl.lam_f = wp.array(ptr=sl.lam.ptr, dtype=float, shape=(G * 3 * NS * L,), device=dev)
+    sl.held = z((G, NS), int)
+    sl.v = z((G, B), lane3)
+    sl.w = z((G, B), lane3)
+    sl.dv = z((G, B if jacobi else 0), lane3)
+    sl.dw = z((G, B if jacobi else 0), lane3)
+    sl.load = z((G, B if jacobi else 0), lane)
+    sl.world_slot = z((W, C), int)
+    sl.world_slot_count = z(W, int)
+    sl.slot_body_a = wp.array(body_a, dtype=int, device=dev)
+    sl.slot_body_b = wp.array(body_b, dtype=int, device=dev)
+    sl.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
+    # The owners of the flat views stay referenced by the struct's typed fields.
+    return sl, NS, G
+
+
+def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
+    """Memory plan entries (name, part, bytes per world) of allocate_slot_lanes: a lane group's
+    element over L per world (the last group's padding left out), the per-world slot lists."""
+    if L <= 1:
+        return []
+    from .memory import F, I, _struct_size
+    from .kernels.rows import RowSlot
+
+    NS = len(slot_table(model)[0])
+    B = model.body_count
+    jacobi = solver == SolverType.JACOBI
+    row = _struct_size(RowSlot) / L
+    e = [("lanes.slots.rows", "lanes", 3 * NS * row), ("lanes.slots.lam", "lanes", 3 * NS * F),
+         ("lanes.slots.held", "lanes", NS * I / L), ("lanes.slots.v", "lanes", B * 3 * F),
+         ("lanes.slots.w", "lanes", B * 3 * F), ("lanes.slots.world_slot", "lanes", C * I + I)]
+    if jacobi:
+        e += [("lanes.slots.dv", "lanes", B * 3 * F), ("lanes.slots.dw", "lanes", B * 3 * F),
+              ("lanes.slots.load", "lanes", B * F)]
+    return e
