@@ -19,7 +19,7 @@ from typing import Any
 
 import warp as wp
 
-from .lanes import bc, clamp_, dot3, gt, lane, lane3, max_, fmul, pick, smul3
+from .lanes import bc, clamp_, dot3, gt, lane, max_, fmul, pick, smul3
 
 
 @wp.struct
@@ -181,27 +181,3 @@ def apply_impulse(
         v[world, body_b] = v[world, body_b] + smul3(d_lambda, mb_lin)
         w[world, body_b] = w[world, body_b] + smul3(d_lambda, mb_ang)
 
-
-@wp.struct
-class RowSlot:
-    """The float fields of ``Row`` for a lane group of worlds: one contact row of a contact slot
-    (kernels/step_lanes.py), whose bodies are the slot's, the same in every lane. Only floats, in
-    this order, so that lane i of a field is one float32 at a fixed offset (ROW_SLOT_*) and the
-    pack can write one world's value without copying the struct."""
-
-    ja_lin: lane3
-    ja_ang: lane3
-    jb_lin: lane3
-    jb_ang: lane3
-    ma_lin: lane3
-    ma_ang: lane3
-    mb_lin: lane3
-    mb_ang: lane3
-    inv_k: lane
-    imp_scale: lane
-    target: lane
-    target_relax: lane
-    lo: lane
-    hi: lane
-    mu: lane
-    floor_k: lane

@@ -45,130 +45,168 @@ from .contacts import active_contacts, begin_contacts, contact_row0, finish_cont
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .lanes import L, bc, fmul, lane, lane3, max_, recip
 from .narrow_phase import PAIR_FUNCS
-from .rows import RowSlot, apply_impulse, jacobian_velocity, row_delta_in
+from .rows import apply_impulse, jacobian_velocity, row_delta_in
 from .step import (STAGE_AABBS, STAGE_BROAD, STAGE_INTEGRATE_POSITION, STAGE_INTEGRATE_VELOCITY,
                    STAGE_KEEP_CONTACTS, STAGE_LOAD, STAGE_NARROW, STAGE_PLANE_PAIRS, STAGE_STORE, STAGE_SWEEPS,
                    STAGE_WARM_START)
 
-# RowSlot is 8 lane3 then 8 lane fields, all float32: lane i of a field is one float at these
-# offsets (in floats) from the row's start.
-ROW_SLOT_FLOATS = wp.constant(32 * L)
-OFF_JA_LIN = wp.constant(0)
-OFF_JA_ANG = wp.constant(3 * L)
-OFF_JB_LIN = wp.constant(6 * L)
-OFF_JB_ANG = wp.constant(9 * L)
-OFF_MA_LIN = wp.constant(12 * L)
-OFF_MA_ANG = wp.constant(15 * L)
-OFF_MB_LIN = wp.constant(18 * L)
-OFF_MB_ANG = wp.constant(21 * L)
-OFF_INV_K = wp.constant(24 * L)
-OFF_IMP_SCALE = wp.constant(25 * L)
-OFF_TARGET = wp.constant(26 * L)
-OFF_TARGET_RELAX = wp.constant(27 * L)
-OFF_LO = wp.constant(28 * L)
-OFF_HI = wp.constant(29 * L)
-OFF_MU = wp.constant(30 * L)
-OFF_FLOOR_K = wp.constant(31 * L)
-
-
 @wp.struct
 class SlotLanes:
-    """Lane-group working arrays of the maximal solve. G groups, NS contact slots, B bodies, W
-    worlds, C the contact capacity per world."""
+    """Lane-group working arrays of the maximal solve. G groups, NS contact slots (row 3 j: slot
+    j's normal row, 3 j + 1 and 3 j + 2 its friction rows), B bodies, W worlds, C the contact
+    capacity per world. The rows' fields are separate arrays (one lane3 or lane per load) rather
+    than an array of a 2 KB row struct, which Warp copies whole at every read (measured: the
+    sweeps and pack of the box pile 1.3 + 2.9 us per world-step with the struct)."""
 
-    rows: wp.array2d(dtype=RowSlot)  # (G, 3 NS) slot j's normal row 3 j, friction rows 3 j + 1, + 2
-    rows_f: wp.array(dtype=float)  # the same memory as floats, (G * 3 NS * ROW_SLOT_FLOATS,)
+    ja_lin: wp.array2d(dtype=lane3)  # (G, 3 NS) the fields of rows.Row, per lane
+    ja_ang: wp.array2d(dtype=lane3)
+    jb_lin: wp.array2d(dtype=lane3)
+    jb_ang: wp.array2d(dtype=lane3)
+    ma_lin: wp.array2d(dtype=lane3)
+    ma_ang: wp.array2d(dtype=lane3)
+    mb_lin: wp.array2d(dtype=lane3)
+    mb_ang: wp.array2d(dtype=lane3)
+    inv_k: wp.array2d(dtype=lane)
+    imp_scale: wp.array2d(dtype=lane)
+    target: wp.array2d(dtype=lane)
+    target_relax: wp.array2d(dtype=lane)
+    lo: wp.array2d(dtype=lane)
+    hi: wp.array2d(dtype=lane)
+    mu: wp.array2d(dtype=lane)
+    floor_k: wp.array2d(dtype=lane)
     lam: wp.array2d(dtype=lane)  # (G, 3 NS) accumulated impulses [N s]
-    lam_f: wp.array(dtype=float)  # the same memory as floats
-    held: wp.array2d(dtype=int)  # (G, NS) lanes whose world has a contact in the slot this step
+    held: wp.array2d(dtype=int)  # (G, NS) bit i: lane i's world has a contact in the slot this step
     v: wp.array2d(dtype=lane3)  # (G, B) COM velocity being solved [m/s]
     w: wp.array2d(dtype=lane3)  # (G, B) angular velocity [rad/s]
     dv: wp.array2d(dtype=lane3)  # (G, B) Jacobi accumulators (empty otherwise)
     dw: wp.array2d(dtype=lane3)
     load: wp.array2d(dtype=lane)  # (G, B) constraints on each body (Jacobi weight; empty otherwise)
-    world_slot: wp.array2d(dtype=int)  # (W, C) the slots world w filled at its last pack, in order
+    world_slot: wp.array2d(dtype=int)  # (W, C) the slots world w holds, in its contact order
     world_slot_count: wp.array(dtype=int)  # (W,)
+    slot_contact: wp.array2d(dtype=int)  # (W, NS) world w's contact index in slot j (valid while held)
     slot_body_a: wp.array(dtype=int)  # (NS,) bodies of the slot's pair (-1: the world)
     slot_body_b: wp.array(dtype=int)
     pair_slot0: wp.array(dtype=int)  # (P,) first slot of each candidate pair (-1: none)
 
 
-@wp.func
-def put_row_lane(f: wp.array(dtype=float), base: int, off: int, i: int, v: wp.vec3):
-    f[base + off + i] = v[0]
-    f[base + off + L + i] = v[1]
-    f[base + off + 2 * L + i] = v[2]
+@wp.struct
+class SlotCoef:
+    """The coefficients rows.row_delta_in reads, for a lane group (a scalar world passes its Row)."""
+
+    inv_k: lane
+    imp_scale: lane
+    target: lane
+    target_relax: lane
+    floor_k: lane
 
 
 @wp.func
-def clear_row_lane(f: wp.array(dtype=float), base: int, i: int):
-    """Lane i of a slot row all zero: inv_k = imp_scale = floor_k = 0 and M^-1 J^T = 0 make its
-    update exactly 0, and zero Jacobians keep a stale NaN out of the lane's J u."""
-    for k in range(32):
-        f[base + k * L + i] = 0.0
-
-
-@wp.func
-def write_row_lane(f: wp.array(dtype=float), base: int, i: int, r: Any):
-    put_row_lane(f, base, OFF_JA_LIN, i, r.ja_lin)
-    put_row_lane(f, base, OFF_JA_ANG, i, r.ja_ang)
-    put_row_lane(f, base, OFF_JB_LIN, i, r.jb_lin)
-    put_row_lane(f, base, OFF_JB_ANG, i, r.jb_ang)
-    put_row_lane(f, base, OFF_MA_LIN, i, r.ma_lin)
-    put_row_lane(f, base, OFF_MA_ANG, i, r.ma_ang)
-    put_row_lane(f, base, OFF_MB_LIN, i, r.mb_lin)
-    put_row_lane(f, base, OFF_MB_ANG, i, r.mb_ang)
-    f[base + OFF_INV_K + i] = r.inv_k
-    f[base + OFF_IMP_SCALE + i] = r.imp_scale
-    f[base + OFF_TARGET + i] = r.target
-    f[base + OFF_TARGET_RELAX + i] = r.target_relax
-    f[base + OFF_LO + i] = r.lo
-    f[base + OFF_HI + i] = r.hi
-    f[base + OFF_MU + i] = r.mu
-    f[base + OFF_FLOOR_K + i] = r.floor_k
-
-
-@wp.func
-def pack_world(s: Scratch, sl: SlotLanes, g: int, i: int, world: int, body_count: int, jacobi: bool):
-    """World ``world``'s contact rows and impulses into lane i of its slots (after clearing the
-    slots it held last step) and its body velocities into lane i of the group's."""
-    nr = sl.rows.shape[1]
+def claim_slots(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
+    """After world ``world``'s narrow phase: lane i holds exactly the slots of its contacts."""
+    bit = 1 << i
     for k in range(sl.world_slot_count[world]):
         j = sl.world_slot[world, k]
-        for r in range(3):
-            clear_row_lane(sl.rows_f, (g * nr + 3 * j + r) * ROW_SLOT_FLOATS, i)
-            sl.lam_f[(g * nr + 3 * j + r) * L + i] = 0.0
-        sl.held[g, j] = sl.held[g, j] - 1
+        sl.held[g, j] = sl.held[g, j] & ~bit
     n = active_contacts(s, world)
-    row0 = contact_row0(s)
     for k in range(n):
         key = s.contact_key[world, k]
         j = sl.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
-        for r in range(3):
-            write_row_lane(sl.rows_f, (g * nr + 3 * j + r) * ROW_SLOT_FLOATS, i, s.rows[world, row0 + 3 * k + r])
-            sl.lam_f[(g * nr + 3 * j + r) * L + i] = s.lam[world, row0 + 3 * k + r]
-        sl.held[g, j] = sl.held[g, j] + 1
+        sl.held[g, j] = sl.held[g, j] | bit
+        sl.slot_contact[world, j] = k
         sl.world_slot[world, k] = j
     sl.world_slot_count[world] = n
 
 
 @wp.func
-def pack_velocities(s: Scratch, sl: SlotLanes, g: int, world_count: int, body_count: int, jacobi: bool):
-    """The group's body velocities (and Jacobi loads) into lanes; padding lanes hold zeros."""
+def pack_slot_row(s: Scratch, sl: SlotLanes, g: int, j: int, r: int, held: int, lanes: int):
+    """Row r (0 normal, 1 and 2 friction) of slot j for the whole group, from the scalar rows of
+    the lanes that hold the slot; the other lanes get an all-zero row (inv_k = imp_scale =
+    floor_k = 0 and M^-1 J^T = 0: its update is exactly 0; zero Jacobians keep a stale NaN out)."""
+    ja_lin = lane3()
+    ja_ang = lane3()
+    jb_lin = lane3()
+    jb_ang = lane3()
+    ma_lin = lane3()
+    ma_ang = lane3()
+    mb_lin = lane3()
+    mb_ang = lane3()
+    inv_k = lane()
+    imp_scale = lane()
+    target = lane()
+    target_relax = lane()
+    lo = lane()
+    hi = lane()
+    mu = lane()
+    floor_k = lane()
+    lam = lane()
+    row0 = contact_row0(s)
+    for i in range(lanes):
+        if ((held >> i) & 1) != 0:
+            world = g * L + i
+            q = row0 + 3 * sl.slot_contact[world, j] + r
+            x = s.rows[world, q]
+            # Component stores in place (a helper returning the lane3 copied it at every call:
+            # measured 8.7 us per world-step for the pack).
+            for c in range(3):
+                ja_lin[c, i] = x.ja_lin[c]
+                ja_ang[c, i] = x.ja_ang[c]
+                jb_lin[c, i] = x.jb_lin[c]
+                jb_ang[c, i] = x.jb_ang[c]
+                ma_lin[c, i] = x.ma_lin[c]
+                ma_ang[c, i] = x.ma_ang[c]
+                mb_lin[c, i] = x.mb_lin[c]
+                mb_ang[c, i] = x.mb_ang[c]
+            inv_k[i] = x.inv_k
+            imp_scale[i] = x.imp_scale
+            target[i] = x.target
+            target_relax[i] = x.target_relax
+            lo[i] = x.lo
+            hi[i] = x.hi
+            mu[i] = x.mu
+            floor_k[i] = x.floor_k
+            lam[i] = s.lam[world, q]
+    t = 3 * j + r
+    sl.ja_lin[g, t] = ja_lin
+    sl.ja_ang[g, t] = ja_ang
+    sl.jb_lin[g, t] = jb_lin
+    sl.jb_ang[g, t] = jb_ang
+    sl.ma_lin[g, t] = ma_lin
+    sl.ma_ang[g, t] = ma_ang
+    sl.mb_lin[g, t] = mb_lin
+    sl.mb_ang[g, t] = mb_ang
+    sl.inv_k[g, t] = inv_k
+    sl.imp_scale[g, t] = imp_scale
+    sl.target[g, t] = target
+    sl.target_relax[g, t] = target_relax
+    sl.lo[g, t] = lo
+    sl.hi[g, t] = hi
+    sl.mu[g, t] = mu
+    sl.floor_k[g, t] = floor_k
+    sl.lam[g, t] = lam
+
+
+@wp.func
+def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
+    """The held slots' rows and impulses, and the group's body velocities (and Jacobi loads),
+    into lanes; padding lanes hold zeros."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0:
+            for r in range(3):
+                pack_slot_row(s, sl, g, j, r, h, lanes)
     for b in range(body_count):
         v = lane3()
         w = lane3()
         ld = lane()
-        for i in range(L):
+        for i in range(lanes):
             world = g * L + i
-            if world < world_count:
-                vi = s.v[world, b]
-                wi = s.w[world, b]
-                for c in range(3):
-                    v[c, i] = vi[c]
-                    w[c, i] = wi[c]
-                if jacobi:
-                    ld[i] = float(s.body_load[world, b])
+            vi = s.v[world, b]
+            wi = s.w[world, b]
+            for c in range(3):
+                v[c, i] = vi[c]
+                w[c, i] = wi[c]
+            if jacobi:
+                ld[i] = float(s.body_load[world, b])
         sl.v[g, b] = v
         sl.w[g, b] = w
         if jacobi:
@@ -183,12 +221,11 @@ def unpack_world(s: Scratch, sl: SlotLanes, g: int, i: int, world: int, body_cou
         w = sl.w[g, b]
         s.v[world, b] = wp.vec3(v[0, i], v[1, i], v[2, i])
         s.w[world, b] = wp.vec3(w[0, i], w[1, i], w[2, i])
-    nr = sl.rows.shape[1]
     row0 = contact_row0(s)
     for k in range(sl.world_slot_count[world]):
         j = sl.world_slot[world, k]
         for r in range(3):
-            s.lam[world, row0 + 3 * k + r] = sl.lam_f[(g * nr + 3 * j + r) * L + i]
+            s.lam[world, row0 + 3 * k + r] = sl.lam[g, 3 * j + r][i]
 
 
 @wp.func
@@ -196,25 +233,31 @@ def update_slot_row(sl: SlotLanes, g: int, j: int, k: int, a: int, b: int, use_b
                     write_v: wp.array2d(dtype=lane3), write_w: wp.array2d(dtype=lane3)):
     """solve.update_constraint's row update for row k of slot j, every lane at once."""
     r = 3 * j + k
-    row = sl.rows[g, r]
     lam = sl.lam[g, r]
-    lo = row.lo
-    hi = row.hi
+    lo = sl.lo[g, r]
+    hi = sl.hi[g, r]
     if k > 0:
         # Coulomb: the friction bound follows the current normal impulse.
-        bound = fmul(row.mu, sl.lam[g, 3 * j])
+        bound = fmul(sl.mu[g, r], sl.lam[g, 3 * j])
         lo = -bound
         hi = bound
-    jv = jacobian_velocity(a, b, row.ja_lin, row.ja_ang, row.jb_lin, row.jb_ang, g, sl.v, sl.w)
-    d = row_delta_in(row, lam, jv, lo, hi, use_bias, relaxation)
+    jv = jacobian_velocity(a, b, sl.ja_lin[g, r], sl.ja_ang[g, r], sl.jb_lin[g, r], sl.jb_ang[g, r], g, sl.v, sl.w)
+    coef = SlotCoef()
+    coef.inv_k = sl.inv_k[g, r]
+    coef.imp_scale = sl.imp_scale[g, r]
+    coef.target = sl.target[g, r]
+    coef.target_relax = sl.target_relax[g, r]
+    coef.floor_k = sl.floor_k[g, r]
+    d = row_delta_in(coef, lam, jv, lo, hi, use_bias, relaxation)
     sl.lam[g, r] = lam + d
-    apply_impulse(a, b, row.ma_lin, row.ma_ang, row.mb_lin, row.mb_ang, d, g, write_v, write_w)
+    apply_impulse(a, b, sl.ma_lin[g, r], sl.ma_ang[g, r], sl.mb_lin[g, r], sl.mb_ang[g, r], d, g, write_v,
+                  write_w)
 
 
 @wp.func
 def sweep_slots_sequential(sl: SlotLanes, g: int, body_count: int, use_bias: bool, relaxation: float):
     for j in range(sl.held.shape[1]):
-        if sl.held[g, j] > 0:
+        if sl.held[g, j] != 0:
             a = sl.slot_body_a[j]
             b = sl.slot_body_b[j]
             for k in range(3):
@@ -227,7 +270,7 @@ def sweep_slots_jacobi(sl: SlotLanes, g: int, body_count: int, use_bias: bool, r
         sl.dv[g, b] = lane3()
         sl.dw[g, b] = lane3()
     for j in range(sl.held.shape[1]):
-        if sl.held[g, j] > 0:
+        if sl.held[g, j] != 0:
             a = sl.slot_body_a[j]
             b = sl.slot_body_b[j]
             # solve.jacobi_weight per lane: 1 / max(1, load_a, load_b).
@@ -248,15 +291,15 @@ def sweep_slots_jacobi(sl: SlotLanes, g: int, body_count: int, use_bias: bool, r
 def warm_start_slots(sl: SlotLanes, g: int, factor: float):
     """solve.warm_start's contact part: the matched impulses, scaled, applied in slot order."""
     for j in range(sl.held.shape[1]):
-        if sl.held[g, j] > 0:
+        if sl.held[g, j] != 0:
             a = sl.slot_body_a[j]
             b = sl.slot_body_b[j]
             for k in range(3):
                 r = 3 * j + k
                 lam = sl.lam[g, r] * factor
                 sl.lam[g, r] = lam
-                row = sl.rows[g, r]
-                apply_impulse(a, b, row.ma_lin, row.ma_ang, row.mb_lin, row.mb_ang, lam, g, sl.v, sl.w)
+                apply_impulse(a, b, sl.ma_lin[g, r], sl.ma_ang[g, r], sl.mb_lin[g, r], sl.mb_ang[g, r], lam, g,
+                              sl.v, sl.w)
 
 
 @functools.cache
@@ -293,7 +336,11 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
         g = wp.tid() + group_offset
         world_count = body_q_in.shape[0]
         body_count = body_q_in.shape[1]
-        for i in range(L):
+        # The group's real worlds, a run-time bound: Warp unrolls a loop over a constant range
+        # of up to 16, which copied the whole scalar narrow phase 16 times (measured on the box
+        # pile: narrow phase 7.4 -> 18.8 us per world-step and a 54 s compile).
+        nl = wp.min(L, world_count - g * L)
+        for i in range(nl):
             world = g * L + i
             if world < world_count:
                 for b in range(body_count):
@@ -302,7 +349,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
 
         for _k in range(step_count):
             # One world after another: the scalar stages of kernels/step.py, in its order.
-            for i in range(L):
+            for i in range(nl):
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_LOAD:
@@ -333,17 +380,17 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                         for b in range(body_count):
                             integrate_velocity(m, c, s, body_q_out, world, b, dt)
                     if stop >= STAGE_WARM_START:
-                        pack_world(s, sl, g, i, world, body_count, wp.static(jacobi))
+                        claim_slots(s, sl, g, i, world)
 
             # The solve, every lane at once.
             if stop >= STAGE_WARM_START:
-                pack_velocities(s, sl, g, world_count, body_count, wp.static(jacobi))
+                pack_group(s, sl, g, nl, body_count, wp.static(jacobi))
                 warm_start_slots(sl, g, warm_start_factor)
             if stop >= STAGE_SWEEPS:
                 for it in range(iterations):
                     sweep(sl, g, body_count, True, relaxation)
 
-            for i in range(L):
+            for i in range(nl):
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_INTEGRATE_POSITION:
@@ -354,12 +401,12 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
             if relax_iterations > 0 and stop >= STAGE_INTEGRATE_POSITION:
                 for it in range(relax_iterations):
                     sweep(sl, g, body_count, False, relaxation)
-                for i in range(L):
+                for i in range(nl):
                     world = g * L + i
                     if world < world_count:
                         unpack_world(s, sl, g, i, world, body_count)
 
-            for i in range(L):
+            for i in range(nl):
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:

@@ -72,12 +72,12 @@ def slot_table(model: Model):
 
 
 def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
-    """The lane arrays of kernels/step_lanes.SlotLanes (G = ceil(W / L) groups)."""
+    """The lane arrays of kernels/step_lanes.SlotLanes (G = ceil(W / L) groups); returns
+    (arrays, slot count NS, G)."""
     import warp as wp
 
     from .kernels import step_lanes as ksl
     from .kernels.lanes import lane, lane3
-    from .kernels.rows import RowSlot
 
     W, B, dev = model.world_count, model.body_count, model.device
     G = (W + L - 1) // L
@@ -85,12 +85,10 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     NS = len(body_a)
     z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
     sl = ksl.SlotLanes()
-    sl.rows = z((G, 3 * NS), RowSlot)
-    assert sl.rows.strides[1] == int(ksl.ROW_SLOT_FLOATS) * 4, "RowSlot is not 32 lanes of float32"
-    # Flat float views of the same memory: the pack writes one lane of a field as one float.
-    sl.rows_f = wp.array(ptr=sl.rows.ptr, dtype=float, shape=(G * 3 * NS * int(ksl.ROW_SLOT_FLOATS),), device=dev)
-    sl.lam = z((G, 3 * NS), lane)
-    sl.lam_f = wp.array(ptr=sl.lam.ptr, dtype=float, shape=(G * 3 * NS * L,), device=dev)
+    for name in SLOT_ROW_LANE3:
+        setattr(sl, name, z((G, 3 * NS), lane3))
+    for name in SLOT_ROW_LANE + ("lam",):
+        setattr(sl, name, z((G, 3 * NS), lane))
     sl.held = z((G, NS), int)
     sl.v = z((G, B), lane3)
     sl.w = z((G, B), lane3)
@@ -99,29 +97,32 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.load = z((G, B if jacobi else 0), lane)
     sl.world_slot = z((W, C), int)
     sl.world_slot_count = z(W, int)
+    sl.slot_contact = z((W, NS), int)
     sl.slot_body_a = wp.array(body_a, dtype=int, device=dev)
     sl.slot_body_b = wp.array(body_b, dtype=int, device=dev)
     sl.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
-    # The owners of the flat views stay referenced by the struct's typed fields.
     return sl, NS, G
+
+
+SLOT_ROW_LANE3 = ("ja_lin", "ja_ang", "jb_lin", "jb_ang", "ma_lin", "ma_ang", "mb_lin", "mb_ang")
+SLOT_ROW_LANE = ("inv_k", "imp_scale", "target", "target_relax", "lo", "hi", "mu", "floor_k")
 
 
 def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     """Memory plan entries (name, part, bytes per world) of allocate_slot_lanes: a lane group's
-    element over L per world (the last group's padding left out), the per-world slot lists."""
+    element over L per world (the last group's padding left out), and the per-world slot lists."""
     if L <= 1:
         return []
-    from .memory import F, I, _struct_size
-    from .kernels.rows import RowSlot
+    from .memory import F, I
 
     NS = len(slot_table(model)[0])
     B = model.body_count
-    jacobi = solver == SolverType.JACOBI
-    row = _struct_size(RowSlot) / L
-    e = [("lanes.slots.rows", "lanes", 3 * NS * row), ("lanes.slots.lam", "lanes", 3 * NS * F),
-         ("lanes.slots.held", "lanes", NS * I / L), ("lanes.slots.v", "lanes", B * 3 * F),
-         ("lanes.slots.w", "lanes", B * 3 * F), ("lanes.slots.world_slot", "lanes", C * I + I)]
-    if jacobi:
+    e = [(f"lanes.slots.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
+    e += [(f"lanes.slots.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE + ("lam",)]
+    e += [("lanes.slots.held", "lanes", NS * I / L), ("lanes.slots.v", "lanes", B * 3 * F),
+          ("lanes.slots.w", "lanes", B * 3 * F), ("lanes.slots.world_slot", "lanes", C * I + I),
+          ("lanes.slots.slot_contact", "lanes", NS * I)]
+    if solver == SolverType.JACOBI:
         e += [("lanes.slots.dv", "lanes", B * 3 * F), ("lanes.slots.dw", "lanes", B * 3 * F),
               ("lanes.slots.load", "lanes", B * F)]
     return e
