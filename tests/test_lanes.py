@@ -319,3 +319,126 @@ def test_batched_environments_in_lanes_bitwise(env_id):
         assert np.array_equal(a, b)
     if env_id != "Ant-v5":
         assert out[1][1] > 0  # some worlds terminated and were reset within the run
+
+
+# ---------------------------------------------------------------- maximal solvers (kernels/step_lanes.py)
+# PGS and Jacobi on free bodies with contacts: the contact solve in lanes over fixed contact slots,
+# the narrow phase one world after another. Each world starts from its own perturbed drop (its
+# own index's random offsets and velocities), so the worlds of a lane group hold different
+# contacts and the masking of absent slots is exercised.
+
+def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None):
+    """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
+    (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes."""
+    from .conftest import scene_path
+
+    model, _ = wpp.load_mjcf(scene_path(scene), worlds, "cpu")
+    s = Solver(model, SolverConfig(solver=solver, lanes=lanes))
+    state, control = model.state(), model.control()
+    q, qd = state.body_q.numpy(), state.body_qd.numpy()
+    for w in range(worlds):
+        rng = np.random.default_rng(1000 + first + w)
+        B = q.shape[1]
+        q[w, :, :2] += rng.uniform(-0.03, 0.03, (B, 2)).astype(np.float32)
+        qd[w] = rng.uniform(-0.4, 0.4, (B, 6)).astype(np.float32)
+    state.body_q.assign(q)
+    state.body_qd.assign(qd)
+    dt = model.timestep
+    if hold_until is not None:
+        s._start_lane_build = lambda: None
+        s.step(state, state, control, dt, steps=hold_until)
+        assert not s.lanes_active
+        del s._start_lane_build
+        steps -= hold_until
+    s.compile()  # in lanes: wait for the lane kernel, so the remaining steps run in lanes
+    s.step(state, state, control, dt, steps=steps)
+    s.check()
+    return s, state
+
+
+def assert_same_run(a, sa, b, sb, worlds=None):
+    for name in ("body_q", "body_qd"):
+        x, y = getattr(sa, name).numpy(), getattr(sb, name).numpy()
+        if worlds is not None:
+            x, y = x[worlds[0]], y[worlds[1]]
+        assert x.tobytes() == y.tobytes(), (name, np.abs(x - y).max())
+
+
+@pytest.mark.parametrize("scene,worlds,steps", [("box_pile.xml", 20, 400), ("box_stack10.xml", 15, 300),
+                                                ("mixed_pile.xml", 17, 400)])
+def test_maximal_pgs_lanes_equal_scalar_bitwise(scene, worlds, steps):
+    """PGS in lanes gives every world bitwise the poses, velocities, contacts and contact forces
+    of one world per thread (box-box SAT and clipping, plane-box corners, the mixed pile's
+    sphere, capsule, cylinder and hull routines through convex.py), with the worlds' contacts
+    differing within a lane group (asserted: several distinct contact sets) and a padded last
+    group (20, 15 and 17 are not multiples of 16)."""
+    lane, ls = maximal_run(scene, worlds, None, steps)
+    scalar, ss = maximal_run(scene, worlds, 1, steps)
+    assert lane.lanes == LANES and lane.lanes_active and scalar.lanes == 1
+    assert_same_run(lane, ls, scalar, ss)
+    counts = scalar.scratch.contact_count.numpy()
+    assert counts.min() >= 4  # every world rests on its contacts
+    keys = {tuple(scalar.scratch.contact_key.numpy()[w, :min(c, scalar.contact_capacity)]) for w, c in
+            enumerate(counts)}
+    assert len(keys) >= 2, "the worlds' contact sets should differ"
+    assert np.array_equal(lane.scratch.contact_count.numpy(), counts)
+    for w in (0, worlds - 1):
+        cl, cs = lane.contacts(w), scalar.contacts(w)
+        for key in ("pair", "feature", "point", "normal", "depth", "force"):
+            assert np.array_equal(cl[key], cs[key]), (w, key)
+    assert np.array_equal(lane.contact_forces(), scalar.contact_forces())
+
+
+def test_maximal_jacobi_lanes_equal_scalar_bitwise():
+    """The Jacobi sweep in lanes (per-lane weights 1 / max(load_a, load_b), accumulated in slot
+    order) is bitwise one world per thread's on the box pile, 20 worlds, 300 steps."""
+    lane, ls = maximal_run("box_pile.xml", 20, LANES, 300, SolverType.JACOBI)
+    scalar, ss = maximal_run("box_pile.xml", 20, 1, 300, SolverType.JACOBI)
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    assert scalar.scratch.contact_count.numpy().min() >= 4
+
+
+@pytest.mark.parametrize("worlds", [1, 15, 17, 64, 1000])
+def test_maximal_world_result_independent_of_lane_and_count(worlds):
+    """World k of W in lanes (W = 1: one group of 15 padding lanes; 15, 17, 64, 1000) equals the
+    same start run alone with one world per thread, bitwise (box pile, PGS, 200 steps): its lane,
+    its group, the padding and the other worlds' contacts do not leak into it."""
+    lane, ls = maximal_run("box_pile.xml", worlds, LANES, 200)
+    assert lane.lanes_active
+    for k in sorted({0, worlds // 2, worlds - 1}):
+        alone, sa = maximal_run("box_pile.xml", 1, 1, 200, first=k)
+        assert_same_run(lane, ls, alone, sa, worlds=(k, 0))
+
+
+def test_maximal_scalar_first_steps_then_lanes_bitwise():
+    """The maximal solver steps with the scalar kernel while the lane kernel builds, and the
+    switch moves nothing (both kernels read and write the same Scratch): 150 scalar steps then
+    250 in lanes equal 400 scalar steps bitwise (box pile, 20 worlds)."""
+    switched, s1 = maximal_run("box_pile.xml", 20, None, 400, hold_until=150)
+    scalar, s2 = maximal_run("box_pile.xml", 20, 1, 400)
+    assert switched.lanes_active
+    assert_same_run(switched, s1, scalar, s2)
+
+
+def test_maximal_lane_requests_refused_clearly():
+    """What the maximal lanes cannot run is refused in one line naming why (colored-gs's per-world
+    color order; joint constraints of chain5) or, with lanes=None, runs one world per thread and
+    says why in lane_blockers; the memory plan counts the lane arrays."""
+    from .conftest import scene_path
+    from warpphys.memory import solver_plan
+
+    pile, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 16, "cpu")
+    with pytest.raises(SceneError, match="colored Gauss-Seidel"):
+        Solver(pile, SolverConfig(solver=SolverType.COLORED_GS, lanes=LANES))
+    auto = Solver(pile, SolverConfig(solver=SolverType.COLORED_GS))
+    assert auto.lanes == 1 and any("color order" in b for b in auto.lane_blockers)
+    chain, _ = wpp.load_mjcf(scene_path("chain5.xml"), 16, "cpu")
+    with pytest.raises(SceneError, match="joint constraints"):
+        Solver(chain, SolverConfig(solver=SolverType.PGS, lanes=LANES))
+    pgs = Solver(pile, SolverConfig(solver=SolverType.PGS))
+    assert pgs.lanes == LANES and pgs.lane_blockers == [] and pgs.slot_count == 8 * 8 + 28 * 5
+    plan = solver_plan(pile, pgs.config)
+    slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("lanes.slots."))
+    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.
+    assert 612 * 132 <= slot_bytes <= 612 * 132 + 8 * 24 + 4 * (204 + 204 + 1) + 204 * 4 / LANES + 1

@@ -82,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--solver", choices=["auto", "jacobi", "colored-gs", "pgs", "reduced"], default="auto",
                    help="auto: reduced for MJCF and USD articulations, pgs for free bodies (see README)")
     r.add_argument("--lanes", default="auto", metavar="auto|1|L",
-                   help="reduced solver on the CPU: worlds per thread in SIMD lanes (auto: this CPU's"
-                        " width when the model can step in lanes, else 1)")
+                   help="reduced, pgs and jacobi solvers on the CPU: worlds per thread in SIMD lanes (auto:"
+                        " this CPU's width when the model can step in lanes, else 1)")
     r.add_argument("--substeps", type=_positive_int, default=1,
                    help="engine steps per step S, each of dt / K (1)")
     r.add_argument("--ctrl", type=_float_list, default=None, metavar="U1,U2,...",
@@ -284,6 +284,17 @@ def inspect(args) -> str:
         lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
         if kernel.pair_routines:
             lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
+        from .kernels.lanes import LANES
+        from .maximal_lanes import maximal_lane_blockers, slot_table
+
+        mblock = maximal_lane_blockers(model, SolverType.PGS, resolve_broad_phase(model, BroadPhase.AUTO))
+        if mblock:
+            lines.append("  lanes (pgs, jacobi): 1 world per thread (" + "; ".join(mblock) + ")")
+        else:
+            lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from {LANES // 2}"
+                         f" worlds on: the contact solve over {len(slot_table(model)[0])} fixed contact slots,"
+                         " the narrow phase one world after another (kernels/step_lanes.py; bitwise the same as"
+                         " one world per thread; colored-gs stays one world per thread)")
     tree = model.tree
     if tree is not None:
         from .kernels.lanes import LANES
@@ -356,8 +367,9 @@ def run(args) -> dict:
             cfg["lanes"] = int(args.lanes)
         except ValueError:
             raise WarpphysError(f"--lanes {args.lanes!r}: expected auto or an integer (1, or this CPU's lane width)")
-        if cfg["lanes"] != 1 and solver_type is not SolverType.REDUCED:
-            raise WarpphysError(f"--lanes {args.lanes}: lanes apply to --solver reduced only (got {solver_type.cli_name})")
+        if cfg["lanes"] != 1 and solver_type is SolverType.COLORED_GS:
+            raise WarpphysError(f"--lanes {args.lanes}: lanes apply to --solver reduced, pgs and jacobi (colored-gs"
+                                " sweeps each world's contacts in its own color order)")
     cfg["contact_capacity"] = args.contact_capacity
     # The run's memory plan: the model is resident; the solver's scratch, the state, control and
     # the --out trajectory must fit before any of them is allocated (warpphys/memory.py).

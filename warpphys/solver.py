@@ -23,6 +23,7 @@ from .kernels.rows import Row
 from .kernels import step as kstep
 from .kernels.step import make_step_kernel
 from .types import BroadPhase, Control, Model, SolverType, State
+from . import maximal_lanes as _maximal_lanes  # noqa: F401, E402 (registers its memory plan entries)
 
 
 # Gauss-Seidel: 4 sweeps reach the accuracy of 8, 16 and 50 on every scene of the oracle test
