@@ -13,6 +13,16 @@ Steps run 100 per call (``Solver.step(steps=100)``, what ``warpphys run`` does) 
 --per-call, also 1 per call (the pack / unpack at the call boundary every step).
 ``--cold`` adds the time to the first step from a fresh interpreter with an empty kernel cache,
 lanes and scalar. Results go to stdout as a Markdown table.
+
+``--maximal`` benchmarks the maximal solvers in lanes instead (kernels/step_lanes.py; PGS, or
+``--solver jacobi``) on the contact scenes (box_pile, mixed_pile, box_stack10 by default, 500
+steps from the drop, bench/contacts.py's protocol), with each scene's penetration and drift
+(bench/contacts.py's measures; lanes give every world bitwise the scalar trajectory, so they are
+one world's, stepped in a lane group) next to MuJoCo's, and ``--stages`` the per-stage time
+[us per world-step] of a settled pile (1500 steps in), one thread, thread CPU time (robust to
+a shared machine's other load), scalar and lanes.
+
+    python bench/lanes.py --maximal [--worlds 1024,4096] [--stages]
 """
 
 from __future__ import annotations
@@ -50,13 +60,13 @@ def scene_path(name: str) -> str | None:
     return p if os.path.exists(p) else None
 
 
-def time_lanes(path: str, worlds: int, steps: int, lanes, per_call: int) -> tuple[float, int]:
+def time_lanes(path: str, worlds: int, steps: int, lanes, per_call: int, solver_type=None) -> tuple[float, int]:
     import warp as wp
 
     import warpphys as wpp
 
     model, _ = wpp.load_mjcf(path, worlds, "cpu")
-    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, lanes=lanes))
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=solver_type or wpp.SolverType.REDUCED, lanes=lanes))
     state, control = model.state(), model.control()
     solver.compile()  # both kernels, so the timed steps run in the layout asked for
     solver.step(state, state, control, model.timestep, steps=per_call)  # capture
@@ -87,6 +97,187 @@ def cold_first_step(path: str, lanes) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def maximal_quality(scene: str, solver_type, seconds: float, lanes) -> tuple:
+    """bench/contacts.py's penetration [m] and drift of world 0 of a lane group (16 worlds of the
+    same drop) stepped with ``lanes``."""
+    import warpphys as wpp
+    from contacts import drift, path_of
+
+    model, _ = wpp.load_mjcf(path_of(scene), 16, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type, lanes=lanes))
+    s.compile()
+    state, control = model.state(), model.control()
+    n = int(round(seconds / model.timestep))
+    deepest = 0.0
+    for k in range(n // 10):
+        if k == n // 40:
+            q0 = state.body_q.numpy()[0].copy()
+        s.step(state, state, control, model.timestep, steps=10)
+        if k >= n // 20:
+            c = s.contacts(0)
+            if len(c["depth"]):
+                deepest = max(deepest, float(c["depth"].max()))
+    s.check()
+    return deepest, drift(scene, q0, state.body_q.numpy()[0], state.body_qd.numpy()[0]), s.lanes_active
+
+
+def stage_times(path: str, solver_type, worlds: int, lanes, warm: int = 1500, steps: int = 20,
+                repeat: int = 3) -> tuple[list, float]:
+    """[(stage, us per world-step)], total: the solver's own launch truncated after each stage
+    (warpphys.bench_suite.StageLauncher, kernels/stage_probe.py's method) from a settled state,
+    one thread, best of ``repeat`` thread-CPU times, differences of consecutive prefixes."""
+    import math
+
+    import warp as wp
+
+    import warpphys as wpp
+    from warpphys.bench_suite import StageLauncher
+    from warpphys.kernels.step import make_step_kernel
+
+    model, _ = wpp.load_mjcf(path, worlds, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type, lanes=lanes, graph=False, threads=1))
+    s.compile()
+    state, control = model.state(), model.control()
+    s.step(state, state, control, model.timestep, steps=warm)
+    wp.synchronize_device("cpu")
+    start, work = model.state(), model.state()
+    start.assign(state)
+    f = model.features
+    numbered = make_step_kernel(f.joint_types, f.has_limit, f.has_drive, int(s.config.solver), f.contact_types,
+                                int(s.broad_phase), f.has_plane_pairs, f.has_bounded_pairs).numbered_stages
+    launch = StageLauncher(s, None)
+    best = {n: math.inf for n, _ in numbered}
+    for _ in range(repeat):
+        for n, _ in numbered:
+            work.assign(start)
+            wp.synchronize_device("cpu")
+            t = time.thread_time()
+            launch.run(work, control, model.timestep, steps, n)
+            wp.synchronize_device("cpu")
+            best[n] = min(best[n], time.thread_time() - t)
+    out, prev = [], 0.0
+    for n, name in numbered:
+        t = best[n] / (worlds * steps) * 1e6
+        out.append((name, t - prev))
+        prev = t
+    return out, prev
+
+
+def time_cpu(fn) -> tuple[float, float]:
+    """(wall s, process CPU s over all threads) of ``fn()``."""
+    t, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def maximal_rates(path: str, worlds: int, steps: int, lanes, solver_type) -> dict:
+    """World-steps/s of the maximal solver: by wall clock, and per process CPU second times the
+    cores (2): what the run gives with the cores to itself, read on a shared machine where the
+    wall clock counts the other users' time slices too."""
+    import warp as wp
+
+    import warpphys as wpp
+
+    model, _ = wpp.load_mjcf(path, worlds, "cpu")
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=solver_type, lanes=lanes))
+    state, control = model.state(), model.control()
+    solver.compile()
+    solver.step(state, state, control, model.timestep, steps=100)  # capture
+    wp.synchronize_device("cpu")
+
+    def go():
+        for _ in range(steps // 100):
+            solver.step(state, state, control, model.timestep, steps=100)
+        wp.synchronize_device("cpu")
+
+    wall, cpu = time_cpu(go)
+    solver.check()
+    n = worlds * (steps // 100) * 100
+    return {"wall": n / wall, "cpu": n / cpu * len(solver._split), "lanes": solver.lanes}
+
+
+def rollout_rates(path: str, worlds: int, steps: int, nthread: int = 2) -> dict:
+    """bench/common.time_mujoco_rollout's run (2 threads, pool made first), by wall clock and per
+    process CPU second times the threads."""
+    import mujoco
+    import numpy as np
+    from mujoco import rollout
+
+    m = mujoco.MjModel.from_xml_path(path)
+    d = mujoco.MjData(m)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    st = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, st, spec)
+    init = np.tile(st, (worlds, 1))
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    with rollout.Rollout(nthread=nthread) as r:
+        r.rollout(m, datas, init[:1], nstep=2)
+        wall, cpu = time_cpu(lambda: r.rollout(m, datas, init, nstep=steps))
+    return {"wall": worlds * steps / wall, "cpu": worlds * steps / cpu * nthread}
+
+
+def main_maximal(args):
+    import warp as wp
+
+    wp.config.quiet = True
+    import warpphys as wpp
+    from contacts import quality_mujoco
+
+    st = wpp.SolverType.from_cli(args.solver)
+    worlds = [int(w) for w in args.worlds.split(",")]
+    scenes = args.scenes.split(",")
+    print(f"machine: {machine()}; date {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {st.cli_name},"
+          f" {args.steps} steps from the drop, 100 per call")
+    print()
+    print("World-steps/s per CPU: per process CPU second x 2 cores (the machine is shared; wall-clock"
+          " rates in the JSON lines)")
+    print()
+    print("| scene | worlds | lanes ws/s | scalar ws/s | MuJoCo rollout (2 thr) | lanes / scalar | lanes / rollout |"
+          " scalar / rollout |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in scenes:
+        path = scene_path(name)
+        for w in worlds:
+            lr = maximal_rates(path, w, args.steps, None, st)
+            sr = maximal_rates(path, w, args.steps, 1, st)
+            rr = rollout_rates(path, w, args.steps)
+            print(f"| {name} | {w} | {lr['cpu']:,.0f} | {sr['cpu']:,.0f} | {rr['cpu']:,.0f} |"
+                  f" {lr['cpu'] / sr['cpu']:.2f} | {lr['cpu'] / rr['cpu']:.2f} | {sr['cpu'] / rr['cpu']:.2f} |",
+                  flush=True)
+            if args.json:
+                print(json.dumps({"scene": name, "worlds": w, "solver": st.cli_name, "lanes": lr["lanes"],
+                                  "lanes_ws": lr, "scalar_ws": sr, "mujoco_rollout_ws": rr}))
+    print()
+    print(f"Quality over {args.quality_seconds:g} s (bench/contacts.py): deepest penetration in the second half"
+          " [mm]; drift: the stack's top box displacement [mm], the piles' fastest non-rolling body [mm/s]")
+    print()
+    print("| scene | MuJoCo penetration | MuJoCo drift | lanes penetration | lanes drift | scalar penetration |"
+          " scalar drift |")
+    print("|---|---|---|---|---|---|---|")
+    for name in scenes:
+        mp, md = quality_mujoco(name, args.quality_seconds)
+        lp, ld, active = maximal_quality(name, st, args.quality_seconds, None)
+        sp, sd, _ = maximal_quality(name, st, args.quality_seconds, 1)
+        assert active
+        print(f"| {name} | {mp * 1e3:.3f} | {md * 1e3:.2f} | {lp * 1e3:.3f} | {ld * 1e3:.2f} | {sp * 1e3:.3f} |"
+              f" {sd * 1e3:.2f} |", flush=True)
+    if args.stages:
+        for name in scenes:
+            path = scene_path(name)
+            rows = {}
+            for lanes in (1, None):
+                rows[lanes] = stage_times(path, st, 256, lanes)
+            print()
+            print(f"Per-stage time, {name}, {st.cli_name}, 256 worlds settled 1500 steps, one thread [us per"
+                  " world-step; a negative difference is noise]")
+            print()
+            print("| stage | one world per thread | lanes |")
+            print("|---|---|---|")
+            for (n, a), (_, b) in zip(rows[1][0], rows[None][0]):
+                print(f"| {n} | {a:.2f} | {b:.2f} |")
+            print(f"| (total) | {rows[1][1]:.2f} | {rows[None][1]:.2f} |", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--worlds", default="1,64,1024,4096,16384")
@@ -96,7 +287,20 @@ def main():
     ap.add_argument("--per-call", action="store_true", help="also time 1 step per Solver.step call")
     ap.add_argument("--cold", action="store_true", help="time to first step with an empty kernel cache")
     ap.add_argument("--json", action="store_true", help="also print one JSON line per row")
+    ap.add_argument("--maximal", action="store_true", help="the maximal solvers in lanes on the contact scenes")
+    ap.add_argument("--solver", default="pgs", choices=("pgs", "jacobi"), help="with --maximal")
+    ap.add_argument("--stages", action="store_true", help="with --maximal: per-stage time, scalar and lanes")
+    ap.add_argument("--quality-seconds", type=float, default=4.0, help="with --maximal")
     args = ap.parse_args()
+    if args.maximal:
+        if args.scenes == ap.get_default("scenes"):
+            args.scenes = "box_pile,mixed_pile,box_stack10"
+        if args.worlds == ap.get_default("worlds"):
+            args.worlds = "1024,4096"
+        if args.steps == ap.get_default("steps"):
+            args.steps = 500
+        main_maximal(args)
+        return
     worlds = [int(w) for w in args.worlds.split(",")]
     print(f"machine: {machine()}; date {time.strftime('%Y-%m-%d')}; steps {args.steps}, 100 per call")
     print()

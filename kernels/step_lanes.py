@@ -21,12 +21,17 @@ thread (warpphys.solver.maximal_lane_blockers).
 Per step, in one thread for group g (worlds g L + i):
 
     for each world: load bodies, AABBs, broad phase, narrow phase (scalar rows), integrate
-                    velocities, then pack: clear the slots it held last step, write its contact
-                    rows and impulses into lane i of their slots, its body velocities into lane i
-    lanes:          warm start, sweeps (kernels/rows.py: jacobian_velocity, row_delta_in,
-                    apply_impulse, the same functions the scalar sweep calls)
+                    velocities, claim slots (lane i holds exactly the slots of its contacts)
+    lanes:          pack (each held slot's rows built whole from the scalar rows of the lanes
+                    holding it, zeros elsewhere; the body velocities), warm start, sweeps
+                    (kernels/rows.py: jacobian_velocity, row_delta_in, apply_impulse, the same
+                    functions the scalar sweep calls)
     for each world: unpack velocities and impulses, integrate positions, (relax sweeps in
                     lanes, unpack again), keep contacts, store
+
+Measured (box pile, 256 worlds settled, one thread, bench/lanes.py --maximal --stages): the
+sweeps 7.7 -> 1.9 us per world-step, the pack and warm start 0.5 -> 2.6, the narrow phase
+unchanged at 7.6; the whole step 17.0 -> 13.7.
 
 The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are only the
 solve's working copies, so this kernel and the scalar one can take turns between calls.

@@ -439,6 +439,6 @@ def test_maximal_lane_requests_refused_clearly():
     pgs = Solver(pile, SolverConfig(solver=SolverType.PGS))
     assert pgs.lanes == LANES and pgs.lane_blockers == [] and pgs.slot_count == 8 * 8 + 28 * 5
     plan = solver_plan(pile, pgs.config)
-    slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("lanes.slots."))
+    slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
     # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.
     assert 612 * 132 <= slot_bytes <= 612 * 132 + 8 * 24 + 4 * (204 + 204 + 1) + 204 * 4 / LANES + 1

@@ -157,7 +157,7 @@ def test_hand_computed_sphere_on_plane():
     b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
     b.add_shape(wpp.ShapeType.PLANE, -1)
     model = b.finalize(W, "cpu")
-    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1))
     # 1 body, 0 joints, 2 shapes, 1 candidate pair (plane-sphere: 1 contact slot), no bounded
     # pair (so no sweep-and-prune shape): contact capacity C = 1, pair capacity Q = 1.
     assert (s.contact_capacity, s.pair_capacity) == (1, 1)
@@ -172,9 +172,11 @@ def test_hand_computed_sphere_on_plane():
                  + 4 + 12 + 12 + 4 + 4  # contact key, point, normal, sep; contact_count
                  + 4 + 3 * 4 + 4  # prev_key, prev_lam, prev_count
                  + 4 + 4 + 4)  # pair_prev (1 pair), contact_demand, pair_demand
-    p = memory.model_plan(model, wpp.SolverType.PGS)
+    # The one-world-per-thread layout (lanes=1); the SIMD lane arrays' plan is tested in
+    # tests/test_lanes.py.
+    p = memory.model_plan(model, wpp.SolverType.PGS, config=wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1))
     assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 824
-    held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS)), m.state(), m.control())
+    held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1)), m.state(), m.control())
             for n, m in ((n, b.finalize(n, "cpu")) for n in (W1, W2))}
     assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 824
 

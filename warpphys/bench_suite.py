@@ -675,6 +675,9 @@ def stage_times(path: str, solver_type, worlds: int, device: str, warm_steps: in
 
     model = load_mjcf(path, worlds, device)[0]
     solver = Solver(model, SolverConfig(solver=solver_type, graph=False))
+    # In SIMD lanes where the model can (PGS, Jacobi piles): wait for the lane kernel, so every
+    # timed launch runs the same layout (its stages are the scalar kernel's, numbered alike).
+    solver.compile()
     state, control = model.state(), model.control()
     dt = model.timestep
     if warm_steps is None:

@@ -117,14 +117,15 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
 
     NS = len(slot_table(model)[0])
     B = model.body_count
-    e = [(f"lanes.slots.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
-    e += [(f"lanes.slots.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE + ("lam",)]
-    e += [("lanes.slots.held", "lanes", NS * I / L), ("lanes.slots.v", "lanes", B * 3 * F),
-          ("lanes.slots.w", "lanes", B * 3 * F), ("lanes.slots.world_slot", "lanes", C * I + I),
-          ("lanes.slots.slot_contact", "lanes", NS * I)]
+    # Named as Solver.slot_lanes' fields (what memory.held_arrays measures).
+    e = [(f"slot_lanes.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
+    e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE + ("lam",)]
+    e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.v", "lanes", B * 3 * F),
+          ("slot_lanes.w", "lanes", B * 3 * F), ("slot_lanes.world_slot", "lanes", C * I),
+          ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I)]
     if solver == SolverType.JACOBI:
-        e += [("lanes.slots.dv", "lanes", B * 3 * F), ("lanes.slots.dw", "lanes", B * 3 * F),
-              ("lanes.slots.load", "lanes", B * F)]
+        e += [("slot_lanes.dv", "lanes", B * 3 * F), ("slot_lanes.dw", "lanes", B * 3 * F),
+              ("slot_lanes.load", "lanes", B * F)]
     return e
 
 

@@ -322,7 +322,7 @@ class Solver:
         if self.lanes == 1:
             return
         f = model.features
-        self._slot_lanes, self.slot_count, self.group_count = allocate_slot_lanes(
+        self.slot_lanes, self.slot_count, self.group_count = allocate_slot_lanes(
             model, self.contact_capacity, c.solver == SolverType.JACOBI, self.lanes)
         self.scalar_kernel = self.kernel
         self.lane_kernel = make_step_lane_kernel(int(c.solver), f.contact_types, f.has_plane_pairs,
@@ -395,7 +395,7 @@ class Solver:
             # ``chunk`` counts lane groups here (the thread split over groups).
             wp.launch(
                 self.kernel, dim=count, device=self.model.device,
-                inputs=[self.arrays, control.arrays(), self.scratch, self._slot_lanes, state_in.body_q,
+                inputs=[self.arrays, control.arrays(), self.scratch, self.slot_lanes, state_in.body_q,
                         state_in.body_qd, state_out.body_q, state_out.body_qd, float(dt), int(c.iterations),
                         int(c.relax_iterations), self.relaxation, float(c.warm_start),
                         soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
