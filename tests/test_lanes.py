@@ -372,7 +372,7 @@ def test_maximal_pgs_lanes_equal_scalar_bitwise(scene, worlds, steps):
     sphere, capsule, cylinder and hull routines through convex.py), with the worlds' contacts
     differing within a lane group (asserted: several distinct contact sets) and a padded last
     group (20, 15 and 17 are not multiples of 16)."""
-    lane, ls = maximal_run(scene, worlds, None, steps)
+    lane, ls = maximal_run(scene, worlds, LANES, steps)
     scalar, ss = maximal_run(scene, worlds, 1, steps)
     assert lane.lanes == LANES and lane.lanes_active and scalar.lanes == 1
     assert_same_run(lane, ls, scalar, ss)
@@ -415,7 +415,7 @@ def test_maximal_scalar_first_steps_then_lanes_bitwise():
     """The maximal solver steps with the scalar kernel while the lane kernel builds, and the
     switch moves nothing (both kernels read and write the same Scratch): 150 scalar steps then
     250 in lanes equal 400 scalar steps bitwise (box pile, 20 worlds)."""
-    switched, s1 = maximal_run("box_pile.xml", 20, None, 400, hold_until=150)
+    switched, s1 = maximal_run("box_pile.xml", 20, LANES, 400, hold_until=150)
     scalar, s2 = maximal_run("box_pile.xml", 20, 1, 400)
     assert switched.lanes_active
     assert_same_run(switched, s1, scalar, s2)
@@ -428,7 +428,7 @@ def test_maximal_lane_requests_refused_clearly():
     from .conftest import scene_path
     from warpphys.memory import solver_plan
 
-    pile, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 16, "cpu")
+    pile, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 2 * LANES, "cpu")
     with pytest.raises(SceneError, match="colored Gauss-Seidel"):
         Solver(pile, SolverConfig(solver=SolverType.COLORED_GS, lanes=LANES))
     auto = Solver(pile, SolverConfig(solver=SolverType.COLORED_GS))
@@ -436,8 +436,11 @@ def test_maximal_lane_requests_refused_clearly():
     chain, _ = wpp.load_mjcf(scene_path("chain5.xml"), 16, "cpu")
     with pytest.raises(SceneError, match="joint constraints"):
         Solver(chain, SolverConfig(solver=SolverType.PGS, lanes=LANES))
-    pgs = Solver(pile, SolverConfig(solver=SolverType.PGS))
+    # auto: lanes from one group per thread (32 worlds on 2 threads), one world per thread below.
+    pgs = Solver(pile, SolverConfig(solver=SolverType.PGS, threads=2))
     assert pgs.lanes == LANES and pgs.lane_blockers == [] and pgs.slot_count == 8 * 8 + 28 * 5
+    few, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 2 * LANES - 1, "cpu")
+    assert Solver(few, SolverConfig(solver=SolverType.PGS, threads=2)).lanes == 1
     plan = solver_plan(pile, pgs.config)
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
     # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.

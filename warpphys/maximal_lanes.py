@@ -136,14 +136,15 @@ def _register_memory() -> None:
     def maximal_lane_entries(model, solver, C, Q, config) -> list:
         """SOLVER_ENTRY_HOOKS entry: the lane arrays of a maximal solver that steps in lanes."""
         from .kernels.lanes import LANES
-        from .solver import choose_lanes, resolve_broad_phase
+        from .solver import choose_lanes, maximal_lane_min_worlds, resolve_broad_phase
 
         if solver not in (SolverType.PGS, SolverType.JACOBI) or C == 0:
             return []
         bp = resolve_broad_phase(model, getattr(config, "broad_phase", BroadPhase.AUTO) if config else BroadPhase.AUTO)
         blockers = maximal_lane_blockers(model, solver, bp)
         try:
-            L = choose_lanes(model, getattr(config, "lanes", None) if config is not None else None, blockers, LANES)
+            L = choose_lanes(model, getattr(config, "lanes", None) if config is not None else None, blockers, LANES,
+                             maximal_lane_min_worlds(model, config, LANES))
         except ValueError:
             return []  # the solver refuses the request itself, in one line
         return slot_lane_entries(model, solver, C, L)

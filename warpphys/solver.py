@@ -192,11 +192,22 @@ def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
 
 
 
-def choose_lanes(model: Model, requested, blockers: list, width: int) -> int:
+def maximal_lane_min_worlds(model: Model, config: SolverConfig | None, width: int) -> int:
+    """The world count from which the maximal solvers' auto lanes pay: one lane group per CPU
+    thread. A group steps ~1.2x the worlds per second of one world per thread on the same thread
+    (bench/RESULTS.md: the narrow phase stays scalar), so fewer groups than threads would leave
+    a core idle and lose (16 worlds: one group on one thread against two threads)."""
+    threads = min(model.world_count, (config.threads if config is not None else None) or os.cpu_count() or 1)
+    return width * max(1, threads)
+
+
+def choose_lanes(model: Model, requested, blockers: list, width: int, min_worlds: int | None = None) -> int:
     """Worlds per CPU thread in SIMD lanes for SolverConfig.lanes = ``requested``: None (auto)
-    gives ``width`` where nothing blocks and from width / 2 worlds on (see ReducedSolver), else 1."""
+    gives ``width`` where nothing blocks and from ``min_worlds`` worlds on (default width / 2, the
+    reduced solver's: see ReducedSolver), else 1."""
     if requested is None:
-        return width if not blockers and model.world_count >= width // 2 else 1
+        m = width // 2 if min_worlds is None else min_worlds
+        return width if not blockers and model.world_count >= m else 1
     if requested == 1:
         return 1
     if requested == width:
@@ -317,7 +328,7 @@ class Solver:
 
         model, c = self.model, self.config
         self.lane_blockers = maximal_lane_blockers(model, c.solver, self.broad_phase)
-        self.lanes = choose_lanes(model, c.lanes, self.lane_blockers, LANES)
+        self.lanes = choose_lanes(model, c.lanes, self.lane_blockers, LANES, maximal_lane_min_worlds(model, c, LANES))
         self._lanes_on = False
         if self.lanes == 1:
             return
