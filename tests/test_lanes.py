@@ -436,11 +436,11 @@ def test_maximal_lane_requests_refused_clearly():
     chain, _ = wpp.load_mjcf(scene_path("chain5.xml"), 16, "cpu")
     with pytest.raises(SceneError, match="joint constraints"):
         Solver(chain, SolverConfig(solver=SolverType.PGS, lanes=LANES))
-    # auto: lanes from one group per thread (32 worlds on 2 threads), one world per thread below.
-    pgs = Solver(pile, SolverConfig(solver=SolverType.PGS, threads=2))
+    # auto: lanes from one full group (16 worlds), one world per thread below.
+    pgs = Solver(pile, SolverConfig(solver=SolverType.PGS))
     assert pgs.lanes == LANES and pgs.lane_blockers == [] and pgs.slot_count == 8 * 8 + 28 * 5
-    few, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 2 * LANES - 1, "cpu")
-    assert Solver(few, SolverConfig(solver=SolverType.PGS, threads=2)).lanes == 1
+    few, _ = wpp.load_mjcf(scene_path("box_pile.xml"), LANES - 1, "cpu")
+    assert Solver(few, SolverConfig(solver=SolverType.PGS)).lanes == 1
     plan = solver_plan(pile, pgs.config)
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
     # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.

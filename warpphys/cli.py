@@ -291,9 +291,8 @@ def inspect(args) -> str:
         if mblock:
             lines.append("  lanes (pgs, jacobi): 1 world per thread (" + "; ".join(mblock) + ")")
         else:
-            lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from one group per"
-                         f" thread on ({LANES} x threads worlds): the contact solve over {len(slot_table(model)[0])}"
-                         " fixed contact slots,"
+            lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from {LANES} worlds on:"
+                         f" the contact solve over {len(slot_table(model)[0])} fixed contact slots,"
                          " the narrow phase one world after another (kernels/step_lanes.py; bitwise the same as"
                          " one world per thread; colored-gs stays one world per thread)")
     tree = model.tree

@@ -193,12 +193,12 @@ def resolve_broad_phase(model: Model, requested: BroadPhase) -> BroadPhase:
 
 
 def maximal_lane_min_worlds(model: Model, config: SolverConfig | None, width: int) -> int:
-    """The world count from which the maximal solvers' auto lanes pay: one lane group per CPU
-    thread. A group steps ~1.2x the worlds per second of one world per thread on the same thread
-    (bench/RESULTS.md: the narrow phase stays scalar), so fewer groups than threads would leave
-    a core idle and lose (16 worlds: one group on one thread against two threads)."""
-    threads = min(model.world_count, (config.threads if config is not None else None) or os.cpu_count() or 1)
-    return width * max(1, threads)
+    """The world count from which the maximal solvers' auto lanes are used: one full group. A
+    group steps only ~1.2x the worlds per second of one world per thread on the same thread
+    (the narrow phase stays scalar; bench/RESULTS.md), so half a group (the reduced solver's
+    threshold) would lose to two threads; at 16 worlds one group on one thread ran 48-58k
+    world-steps/s against 28-42k for 2 threads one world per thread (box pile, shared machine)."""
+    return width
 
 
 def choose_lanes(model: Model, requested, blockers: list, width: int, min_worlds: int | None = None) -> int:
