@@ -190,6 +190,7 @@ class TreeArrays:
     limit_solimp: wp.array(dtype=vec5)  # (NL,) MJCF solimp
     limit_invweight: wp.array(dtype=float)  # (NL,) MuJoCo's dof_invweight0 (its diagApprox)
     refsafe: float  # solref timeconst floor in steps (MuJoCo's refsafe: 2; 0 when disabled)
+    cone_pyramidal: float  # 1: MuJoCo's pyramidal friction cone (option cone, the default), 0: elliptic
     friction_dof: wp.array(dtype=int)  # (NF,)
     act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide (-1: tendon transmission)
     act_tendon: wp.array(dtype=int)  # (NU,) tendon of a tendon transmission (-1: joint transmission)

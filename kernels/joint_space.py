@@ -19,8 +19,11 @@ from typing import Any
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
-from .lanes import L, any_, bc, both, cross3, dot3, fdiv, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul, qnormalize, recip, pick
-from .constants import KEY_SLOTS
+from .lanes import (L, any_, bc, both, cross3, dot3, fdiv, ge, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul,
+                    qnormalize, recip, pick)
+from .constants import (KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_ELLIPSOID, SHAPE_PLANE,
+                        SHAPE_SPHERE)
+from .heightfield import SHAPE_HFIELD
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
@@ -302,8 +305,10 @@ def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
     MuJoCo stands still. The friction rows stay rigid (stick exactly, |lambda_t| <= mu lambda_n):
     regularized like MuJoCo's (R / impratio) they let the Gymnasium hopper creep at 0.035 rad/s
     after 3 s where MuJoCo settles to 0.0035 (MuJoCo's pyramid spreads R over its edges). While
-    still apart the rows stay speculative and rigid (the gap may close within the step but not
-    overshoot: no tunnelling)."""
+    still apart the normal row is speculative: it binds only for an approach that would go past
+    the surfaces by more than ``speculative_allowance`` in the step (no tunnelling), so a slower
+    approach moves into the floor freely as in MuJoCo, whose soft contact acts from the next
+    step."""
     row0 = contact_row0(s)
     for c in range(active_contacts(s, world)):
         i0 = row0 + 3 * c
@@ -336,13 +341,52 @@ def contact_diag(m: ModelArrays, a: int, b: int):
 
 
 @wp.func
+def shape_thickness(m: ModelArrays, k: int):
+    """Half the thinnest extent of shape k [m] (a plane or heightfield: unbounded; a hull: 0)."""
+    ty = m.shape_type[k]
+    h = m.shape_size[k]
+    out = float(0.0)
+    if ty == SHAPE_PLANE or ty == SHAPE_HFIELD:
+        out = 1.0e30
+    elif ty == SHAPE_SPHERE or ty == SHAPE_CAPSULE:
+        out = h[0]
+    elif ty == SHAPE_CYLINDER:
+        out = wp.min(h[0], h[1])
+    elif ty == SHAPE_BOX or ty == SHAPE_ELLIPSOID:
+        out = wp.min(wp.min(h[0], h[1]), h[2])
+    return out
+
+
+@wp.func
+def speculative_allowance(m: ModelArrays, p: int):
+    """How far [m] a contact of pair p that is still apart at the step start may go past the
+    inflated surfaces in the step: half the thinner shape's half extent, or 0 with restitution.
+
+    MuJoCo has no row before the surfaces overlap: a body moves freely into the floor by v dt
+    - gap and its soft contact acts from the next step. A rigid speculative row (target -gap /
+    dt) instead stops it exactly at the surface and then holds it there rigidly (gap = 0 is
+    not the soft side), so a loaded contact never sank as MuJoCo's does: the Gymnasium hopper's
+    foot stayed 2 mm above its pressed-in MuJoCo twin and 0.2 s later the bodies were 5 cm
+    apart (MuJoCo's own dt / 2 run: 1.2 mm). The allowance keeps MuJoCo's behaviour for every
+    approach slower than (gap + allowance) / dt and still stops a fast body before it crosses
+    the thinner shape's middle (tunnelling)."""
+    sa = m.pair_a[p]
+    sb = m.pair_b[p]
+    out = float(0.0)
+    if m.shape_restitution[sa] <= 0.0 and m.shape_restitution[sb] <= 0.0:
+        out = 0.5 * wp.min(shape_thickness(m, sa), shape_thickness(m, sb))
+    return out
+
+
+@wp.func
 def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, i0: int, nv: int, dt: float, gap: Any,
                 diag: float, p: int):
     """The three joint-space rows i0 .. i0 + 2 of a contact of pair p whose Jacobians (ts.jac)
     and M^-1 J^T (ts.minv_jt) are in place: the normal row MuJoCo's soft contact while the
-    inflated surfaces overlap (gap < 0), else rigid and speculative (target -gap / dt set by the
-    narrow phase); the friction rows rigid (``map_contact_rows``). A lane group computes both
-    kinds and keeps each lane's own."""
+    inflated surfaces overlap (gap < 0), with the pyramidal cone's normal compliance when the
+    model's cone is pyramidal, else speculative (the narrow phase's target -gap / dt, less
+    ``speculative_allowance`` / dt); the friction rows rigid (``map_contact_rows``). A lane group
+    computes both kinds and keeps each lane's own."""
     for k in range(3):
         i = i0 + k
         r = s.rows[world, i]
@@ -357,9 +401,22 @@ def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, i0: int, n
         r.imp_scale = zero
         r.floor_k = zero
         if k == 0:
+            apart = ge(gap, zero)
+            if any_(apart):
+                allow = speculative_allowance(m, p)
+                if allow > 0.0:
+                    r.target = pick(apart, r.target - bc(allow / dt, gap), r.target)
             soft = both(pos, lt(gap, zero))
             if any_(soft):
                 aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
+                if t.cone_pyramidal != 0.0:
+                    # MuJoCo's pyramidal cone solves a contact as four edge rows J_n +- mu J_t,
+                    # each with R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2 (checked against
+                    # efc_R); a normal load spread over the four is a normal compliance R_e / 4.
+                    # Measured: the Gymnasium hopper's foot (mu 2: 10x MuJoCo's plain R) sank
+                    # 13 mm where MuJoCo's sinks 24 mm under the same push.
+                    mu2 = fmul(s.rows[world, i0 + 1].mu, s.rows[world, i0 + 1].mu)
+                    reg = fmul(reg, fmul(mu2, bc(1.0, mu2) + mu2) * 0.5)
                 inv_k, imp_scale, target = soft_terms(kq, jv0, aref, reg, dt)
                 r.inv_k = pick(soft, inv_k, r.inv_k)
                 r.imp_scale = pick(soft, imp_scale, zero)

@@ -17,8 +17,8 @@ from warpphys.mjcf import DISABLE_POLICY  # noqa: E402
 from warpphys.report import Status  # noqa: E402
 
 # Every kind the engine ignores (sensor, camera, light, site, body user data, material, a second
-# keyframe, an elliptic cone, noslip iterations, a condim-6 geom) beside honoured ones (a geom margin)
-# (a limited hinge, a motor, a fixed tendon, keyframe 0) and a converted mesh.
+# keyframe, noslip iterations, a condim-6 geom) beside honoured ones (a geom margin)
+# (a limited hinge, a motor, a fixed tendon, keyframe 0) and converted ones (a mesh, an elliptic cone).
 XML = """<mujoco model="report">
   <compiler angle="radian"/>
   <option cone="elliptic" timestep="0.001" noslip_iterations="3"><flag sensor="disable"/></option>
@@ -70,13 +70,15 @@ def test_ignored_elements_are_listed_by_name(scene):
     r = model.report
     expected = [("sensor 'angle'", "sensor"), ("camera 'cam0'", "camera"), ("light 'lamp'", "light"),
                 ("site 'tip'", "site"), ("body 'arm'", "user"), ("material 'red'", "material"),
-                ("key 'other'", "key"), ("option", "cone"), ("option", "noslip_iterations"),
+                ("key 'other'", "key"), ("option", "noslip_iterations"),
                 ("geom 'cube'", "condim"), ("geom 'rod'", "matid")]
     for source, name in expected:
         e = r.get(source, name)
         assert e is not None, (source, name)
         assert e.status == Status.IGNORED, e.line()
     assert "user=[7 8]" in r.get("body 'arm'", "user").detail
+    # The elliptic cone is converted: the reduced solver's normal rows take its compliance.
+    assert r.get("option", "cone").status == Status.CONVERTED
     assert r.get("option", "cone").detail.startswith("elliptic:")
     assert r.get("option", "noslip_iterations").detail.startswith("3:")
     assert r.get("geom 'cube'", "condim").detail.startswith("6:")

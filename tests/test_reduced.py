@@ -439,6 +439,41 @@ def test_world_independent_of_index_and_count():
     assert not np.array_equal(results[7][0][0], results[7][0][1])
 
 
+DROP_XML = """<mujoco><option timestep="0.002" cone="{cone}"/><worldbody>
+<geom type="plane" size="2 2 .1" friction="{mu} 0.005 0.0001"/>
+<body pos="0 0 0.3"><freejoint/><geom type="sphere" size="0.1" mass="1" friction="{mu} 0.005 0.0001"/></body>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("mu,cone,vz", [(0.5, "pyramidal", 0.0), (2.0, "pyramidal", 0.0), (2.0, "pyramidal", -3.0),
+                                        (2.0, "elliptic", 0.0)])
+def test_sphere_drop_follows_mujocos_soft_contact(mu, cone, vz):
+    """A sphere dropped (or thrown down at vz) onto a plane, 0.5 s at dt 2 ms: its height equals
+    MuJoCo's Euler through the impact, the soft sinking and the rest depth. Two things make it
+    so: no row acts before the surfaces overlap (MuJoCo has none; a rigid speculative row had
+    stopped the sphere exactly at the surface and held it rigidly there), and the normal row's
+    compliance is MuJoCo's, which for the pyramidal cone is that of its four edge rows (R_e / 4,
+    R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2: 10x the elliptic cone's at mu 2, so the rest
+    depth depends on mu: 1.97 mm at mu 2, 0.37 mm at mu 1). A vertical impact loads the four
+    edges equally, so the two agree to float32 rounding: measured 1.7e-7 m, bound 1e-6 m (7
+    digits of the 0.3 m start over 250 steps, x3)."""
+    xml = DROP_XML.format(mu=mu, cone=cone)
+    model, mjm, solver = load(xml)
+    d = mujoco.MjData(mjm)
+    d.qvel[2] = vz
+    state, control = model.state(), model.control()
+    set_start(solver, state, mjm, d.qpos, d.qvel)
+    z, z_mj = [], []
+    for _ in range(250):
+        solver.step(state, state, control, float(mjm.opt.timestep))
+        mujoco.mj_step(mjm, d)
+        z.append(float(state.joint_q.numpy()[0, 2]))
+        z_mj.append(float(d.qpos[2]))
+    z, z_mj = np.array(z), np.array(z_mj)
+    assert z_mj.min() < 0.1 - 0.01  # the impact sinks the sphere > 1 cm: the soft phase is exercised
+    assert np.abs(z - z_mj).max() <= 1e-6, (np.abs(z - z_mj).max(), z.min(), z_mj.min())
+
+
 # --------------------------------------------------------------------------------------------
 # (e) contact models against MuJoCo
 # --------------------------------------------------------------------------------------------

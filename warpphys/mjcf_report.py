@@ -213,7 +213,6 @@ class _Builder:
         done = {"timestep", "gravity", "integrator", "disableflags", "enableflags"}
         solve = "warpphys's projected Gauss-Seidel solve (SolverConfig.iterations) replaces MuJoCo's"
         why = {
-            "cone": "no elliptic cone: each contact has two tangent rows, each bounded by mu times the normal impulse",
             "impratio": "friction and normal rows share the engine's soft step",
             "tolerance": solve, "ls_tolerance": solve, "ls_iterations": solve, "iterations": solve,
             "solver": solve, "jacobian": solve,
@@ -249,7 +248,12 @@ class _Builder:
                 shown = mujoco.mjtSolver(int(val)).name.removeprefix("mjSOL_").lower()
             elif f == "jacobian":
                 shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
-            if f in ("density", "viscosity", "wind"):
+            if f == "cone":
+                r.converted("option", f, f"{shown}: the reduced solver's normal contact rows take this cone's normal"
+                            " compliance (MuJoCo's R; the default pyramidal cone's is that of its four edge rows),"
+                            " friction stays two tangent rows each bounded by mu times the normal impulse; the"
+                            " maximal solvers use their own contact model")
+            elif f in ("density", "viscosity", "wind"):
                 r.converted("option", f, f"{shown}: MuJoCo's inertia-box fluid forces (kernels/fluid.py), applied"
                             " by the reduced solver from the step-start velocities (explicit; MuJoCo's implicit"
                             " integrators also take their velocity derivative); the maximal solvers refuse them")
