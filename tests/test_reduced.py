@@ -510,7 +510,7 @@ PENETRATION_MAX = 1e-3  # m
 # rest on their ankle limits with the hips free (damping 1), and body yaw with counter-rotating
 # hips is a slow mode that some landings leave unstable. Measured, max |qvel| at 3 s from
 # perturbed_start seeds 0..6 (qpos 0.05, qvel 0.1): MuJoCo Euler 0.185 0.131 0.0033 0.123 0.057
-# 0.054 0.127, the reduced solver 0.165 0.128 0.026 0.136 0.036 0.052 0.156 (seed 2, the start of
+# 0.054 0.127, the reduced solver 0.160 0.130 0.029 0.140 0.031 0.073 0.153 (seed 2, the start of
 # the test above, is one where MuJoCo's comes to rest and ours keeps swinging; seed 4 the other
 # way). So the ant's settling is compared over those starts (test_ant_settling_over_starts), not
 # from one.
@@ -573,7 +573,7 @@ def test_ant_settling_over_starts(key):
     """Settling of a model whose rest is not determined by one start (ENSEMBLE_SETTLE): one
     world per start (perturbed_start seeds, as above), 3 s at zero control, against MuJoCo's
     Euler from the same starts. Asserted: the median over starts of max |qvel| at 3 s within a
-    factor 2 of MuJoCo's (measured 0.128 vs 0.123 rad/s; a solver that pumped or dissipated
+    factor 2 of MuJoCo's (measured 0.130 vs 0.123 rad/s; a solver that pumped or dissipated
     energy in the hip-yaw mode moves every start the same way and shifts the median), and as many
     starts at rest (max |qvel| < 0.03) as MuJoCo's within one (measured 1 and 1)."""
     path = model_path(key)
