@@ -159,7 +159,7 @@ class Scratch:
 class TreeArrays:
     """Joint-space tree of the reduced solver (warpphys/tree.py). Shared (topology) arrays have
     no W; per-world parameters lead with W. B bodies, NJ joints, NV dofs, NU actuators, NL limit
-    rows, NF friction-loss rows, NT fixed tendons."""
+    rows, NF friction-loss rows, NT tendons (fixed and spatial)."""
 
     body_parent: wp.array(dtype=int)  # (B,) -1: the world
     body_pos: wp.array(dtype=wp.vec3)  # (B,) body frame in the parent frame at qpos0 [m]
@@ -201,18 +201,36 @@ class TreeArrays:
     act_force_lo: wp.array(dtype=float)  # (NU,) force clamp [N or N m]
     act_force_hi: wp.array(dtype=float)
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
-    # (MuJoCo's raw qpos), velocity J . qd with the constant Jacobian J (NT, NV). Each tendon's
+    # (MuJoCo's raw qpos), velocity J . qd with a constant Jacobian (TreeScratch.ten_jacobian). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).
     ten_dof_start: wp.array(dtype=int)  # (NT,)
     ten_dof_count: wp.array(dtype=int)  # (NT,)
     ten_dof: wp.array(dtype=int)  # (NTD,)
     ten_dof_coef: wp.array(dtype=float)  # (NTD,) [m/rad or m/m: tendon length per coordinate]
-    ten_jac: wp.array2d(dtype=float)  # (NT, NV) the same coefficients, dense
     ten_stiffness: wp.array2d(dtype=float)  # (W, NT) spring outside ten_lengthspring [N/m]
     ten_lengthspring: wp.array(dtype=wp.vec2)  # (NT,) spring dead band (lower, upper) [m]
     ten_damping: wp.array2d(dtype=float)  # (W, NT) [N s/m]
     ten_armature: wp.array2d(dtype=float)  # (W, NT) inertia added as J^T a J [kg]
     ten_frictionloss: wp.array2d(dtype=float)  # (W, NT) [N]
+    # Spatial tendons (NTS of them; kernels/tendon.py, warpphys/spatial.py): their ten_dof lists
+    # hold every dof that moves one of their sites or wrap geoms (coefficients 0: the Jacobian is
+    # computed each step into TreeScratch.ten_jacobian). NSG segments, site 0 -> site 1, maybe
+    # over a wrap geom, in the order MuJoCo walks the path.
+    spt_ten: wp.array(dtype=int)  # (NTS,) tendon index
+    spt_seg_start: wp.array(dtype=int)  # (NTS,) first segment
+    spt_seg_count: wp.array(dtype=int)  # (NTS,)
+    seg_body0: wp.array(dtype=int)  # (NSG,) body of site 0 (-1: the world)
+    seg_pos0: wp.array(dtype=wp.vec3)  # (NSG,) site 0 in its body frame [m]
+    seg_body1: wp.array(dtype=int)  # (NSG,) body of site 1
+    seg_pos1: wp.array(dtype=wp.vec3)  # (NSG,)
+    seg_divisor: wp.array(dtype=float)  # (NSG,) divisor of the pulley branch (1 before any pulley)
+    seg_geom_type: wp.array(dtype=int)  # (NSG,) 0 straight, 4 sphere, 5 cylinder (MuJoCo mjtWrap)
+    seg_geom_body: wp.array(dtype=int)  # (NSG,) body of the wrap geom (-1: the world)
+    seg_geom_pos: wp.array(dtype=wp.vec3)  # (NSG,) wrap geom frame in its body frame [m]
+    seg_geom_quat: wp.array(dtype=wp.quat)  # (NSG,)
+    seg_geom_radius: wp.array(dtype=float)  # (NSG,) [m]
+    seg_side_body: wp.array(dtype=int)  # (NSG,) body of the side site (-1: the world, -2: none)
+    seg_side_pos: wp.array(dtype=wp.vec3)  # (NSG,) side site in its body frame [m]
     # Tendon limit rows (NTL,) and friction-loss rows (NTF,), after the dof friction rows.
     tlimit_ten: wp.array(dtype=int)  # (NTL,)
     tlimit_lower: wp.array(dtype=float)  # (NTL,) tendon length range [m]
@@ -277,3 +295,5 @@ class TreeScratch:
     minv_jt: wp.array3d(dtype=float)  # (W, NR + 1, NV) M^-1 J^T; the last slot is a work vector
     ten_length: wp.array2d(dtype=float)  # (W, NT) tendon length at the step start (after the last
     ten_velocity: wp.array2d(dtype=float)  # step: of the final state) [m], [m/s]
+    ten_jacobian: wp.array3d(dtype=float)  # (W, NT, NV) tendon Jacobian dL/dqd: fixed tendons' constant
+    # coefficients (set once), spatial tendons' rows recomputed with ten_length [m/rad or m/m]

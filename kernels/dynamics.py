@@ -91,27 +91,28 @@ def tendon_state(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), v: 
 
 @wp.func
 def tendon_force_to_dofs(t: Any, ts: Any, world: int, i: int, f: Any):
-    """ts.qfrc += J_i^T f for a force f [N] along tendon i."""
+    """ts.qfrc += J_i^T f for a force f [N] along tendon i (J: ts.ten_jacobian)."""
     start = t.ten_dof_start[i]
     for k in range(start, start + t.ten_dof_count[i]):
         d = t.ten_dof[k]
-        ts.qfrc[world, d] = ts.qfrc[world, d] + f * t.ten_dof_coef[k]
+        ts.qfrc[world, d] = ts.qfrc[world, d] + f * ts.ten_jacobian[world, i, d]
 
 
 @wp.func
-def tendon_mass_add(t: TreeArrays, mass: wp.array2d(dtype=float), i: int, scale: float):
+def tendon_mass_add(t: TreeArrays, jac: wp.array2d(dtype=float), mass: wp.array2d(dtype=float), i: int,
+                    scale: float):
     """ts.mass += scale J_i^T J_i on the tree's ancestor pattern only (entries (a, b), b an
     ancestor of a or a itself): the tree-sparse factor stays exact, and entries coupling dofs
     of different branches are dropped, which is what MuJoCo does with a tendon's armature and
     implicit damping (its M keeps the same pattern; checked against mj_step in
-    tests/test_tendons.py)."""
+    tests/test_tendons.py). jac: this world's (NT, NV) tendon Jacobians (ts.ten_jacobian[world])."""
     start = t.ten_dof_start[i]
     for k in range(start, start + t.ten_dof_count[i]):
         a = t.ten_dof[k]
-        ca = scale * t.ten_dof_coef[k]
+        ca = scale * jac[i, a]
         b = a
         while b >= 0:
-            jb = t.ten_jac[i, b]
+            jb = jac[i, b]
             if jb != 0.0:
                 mass[a, b] = mass[a, b] + ca * jb
             b = t.dof_parent[b]
@@ -153,7 +154,7 @@ def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
         if f != 0.0:
             tendon_force_to_dofs(t, ts, world, i, f)
         if t.ten_armature[world, i] != 0.0:
-            tendon_mass_add(t, ts.mass[world], i, t.ten_armature[world, i])
+            tendon_mass_add(t, ts.ten_jacobian[world], ts.mass[world], i, t.ten_armature[world, i])
 
 
 @wp.func
@@ -334,14 +335,14 @@ def tendon_implicit_damping(t: TreeArrays, ts: TreeScratch, world: int, dt: floa
     for i in range(t.ten_dof_start.shape[0]):
         b = t.ten_damping[world, i]
         if b != 0.0:
-            tendon_mass_add(t, mh, i, dt * b)
+            tendon_mass_add(t, ts.ten_jacobian[world], mh, i, dt * b)
     for a in range(t.act_dof.shape[0]):
         te = t.act_tendon[a]
         if te >= 0:
             bias = t.act_bias[world, a]
             gear = t.act_gear[a]
             if bias[2] != 0.0:
-                tendon_mass_add(t, mh, te, -dt * gear * gear * bias[2])
+                tendon_mass_add(t, ts.ten_jacobian[world], mh, te, -dt * gear * gear * bias[2])
 
 
 @wp.func

@@ -143,13 +143,14 @@ def scalar_value(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), wor
 @wp.func
 def scalar_jacobian_add(t: TreeArrays, ts: TreeScratch, world: int, r: int, nv: int, kind: int, obj: int,
                         scale: float):
-    """J_r += scale * d(value of obj)/dq: e_dof for a joint, the fixed tendon's Jacobian row."""
+    """J_r += scale * d(value of obj)/dq: e_dof for a joint, the tendon's Jacobian row
+    (ts.ten_jacobian: constant for a fixed tendon, the step start's for a spatial one)."""
     if kind == EQ_JOINT:
         d = t.jnt_dadr[obj]
         ts.jac[world, r, d] = ts.jac[world, r, d] + scale
     else:
         for d in range(nv):
-            ts.jac[world, r, d] = ts.jac[world, r, d] + scale * t.ten_jac[obj, d]
+            ts.jac[world, r, d] = ts.jac[world, r, d] + scale * ts.ten_jacobian[world, obj, d]
 
 
 @wp.func

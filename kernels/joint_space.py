@@ -255,7 +255,7 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
         k = float(0.0)
         if gap < t.tlimit_margin[i]:
             for d in range(nv):
-                ts.jac[world, row, d] = sign * t.ten_jac[te, d]
+                ts.jac[world, row, d] = sign * ts.ten_jacobian[world, te, d]
             k = finish_row(t, ts, world, row, nv)
         if k > 1.0e-12:
             jv0 = sign * ts.ten_velocity[world, te]
@@ -270,7 +270,7 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
         row = row0 + ntl + i
         te = t.tfriction_ten[i]
         for d in range(nv):
-            ts.jac[world, row, d] = t.ten_jac[te, d]
+            ts.jac[world, row, d] = ts.ten_jacobian[world, te, d]
         k = finish_row(t, ts, world, row, nv)
         r = inert_row()
         if k > 1.0e-12:

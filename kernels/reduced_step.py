@@ -4,7 +4,8 @@ Stages per step, all in one launch:
 
     forward kinematics (joint_q -> body frames) -> tree motion (cdof, velocities, bias
     accelerations) -> contacts (the maximal solver's broad and narrow phase, unchanged, on the
-    FK poses) -> mass matrix and bias forces -> fixed tendon lengths and velocities ->
+    FK poses) -> mass matrix and bias forces -> fixed tendon lengths and velocities -> spatial tendon paths
+    (sites, pulleys, sphere / cylinder wrapping: lengths, Jacobians, velocities) ->
     passive, tendon, actuator and applied forces with the implicit terms -> L^T D L factor ->
     free-motion velocity -> joint-space rows (limits, friction loss, fixed tendon limits and
     friction, equality constraints, contacts mapped through the tree) -> warm start -> projected Gauss-Seidel sweeps
@@ -33,6 +34,7 @@ from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_row
                           tree_row_count, tree_sweep, tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
 from .narrow_phase import PAIR_FUNCS
+from .tendon import spatial_tendon_state
 
 
 @functools.cache
@@ -40,7 +42,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
                         has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False, has_fluid: bool | None = None,
-                        has_equality: bool | None = None):
+                        has_equality: bool | None = None, has_spatial: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
@@ -48,7 +50,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     whether any implicit damping exists (then the constraints are solved on M and the final
     velocity on M + D, dynamics.implicit_step), and whether equality-constraint rows exist
     (kernels/equality.py; None, a caller that does not say: compiled in, the loop runs over the
-    model's t.eq_type, empty without equalities)."""
+    model's t.eq_type, empty without equalities), and whether spatial tendons exist (their
+    lengths and Jacobians from the body frames each step, kernels/tendon.py)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
@@ -125,6 +128,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             mass_and_bias(t, ts, world, body_count, nv)
             if wp.static(has_tendons):
                 tendon_state(t, ts, q_out, ts.u, world)
+                if wp.static(has_spatial):
+                    spatial_tendon_state(t, ts, body_q_out, ts.u, world)
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
                            wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons))
             if wp.static(has_fluid is not False):
@@ -169,12 +174,15 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         tree_motion(m, t, ts, qd_out, body_q_out, body_qd_out, world, gravity, s.com, False)
         if wp.static(has_tendons):
             tendon_state(t, ts, q_out, qd_out, world)
+            if wp.static(has_spatial):
+                spatial_tendon_state(t, ts, body_q_out, qd_out, world)
 
     stages = ["forward kinematics", "tree motion"]
     if has_contacts:
         stages += ["aabbs"] + (["plane pairs"] if has_planes else []) + (
             ["sweep and prune" if use_sap else "all pairs"] if has_bounded else []) + ["narrow phase"]
-    stages += ["mass matrix and bias"] + (["tendon lengths and velocities"] if has_tendons else []) + [
+    stages += ["mass matrix and bias"] + (["tendon lengths and velocities"] if has_tendons else []) + (
+        ["spatial tendon paths and Jacobians"] if has_spatial else []) + [
         "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else ""),
         "factor", "free motion"]
     if has_rows:

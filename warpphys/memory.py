@@ -270,7 +270,8 @@ def tree_scratch_entries(B: int, tree: TreeDims, C: int) -> list:
     e += [("tree_scratch.jac", "tree_scratch", nr * nv * F),
           ("tree_scratch.minv_jt", "tree_scratch", (nr + 1) * nv * F),
           ("tree_scratch.ten_length", "tree_scratch", tree.nt * F),
-          ("tree_scratch.ten_velocity", "tree_scratch", tree.nt * F)]
+          ("tree_scratch.ten_velocity", "tree_scratch", tree.nt * F),
+          ("tree_scratch.ten_jacobian", "tree_scratch", tree.nt * nv * F)]
     return e
 
 

@@ -183,12 +183,8 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     OBJ = mujoco.mjtObj
     check_option_flags(m, source)  # a flag warpphys cannot honour raises here, first
     unsupported: list[str] = []
-    # Fixed tendons (every wrap a joint) run in the reduced solver; spatial ones nowhere yet.
-    joint_wrap = m.wrap_type == mujoco.mjtWrap.mjWRAP_JOINT
-    spatial = [_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)
-               if not joint_wrap[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]].all()]
-    if spatial:
-        unsupported.append("spatial tendons: " + ", ".join(spatial) + " (fixed tendons are supported)")
+    # Fixed and spatial tendons run in the reduced solver (warpphys/tree.py refuses the spatial
+    # wraps it cannot do, warpphys/spatial.py); the maximal solvers refuse tendons (below).
     # MuJoCo's inertia-box fluid model runs in the reduced solver (warpphys/fluid.py); its
     # ellipsoid model is refused by name.
     from .fluid import check_fluid

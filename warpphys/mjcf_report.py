@@ -446,6 +446,27 @@ class _Builder:
                        + " in the reduced solver; the maximal solvers refuse actuated models")
             self.generic("actuator", a, s)
 
+    def spatial_path(self, i: int) -> str:
+        """A spatial tendon's path as MJCF names it: sites, wrap geoms (with side sites), pulleys."""
+        import mujoco
+
+        m, OBJ, W = self.m, mujoco.mjtObj, mujoco.mjtWrap
+        parts = []
+        for w in range(int(m.tendon_adr[i]), int(m.tendon_adr[i] + m.tendon_num[i])):
+            tp, obj = int(m.wrap_type[w]), int(m.wrap_objid[w])
+            if tp == int(W.mjWRAP_SITE):
+                parts.append(self.src("site", OBJ.mjOBJ_SITE, obj))
+            elif tp == int(W.mjWRAP_PULLEY):
+                parts.append(f"pulley (divisor {m.wrap_prm[w]:g})")
+            elif tp in (int(W.mjWRAP_SPHERE), int(W.mjWRAP_CYLINDER)):
+                side = int(round(float(m.wrap_prm[w])))
+                kind = "sphere" if tp == int(W.mjWRAP_SPHERE) else "cylinder"
+                parts.append(f"wrap over {kind} " + self.src("geom", OBJ.mjOBJ_GEOM, obj)
+                             + (f" (side site {self.src('site', OBJ.mjOBJ_SITE, side)})" if side >= 0 else ""))
+            else:
+                parts.append(W(tp).name.removeprefix("mjWRAP_").lower())
+        return " -> ".join(parts)
+
     def listed(self) -> None:
         """Elements warpphys refuses or ignores as a whole."""
         import mujoco
@@ -458,9 +479,14 @@ class _Builder:
             wraps = range(int(m.tendon_adr[i]), int(m.tendon_adr[i] + m.tendon_num[i]))
             fixed = all(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps)
             tn = self.mj.mj_id2name(m, OBJ.mjOBJ_TENDON, i) or f"#{i}"
-            if not fixed or (self.tree is not None and tn not in loaded):
-                r.add(s, "tendon", Status.REFUSED, "spatial tendons (sites, wrapping, pulleys) are not supported"
-                      if not fixed else "tendons are not supported")
+            if self.tree is not None and tn not in loaded:
+                r.add(s, "tendon", Status.REFUSED, "tendons are not supported")
+                continue
+            if not fixed:
+                r.honoured(s, "tendon", "spatial: " + self.spatial_path(i) + "; length and Jacobian from the"
+                           " body frames each step; limit, friction-loss rows, stiffness, damping, tendon"
+                           " actuators in the reduced solver; the maximal solvers refuse tendons")
+                self.generic("tendon", i, s)
                 continue
             joints = ", ".join(f"{m.wrap_prm[w]:g} x " + self.src("joint", OBJ.mjOBJ_JOINT, int(m.wrap_objid[w]))
                                for w in wraps)
@@ -488,9 +514,18 @@ class _Builder:
             r.ignored(s, "sensor", f"{tn}: sensors are not computed")
             if m.nuser_sensor and np.any(m.sensor_user[i]):
                 r.ignored(s, "user", f"user={_fmt(m.sensor_user[i])}: user data is not read")
+        # Sites on a spatial tendon's path (wrap objects, or side sites of its wrap geoms) are read.
+        W = mujoco.mjtWrap
+        on_path = {int(m.wrap_objid[w]) for w in range(m.nwrap) if int(m.wrap_type[w]) == int(W.mjWRAP_SITE)}
+        on_path |= {int(round(float(m.wrap_prm[w]))) for w in range(m.nwrap)
+                    if int(m.wrap_type[w]) in (int(W.mjWRAP_SPHERE), int(W.mjWRAP_CYLINDER))}
         for i in range(m.nsite):
             s = self.src("site", OBJ.mjOBJ_SITE, i)
-            r.ignored(s, "site", "sites are frames for sensors, tendons and visuals; nothing here reads them")
+            if i in on_path and self.tree is not None:
+                r.honoured(s, "site", "a point of a spatial tendon's path (its position on its body)")
+            else:
+                r.ignored(s, "site", "sites are frames for sensors, spatial tendons and visuals; no tendon here"
+                          " passes through this one")
             self.generic("site", i, s, done={"group", "rgba", "matid", "dataid"})
         for i in range(m.ncam):
             s = self.src("camera", OBJ.mjOBJ_CAMERA, i)

@@ -69,6 +69,9 @@ class ReducedSolver(Solver):
         ts.minv_jt = z((W, NR + 1, NV), float)
         ts.ten_length = z((W, tree.nt), float)
         ts.ten_velocity = z((W, tree.nt), float)
+        # Fixed tendons' Jacobians are constant (set here once); the step rewrites the spatial rows.
+        ts.ten_jacobian = wp.array(np.ascontiguousarray(np.broadcast_to(
+            tree.tendon_jac.astype(np.float32).reshape(1, tree.nt, NV), (W, tree.nt, NV))), dtype=float, device=dev)
         self.tree_scratch = ts
         self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
         self.lane_blockers = lane_blockers(model, tree, self.broad_phase)
@@ -294,7 +297,7 @@ class ReducedSolver(Solver):
                               wp.vec3(0.0), float(c.contact_margin), int(self.model.sap_axis), 1.0, 0, int(offset)])
 
     def tendons(self, state: State) -> tuple[np.ndarray, np.ndarray]:
-        """Fixed tendon lengths [m] and velocities [m/s] of ``state``, each (W, NT) in MuJoCo's
+        """Tendon lengths [m] and velocities [m/s] (fixed and spatial) of ``state``, each (W, NT) in MuJoCo's
         tendon order (``model.tree.tendon_names``): computed on the device from
         ``state.joint_q`` / ``joint_qd`` (runs ``forward``, so body_q / body_qd are refreshed)."""
         self.forward(state)
@@ -311,7 +314,7 @@ class ReducedSolver(Solver):
 def reduced_kernel(model: Model, broad_phase):
     """The scalar (one world per thread) reduced step kernel specialized to what ``model``
     contains (kernels/reduced_step.py): contact pair types, broad phase, limits, friction loss,
-    actuators, tendons, damping, fluid forces, equality rows."""
+    actuators, tendons, damping, fluid forces, equality rows, spatial tendons."""
     tree, f = model.tree, model.features
     fluid = getattr(model.arrays, "fluid_box", None)
     eq = getattr(tree.arrays, "eq_type", None)
@@ -319,7 +322,8 @@ def reduced_kernel(model: Model, broad_phase):
                                tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
                                tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0,
                                tree.has_implicit_damping, has_fluid=fluid is not None and fluid.shape[0] > 0,
-                               has_equality=eq is not None and eq.shape[0] > 0)
+                               has_equality=eq is not None and eq.shape[0] > 0,
+                               has_spatial=getattr(tree, "spatial_tendons", 0) > 0)
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:

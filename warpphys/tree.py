@@ -8,9 +8,10 @@ converts. Hinge and slide coordinates are MuJoCo's raw ``qpos`` (the joint rotat
 qpos - qpos0, as in MuJoCo).
 
 Shapes: B bodies (MuJoCo bodies 1..nbody-1), NJ joints, NV dofs, NU actuators, NL limit rows,
-NF friction-loss rows, NT fixed tendons (NTL limit and NTF friction-loss rows); W worlds for the
+NF friction-loss rows, NT tendons (NTL limit and NTF friction-loss rows); W worlds for the
 per-world parameters. A fixed tendon's length is sum_k coef_k qpos_k over its joints (MuJoCo's
-ten_length: the raw qpos, not qpos - qpos0).
+ten_length: the raw qpos, not qpos - qpos0); a spatial tendon's is its path through sites and
+wrap geoms, computed on the device each step (warpphys/spatial.py, kernels/tendon.py).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import warp as wp
 
 from .equality import build_equalities
 from .errors import SceneError
+from .spatial import build_spatial, spatial_problems
 from .kernels.arrays import TreeArrays, vec5
 
 # MuJoCo joint type codes (mjtJoint) -> the device codes of kernels/constants.py.
@@ -72,8 +74,8 @@ class Tree:
     dof_parent: np.ndarray  # (NV,) parent dof (-1: none), MuJoCo dof_parentid
     limit_joint: np.ndarray  # (NL,) joint index of each limit row
     friction_dof: np.ndarray  # (NF,) dof of each friction-loss row
-    tendon_names: list  # (NT,) MuJoCo tendon names (all fixed)
-    tendon_jac: np.ndarray  # (NT, NV) constant fixed-tendon Jacobian (length = tendon_jac @ qpos)
+    tendon_names: list  # (NT,) MuJoCo tendon names (fixed and spatial)
+    tendon_jac: np.ndarray  # (NT, NV) constant fixed-tendon Jacobian (length = tendon_jac @ qpos; 0 for spatial)
     tendon_limit: np.ndarray  # (NTL,) tendon of each tendon limit row
     tendon_friction: np.ndarray  # (NTF,) tendon of each tendon friction-loss row
     q0: np.ndarray  # (nq,) initial joint_q (keyframe 0 or qpos0)
@@ -85,6 +87,11 @@ class Tree:
     ctrl_range: np.ndarray  # (NU, 2)
     arrays: TreeArrays = field(repr=False, default=None)
     equality: object = field(repr=False, default=None)  # warpphys.equality.Equalities (names, rows)
+    tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
+
+    @property
+    def spatial_tendons(self) -> int:
+        return int(np.count_nonzero(self.tendon_spatial))
 
     @property
     def limit_rows(self) -> int:
@@ -122,7 +129,8 @@ class Tree:
 
 def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
-    for what the reduced solver does not support (ball-joint cone limits, spatial tendons,
+    for what the reduced solver does not support (ball-joint cone limits, spatial tendon
+    wraps other than sites / pulleys / spheres / cylinders and spatial tendon armature,
     polynomial or plastic tendon springs, transmissions other than a joint or a fixed tendon,
     actuator dynamics, non-affine gains and biases, actuator-inherited damping / armature)."""
     import mujoco
@@ -146,13 +154,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     if grav:
         problems.append("gravcomp: " + ", ".join(grav))
     NT = int(m.ntendon)
-    # Tendons: fixed ones (every wrap a joint, MuJoCo's mjWRAP_JOINT) are simulated; spatial
-    # ones (sites, geom wrapping, pulleys) are refused by name.
-    spatial = [name(OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(NT)
-               if np.any(m.wrap_type[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]] != int(mujoco.mjtWrap.mjWRAP_JOINT))]
-    if spatial:
-        problems.append("spatial tendons (sites and wrapping are not simulated; fixed tendons are): "
-                        + ", ".join(spatial))
+    # Tendons: fixed ones (every wrap a joint) and spatial ones (sites, pulleys, sphere and
+    # cylinder wrapping: warpphys/spatial.py) are simulated; what spatial.py cannot do is named.
+    problems.extend(spatial_problems(m, lambda i: name(OBJ.mjOBJ_TENDON, i, f"#{i}")))
     for i in range(NT):
         tn = name(OBJ.mjOBJ_TENDON, i, f"#{i}")
         if np.any(m.tendon_stiffnesspoly[i] != 0) or np.any(m.tendon_dampingpoly[i] != 0):
@@ -293,9 +297,11 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         for w in range(int(m.tendon_adr[i]), int(m.tendon_adr[i] + m.tendon_num[i])):
             if int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT):
                 ten_jac[i, int(m.jnt_dofadr[int(m.wrap_objid[w])])] += float(m.wrap_prm[w])
+    # Spatial tendons: their dof lists are the dofs moving their sites and wrap geoms.
+    ten_spatial, ten_pattern = build_spatial(m, t, shared)
     ten_dof_start, ten_dof_count, ten_dof, ten_dof_coef = [], [], [], []
     for i in range(NT):
-        nz = np.flatnonzero(ten_jac[i])
+        nz = np.flatnonzero((ten_jac[i] != 0) | ten_pattern[i])
         ten_dof_start.append(len(ten_dof))
         ten_dof_count.append(len(nz))
         ten_dof.extend(nz.tolist())
@@ -304,7 +310,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.ten_dof_count = shared(np.array(ten_dof_count, np.int32), int)
     t.ten_dof = shared(np.array(ten_dof, np.int32), int)
     t.ten_dof_coef = shared(np.array(ten_dof_coef, np.float32), float)
-    t.ten_jac = shared(ten_jac.astype(np.float32).reshape(NT, NV), float)
     t.ten_stiffness = per_world((np.zeros(NT) if off(DB.mjDSBL_SPRING) else m.tendon_stiffness).astype(np.float32),
                                 float)
     t.ten_lengthspring = shared(m.tendon_lengthspring.astype(np.float32).reshape(-1, 2), wp.vec2)
@@ -357,5 +362,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         has_implicit_damping=bool(np.any(damping > 0) or (act_implicit and (
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
-        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality)
+        ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
+        tendon_spatial=ten_spatial)
     return tree
