@@ -122,7 +122,9 @@ def test_euler_and_implicitfast_differ_beyond_the_tolerance(runs):
     assert np.abs(runs["Euler"][1] - runs["implicitfast"][1]).max() > 10 * 1e-4
 
 
-def test_spatial_tendons_refused_by_name_and_maximal_solvers_refuse_fixed_ones(tmp_path):
+def test_maximal_solvers_refuse_tendons_by_name(tmp_path):
+    """Fixed and spatial tendons load (the reduced solver runs both; spatial ones are
+    tests/test_spatial_tendons.py); the maximal solvers refuse them, by name, in one line."""
     p = tmp_path / "spatial.xml"
     p.write_text("""<mujoco><worldbody>
       <body name="a"><joint name="j1" type="hinge"/><geom size=".1" contype="0" conaffinity="0"/>
@@ -131,12 +133,12 @@ def test_spatial_tendons_refused_by_name_and_maximal_solvers_refuse_fixed_ones(t
         <site name="s2"/></body></worldbody>
       <tendon><spatial name="rope"><site site="s1"/><site site="s2"/></spatial>
         <fixed name="sum"><joint joint="j1" coef="1"/><joint joint="j2" coef="1"/></fixed></tendon></mujoco>""")
-    with pytest.raises(wpp.SceneError, match=r"spatial\.xml: unsupported MJCF features: spatial tendons: rope "
-                                             r"\(fixed tendons are supported\)"):
-        wpp.load_mjcf(str(p))
-    model, _ = wpp.load_mjcf(ARM.format(integ="Euler"), 1, "cpu", is_xml=True)
-    with pytest.raises(wpp.SceneError, match="tendons: t1, t2"):
-        wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    model, _ = wpp.load_mjcf(str(p))
+    assert model.tree.tendon_names == ["rope", "sum"] and model.tree.tendon_spatial.tolist() == [True, False]
+    for m in (model, wpp.load_mjcf(ARM.format(integ="Euler"), 1, "cpu", is_xml=True)[0]):
+        with pytest.raises(wpp.SceneError, match="tendons: (rope, sum|t1, t2)") as err:
+            wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+        assert "\n" not in str(err.value)
 
 
 def _gym_asset(name):

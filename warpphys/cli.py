@@ -299,8 +299,15 @@ def inspect(args) -> str:
         if tree.nu:
             lines.append("  actuators: " + ", ".join(tree.actuator_names))
         if tree.nt:
-            lines.append(f"  fixed tendons: {', '.join(tree.tendon_names)} ({len(tree.tendon_limit)} limit rows,"
-                         f" {len(tree.tendon_friction)} friction-loss rows)")
+            spatial = getattr(tree, "tendon_spatial", np.zeros(tree.nt, bool))
+            for word, names in (("fixed", [n for n, sp in zip(tree.tendon_names, spatial) if not sp]),
+                                ("spatial", [n for n, sp in zip(tree.tendon_names, spatial) if sp])):
+                if names:
+                    lines.append(f"  {word} tendons: {', '.join(names)}"
+                                 + (" (paths through sites, pulleys, sphere / cylinder wraps: length and Jacobian"
+                                    " each step)" if word == "spatial" else ""))
+            lines.append(f"  tendon rows: {len(tree.tendon_limit)} limit rows, {len(tree.tendon_friction)}"
+                         " friction-loss rows")
         if tree.eq_count:
             eqs = tree.equality
             lines.append("  equality constraints: " + ", ".join(
