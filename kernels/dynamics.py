@@ -95,7 +95,7 @@ def tendon_force_to_dofs(t: Any, ts: Any, world: int, i: int, f: Any):
     start = t.ten_dof_start[i]
     for k in range(start, start + t.ten_dof_count[i]):
         d = t.ten_dof[k]
-        ts.qfrc[world, d] = ts.qfrc[world, d] + f * ts.ten_jacobian[world, i, d]
+        ts.qfrc[world, d] = ts.qfrc[world, d] + fmul(f, ts.ten_jacobian[world, i, d])
 
 
 @wp.func

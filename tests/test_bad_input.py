@@ -33,12 +33,12 @@ def test_unsupported_mjcf_features_listed(tmp_path):
       <body name="b" pos="1 0 0"><joint name="j3" type="ball" range="0 30"/>
         <geom size=".1" contype="0" conaffinity="0"/><site name="s2"/></body>
       </worldbody>
-      <tendon><spatial name="rope"><site site="s1"/><site site="s2"/></spatial></tendon>
+      <tendon><spatial name="rope" armature="0.1"><site site="s1"/><site site="s2"/></spatial></tendon>
       <actuator><motor name="m1" joint="j1"/></actuator></mujoco>""")
     with pytest.raises(wpp.SceneError) as e:
         wpp.load_mjcf(str(p))
     msg = str(e.value)
-    for word in ("tendons: rope", "cone limits): j3"):
+    for word in ("spatial tendon 'rope': armature 0.1", "cone limits): j3"):
         assert word in msg, msg
 
 

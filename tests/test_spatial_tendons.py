@@ -88,21 +88,28 @@ def ball_in_cup_path():
 
 
 def against_mujoco(model, m, solver, qpos, qvel):
-    """(ours, MuJoCo's) tendon lengths and velocities (W, NT) and MuJoCo's ten_wrapnum (W, NT)
-    at the given poses and velocities."""
+    """(ours, MuJoCo's) tendon lengths and velocities (W, NT) and Jacobians (W, NT, NV; ours:
+    the solver's TreeScratch.ten_jacobian, MuJoCo's sparse ten_J made dense), and MuJoCo's
+    ten_wrapnum (W, NT), at the given poses and velocities."""
     state = model.state()
     state.joint_q.assign(qpos_to_joint_q(m, qpos).astype(np.float32))
     state.joint_qd.assign(qvel.astype(np.float32))
     length, velocity = solver.tendons(state)
+    jac = solver.tree_scratch.ten_jacobian.numpy()
     d = mujoco.MjData(m)
-    mj = {"length": [], "velocity": [], "wrapnum": []}
+    mj = {"length": [], "velocity": [], "wrapnum": [], "jac": []}
     for w in range(qpos.shape[0]):
         d.qpos[:], d.qvel[:] = qpos[w], qvel[w]
         mujoco.mj_forward(m, d)
         mj["length"].append(d.ten_length.copy())
         mj["velocity"].append(d.ten_velocity.copy())
         mj["wrapnum"].append(d.ten_wrapnum.copy())
-    return length, velocity, {k: np.array(v) for k, v in mj.items()}
+        dense = np.zeros((m.ntendon, m.nv))
+        for i in range(m.ntendon):
+            a, n = int(m.ten_J_rowadr[i]), int(m.ten_J_rownnz[i])
+            dense[i, m.ten_J_colind[a:a + n]] = d.ten_J[a:a + n]
+        mj["jac"].append(dense)
+    return length, velocity, jac, {k: np.array(v) for k, v in mj.items()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -111,17 +118,22 @@ def against_mujoco(model, m, solver, qpos, qvel):
 def test_chain_lengths_and_velocities_match_mujoco_on_random_poses():
     """64 random poses (hinges uniform in +-1.5 rad, the slide +-1.5 m) and velocities (+-3).
     Tolerance: float32 world points of O(1 m) carry ~1e-7 m rounding per operation and a path
-    sums a few segments, so lengths within 2e-6 m (measured 3.3e-7); velocities are J . qd with
-    |qd| <= 3 over 6 dofs and lever arms <= 1.2 m, within 2e-5 m/s (measured 2.6e-6)."""
+    sums a few segments, so lengths within 2e-6 m (measured 3.3e-7). Jacobian entries are lever
+    arms (<= 1.2 m) times unit piece directions; a direction to a wrap's tangent point is off by
+    the point's rounding (~1e-7 m) over the piece's length, down to ~2 cm for a site near the
+    5 cm cylinder: 5e-6, so entries within 1e-5 (measured 2.3e-6, the cylinder with a side
+    site). Velocities J . qd (|qd| <= 3, the worst entries on one or two dofs) within 2e-5 m/s
+    (measured 2.6e-6)."""
     W = 64
     model, m, solver = reduced(CHAIN.format(integ="Euler"), W)
     assert model.tree.tendon_names == NAMES and model.tree.spatial_tendons == len(NAMES)
     rng = np.random.default_rng(1)
     qpos = rng.uniform(-1.5, 1.5, (W, m.nq))
     qvel = rng.uniform(-3.0, 3.0, (W, m.nv))
-    length, velocity, mj = against_mujoco(model, m, solver, qpos, qvel)
+    length, velocity, jac, mj = against_mujoco(model, m, solver, qpos, qvel)
     np.testing.assert_allclose(length, mj["length"], rtol=0, atol=2e-6)
     np.testing.assert_allclose(velocity, mj["velocity"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(jac, mj["jac"], rtol=0, atol=1e-5)
     # Every branch ran: the site path has 4 points, the pulley tendon 8 (6 sites, 2 pulleys);
     # each wrap tendon has 2 points (straight) in some poses and 4 (wrapped) in others.
     wn = mj["wrapnum"]
@@ -137,9 +149,10 @@ def test_ball_in_cup_lengths_and_velocities_match_mujoco():
     rng = np.random.default_rng(0)
     qpos = rng.uniform(-0.3, 0.3, (16, m.nq))
     qvel = rng.uniform(-2.0, 2.0, (16, m.nv))
-    length, velocity, mj = against_mujoco(model, m, solver, qpos, qvel)
+    length, velocity, jac, mj = against_mujoco(model, m, solver, qpos, qvel)
     np.testing.assert_allclose(length, mj["length"], rtol=0, atol=2e-6)
     np.testing.assert_allclose(velocity, mj["velocity"], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(jac, mj["jac"], rtol=0, atol=2e-6)
     assert np.ptp(mj["length"]) > 0.1  # the poses move the string (>> the tolerance)
 
 

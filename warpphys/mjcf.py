@@ -183,8 +183,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     OBJ = mujoco.mjtObj
     check_option_flags(m, source)  # a flag warpphys cannot honour raises here, first
     unsupported: list[str] = []
-    # Fixed and spatial tendons run in the reduced solver (warpphys/tree.py refuses the spatial
-    # wraps it cannot do, warpphys/spatial.py); the maximal solvers refuse tendons (below).
+    # Fixed and spatial tendons run in the reduced solver; what no solver does with a spatial
+    # tendon (warpphys/spatial.py) is listed here; the maximal solvers refuse tendons (below).
+    from .spatial import spatial_problems
+
+    unsupported += spatial_problems(m, lambda i: _name(m, OBJ.mjOBJ_TENDON, i, f"#{i}"))
     # MuJoCo's inertia-box fluid model runs in the reduced solver (warpphys/fluid.py); its
     # ellipsoid model is refused by name.
     from .fluid import check_fluid
