@@ -147,11 +147,9 @@ def _wrap_inside(e0: wp.vec2, e1: wp.vec2, radius: float):
     dd = wp.dot(dif, dif)
     if len0 <= radius or len1 <= radius or radius < MINVAL or len0 < MINVAL or len1 < MINVAL:
         return -1.0, wp.vec2(0.0), wp.vec2(0.0)
-    if dd > MINVAL:
-        a = -wp.dot(dif, e0) / dd
-        if a > 0.0 and a < 1.0:
-            if wp.length(e0 + a * dif) <= radius:
-                return -1.0, wp.vec2(0.0), wp.vec2(0.0)
+    a = -wp.dot(dif, e0) / wp.max(dd, MINVAL)
+    if dd > MINVAL and a > 0.0 and a < 1.0 and wp.length(e0 + a * dif) <= radius:
+        return -1.0, wp.vec2(0.0), wp.vec2(0.0)
     # Fallback when the iteration fails: the mean direction, on the circle.
     mid = 0.5 * (e0 + e1)
     fallback = mid * (radius / wp.max(wp.length(mid), MINVAL))
@@ -195,7 +193,9 @@ def _wrap_inside(e0: wp.vec2, e1: wp.vec2, radius: float):
         vec = e0
         ang = phi - wp.asin(A * z)
     vec = wp.normalize(vec)
-    t = radius * wp.vec2(wp.cos(ang) * vec[0] - wp.sin(ang) * vec[1], wp.sin(ang) * vec[0] + wp.cos(ang) * vec[1])
+    c = wp.cos(ang)
+    sn = wp.sin(ang)
+    t = radius * wp.vec2(c * vec[0] - sn * vec[1], sn * vec[0] + c * vec[1])
     return 0.0, t, t
 
 

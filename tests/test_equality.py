@@ -372,11 +372,11 @@ def test_inactive_equality_and_set_active():
         weq.set_active(model, "nail", True)
 
 
-def test_disabled_by_flag_and_spatial_tendon_refused():
+def test_disabled_by_flag():
     """<flag equality="disable"/>: no equality rows (MuJoCo drops them), the report says so, and
     the pinned body falls freely: z_n = z_0 - g dt^2 n (n + 1) / 2 over 50 steps (semi-implicit
-    Euler; 1e-5 m of float32). A tendon equality on a spatial tendon is refused by name (its rows
-    would need the configuration-dependent tendon Jacobian)."""
+    Euler; 1e-5 m of float32). (A tendon equality on a spatial tendon runs:
+    tests/test_spatial_tendons.py.)"""
     xml = SAG_CONNECT.replace('<option timestep="0.002"/>', '<option timestep="0.002"><flag equality="disable"/></option>')
     model, _, solver = load(xml)
     assert model.tree.eq_count == 0 and solver.row_count == 0
@@ -385,17 +385,6 @@ def test_disabled_by_flag_and_spatial_tendon_refused():
     z0 = float(state.body_q.numpy()[0, 0, 2])
     solver.step(state, state, control, 0.002, steps=50)
     assert abs(float(state.body_q.numpy()[0, 0, 2]) - (z0 - G * 0.002 ** 2 * 50 * 51 / 2)) <= 1e-5
-
-    from warpphys.kernels.arrays import TreeArrays
-
-    rope = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><site name='s0' pos='0 0 1'/><body name='a' pos='0 0 0.5'><joint name='h'"
-        " type='hinge' axis='0 1 0'/><geom size='.05' mass='1'/><site name='s1'/></body></worldbody>"
-        "<tendon><spatial name='rope'><site site='s0'/><site site='s1'/></spatial></tendon>"
-        "<equality><tendon name='keep' tendon1='rope'/></equality></mujoco>")
-    with pytest.raises(SceneError, match="equality 'keep': tendon 'rope' is spatial") as e:
-        weq.build_equalities(rope, TreeArrays(), 1, "cpu", "rope.xml")
-    assert "\n" not in str(e.value) and str(e.value).startswith("rope.xml: ")
 
 
 def test_maximal_solvers_refuse_and_report_lists_equalities():

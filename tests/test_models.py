@@ -41,7 +41,7 @@ OK = "ok"  # loads, runs STEPS steps with the default solver (REDUCED for all of
 # (package, file under the package's model folder) -> OK or the substring the SceneError names.
 EXPECTED = {
     ("dm_control", "acrobot.xml"): OK,
-    ("dm_control", "ball_in_cup.xml"): OK,  # its string is a limited spatial tendon (tests/test_spatial_tendons.py)
+    ("dm_control", "ball_in_cup.xml"): OK,  # its string: a limited spatial tendon (test_spatial_tendons.py)
     ("dm_control", "cartpole.xml"): OK,
     ("dm_control", "cheetah.xml"): OK,
     # dog.xml's meshes ship in the package (dog_assets/). Its spine tendons are fixed tendons,

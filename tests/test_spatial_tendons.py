@@ -9,7 +9,8 @@ MuJoCo on the same model.
     damping, friction loss, a limit, two tendon actuators) follows mj_step step by step.
 (c) ball_in_cup from a perturbed start at its own timestep: the ball falls until the string (a
     limited spatial tendon) catches it; poses within MuJoCo's own Euler-vs-RK4 error.
-(d) What is refused: spatial tendon armature, by name, in one line.
+(d) A tendon equality on a spatial tendon against mj_step.
+(e) What is refused: spatial tendon armature, by name, in one line.
 """
 
 from __future__ import annotations
@@ -59,14 +60,16 @@ CHAIN = """<mujoco><option timestep="0.002" integrator="{integ}"/><worldbody>
   </worldbody><tendon>
   <spatial name="sites" stiffness="40" springlength="0.95 1.0" damping="0.5">
     <site site="anchor"/><site site="s1"/><site site="s2"/><site site="s3"/></spatial>
-  <spatial name="pulley" frictionloss="0.2" damping="1"><site site="s1b"/><site site="s2"/><pulley divisor="2"/>
-    <site site="s2"/><site site="s3b"/><pulley divisor="3"/><site site="anchor"/><site site="s3"/></spatial>
-  <spatial name="sphere" limited="true" range="0.3 0.47"><site site="s1"/><geom geom="elbow"/><site site="s2b"/>
-  </spatial>
+  <spatial name="pulley" frictionloss="0.2" damping="1"><site site="s1b"/><site site="s2"/>
+    <pulley divisor="2"/><site site="s2"/><site site="s3b"/>
+    <pulley divisor="3"/><site site="anchor"/><site site="s3"/></spatial>
+  <spatial name="sphere" limited="true" range="0.3 0.47">
+    <site site="s1"/><geom geom="elbow"/><site site="s2b"/></spatial>
   <spatial name="sphere_side"><site site="s1b"/><geom geom="elbow" sidesite="up"/><site site="s2b"/></spatial>
   <spatial name="sphere_inside"><site site="s1"/><geom geom="elbow" sidesite="in"/><site site="s2"/></spatial>
   <spatial name="cylinder"><site site="s2b"/><geom geom="wrist"/><site site="s3"/></spatial>
-  <spatial name="cylinder_side"><site site="s2"/><geom geom="wrist" sidesite="down"/><site site="s3b"/></spatial>
+  <spatial name="cylinder_side">
+    <site site="s2"/><geom geom="wrist" sidesite="down"/><site site="s3b"/></spatial>
   </tendon><actuator>
   <motor name="pull" tendon="cylinder" gear="2"/>
   <general name="spring" tendon="cylinder_side" gainprm="1" biastype="affine" biasprm="0.5 -3 -0.2"/>
@@ -144,7 +147,8 @@ def test_chain_lengths_and_velocities_match_mujoco_on_random_poses():
 
 def test_ball_in_cup_lengths_and_velocities_match_mujoco():
     """dm_control's string (ball site -> cup site) on 16 random poses (+-0.3 m) and velocities
-    (+-2 m/s): within the float32 tolerances of the chain test (measured 5e-8 m, 3e-7 m/s)."""
+    (+-2 m/s): within the float32 tolerances of the chain test (measured 8.5e-8 m, 4.0e-7 m/s,
+    Jacobian 1.0e-7)."""
     model, m, solver = reduced(ball_in_cup_path(), 16, path=True)
     rng = np.random.default_rng(0)
     qpos = rng.uniform(-0.3, 0.3, (16, m.nq))
@@ -217,7 +221,7 @@ def test_ball_in_cup_string_catches_the_ball():
     path = ball_in_cup_path()
     model, m, solver = reduced(path, 1, path=True)
     dt = float(m.opt.timestep)
-    steps = int(round(1.5 / dt))
+    steps = round(1.5 / dt)
     d0 = perturbed_start(m, seed=3)
     bz = int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ball_z")])
     d0.qpos[bz] += 0.05
@@ -244,7 +248,8 @@ def test_ball_in_cup_string_catches_the_ball():
         for d, mm in ((d_e, m), (d_32, m), (d_ref, ref_m)):
             mujoco.mj_kinematics(mm, d)
         out["ours"][k] = state.body_q.numpy()[0]
-        out["mj"][k], out["mj32"][k], out["ref"][k] = mj_body_q(m, d_e), mj_body_q(m, d_32), mj_body_q(ref_m, d_ref)
+        out["mj"][k], out["mj32"][k] = mj_body_q(m, d_e), mj_body_q(m, d_32)
+        out["ref"][k] = mj_body_q(ref_m, d_ref)
         length[k] = solver.tendons(state)[0][0, 0]
         mj_length[k] = d_e.ten_length[0]
     solver.check()
@@ -256,8 +261,12 @@ def test_ball_in_cup_string_catches_the_ball():
     over, mj_over = length.max() - 0.3, mj_length.max() - 0.3
     assert over > 5e-3 and abs(over - mj_over) < 1e-5, (over, mj_over)
     n = steps
-    err = lambda a, b: float(np.abs(a[..., :3] - b[..., :3]).max())  # noqa: E731
-    e_mj, e_ours, e_step = err(out["mj"], out["ref"]), err(out["ours"], out["ref"]), err(out["ours"], out["mj"])
+
+    def err(a, b):
+        return float(np.abs(a[..., :3] - b[..., :3]).max())
+
+    e_mj, e_ours = err(out["mj"], out["ref"]), err(out["ours"], out["ref"])
+    e_step = err(out["ours"], out["mj"])
     tol = 8.0 * max(err(out["mj32"], out["mj"]), n * F32)
     print(f"\nball_in_cup: mj-ref {e_mj:.3e} ours-ref {e_ours:.3e} ours-mj {e_step:.3e} tol {tol:.3e}")
     assert e_ours <= 3.0 * e_mj + tol, (e_mj, e_ours, e_step, tol)
@@ -267,11 +276,69 @@ def test_ball_in_cup_string_catches_the_ball():
 
 
 # --------------------------------------------------------------------------------------------
-# (d) refusals
+# (d) a tendon equality on a spatial tendon
+# --------------------------------------------------------------------------------------------
+# A double pendulum whose tip is tied to a world site by a rope: the tendon equality holds the
+# rope's length at its qpos0 value (MuJoCo's default polycoef 0 1 0 0 0 and tendon_length0).
+ROPE = """<mujoco><option timestep="0.002"/><worldbody>
+  <site name="peg" pos="0.3 0 1.2"/>
+  <body name="a" pos="0 0 1"><joint name="h1" axis="0 1 0"/>
+    <geom type="capsule" fromto="0 0 0 0.5 0 0" size=".03" mass="1" contype="0" conaffinity="0"/>
+    <body name="b" pos="0.5 0 0"><joint name="h2" axis="0 1 0"/>
+      <geom type="capsule" fromto="0 0 0 0.4 0 0" size=".03" mass="0.5" contype="0" conaffinity="0"/>
+      <site name="tip" pos="0.4 0 0"/></body></body></worldbody>
+  <tendon><spatial name="rope"><site site="peg"/><site site="tip"/></spatial></tendon>
+  <equality><tendon name="keep" tendon1="rope"/></equality></mujoco>"""
+
+
+def test_spatial_tendon_equality_follows_mujoco():
+    """1 s from rest at qpos0 plus 0.5 rad/s on both hinges; gravity swings the arm while the
+    equality row keeps the rope at its length. Converged solve (50 sweeps, as
+    tests/test_equality.py's step-by-step check): qpos follows mj_step within 1e-4 rad (float32
+    rounding ~1e-7 per step on O(1) rad over 500 steps, 5e-5 if it all added up; measured
+    3.6e-6), and the rope length stays within 1e-5 m of MuJoCo's (measured 3.2e-7; MuJoCo keeps
+    it within a few mm of length0: the soft row). Without the equality MuJoCo's arm changes the
+    rope length by > 0.1 m (asserted), so the row is what holds it."""
+    model, m = wpp.load_mjcf(ROPE, 1, "cpu", is_xml=True)
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, iterations=50))
+    state, control = model.state(), model.control()
+    qd0 = np.array([0.5, 0.5])
+    state.joint_qd.assign(qd0[None].astype(np.float32))
+    d = mujoco.MjData(m)
+    d.qvel[:] = qd0
+    free_m = mujoco.MjModel.from_xml_string(
+        ROPE.replace('<equality><tendon name="keep" tendon1="rope"/></equality>', ""))
+    d_free = mujoco.MjData(free_m)
+    d_free.qvel[:] = qd0
+    err, length, mj_length, free_length = [], [], [], []
+    for _ in range(500):
+        solver.step(state, state, control, m.opt.timestep)
+        mujoco.mj_step(m, d)
+        mujoco.mj_step(free_m, d_free)
+        # mj_step leaves ten_length at the step's start: recompute it at the new qpos.
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdPosition(free_m, d_free)
+        err.append(np.abs(joint_q_to_qpos(m, state.joint_q.numpy()[0]) - d.qpos).max())
+        length.append(solver.tendons(state)[0][0, 0])
+        mj_length.append(d.ten_length[0])
+        free_length.append(d_free.ten_length[0])
+    solver.check()
+    length, mj_length, free_length = map(np.array, (length, mj_length, free_length))
+    print(f"\nrope: max |qpos - MuJoCo| {max(err):.3e}, |L - L_mj| {np.abs(length - mj_length).max():.3e},"
+          f" |L_mj - L0| {np.abs(mj_length - m.tendon_length0[0]).max():.3e}")
+    assert np.ptp(free_length) > 0.1
+    assert np.abs(mj_length - m.tendon_length0[0]).max() < 5e-3
+    assert np.abs(length - mj_length).max() < 1e-5
+    assert max(err) < 1e-4
+
+
+# --------------------------------------------------------------------------------------------
+# (e) refusals
 # --------------------------------------------------------------------------------------------
 def test_spatial_tendon_armature_refused_by_name():
     # (MuJoCo itself refuses armature on a tendon with geom wrapping; this one is sites only.)
-    xml = CHAIN.format(integ="Euler").replace('<spatial name="sites" ', '<spatial name="sites" armature="0.1" ')
+    xml = CHAIN.format(integ="Euler").replace('<spatial name="sites" ',
+                                              '<spatial name="sites" armature="0.1" ')
     with pytest.raises(wpp.SceneError) as err:
         wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
     msg = str(err.value)

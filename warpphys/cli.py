@@ -304,8 +304,8 @@ def inspect(args) -> str:
                                 ("spatial", [n for n, sp in zip(tree.tendon_names, spatial) if sp])):
                 if names:
                     lines.append(f"  {word} tendons: {', '.join(names)}"
-                                 + (" (paths through sites, pulleys, sphere / cylinder wraps: length and Jacobian"
-                                    " each step)" if word == "spatial" else ""))
+                                 + (" (paths through sites, pulleys, sphere / cylinder wraps: length and"
+                                    " Jacobian each step)" if word == "spatial" else ""))
             lines.append(f"  tendon rows: {len(tree.tendon_limit)} limit rows, {len(tree.tendon_friction)}"
                          " friction-loss rows")
         if tree.eq_count:

@@ -95,15 +95,8 @@ def build_equalities(m, t, world_count: int, device, source: str = "<mjcf>") -> 
                     jn = mujoco.mj_id2name(m, OBJ.mjOBJ_JOINT, j) or f"#{j}"
                     problems.append(f"equality {name(i)!r}: joint {jn!r} is a"
                                     f" {mujoco.mjtJoint(int(m.jnt_type[j])).name} joint (supported: hinge, slide)")
-        elif tp == EqualityType.TENDON:
-            # The rows use the fixed tendons' constant Jacobian (TreeArrays.ten_jac); a tendon
-            # through sites or wrapping has a configuration-dependent one.
-            for te in (int(m.eq_obj1id[i]), int(m.eq_obj2id[i])):
-                wraps = m.wrap_type[m.tendon_adr[te]:m.tendon_adr[te] + m.tendon_num[te]] if te >= 0 else []
-                if np.any(np.asarray(wraps) != int(mujoco.mjtWrap.mjWRAP_JOINT)):
-                    tn = mujoco.mj_id2name(m, OBJ.mjOBJ_TENDON, te) or f"#{te}"
-                    problems.append(f"equality {name(i)!r}: tendon {tn!r} is spatial (tendon equalities run on"
-                                    " fixed tendons)")
+        # Tendon equalities use the step's tendon Jacobians (TreeScratch.ten_jacobian): fixed
+        # and spatial tendons alike.
     if problems:
         raise SceneError(f"{source}: not supported by the reduced solver: " + "; ".join(problems))
 

@@ -461,8 +461,8 @@ class _Builder:
             elif tp in (int(W.mjWRAP_SPHERE), int(W.mjWRAP_CYLINDER)):
                 side = int(round(float(m.wrap_prm[w])))
                 kind = "sphere" if tp == int(W.mjWRAP_SPHERE) else "cylinder"
-                parts.append(f"wrap over {kind} " + self.src("geom", OBJ.mjOBJ_GEOM, obj)
-                             + (f" (side site {self.src('site', OBJ.mjOBJ_SITE, side)})" if side >= 0 else ""))
+                side_site = f" (side site {self.src('site', OBJ.mjOBJ_SITE, side)})" if side >= 0 else ""
+                parts.append(f"wrap over {kind} " + self.src("geom", OBJ.mjOBJ_GEOM, obj) + side_site)
             else:
                 parts.append(W(tp).name.removeprefix("mjWRAP_").lower())
         return " -> ".join(parts)
@@ -524,8 +524,8 @@ class _Builder:
             if i in on_path and self.tree is not None:
                 r.honoured(s, "site", "a point of a spatial tendon's path (its position on its body)")
             else:
-                r.ignored(s, "site", "sites are frames for sensors, spatial tendons and visuals; no tendon here"
-                          " passes through this one")
+                r.ignored(s, "site", "sites are frames for sensors, spatial tendons and visuals; no tendon"
+                          " here passes through this one")
             self.generic("site", i, s, done={"group", "rgba", "matid", "dataid"})
         for i in range(m.ncam):
             s = self.src("camera", OBJ.mjOBJ_CAMERA, i)

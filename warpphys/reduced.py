@@ -70,8 +70,8 @@ class ReducedSolver(Solver):
         ts.ten_length = z((W, tree.nt), float)
         ts.ten_velocity = z((W, tree.nt), float)
         # Fixed tendons' Jacobians are constant (set here once); the step rewrites the spatial rows.
-        ts.ten_jacobian = wp.array(np.ascontiguousarray(np.broadcast_to(
-            tree.tendon_jac.astype(np.float32).reshape(1, tree.nt, NV), (W, tree.nt, NV))), dtype=float, device=dev)
+        jac0 = np.broadcast_to(tree.tendon_jac.astype(np.float32).reshape(1, tree.nt, NV), (W, tree.nt, NV))
+        ts.ten_jacobian = wp.array(np.ascontiguousarray(jac0), dtype=float, device=dev)
         self.tree_scratch = ts
         self.relaxation = 1.0 if c.relaxation is None else float(c.relaxation)
         self.lane_blockers = lane_blockers(model, tree, self.broad_phase)

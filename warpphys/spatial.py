@@ -42,14 +42,14 @@ def spatial_problems(m, name) -> list[str]:
         if not is_spatial(m, i):
             continue
         a, n = int(m.tendon_adr[i]), int(m.tendon_num[i])
-        bad = sorted({mujoco.mjtWrap(int(w)).name.removeprefix("mjWRAP_").lower() for w in m.wrap_type[a:a + n]
-                      if int(w) not in (pulley, site, sphere, cyl)})
+        bad = sorted({mujoco.mjtWrap(int(w)).name.removeprefix("mjWRAP_").lower()
+                      for w in m.wrap_type[a:a + n] if int(w) not in (pulley, site, sphere, cyl)})
         if bad:
-            out.append(f"spatial tendon {name(i)!r}: wrap {', '.join(bad)} (supported: sites, pulleys, sphere and"
-                       " cylinder geoms)")
+            out.append(f"spatial tendon {name(i)!r}: wrap {', '.join(bad)} (supported: sites, pulleys,"
+                       " sphere and cylinder geoms)")
         if m.tendon_armature[i] != 0:
-            out.append(f"spatial tendon {name(i)!r}: armature {float(m.tendon_armature[i])} (supported on fixed"
-                       " tendons; a spatial tendon's armature bias J^T a Jdot qd is not simulated)")
+            out.append(f"spatial tendon {name(i)!r}: armature {float(m.tendon_armature[i])} (supported on"
+                       " fixed tendons; a spatial tendon's armature bias J^T a Jdot qd is not simulated)")
     return out
 
 
@@ -72,7 +72,7 @@ def build_spatial(m, t, shared) -> tuple[np.ndarray, np.ndarray]:
     """Fill the spatial tendon arrays of TreeArrays ``t`` (``shared(array, dtype)`` makes a device
     array). Returns (spatial (NT,) bool, dof pattern (NT, NV) bool: the dofs that move a spatial
     tendon's sites and wrap geoms, its ten_dof list)."""
-    _, pulley, site, sphere, cyl = _wrap_codes()
+    _, pulley, _, sphere, cyl = _wrap_codes()
     NT, NV = int(m.ntendon), int(m.nv)
     spatial = np.array([is_spatial(m, i) for i in range(NT)], bool)
     pattern = np.zeros((NT, NV), bool)
@@ -88,7 +88,8 @@ def build_spatial(m, t, shared) -> tuple[np.ndarray, np.ndarray]:
     for i in np.flatnonzero(spatial):
         i = int(i)
         a, n = int(m.tendon_adr[i]), int(m.tendon_num[i])
-        types, ids, prm = m.wrap_type[a:a + n].astype(int), m.wrap_objid[a:a + n].astype(int), m.wrap_prm[a:a + n]
+        types, ids = m.wrap_type[a:a + n].astype(int), m.wrap_objid[a:a + n].astype(int)
+        prm = m.wrap_prm[a:a + n]
         ten.append(i)
         start.append(len(seg["div"]))
         divisor, j = 1.0, 0
@@ -101,7 +102,7 @@ def build_spatial(m, t, shared) -> tuple[np.ndarray, np.ndarray]:
             b0, p0 = site_of(ids[j])
             if types[j + 1] in (sphere, cyl):
                 g = ids[j + 1]
-                side = int(round(float(prm[j + 1])))
+                side = round(float(prm[j + 1]))
                 s1 = ids[j + 2]
                 gb = int(m.geom_bodyid[g])
                 pattern[i, _chain_dofs(m, gb)] = True

@@ -75,7 +75,7 @@ class Tree:
     limit_joint: np.ndarray  # (NL,) joint index of each limit row
     friction_dof: np.ndarray  # (NF,) dof of each friction-loss row
     tendon_names: list  # (NT,) MuJoCo tendon names (fixed and spatial)
-    tendon_jac: np.ndarray  # (NT, NV) constant fixed-tendon Jacobian (length = tendon_jac @ qpos; 0 for spatial)
+    tendon_jac: np.ndarray  # (NT, NV) fixed tendons' Jacobian (length = tendon_jac @ qpos; spatial rows 0)
     tendon_limit: np.ndarray  # (NTL,) tendon of each tendon limit row
     tendon_friction: np.ndarray  # (NTF,) tendon of each tendon friction-loss row
     q0: np.ndarray  # (nq,) initial joint_q (keyframe 0 or qpos0)
