@@ -166,10 +166,12 @@ def test_ball_in_cup_lengths_and_velocities_match_mujoco():
 STEPS = 400
 
 
-@pytest.fixture(scope="module")
-def chain_run():
-    """(ours, MuJoCo's) qpos and tendon lengths after each of STEPS Euler steps under CTRL."""
-    model, m, solver = reduced(CHAIN.format(integ="Euler"))
+@pytest.fixture(scope="module", params=["Euler", "implicitfast"])
+def chain_run(request):
+    """(ours, MuJoCo's) qpos and MuJoCo's tendon lengths after each of STEPS steps under CTRL,
+    with MuJoCo's Euler (tendon damping explicit) or implicitfast (tendon damping and the
+    actuator's velocity bias implicit through J^T b J on the tree pattern)."""
+    model, m, solver = reduced(CHAIN.format(integ=request.param))
     state, control = model.state(), model.control()
     control.ctrl.assign(np.asarray([CTRL], np.float32))
     d = mujoco.MjData(m)
@@ -191,7 +193,7 @@ def test_chain_follows_mujoco_step_by_step(chain_run):
     slides through its friction loss, "sphere" reaches its upper limit 0.47 and the limit row
     holds it. Tolerance as tests/test_tendons.py's arm: ~1e-7 relative rounding per step on
     coordinates of a few rad, 400 steps: 400 x 1e-7 x 3 rad = 1.2e-4 if every rounding added up;
-    asserted 1.2e-4 (measured 1.1e-6; the limit engages at step 275)."""
+    asserted 1.2e-4 (measured 1.1e-6 Euler, 9.7e-7 implicitfast; the limit engages at step 275)."""
     ours, mj, length = chain_run
     assert np.abs(mj[-1] - mj[0]).max() > 0.5  # the arm moves
     assert length[:, 0].max() > 1.0 or length[:, 0].min() < 0.95
