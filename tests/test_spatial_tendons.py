@@ -334,6 +334,36 @@ def test_spatial_tendon_equality_follows_mujoco():
     assert max(err) < 1e-4
 
 
+def test_report_and_inspect_list_spatial_tendons():
+    """The conformance report lists each spatial tendon as honoured with its path (sites, pulleys
+    with their divisors, wrap geoms with their side sites) and the sites on a path as honoured;
+    `warpphys inspect` names the spatial tendons."""
+    from warpphys.cli import main
+    from warpphys.report import Status
+
+    model, _ = wpp.load_mjcf(CHAIN.format(integ="Euler"), 1, "cpu", is_xml=True)
+    pulley = model.report.get("tendon 'pulley'", "tendon")
+    assert pulley.status == Status.HONOURED
+    expected = ("spatial: site 's1b' -> site 's2' -> pulley (divisor 2) -> site 's2' -> site 's3b' -> pulley"
+                " (divisor 3) -> site 'anchor' -> site 's3'")
+    assert pulley.detail.startswith(expected), pulley.detail
+    side = model.report.get("tendon 'cylinder_side'", "tendon").detail
+    assert "wrap over cylinder geom 'wrist' (side site site 'down')" in side, side
+    assert model.report.get("site 'down'", "site").status == Status.HONOURED
+    path = ball_in_cup_path()
+    bic, _ = wpp.load_mjcf(path, 1, "cpu")
+    string = bic.report.get("tendon 'string'", "tendon").detail
+    assert string.startswith("spatial: site 'ball' -> site 'cup';"), string
+    assert bic.report.get("site 'target'", "site").status == Status.IGNORED  # on no tendon's path
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        main(["inspect", path])
+    assert "  spatial tendons: string (paths through sites" in out.getvalue()
+
+
 # --------------------------------------------------------------------------------------------
 # (e) refusals
 # --------------------------------------------------------------------------------------------
