@@ -36,6 +36,7 @@ F32 = 2.0 ** -24
 #   sphere_inside  s1 -> elbow sphere (side "in", inside the sphere) -> s2   (inside wrap)
 #   cylinder       s2b -> wrist cylinder -> s3
 #   cylinder_side  s2 -> wrist cylinder (side "down") -> s3b
+#   tether         world anchor -> post (a sphere on the world) -> eye on a free-floating buoy
 # The wrist cylinder's axis is the link's y axis (euler 90 0 0); the random poses below make
 # every wrap both wrap and not wrap (asserted).
 CHAIN = """<mujoco><option timestep="0.002" integrator="{integ}"/><worldbody>
@@ -57,6 +58,9 @@ CHAIN = """<mujoco><option timestep="0.002" integrator="{integ}"/><worldbody>
         <site name="s3" pos="0.15 0 0.07"/><site name="s3b" pos="0.25 0.04 -0.05"/>
         <site name="down" pos="0 0 -0.2"/>
       </body></body></body></body>
+  <geom name="post" type="sphere" size=".15" pos="0.05 0.55 1.1" contype="0" conaffinity="0"/>
+  <body name="buoy" pos="0 0.9 0.9"><freejoint name="float"/>
+    <geom size=".05" contype="0" conaffinity="0"/><site name="eye" pos="0.05 0 0.03"/></body>
   </worldbody><tendon>
   <spatial name="sites" stiffness="40" springlength="0.95 1.0" damping="0.5">
     <site site="anchor"/><site site="s1"/><site site="s2"/><site site="s3"/></spatial>
@@ -70,11 +74,13 @@ CHAIN = """<mujoco><option timestep="0.002" integrator="{integ}"/><worldbody>
   <spatial name="cylinder"><site site="s2b"/><geom geom="wrist"/><site site="s3"/></spatial>
   <spatial name="cylinder_side">
     <site site="s2"/><geom geom="wrist" sidesite="down"/><site site="s3b"/></spatial>
+  <spatial name="tether" stiffness="30" springlength="0 0.5">
+    <site site="anchor"/><geom geom="post"/><site site="eye"/></spatial>
   </tendon><actuator>
   <motor name="pull" tendon="cylinder" gear="2"/>
   <general name="spring" tendon="cylinder_side" gainprm="1" biastype="affine" biasprm="0.5 -3 -0.2"/>
   </actuator></mujoco>"""
-NAMES = ["sites", "pulley", "sphere", "sphere_side", "sphere_inside", "cylinder", "cylinder_side"]
+NAMES = ["sites", "pulley", "sphere", "sphere_side", "sphere_inside", "cylinder", "cylinder_side", "tether"]
 CTRL = [0.6, -0.4]
 
 
@@ -119,19 +125,25 @@ def against_mujoco(model, m, solver, qpos, qvel):
 # (a) lengths and velocities
 # --------------------------------------------------------------------------------------------
 def test_chain_lengths_and_velocities_match_mujoco_on_random_poses():
-    """64 random poses (hinges uniform in +-1.5 rad, the slide +-1.5 m) and velocities (+-3).
+    """64 random poses (hinges uniform in +-1.5 rad, the slide +-1.5 m, the buoy +-0.6 m around
+    its start with a random orientation) and velocities (+-3).
     Tolerance: float32 world points of O(1 m) carry ~1e-7 m rounding per operation and a path
-    sums a few segments, so lengths within 2e-6 m (measured 3.3e-7). Jacobian entries are lever
-    arms (<= 1.2 m) times unit piece directions; a direction to a wrap's tangent point is off by
+    sums a few segments, so lengths within 2e-6 m (measured 4.0e-7). Jacobian entries are lever
+    arms (<= 1.5 m) times unit piece directions; a direction to a wrap's tangent point is off by
     the point's rounding (~1e-7 m) over the piece's length, down to ~2 cm for a site near the
-    5 cm cylinder: 5e-6, so entries within 1e-5 (measured 2.3e-6, the cylinder with a side
-    site). Velocities J . qd (|qd| <= 3, the worst entries on one or two dofs) within 2e-5 m/s
-    (measured 2.6e-6)."""
+    5 cm cylinder: 5e-6, so entries within 1e-5 (measured 5.0e-7; 2.3e-6, the cylinder with a
+    side site, on another draw of poses). Velocities J . qd (|qd| <= 3, the worst entries on one
+    or two dofs) within 2e-5 m/s (measured 1.3e-6)."""
     W = 64
     model, m, solver = reduced(CHAIN.format(integ="Euler"), W)
     assert model.tree.tendon_names == NAMES and model.tree.spatial_tendons == len(NAMES)
     rng = np.random.default_rng(1)
     qpos = rng.uniform(-1.5, 1.5, (W, m.nq))
+    # The buoy's free joint: a position around its start, a random unit quaternion.
+    a = int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "float")])
+    qpos[:, a:a + 3] = m.qpos0[a:a + 3] + rng.uniform(-0.6, 0.6, (W, 3))
+    quat = rng.standard_normal((W, 4))
+    qpos[:, a + 3:a + 7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     qvel = rng.uniform(-3.0, 3.0, (W, m.nv))
     length, velocity, jac, mj = against_mujoco(model, m, solver, qpos, qvel)
     np.testing.assert_allclose(length, mj["length"], rtol=0, atol=2e-6)
@@ -193,7 +205,8 @@ def test_chain_follows_mujoco_step_by_step(chain_run):
     slides through its friction loss, "sphere" reaches its upper limit 0.47 and the limit row
     holds it. Tolerance as tests/test_tendons.py's arm: ~1e-7 relative rounding per step on
     coordinates of a few rad, 400 steps: 400 x 1e-7 x 3 rad = 1.2e-4 if every rounding added up;
-    asserted 1.2e-4 (measured 1.1e-6 Euler, 9.7e-7 implicitfast; the limit engages at step 275)."""
+    asserted 1.2e-4 (measured 4.0e-6 under both integrators, the undamped buoy swinging on its
+    tether; the limit engages at step 275)."""
     ours, mj, length = chain_run
     assert np.abs(mj[-1] - mj[0]).max() > 0.5  # the arm moves
     assert length[:, 0].max() > 1.0 or length[:, 0].min() < 0.95
