@@ -183,12 +183,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     OBJ = mujoco.mjtObj
     check_option_flags(m, source)  # a flag warpphys cannot honour raises here, first
     unsupported: list[str] = []
-    # Fixed tendons (every wrap a joint) run in the reduced solver; spatial ones nowhere yet.
-    joint_wrap = m.wrap_type == mujoco.mjtWrap.mjWRAP_JOINT
-    spatial = [_name(m, OBJ.mjOBJ_TENDON, i, f"#{i}") for i in range(m.ntendon)
-               if not joint_wrap[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]].all()]
-    if spatial:
-        unsupported.append("spatial tendons: " + ", ".join(spatial) + " (fixed tendons are supported)")
+    # Fixed and spatial tendons run in the reduced solver; what no solver does with a spatial
+    # tendon (warpphys/spatial.py) is listed here; the maximal solvers refuse tendons (below).
+    from .spatial import spatial_problems
+
+    unsupported += spatial_problems(m, lambda i: _name(m, OBJ.mjOBJ_TENDON, i, f"#{i}"))
     # MuJoCo's inertia-box fluid model runs in the reduced solver (warpphys/fluid.py); its
     # ellipsoid model is refused by name.
     from .fluid import check_fluid
