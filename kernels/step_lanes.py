@@ -51,9 +51,20 @@ from .integrate import integrate_position, integrate_velocity, load_body, store_
 from .lanes import L, bc, fmul, lane, lane3, max_, recip
 from .narrow_phase import PAIR_FUNCS
 from .rows import apply_impulse, jacobian_velocity, row_delta_in
-from .step import (STAGE_AABBS, STAGE_BROAD, STAGE_INTEGRATE_POSITION, STAGE_INTEGRATE_VELOCITY,
-                   STAGE_KEEP_CONTACTS, STAGE_LOAD, STAGE_NARROW, STAGE_PLANE_PAIRS, STAGE_STORE, STAGE_SWEEPS,
-                   STAGE_WARM_START)
+from .step import (
+    STAGE_AABBS,
+    STAGE_BROAD,
+    STAGE_INTEGRATE_POSITION,
+    STAGE_INTEGRATE_VELOCITY,
+    STAGE_KEEP_CONTACTS,
+    STAGE_LOAD,
+    STAGE_NARROW,
+    STAGE_PLANE_PAIRS,
+    STAGE_STORE,
+    STAGE_SWEEPS,
+    STAGE_WARM_START,
+)
+
 
 @wp.struct
 class SlotLanes:

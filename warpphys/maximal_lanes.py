@@ -83,7 +83,7 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     G = (W + L - 1) // L
     body_a, body_b, slot0 = slot_table(model)
     NS = len(body_a)
-    z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)  # noqa: E731
+    z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)
     sl = ksl.SlotLanes()
     for name in SLOT_ROW_LANE3:
         setattr(sl, name, z((G, 3 * NS), lane3))

@@ -23,7 +23,7 @@ from .kernels.rows import Row
 from .kernels import step as kstep
 from .kernels.step import make_step_kernel
 from .types import BroadPhase, Control, Model, SolverType, State
-from . import maximal_lanes as _maximal_lanes  # noqa: F401, E402 (registers its memory plan entries)
+from . import maximal_lanes as _maximal_lanes  # noqa: F401 (registers its memory plan entries)
 
 
 # Gauss-Seidel: 4 sweeps reach the accuracy of 8, 16 and 50 on every scene of the oracle test
@@ -81,7 +81,8 @@ class SolverConfig:
         lanes: CPU: worlds per thread in SIMD lanes (kernels/lanes.py), for REDUCED, and for PGS
             and JACOBI on free bodies with contacts (kernels/step_lanes.py). None: this CPU's lane
             width (16 with AVX-512, else 8; WARPPHYS_LANES overrides at import) when the model can
-            step in lanes (``solver.lane_blockers``), else 1; 1: one world per thread.
+            step in lanes (``solver.lane_blockers``) and has enough worlds (reduced: 8, maximal: 16,
+            one full group), else 1; 1: one world per thread.
     """
 
     solver: SolverType = SolverType.PGS
