@@ -54,8 +54,9 @@ class ModelArrays:
     # (MJCF geom margin - gap): a pair's contact rows hold it at the sum, as MuJoCo's margin does
     shape_radius: wp.array(dtype=float)  # (S,) bounding-sphere radius about the shape origin
     # [m]; < 0 for planes (unbounded)
-    shape_reach: wp.array(dtype=float)  # (S,) bounding radius about the body's COM [m] (the
-    # lever arm of the body's rotation over the shape), for the speculative margin
+    shape_reach: wp.array2d(dtype=float)  # (W, S) bounding radius about the body's COM [m] (the
+    # lever arm of the body's rotation over the shape), for the speculative margin; per world
+    # because the COM is (the batched environments' randomize moves it)
     # Hull shapes: vertex range (S,) into hull_vert (V,) [m, shape frame]; face range (S,) into
     # face_plane (F,) (outward unit normal, offset [m]) and each face's loop (F,) into face_vert
     # (indices into hull_vert, counter-clockwise about the normal).
@@ -85,7 +86,8 @@ class ModelArrays:
     pair_a: wp.array(dtype=int)  # (P,) shape of the lower ShapeType
     pair_b: wp.array(dtype=int)
     pair_kind: wp.array(dtype=int)  # index into the kernel's compiled pair routines, -1: none
-    pair_mu: wp.array(dtype=float)  # (P,) Coulomb coefficient of the pair's contacts
+    pair_mu: wp.array2d(dtype=float)  # (W, P) Coulomb coefficient of the pair's contacts, per world
+    # (Model.set_pair_friction; the batched environments' randomize)
     # MuJoCo's soft contact of each pair (the reduced solver's contact rows): solref, solimp
     # (mixed from the two geoms by solmix, or the <pair>'s own), and each body's translational
     # invweight0 (MuJoCo's diagApprox of a contact is the sum over its two bodies).

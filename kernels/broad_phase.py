@@ -77,7 +77,7 @@ def compute_aabbs(
         e = 0.5 * margin + m.shape_inflate[k]
         if b >= 0:
             if m.body_inv_mass[world, b] > 0.0:
-                e += dt * (wp.length(s.v[world, b]) + wp.length(s.w[world, b]) * m.shape_reach[k]) + g
+                e += dt * (wp.length(s.v[world, b]) + wp.length(s.w[world, b]) * m.shape_reach[world, k]) + g
         s.shape_margin[world, k] = e
         if m.shape_type[k] != PLANE:
             x = shape_pose(m, body_q, world, k)

@@ -115,7 +115,7 @@ def write_contact(
         rn.inv_k = rn.inv_k * contact_soft[1]
         rn.imp_scale = contact_soft[2]
     s.rows[world, row] = rn
-    mu = m.pair_mu[p]
+    mu = m.pair_mu[world, p]
     t1, t2 = perp_basis(n)
     r1 = make_row(a, b, -t1, -wp.cross(ra, t1), t1, wp.cross(rb, t1), ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
     r1.normal_row = row

@@ -27,6 +27,7 @@ TASK_HALF_CHEETAH = 2
 TASK_HOPPER = 3
 TASK_WALKER2D = 4
 TASK_ANT = 5
+TASK_HUMANOID = 6
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -46,7 +47,9 @@ INFO_REWARD_CONTACT = 5
 INFO_Y_VELOCITY = 6
 INFO_DISTANCE_PENALTY = 7
 INFO_VELOCITY_PENALTY = 8
-INFO_COLUMNS = 9
+INFO_Y_POSITION = 9
+INFO_DISTANCE_FROM_ORIGIN = 10
+INFO_COLUMNS = 11
 
 
 @wp.struct
@@ -70,7 +73,14 @@ class TaskParams:
     state_hi: float
     contact_lo: float  # Ant: contact_force_range
     contact_hi: float
-    include_cfrc: int  # Ant: cfrc_ext[1:] in the observation
+    include_cfrc: int  # Ant, Humanoid: cfrc_ext[1:] in the observation
+    include_cinert: int  # Humanoid: cinert[1:] in the observation
+    include_cvel: int  # Humanoid: cvel[1:]
+    include_qfrc_actuator: int  # Humanoid: qfrc_actuator[6:]
+    cost_lo: float  # Humanoid: contact_cost_range (the clip of the contact cost)
+    cost_hi: float
+    mass_center: int  # the rewarded position is the xy of the mass center (Humanoid's mass_center)
+    world_offset: int  # global index of world 0 (a shard of a larger batch: warpphys.distributed)
     site_body: int  # InvertedDoublePendulum: body of the tip site (warpphys index)
     site_pos: wp.vec3  # its position in the body frame [m]
     main_body: int  # Ant: the body whose xy velocity is rewarded (warpphys index)
@@ -102,8 +112,12 @@ class EnvArrays:
     info: wp.array2d(dtype=float)  # (W, INFO_COLUMNS)
     cfrc: wp.array3d(dtype=float)  # (W, B, 6) Ant: MuJoCo's cfrc_ext of bodies 1..
     qfrc_constraint0: wp.array(dtype=float)  # (W,) constraint force on dof 0 [N or N m]
-    q_prev: wp.array2d(dtype=float)  # (W, NQ) InvertedDoublePendulum: joint_q at the last substep's start
+    q_prev: wp.array2d(dtype=float)  # (W, NQ) InvertedDoublePendulum, Humanoid: joint_q at the last substep's start
     body_prev: wp.array2d(dtype=wp.transform)  # (W, B) its body frames
+    qd_prev: wp.array2d(dtype=float)  # (W, NV) Humanoid: joint_qd at the last substep's start
+    body_qd_prev: wp.array2d(dtype=wp.spatial_vector)  # (W, B) its body (COM, angular) velocities
+    qfrc_actuator: wp.array2d(dtype=float)  # (W, NV) Humanoid: MuJoCo's qfrc_actuator [N or N m]
+    body_mass: wp.array2d(dtype=float)  # (W, B) the model's body masses (Model.body_mass, not a copy) [kg]
 
 
 @wp.func
@@ -127,7 +141,7 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
     (drawn in qpos order), init_qvel + U(-scale, scale) or scale * N(0, 1) on every qvel
     entry; the solver's warm start, flags and sweep order of the world back to a fresh
     world's; body frames by forward kinematics."""
-    rng = world_rng(seed, world, e.episode[world])
+    rng = world_rng(seed, world + p.world_offset, e.episode[world])
     e.episode[world] = e.episode[world] + 1
     scale = p.noise_scale
     nq = q.shape[1]
@@ -174,7 +188,7 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
             ts.minv_jt[world, r, d] = 0.0
     forward_kinematics(t, ts, q, body_q, world)
     tree_motion(m, t, ts, qd, body_q, body_qd, world, m.gravity[world], s.com, False)
-    e.xy_before[world] = rewarded_xy(e, p, q, qd, body_q, world, 0.0)
+    e.xy_before[world] = rewarded_xy(m, e, p, q, qd, body_q, world, 0.0)
     e.elapsed[world] = 0
     e.reward[world] = 0.0
     e.terminated[world] = False
@@ -186,16 +200,37 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
         for k in range(6):
             e.cfrc[world, b, k] = 0.0
     e.qfrc_constraint0[world] = 0.0
+    if e.qfrc_actuator.shape[1] > 0:
+        actuator_qfrc(t, e, q, qd, world, False)
 
 
 @wp.func
-def rewarded_xy(e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
-                body_q: wp.array2d(dtype=wp.transform), world: int, stale: float):
-    """The position whose change is the forward reward: qpos[0] (rootx), or the xy of the
-    main body's frame (Ant: data.body(main_body).xpos[:2]). Gymnasium reads xpos after
-    mj_step, where it is the kinematics of the last substep's start (mj_step integrates after
-    its forward pass): ``stale`` = that substep's dt moves a free root body back to it
-    (x - dt v, exact for Euler's position update); 0 after a reset (set_state runs mj_forward)."""
+def mass_center(m: ModelArrays, e: EnvArrays, body_x: wp.array2d(dtype=wp.transform), world: int):
+    """Mass center [m] of all bodies at frames ``body_x``: sum m_b xipos_b / sum m_b
+    (Gymnasium's humanoid ``mass_center``)."""
+    msum = float(0.0)
+    c = wp.vec3(0.0)
+    for b in range(body_x.shape[1]):
+        mb = e.body_mass[world, b]
+        c += mb * wp.transform_point(body_x[world, b], m.body_com[world, b])
+        msum += mb
+    if msum > 0.0:
+        c = c / msum
+    return c
+
+
+@wp.func
+def rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float),
+                qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform), world: int, stale: float):
+    """The position whose change is the forward reward: qpos[0] (rootx), the xy of the
+    main body's frame (Ant: data.body(main_body).xpos[:2]) or of the mass center (Humanoid:
+    ``body_q`` the frames to read it at). Gymnasium reads xpos after mj_step, where it is the
+    kinematics of the last substep's start (mj_step integrates after its forward pass):
+    ``stale`` = that substep's dt moves a free root body back to it (x - dt v, exact for
+    Euler's position update); 0 after a reset (set_state runs mj_forward)."""
+    if p.mass_center != 0:
+        c = mass_center(m, e, body_q, world)
+        return wp.vec2(c[0], c[1])
     if p.main_body >= 0:
         if p.main_body_is_root != 0:
             return wp.vec2(qpos(e, q, world, 0) - stale * qd[world, 0], qpos(e, q, world, 1) - stale * qd[world, 1])
@@ -263,14 +298,124 @@ def external_contact_forces(m: ModelArrays, t: TreeArrays, s: Scratch, e: EnvArr
                     e.cfrc[world, b, 3 + k] = e.cfrc[world, b, 3 + k] + f[k]
 
 
+@wp.func
+def actuator_qfrc(t: TreeArrays, e: EnvArrays, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int,
+                  use_actions: bool):
+    """MuJoCo's qfrc_actuator into e.qfrc_actuator[world] (NV,): each actuator's force
+    gain clamp(ctrl) + bias . (1, length, velocity), clamped to its force range, times its
+    moment (the gear on its dof, or gear times the fixed tendon's coefficients), at state
+    (q, qd) (dynamics.actuator_forces' law). ctrl is the last actions, or 0 (use_actions False:
+    after a reset, MuJoCo's mj_resetData zeroes ctrl)."""
+    nv = e.qfrc_actuator.shape[1]
+    for d in range(nv):
+        e.qfrc_actuator[world, d] = 0.0
+    for a in range(t.act_dof.shape[0]):
+        gear = t.act_gear[a]
+        ctrl = float(0.0)
+        if use_actions:
+            ctrl = wp.clamp(e.actions[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
+        d = t.act_dof[a]
+        te = t.act_tendon[a]
+        length = float(0.0)
+        vel = float(0.0)
+        if te >= 0:
+            for k in range(nv):
+                c = t.ten_jac[te, k]
+                if c != 0.0:
+                    length += c * q[world, t.jnt_qadr[t.dof_jnt[k]]]
+                    vel += c * qd[world, k]
+        else:
+            length = q[world, t.jnt_qadr[t.dof_jnt[d]]]
+            vel = qd[world, d]
+        bias = t.act_bias[world, a]
+        force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * (length * gear) + bias[2] * (vel * gear)
+        force = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
+        if te >= 0:
+            for k in range(nv):
+                e.qfrc_actuator[world, k] = e.qfrc_actuator[world, k] + force * gear * t.ten_jac[te, k]
+        else:
+            e.qfrc_actuator[world, d] = e.qfrc_actuator[world, d] + force * gear
+
+
+@wp.func
+def root_com(m: ModelArrays, t: TreeArrays, e: EnvArrays, body_x: wp.array2d(dtype=wp.transform), world: int,
+             root: int):
+    """MuJoCo's subtree_com of tree root ``root``: the mass center of the bodies of its tree."""
+    msum = float(0.0)
+    c = wp.vec3(0.0)
+    for b in range(body_x.shape[1]):
+        if t.body_root[b] == root:
+            mb = e.body_mass[world, b]
+            c += mb * wp.transform_point(body_x[world, b], m.body_com[world, b])
+            msum += mb
+    if msum > 0.0:
+        c = c / msum
+    return c
+
+
+@wp.func
+def com_based_obs(m: ModelArrays, t: TreeArrays, e: EnvArrays, p: TaskParams,
+                  body_x: wp.array2d(dtype=wp.transform), body_v: wp.array2d(dtype=wp.spatial_vector),
+                  world: int, o: int):
+    """MuJoCo's cinert[1:] (10 per body: the inertia about the tree root's subtree COM c in
+    world axes, xx yy zz xy xz yz, then m (COM - c), m) and cvel[1:] (6 per body: angular
+    velocity, then the velocity of the body's point at c) from frames ``body_x`` and (COM
+    linear, angular) velocities ``body_v``, into e.obs[world, o:]; returns the next column."""
+    nb = body_x.shape[1]
+    if p.include_cinert != 0:
+        for b in range(nb):
+            c = root_com(m, t, e, body_x, world, t.body_root[b])
+            x = body_x[world, b]
+            r = wp.quat_to_matrix(wp.transform_get_rotation(x))
+            inertia = r * m.body_inertia[world, b] * wp.transpose(r)
+            mb = e.body_mass[world, b]
+            dif = wp.transform_point(x, m.body_com[world, b]) - c
+            e.obs[world, o + 0] = inertia[0, 0] + mb * (dif[1] * dif[1] + dif[2] * dif[2])
+            e.obs[world, o + 1] = inertia[1, 1] + mb * (dif[0] * dif[0] + dif[2] * dif[2])
+            e.obs[world, o + 2] = inertia[2, 2] + mb * (dif[0] * dif[0] + dif[1] * dif[1])
+            e.obs[world, o + 3] = inertia[0, 1] - mb * dif[0] * dif[1]
+            e.obs[world, o + 4] = inertia[0, 2] - mb * dif[0] * dif[2]
+            e.obs[world, o + 5] = inertia[1, 2] - mb * dif[1] * dif[2]
+            for k in range(3):
+                e.obs[world, o + 6 + k] = mb * dif[k]
+            e.obs[world, o + 9] = mb
+            o += 10
+    if p.include_cvel != 0:
+        for b in range(nb):
+            c = root_com(m, t, e, body_x, world, t.body_root[b])
+            com = wp.transform_point(body_x[world, b], m.body_com[world, b])
+            v = wp.spatial_top(body_v[world, b])
+            w = wp.spatial_bottom(body_v[world, b])
+            lin = v + wp.cross(w, c - com)
+            for k in range(3):
+                e.obs[world, o + k] = w[k]
+                e.obs[world, o + 3 + k] = lin[k]
+            o += 6
+    return o
+
+
+@wp.kernel(enable_backward=False)
+def snapshot_state(q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), q_prev: wp.array2d(dtype=float),
+                   qd_prev: wp.array2d(dtype=float)):
+    """The state before the last substep of an env step (Humanoid: MuJoCo's com-based
+    quantities after mj_step are those of the last substep's start)."""
+    world = wp.tid()
+    for k in range(q.shape[1]):
+        q_prev[world, k] = q[world, k]
+    for d in range(qd.shape[1]):
+        qd_prev[world, d] = qd[world, d]
+
+
 @functools.cache
 def make_env_kernels(task: int):
     """(pre_step, post_step, reset, observe) kernels specialized to ``task`` (TASK_*)."""
 
     @wp.func
     def observe(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
-                q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int):
-        """Gymnasium's _get_obs into e.obs[world]."""
+                q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_x: wp.array2d(dtype=wp.transform),
+                body_v: wp.array2d(dtype=wp.spatial_vector), world: int):
+        """Gymnasium's _get_obs into e.obs[world]; ``body_x`` / ``body_v``: the body frames
+        and velocities MuJoCo's com-based quantities are at (Humanoid)."""
         nq = q.shape[1]
         nv = qd.shape[1]
         o = int(0)
@@ -296,6 +441,17 @@ def make_env_kernels(task: int):
                         for k in range(6):
                             e.obs[world, o] = wp.clamp(e.cfrc[world, b, k], p.contact_lo, p.contact_hi)
                             o += 1
+            if wp.static(task == TASK_HUMANOID):
+                o = com_based_obs(m, t, e, p, body_x, body_v, world, o)
+                if p.include_qfrc_actuator != 0:
+                    for d in range(6, nv):
+                        e.obs[world, o] = e.qfrc_actuator[world, d]
+                        o += 1
+                if p.include_cfrc != 0:
+                    for b in range(e.cfrc.shape[1]):
+                        for k in range(6):
+                            e.obs[world, o] = e.cfrc[world, b, k]
+                            o += 1
 
     @wp.func
     def finite_state(q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int):
@@ -318,7 +474,17 @@ def make_env_kernels(task: int):
         for a in range(nu):
             ctrl_sq += e.actions[world, a] * e.actions[world, a]
         ctrl_cost = p.ctrl_weight * ctrl_sq
-        xy = rewarded_xy(e, p, q, qd, body_q, world, p.substep_dt)
+        if wp.static(task == TASK_HUMANOID):
+            # MuJoCo's kinematics, com-based quantities and actuator forces after mj_step are
+            # those of the last substep's start (the env's snapshot of that state).
+            forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
+            tree_motion(m, t, ts, e.qd_prev, e.body_prev, e.body_qd_prev, world, m.gravity[world], s.com, False)
+            actuator_qfrc(t, e, e.q_prev, e.qd_prev, world, True)
+        xy = wp.vec2(0.0)
+        if wp.static(task == TASK_HUMANOID):
+            xy = rewarded_xy(m, e, p, q, qd, e.body_prev, world, 0.0)
+        else:
+            xy = rewarded_xy(m, e, p, q, qd, body_q, world, p.substep_dt)
         before = e.xy_before[world]
         e.xy_before[world] = xy
         vx = (xy[0] - before[0]) / p.dt
@@ -327,9 +493,12 @@ def make_env_kernels(task: int):
         terminated = bool(False)
         if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
-        if wp.static(task == TASK_ANT):
+        if wp.static(task == TASK_ANT or task == TASK_HUMANOID):
             external_contact_forces(m, t, s, e, p, world)
-        observe(m, t, s, ts, e, p, q, qd, world)
+        if wp.static(task == TASK_HUMANOID):
+            observe(m, t, s, ts, e, p, q, qd, e.body_prev, e.body_qd_prev, world)
+        else:
+            observe(m, t, s, ts, e, p, q, qd, body_q, e.body_qd_prev, world)
         if wp.static(task == TASK_INVERTED_PENDULUM):
             ok = bool(True)
             for k in range(e.obs.shape[1]):
@@ -407,6 +576,31 @@ def make_env_kernels(task: int):
             e.info[world, INFO_REWARD_FORWARD] = forward
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
             e.info[world, INFO_REWARD_SURVIVE] = survive
+        if wp.static(task == TASK_HUMANOID):
+            z = qpos(e, q, world, 2)
+            healthy = z > p.z_lo and z < p.z_hi
+            survive = float(0.0)
+            if healthy:
+                survive = p.healthy_reward
+            forward = p.forward_weight * vx
+            sq = float(0.0)
+            for b in range(e.cfrc.shape[1]):
+                for k in range(6):
+                    sq += e.cfrc[world, b, k] * e.cfrc[world, b, k]
+            contact_cost = wp.clamp(p.contact_weight * sq, p.cost_lo, p.cost_hi)
+            reward = forward + survive - (ctrl_cost + contact_cost)
+            terminated = (not healthy) and p.terminate_when_unhealthy != 0
+            x0 = qpos(e, q, world, 0)
+            y0 = qpos(e, q, world, 1)
+            e.info[world, INFO_X_POSITION] = x0
+            e.info[world, INFO_Y_POSITION] = y0
+            e.info[world, INFO_DISTANCE_FROM_ORIGIN] = wp.sqrt(x0 * x0 + y0 * y0)
+            e.info[world, INFO_X_VELOCITY] = vx
+            e.info[world, INFO_Y_VELOCITY] = vy
+            e.info[world, INFO_REWARD_FORWARD] = forward
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_SURVIVE] = survive
+            e.info[world, INFO_REWARD_CONTACT] = -contact_cost
         e.reward[world] = reward
         e.terminated[world] = terminated
         e.elapsed[world] = e.elapsed[world] + 1
@@ -432,7 +626,7 @@ def make_env_kernels(task: int):
         world = wp.tid()
         if mode == 0 and e.needs_reset[world]:
             reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
-            observe(m, t, s, ts, e, p, q, qd, world)
+            observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
             return
         evaluate(m, t, s, ts, e, p, q, qd, body_q, world)
         done = e.terminated[world] or e.truncated[world]
@@ -445,7 +639,7 @@ def make_env_kernels(task: int):
             trunc = e.truncated[world]
             reward = e.reward[world]
             reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
-            observe(m, t, s, ts, e, p, q, qd, world)
+            observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
             e.terminated[world] = term
             e.truncated[world] = trunc
             e.reward[world] = reward
@@ -464,7 +658,7 @@ def make_env_kernels(task: int):
         if restart != 0:
             e.episode[world] = 0
         reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
-        observe(m, t, s, ts, e, p, q, qd, world)
+        observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
 
     return pre_step, post_step, reset
 
@@ -475,48 +669,115 @@ class Nominal:
 
     mass: wp.array(dtype=float)  # (B,) [kg]
     inertia: wp.array(dtype=wp.mat33)  # (B,) body frame about the COM [kg m^2]
+    inv_mass: wp.array(dtype=float)  # (B,) the build's inverses (bitwise kept where a factor is 1)
+    inv_inertia: wp.array(dtype=wp.mat33)  # (B,)
+    com: wp.array(dtype=wp.vec3)  # (B,) COM in the body frame [m]
     damping: wp.array(dtype=float)  # (NV,) [N m s/rad or N s/m]
     gain: wp.array(dtype=float)  # (NU,) actuator gain (force per unit ctrl, before the gear)
     gravity: wp.vec3  # [m/s^2]
+    pair_mu: wp.array(dtype=float)  # (P,) Coulomb coefficient of each candidate pair
+    reach: wp.array(dtype=float)  # (S,) shape reach about its body's COM [m] (ModelArrays.shape_reach)
 
 
 RAND_DAMPING = 0
 RAND_GAIN = 1
 RAND_GRAVITY = 2
+RAND_FRICTION = 3
+RAND_COLUMNS = 4
+
+
+@wp.struct
+class RandomRanges:
+    """The U(lo, hi) range of each randomized factor (vec2: lo, hi)."""
+
+    mass: wp.vec2  # factor on each body's mass (and its inertia: uniform density)
+    damping: wp.vec2  # factor on every dof's damping
+    gain: wp.vec2  # factor on every actuator's gain
+    gravity: wp.vec2  # factor on the gravity vector
+    inertia: wp.vec2  # factor on each body's inertia alone (after the mass factor)
+    com: wp.vec2  # offset [m] of each body's COM, per body-frame axis
+    friction: wp.vec2  # factor on every candidate pair's Coulomb coefficient
+
+
+@wp.struct
+class RandomFactors:
+    """The drawn factors of each world: per body (W, B) mass, inertia and COM offset, per world
+    (W, RAND_COLUMNS) damping, gain, gravity and friction."""
+
+    mass: wp.array2d(dtype=float)
+    inertia: wp.array2d(dtype=float)
+    com: wp.array2d(dtype=wp.vec3)
+    world: wp.array2d(dtype=float)
 
 
 @wp.kernel(enable_backward=False)
 def randomize_worlds(m: ModelArrays, t: TreeArrays, body_mass: wp.array2d(dtype=float), n: Nominal,
-                     mask: wp.array(dtype=wp.bool), seed: int, mass_range: wp.vec2, damping_range: wp.vec2,
-                     gain_range: wp.vec2, gravity_range: wp.vec2, mass_factor: wp.array2d(dtype=float),
-                     factor: wp.array2d(dtype=float)):
+                     mask: wp.array(dtype=wp.bool), seed: int, r: RandomRanges, f: RandomFactors, world_offset: int):
     """Draw per-world factors U(lo, hi) (from (seed, world): independent of the world count)
-    and set each masked world's parameters to factor x nominal, with the derived ones: a body's
-    mass and inertia scale together (uniform density), inverse mass and inverse inertia follow;
-    every dof's damping, every actuator's gain and the gravity vector scale by one factor each."""
+    and set each masked world's parameters from the nominal ones, with the derived ones:
+
+    * body b: mass = f_m m0, inertia = (f_m f_i) I0 (f_m alone: uniform density), COM = c0 +
+      offset (body frame); inverse mass and inverse inertia follow, and the reach of the body's
+      shapes about the moved COM (the speculative contact margin: radius + |shape origin - COM|);
+    * every dof's damping, every actuator's gain, the gravity vector and every candidate pair's
+      Coulomb coefficient by one factor each.
+
+    The draws are in a fixed order (masses, damping, gain, gravity, inertias, COM offsets,
+    friction), so a range of (1, 1) (offsets (0, 0)) leaves its parameter bitwise nominal and
+    the other factors what they were before that parameter could be randomized."""
     world = wp.tid()
     if mask.shape[0] > 0:
         if not mask[world]:
             return
-    rng = wp.rand_init(seed, world)
-    for b in range(n.mass.shape[0]):
-        f = wp.randf(rng, mass_range[0], mass_range[1])
-        mass_factor[world, b] = f
+    rng = wp.rand_init(seed, world + world_offset)  # the global index (a shard's worlds draw as in one batch)
+    nb = n.mass.shape[0]
+    for b in range(nb):
+        f.mass[world, b] = wp.randf(rng, r.mass[0], r.mass[1])
+    fd = wp.randf(rng, r.damping[0], r.damping[1])
+    fg = wp.randf(rng, r.gain[0], r.gain[1])
+    fgrav = wp.randf(rng, r.gravity[0], r.gravity[1])
+    for b in range(nb):
+        f.inertia[world, b] = wp.randf(rng, r.inertia[0], r.inertia[1])
+    for b in range(nb):
+        ox = wp.randf(rng, r.com[0], r.com[1])
+        oy = wp.randf(rng, r.com[0], r.com[1])
+        oz = wp.randf(rng, r.com[0], r.com[1])
+        f.com[world, b] = wp.vec3(ox, oy, oz)
+    ff = wp.randf(rng, r.friction[0], r.friction[1])
+    for b in range(nb):
         if m.body_inv_mass[world, b] > 0.0:  # bodies welded to the world stay static
-            mass = f * n.mass[b]
-            inertia = f * n.inertia[b]
+            fm = f.mass[world, b]
+            fi = fm * f.inertia[world, b]
+            mass = fm * n.mass[b]
+            inertia = fi * n.inertia[b]
             body_mass[world, b] = mass
-            m.body_inv_mass[world, b] = 1.0 / mass
             m.body_inertia[world, b] = inertia
-            m.body_inv_inertia[world, b] = wp.inverse(inertia)
-    fd = wp.randf(rng, damping_range[0], damping_range[1])
-    fg = wp.randf(rng, gain_range[0], gain_range[1])
-    fgrav = wp.randf(rng, gravity_range[0], gravity_range[1])
-    factor[world, RAND_DAMPING] = fd
-    factor[world, RAND_GAIN] = fg
-    factor[world, RAND_GRAVITY] = fgrav
+            # A factor of 1 keeps the build's inverse (computed in float64 there), so an
+            # unrandomized body is bitwise a fresh build's.
+            if fm == 1.0:
+                m.body_inv_mass[world, b] = n.inv_mass[b]
+            else:
+                m.body_inv_mass[world, b] = 1.0 / mass
+            if fi == 1.0:
+                m.body_inv_inertia[world, b] = n.inv_inertia[b]
+            else:
+                m.body_inv_inertia[world, b] = wp.inverse(inertia)
+            m.body_com[world, b] = n.com[b] + f.com[world, b]
+    moved = r.com[0] != 0.0 or r.com[1] != 0.0
+    for k in range(n.reach.shape[0]):
+        b = m.shape_body[k]
+        reach = n.reach[k]
+        if moved and b >= 0:
+            reach = m.shape_radius[k] + wp.length(wp.transform_get_translation(m.shape_X[k]) - m.body_com[world, b])
+        m.shape_reach[world, k] = reach
+    f.world[world, RAND_DAMPING] = fd
+    f.world[world, RAND_GAIN] = fg
+    f.world[world, RAND_GRAVITY] = fgrav
+    f.world[world, RAND_FRICTION] = ff
     for d in range(n.damping.shape[0]):
         t.dof_damping[world, d] = fd * n.damping[d]
     for a in range(n.gain.shape[0]):
         t.act_gain[world, a] = fg * n.gain[a]
     m.gravity[world] = fgrav * n.gravity
+    for p in range(n.pair_mu.shape[0]):
+        m.pair_mu[world, p] = ff * n.pair_mu[p]

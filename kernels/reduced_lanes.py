@@ -32,7 +32,7 @@ from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_C
 from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
 from .convex import closest_on_segment
-from .lanes import any_, bc, bc3, bcq, both, cross3, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
+from .lanes import any_, bc, bc3, bcq, both, cross3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
 from .math import perp_basis
 from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
@@ -83,6 +83,8 @@ class BodiesLanes:
     body_inertia: wp.array2d(dtype=lane33)
     body_com: wp.array2d(dtype=lane3)
     gravity: wp.array(dtype=lane3)  # (G,)
+    pair_mu: wp.array2d(dtype=lane)  # (G, P) Coulomb coefficient of each candidate pair (ModelArrays.pair_mu)
+    shape_reach: wp.array2d(dtype=lane)  # (G, S) bounding radius about the body's COM (ModelArrays.shape_reach)
 
 
 @wp.struct
@@ -213,6 +215,8 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
         for k in range(3):
             v[k, i] = x[k]
     bl.gravity[g] = v
+    pack2(m.pair_mu, bl.pair_mu, g, count)
+    pack2(m.shape_reach, bl.shape_reach, g, count)
     pack2(t.jnt_stiffness, tl.jnt_stiffness, g, count)
     pack2(t.dof_armature, tl.dof_armature, g, count)
     pack2(t.dof_damping, tl.dof_damping, g, count)
@@ -327,7 +331,7 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
             qd = st.body_qd[g, b]
             v = svtop(qd)
             w = svbottom(qd)
-            reach = (len3(v) + len3(w) * m.shape_reach[k]) * dt + g2
+            reach = (len3(v) + fmul(len3(w), bl.shape_reach[g, k])) * dt + g2
             e = pick(gt(bl.body_inv_mass[g, b], zero), e + reach, e)
         s.shape_margin[g, k] = e
     for j in range(tab.slot_pair.shape[0]):
@@ -370,7 +374,7 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
         rn.target = -gap / dt
         rn.hi = bc(BIG, like)
         s.rows[g, i0] = rn
-        mu = bc(m.pair_mu[p], like)
+        mu = bl.pair_mu[g, p]
         for k in range(1, 3):
             rt = blank_row(like)
             rt.normal_row = i0

@@ -161,7 +161,8 @@ def test_hand_computed_sphere_on_plane():
     # 1 body, 0 joints, 2 shapes, 1 candidate pair (plane-sphere: 1 contact slot), no bounded
     # pair (so no sweep-and-prune shape): contact capacity C = 1, pair capacity Q = 1.
     assert (s.contact_capacity, s.pair_capacity) == (1, 1)
-    model_b = 4 + 36 + 36 + 12 + 12 + 4  # inv_mass, inertia, inv_inertia, com, gravity, body_mass
+    model_b = (4 + 36 + 36 + 12 + 12 + 4  # inv_mass, inertia, inv_inertia, com, gravity, body_mass
+               + 4 + 2 * 4)  # pair_mu (1 pair), shape_reach (2 shapes): per world (randomizable)
     state_b = 28 + 24  # body_q, body_qd
     control_b = 24  # body_f (no joints, no actuators)
     scratch_b = (3 * 140 + 3 * 4  # rows and lam of one contact (normal + 2 friction rows)
@@ -173,10 +174,10 @@ def test_hand_computed_sphere_on_plane():
                  + 4 + 3 * 4 + 4  # prev_key, prev_lam, prev_count
                  + 4 + 4 + 4)  # pair_prev (1 pair), contact_demand, pair_demand
     p = memory.model_plan(model, wpp.SolverType.PGS)
-    assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 824
+    assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 836
     held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS)), m.state(), m.control())
             for n, m in ((n, b.finalize(n, "cpu")) for n in (W1, W2))}
-    assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 824
+    assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 836
 
 
 def test_finalize_plan_bounds_the_real_one(box_pile, chain5):
@@ -221,14 +222,15 @@ def test_finalize_refuses_at_the_boundary(monkeypatch):
     body = b.add_body(mass=1.0, inertia=(0.1, 0.1, 0.1), pos=(0.0, 0.0, 1.0))
     b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
     b.add_shape(wpp.ShapeType.PLANE, -1)
-    # 824 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 48 + S * 160
-    # = 16 + 48 + 320 = 384 B (finalize's estimate of the pair lookup and tables).
-    need = 1000 * 824 + 384
+    # 836 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 44 + S * 160
+    # = 16 + 44 + 320 = 380 B (finalize's estimate of the pair lookup and tables; the pair's
+    # Coulomb coefficient is per world, in the 836).
+    need = 1000 * 836 + 380
     _limited_available(monkeypatch, need)
     assert b.finalize(1000, "cpu").world_count == 1000
     _limited_available(monkeypatch, need - 1)
-    with pytest.raises(memory.MemoryPlanError, match=r"<builder>: 1000 worlds need an estimated 824\.4 KB"
-                                                     r" \(824 B per world: .*at most 999 worlds fit"):
+    with pytest.raises(memory.MemoryPlanError, match=r"<builder>: 1000 worlds need an estimated 836\.4 KB"
+                                                     r" \(836 B per world: .*at most 999 worlds fit"):
         b.finalize(1000, "cpu")
 
 

@@ -459,7 +459,7 @@ class Builder:
         m.shape_restitution = shared(np.array([x.restitution for x in sh], np.float32), float)
         m.shape_type = shared(np.array([int(x.type) for x in sh], np.int32), int)
         m.shape_radius = shared(np.array([shape_radius(x) for x in sh], np.float32), float)
-        m.shape_reach = shared(np.array([shape_radius(x) + (0.0 if x.body < 0 else float(
+        m.shape_reach = per_world(np.array([shape_radius(x) + (0.0 if x.body < 0 else float(
             np.linalg.norm(x.pos - self.bodies[x.body].com))) for x in sh], np.float32), float)
         hv, vs, vc, fp, fs, fc, fvs, fvc, fv = [], [], [], [], [], [], [], [], []
         hulls: dict = {}  # one hull per distinct vertex set (a scene repeats its meshes)
@@ -502,7 +502,7 @@ class Builder:
             i, j = sorted(key)
             if pair_lookup[i * S + j] >= 0:
                 pair_mu[pair_lookup[i * S + j]] = mu
-        m.pair_mu = shared(pair_mu.astype(np.float32), float)
+        m.pair_mu = per_world(pair_mu.astype(np.float32), float)  # (W, P): randomizable per world
         ref0, imp0 = (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's defaults
         sref = np.array([self.shape_solref.get(k, ref0) for k in range(S)], np.float64).reshape(S, 2)
         simp = np.array([self.shape_solimp.get(k, imp0) for k in range(S)], np.float64).reshape(S, 5)

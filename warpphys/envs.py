@@ -148,11 +148,23 @@ TASKS = {
          "contact_force_range": (-1.0, 1.0), "reset_noise_scale": 0.1,
          "exclude_current_positions_from_observation": True, "include_cfrc_ext_in_observation": True},
         _LOCOMOTION_INFO + (("y_velocity", _I.INFO_Y_VELOCITY), ("reward_contact", _I.INFO_REWARD_CONTACT))),
+    "Humanoid-v5": TaskSpec(
+        ke.TASK_HUMANOID, "humanoid.xml", 5,
+        {"forward_reward_weight": 1.25, "ctrl_cost_weight": 0.1, "contact_cost_weight": 5e-7,
+         "contact_cost_range": (-float("inf"), 10.0), "healthy_reward": 5.0, "terminate_when_unhealthy": True,
+         "healthy_z_range": (1.0, 2.0), "reset_noise_scale": 1e-2, "exclude_current_positions_from_observation": True,
+         "include_cinert_in_observation": True, "include_cvel_in_observation": True,
+         "include_qfrc_actuator_in_observation": True, "include_cfrc_ext_in_observation": True},
+        (("x_position", _I.INFO_X_POSITION), ("y_position", _I.INFO_Y_POSITION),
+         ("distance_from_origin", _I.INFO_DISTANCE_FROM_ORIGIN), ("x_velocity", _I.INFO_X_VELOCITY),
+         ("y_velocity", _I.INFO_Y_VELOCITY), ("reward_survive", _I.INFO_REWARD_SURVIVE),
+         ("reward_forward", _I.INFO_REWARD_FORWARD), ("reward_ctrl", _I.INFO_REWARD_CTRL),
+         ("reward_contact", _I.INFO_REWARD_CONTACT))),
 }
 
 # Keyword arguments every task takes besides its own (Gymnasium's make / MujocoEnv ones that
 # apply to a batched env without rendering).
-_COMMON = ("xml_file", "frame_skip", "max_episode_steps", "autoreset_mode", "backend", "solver_config")
+_COMMON = ("xml_file", "frame_skip", "max_episode_steps", "autoreset_mode", "backend", "solver_config", "world_offset")
 # Gymnasium's rendering arguments: refused by name (no renderer here).
 _RENDER = ("render_mode", "width", "height", "camera_id", "camera_name", "default_camera_config",
            "max_geom", "visual_options")
@@ -183,9 +195,11 @@ def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, 
 
     Keyword arguments: the task's Gymnasium v5 ones (``TASKS[env_id].kwargs``, same defaults),
     ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default 1000; 0: none),
-    ``autoreset_mode`` (AutoresetMode), ``backend`` (ArrayBackend, default WARP) and
-    ``solver_config`` (a SolverConfig; default the reduced solver's). ``seed`` seeds the
-    first ``reset`` (as ``reset(seed=seed)``)."""
+    ``autoreset_mode`` (AutoresetMode), ``backend`` (ArrayBackend, default WARP),
+    ``solver_config`` (a SolverConfig; default the reduced solver's) and ``world_offset`` (the
+    global index of world 0 when these worlds are a shard of a larger batch: resets and
+    ``randomize`` draw from (seed, world_offset + w), so shards reproduce one big batch;
+    ``warpphys.distributed``). ``seed`` seeds the first ``reset`` (as ``reset(seed=seed)``)."""
     spec = TASKS.get(env_id)
     if spec is None:
         raise WarpphysError(f"unknown env_id {env_id!r}: supported are {', '.join(TASKS)}")
@@ -270,7 +284,7 @@ class VecEnv(_VectorBase):
         p.dt = self.dt
         p.substep_dt = self.timestep
         excl = bool(opts.get("exclude_current_positions_from_observation", False))
-        p.skip_qpos = (2 if spec.task == ke.TASK_ANT else 1) if excl else 0
+        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 1) if excl else 0
         p.vel_clip = 10.0 if spec.task in (ke.TASK_HOPPER, ke.TASK_WALKER2D) else float("inf")
         p.forward_weight = float(opts.get("forward_reward_weight", 0.0))
         p.ctrl_weight = float(opts.get("ctrl_cost_weight", 0.0))
@@ -282,6 +296,16 @@ class VecEnv(_VectorBase):
         p.state_lo, p.state_hi = (float(v) for v in opts.get("healthy_state_range", (0.0, 0.0)))
         p.contact_lo, p.contact_hi = (float(v) for v in opts.get("contact_force_range", (0.0, 0.0)))
         p.include_cfrc = int(bool(opts.get("include_cfrc_ext_in_observation", False)))
+        p.include_cinert = int(bool(opts.get("include_cinert_in_observation", False)))
+        p.include_cvel = int(bool(opts.get("include_cvel_in_observation", False)))
+        p.include_qfrc_actuator = int(bool(opts.get("include_qfrc_actuator_in_observation", False)))
+        p.cost_lo, p.cost_hi = (float(v) for v in opts.get("contact_cost_range", (0.0, 0.0)))
+        humanoid = spec.task == ke.TASK_HUMANOID
+        p.mass_center = int(humanoid)
+        self.world_offset = int(kwargs.get("world_offset", 0))
+        if self.world_offset < 0:
+            raise WarpphysError(f"{env_id}: world_offset must be >= 0, got {self.world_offset}")
+        p.world_offset = self.world_offset
         p.site_body, p.site_pos, p.main_body, p.main_body_is_root = -1, wp.vec3(0.0), -1, 0
         if spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM:
             if m.nsite < 1:
@@ -313,6 +337,11 @@ class VecEnv(_VectorBase):
             obs_dim = 2 * nq - 1 + nv + 1
         else:
             obs_dim = nq - p.skip_qpos + nv + (6 * B if (spec.task == ke.TASK_ANT and p.include_cfrc) else 0)
+        if humanoid:
+            # Gymnasium's humanoid obs_size: cinert[1:] 10 B, cvel[1:] 6 B, qfrc_actuator[6:]
+            # (qvel.size - 6), cfrc_ext[1:] 6 B, each where included.
+            obs_dim += (10 * B * p.include_cinert + 6 * B * p.include_cvel + (nv - 6) * p.include_qfrc_actuator
+                        + 6 * B * p.include_cfrc)
         self.obs_dim = obs_dim
         dev = self.device
         z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=dev)
@@ -332,11 +361,19 @@ class VecEnv(_VectorBase):
         e.episode = z(W, int)
         e.xy_before = z(W, wp.vec2)
         e.info = z((W, ke.INFO_COLUMNS))
-        e.cfrc = z((W, B if spec.task == ke.TASK_ANT else 0, 6))
+        e.cfrc = z((W, B if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 0, 6))
         e.qfrc_constraint0 = z(W)
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
-        e.q_prev = z((W, nq if idp else 0))
-        e.body_prev = z((W, B if idp else 0), wp.transform)
+        e.q_prev = z((W, nq if (idp or humanoid) else 0))
+        e.body_prev = z((W, B if (idp or humanoid) else 0), wp.transform)
+        e.qd_prev = z((W, nv if humanoid else 0))
+        e.body_qd_prev = z((W, B if humanoid else 0), wp.spatial_vector)
+        e.qfrc_actuator = z((W, nv if humanoid else 0))
+        e.body_mass = self.model.body_mass
+        # Humanoid reads MuJoCo's com-based quantities of the last substep's start: the step
+        # runs frame_skip - 1 substeps, keeps the state, then the last one (the same steps: a
+        # solver call's steps are the steps of separate calls, bitwise).
+        self._snapshot_last = humanoid
         self.arrays = e
         self._actions_in = z((W, nu))
         self._no_mask = wp.zeros(0, dtype=wp.bool, device=dev)
@@ -458,7 +495,14 @@ class VecEnv(_VectorBase):
         st = self.state
         wp.launch(self._pre, dim=self.num_envs, device=self.device,
                   inputs=[e, self.params, a, self.control.ctrl, st.joint_q, st.body_q])
-        self.solver.step(st, st, self.control, self.timestep, steps=self.frame_skip)
+        if self._snapshot_last:
+            if self.frame_skip > 1:
+                self.solver.step(st, st, self.control, self.timestep, steps=self.frame_skip - 1)
+            wp.launch(ke.snapshot_state, dim=self.num_envs, device=self.device,
+                      inputs=[st.joint_q, st.joint_qd, e.q_prev, e.qd_prev])
+            self.solver.step(st, st, self.control, self.timestep, steps=1)
+        else:
+            self.solver.step(st, st, self.control, self.timestep, steps=self.frame_skip)
         wp.launch(self._post, dim=self.num_envs, device=self.device,
                   inputs=self._inputs() + [int(self.autoreset_mode.value), int(self._seed)])
         infos = {}
@@ -513,7 +557,16 @@ class VecEnv(_VectorBase):
         # The rewarded position the next step differences against (as after set_state's mj_forward).
         xy = self.arrays.xy_before.numpy().copy()
         qpos = np.asarray(qpos, np.float64).reshape(len(idx), -1)
-        if self.params.main_body < 0:
+        if self.params.mass_center:
+            # Humanoid: the mass center sum m_b xipos_b / sum m_b at the new state.
+            bq = self.state.body_q.numpy()[idx].astype(np.float64)  # (K, B, 7) pos, quat x y z w
+            com = self.model.arrays.body_com.numpy()[idx].astype(np.float64)
+            mass = self.model.body_mass.numpy()[idx].astype(np.float64)
+            xyz, qv, qw = bq[..., :3], bq[..., 3:6], bq[..., 6:7]
+            t = 2.0 * np.cross(qv, com)
+            xipos = xyz + com + qw * t + np.cross(qv, t)  # rotate com by the body quaternion, then offset
+            xy[idx] = (np.einsum("kb,kbj->kj", mass, xipos) / mass.sum(1, keepdims=True))[:, :2]
+        elif self.params.main_body < 0:
             xy[idx, 0], xy[idx, 1] = qpos[:, 0], 0.0
         elif self.params.main_body_is_root:
             xy[idx] = qpos[:, :2]
@@ -522,40 +575,76 @@ class VecEnv(_VectorBase):
         self.arrays.xy_before.assign(xy.astype(np.float32))
 
     def randomize(self, *, seed: int, mass_scale=(1.0, 1.0), damping_scale=(1.0, 1.0), actuator_gain_scale=(1.0, 1.0),
-                  gravity_scale=(1.0, 1.0), mask=None) -> None:
+                  gravity_scale=(1.0, 1.0), inertia_scale=(1.0, 1.0), com_offset=(0.0, 0.0), friction_scale=(1.0, 1.0),
+                  restitution_scale=None, mask=None) -> None:
         """Per-world physical parameters: each world where ``mask`` ((W,) bool numpy or Warp
-        array; all if None) draws factors U(lo, hi) from (seed, world) and gets factor x
-        nominal: each body's mass and inertia (one factor per body, so the density scales;
-        inverse mass and inverse inertia recomputed), all dof damping, all actuator gains
-        (MuJoCo's gainprm[0]; bias terms unchanged) and the gravity vector (one factor each).
-        One launch on the device, no host synchronization: safe between steps, and the
-        solver's captured graph reads the new values. The drawn factors are in
-        ``randomization`` (mass (W, B), damping / gain / gravity (W,) numpy views on CPU).
-        Friction is not per world in the engine (one coefficient per shape pair) and is not
-        randomized."""
+        array; all if None) draws factors U(lo, hi) from (seed, world) and gets, from the
+        nominal (build-time) values:
+
+        * each body (one draw per body): mass x ``mass_scale`` and inertia x ``mass_scale`` x
+          ``inertia_scale`` (mass_scale alone scales the density; inertia_scale changes the
+          inertia alone), COM + U(``com_offset``) [m] on each body-frame axis; inverse mass,
+          inverse inertia and the shapes' reach about the moved COM (the contact margin) are
+          recomputed;
+        * one draw per world each: all dof damping x ``damping_scale``, all actuator gains
+          (MuJoCo's gainprm[0]; bias terms unchanged) x ``actuator_gain_scale``, the gravity
+          vector x ``gravity_scale``, every contact pair's Coulomb coefficient
+          (``model.arrays.pair_mu``) x ``friction_scale``.
+
+        One launch on the device, no host synchronization (a Warp mask on the device): safe
+        between steps, and the solver's captured graph reads the new values. A range (1, 1)
+        (offset (0, 0)) leaves its parameter bitwise nominal and the other draws unchanged. As
+        MuJoCo's model edited without ``mj_setConst``, the constraint rows' diagApprox
+        (invweight0) keeps its nominal value. ``restitution_scale`` is refused: the reduced
+        solver's contacts follow MuJoCo's soft normal law (solref), which has no restitution
+        coefficient. The drawn factors are in ``randomization``."""
+        if restitution_scale is not None:
+            raise WarpphysError(f"{self.env_id}: randomize restitution_scale={restitution_scale!r}: the reduced"
+                                " solver has no restitution (its contacts follow MuJoCo's soft normal law, solref);"
+                                " randomizable: mass, inertia, com, damping, actuator gain, gravity, friction")
         dev = self.device
         nom = self.__dict__.get("_nominal")
         if nom is None:
             # The build-time values (every world equal then); later calls scale from these.
+            ma = self.model.arrays
             n = ke.Nominal()
             n.mass = wp.array(self.model.body_mass.numpy()[0], dtype=float, device=dev)
             n.inertia = wp.array(self.model.body_inertia.numpy()[0], dtype=wp.mat33, device=dev)
+            n.inv_mass = wp.array(ma.body_inv_mass.numpy()[0], dtype=float, device=dev)
+            n.inv_inertia = wp.array(ma.body_inv_inertia.numpy()[0], dtype=wp.mat33, device=dev)
+            n.com = wp.array(ma.body_com.numpy()[0], dtype=wp.vec3, device=dev)
             ta = self.model.tree.arrays
             n.damping = wp.array(ta.dof_damping.numpy()[0], dtype=float, device=dev)
             n.gain = wp.array(ta.act_gain.numpy()[0], dtype=float, device=dev)
             n.gravity = wp.vec3(*(float(v) for v in self.model.gravity.numpy()[0]))
+            n.pair_mu = wp.array(ma.pair_mu.numpy()[0], dtype=float, device=dev)
+            n.reach = wp.array(ma.shape_reach.numpy()[0], dtype=float, device=dev)
             W, B = self.num_envs, self.model.body_count
-            self._mass_factor = wp.ones((W, B), dtype=float, device=dev)
-            self._factor = wp.ones((W, 3), dtype=float, device=dev)
+            f = ke.RandomFactors()
+            f.mass = wp.ones((W, B), dtype=float, device=dev)
+            f.inertia = wp.ones((W, B), dtype=float, device=dev)
+            f.com = wp.zeros((W, B), dtype=wp.vec3, device=dev)
+            f.world = wp.ones((W, ke.RAND_COLUMNS), dtype=float, device=dev)
+            self._factors = f
             nom = self.__dict__["_nominal"] = n
-        ranges = []
-        for name, r in (("mass_scale", mass_scale), ("damping_scale", damping_scale),
-                        ("actuator_gain_scale", actuator_gain_scale), ("gravity_scale", gravity_scale)):
-            lo, hi = (float(v) for v in r)
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi and (lo > 0.0 or name != "mass_scale")):
-                raise WarpphysError(f"{self.env_id}: randomize {name}={r!r}: need finite lo <= hi"
-                                    + (" and lo > 0" if name == "mass_scale" else ""))
-            ranges.append(wp.vec2(lo, hi))
+        r = ke.RandomRanges()
+        # (name, RandomRanges field, range, bound on lo: "> 0" for the factors that must keep a
+        # body's mass / inertia positive, ">= 0" for friction, "" otherwise).
+        for name, field, rng, bound in (
+                ("mass_scale", "mass", mass_scale, "> 0"), ("damping_scale", "damping", damping_scale, ""),
+                ("actuator_gain_scale", "gain", actuator_gain_scale, ""),
+                ("gravity_scale", "gravity", gravity_scale, ""), ("inertia_scale", "inertia", inertia_scale, "> 0"),
+                ("com_offset", "com", com_offset, ""), ("friction_scale", "friction", friction_scale, ">= 0")):
+            try:
+                lo, hi = (float(v) for v in rng)
+            except (TypeError, ValueError):
+                raise WarpphysError(f"{self.env_id}: randomize {name}={rng!r}: need a (lo, hi) pair") from None
+            ok = np.isfinite(lo) and np.isfinite(hi) and lo <= hi
+            ok = ok and (lo > 0.0 if bound == "> 0" else lo >= 0.0 if bound == ">= 0" else True)
+            if not ok:
+                raise WarpphysError(f"{self.env_id}: randomize {name}={rng!r}: need finite lo <= hi"
+                                    + (f" and lo {bound}" if bound else ""))
+            setattr(r, field, wp.vec2(lo, hi))
         m = self._no_mask
         if mask is not None:
             if isinstance(mask, wp.array):
@@ -568,16 +657,20 @@ class VecEnv(_VectorBase):
                 m = wp.array(mk, dtype=wp.bool, device=dev)
         wp.launch(ke.randomize_worlds, dim=self.num_envs, device=dev,
                   inputs=[self.model.arrays, self.model.tree.arrays, self.model.body_mass, nom, m,
-                          self._check_seed(seed), *ranges, self._mass_factor, self._factor])
+                          self._check_seed(seed), r, self._factors, self.world_offset])
 
     @property
     def randomization(self) -> dict:
-        """The factors of the last ``randomize`` (ones before any): mass (W, B), damping,
-        actuator_gain, gravity (W,)."""
+        """The factors of the last ``randomize`` (ones / zeros before any): mass, inertia (W, B),
+        com (W, B, 3) offsets [m], damping, actuator_gain, gravity, friction (W,)."""
+        W, B = self.num_envs, self.model.body_count
         if "_nominal" not in self.__dict__:
-            W, B = self.num_envs, self.model.body_count
-            return {"mass": np.ones((W, B), np.float32), "damping": np.ones(W, np.float32),
-                    "actuator_gain": np.ones(W, np.float32), "gravity": np.ones(W, np.float32)}
-        f = self._factor.numpy()
-        return {"mass": self._mass_factor.numpy(), "damping": f[:, ke.RAND_DAMPING],
-                "actuator_gain": f[:, ke.RAND_GAIN], "gravity": f[:, ke.RAND_GRAVITY]}
+            one = np.ones(W, np.float32)
+            return {"mass": np.ones((W, B), np.float32), "inertia": np.ones((W, B), np.float32),
+                    "com": np.zeros((W, B, 3), np.float32), "damping": one, "actuator_gain": one.copy(),
+                    "gravity": one.copy(), "friction": one.copy()}
+        fa = self._factors
+        f = fa.world.numpy()
+        return {"mass": fa.mass.numpy(), "inertia": fa.inertia.numpy(), "com": fa.com.numpy(),
+                "damping": f[:, ke.RAND_DAMPING], "actuator_gain": f[:, ke.RAND_GAIN],
+                "gravity": f[:, ke.RAND_GRAVITY], "friction": f[:, ke.RAND_FRICTION]}

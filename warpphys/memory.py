@@ -172,12 +172,14 @@ def fmt_bytes(n: float) -> str:
 
 
 # -- the tables --------------------------------------------------------------------------------
-def model_entries(B: int, J: int, tree: TreeDims | None = None) -> list:
-    """Per-world arrays of ``Builder.finalize`` (ModelArrays, Model.body_mass) and of
-    ``tree.build_tree`` (TreeArrays)."""
+def model_entries(B: int, J: int, tree: TreeDims | None = None, P: int = 0, S: int = 0) -> list:
+    """Per-world arrays of ``Builder.finalize`` (ModelArrays, Model.body_mass; ``P`` candidate
+    shape pairs, each with a per-world Coulomb coefficient; ``S`` shapes, each with a per-world
+    reach about its body's COM) and of ``tree.build_tree`` (TreeArrays)."""
     e = [("body_inv_mass", "model", B * F), ("body_inertia", "model", B * MAT33),
          ("body_inv_inertia", "model", B * MAT33), ("body_com", "model", B * VEC3),
-         ("gravity", "model", VEC3), ("body_mass", "model", B * F)]
+         ("gravity", "model", VEC3), ("body_mass", "model", B * F), ("pair_mu", "model", P * F),
+         ("shape_reach", "model", S * F)]
     e += [(f"joint_{n}", "model", J * F) for n in ("stiffness", "spring_ref", "damping", "armature",
                                                     "target_ke", "target_kd")]
     if tree is not None:
@@ -306,7 +308,7 @@ def plan(world_count: int, B: int, J: int, S: int, P: int, n_sap: int, R: int, C
     reduced = _is_reduced(solver)
     e: list = []
     if "model" in parts:
-        e += model_entries(B, J, tree)
+        e += model_entries(B, J, tree, P, S)
     if "state" in parts:
         e += state_entries(B, tree)
     if "control" in parts:
@@ -379,7 +381,7 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
     return LANES if ok else 1
 
 
-def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0) -> list:
+def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0, P: int = 0) -> list:
     """The lane-group copies of the reduced solver in SIMD lanes (``ReducedSolver._setup_lanes``,
     kernels/reduced_lanes.py): the per-world tree parameters, bodies, control, state, the row
     scratch and the whole tree scratch again, packed in groups of L worlds (G = ceil(W / L)).
@@ -408,6 +410,8 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0) -> list:
           ("lanes.bodies.body_inertia", "lanes", B * per_lane(kl.lane33)),
           ("lanes.bodies.body_com", "lanes", B * per_lane(kl.lane3)),
           ("lanes.bodies.gravity", "lanes", per_lane(kl.lane3)),
+          ("lanes.bodies.pair_mu", "lanes", P * per_lane(kl.lane)),
+          ("lanes.bodies.shape_reach", "lanes", S * per_lane(kl.lane)),
           ("lanes.control.ctrl", "lanes", NU * per_lane(kl.lane)),
           ("lanes.control.dof_f", "lanes", NV * per_lane(kl.lane)),
           ("lanes.control.body_f", "lanes", B * per_lane(kl.lane6)),
@@ -446,7 +450,8 @@ def reduced_lane_entries(model, solver, C, Q, config) -> list:
     if solver != SolverType.REDUCED or model.tree is None:
         return []
     L = lane_width(model, requested=getattr(config, "lanes", None) if config is not None else None)
-    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L, int(model.arrays.shape_type.shape[0]))
+    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L, int(model.arrays.shape_type.shape[0]),
+                        int(model.arrays.pair_mu.shape[1]))
 
 
 def model_plan(model, solver=None, contact_capacity: int | None = None, pair_capacity: int | None = None,
@@ -484,10 +489,10 @@ def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap
     articulated = bool(builder.maximal_unsupported) or any(
         j.type in (JointType.BALL, JointType.SLIDE, JointType.HINGE) for j in builder.joints)
     solver = SolverType.REDUCED if (tree is not None and articulated) else SolverType.PGS
-    shared = S * S * I + P * (4 * I + F + VEC2 + VEC5) + S * 160
+    shared = S * S * I + P * (4 * I + VEC2 + VEC5) + S * 160
     p = plan(W, B, J, S, P, n_sap, R, C, Q, solver, tree, shared_bytes=shared)
     if solver == SolverType.REDUCED:
-        lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device, world_count=W))
+        lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device, world_count=W), S, P)
         p = MemoryPlan(p.world_count, p.entries + tuple(lanes), p.shared_bytes)
     check_fits(p, device, f"{builder.source}")
 

@@ -114,6 +114,8 @@ class ReducedSolver(Solver):
         bl.body_inertia = z((G, B), kl.lane33)
         bl.body_com = z((G, B), kl.lane3)
         bl.gravity = z(G, kl.lane3)
+        bl.pair_mu = z((G, self.model.arrays.pair_mu.shape[1]), kl.lane)
+        bl.shape_reach = z((G, self.model.arrays.shape_reach.shape[1]), kl.lane)
         cl = kl.ControlLanes()
         cl.ctrl = z((G, tree.nu), kl.lane)
         cl.dof_f = z((G, NV), kl.lane)

@@ -207,7 +207,11 @@ class Model:
     * ``body_com`` (W, B) vec3, COM in the body frame [m];
     * ``gravity`` (W,) vec3 [m/s^2];
     * ``joint_damping``, ``joint_armature``, ``joint_stiffness``, ``joint_spring_ref``,
-      ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``).
+      ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``);
+    * ``arrays.pair_mu`` (W, P) float: the Coulomb coefficient of the contacts of candidate pair
+      p (``shape_pairs[p]``) in each world, every solver's contact rows read it
+      (``set_pair_friction``; built from the two shapes' frictions by ``Builder.friction_combine``
+      or the pair's own).
 
     MJCF ``<option><flag>``: ``mj_disable_flags`` / ``mj_enable_flags`` hold MuJoCo's
     ``opt.disableflags`` / ``opt.enableflags`` bit masks (mjtDisableBit / mjtEnableBit values,
@@ -378,6 +382,39 @@ class Model:
         a = arr.numpy()
         a[self._worlds(worlds), j] = value
         arr.assign(a)
+
+    def pair_index(self, shape_a, shape_b) -> int:
+        """Index p of the candidate pair of two shapes (index or name, either order) in
+        ``shape_pairs`` / ``arrays.pair_mu``; SceneError if the two never collide."""
+        names = [getattr(x, "name", None) for x in self.shapes]
+
+        def index(x):
+            if isinstance(x, str):
+                if x not in names:
+                    raise SceneError(f"{self.source}: no shape named {x!r}")
+                return names.index(x)
+            return int(x)
+
+        a, b = index(shape_a), index(shape_b)
+        hit = np.flatnonzero(((self.shape_pairs[:, 0] == a) & (self.shape_pairs[:, 1] == b))
+                             | ((self.shape_pairs[:, 0] == b) & (self.shape_pairs[:, 1] == a)))
+        if hit.size == 0:
+            raise SceneError(f"{self.source}: shapes {shape_a!r} and {shape_b!r} are not a candidate contact pair"
+                             " (filtered by contype / conaffinity, exclusions or the same body)")
+        return int(hit[0])
+
+    def set_pair_friction(self, shape_a, shape_b, mu, worlds=None) -> None:
+        """Set the Coulomb coefficient of the contacts between two shapes (index or name) in the
+        given worlds (all if None): ``arrays.pair_mu[worlds, p]``, read by every solver from the
+        next step on (captured graphs included). ``mu`` a float or one per world, finite and >= 0."""
+        p = self.pair_index(shape_a, shape_b)
+        mu = np.asarray(mu, dtype=np.float64)
+        if not np.all(np.isfinite(mu)) or np.any(mu < 0.0):
+            raise SceneError(f"{self.source}: pair ({shape_a!r}, {shape_b!r}): friction must be finite and >= 0,"
+                             f" got {mu}")
+        a = self.arrays.pair_mu.numpy()
+        a[self._worlds(worlds), p] = mu
+        self.arrays.pair_mu.assign(a)
 
     def set_heightfield(self, shape, data) -> None:
         """Replace the (nrow, ncol) elevation grid, in [0, 1] (MuJoCo's hfield_data; height = size
