@@ -84,7 +84,7 @@ def test_other_worlds_bitwise_and_fresh_build(box3):
     _, (v, q) = box3
     np.testing.assert_array_equal(v[:, 0], v[:, 2])
     np.testing.assert_array_equal(q[0], q[2])
-    v05, q05 = slide(box_model(1, 0.5), 2.0)
+    v05, _ = slide(box_model(1, 0.5), 2.0)
     v02, q02 = slide(box_model(1, 0.2), 2.0)
     np.testing.assert_array_equal(v[:, 0], v05[:, 0])
     np.testing.assert_array_equal(v[:, 1], v02[:, 0])
@@ -121,7 +121,7 @@ gym = pytest.importorskip("gymnasium")
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("imageio")
 
-import warpphys.envs as E  # noqa: E402
+import warpphys.envs as E
 
 
 def _cheetah_xml_half_friction(tmp_path):
