@@ -7,8 +7,10 @@ are solved as far as MuJoCo's. The start is airborne for 9 env steps (45 substep
 touch down at step 10, where the contact models differ: the engine's rigid Coulomb box against
 MuJoCo's pyramid, the Ant's caveat), so every observation block and reward term is compared
 over those 9 steps. Tolerances: float32 against float64 with coupled limit impulses over 45
-substeps; measured max |diff| 2.2e-6 on qpos, 5.8e-5 on qvel, 1.6e-6 on cinert, 4.1e-5 on cvel,
-3.6e-6 on qfrc_actuator (forces up to ~100 N m), 2e-6 on the reward; the bounds are 4x those.
+substeps; measured max |diff| 2.8e-6 on qpos, 5.8e-5 on qvel, 1.6e-6 on cinert, 4.1e-5 on cvel,
+3.6e-6 on qfrc_actuator (forces up to ~100 N m), 2.0e-6 on the reward and on the mass center's
+velocity (its float32 position, ~1e-7 m, differenced over dt = 0.015 s), 8e-8 on the positions
+in infos; the bounds are 3-6x those.
 """
 
 import numpy as np
@@ -88,10 +90,9 @@ def test_airborne_steps_match_gymnasium(pair):
         assert r[0] == pytest.approx(rg, abs=1e-5)
         for key in ("x_position", "y_position", "distance_from_origin", "reward_survive", "reward_ctrl",
                     "reward_contact"):
-            assert info[key][0] == pytest.approx(ig[key], abs=1e-6), (k, key)
-        # The mass center's velocity over dt = 0.015 s: float32 positions differenced.
+            assert info[key][0] == pytest.approx(ig[key], abs=5e-7), (k, key)
         for key in ("x_velocity", "y_velocity", "reward_forward"):
-            assert info[key][0] == pytest.approx(ig[key], abs=5e-4), (k, key)
+            assert info[key][0] == pytest.approx(ig[key], abs=1e-5), (k, key)
     assert 5.0 - r[0] < 0.2  # healthy (z in (1, 2)): 5 per step less small costs
 
 
@@ -105,3 +106,22 @@ def test_termination_below_healthy_z(pair):
     _, _, te, _, info = env.step(np.zeros((2, 17), np.float32))
     assert te.tolist() == [True, False]
     assert info["reward_survive"].tolist() == [0.0, 5.0]
+
+
+def test_contact_forces_carry_the_weight_lying_down():
+    """cfrc_ext on the ground: with zero actions (and no termination) the humanoid falls and
+    lies still by 250 env steps (3.75 s; |qvel| <= 0.07 measured); its contact forces then sum
+    to the weight M g upward (static equilibrium: measured 413.18 N against 413.16 N; bound 0.5%,
+    the residual creep's share) with a horizontal sum under 1% of it, and the contact cost is
+    contact_cost_weight sum cfrc_ext^2 of those forces (5e-7; clip range (-inf, 10))."""
+    env = E.make_vec("Humanoid-v5", 2, seed=0, backend=E.ArrayBackend.NUMPY, reset_noise_scale=0.0,
+                     terminate_when_unhealthy=False)
+    env.reset()
+    for _ in range(250):
+        *_, info = env.step(np.zeros((2, 17), np.float32))
+    weight = float(env.mjmodel.body_mass.sum()) * 9.81
+    c = env.arrays.cfrc.numpy()[0]
+    assert c[:, 5].sum() == pytest.approx(weight, rel=5e-3)
+    assert np.abs(c[:, 3:5].sum(0)).max() < 0.01 * weight
+    expect = 5e-7 * float(np.sum(c.astype(np.float64) ** 2))
+    assert -info["reward_contact"][0] == pytest.approx(expect, rel=1e-5) and expect > 0.0

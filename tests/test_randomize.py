@@ -175,7 +175,7 @@ def test_randomized_com_and_inertia_match_mujoco():
     """InvertedDoublePendulum (contact-free; MuJoCo switched to Euler): com_offset and
     inertia_scale (with mass_scale) on world 0 only. World 0 steps as MuJoCo's model with
     body_ipos + offset, body_mass x f_m and body_inertia x f_m f_i (float32 rounding over 6 steps:
-    measured <= 2e-6; tolerance 1e-5 as tests/test_envs.py); world 1 keeps its parameters and
+    measured <= 1.4e-6; tolerance 1e-5 as tests/test_envs.py); world 1 keeps its parameters and
     its derived reach bitwise; the inverse inertia follows."""
     g = gym.make("InvertedDoublePendulum-v5")
     g.reset(seed=4)
