@@ -233,3 +233,30 @@ def test_randomize_refuses_restitution_and_bad_ranges():
         env.randomize(seed=1, friction_scale=(-0.1, 1.0))
     with pytest.raises(WarpphysError, match=r"inertia_scale=\(0.0, 1.0\): need finite lo <= hi and lo > 0"):
         env.randomize(seed=1, inertia_scale=(0.0, 1.0))
+
+
+def test_randomize_under_graph_capture():
+    """randomize with a device mask is one launch: captured in a graph it changes nothing until
+    the graph runs, then gives bitwise what an eager call gives (masked worlds only)."""
+    import warp as wp
+
+    kw = {"seed": 7, "friction_scale": (0.5, 1.5), "com_offset": (-0.01, 0.01), "inertia_scale": (0.8, 1.2)}
+    mask_np = np.array([True, False, True, False])
+    eager = E.make_vec("HalfCheetah-v5", 4, seed=0)
+    eager.randomize(**kw, mask=mask_np)
+    env = E.make_vec("HalfCheetah-v5", 4, seed=0)
+    env.randomize(seed=1)  # the first call allocates the nominal values and the factors
+    ma = env.model.arrays
+    names = ("pair_mu", "body_com", "body_inertia", "body_inv_inertia", "shape_reach")
+    before = {n: getattr(ma, n).numpy().copy() for n in names}
+    mask = wp.array(mask_np, dtype=wp.bool, device=env.device)
+    with wp.ScopedCapture(device=env.device, force_module_load=False) as cap:
+        env.randomize(**kw, mask=mask)
+    for n in names:
+        np.testing.assert_array_equal(getattr(ma, n).numpy(), before[n], err_msg=n)
+    wp.capture_launch(cap.graph)
+    for n in names:
+        a = getattr(ma, n).numpy()
+        np.testing.assert_array_equal(a, getattr(eager.model.arrays, n).numpy(), err_msg=n)
+        np.testing.assert_array_equal(a[~mask_np], before[n][~mask_np], err_msg=n)
+    assert not np.array_equal(ma.pair_mu.numpy()[0], before["pair_mu"][0])
