@@ -260,3 +260,20 @@ def test_randomize_under_graph_capture():
         np.testing.assert_array_equal(a, getattr(eager.model.arrays, n).numpy(), err_msg=n)
         np.testing.assert_array_equal(a[~mask_np], before[n][~mask_np], err_msg=n)
     assert not np.array_equal(ma.pair_mu.numpy()[0], before["pair_mu"][0])
+
+
+def test_set_body_com_updates_the_reach_as_a_fresh_build():
+    """Model.set_body_com moves one world's COM and its shapes' reach; bitwise a model built
+    with that COM (the box's inertial pos) in that world, the other worlds untouched."""
+    model = box_model(2)
+    reach0 = model.arrays.shape_reach.numpy().copy()
+    model.set_body_com("box", (0.03, -0.02, 0.01), worlds=[1])
+    xml = BOX_XML.format(dt=DT, g=G, mu=0.5).replace(
+        '<geom name="box" type="box" size="0.1 0.1 0.1" mass="1"',
+        '<inertial pos="0.03 -0.02 0.01" mass="1" diaginertia="0.00666667 0.00666667 0.00666667"/>\n'
+        '      <geom name="box" type="box" size="0.1 0.1 0.1" mass="1"')
+    fresh = wpp.load_mjcf(xml, world_count=1, is_xml=True)[0]
+    np.testing.assert_array_equal(model.body_com.numpy()[1], fresh.body_com.numpy()[0])
+    np.testing.assert_array_equal(model.arrays.shape_reach.numpy()[1], fresh.arrays.shape_reach.numpy()[0])
+    np.testing.assert_array_equal(model.arrays.shape_reach.numpy()[0], reach0[0])
+    assert model.arrays.shape_reach.numpy()[1, 1] > reach0[1, 1]  # the box's corner is farther from it

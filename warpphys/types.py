@@ -204,7 +204,9 @@ class Model:
     * ``body_mass`` (W, B) [kg]; derived ``body_inv_mass`` (0 for bodies welded to the world);
     * ``body_inertia`` (W, B) mat33, body frame about the COM [kg m^2]; derived
       ``body_inv_inertia``; the world inertia R I R^T is derived every step from the pose;
-    * ``body_com`` (W, B) vec3, COM in the body frame [m];
+    * ``body_com`` (W, B) vec3, COM in the body frame [m] (``set_body_com``); derived
+      ``arrays.shape_reach`` (W, S), each shape's bounding radius about its body's COM (the
+      speculative contact margin's lever arm);
     * ``gravity`` (W,) vec3 [m/s^2];
     * ``joint_damping``, ``joint_armature``, ``joint_stiffness``, ``joint_spring_ref``,
       ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``);
@@ -363,6 +365,29 @@ class Model:
         inv = self.body_inv_inertia.numpy()
         inv[self._worlds(worlds), b] = np.linalg.inv(i)
         self.body_inv_inertia.assign(inv)
+
+    def set_body_com(self, body, com, worlds=None) -> None:
+        """Set the COM [m] of ``body`` (index or name) in its body frame, a 3-vector or
+        (len(worlds), 3), in the given worlds; updates the reach of the body's shapes about it
+        (as ``Builder.finalize`` computes it). The inertia about the COM is left as it is."""
+        b = self.body_index(body)
+        if self.body_static[b]:
+            raise SceneError(f"body {self.body_names[b]!r} is welded to the world; its COM has no effect")
+        com = np.asarray(com, dtype=np.float64)
+        if com.shape[-1:] != (3,) or not np.all(np.isfinite(com)):
+            raise SceneError(f"body {self.body_names[b]!r}: com must be finite 3-vector(s), got {com.tolist()}")
+        sel = self._worlds(worlds)
+        c = self.body_com.numpy().astype(np.float64)
+        c[sel, b] = com  # float64 here, as the Builder's reach (so a fresh build agrees)
+        self.body_com.assign(c.astype(np.float32))
+        from .shapes import shape_radius
+
+        reach = self.arrays.shape_reach.numpy()
+        cw = c[sel, b].reshape(-1, 3)
+        for k, x in enumerate(self.shapes):
+            if x.body == b:
+                reach[sel, k] = shape_radius(x) + np.linalg.norm(np.asarray(x.pos, np.float64) - cw, axis=-1)
+        self.arrays.shape_reach.assign(reach)
 
     def set_joint_param(self, name: str, joint, value, worlds=None) -> None:
         """Set a per-world joint parameter (one of ``joint_damping``, ``joint_armature``,
