@@ -17,8 +17,9 @@ import functools
 
 import warp as wp
 
-from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .contacts import active_contacts, contact_row0
+from .dynamics import actuator_forces
 from .kinematics import forward_kinematics, tree_motion
 
 TASK_INVERTED_PENDULUM = 0
@@ -134,9 +135,10 @@ def world_rng(seed: int, world: int, episode: int):
 
 
 @wp.func
-def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
-                q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
-                body_qd: wp.array2d(dtype=wp.spatial_vector), world: int, seed: int):
+def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: ControlArrays, e: EnvArrays,
+                p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector), world: int,
+                seed: int):
     """Gymnasium's reset_model for ``world``: init_qpos + U(-scale, scale) on every qpos entry
     (drawn in qpos order), init_qvel + U(-scale, scale) or scale * N(0, 1) on every qvel
     entry; the solver's warm start, flags and sweep order of the world back to a fresh
@@ -159,8 +161,8 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
         a = e.quat_start[j]
         n = wp.sqrt(q[world, a] * q[world, a] + q[world, a + 1] * q[world, a + 1]
                     + q[world, a + 2] * q[world, a + 2] + q[world, a + 3] * q[world, a + 3])
-        for c in range(4):
-            q[world, a + c] = q[world, a + c] / n
+        for k in range(4):
+            q[world, a + k] = q[world, a + k] / n
     # A fresh world: zero impulses (warm start), no flags, the model's sweep order.
     for i in range(s.lam.shape[1]):
         s.lam[world, i] = 0.0
@@ -201,7 +203,10 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: E
             e.cfrc[world, b, k] = 0.0
     e.qfrc_constraint0[world] = 0.0
     if e.qfrc_actuator.shape[1] > 0:
-        actuator_qfrc(t, e, q, qd, world, False)
+        # MuJoCo's reset (mj_resetData) zeroes ctrl; the next step's actions replace it.
+        for a in range(c.ctrl.shape[1]):
+            c.ctrl[world, a] = 0.0
+        actuator_qfrc(t, c, ts, e, q, qd, world, p.substep_dt)
 
 
 @wp.func
@@ -299,42 +304,20 @@ def external_contact_forces(m: ModelArrays, t: TreeArrays, s: Scratch, e: EnvArr
 
 
 @wp.func
-def actuator_qfrc(t: TreeArrays, e: EnvArrays, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), world: int,
-                  use_actions: bool):
-    """MuJoCo's qfrc_actuator into e.qfrc_actuator[world] (NV,): each actuator's force
-    gain clamp(ctrl) + bias . (1, length, velocity), clamped to its force range, times its
-    moment (the gear on its dof, or gear times the fixed tendon's coefficients), at state
-    (q, qd) (dynamics.actuator_forces' law). ctrl is the last actions, or 0 (use_actions False:
-    after a reset, MuJoCo's mj_resetData zeroes ctrl)."""
+def actuator_qfrc(t: TreeArrays, c: ControlArrays, ts: TreeScratch, e: EnvArrays, q: wp.array2d(dtype=float),
+                  qd: wp.array2d(dtype=float), world: int, dt: float):
+    """MuJoCo's qfrc_actuator into e.qfrc_actuator[world] (NV,) at state (q, qd) and controls
+    c.ctrl: the solver's own actuator law (dynamics.actuator_forces: gain clamp(ctrl) + bias .
+    (1, length, velocity), clamped, times the gear) on the step scratch (ts.u, ts.qfrc and the
+    implicit terms, which every step sets afresh before use). Joint transmissions only (make_vec
+    refuses tendon-driven actuators for the tasks that observe this)."""
     nv = e.qfrc_actuator.shape[1]
     for d in range(nv):
-        e.qfrc_actuator[world, d] = 0.0
-    for a in range(t.act_dof.shape[0]):
-        gear = t.act_gear[a]
-        ctrl = float(0.0)
-        if use_actions:
-            ctrl = wp.clamp(e.actions[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
-        d = t.act_dof[a]
-        te = t.act_tendon[a]
-        length = float(0.0)
-        vel = float(0.0)
-        if te >= 0:
-            for k in range(nv):
-                c = t.ten_jac[te, k]
-                if c != 0.0:
-                    length += c * q[world, t.jnt_qadr[t.dof_jnt[k]]]
-                    vel += c * qd[world, k]
-        else:
-            length = q[world, t.jnt_qadr[t.dof_jnt[d]]]
-            vel = qd[world, d]
-        bias = t.act_bias[world, a]
-        force = t.act_gain[world, a] * ctrl + bias[0] + bias[1] * (length * gear) + bias[2] * (vel * gear)
-        force = wp.clamp(force, t.act_force_lo[a], t.act_force_hi[a])
-        if te >= 0:
-            for k in range(nv):
-                e.qfrc_actuator[world, k] = e.qfrc_actuator[world, k] + force * gear * t.ten_jac[te, k]
-        else:
-            e.qfrc_actuator[world, d] = e.qfrc_actuator[world, d] + force * gear
+        ts.u[world, d] = qd[world, d]
+        ts.qfrc[world, d] = 0.0
+    actuator_forces(t, c, ts, q, world, dt, False, False)
+    for d in range(nv):
+        e.qfrc_actuator[world, d] = ts.qfrc[world, d]
 
 
 @wp.func
@@ -465,8 +448,8 @@ def make_env_kernels(task: int):
         return ok
 
     @wp.func
-    def evaluate(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
-                 q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+    def evaluate(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: ControlArrays, e: EnvArrays,
+                 p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
                  body_q: wp.array2d(dtype=wp.transform), world: int):
         """Observation, reward, termination and info terms after a step (Gymnasium's step)."""
         nu = e.actions.shape[1]
@@ -479,7 +462,7 @@ def make_env_kernels(task: int):
             # those of the last substep's start (the env's snapshot of that state).
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
             tree_motion(m, t, ts, e.qd_prev, e.body_prev, e.body_qd_prev, world, m.gravity[world], s.com, False)
-            actuator_qfrc(t, e, e.q_prev, e.qd_prev, world, True)
+            actuator_qfrc(t, c, ts, e, e.q_prev, e.qd_prev, world, p.substep_dt)
         xy = wp.vec2(0.0)
         if wp.static(task == TASK_HUMANOID):
             xy = rewarded_xy(m, e, p, q, qd, e.body_prev, world, 0.0)
@@ -617,18 +600,19 @@ def make_env_kernels(task: int):
             ctrl[world, a] = actions[world, a]
 
     @wp.kernel(enable_backward=False, module="unique")
-    def post_step(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
-                  q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
-                  body_qd: wp.array2d(dtype=wp.spatial_vector), mode: int, seed: int):
+    def post_step(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: ControlArrays, e: EnvArrays,
+                  p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+                  body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector), mode: int,
+                  seed: int):
         """After the physics: NEXT_STEP worlds flagged at the previous step are reset instead
         (their physics step is discarded, reward 0, not done), the others evaluated; SAME_STEP
         worlds that finish are reset at once, their last observation kept in e.final_obs."""
         world = wp.tid()
         if mode == 0 and e.needs_reset[world]:
-            reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+            reset_world(m, t, s, ts, c, e, p, q, qd, body_q, body_qd, world, seed)
             observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
             return
-        evaluate(m, t, s, ts, e, p, q, qd, body_q, world)
+        evaluate(m, t, s, ts, c, e, p, q, qd, body_q, world)
         done = e.terminated[world] or e.truncated[world]
         if mode == 0:
             e.needs_reset[world] = done
@@ -638,17 +622,17 @@ def make_env_kernels(task: int):
             term = e.terminated[world]
             trunc = e.truncated[world]
             reward = e.reward[world]
-            reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+            reset_world(m, t, s, ts, c, e, p, q, qd, body_q, body_qd, world, seed)
             observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
             e.terminated[world] = term
             e.truncated[world] = trunc
             e.reward[world] = reward
 
     @wp.kernel(enable_backward=False, module="unique")
-    def reset(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
-              q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
-              body_qd: wp.array2d(dtype=wp.spatial_vector), mask: wp.array(dtype=wp.bool), restart: int,
-              seed: int):
+    def reset(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: ControlArrays, e: EnvArrays,
+              p: TaskParams, q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
+              body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector),
+              mask: wp.array(dtype=wp.bool), restart: int, seed: int):
         """Reset the worlds where mask (every world where mask is empty); ``restart``: start the
         noise counter of those worlds over (a new seed)."""
         world = wp.tid()
@@ -657,7 +641,7 @@ def make_env_kernels(task: int):
                 return
         if restart != 0:
             e.episode[world] = 0
-        reset_world(m, t, s, ts, e, p, q, qd, body_q, body_qd, world, seed)
+        reset_world(m, t, s, ts, c, e, p, q, qd, body_q, body_qd, world, seed)
         observe(m, t, s, ts, e, p, q, qd, body_q, body_qd, world)
 
     return pre_step, post_step, reset

@@ -14,7 +14,6 @@ high) and ``VecEnv`` is a plain class with the same methods.
 
 from __future__ import annotations
 
-
 import enum
 import os
 from dataclasses import dataclass
@@ -374,6 +373,9 @@ class VecEnv(_VectorBase):
         # runs frame_skip - 1 substeps, keeps the state, then the last one (the same steps: a
         # solver call's steps are the steps of separate calls, bitwise).
         self._snapshot_last = humanoid
+        if humanoid and (tree.arrays.act_tendon.numpy() >= 0).any():
+            raise WarpphysError(f"{env_id}: {path}: an actuator with a tendon transmission: the observed"
+                                " qfrc_actuator supports joint transmissions only")
         self.arrays = e
         self._actions_in = z((W, nu))
         self._no_mask = wp.zeros(0, dtype=wp.bool, device=dev)
@@ -406,7 +408,8 @@ class VecEnv(_VectorBase):
 
     def _inputs(self):
         st, sv = self.state, self.solver
-        return [self.model.arrays, self.model.tree.arrays, sv.scratch, sv.tree_scratch, self.arrays, self.params,
+        return [self.model.arrays, self.model.tree.arrays, sv.scratch, sv.tree_scratch, self.control.arrays(),
+                self.arrays, self.params,
                 st.joint_q, st.joint_qd, st.body_q, st.body_qd]
 
     def _out(self, a):
