@@ -204,10 +204,16 @@ class Model:
     * ``body_mass`` (W, B) [kg]; derived ``body_inv_mass`` (0 for bodies welded to the world);
     * ``body_inertia`` (W, B) mat33, body frame about the COM [kg m^2]; derived
       ``body_inv_inertia``; the world inertia R I R^T is derived every step from the pose;
-    * ``body_com`` (W, B) vec3, COM in the body frame [m];
+    * ``body_com`` (W, B) vec3, COM in the body frame [m] (``set_body_com``); derived
+      ``arrays.shape_reach`` (W, S), each shape's bounding radius about its body's COM (the
+      speculative contact margin's lever arm);
     * ``gravity`` (W,) vec3 [m/s^2];
     * ``joint_damping``, ``joint_armature``, ``joint_stiffness``, ``joint_spring_ref``,
-      ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``).
+      ``joint_target_ke``, ``joint_target_kd``: (W, J) float (see ``Builder.add_joint``);
+    * ``arrays.pair_mu`` (W, P) float: the Coulomb coefficient of the contacts of candidate pair
+      p (``shape_pairs[p]``) in each world, every solver's contact rows read it
+      (``set_pair_friction``; built from the two shapes' frictions by ``Builder.friction_combine``
+      or the pair's own).
 
     MJCF ``<option><flag>``: ``mj_disable_flags`` / ``mj_enable_flags`` hold MuJoCo's
     ``opt.disableflags`` / ``opt.enableflags`` bit masks (mjtDisableBit / mjtEnableBit values,
@@ -360,6 +366,29 @@ class Model:
         inv[self._worlds(worlds), b] = np.linalg.inv(i)
         self.body_inv_inertia.assign(inv)
 
+    def set_body_com(self, body, com, worlds=None) -> None:
+        """Set the COM [m] of ``body`` (index or name) in its body frame, a 3-vector or
+        (len(worlds), 3), in the given worlds; updates the reach of the body's shapes about it
+        (as ``Builder.finalize`` computes it). The inertia about the COM is left as it is."""
+        b = self.body_index(body)
+        if self.body_static[b]:
+            raise SceneError(f"body {self.body_names[b]!r} is welded to the world; its COM has no effect")
+        com = np.asarray(com, dtype=np.float64)
+        if com.shape[-1:] != (3,) or not np.all(np.isfinite(com)):
+            raise SceneError(f"body {self.body_names[b]!r}: com must be finite 3-vector(s), got {com.tolist()}")
+        sel = self._worlds(worlds)
+        c = self.body_com.numpy().astype(np.float64)
+        c[sel, b] = com  # float64 here, as the Builder's reach (so a fresh build agrees)
+        self.body_com.assign(c.astype(np.float32))
+        from .shapes import shape_radius
+
+        reach = self.arrays.shape_reach.numpy()
+        cw = c[sel, b].reshape(-1, 3)
+        for k, x in enumerate(self.shapes):
+            if x.body == b:
+                reach[sel, k] = shape_radius(x) + np.linalg.norm(np.asarray(x.pos, np.float64) - cw, axis=-1)
+        self.arrays.shape_reach.assign(reach)
+
     def set_joint_param(self, name: str, joint, value, worlds=None) -> None:
         """Set a per-world joint parameter (one of ``joint_damping``, ``joint_armature``,
         ``joint_stiffness``, ``joint_spring_ref``, ``joint_target_ke``, ``joint_target_kd``)."""
@@ -378,6 +407,39 @@ class Model:
         a = arr.numpy()
         a[self._worlds(worlds), j] = value
         arr.assign(a)
+
+    def pair_index(self, shape_a, shape_b) -> int:
+        """Index p of the candidate pair of two shapes (index or name, either order) in
+        ``shape_pairs`` / ``arrays.pair_mu``; SceneError if the two never collide."""
+        names = [getattr(x, "name", None) for x in self.shapes]
+
+        def index(x):
+            if isinstance(x, str):
+                if x not in names:
+                    raise SceneError(f"{self.source}: no shape named {x!r}")
+                return names.index(x)
+            return int(x)
+
+        a, b = index(shape_a), index(shape_b)
+        hit = np.flatnonzero(((self.shape_pairs[:, 0] == a) & (self.shape_pairs[:, 1] == b))
+                             | ((self.shape_pairs[:, 0] == b) & (self.shape_pairs[:, 1] == a)))
+        if hit.size == 0:
+            raise SceneError(f"{self.source}: shapes {shape_a!r} and {shape_b!r} are not a candidate contact pair"
+                             " (filtered by contype / conaffinity, exclusions or the same body)")
+        return int(hit[0])
+
+    def set_pair_friction(self, shape_a, shape_b, mu, worlds=None) -> None:
+        """Set the Coulomb coefficient of the contacts between two shapes (index or name) in the
+        given worlds (all if None): ``arrays.pair_mu[worlds, p]``, read by every solver from the
+        next step on (captured graphs included). ``mu`` a float or one per world, finite and >= 0."""
+        p = self.pair_index(shape_a, shape_b)
+        mu = np.asarray(mu, dtype=np.float64)
+        if not np.all(np.isfinite(mu)) or np.any(mu < 0.0):
+            raise SceneError(f"{self.source}: pair ({shape_a!r}, {shape_b!r}): friction must be finite and >= 0,"
+                             f" got {mu}")
+        a = self.arrays.pair_mu.numpy()
+        a[self._worlds(worlds), p] = mu
+        self.arrays.pair_mu.assign(a)
 
     def set_heightfield(self, shape, data) -> None:
         """Replace the (nrow, ncol) elevation grid, in [0, 1] (MuJoCo's hfield_data; height = size
