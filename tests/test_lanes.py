@@ -324,8 +324,8 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 # ---------------------------------------------------------------- maximal solvers (kernels/step_lanes.py)
 # PGS and Jacobi on free bodies with contacts: the contact solve in lanes over fixed contact slots,
 # the narrow phase one world after another. Each world starts from its own perturbed drop (its
-# own index's random offsets and velocities), so the worlds of a lane group hold different
-# contacts and the masking of absent slots is exercised.
+# own index's random offsets and velocities) with its own pair friction, so the worlds of a lane
+# group hold different contacts and coefficients and the masking of absent slots is exercised.
 
 def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None):
     """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
@@ -336,13 +336,16 @@ def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hol
     s = Solver(model, SolverConfig(solver=solver, lanes=lanes))
     state, control = model.state(), model.control()
     q, qd = state.body_q.numpy(), state.body_qd.numpy()
+    mu = model.arrays.pair_mu.numpy()  # (W, P): per-world friction (Model.set_pair_friction)
     for w in range(worlds):
         rng = np.random.default_rng(1000 + first + w)
         B = q.shape[1]
         q[w, :, :2] += rng.uniform(-0.03, 0.03, (B, 2)).astype(np.float32)
         qd[w] = rng.uniform(-0.4, 0.4, (B, 6)).astype(np.float32)
+        mu[w] = rng.uniform(0.3, 1.0, mu.shape[1]).astype(np.float32)
     state.body_q.assign(q)
     state.body_qd.assign(qd)
+    model.arrays.pair_mu.assign(mu)
     dt = model.timestep
     if hold_until is not None:
         s._start_lane_build = lambda: None
