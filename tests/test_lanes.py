@@ -327,13 +327,14 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 # own index's random offsets and velocities) with its own pair friction, so the worlds of a lane
 # group hold different contacts and coefficients and the masking of absent slots is exercised.
 
-def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None):
+def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None, relax=0):
     """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
-    (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes."""
+    (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes;
+    ``relax``: SolverConfig.relax_iterations."""
     from .conftest import scene_path
 
     model, _ = wpp.load_mjcf(scene_path(scene), worlds, "cpu")
-    s = Solver(model, SolverConfig(solver=solver, lanes=lanes))
+    s = Solver(model, SolverConfig(solver=solver, lanes=lanes, relax_iterations=relax))
     state, control = model.state(), model.control()
     q, qd = state.body_q.numpy(), state.body_qd.numpy()
     mu = model.arrays.pair_mu.numpy()  # (W, P): per-world friction (Model.set_pair_friction)
@@ -400,6 +401,17 @@ def test_maximal_jacobi_lanes_equal_scalar_bitwise():
     assert lane.lanes_active
     assert_same_run(lane, ls, scalar, ss)
     assert scalar.scratch.contact_count.numpy().min() >= 4
+
+
+def test_maximal_relax_sweeps_in_lanes_bitwise():
+    """SolverConfig.relax_iterations (rigid sweeps after the position update, unpacked again) in
+    lanes equal one world per thread, bitwise (box pile, 20 worlds, 300 steps, 2 relax sweeps)."""
+    lane, ls = maximal_run("box_pile.xml", 20, LANES, 300, relax=2)
+    scalar, ss = maximal_run("box_pile.xml", 20, 1, 300, relax=2)
+    plain, ps = maximal_run("box_pile.xml", 20, 1, 300)
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    assert not np.array_equal(ss.body_qd.numpy(), ps.body_qd.numpy())  # the relax sweeps did act
 
 
 @pytest.mark.parametrize("worlds", [1, 15, 17, 64, 1000])
