@@ -440,8 +440,9 @@ def test_maximal_lane_requests_refused_clearly():
     """What the maximal lanes cannot run is refused in one line naming why (colored-gs's per-world
     color order; joint constraints of chain5) or, with lanes=None, runs one world per thread and
     says why in lane_blockers; the memory plan counts the lane arrays."""
-    from .conftest import scene_path
     from warpphys.memory import solver_plan
+
+    from .conftest import scene_path
 
     pile, _ = wpp.load_mjcf(scene_path("box_pile.xml"), 2 * LANES, "cpu")
     with pytest.raises(SceneError, match="colored Gauss-Seidel"):
