@@ -8,6 +8,7 @@ not compile its kernel; only two tests step, both with chain5's reduced kernel (
 
 import os
 import resource
+import json
 import subprocess
 import sys
 import time
@@ -217,6 +218,36 @@ def test_solver_refuses_scratch_that_does_not_fit(box_pile, monkeypatch):
     assert "\n" not in msg
     assert f"{W} worlds need an estimated {memory.fmt_bytes(need)}" in msg
     assert "test limit" in msg and "pgs solver's scratch" in msg and "at most 2 worlds fit" in msg
+
+
+def test_refusal_names_the_world_count_that_fits_without_lanes(monkeypatch, capsys, tmp_path):
+    """The maximal solvers' auto lanes hold contact-slot copies (182.6 vs 100.9 KB per world for
+    this pile at 32 worlds): where they do not fit but one world per thread does, the refusal
+    says so, and lanes=1 (the solver's and `warpphys run --lanes 1`'s plan alike) fits."""
+    from warpphys import cli
+
+    W32 = 32
+    model = wpp.load_mjcf(BOX_PILE_XML, world_count=W32, is_xml=True)[0]
+    auto = wpp.SolverConfig(solver=wpp.SolverType.PGS)
+    one = wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1)
+    p_auto, p_one = (memory.solver_plan(model, c.validated()) for c in (auto, one))
+    assert p_auto.by_part()["lanes"] > 0 and "lanes" not in p_one.by_part()
+    _limited_available(monkeypatch, W32 * p_one.bytes_per_world)
+    with pytest.raises(memory.MemoryPlanError) as e:
+        wpp.Solver(model, auto)
+    msg = str(e.value)
+    assert "\n" not in msg and f"at most {W32} worlds fit" not in msg
+    assert (f"with SolverConfig.lanes=1 (--lanes 1: one world per thread, no lane copies,"
+            f" {memory.fmt_bytes(p_one.bytes_per_world)} per world) at most {W32}") in msg
+    assert wpp.Solver(model, one).lanes == 1
+    # The CLI plans the run it was asked for: --lanes 1 leaves the lane copies out.
+    monkeypatch.undo()
+    path = tmp_path / "box_pile.xml"
+    path.write_text(BOX_PILE_XML)
+    assert cli.main(["run", str(path), "--worlds", str(W32), "--steps", "1", "--solver", "pgs", "--lanes", "1",
+                     "--json"]) in (0, None)
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert json.loads(line)["bytes_per_world"] < p_auto.bytes_per_world
 
 
 def test_finalize_refuses_at_the_boundary(monkeypatch):

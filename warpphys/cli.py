@@ -383,7 +383,8 @@ def run(args) -> dict:
     from .memory import check_run, model_plan, recorded_frames
 
     frames_count = recorded_frames(args.steps, chunk_size(args)) if args.out is not None else 0
-    run_plan = model_plan(model, solver_type, args.contact_capacity, None, frames=frames_count)
+    run_plan = model_plan(model, solver_type, args.contact_capacity, None, frames=frames_count,
+                          config=SolverConfig(**cfg))
     memory_available = check_run(run_plan, device, scene_name)
     solver = Solver(model, SolverConfig(**cfg))
     state, control = model.state(), model.control()

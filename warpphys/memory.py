@@ -624,7 +624,17 @@ def check_fits(p: MemoryPlan, device, what: str) -> None:
     fit = p.worlds_fitting(avail)
     raise MemoryPlanError(
         f"{what}: {p.world_count} worlds need an estimated {fmt_bytes(p.total_bytes)} ({p.describe()})"
-        f" but {fmt_bytes(avail)} of {where}; at most {fit} worlds fit")
+        f" but {fmt_bytes(avail)} of {where}; at most {fit} worlds fit" + _without_lanes(p, avail))
+
+
+def _without_lanes(p: MemoryPlan, avail: int) -> str:
+    """The refusal's hint when the plan holds SIMD lane copies (the ``lanes`` part: the maximal
+    solvers' contact slots add ~80% to a box pile's world): how many worlds fit with lanes=1."""
+    if p.by_part().get("lanes", 0) <= 0:
+        return ""
+    q = MemoryPlan(p.world_count, tuple(e for e in p.entries if e[1] != "lanes"), p.shared_bytes)
+    return (f"; with SolverConfig.lanes=1 (--lanes 1: one world per thread, no lane copies,"
+            f" {fmt_bytes(q.bytes_per_world)} per world) at most {q.worlds_fitting(avail)}")
 
 
 def check_run(p: MemoryPlan, device, what: str) -> int | None:
@@ -655,7 +665,7 @@ def check_run(p: MemoryPlan, device, what: str) -> int | None:
     raise MemoryPlanError(
         f"{what}: {p.world_count} worlds need an estimated {fmt_bytes(p.total_bytes)} ({p.describe()}) but"
         f" {fmt_bytes(avail + held)} is available ({fmt_bytes(avail)} of {where}, plus {fmt_bytes(held)} the"
-        f" loaded model holds); at most {fit} worlds fit")
+        f" loaded model holds); at most {fit} worlds fit" + _without_lanes(p, avail + held + host))
 
 
 # -- measurement: python -m warpphys.memory ----------------------------------------------------
