@@ -6,9 +6,9 @@ equalities: any difference is an allocation the plan does not know about. Buildi
 not compile its kernel; only two tests step, both with chain5's reduced kernel (compiled once).
 """
 
+import json
 import os
 import resource
-import json
 import subprocess
 import sys
 import time
