@@ -6,6 +6,7 @@ equalities: any difference is an allocation the plan does not know about. Buildi
 not compile its kernel; only two tests step, both with chain5's reduced kernel (compiled once).
 """
 
+import json
 import os
 import resource
 import subprocess
@@ -157,11 +158,12 @@ def test_hand_computed_sphere_on_plane():
     b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
     b.add_shape(wpp.ShapeType.PLANE, -1)
     model = b.finalize(W, "cpu")
-    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1))
     # 1 body, 0 joints, 2 shapes, 1 candidate pair (plane-sphere: 1 contact slot), no bounded
     # pair (so no sweep-and-prune shape): contact capacity C = 1, pair capacity Q = 1.
     assert (s.contact_capacity, s.pair_capacity) == (1, 1)
-    model_b = 4 + 36 + 36 + 12 + 12 + 4  # inv_mass, inertia, inv_inertia, com, gravity, body_mass
+    model_b = (4 + 36 + 36 + 12 + 12 + 4  # inv_mass, inertia, inv_inertia, com, gravity, body_mass
+               + 4 + 2 * 4)  # pair_mu (1 pair), shape_reach (2 shapes): per world (randomizable)
     state_b = 28 + 24  # body_q, body_qd
     control_b = 24  # body_f (no joints, no actuators)
     scratch_b = (3 * 140 + 3 * 4  # rows and lam of one contact (normal + 2 friction rows)
@@ -172,11 +174,13 @@ def test_hand_computed_sphere_on_plane():
                  + 4 + 12 + 12 + 4 + 4  # contact key, point, normal, sep; contact_count
                  + 4 + 3 * 4 + 4  # prev_key, prev_lam, prev_count
                  + 4 + 4 + 4)  # pair_prev (1 pair), contact_demand, pair_demand
-    p = memory.model_plan(model, wpp.SolverType.PGS)
-    assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 824
-    held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS)), m.state(), m.control())
+    # The one-world-per-thread layout (lanes=1); the SIMD lane arrays' plan is tested in
+    # tests/test_lanes.py.
+    p = memory.model_plan(model, wpp.SolverType.PGS, config=wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1))
+    assert p.bytes_per_world == model_b + state_b + control_b + scratch_b == 836
+    held = {n: _held(m, wpp.Solver(m, wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1)), m.state(), m.control())
             for n, m in ((n, b.finalize(n, "cpu")) for n in (W1, W2))}
-    assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 824
+    assert sum(held[W2].values()) - sum(held[W1].values()) == (W2 - W1) * 836
 
 
 def test_finalize_plan_bounds_the_real_one(box_pile, chain5):
@@ -216,19 +220,50 @@ def test_solver_refuses_scratch_that_does_not_fit(box_pile, monkeypatch):
     assert "test limit" in msg and "pgs solver's scratch" in msg and "at most 2 worlds fit" in msg
 
 
+def test_refusal_names_the_world_count_that_fits_without_lanes(monkeypatch, capsys, tmp_path):
+    """The maximal solvers' auto lanes hold contact-slot copies (182.6 vs 100.9 KB per world for
+    this pile at 32 worlds): where they do not fit but one world per thread does, the refusal
+    says so, and lanes=1 (the solver's and `warpphys run --lanes 1`'s plan alike) fits."""
+    from warpphys import cli
+
+    W32 = 32
+    model = wpp.load_mjcf(BOX_PILE_XML, world_count=W32, is_xml=True)[0]
+    auto = wpp.SolverConfig(solver=wpp.SolverType.PGS)
+    one = wpp.SolverConfig(solver=wpp.SolverType.PGS, lanes=1)
+    p_auto, p_one = (memory.solver_plan(model, c.validated()) for c in (auto, one))
+    assert p_auto.by_part()["lanes"] > 0 and "lanes" not in p_one.by_part()
+    _limited_available(monkeypatch, W32 * p_one.bytes_per_world)
+    with pytest.raises(memory.MemoryPlanError) as e:
+        wpp.Solver(model, auto)
+    msg = str(e.value)
+    assert "\n" not in msg and f"at most {W32} worlds fit" not in msg
+    assert (f"with SolverConfig.lanes=1 (--lanes 1: one world per thread, no lane copies,"
+            f" {memory.fmt_bytes(p_one.bytes_per_world)} per world) at most {W32}") in msg
+    assert wpp.Solver(model, one).lanes == 1
+    # The CLI plans the run it was asked for: --lanes 1 leaves the lane copies out.
+    monkeypatch.undo()
+    path = tmp_path / "box_pile.xml"
+    path.write_text(BOX_PILE_XML)
+    assert cli.main(["run", str(path), "--worlds", str(W32), "--steps", "1", "--solver", "pgs", "--lanes", "1",
+                     "--json"]) in (0, None)
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert json.loads(line)["bytes_per_world"] < p_auto.bytes_per_world
+
+
 def test_finalize_refuses_at_the_boundary(monkeypatch):
     b = wpp.Builder()
     body = b.add_body(mass=1.0, inertia=(0.1, 0.1, 0.1), pos=(0.0, 0.0, 1.0))
     b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
     b.add_shape(wpp.ShapeType.PLANE, -1)
-    # 824 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 48 + S * 160
-    # = 16 + 48 + 320 = 384 B (finalize's estimate of the pair lookup and tables).
-    need = 1000 * 824 + 384
+    # 836 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 44 + S * 160
+    # = 16 + 44 + 320 = 380 B (finalize's estimate of the pair lookup and tables; the pair's
+    # Coulomb coefficient is per world, in the 836).
+    need = 1000 * 836 + 380
     _limited_available(monkeypatch, need)
     assert b.finalize(1000, "cpu").world_count == 1000
     _limited_available(monkeypatch, need - 1)
-    with pytest.raises(memory.MemoryPlanError, match=r"<builder>: 1000 worlds need an estimated 824\.4 KB"
-                                                     r" \(824 B per world: .*at most 999 worlds fit"):
+    with pytest.raises(memory.MemoryPlanError, match=r"<builder>: 1000 worlds need an estimated 836\.4 KB"
+                                                     r" \(836 B per world: .*at most 999 worlds fit"):
         b.finalize(1000, "cpu")
 
 

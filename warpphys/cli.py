@@ -82,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--solver", choices=["auto", "jacobi", "colored-gs", "pgs", "reduced"], default="auto",
                    help="auto: reduced for MJCF and USD articulations, pgs for free bodies (see README)")
     r.add_argument("--lanes", default="auto", metavar="auto|1|L",
-                   help="reduced solver on the CPU: worlds per thread in SIMD lanes (auto: this CPU's"
-                        " width when the model can step in lanes, else 1)")
+                   help="reduced, pgs and jacobi solvers on the CPU: worlds per thread in SIMD lanes (auto:"
+                        " this CPU's width when the model can step in lanes, else 1)")
     r.add_argument("--substeps", type=_positive_int, default=1,
                    help="engine steps per step S, each of dt / K (1)")
     r.add_argument("--ctrl", type=_float_list, default=None, metavar="U1,U2,...",
@@ -284,6 +284,17 @@ def inspect(args) -> str:
         lines.append("  stages (pgs): " + " -> ".join(kernel.stages))
         if kernel.pair_routines:
             lines.append("  pair routines: " + ", ".join(dict.fromkeys(kernel.pair_routines)))
+        from .kernels.lanes import LANES
+        from .maximal_lanes import maximal_lane_blockers, slot_table
+
+        mblock = maximal_lane_blockers(model, SolverType.PGS, resolve_broad_phase(model, BroadPhase.AUTO))
+        if mblock:
+            lines.append("  lanes (pgs, jacobi): 1 world per thread (" + "; ".join(mblock) + ")")
+        else:
+            lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from {LANES} worlds on:"
+                         f" the contact solve over {len(slot_table(model)[0])} fixed contact slots,"
+                         " the narrow phase one world after another (kernels/step_lanes.py; bitwise the same as"
+                         " one world per thread; colored-gs stays one world per thread)")
     tree = model.tree
     if tree is not None:
         from .kernels.lanes import LANES
@@ -299,8 +310,15 @@ def inspect(args) -> str:
         if tree.nu:
             lines.append("  actuators: " + ", ".join(tree.actuator_names))
         if tree.nt:
-            lines.append(f"  fixed tendons: {', '.join(tree.tendon_names)} ({len(tree.tendon_limit)} limit rows,"
-                         f" {len(tree.tendon_friction)} friction-loss rows)")
+            spatial = getattr(tree, "tendon_spatial", np.zeros(tree.nt, bool))
+            for word, names in (("fixed", [n for n, sp in zip(tree.tendon_names, spatial) if not sp]),
+                                ("spatial", [n for n, sp in zip(tree.tendon_names, spatial) if sp])):
+                if names:
+                    lines.append(f"  {word} tendons: {', '.join(names)}"
+                                 + (" (paths through sites, pulleys, sphere / cylinder wraps: length and"
+                                    " Jacobian each step)" if word == "spatial" else ""))
+            lines.append(f"  tendon rows: {len(tree.tendon_limit)} limit rows, {len(tree.tendon_friction)}"
+                         " friction-loss rows")
         if tree.eq_count:
             eqs = tree.equality
             lines.append("  equality constraints: " + ", ".join(
@@ -356,15 +374,17 @@ def run(args) -> dict:
             cfg["lanes"] = int(args.lanes)
         except ValueError:
             raise WarpphysError(f"--lanes {args.lanes!r}: expected auto or an integer (1, or this CPU's lane width)")
-        if cfg["lanes"] != 1 and solver_type is not SolverType.REDUCED:
-            raise WarpphysError(f"--lanes {args.lanes}: lanes apply to --solver reduced only (got {solver_type.cli_name})")
+        if cfg["lanes"] != 1 and solver_type is SolverType.COLORED_GS:
+            raise WarpphysError(f"--lanes {args.lanes}: lanes apply to --solver reduced, pgs and jacobi (colored-gs"
+                                " sweeps each world's contacts in its own color order)")
     cfg["contact_capacity"] = args.contact_capacity
     # The run's memory plan: the model is resident; the solver's scratch, the state, control and
     # the --out trajectory must fit before any of them is allocated (warpphys/memory.py).
     from .memory import check_run, model_plan, recorded_frames
 
     frames_count = recorded_frames(args.steps, chunk_size(args)) if args.out is not None else 0
-    run_plan = model_plan(model, solver_type, args.contact_capacity, None, frames=frames_count)
+    run_plan = model_plan(model, solver_type, args.contact_capacity, None, frames=frames_count,
+                          config=SolverConfig(**cfg))
     memory_available = check_run(run_plan, device, scene_name)
     solver = Solver(model, SolverConfig(**cfg))
     state, control = model.state(), model.control()
