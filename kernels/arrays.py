@@ -93,6 +93,7 @@ class ModelArrays:
     # invweight0 (MuJoCo's diagApprox of a contact is the sum over its two bodies).
     pair_solref: wp.array(dtype=wp.vec2)  # (P,)
     pair_solimp: wp.array(dtype=vec5)  # (P,)
+    pair_edges: wp.array(dtype=float)  # (P,) edges of MuJoCo's friction pyramid, 2 (condim - 1); 0: condim 1
     body_invweight: wp.array(dtype=float)  # (B,) [1/kg]
     plane_pairs: wp.array(dtype=int)  # candidate pairs with a plane and a routine (pair ids)
     bounded_pairs: wp.array(dtype=int)  # the other candidate pairs with a routine (all-pairs list)

@@ -409,14 +409,16 @@ def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, i0: int, n
             soft = both(pos, lt(gap, zero))
             if any_(soft):
                 aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
-                if t.cone_pyramidal != 0.0:
-                    # MuJoCo's pyramidal cone solves a contact as four edge rows J_n +- mu J_t,
-                    # each with R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2 (checked against
-                    # efc_R); a normal load spread over the four is a normal compliance R_e / 4.
+                edges = m.pair_edges[p]
+                if t.cone_pyramidal != 0.0 and edges > 0.0:
+                    # MuJoCo's pyramidal cone solves a contact of condim c as 2 (c - 1) edge rows
+                    # J_n +- mu_i J_i, each with R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2
+                    # (checked against efc_R for condim 3, 4, 6); a normal load spread over the
+                    # edges is a normal compliance R_e / (2 (c - 1)). condim 1 is one plain row.
                     # Measured: the Gymnasium hopper's foot (mu 2: 10x MuJoCo's plain R) sank
                     # 13 mm where MuJoCo's sinks 24 mm under the same push.
                     mu2 = fmul(s.rows[world, i0 + 1].mu, s.rows[world, i0 + 1].mu)
-                    reg = fmul(reg, fmul(mu2, bc(1.0, mu2) + mu2) * 0.5)
+                    reg = fmul(reg, fmul(mu2, bc(1.0, mu2) + mu2) * (2.0 / edges))
                 inv_k, imp_scale, target = soft_terms(kq, jv0, aref, reg, dt)
                 r.inv_k = pick(soft, inv_k, r.inv_k)
                 r.imp_scale = pick(soft, imp_scale, zero)

@@ -255,10 +255,10 @@ def test_finalize_refuses_at_the_boundary(monkeypatch):
     body = b.add_body(mass=1.0, inertia=(0.1, 0.1, 0.1), pos=(0.0, 0.0, 1.0))
     b.add_shape(wpp.ShapeType.SPHERE, body, size=(0.1, 0.0, 0.0))
     b.add_shape(wpp.ShapeType.PLANE, -1)
-    # 836 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 44 + S * 160
-    # = 16 + 44 + 320 = 380 B (finalize's estimate of the pair lookup and tables; the pair's
+    # 836 B per world (test_hand_computed_sphere_on_plane) and shared S^2 * 4 + P * 48 + S * 160
+    # = 16 + 48 + 320 = 384 B (finalize's estimate of the pair lookup and tables; the pair's
     # Coulomb coefficient is per world, in the 836).
-    need = 1000 * 836 + 380
+    need = 1000 * 836 + 384
     _limited_available(monkeypatch, need)
     assert b.finalize(1000, "cpu").world_count == 1000
     _limited_available(monkeypatch, need - 1)

@@ -440,24 +440,28 @@ def test_world_independent_of_index_and_count():
 
 
 DROP_XML = """<mujoco><option timestep="0.002" cone="{cone}"/><worldbody>
-<geom type="plane" size="2 2 .1" friction="{mu} 0.005 0.0001"/>
-<body pos="0 0 0.3"><freejoint/><geom type="sphere" size="0.1" mass="1" friction="{mu} 0.005 0.0001"/></body>
+<geom type="plane" size="2 2 .1" friction="{mu} 0.005 0.0001" condim="{condim}"/>
+<body pos="0 0 0.3"><freejoint/>
+<geom type="sphere" size="0.1" mass="1" friction="{mu} 0.005 0.0001" condim="{condim}"/></body>
 </worldbody></mujoco>"""
 
 
-@pytest.mark.parametrize("mu,cone,vz", [(0.5, "pyramidal", 0.0), (2.0, "pyramidal", 0.0), (2.0, "pyramidal", -3.0),
-                                        (2.0, "elliptic", 0.0)])
-def test_sphere_drop_follows_mujocos_soft_contact(mu, cone, vz):
+@pytest.mark.parametrize("mu,cone,vz,condim", [(0.5, "pyramidal", 0.0, 3), (2.0, "pyramidal", 0.0, 3),
+                                               (2.0, "pyramidal", -3.0, 3), (2.0, "elliptic", 0.0, 3),
+                                               (1.5, "pyramidal", 0.0, 1), (1.5, "pyramidal", 0.0, 6)])
+def test_sphere_drop_follows_mujocos_soft_contact(mu, cone, vz, condim):
     """A sphere dropped (or thrown down at vz) onto a plane, 0.5 s at dt 2 ms: its height equals
     MuJoCo's Euler through the impact, the soft sinking and the rest depth. Two things make it
     so: no row acts before the surfaces overlap (MuJoCo has none; a rigid speculative row had
     stopped the sphere exactly at the surface and held it rigidly there), and the normal row's
-    compliance is MuJoCo's, which for the pyramidal cone is that of its four edge rows (R_e / 4,
-    R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2: 10x the elliptic cone's at mu 2, so the rest
-    depth depends on mu: 1.97 mm at mu 2, 0.37 mm at mu 1). A vertical impact loads the four
-    edges equally, so the two agree to float32 rounding: measured 1.7e-7 m, bound 1e-6 m (7
-    digits of the 0.3 m start over 250 steps, x3)."""
-    xml = DROP_XML.format(mu=mu, cone=cone)
+    compliance is MuJoCo's, which for the pyramidal cone is that of its 2 (condim - 1) edge rows
+    (R_e / 4 at condim 3, R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2: 10x the elliptic
+    cone's at mu 2, so the rest depth depends on mu: 1.97 mm at mu 2, 0.37 mm at mu 1; R_e / 10
+    at condim 6; condim 1 is one plain row). A vertical impact loads the edges equally, so the
+    two agree to float32 rounding: measured 1.7e-7 m, bound 1e-6 m (7 digits of the 0.3 m
+    start over 250 steps, x3). (warpphys applies friction at condim 1 too, reported in the
+    conformance report; a vertical drop loads no friction.)"""
+    xml = DROP_XML.format(mu=mu, cone=cone, condim=condim)
     model, mjm, solver = load(xml)
     d = mujoco.MjData(mjm)
     d.qvel[2] = vz

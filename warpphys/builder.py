@@ -133,6 +133,10 @@ class Builder:
         self.shape_solimp: dict = {}
         self.shape_solmix: dict = {}
         self.pair_soft: dict = {}  # frozenset(shape a, shape b) -> (solref, solimp)
+        # MuJoCo's contact dimensionality: a pair's contacts take the larger condim of its two
+        # geoms (or its <pair>'s); the reduced solver's normal compliance follows it.
+        self.shape_condim: dict = {}  # shape -> condim (default 3)
+        self.pair_condim: dict = {}  # frozenset(shape a, shape b) -> condim
         self.body_invweight = None  # (B,) MuJoCo body_invweight0[:, 0]; None: 1 / mass
         self.maximal_unsupported: list = []
         # Joint-space tree dimensions of an imported MJCF model (warpphys.memory.TreeDims, set by
@@ -516,6 +520,13 @@ class Builder:
             i, j = sorted(key)
             if pair_lookup[i * S + j] >= 0:
                 pair_ref[pair_lookup[i * S + j]], pair_imp[pair_lookup[i * S + j]] = ref, imp
+        cd = np.array([self.shape_condim.get(k, 3) for k in range(S)], np.int64)
+        pair_cd = np.maximum(cd[pa], cd[pb]) if len(pa) else np.zeros(0, np.int64)
+        for key, c in self.pair_condim.items():
+            i, j = sorted(key)
+            if pair_lookup[i * S + j] >= 0:
+                pair_cd[pair_lookup[i * S + j]] = c
+        m.pair_edges = shared((2 * (pair_cd - 1)).astype(np.float32), float)
         m.pair_solref = shared(pair_ref.astype(np.float32).reshape(-1, 2), wp.vec2)
         m.pair_solimp = shared(pair_imp.astype(np.float32).reshape(-1, 5), vec5)
         invw = (np.asarray(self.body_invweight, np.float64) if self.body_invweight is not None

@@ -492,7 +492,7 @@ def check_builder(builder, W: int, device, B: int, J: int, S: int, P: int, n_sap
     articulated = bool(builder.maximal_unsupported) or any(
         j.type in (JointType.BALL, JointType.SLIDE, JointType.HINGE) for j in builder.joints)
     solver = SolverType.REDUCED if (tree is not None and articulated) else SolverType.PGS
-    shared = S * S * I + P * (4 * I + VEC2 + VEC5) + S * 160
+    shared = S * S * I + P * (4 * I + VEC2 + VEC5 + F) + S * 160
     p = plan(W, B, J, S, P, n_sap, R, C, Q, solver, tree, shared_bytes=shared)
     if solver == SolverType.REDUCED:
         lanes = lane_entries(B, tree, C, lane_width(tree=tree, contacts=C > 0, device=device, world_count=W), S, P)

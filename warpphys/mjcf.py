@@ -358,9 +358,11 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
             sa, sb = shape_of_geom[m.pair_geom1[p]], shape_of_geom[m.pair_geom2[p]]
             b.add_contact_pair(sa, sb, friction=float(m.pair_friction[p, 0]))
             b.pair_soft[frozenset((sa, sb))] = (tuple(m.pair_solref[p]), tuple(m.pair_solimp[p]))
+            b.pair_condim[frozenset((sa, sb))] = int(m.pair_dim[p])
     # MuJoCo's soft-contact parameters, for the reduced solver's contact rows.
     for g, k in shape_of_geom.items():
         b.shape_solref[k] = tuple(m.geom_solref[g])
+        b.shape_condim[k] = int(m.geom_condim[g])
         b.shape_solimp[k] = tuple(m.geom_solimp[g])
         b.shape_solmix[k] = float(getattr(m, "geom_solmix", np.ones(m.ngeom))[g])  # gone in MuJoCo 4: equal weights
     b.body_invweight = np.array([m.body_invweight0[i, 0] for i in range(1, m.nbody)])
