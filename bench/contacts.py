@@ -59,11 +59,17 @@ def drift(scene: str, q0: np.ndarray, q: np.ndarray, qd: np.ndarray) -> float:
     return float(np.linalg.norm(qd[non_rolling(scene), :3], axis=1).max())
 
 
-def quality_warpphys(scene: str, solver_type, seconds: float):
+def quality_warpphys(scene: str, solver_type, seconds: float, worlds: int = 1, lanes=None, solver_out=None):
+    """Deepest contact [m] over the second half and drift of world 0 (``worlds`` copies of the
+    same drop, SolverConfig.lanes ``lanes``; the solver goes into ``solver_out`` (a list) when
+    given, e.g. for its ``lanes_active``)."""
     import warpphys as wpp
 
-    model, _ = wpp.load_mjcf(path_of(scene), 1, "cpu")
-    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type))
+    model, _ = wpp.load_mjcf(path_of(scene), worlds, "cpu")
+    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type, lanes=lanes))
+    s.compile()
+    if solver_out is not None:
+        solver_out.append(s)
     state, control = model.state(), model.control()
     n = int(round(seconds / model.timestep))
     deepest = 0.0

@@ -99,26 +99,12 @@ def cold_first_step(path: str, lanes) -> float:
 
 def maximal_quality(scene: str, solver_type, seconds: float, lanes) -> tuple:
     """bench/contacts.py's penetration [m] and drift of world 0 of a lane group (16 worlds of the
-    same drop) stepped with ``lanes``."""
-    import warpphys as wpp
-    from contacts import drift, path_of
+    same drop) stepped with ``lanes``, and whether the steps ran in lanes."""
+    from contacts import quality_warpphys
 
-    model, _ = wpp.load_mjcf(path_of(scene), 16, "cpu")
-    s = wpp.Solver(model, wpp.SolverConfig(solver=solver_type, lanes=lanes))
-    s.compile()
-    state, control = model.state(), model.control()
-    n = int(round(seconds / model.timestep))
-    deepest = 0.0
-    for k in range(n // 10):
-        if k == n // 40:
-            q0 = state.body_q.numpy()[0].copy()
-        s.step(state, state, control, model.timestep, steps=10)
-        if k >= n // 20:
-            c = s.contacts(0)
-            if len(c["depth"]):
-                deepest = max(deepest, float(c["depth"].max()))
-    s.check()
-    return deepest, drift(scene, q0, state.body_q.numpy()[0], state.body_qd.numpy()[0]), s.lanes_active
+    out: list = []
+    deepest, drift = quality_warpphys(scene, solver_type, seconds, worlds=16, lanes=lanes, solver_out=out)
+    return deepest, drift, out[0].lanes_active
 
 
 def stage_times(path: str, solver_type, worlds: int, lanes, warm: int = 1500, steps: int = 20,

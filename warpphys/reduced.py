@@ -8,8 +8,6 @@ derived (forward kinematics) after every call, so reads and the npz contract are
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import warp as wp
 
@@ -173,65 +171,24 @@ class ReducedSolver(Solver):
         # Time to the first step: the lane kernel compiles several times slower than the scalar
         # one (bench/RESULTS.md), and both give every world bitwise the same result
         # (tests/test_lanes.py), so the solver steps with the scalar kernel while a background
-        # thread builds the lane kernel, and switches between two calls once it is loaded.
-        # The build starts after the first step (Warp builds one module at a time, and the
-        # first step needs the scalar kernel). Not a daemon thread: a run that ends first waits
-        # for the build at exit, so the kernel cache holds it for the next run (a killed build
-        # left a partial module folder and every short run started over: measured with
-        # `warpphys run chain5 --steps 200` four times on an empty cache).
-        self._lanes_ready = threading.Event()
-        self._lane_error = None
-        self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=False)
+        # thread builds the lane kernel (Solver._init_lane_build), and switches between two
+        # calls once it is loaded.
+        self._init_lane_build()
 
-    def _load_lanes(self) -> None:
-        try:
-            dev = self.model.device
-            wp.force_load(device=dev, modules=[kl.pack_inputs.module, self.lane_kernel.module])
-        except Exception as e:  # reported by the next step / compile, which then stays scalar
-            self._lane_error = e
-        self._lanes_ready.set()
+    def _lane_modules(self) -> list:
+        return [kl.pack_inputs.module, self.lane_kernel.module]
 
-    def _maybe_switch(self) -> None:
-        """Between calls: switch to the lane kernel once it is loaded (results are bitwise the
-        same in both layouts)."""
-        if self.lanes > 1 and not self._lanes_on and self._lanes_ready.is_set():
-            if self._lane_error is not None:
-                raise RuntimeError(f"{self.model.source}: building the lane kernel failed: {self._lane_error}")
-            self._lanes_on = True
-            self.kernel = self.lane_kernel
-            if self.slot_count:
-                # The scalar steps' contact impulses (by feature key) into the lane slots.
-                wp.launch(kl.contacts_to_lanes, dim=self.group_count, device=self.model.device,
-                          inputs=[self.scratch, self.slot_table, self._lanes[4], self.row_count,
-                                  self.model.world_count, 0])
-            self._split, self._whole = self._group_split, [(0, self.group_count)]
-            self._graphs.clear()
+    def _entering_lanes(self) -> None:
+        if self.slot_count:
+            # The scalar steps' contact impulses (by feature key) into the lane slots.
+            wp.launch(kl.contacts_to_lanes, dim=self.group_count, device=self.model.device,
+                      inputs=[self.scratch, self.slot_table, self._lanes[4], self.row_count,
+                              self.model.world_count, 0])
 
     def _capture_modules(self) -> list:
         if self._lanes_on:
             return [kl.pack_inputs.module, self.lane_kernel.module]
         return [self.kernel.module]
-
-    @property
-    def lanes_active(self) -> bool:
-        """True once steps run in lanes (the lane kernel is loaded; see ``compile``)."""
-        return self._lanes_on
-
-    def compile(self, wait_for_lanes: bool = True) -> None:
-        """Build and load the step kernel now (otherwise the first step does it). In lanes, the
-        lane kernel builds in a background thread from construction on and steps run with the
-        scalar kernel until it is loaded (bitwise the same results); ``wait_for_lanes`` waits
-        for it, so every following step runs in lanes."""
-        kernel = self.scalar_kernel if self.lanes > 1 else self.kernel
-        wp.force_load(device=self.model.device, modules=[kernel.module])
-        if self.lanes > 1 and wait_for_lanes:
-            self._start_lane_build()
-            self._lanes_ready.wait()
-            self._maybe_switch()
-
-    def _start_lane_build(self) -> None:
-        if self.lanes > 1 and self._lane_thread.ident is None:
-            self._lane_thread.start()
 
     def step(self, state_in: State, state_out: State, control: Control, dt: float, steps: int = 1) -> None:
         self._maybe_switch()

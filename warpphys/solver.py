@@ -343,20 +343,36 @@ class Solver:
         threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
         self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        # As the reduced solver (warpphys/reduced.py): the scalar kernel steps while a background
-        # thread builds the lane kernel; the switch between two calls moves nothing (both kernels
-        # read and write the same scalar Scratch). Not a daemon: a run that ends first finishes
-        # the build at exit, so the kernel cache holds it for the next run.
+        # As the reduced solver: the scalar kernel steps while a background thread builds the
+        # lane kernel; here the switch moves nothing (both kernels read and write the same
+        # scalar Scratch).
+        self._init_lane_build()
+
+    def _init_lane_build(self) -> None:
+        """The background build of the lane kernel (both solvers): started after the first step
+        (Warp builds one module at a time, and the first step needs the scalar kernel), switched
+        to between two calls once loaded. Not a daemon thread: a run that ends first waits for
+        the build at exit, so the kernel cache holds it for the next run (a killed build left a
+        partial module folder and every short run started over: measured with `warpphys run
+        chain5 --steps 200` four times on an empty cache)."""
         self._lanes_ready = threading.Event()
         self._lane_error = None
         self._lane_thread = threading.Thread(target=self._load_lanes, name="warpphys-lanes-compile", daemon=False)
 
+    def _lane_modules(self) -> list:
+        """The Warp modules a lane-group step launches (built by the background thread)."""
+        return [self.lane_kernel.module]
+
     def _load_lanes(self) -> None:
         try:
-            wp.force_load(device=self.model.device, modules=[self.lane_kernel.module])
+            wp.force_load(device=self.model.device, modules=self._lane_modules())
         except Exception as e:  # reported by the next step / compile, which then stays scalar
             self._lane_error = e
         self._lanes_ready.set()
+
+    def _entering_lanes(self) -> None:
+        """What the switch to the lane kernel must carry over (nothing here: the lane kernel
+        reads the scalar Scratch)."""
 
     def _maybe_switch(self) -> None:
         """Between calls: switch to the lane kernel once it is loaded."""
@@ -365,6 +381,7 @@ class Solver:
                 raise RuntimeError(f"{self.model.source}: building the lane kernel failed: {self._lane_error}")
             self._lanes_on = True
             self.kernel = self.lane_kernel
+            self._entering_lanes()
             self._split, self._whole = self._group_split, [(0, self.group_count)]
             self._graphs.clear()
 
