@@ -12,6 +12,7 @@ diagonal extremes and the deepest point; an edge contact: 1), plane-ellipsoid (1
 point); every other convex pair (cylinders, hulls, ellipsoids, capsule-box) through convex.py.
 """
 
+import functools
 from typing import Any
 
 import warp as wp
@@ -398,3 +399,27 @@ PAIR_FUNCS.update({t: collide_convex_curved for t in CURVED_PAIRS})
 # Heightfields (kernels/heightfield.py): each primitive and hulls against the terrain grid.
 PAIR_FUNCS.update(HFIELD_PAIR_FUNCS)
 PAIR_SLOTS.update(HFIELD_PAIR_SLOTS)
+
+
+@functools.cache
+def make_narrow_phase(contact_types: tuple):
+    """The narrow phase of one world for the pair types ``contact_types`` (sorted (a, b)
+    ShapeType ints; ``m.pair_kind`` indexes this tuple): every broad-phase pair of the world
+    through its routine, with the pair's speculative margin. One function for the three step
+    kernels (maximal, maximal lanes, reduced), compiled per scene's pair types."""
+    funcs = [PAIR_FUNCS[t] for t in contact_types]
+    name = "narrow_phase_" + "_".join(f"{a}{b}" for a, b in contact_types)
+
+    def narrow_phase(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, dt: float,
+                     contact_soft: wp.vec3):
+        for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+            p = s.broad_pairs[world, i]
+            sa = m.pair_a[p]
+            sb = m.pair_b[p]
+            kind = m.pair_kind[p]
+            pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+            for t in range(wp.static(len(funcs))):
+                if kind == t:
+                    wp.static(funcs[t])(m, s, body_q, world, p, sa, sb, pair_margin, dt, contact_soft)
+
+    return wp.func(narrow_phase, name=name, module="unique")

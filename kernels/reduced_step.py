@@ -34,7 +34,7 @@ from .integrate import load_body
 from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows,
                           tree_row_count, tree_sweep, tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
-from .narrow_phase import PAIR_FUNCS
+from .narrow_phase import PAIR_FUNCS, make_narrow_phase
 from .tendon import spatial_tendon_state
 
 
@@ -56,6 +56,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     actuators have activation states (kernels/activation.py: State.act in act_in / act_out,
     (W, NA); without, both are unread)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
+    narrow_phase = make_narrow_phase(contact_types)
     has_contacts = len(contact_funcs) > 0
     use_sap = broad_phase == BROAD_SAP
     has_eq_rows = has_equality is not False
@@ -121,16 +122,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         broad_sap(m, s, world, sap_axis)
                     else:
                         broad_all_pairs(m, s, world)
-                for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
-                    p = s.broad_pairs[world, i]
-                    sa = m.pair_a[p]
-                    sb = m.pair_b[p]
-                    kind = m.pair_kind[p]
-                    pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
-                    for tt in range(wp.static(len(contact_funcs))):
-                        if kind == tt:
-                            wp.static(contact_funcs[tt])(m, s, body_q_out, world, p, sa, sb, pair_margin, dt,
-                                                        contact_soft)
+                wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
                 finish_contacts(m, s, world, body_count, False)
 
             mass_and_bias(t, ts, world, body_count, nv)

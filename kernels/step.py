@@ -29,7 +29,7 @@ from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import (BROAD_SAP, JOINT_BASE_ROWS, JOINT_HINGE, JOINT_SLIDE, SCALAR_JOINTS, SOLVER_COLORED_GS,
                         SOLVER_JACOBI)
 from .contacts import begin_contacts, finish_contacts, store_contacts
-from .narrow_phase import PAIR_FUNCS
+from .narrow_phase import PAIR_FUNCS, make_narrow_phase
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .joint_rows import apply_joint_force, prepare_joint
 from .solve import sweep_jacobi, sweep_sequential, warm_start
@@ -62,6 +62,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
     broad phase of the bounded pairs (BROAD_* int) and to whether plane pairs and bounded pairs
     exist."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
+    narrow_phase = make_narrow_phase(contact_types)
     has_contacts = len(contact_funcs) > 0
     colored = solver == SOLVER_COLORED_GS
     use_sap = broad_phase == BROAD_SAP
@@ -135,16 +136,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                         else:
                             broad_all_pairs(m, s, world)
                 if stop >= STAGE_NARROW:
-                    for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
-                        p = s.broad_pairs[world, i]
-                        sa = m.pair_a[p]
-                        sb = m.pair_b[p]
-                        kind = m.pair_kind[p]
-                        pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
-                        for t in range(wp.static(len(contact_funcs))):
-                            if kind == t:
-                                wp.static(contact_funcs[t])(m, s, body_q_out, world, p, sa, sb, pair_margin,
-                                                           dt, contact_soft)
+                    wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
                     finish_contacts(m, s, world, body_count, wp.static(colored))
 
             if stop >= STAGE_INTEGRATE_VELOCITY:

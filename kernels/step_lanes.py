@@ -49,7 +49,7 @@ from .constants import KEY_SLOTS, SOLVER_JACOBI
 from .contacts import active_contacts, begin_contacts, contact_row0, finish_contacts, store_contacts
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .lanes import L, bc, fmul, lane, lane3, max_, recip
-from .narrow_phase import PAIR_FUNCS
+from .narrow_phase import make_narrow_phase
 from .rows import apply_impulse, jacobian_velocity, row_delta_in
 from .step import (
     STAGE_AABBS,
@@ -324,7 +324,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     the sweep (SOLVER_PGS or SOLVER_JACOBI), the pair routines present (sorted (a, b) ShapeType
     ints, as make_step_kernel), whether plane pairs and bounded pairs (all-pairs) exist. Launch
     over lane groups; ``group_offset`` is the first group."""
-    contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
+    narrow_phase = make_narrow_phase(contact_types)
     jacobi = solver == SOLVER_JACOBI
     sweep = sweep_slots_jacobi if jacobi else sweep_slots_sequential
 
@@ -381,16 +381,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                         if stop >= STAGE_BROAD:
                             broad_all_pairs(m, s, world)
                     if stop >= STAGE_NARROW:
-                        for n in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
-                            p = s.broad_pairs[world, n]
-                            sa = m.pair_a[p]
-                            sb = m.pair_b[p]
-                            kind = m.pair_kind[p]
-                            pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
-                            for t in range(wp.static(len(contact_funcs))):
-                                if kind == t:
-                                    wp.static(contact_funcs[t])(m, s, body_q_out, world, p, sa, sb, pair_margin,
-                                                               dt, contact_soft)
+                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
                         finish_contacts(m, s, world, body_count, False)
                     if stop >= STAGE_INTEGRATE_VELOCITY:
                         for b in range(body_count):
