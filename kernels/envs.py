@@ -396,6 +396,16 @@ def snapshot_state(q: wp.array2d(dtype=float), qd: wp.array2d(dtype=float), q_pr
         qd_prev[world, d] = qd[world, d]
 
 
+@wp.kernel(enable_backward=False)
+def refresh_rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float),
+                        qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+                        worlds: wp.array(dtype=int)):
+    """``xy_before`` of ``worlds`` from their current state (VecEnv.set_state: a new state is
+    stepped from, as after a reset; forwarded, so ``stale`` is 0)."""
+    world = worlds[wp.tid()]
+    e.xy_before[world] = rewarded_xy(m, e, p, q, qd, body_q, world, 0.0)
+
+
 @functools.cache
 def make_env_kernels(task: int):
     """(pre_step, post_step, reset, observe) kernels specialized to ``task`` (TASK_*)."""

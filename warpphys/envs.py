@@ -559,25 +559,12 @@ class VecEnv(_VectorBase):
         needs = self.arrays.needs_reset.numpy().copy()
         needs[idx] = False
         self.arrays.needs_reset.assign(needs)
-        # The rewarded position the next step differences against (as after set_state's mj_forward).
-        xy = self.arrays.xy_before.numpy().copy()
-        qpos = np.asarray(qpos, np.float64).reshape(len(idx), -1)
-        if self.params.mass_center:
-            # Humanoid: the mass center sum m_b xipos_b / sum m_b at the new state.
-            bq = self.state.body_q.numpy()[idx].astype(np.float64)  # (K, B, 7) pos, quat x y z w
-            com = self.model.arrays.body_com.numpy()[idx].astype(np.float64)
-            mass = self.model.body_mass.numpy()[idx].astype(np.float64)
-            xyz, qv, qw = bq[..., :3], bq[..., 3:6], bq[..., 6:7]
-            t = 2.0 * np.cross(qv, com)
-            xipos = xyz + com + qw * t + np.cross(qv, t)  # rotate com by the body quaternion, then offset
-            xy[idx] = (np.einsum("kb,kbj->kj", mass, xipos) / mass.sum(1, keepdims=True))[:, :2]
-        elif self.params.main_body < 0:
-            xy[idx, 0], xy[idx, 1] = qpos[:, 0], 0.0
-        elif self.params.main_body_is_root:
-            xy[idx] = qpos[:, :2]
-        else:
-            xy[idx] = self.state.body_q.numpy()[idx, self.params.main_body, :2]
-        self.arrays.xy_before.assign(xy.astype(np.float32))
+        # The rewarded position the next step differences against (as after set_state's
+        # mj_forward): the reset's own function (kernels/envs.py rewarded_xy).
+        st = self.state
+        wp.launch(ke.refresh_rewarded_xy, dim=len(idx), device=self.device,
+                  inputs=[self.model.arrays, self.arrays, self.params, st.joint_q, st.joint_qd, st.body_q,
+                          wp.array(idx.astype(np.int32), dtype=int, device=self.device)])
 
     def randomize(self, *, seed: int, mass_scale=(1.0, 1.0), damping_scale=(1.0, 1.0), actuator_gain_scale=(1.0, 1.0),
                   gravity_scale=(1.0, 1.0), inertia_scale=(1.0, 1.0), com_offset=(0.0, 0.0), friction_scale=(1.0, 1.0),
