@@ -1204,3 +1204,39 @@ def test_spherical_joint_keyframe_puts_the_link_at_its_authored_pose(tmp_path, f
     mujoco.mj_kinematics(m, d)
     np.testing.assert_allclose(d.xpos[1], t_link, atol=1e-6)
     np.testing.assert_allclose(d.xmat[1].reshape(3, 3), R_link, atol=1e-6)
+
+
+def test_reduced_restitution_is_reported_ignored_and_changes_nothing(tmp_path):
+    """In reduced coordinates the contacts are MuJoCo's soft contacts, which have no restitution:
+    a bound material's restitution is reported IGNORED, so it must change nothing. A ball on a
+    vertical slide dropped 0.3 m onto a ground box (impact at sqrt(2 g 0.3) = 2.4 m/s) with
+    restitution 0.8 follows, bitwise, the same stage with restitution 0 over 0.6 s (the impact at
+    0.25 s and the settling). Before, the importer passed the restitution to the shapes and the
+    speculative contact row bounced the ball back at 0.8 of its approach speed."""
+    runs = {}
+    for e in (0.8, 0.0):
+        st, path = _stage(tmp_path, name=f"r{e}.usda")
+        UsdPhysics.Scene.Define(st, "/scene")
+        g = _collider(UsdGeom.Cube, st, "/ground", size=1.0)
+        g.AddTranslateOp().Set(Gf.Vec3d(0, 0, -0.5))
+        g.AddScaleOp().Set(Gf.Vec3f(4, 4, 1))
+        _body(st, "/b", (0, 0, 0.4))
+        c = _collider(UsdGeom.Sphere, st, "/b/s", radius=0.1)
+        mat = UsdShade.Material.Define(st, "/mat")
+        UsdPhysics.MaterialAPI.Apply(mat.GetPrim()).CreateRestitutionAttr(e)
+        for prim in (c.GetPrim(), g.GetPrim()):
+            UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat, UsdShade.Tokens.weakerThanDescendants, "physics")
+        j = UsdPhysics.PrismaticJoint.Define(st, "/slide")
+        j.CreateBody1Rel().SetTargets(["/b"])
+        j.CreateAxisAttr("Z")
+        j.CreateLocalPos0Attr(Gf.Vec3f(0, 0, 0.4))
+        st.Save()
+        model, report = load_usd(path, coordinates=Coordinates.REDUCED)
+        ignored = {(x.source, x.name) for x in report.of(Status.IGNORED)}
+        assert (("/mat", "physics:restitution") in ignored) == (e > 0), report.lines()
+        assert not model.arrays.shape_restitution.numpy().any()
+        jq, _ = _reduced_run(model, 300, chunk=10)
+        runs[e] = jq[:, 0, 0]
+    # It fell and came to rest on the ground (q = -0.3 m at contact, sinking a little).
+    assert runs[0.0].min() < -0.29 and abs(runs[0.0][-1] + 0.3) < 0.01, runs[0.0]
+    np.testing.assert_array_equal(runs[0.8], runs[0.0])

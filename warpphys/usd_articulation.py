@@ -605,7 +605,9 @@ def load_usd_reduced(path, world_count: int = 1, device=None, strict: bool = Fal
     b.pair_friction = {frozenset(shape_map[x] for x in key): v for key, v in src.pair_friction.items()}
     for k, s in enumerate(src.shapes):
         t = b.shapes[shape_map[k]]
-        t.friction, t.restitution = s.friction, s.restitution
+        # Restitution is reported IGNORED (_material): MuJoCo's soft contacts have none, so it
+        # must not reach the shapes, where the speculative contact row would bounce on it.
+        t.friction, t.restitution = s.friction, 0.0
         t.collision_type, t.collision_affinity = s.collision_type, s.collision_affinity
     b.friction_combine = src.friction_combine
     b.filter_parent = False
