@@ -223,3 +223,27 @@ def test_env_reset_restores_act(tmp_path):
     env.reset(options={"reset_mask": np.array([False, True, False])})
     after = env.state.act.numpy()[:, 0]
     assert after[1] == 0.0 and after[0] == act[0] and after[2] == act[2], (act, after)
+
+
+def test_cli_out_records_act(runs, tmp_path, capsys):
+    """`warpphys run --out` of a model with actuator dynamics adds `act` (T, N, na) float32: the
+    activations at the recorded steps. Under world 0's constant controls they are bitwise the
+    activations the solver computes step by step (runs, world 0: itself within the closed forms
+    above; the same kernel arithmetic), and both worlds hold the same values (the same controls)."""
+    import json
+
+    from warpphys.cli import main
+
+    path = tmp_path / "act.xml"
+    path.write_text(XML)
+    out = str(tmp_path / "act.npz")
+    ctrl = ",".join(f"{u:g}" for u in CTRL[0])
+    assert main(["run", str(path), "--worlds", "2", "--steps", str(STEPS), "--record-every", "10",
+                 "--ctrl", ctrl, "--out", out, "--json"]) == 0
+    json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    z = np.load(out)
+    assert z["act"].shape == (STEPS // 10 + 1, 2, 6) and z["act"].dtype == np.float32
+    np.testing.assert_array_equal(z["act"][:, 0], z["act"][:, 1])
+    print("max |act npz - stepped|", np.abs(z["act"][:, 0] - runs["act"][::10, 0]).max())
+    np.testing.assert_array_equal(z["act"][:, 0], runs["act"][::10, 0].astype(np.float32))
+    assert abs(z["act"][-1, 0, 0] - 1.0) < 1e-3 and z["act"][-1, 0, 4] == np.float32(ACT_HI)

@@ -417,11 +417,16 @@ def run(args) -> dict:
     # joint_q (T, N, nq): the coordinates the reduced solver steps (MuJoCo's qpos layout).
     joint_frames = (np.empty((frames_count, W, state.joint_q.shape[1]), np.float32)
                     if record and not solver_type.is_maximal else None)
+    # act (T, N, na): the actuator activations of a model with actuator dynamics (MuJoCo's act).
+    na = state.act.shape[1] if (not solver_type.is_maximal and getattr(state, "act", None) is not None) else 0
+    act_frames = np.empty((frames_count, W, na), np.float32) if record and na > 0 else None
     frame = 0
     if record:
         frames[0] = state.body_q.numpy()
         if joint_frames is not None:
             joint_frames[0] = state.joint_q.numpy()
+        if act_frames is not None:
+            act_frames[0] = state.act.numpy()
         frame = 1
     times = [0.0] if record else []
     # Recording for viewing (rerun, USD) is timed apart from the stepping: record_s.
@@ -446,6 +451,8 @@ def run(args) -> dict:
             frames[frame] = state.body_q.numpy()
             if joint_frames is not None:
                 joint_frames[frame] = state.joint_q.numpy()
+            if act_frames is not None:
+                act_frames[frame] = state.act.numpy()
             frame += 1
             times.append(done * dt)
         if viewer is not None and n == chunk:
@@ -479,7 +486,8 @@ def run(args) -> dict:
     if record:
         np.savez(args.out, time=np.asarray(times, dtype=np.float64),
                  body_q=frames[:frame], body_names=np.asarray(model.body_names),
-                 **({"joint_q": joint_frames[:frame]} if joint_frames is not None else {}))
+                 **({"joint_q": joint_frames[:frame]} if joint_frames is not None else {}),
+                 **({"act": act_frames[:frame]} if act_frames is not None else {}))
         summary["out"] = args.out
     if viewer is not None:
         summary.update(viewer_fields)

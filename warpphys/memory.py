@@ -279,11 +279,12 @@ def tree_scratch_entries(B: int, tree: TreeDims, C: int) -> list:
     return e
 
 
-def recording_entries(frames: int, B: int, nq: int = 0) -> list:
-    """``warpphys run --out``: ``frames`` (T) float32 body poses (B, 7) and joint_q (nq) per world,
-    held until the npz is written."""
+def recording_entries(frames: int, B: int, nq: int = 0, na: int = 0) -> list:
+    """``warpphys run --out``: ``frames`` (T) float32 body poses (B, 7), joint_q (nq) and actuator
+    activations (na) per world, held until the npz is written."""
     return [("recording.body_q", "recording", frames * B * 7 * F),
-            ("recording.joint_q", "recording", frames * nq * F)]
+            ("recording.joint_q", "recording", frames * nq * F),
+            ("recording.act", "recording", frames * na * F)]
 
 
 def recorded_frames(steps: int, record_every: int) -> int:
@@ -323,7 +324,8 @@ def plan(world_count: int, B: int, J: int, S: int, P: int, n_sap: int, R: int, C
         if reduced and tree is not None:
             e += tree_scratch_entries(B, tree, C)
     if frames:
-        e += recording_entries(frames, B, tree.nq if (tree is not None and reduced) else 0)
+        e += recording_entries(frames, B, tree.nq if (tree is not None and reduced) else 0,
+                               tree.na if (tree is not None and reduced) else 0)
     return MemoryPlan(int(world_count), tuple(e), int(shared_bytes))
 
 
