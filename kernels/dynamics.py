@@ -20,9 +20,8 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
-from .arrays import ControlArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
-from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
+from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, lt, nonzero, pick, recip, svbottom, svtop
 
 
 @wp.func
@@ -73,19 +72,19 @@ def body_force_to_dofs(t: Any, ts: Any, world: int, b: int, com: Any, f: Any, ta
 
 
 @wp.func
-def tendon_state(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), v: wp.array2d(dtype=float),
-                 world: int):
+def tendon_state(t: Any, ts: Any, q: Any, v: Any, world: int):
     """Fixed tendon lengths L = sum_k coef_k q_k (raw coordinates, as MuJoCo's ten_length) and
-    velocities J . v into ts.ten_length / ts.ten_velocity."""
+    velocities J . v into ts.ten_length / ts.ten_velocity (a lane group: each lane's own)."""
+    like = v[world, 0]
     for i in range(t.ten_dof_start.shape[0]):
-        length = float(0.0)
-        vel = float(0.0)
+        length = bc(0.0, like)
+        vel = bc(0.0, like)
         start = t.ten_dof_start[i]
         for k in range(start, start + t.ten_dof_count[i]):
             d = t.ten_dof[k]
             coef = t.ten_dof_coef[k]
-            length += coef * q[world, t.jnt_qadr[t.dof_jnt[d]]]
-            vel += coef * v[world, d]
+            length = length + q[world, t.jnt_qadr[t.dof_jnt[d]]] * coef
+            vel = vel + v[world, d] * coef
         ts.ten_length[world, i] = length
         ts.ten_velocity[world, i] = vel
 
@@ -100,22 +99,23 @@ def tendon_force_to_dofs(t: Any, ts: Any, world: int, i: int, f: Any):
 
 
 @wp.func
-def tendon_mass_add(t: TreeArrays, jac: wp.array2d(dtype=float), mass: wp.array2d(dtype=float), i: int,
-                    scale: float):
+def tendon_mass_add(t: Any, jac: Any, mass: Any, i: int, scale: Any):
     """ts.mass += scale J_i^T J_i on the tree's ancestor pattern only (entries (a, b), b an
     ancestor of a or a itself): the tree-sparse factor stays exact, and entries coupling dofs
     of different branches are dropped, which is what MuJoCo does with a tendon's armature and
     implicit damping (its M keeps the same pattern; checked against mj_step in
-    tests/test_tendons.py). jac: this world's (NT, NV) tendon Jacobians (ts.ten_jacobian[world])."""
+    tests/test_tendons.py). jac: this world's (NT, NV) tendon Jacobians (ts.ten_jacobian[world]);
+    scale: per world (a float, or a lane). A lane group adds where some lane's Jacobian entry is
+    nonzero (a fixed tendon's is the same in every lane)."""
     start = t.ten_dof_start[i]
     for k in range(start, start + t.ten_dof_count[i]):
         a = t.ten_dof[k]
-        ca = scale * jac[i, a]
+        ca = fmul(scale, jac[i, a])
         b = a
         while b >= 0:
             jb = jac[i, b]
-            if jb != 0.0:
-                mass[a, b] = mass[a, b] + ca * jb
+            if nonzero(jb):
+                mass[a, b] = mass[a, b] + fmul(ca, jb)
             b = t.dof_parent[b]
 
 
@@ -140,22 +140,22 @@ def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: flo
 
 
 @wp.func
-def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
-    """Fixed tendon springs (outside the dead band), dampers and armature (``applied_forces``)."""
+def tendon_forces(t: Any, ts: Any, world: int):
+    """Fixed tendon springs (outside the dead band), dampers and armature (``applied_forces``);
+    per-lane masks where a lane group's tendons sit on different sides of the dead band."""
     for i in range(t.ten_dof_start.shape[0]):
         length = ts.ten_length[world, i]
         spring = t.ten_lengthspring[i]
-        x = float(0.0)
-        if length > spring[1]:
-            x = length - spring[1]
-        elif length < spring[0]:
-            x = length - spring[0]
+        lo = bc(spring[0], length)
+        hi = bc(spring[1], length)
+        x = pick(gt(length, hi), length - hi, pick(lt(length, lo), length - lo, bc(0.0, length)))
         b = t.ten_damping[world, i]
-        f = -t.ten_stiffness[world, i] * x - b * ts.ten_velocity[world, i]
-        if f != 0.0:
+        f = -fmul(t.ten_stiffness[world, i], x) - fmul(b, ts.ten_velocity[world, i])
+        if nonzero(f):
             tendon_force_to_dofs(t, ts, world, i, f)
-        if t.ten_armature[world, i] != 0.0:
-            tendon_mass_add(t, ts.ten_jacobian[world], ts.mass[world], i, t.ten_armature[world, i])
+        arm = t.ten_armature[world, i]
+        if nonzero(arm):
+            tendon_mass_add(t, ts.ten_jacobian[world], ts.mass[world], i, arm)
 
 
 @wp.func
@@ -220,10 +220,9 @@ def implicit_stiffness(c: Any, ts: Any, com: Any, t: Any, world: int, body_count
 
 
 @wp.func
-def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array2d(dtype=float),
-                   com: wp.array2d(dtype=wp.vec3), world: int, body_count: int, nv: int, dt: float,
+def applied_forces(t: Any, c: Any, ts: Any, q: Any, com: Any, world: int, body_count: int, nv: int, dt: float,
                    has_actuators: bool, actuator_damping_implicit: bool, stiff_ratio: float, has_tendons: bool,
-                   has_act: bool, act: wp.array2d(dtype=float)):
+                   has_act: bool, act: Any):
     """Passive springs and dampers, actuators, Control.dof_f and Control.body_f into ts.qfrc;
     armature into ts.mass (MuJoCo's M), the implicit damping dt (damping + actuator damping)
     into ts.damp, and the implicit stiffness into ts.mass too:
@@ -241,7 +240,7 @@ def applied_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, q: wp.array
     actuator's velocity gain -dt gear^2 bias_2 J^T J, all on the tree pattern
     (tendon_mass_add). MuJoCo's Euler keeps tendon damping explicit, and neither integrator
     takes tendon springs or tendon actuator position gains implicitly: nor does this one.
-    (The scalar kernels' entry point; the lane kernel calls the parts without tendons.)"""
+    (The entry point of both the scalar and the lane kernel.)"""
     passive_forces(t, c, ts, q, world, nv, dt)
     if has_tendons:
         tendon_forces(t, ts, world)
@@ -313,16 +312,15 @@ def solve_tree(parent: wp.array(dtype=int), lt: Any, x: Any, nv: int):
 
 
 @wp.func
-def implicit_step(t: TreeArrays, ts: TreeScratch, lam: wp.array2d(dtype=float), qd: wp.array2d(dtype=float),
-                  world: int, nv: int, dt: float, row_count: int, has_tendons: bool,
-                  actuator_damping_implicit: bool):
+def implicit_step(t: Any, ts: Any, lam: Any, qd: Any, world: int, nv: int, dt: float, row_count: int,
+                  has_tendons: bool, actuator_damping_implicit: bool):
     """MuJoCo's implicit-damping velocity update: with the constraint impulses lambda solved on
     M (what MuJoCo's constraint solver uses), u' = u + (M + D)^-1 (dt f - dt^2 K u + J^T lambda)
     where D = dt (damping + implicitfast's actuator and tendon damping) and u = qd the step-start
     velocity. Replaces ts.u (the constraint solve's result, exact when D = 0). Measured: solving
     the constraints on M + D instead put the Gymnasium ant's legs (damping 1, armature 1,
     limits violated at the start) 1.2e-3 rad off MuJoCo after one step, 0.11 rad after 50.
-    (The scalar kernels' entry point; the lane kernel calls the parts without tendons.)"""
+    (The entry point of both the scalar and the lane kernel.)"""
     implicit_damping(ts, world, nv)
     if has_tendons and actuator_damping_implicit:
         tendon_implicit_damping(t, ts, world, dt)
@@ -337,20 +335,20 @@ def implicit_damping(ts: Any, world: int, nv: int):
 
 
 @wp.func
-def tendon_implicit_damping(t: TreeArrays, ts: TreeScratch, world: int, dt: float):
+def tendon_implicit_damping(t: Any, ts: Any, world: int, dt: float):
     """implicitfast's tendon damping and tendon actuator velocity gains in M + D."""
     mh = ts.mass_hat[world]
     for i in range(t.ten_dof_start.shape[0]):
         b = t.ten_damping[world, i]
-        if b != 0.0:
-            tendon_mass_add(t, ts.ten_jacobian[world], mh, i, dt * b)
+        if nonzero(b):
+            tendon_mass_add(t, ts.ten_jacobian[world], mh, i, b * dt)
     for a in range(t.act_dof.shape[0]):
         te = t.act_tendon[a]
         if te >= 0:
             bias = t.act_bias[world, a]
             gear = t.act_gear[a]
-            if bias[2] != 0.0:
-                tendon_mass_add(t, ts.ten_jacobian[world], mh, te, -dt * gear * gear * bias[2])
+            if nonzero(bias[2]):
+                tendon_mass_add(t, ts.ten_jacobian[world], mh, te, bias[2] * (-dt * gear * gear))
 
 
 @wp.func

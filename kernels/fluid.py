@@ -14,19 +14,23 @@ summed, rotated to world axes and mapped to the dofs as J^T (f, t) through the t
 step-start velocities: explicit, as MuJoCo's Euler applies them). Host side: warpphys/fluid.py.
 """
 
+from typing import Any
+
 import warp as wp
 
-from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch
+from .dynamics import body_force_to_dofs
+from .lanes import abs_, bc3, bcq, fmul, mk3, qmul, qrot, qrot_inv, svbottom, svtop, xrot, zero3
 
 PI = wp.constant(3.141592653589793)
 
 
 @wp.func
-def box_wrench(box: wp.vec3, v: wp.vec3, w: wp.vec3, rho: float, mu: float):
+def box_wrench(box: wp.vec3, v: Any, w: Any, rho: float, mu: float):
     """(force, torque) [N, N m] on an inertia box of sides ``box`` [m] moving at v [m/s] and
-    w [rad/s] (box axes) through a fluid of density rho [kg/m^3] and viscosity mu [Pa s]."""
-    f = wp.vec3(0.0)
-    t = wp.vec3(0.0)
+    w [rad/s] (box axes) through a fluid of density rho [kg/m^3] and viscosity mu [Pa s]
+    (vec3, or lane3 for a lane group: kernels/lanes.py)."""
+    f = zero3(v[0])
+    t = zero3(v[0])
     if mu > 0.0:
         d = (box[0] + box[1] + box[2]) / 3.0
         f = v * (-3.0 * PI * d * mu)
@@ -35,21 +39,22 @@ def box_wrench(box: wp.vec3, v: wp.vec3, w: wp.vec3, rho: float, mu: float):
         b0 = box[0]
         b1 = box[1]
         b2 = box[2]
-        f = f - 0.5 * rho * wp.vec3(b1 * b2 * wp.abs(v[0]) * v[0], b0 * b2 * wp.abs(v[1]) * v[1],
-                                    b0 * b1 * wp.abs(v[2]) * v[2])
+        f = f - mk3(fmul(abs_(v[0]) * (b1 * b2), v[0]), fmul(abs_(v[1]) * (b0 * b2), v[1]),
+                    fmul(abs_(v[2]) * (b0 * b1), v[2])) * (0.5 * rho)
         q0 = b0 * b0 * b0 * b0
         q1 = b1 * b1 * b1 * b1
         q2 = b2 * b2 * b2 * b2
-        t = t - (rho / 64.0) * wp.vec3(b0 * (q1 + q2) * wp.abs(w[0]) * w[0], b1 * (q0 + q2) * wp.abs(w[1]) * w[1],
-                                       b2 * (q0 + q1) * wp.abs(w[2]) * w[2])
+        t = t - mk3(fmul(abs_(w[0]) * (b0 * (q1 + q2)), w[0]), fmul(abs_(w[1]) * (b1 * (q0 + q2)), w[1]),
+                    fmul(abs_(w[2]) * (b2 * (q0 + q1)), w[2])) * (rho / 64.0)
     return f, t
 
 
 @wp.func
-def fluid_forces(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
-                 body_q: wp.array2d(dtype=wp.transform), world: int):
-    """Add every body's fluid wrench (from the step-start COM velocity s.v, angular velocity
-    s.w and COM s.com) to ts.qfrc; nothing for a model without fluid (m.fluid_box empty)."""
+def fluid_forces(m: Any, t: Any, ts: Any, body_q: Any, body_qd: Any, com: Any, world: int):
+    """Add every body's fluid wrench (from the step-start COM velocity and angular velocity
+    body_qd, COM ``com`` and frame body_q) to ts.qfrc; nothing for a model without fluid
+    (m.fluid_box empty). One world (scalar arrays) or a lane group (lane arrays): the same
+    arithmetic per world."""
     if m.fluid_box.shape[0] == 0:
         return
     medium = m.fluid_medium[0]  # (density, viscosity, 0)
@@ -57,15 +62,11 @@ def fluid_forces(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
     for b in range(m.fluid_box.shape[0]):
         box = m.fluid_box[b]
         if box[0] > 0.0:
-            rot = wp.transform_get_rotation(body_q[world, b]) * m.fluid_iquat[b]
-            v = wp.quat_rotate_inv(rot, s.v[world, b] - wind)
-            w = wp.quat_rotate_inv(rot, s.w[world, b])
+            qd = body_qd[world, b]
+            like = qd[0]
+            rot = qmul(xrot(body_q[world, b]), bcq(m.fluid_iquat[b], like))
+            v = qrot_inv(rot, svtop(qd) - bc3(wind, like))
+            w = qrot_inv(rot, svbottom(qd))
             fl, tl = box_wrench(box, v, w, medium[0], medium[1])
-            f = wp.quat_rotate(rot, fl)
-            n_o = wp.quat_rotate(rot, tl) + wp.cross(s.com[world, b] - ts.origin[world, b], f)
             # J^T (f, torque about the tree origin) along the dofs that move body b.
-            d = t.body_last_dof[b]
-            while d >= 0:
-                ts.qfrc[world, d] = ts.qfrc[world, d] + wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(
-                    ts.cdof_lin[world, d], f)
-                d = t.dof_parent[d]
+            body_force_to_dofs(t, ts, world, b, com[world, b], qrot(rot, fl), qrot(rot, tl))

@@ -243,31 +243,35 @@ def prepare_tree_rows(t: Any, s: Any, ts: Any, q: Any, qd: Any, world: int, nv: 
 
 
 @wp.func
-def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, nv: int, dt: float, row0: int):
+def prepare_tendon_rows(t: Any, s: Any, ts: Any, world: int, nv: int, dt: float, row0: int):
     """Tendon limit rows (row0 .. row0 + NTL - 1) and tendon friction-loss rows (the NTF after
     them), with J = +-J_ten: the joint limit and dof friction rows of prepare_tree_rows on the
     tendon length (ts.ten_length / ten_velocity of the step start), with the tendon's solref /
-    solimp / margin and MuJoCo's diagApprox tendon_invweight0."""
+    solimp / margin and MuJoCo's diagApprox tendon_invweight0. A lane group prepares a limit row
+    when any of its worlds is within the margin and masks the others, as prepare_tree_rows."""
     ntl = t.tlimit_ten.shape[0]
     for i in range(ntl):
         row = row0 + i
         te = t.tlimit_ten[i]
         length = ts.ten_length[world, te]
+        zero = bc(0.0, length)
         sign, gap = nearer_bound(length, t.tlimit_lower[i], t.tlimit_upper[i])
-        r = inert_row()
-        k = float(0.0)
-        if gap < t.tlimit_margin[i]:
+        r = blank_row(length)
+        k = zero
+        near = lt(gap, bc(t.tlimit_margin[i], length))
+        if any_(near):
             for d in range(nv):
-                ts.jac[world, row, d] = sign * ts.ten_jacobian[world, te, d]
-            k = finish_row(t, ts, world, row, nv)
-        if k > 1.0e-12:
-            jv0 = sign * ts.ten_velocity[world, te]
-            aref, reg = soft_reference(t.tlimit_solref[i], t.tlimit_solimp[i], gap - t.tlimit_margin[i], jv0,
-                                       t.tlimit_invweight[i], dt, t.refsafe)
-            r = soft_row(r, k, jv0, aref, reg, dt)
-            r.hi = BIG
-        else:
-            s.lam[world, row] = 0.0
+                ts.jac[world, row, d] = fmul(sign, ts.ten_jacobian[world, te, d])
+            k = pick(near, finish_row(t, ts, world, row, nv), zero)
+        on = gt(k, bc(1.0e-12, length))
+        if any_(on):
+            jv0 = fmul(sign, ts.ten_velocity[world, te])
+            aref, reg = soft_reference(t.tlimit_solref[i], t.tlimit_solimp[i], gap - bc(t.tlimit_margin[i], length),
+                                       jv0, t.tlimit_invweight[i], dt, t.refsafe)
+            active = soft_row(blank_row(length), k, jv0, aref, reg, dt)
+            active.hi = bc(BIG, length)
+            r = keep_row(on, active, r)
+        s.lam[world, row] = pick(on, s.lam[world, row], zero)
         s.rows[world, row] = r
     for i in range(t.tfriction_ten.shape[0]):
         row = row0 + ntl + i
@@ -275,18 +279,20 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
         for d in range(nv):
             ts.jac[world, row, d] = ts.ten_jacobian[world, te, d]
         k = finish_row(t, ts, world, row, nv)
-        r = inert_row()
-        if k > 1.0e-12:
+        r = blank_row(k)
+        on = gt(k, bc(1.0e-12, k))
+        if any_(on):
             # MuJoCo's friction loss is a soft row too: violation 0, so aref = -b v and R from
             # solimp's d(0) (solreffriction / solimpfriction). Measured against mj_step over 300
             # steps of tests/test_tendons.py's arm: a hard row leaves 4.7e-4 rad, this one 2.6e-6.
             jv0 = ts.ten_velocity[world, te]
-            aref, reg = soft_reference(t.tfriction_solref[i], t.tfriction_solimp[i], 0.0, jv0,
+            aref, reg = soft_reference(t.tfriction_solref[i], t.tfriction_solimp[i], bc(0.0, k), jv0,
                                        t.tfriction_invweight[i], dt, t.refsafe)
             bound = t.ten_frictionloss[world, te] * dt
-            r = soft_row(r, k, jv0, aref, reg, dt)
-            r.lo = -bound
-            r.hi = bound
+            active = soft_row(blank_row(k), k, jv0, aref, reg, dt)
+            active.lo = -bound
+            active.hi = bound
+            r = keep_row(on, active, r)
         s.rows[world, row] = r
 
 

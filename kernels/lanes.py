@@ -371,6 +371,25 @@ def qrot(q: laneq, v: lane3):
 
 
 @wp.func
+def qrot_inv(q: wp.quat, v: wp.vec3):
+    return wp.quat_rotate_inv(q, v)
+
+
+@wp.func
+def qrot_inv(q: laneq, v: lane3):
+    # The inverse rotation, v (2 w^2 - 1) + 2 u (u . v) - 2 w (u x v), in the operation order of
+    # Warp's quat_rotate_inv.
+    u = mk3(q[0], q[1], q[2])
+    w = q[3]
+    c = wp.cw_mul(w * 2.0, w) - lane(1.0)
+    d = (wp.cw_mul(u[0], v[0]) + wp.cw_mul(u[1], v[1]) + wp.cw_mul(u[2], v[2])) * 2.0
+    x = cross3(u, v)
+    return mk3(wp.cw_mul(v[0], c) + wp.cw_mul(u[0], d) - wp.cw_mul(x[0], w) * 2.0,
+               wp.cw_mul(v[1], c) + wp.cw_mul(u[1], d) - wp.cw_mul(x[1], w) * 2.0,
+               wp.cw_mul(v[2], c) + wp.cw_mul(u[2], d) - wp.cw_mul(x[2], w) * 2.0)
+
+
+@wp.func
 def qnormalize(q: wp.quat):
     return wp.normalize(q)
 

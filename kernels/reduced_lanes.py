@@ -36,9 +36,11 @@ from .lanes import any_, bc, bc3, bcq, both, cross3, fmul, ge, gt, len3, pick, q
 from .math import perp_basis
 from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
-from .dynamics import (actuator_forces, copy_mass, factor_mass, implicit_damping, implicit_solve, implicit_stiffness,
-                       free_motion, mass_and_bias, passive_forces)
-from .joint_space import integrate_joints, prepare_tree_rows, tree_row_count, tree_sweep, tree_warm_start
+from .activation import advance_activations
+from .dynamics import applied_forces, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias, tendon_state
+from .fluid import fluid_forces
+from .joint_space import (integrate_joints, prepare_tendon_rows, prepare_tree_rows, tree_row_count, tree_sweep,
+                          tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
 from .lanes import L, lane, lane3, lane6, lane33, laneq, lanex
 from .rows import RowLanes
@@ -128,6 +130,7 @@ class SlotTable:
 class StateLanes:
     q: wp.array2d(dtype=lane)  # (G, NQ)
     qd: wp.array2d(dtype=lane)  # (G, NV)
+    act: wp.array2d(dtype=lane)  # (G, NA) actuator activations (State.act; NA = 0 without)
     body_q: wp.array2d(dtype=lanex)  # (G, B)
     body_qd: wp.array2d(dtype=lane6)  # (G, B)
 
@@ -179,7 +182,8 @@ def pack2(src: wp.array2d(dtype=wp.spatial_vector), dst: wp.array2d(dtype=lane6)
 
 @wp.kernel(enable_backward=False)
 def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(dtype=float),
-                qd: wp.array2d(dtype=float), lam: wp.array2d(dtype=float), prev_count: wp.array(dtype=int),
+                qd: wp.array2d(dtype=float), act: wp.array2d(dtype=float), lam: wp.array2d(dtype=float),
+                prev_count: wp.array(dtype=int),
                 bl: BodiesLanes, tl: TreeArraysLanes, cl: ControlLanes, sl: StateLanes, sc: ScratchLanes,
                 joint_rows: int, count: int, group_offset: int):
     """Copy the per-world inputs of a call into lanes (lane group per thread; padding lanes
@@ -203,6 +207,7 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
         sc.lam[g, k] = lv
     pack2(q, sl.q, g, count)
     pack2(qd, sl.qd, g, count)
+    pack2(act, sl.act, g, count)
     pack2(c.ctrl, cl.ctrl, g, count)
     pack2(c.dof_f, cl.dof_f, g, count)
     pack2(c.body_f, cl.body_f, g, count)
@@ -223,16 +228,22 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
     pack2(t.dof_frictionloss, tl.dof_frictionloss, g, count)
     pack2(t.act_gain, tl.act_gain, g, count)
     pack2(t.act_bias, tl.act_bias, g, count)
+    pack2(t.ten_stiffness, tl.ten_stiffness, g, count)
+    pack2(t.ten_damping, tl.ten_damping, g, count)
+    pack2(t.ten_armature, tl.ten_armature, g, count)
+    pack2(t.ten_frictionloss, tl.ten_frictionloss, g, count)
 
 
 @wp.kernel(enable_backward=False)
 def unpack_state(sl: StateLanes, sc: ScratchLanes, tsl: TreeScratchLanes, q: wp.array2d(dtype=float),
-                 qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
+                 qd: wp.array2d(dtype=float), act: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform),
                  body_qd: wp.array2d(dtype=wp.spatial_vector), lam: wp.array2d(dtype=float),
-                 jac: wp.array3d(dtype=float), joint_rows: int, count: int, group_offset: int):
-    """Copy the real worlds of a lane group back into the (W, ...) state, Scratch.lam and the
-    joint rows' Jacobians (TreeScratch.jac: what the batched environments' constraint-force
-    observations read after a step)."""
+                 jac: wp.array3d(dtype=float), ten_length: wp.array2d(dtype=float),
+                 ten_velocity: wp.array2d(dtype=float), joint_rows: int, count: int, group_offset: int):
+    """Copy the real worlds of a lane group back into the (W, ...) state (activations included),
+    Scratch.lam, the joint rows' Jacobians (TreeScratch.jac: what the batched environments'
+    constraint-force observations read after a step) and the final tendon lengths and velocities
+    (TreeScratch.ten_length / ten_velocity: ReducedSolver.tendons)."""
     g = wp.tid() + group_offset
     for i in range(L):
         w = g * L + i
@@ -245,6 +256,11 @@ def unpack_state(sl: StateLanes, sc: ScratchLanes, tsl: TreeScratchLanes, q: wp.
                 q[w, k] = sl.q[g, k][i]
             for k in range(qd.shape[1]):
                 qd[w, k] = sl.qd[g, k][i]
+            for k in range(act.shape[1]):
+                act[w, k] = sl.act[g, k][i]
+            for k in range(ten_length.shape[1]):
+                ten_length[w, k] = tsl.ten_length[g, k][i]
+                ten_velocity[w, k] = tsl.ten_velocity[g, k][i]
             for b in range(body_q.shape[1]):
                 x = sl.body_q[g, b]
                 body_q[w, b] = wp.transform(wp.vec3(x[0, i], x[1, i], x[2, i]),
@@ -425,10 +441,16 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
 @functools.cache
 def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = False, has_actuators: bool = False,
                              actuator_damping_implicit: bool = False, has_damping: bool = False,
-                             has_contacts: bool = False):
-    """Lane-group step kernel of a contact-free, tendon-free tree: the stages of
-    kernels/reduced_step.py's kernel without contacts and tendons, same functions, same order."""
-    has_rows = has_limits or has_friction or has_contacts
+                             has_contacts: bool = False, has_tendons: bool = False, has_tendon_rows: bool = False,
+                             has_fluid: bool = False, has_act: bool = False):
+    """Lane-group step kernel of a tree: the stages of kernels/reduced_step.py's kernel, same
+    functions, same order, with the lane kernel's plane / sphere / capsule contact slots in place
+    of the scalar broad and narrow phase, and without spatial tendons and equality rows
+    (warpphys/reduced.py lane_blockers). has_tendons: fixed tendons (lengths, springs, dampers,
+    armature, tendon actuators; their constant Jacobians in TreeScratchLanes.ten_jacobian),
+    has_tendon_rows: their limit and friction-loss rows, has_fluid: the inertia-box fluid forces,
+    has_act: actuator activations (StateLanes.act)."""
+    has_rows = has_limits or has_friction or has_contacts or has_tendon_rows
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"max_unroll": MAX_UNROLL})
     def step_lanes(
@@ -455,6 +477,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         nv = st.qd.shape[1]
         gravity = bl.gravity[g]
         row0 = s.rows.shape[1] - 3 * tab.slot_pair.shape[0]
+        tendon_row0 = t.limit_jnt.shape[0] + t.friction_dof.shape[0]
         for _k in range(step_count):
             forward_kinematics(t, ts, st.q, st.body_q, g)
             tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, True)
@@ -463,11 +486,13 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
             for d in range(nv):
                 ts.u[g, d] = st.qd[g, d]
             mass_and_bias(t, ts, g, body_count, nv)
-            passive_forces(t, c, ts, st.q, g, nv, dt)
-            if wp.static(has_actuators):
-                # Activations are not in lanes (warpphys/reduced.py lane_blockers): st.q stands in.
-                actuator_forces(t, c, ts, st.q, g, dt, wp.static(actuator_damping_implicit), False, False, st.q)
-            implicit_stiffness(c, ts, s.com, t, g, body_count, nv, dt, stiff_ratio)
+            if wp.static(has_tendons):
+                tendon_state(t, ts, st.q, ts.u, g)
+            applied_forces(t, c, ts, st.q, s.com, g, body_count, nv, dt, wp.static(has_actuators),
+                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
+                           wp.static(has_act), st.act)
+            if wp.static(has_fluid):
+                fluid_forces(m, t, ts, st.body_q, st.body_qd, s.com, g)
             if wp.static(has_damping):
                 copy_mass(ts, t.dof_parent, g, nv)
             factor_mass(t, ts, g, nv)
@@ -476,18 +501,22 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
                 if wp.static(has_limits or has_friction):
                     prepare_tree_rows(t, s, ts, st.q, st.qd, g, nv, dt, wp.static(has_limits),
                                       wp.static(has_friction))
+                if wp.static(has_tendon_rows):
+                    prepare_tendon_rows(t, s, ts, g, nv, dt, tendon_row0)
                 if wp.static(has_contacts):
                     lane_contact_rows(m, t, tab, s, ts, st, g, nv, dt, row0)
                 tree_warm_start(s, ts, g, nv, warm_start_factor)
                 for _it in range(iterations):
                     tree_sweep(s, ts, g, nv, relaxation)
             if wp.static(has_damping):
-                implicit_damping(ts, g, nv)
                 rc = int(0)
                 if wp.static(has_rows):
                     rc = tree_row_count(s, g)
-                implicit_solve(t, ts, s.lam, st.qd, g, nv, rc)
+                implicit_step(t, ts, s.lam, st.qd, g, nv, dt, rc, wp.static(has_tendons),
+                              wp.static(actuator_damping_implicit))
             total = integrate_joints(t, ts, st.q, st.qd, g, dt)
+            if wp.static(has_act):
+                advance_activations(t, c, st.act, g, dt)
             for i in range(L):
                 if not (total[i] < 1.0e30):
                     w = g * L + i
@@ -495,17 +524,24 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
                         world_flags[w] = world_flags[w] | FLAG_NONFINITE
         forward_kinematics(t, ts, st.q, st.body_q, g)
         tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, False)
+        if wp.static(has_tendons):
+            tendon_state(t, ts, st.q, st.qd, g)
 
     stages = ["pack inputs (W -> lanes)", "forward kinematics", "tree motion"] + (
-        ["plane contact slots (margins, points, separations)"] if has_contacts else []) + ["mass matrix and bias",
-              "applied forces" + (" and actuators" if has_actuators else ""), "factor", "free motion"]
+        ["plane contact slots (margins, points, separations)"] if has_contacts else []) + ["mass matrix and bias"] + (
+        ["tendon lengths and velocities"] if has_tendons else []) + [
+        "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else "")] + (
+        ["fluid forces"] if has_fluid else []) + ["factor", "free motion"]
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
+            ["tendon limit and friction rows"] if has_tendon_rows else []) + (
             ["contact rows in joint space (active slots)"] if has_contacts else []) + ["warm start",
                                                                                        "gauss-seidel sweeps"]
     if has_damping:
         stages.append("implicit damping (M + D)")
-    stages += ["integrate joints", "forward kinematics (final)", "unpack state (lanes -> W)"]
+    stages += ["integrate joints"] + (["actuator activations"] if has_act else []) + [
+        "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else []) + [
+        "unpack state (lanes -> W)"]
     step_lanes.stages = tuple(stages)
     step_lanes.pair_routines = ()
     return step_lanes

@@ -136,7 +136,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             if wp.static(has_fluid is not False):
                 # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
                 # a no-op for a model without fluid, whose m.fluid_box is empty).
-                fluid_forces(m, t, s, ts, body_q_out, world)
+                fluid_forces(m, t, ts, body_q_out, body_qd_out, s.com, world)
             if wp.static(has_damping):
                 copy_mass(ts, t.dof_parent, world, nv)
             factor_mass(t, ts, world, nv)

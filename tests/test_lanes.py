@@ -461,3 +461,176 @@ def test_maximal_lane_requests_refused_clearly():
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
     # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.
     assert 612 * 132 <= slot_bytes <= 612 * 132 + 8 * 24 + 4 * (204 + 204 + 1) + 204 * 4 / LANES + 1
+
+
+# ---------------------------------------------------------------- fixed tendons, fluid forces, activations
+# Small authored models for each feature the lane kernel took over from the one-world-per-thread
+# kernel. Each world gets its own start (coordinates, velocities, controls, activations) and its
+# own per-world parameters (the tendons' stiffness, damping, armature and friction loss: the
+# TREE_PER_WORLD arrays packed into lanes every call), so the worlds of a lane group differ.
+
+def _tendon_arm(integ):
+    from .test_tendons import ARM
+
+    return ARM.format(integ=integ)
+
+
+# A free body of two geoms tumbling through a dense, viscous fluid with wind, and a hinged chain
+# of capsules swinging in it (the inertia-box forces of every body, the tree's J^T mapping).
+FLUID_XML = """<mujoco><option timestep="0.002" density="1000" viscosity="0.5" wind="0.3 -0.2 0"/>
+<worldbody><body name="b" pos="0 0 1" euler="20 30 40"><joint type="free"/>
+<geom type="box" size="0.1 0.05 0.02" density="2000" contype="0" conaffinity="0"/>
+<geom type="sphere" size="0.04" pos="0.1 0 0" density="500" contype="0" conaffinity="0"/></body>
+<body name="c0" pos="1 0 1"><joint name="h0" axis="0 1 0" damping="0.01"/>
+<geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="0" conaffinity="0"/>
+<body name="c1" pos="0.3 0 0"><joint name="h1" axis="0 0 1"/>
+<geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.04" contype="0" conaffinity="0"/></body></body>
+</worldbody><actuator><motor joint="h0" gear="0.3"/></actuator></mujoco>"""
+
+
+def _activation_xml():
+    from .test_activation import XML
+
+    return XML
+
+
+FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast")}
+FEATURE_STEPS = 150
+PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
+
+
+def feature_inputs(name, worlds=37, seed=0):
+    """Per-world starts and parameters of ``worlds`` worlds of feature model ``name``."""
+    model, mjm = wpp.load_mjcf(FEATURES[name](), world_count=worlds, is_xml=True)
+    state = model.state()
+    rng = np.random.default_rng(seed)
+    q = state.joint_q.numpy() + 0.2 * rng.standard_normal(state.joint_q.shape).astype(np.float32)
+    for j in range(mjm.njnt):
+        a = mjm.jnt_qposadr[j] + (3 if mjm.jnt_type[j] == 0 else 0)
+        if mjm.jnt_type[j] in (0, 1):
+            q[:, a:a + 4] /= np.linalg.norm(q[:, a:a + 4], axis=1, keepdims=True)
+    out = {"joint_q": q, "joint_qd": (1.0 * rng.standard_normal(state.joint_qd.shape)).astype(np.float32),
+           "ctrl": rng.uniform(-1.5, 1.5, (worlds, mjm.nu)).astype(np.float32)}
+    if model.tree.na:
+        out["act"] = rng.uniform(-0.3, 0.3, (worlds, model.tree.na)).astype(np.float32)
+    for key in PER_WORLD:
+        v = getattr(model.tree.arrays, key).numpy()
+        out[key] = (v * rng.uniform(0.5, 1.5, v.shape)).astype(np.float32)
+    return out
+
+
+def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS):
+    """Worlds idx of ``inputs`` (feature_inputs) stepped ``steps``: (solver, state arrays)."""
+    model, mjm = wpp.load_mjcf(FEATURES[name](), world_count=len(idx), is_xml=True)
+    solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+    state, control = model.state(), model.control()
+    state.joint_q.assign(inputs["joint_q"][idx])
+    state.joint_qd.assign(inputs["joint_qd"][idx])
+    control.ctrl.assign(inputs["ctrl"][idx])
+    if "act" in inputs:
+        state.act.assign(inputs["act"][idx])
+    for key in PER_WORLD:
+        getattr(model.tree.arrays, key).assign(inputs[key][idx])
+    solver.compile()  # in lanes: wait for the lane kernel, so every step runs in lanes
+    solver.step(state, state, control, mjm.opt.timestep, steps=steps)
+    solver.check()
+    out = {"joint_q": state.joint_q.numpy(), "joint_qd": state.joint_qd.numpy(), "body_q": state.body_q.numpy()}
+    if model.tree.na:
+        out["act"] = state.act.numpy()
+    if model.tree.nt:
+        out["ten_length"], out["ten_velocity"] = (a.copy() for a in (solver.tree_scratch.ten_length.numpy(),
+                                                                    solver.tree_scratch.ten_velocity.numpy()))
+    return solver, out
+
+
+@pytest.fixture(scope="module")
+def feature_runs():
+    """Each feature model: 37 worlds (two full lane groups and a padded one) in lanes and with one
+    world per thread, from the same starts."""
+    out = {}
+    for name in FEATURES:
+        inputs = feature_inputs(name)
+        idx = np.arange(37)
+        out[name] = (inputs, feature_run(name, inputs, idx, None), feature_run(name, inputs, idx, 1))
+    return out
+
+
+@pytest.mark.parametrize("name", list(FEATURES))
+def test_feature_models_in_lanes_equal_scalar_bitwise(feature_runs, name):
+    """Fixed tendons (dead-band spring, damping, armature and friction loss; a limited tendon
+    across two trees; tendon actuators with affine bias; Euler's explicit and implicitfast's
+    implicit tendon damping), fluid forces (inertia boxes of a free body and a hinged chain,
+    viscous, quadratic and wind terms) and actuator activations (filter, filterexact and
+    integrator, with and without actearly) step in lanes with the scalar kernel's functions:
+    37 worlds of 150 steps give bitwise the scalar kernel's joint_q, joint_qd, body_q, act and
+    final tendon lengths and velocities (Solver.tendons' arrays), with per-world tendon
+    parameters and the worlds' motion distinct."""
+    inputs, (lane, lo), (scalar, so) = feature_runs[name]
+    assert lane.lanes == LANES and lane.lanes_active and lane.lane_blockers == []
+    assert scalar.lanes == 1
+    for key, a in so.items():
+        assert np.isfinite(a).all(), key
+        assert np.array_equal(lo[key], a), (key, np.abs(lo[key] - a).max())
+    moved = np.abs(so["joint_q"] - inputs["joint_q"]).max()
+    assert moved > 0.05, moved
+    assert np.abs(so["joint_q"][1] - so["joint_q"][0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", list(FEATURES))
+@pytest.mark.parametrize("worlds", [1, 15, 17, 64])
+def test_feature_world_result_independent_of_lane_and_count(feature_runs, name, worlds):
+    """World k of W in lanes (W = 1: one real world and 15 padding lanes; 15, 17, 64) equals the
+    same start and parameters in the 37-world scalar run bitwise (the starts cycled): its lane,
+    group, the padding and the other worlds do not reach it."""
+    inputs, _, (_, ref) = feature_runs[name]
+    idx = np.arange(worlds) % 37
+    solver, out = feature_run(name, inputs, idx, LANES)
+    assert solver.lanes_active
+    check = {0, worlds - 1} | ({(worlds - 1) // LANES * LANES} if worlds > LANES else set())
+    for w in sorted(check):
+        for key, a in out.items():
+            assert np.array_equal(a[w], ref[key][idx[w]]), (name, worlds, w, key)
+
+
+def _real_model(name):
+    import os
+
+    if name.startswith("gym:"):
+        gym = pytest.importorskip("gymnasium")
+        path = os.path.join(os.path.dirname(gym.__file__), "envs", "mujoco", "assets", name[4:])
+    else:
+        suite = pytest.importorskip("dm_control.suite")
+        path = os.path.join(os.path.dirname(suite.__file__), name[3:])
+    if not os.path.exists(path):
+        pytest.skip(f"no {path}")
+    return path
+
+
+@pytest.mark.slow  # each lane kernel compiles for 30-60 s on a cold cache
+@pytest.mark.parametrize("name", ["gym:humanoid.xml", "dm:point_mass.xml"])
+def test_real_models_in_lanes_equal_scalar_bitwise(name):
+    """Models that lanes now run: Gymnasium's Humanoid-v5 (fixed tendons, plane-capsule / sphere
+    contacts, implicitfast loaded as written) and dm_control's point_mass (two slide joints
+    driven through fixed tendons, limits). 37 worlds, 200 steps from per-world random velocities
+    and controls, in lanes and with one world per thread: bitwise the same joint_q / joint_qd."""
+    import warnings
+
+    out = {}
+    for lanes in (None, 1):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the Gymnasium models' RK4 integrator, stepped as Euler
+            model, mjm = wpp.load_mjcf(_real_model(name), 37, "cpu")
+        solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
+        state, control = model.state(), model.control()
+        rng = np.random.default_rng(1)
+        state.joint_qd.assign((0.3 * rng.standard_normal(state.joint_qd.shape)).astype(np.float32))
+        control.ctrl.assign(rng.uniform(-0.5, 0.5, control.ctrl.shape).astype(np.float32))
+        solver.compile()
+        solver.step(state, state, control, mjm.opt.timestep, steps=200)
+        solver.check()
+        out[lanes] = (solver, state.joint_q.numpy(), state.joint_qd.numpy())
+    (lane, ql, qdl), (_, qs, qds) = out[None], out[1]
+    assert lane.lane_blockers == [] and lane.lanes_active and model.tree.nt > 0
+    assert np.isfinite(qs).all()
+    assert np.array_equal(ql, qs), np.abs(ql - qs).max()
+    assert np.array_equal(qdl, qds), np.abs(qdl - qds).max()

@@ -365,3 +365,14 @@ def test_plan_equals_allocation_reduced_lanes_with_contacts():
     p, measured = _measured_per_world(_load_xml(CONTACT_XML), wpp.SolverType.REDUCED)
     assert any(k.startswith("lanes.scratch.slot_point") for k in measured)
     _assert_plan_is_allocation(p, measured)
+
+
+def test_plan_equals_allocation_reduced_lanes_with_fixed_tendons():
+    """The reduced solver in lanes with fixed tendons (tests/test_tendons.py's arm: tendon rows,
+    their per-world parameters and constant Jacobians in lanes): the plan lists every lane array
+    the solver holds, bytes per world exact."""
+    from .test_tendons import ARM
+
+    p, measured = _measured_per_world(_load_xml(ARM.format(integ="implicitfast")), wpp.SolverType.REDUCED)
+    assert measured.get("lanes.tree_scratch.ten_jacobian", 0) > 0 and measured.get("lanes.tree.ten_stiffness", 0) > 0
+    _assert_plan_is_allocation(p, measured)

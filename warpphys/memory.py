@@ -83,12 +83,14 @@ class TreeDims:
     damped: bool
     ne: int = 0  # equality constraints (their per-world active flags)
     na: int = 0  # actuator activation states (State.act)
+    spatial: int = 0  # spatial tendons among the nt (the others are fixed; only fixed ones run in lanes)
 
     @classmethod
     def of_tree(cls, tree) -> TreeDims:
         return cls(nq=int(tree.nq), nv=int(tree.nv), nu=int(tree.nu), njnt=len(tree.joint_names),
                    nt=int(tree.nt), rows=int(tree.row_count), damped=bool(tree.has_implicit_damping),
-                   ne=int(getattr(tree, "eq_count", 0)), na=int(getattr(tree, "na", 0)))
+                   ne=int(getattr(tree, "eq_count", 0)), na=int(getattr(tree, "na", 0)),
+                   spatial=int(getattr(tree, "spatial_tendons", 0)))
 
     @classmethod
     def of_mjmodel(cls, m) -> TreeDims:
@@ -103,8 +105,11 @@ class TreeDims:
                    + np.count_nonzero(m.tendon_limited) + np.count_nonzero(m.tendon_frictionloss > 0) + eq_rows)
         damped = bool(np.any(m.dof_damping > 0) or np.any(m.tendon_damping > 0)
                       or (m.nu and np.any(m.actuator_biasprm[:, 2] != 0)))
+        # A fixed tendon's wraps are all joints (mjWRAP_JOINT = 1); any other wrap makes it spatial.
+        spatial = sum(bool(np.any(m.wrap_type[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]] != 1))
+                      for i in range(m.ntendon))
         return cls(nq=int(m.nq), nv=int(m.nv), nu=int(m.nu), njnt=int(m.njnt), nt=int(m.ntendon), rows=rows,
-                   damped=damped, ne=int(m.neq), na=int(m.na))
+                   damped=damped, ne=int(m.neq), na=int(m.na), spatial=int(spatial))
 
 
 @dataclass(frozen=True)
@@ -368,8 +373,8 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
                requested=None, world_count: int | None = None) -> int:
     """Worlds per lane group the reduced solver will use: ``requested`` (SolverConfig.lanes) or, for
     None, the CPU's width (kernels.lanes.LANES) where nothing blocks lanes (ReducedSolver's
-    lane_blockers for a built model; without one, from the dimensions: CPU, no contacts, tendons
-    or equalities); 1 for an engine without lanes."""
+    lane_blockers for a built model; without one, from the dimensions: CPU, no contacts, spatial
+    tendons or equalities); 1 for an engine without lanes."""
     try:
         from .kernels.lanes import LANES
         from .reduced import lane_blockers
@@ -381,7 +386,7 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
         return LANES if not lane_blockers(model, model.tree) and model.world_count >= LANES // 2 else 1
     import warp as wp
 
-    ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.nt == 0 and tree.ne == 0
+    ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.spatial == 0 and tree.ne == 0
     ok = ok and (world_count is None or world_count >= LANES // 2)
     return LANES if ok else 1
 

@@ -125,6 +125,7 @@ class ReducedSolver(Solver):
         sl = kl.StateLanes()
         sl.q = z((G, NQ), kl.lane)
         sl.qd = z((G, NV), kl.lane)
+        sl.act = z((G, tree.na), kl.lane)
         sl.body_q = z((G, B), kl.lanex)
         sl.body_qd = z((G, B), kl.lane6)
         R = self.row_count
@@ -157,12 +158,17 @@ class ReducedSolver(Solver):
             elif key == "minv_jt":
                 shape = (W, NR + 1, NV)
             setattr(ts, key, z((G,) + shape[1:] if shape[0] else shape, ty.dtype))
+        # Fixed tendons' Jacobians are constant and the same in every world: set once, in every lane.
+        jac0 = tree.tendon_jac.astype(np.float32).reshape(1, tree.nt, NV, 1)
+        ts.ten_jacobian = wp.array(np.ascontiguousarray(np.broadcast_to(jac0, (G, tree.nt, NV, L))), dtype=kl.lane,
+                                   device=dev)
         self._lanes = (bl, tl, cl, sl, sc, ts)
         self.tree_scratch_lanes = ts
         self.scalar_kernel = self.kernel
         self.lane_kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
                                                        tree.implicit_actuator_damping, tree.has_implicit_damping,
-                                                       J > 0)
+                                                       J > 0, tree.nt > 0, tree.tendon_rows > 0, _has_fluid(model),
+                                                       has_activations(tree))
         self.group_count = G
         threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
@@ -203,7 +209,7 @@ class ReducedSolver(Solver):
         R = self.row_count
         wp.launch(kl.pack_inputs, dim=count, device=dev,
                   inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
-                          self.scratch.lam, self.scratch.prev_count, bl, tl, cl, sl, sc, R, W, offset])
+                          self._act(state_in), self.scratch.lam, self.scratch.prev_count, bl, tl, cl, sl, sc, R, W, offset])
         head = [self.arrays, self.slot_table, float(c.contact_margin), bl, tl, cl, sc, ts, sl, self.scratch.world_flags]
         if steps > 0:
             wp.launch(self.kernel, dim=count, device=dev,
@@ -212,8 +218,9 @@ class ReducedSolver(Solver):
         else:
             wp.launch(self.kernel, dim=count, device=dev, inputs=head + [1.0, 0, 1.0, 1.0, 1.0, 0, offset])
         wp.launch(kl.unpack_state, dim=count, device=dev,
-                  inputs=[sl, sc, ts, state_out.joint_q, state_out.joint_qd, state_out.body_q, state_out.body_qd,
-                          self.scratch.lam, self.tree_scratch.jac, R, W, offset])
+                  inputs=[sl, sc, ts, state_out.joint_q, state_out.joint_qd, self._act(state_out), state_out.body_q,
+                          state_out.body_qd, self.scratch.lam, self.tree_scratch.jac, self.tree_scratch.ten_length,
+                          self.tree_scratch.ten_velocity, R, W, offset])
         if self.slot_count and steps > 0:
             wp.launch(kl.unpack_contacts, dim=count, device=dev,
                       inputs=[self.arrays, self.slot_table, sc, self.scratch, ts, self.tree_scratch.jac, R, W, offset])
@@ -291,14 +298,18 @@ def reduced_kernel(model: Model, broad_phase):
     contains (kernels/reduced_step.py): contact pair types, broad phase, limits, friction loss,
     actuators, tendons, damping, fluid forces, equality rows, spatial tendons."""
     tree, f = model.tree, model.features
-    fluid = getattr(model.arrays, "fluid_box", None)
     eq = getattr(tree.arrays, "eq_type", None)
     return make_reduced_kernel(f.contact_types, int(broad_phase), f.has_plane_pairs, f.has_bounded_pairs,
                                tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
                                tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0,
-                               tree.has_implicit_damping, has_fluid=fluid is not None and fluid.shape[0] > 0,
+                               tree.has_implicit_damping, has_fluid=_has_fluid(model),
                                has_equality=eq is not None and eq.shape[0] > 0,
                                has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree))
+
+
+def _has_fluid(model: Model) -> bool:
+    fluid = getattr(model.arrays, "fluid_box", None)
+    return fluid is not None and fluid.shape[0] > 0
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
@@ -308,13 +319,12 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     if not model.device.is_cpu:
         out.append("the device is CUDA (GPU threads are the lanes: one world per thread)")
     out.extend(contact_lane_blockers(model, broad_phase))
-    if tree.nt > 0:
-        out.append("tendons are not in lanes yet")
+    if getattr(tree, "spatial_tendons", 0) > 0:
+        out.append("spatial tendons are not in lanes yet (fixed tendons are)")
     eq = getattr(tree.arrays, "eq_type", None)
     if eq is not None and eq.shape[0] > 0:
         out.append("equality constraints are not in lanes yet")
-    fluid = getattr(model.arrays, "fluid_box", None)
-    if fluid is not None and fluid.shape[0] > 0:
+    if _has_fluid(model):
         out.append("fluid forces are not in lanes yet")
     if has_activations(tree):
         out.append("actuator activations (filter / integrator dynamics) are not in lanes yet")
