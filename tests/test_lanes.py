@@ -494,7 +494,8 @@ def _activation_xml():
     return XML
 
 
-FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast")}
+FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast"),
+            "fluid": lambda: FLUID_XML}
 FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 
@@ -607,12 +608,15 @@ def _real_model(name):
 
 
 @pytest.mark.slow  # each lane kernel compiles for 30-60 s on a cold cache
-@pytest.mark.parametrize("name", ["gym:humanoid.xml", "dm:point_mass.xml"])
-def test_real_models_in_lanes_equal_scalar_bitwise(name):
+@pytest.mark.parametrize("name,speed", [("gym:humanoid.xml", 0.3), ("dm:point_mass.xml", 0.3), ("dm:swimmer.xml", 0.3),
+                                        ("dm:fish.xml", 0.1)])
+def test_real_models_in_lanes_equal_scalar_bitwise(name, speed):
     """Models that lanes now run: Gymnasium's Humanoid-v5 (fixed tendons, plane-capsule / sphere
-    contacts, implicitfast loaded as written) and dm_control's point_mass (two slide joints
-    driven through fixed tendons, limits). 37 worlds, 200 steps from per-world random velocities
-    and controls, in lanes and with one world per thread: bitwise the same joint_q / joint_qd."""
+    contacts, RK4 stepped as Euler), dm_control's point_mass (two slide joints driven through
+    fixed tendons, limits), swimmer (fluid forces, plane contacts) and fish (fixed tendons and
+    fluid forces; from joint velocities of std 0.3 some of its worlds diverge in both kernels
+    alike, so 0.1). 37 worlds, 200 steps from per-world random velocities (std ``speed``) and
+    controls, in lanes and with one world per thread: bitwise the same joint_q / joint_qd."""
     import warnings
 
     out = {}
@@ -623,14 +627,14 @@ def test_real_models_in_lanes_equal_scalar_bitwise(name):
         solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
         state, control = model.state(), model.control()
         rng = np.random.default_rng(1)
-        state.joint_qd.assign((0.3 * rng.standard_normal(state.joint_qd.shape)).astype(np.float32))
+        state.joint_qd.assign((speed * rng.standard_normal(state.joint_qd.shape)).astype(np.float32))
         control.ctrl.assign(rng.uniform(-0.5, 0.5, control.ctrl.shape).astype(np.float32))
         solver.compile()
         solver.step(state, state, control, mjm.opt.timestep, steps=200)
         solver.check()
         out[lanes] = (solver, state.joint_q.numpy(), state.joint_qd.numpy())
     (lane, ql, qdl), (_, qs, qds) = out[None], out[1]
-    assert lane.lane_blockers == [] and lane.lanes_active and model.tree.nt > 0
+    assert lane.lane_blockers == [] and lane.lanes_active
     assert np.isfinite(qs).all()
     assert np.array_equal(ql, qs), np.abs(ql - qs).max()
     assert np.array_equal(qdl, qds), np.abs(qdl - qds).max()
