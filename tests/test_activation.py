@@ -152,14 +152,18 @@ def test_state_from_mujoco_carries_act(runs):
 
 
 def test_activation_memory_and_lanes(runs):
+    from warpphys.kernels.lanes import LANES
     from warpphys.memory import model_plan
 
     plan = model_plan(runs["model"], wpp.SolverType.REDUCED)
     assert plan.by_array()["act"] == 6 * 4  # (W, 6) float32 per world
-    # Activations run one world per thread (kernels/reduced_lanes.py does not step them).
+    # Activations run in SIMD lanes (kernels/reduced_lanes.py StateLanes.act; bitwise the scalar
+    # kernel's act in tests/test_lanes.py), and the plan counts their lane copy.
     model16, _ = wpp.load_mjcf(XML, 16, "cpu", is_xml=True)
     s16 = wpp.Solver(model16, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
-    assert s16.lanes == 1 and any("actuator activations" in b for b in s16.lane_blockers), s16.lane_blockers
+    assert s16.lanes == LANES and s16.lane_blockers == [], s16.lane_blockers
+    plan16 = model_plan(model16, wpp.SolverType.REDUCED)
+    assert plan16.by_array()["lanes.state.act"] == pytest.approx(6 * 4)  # a lane per world: 4 bytes
 
 
 @pytest.mark.parametrize("actuator,dyn", [('<muscle name="mus" joint="j"/>', "mjDYN_MUSCLE"),

@@ -495,7 +495,7 @@ def _activation_xml():
 
 
 FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast"),
-            "fluid": lambda: FLUID_XML}
+            "fluid": lambda: FLUID_XML, "activations": _activation_xml}
 FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 

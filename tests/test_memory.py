@@ -376,3 +376,13 @@ def test_plan_equals_allocation_reduced_lanes_with_fixed_tendons():
     p, measured = _measured_per_world(_load_xml(ARM.format(integ="implicitfast")), wpp.SolverType.REDUCED)
     assert measured.get("lanes.tree_scratch.ten_jacobian", 0) > 0 and measured.get("lanes.tree.ten_stiffness", 0) > 0
     _assert_plan_is_allocation(p, measured)
+
+
+def test_plan_equals_allocation_reduced_lanes_with_activations():
+    """The reduced solver in lanes with actuator activations (tests/test_activation.py's six
+    filters and integrators): the lane copy of State.act is planned, bytes per world exact."""
+    from .test_activation import XML
+
+    p, measured = _measured_per_world(_load_xml(XML), wpp.SolverType.REDUCED)
+    assert measured.get("lanes.state.act", 0) == 6 * 4
+    _assert_plan_is_allocation(p, measured)

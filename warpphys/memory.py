@@ -427,6 +427,7 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0, P: int = 0)
           ("lanes.control.body_f", "lanes", B * per_lane(kl.lane6)),
           ("lanes.state.q", "lanes", NQ * per_lane(kl.lane)),
           ("lanes.state.qd", "lanes", NV * per_lane(kl.lane)),
+          ("lanes.state.act", "lanes", tree.na * per_lane(kl.lane)),
           ("lanes.state.body_q", "lanes", B * per_lane(kl.lanex)),
           ("lanes.state.body_qd", "lanes", B * per_lane(kl.lane6)),
           ("lanes.scratch.rows", "lanes", (R + 3 * C) * per_lane(kl.RowLanes)),

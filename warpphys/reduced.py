@@ -324,8 +324,6 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     eq = getattr(tree.arrays, "eq_type", None)
     if eq is not None and eq.shape[0] > 0:
         out.append("equality constraints are not in lanes yet")
-    if has_activations(tree):
-        out.append("actuator activations (filter / integrator dynamics) are not in lanes yet")
     return out
 
 
