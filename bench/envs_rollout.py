@@ -39,6 +39,7 @@ def time_warpphys(task: str, n: int, steps: int, repeats: int) -> float:
     import warpphys.envs as E
 
     env = E.make_vec(task, n, seed=0)
+    env.solver.compile()  # wait for the lane kernel (built in the background), so the timed steps run in lanes
     space = env.single_action_space
     rng = np.random.default_rng(0)
     acts = rng.uniform(space.low, space.high, (steps, n) + space.shape).astype(np.float32)

@@ -5,14 +5,16 @@
 For each scene the reduced solver steps in lanes (contact-free trees: chain5, the double
 pendulum, cart-pole, the ball pendulum, Gymnasium's inverted double pendulum; robots whose
 contacts are plane-sphere / capsule / box: dm_control's walker, Gymnasium's ant, half cheetah and
-walker2d) and world count:
+walker2d; with fixed tendons, fluid forces or actuator activations: gym_humanoid,
+gym_humanoidstandup, dm_point_mass, dm_swimmer, gym_swimmer, dm_fish) and world count:
 world-steps/s of the reduced solver in lanes (SolverConfig.lanes=None: this CPU's width) and in
 the scalar layout (lanes=1), MuJoCo's Python loop over MjData and ``mujoco.rollout`` on 2
 threads, all in this process one after another; ratios lanes / scalar and lanes / rollout.
 Steps run 100 per call (``Solver.step(steps=100)``, what ``warpphys run`` does) and, with
 --per-call, also 1 per call (the pack / unpack at the call boundary every step).
 ``--cold`` adds the time to the first step from a fresh interpreter with an empty kernel cache,
-lanes and scalar. Results go to stdout as a Markdown table.
+lanes and scalar, and for lanes the time until the lane kernel (built in the background while the
+first steps run on the scalar kernel) is loaded. Results go to stdout as a Markdown table.
 
 ``--maximal`` benchmarks the maximal solvers in lanes instead (kernels/step_lanes.py; PGS, or
 ``--solver jacobi``) on the contact scenes (box_pile, mixed_pile, box_stack10 by default, 500
@@ -80,8 +82,10 @@ def time_lanes(path: str, worlds: int, steps: int, lanes, per_call: int, solver_
     return worlds * (steps // per_call) * per_call / el, solver.lanes
 
 
-def cold_first_step(path: str, lanes) -> float:
-    """Seconds from a fresh interpreter to the end of the first step, empty kernel cache."""
+def cold_first_step(path: str, lanes) -> tuple[float, float]:
+    """Seconds from a fresh interpreter to the end of the first step, empty kernel cache, and to
+    the lane kernel loaded (``Solver.compile`` waits for its background build; the first step
+    time for lanes=1)."""
     code = (
         "import time; t0 = time.perf_counter()\n"
         "import warp as wp; wp.config.quiet = True; import warpphys as wpp\n"
@@ -90,11 +94,19 @@ def cold_first_step(path: str, lanes) -> float:
         "state, control = model.state(), model.control()\n"
         "solver.step(state, state, control, model.timestep); wp.synchronize_device('cpu')\n"
         "print(time.perf_counter() - t0)\n"
+        "solver.compile(); print(time.perf_counter() - t0, getattr(solver, 'lanes_active', False))\n"
     )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, WARP_CACHE_PATH=cache)
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    # Warp prints its module loads on stdout too: the timings are the lines that are numbers.
+    nums = []
+    for line in out.stdout.strip().splitlines():
+        try:
+            nums.append(float(line.split()[0]))
+        except (ValueError, IndexError):
+            pass
+    return nums[0], nums[-1]
 
 
 def maximal_quality(scene: str, solver_type, seconds: float, lanes) -> tuple:
@@ -320,14 +332,15 @@ def main():
                                   **extra}))
     if args.cold:
         print()
-        print("| scene | first step, cold, lanes [s] | first step, cold, scalar [s] | ratio |")
-        print("|---|---|---|---|")
+        print("| scene | first step, cold, lanes [s] | first step, cold, scalar [s] | ratio |"
+              " lane kernel loaded, cold [s] |")
+        print("|---|---|---|---|---|")
         for name in args.scenes.split(","):
             path = scene_path(name)
             if path is None:
                 continue
-            cl, cs = cold_first_step(path, None), cold_first_step(path, 1)
-            print(f"| {name} | {cl:.1f} | {cs:.1f} | {cl / cs:.2f} |", flush=True)
+            (cl, ready), (cs, _) = cold_first_step(path, None), cold_first_step(path, 1)
+            print(f"| {name} | {cl:.1f} | {cs:.1f} | {cl / cs:.2f} | {ready:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

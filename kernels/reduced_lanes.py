@@ -16,9 +16,14 @@ is shared by all worlds, so its branches are the same in every lane and stay bra
 worlds differ (a limit near in one world and not another, a clamped actuator) the functions
 compute the lanes together and mask (kernels/lanes.py ``pick``, ``any_``).
 
-Not in lanes yet (the solver falls back to the scalar kernel and says so): contacts, tendons,
-and whatever a model needs beyond joints, limits, friction loss, actuators, damping and
-springs (warpphys/reduced.py ``lane_blockers``).
+In lanes: joints, limits, friction loss, actuators (joint and fixed-tendon transmissions,
+activations: StateLanes.act), damping, springs, fixed tendons (lengths, springs, dampers,
+armature, limit and friction-loss rows masked per lane; their constant Jacobians set once in
+every lane of TreeScratchLanes.ten_jacobian), the inertia-box fluid forces and the contact
+slots below. Not in lanes yet (the solver falls back to the scalar kernel and says so: warpphys/
+reduced.py ``lane_blockers``): spatial tendons (per-world paths and wrapping), equality
+constraints, and contact pairs other than a plane on the world against spheres, capsules and
+boxes or sphere / capsule pairs.
 """
 
 import functools
