@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="1,2,3")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    print(f"| model | dt [s] | warpphys vs MuJoCo [m] (per seed) | MuJoCo dt/2 vs MuJoCo [m] | ratio (geo. mean) |")
+    print("| model | dt [s] | warpphys vs MuJoCo [m] (per seed) | MuJoCo dt/2 vs MuJoCo [m] | ratio (geo. mean) |")
     print("|---|---|---|---|---|")
     for key in args.models:
         path = model_file(key)
