@@ -178,6 +178,8 @@ class TreeArrays:
     jnt_axis: wp.array(dtype=wp.vec3)  # (NJ,) unit axis in the body frame (hinge, slide)
     jnt_q0: wp.array(dtype=float)  # (NJ,) reference coordinate (MuJoCo qpos0) [rad or m]
     jnt_spring_ref: wp.array(dtype=float)  # (NJ,) spring rest coordinate (qpos_spring)
+    jnt_spring_pos: wp.array(dtype=wp.vec3)  # (NJ,) free joint: spring rest position (qpos_spring) [m]
+    jnt_spring_quat: wp.array(dtype=wp.quat)  # (NJ,) ball / free joint: spring rest orientation (x, y, z, w)
     jnt_stiffness: wp.array2d(dtype=float)  # (W, NJ) [N m/rad or N/m]
     dof_body: wp.array(dtype=int)  # (NV,)
     dof_parent: wp.array(dtype=int)  # (NV,) -1: none

@@ -140,6 +140,48 @@ def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: flo
 
 
 @wp.func
+def quat_difference(qa: wp.quat, qb: wp.quat):
+    """The rotation vector [rad] (3,) that turns qb into qa in unit time, in qb's frame: axis
+    times angle of qb^-1 qa, the angle wrapped into (-pi, pi] (MuJoCo's mju_subQuat)."""
+    dq = wp.mul(wp.quat_inverse(qb), qa)
+    v = wp.vec3(dq[0], dq[1], dq[2])
+    s = wp.length(v)
+    out = wp.vec3(0.0)
+    if s > 0.0:
+        angle = 2.0 * wp.atan2(s, dq[3])
+        if angle > wp.pi:
+            angle = angle - 2.0 * wp.pi
+        out = v * (angle / s)
+    return out
+
+
+@wp.func
+def ball_free_springs(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), world: int):
+    """Springs of ball and free joints into ts.qfrc, as MuJoCo's passive springs: a free joint
+    pulls its position toward the rest position (f = -k (p - p_spring) on its three translational
+    dofs) and, like a ball joint, turns toward the rest orientation (tau = -k subQuat(q, q_spring)
+    on its rotational dofs, the joint's body frame). Explicit, as in MuJoCo (hinge and slide
+    springs go implicit above the stability limit: passive_forces / implicit_stiffness); a
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for j in range(t.jnt_type.shape[0]):
+        jt = t.jnt_type[j]
+        k = t.jnt_stiffness[world, j]
+        if jt < 2 and k != 0.0:
+            a = t.jnt_qadr[j]
+            d = t.jnt_dadr[j]
+            if jt == 0:
+                p0 = t.jnt_spring_pos[j]
+                for i in range(3):
+                    ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * (q[world, a + i] - p0[i])
+                a += 3
+                d += 3
+            quat = wp.normalize(wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3]))
+            dif = quat_difference(quat, t.jnt_spring_quat[j])
+            for i in range(3):
+                ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * dif[i]
+
+
+@wp.func
 def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
     """Fixed tendon springs (outside the dead band), dampers and armature (``applied_forces``)."""
     for i in range(t.ten_dof_start.shape[0]):

@@ -27,7 +27,7 @@ from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
 from .constants import BROAD_SAP, FLAG_NONFINITE
 from .contacts import begin_contacts, finish_contacts, store_contacts
 from .fluid import fluid_forces
-from .dynamics import (applied_forces, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias,
+from .dynamics import (applied_forces, ball_free_springs, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias,
                        tendon_state)
 from .equality import prepare_equality_rows
 from .integrate import load_body
@@ -43,7 +43,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         has_bounded: bool = False, has_limits: bool = False, has_friction: bool = False,
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
                         has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False, has_fluid: bool | None = None,
-                        has_equality: bool | None = None, has_spatial: bool = False, has_act: bool = False):
+                        has_equality: bool | None = None, has_spatial: bool = False, has_act: bool = False,
+                        has_ball_springs: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
@@ -54,7 +55,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     model's t.eq_type, empty without equalities), whether spatial tendons exist (their
     lengths and Jacobians from the body frames each step, kernels/tendon.py), and whether
     actuators have activation states (kernels/activation.py: State.act in act_in / act_out,
-    (W, NA); without, both are unread)."""
+    (W, NA); without, both are unread), and whether ball or free joints have springs
+    (dynamics.ball_free_springs)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     narrow_phase = make_narrow_phase(contact_types)
     has_contacts = len(contact_funcs) > 0
@@ -133,6 +135,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
                            wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
                            wp.static(has_act), act_out)
+            if wp.static(has_ball_springs):
+                ball_free_springs(t, ts, q_out, world)
             if wp.static(has_fluid is not False):
                 # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
                 # a no-op for a model without fluid, whose m.fluid_box is empty).
@@ -186,7 +190,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
             ["sweep and prune" if use_sap else "all pairs"] if has_bounded else []) + ["narrow phase"]
     stages += ["mass matrix and bias"] + (["tendon lengths and velocities"] if has_tendons else []) + (
         ["spatial tendon paths and Jacobians"] if has_spatial else []) + [
-        "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else ""),
+        "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else "")
+        + (" and ball / free joint springs" if has_ball_springs else ""),
         "factor", "free motion"]
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (

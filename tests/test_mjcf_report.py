@@ -234,3 +234,40 @@ def test_report_agrees_with_the_loader_on_the_dm_control_suite():
             assert sum(e.name == kind and e.source.startswith(kind + " ") for e in model.report) == n, (f, kind)
         loaded += 1
     assert loaded >= 10 and refused >= 1
+
+
+def test_sensors_that_stop_mujocos_compile_are_dropped_and_reported(tmp_path):
+    """A sensor naming an object the file never defines stops MuJoCo's whole compile (Newton's
+    nv_humanoid.xml: a touch sensor on a missing site). Sensors are never fatal here: the loader
+    compiles the model without its sensors, warns in one line, and lists each removed sensor as
+    ignored by name and type; the model is the same as the file without the sensor block (its
+    masses, joints and actuators equal, bitwise); --strict fails naming the first sensor."""
+    body = ('<worldbody><body name="b" pos="0 0 1"><joint name="j" type="hinge" axis="0 1 0"/>'
+            '<geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.05"/><site name="tip"/></body></worldbody>'
+            '<actuator><motor name="m" joint="j" gear="2"/></actuator>')
+    broken = f'<mujoco>{body}<sensor><touch name="t1" site="tip"/><touch name="t2" site="head"/>' \
+             '<jointpos name="p" joint="j"/></sensor></mujoco>'
+    path = tmp_path / "broken.xml"
+    path.write_text(broken)
+    with pytest.raises(ValueError):
+        mujoco.MjModel.from_xml_path(str(path))  # MuJoCo itself refuses the file
+    with pytest.warns(UserWarning, match="refused the model's sensors") as rec:
+        model, m = wpp.load_mjcf(str(path), 1, "cpu")
+    assert len([w for w in rec if "sensors" in str(w.message)]) == 1
+    clean = mujoco.MjModel.from_xml_string(f"<mujoco>{body}</mujoco>")
+    assert m.nsensor == 0 and (m.nbody, m.njnt, m.nu) == (clean.nbody, clean.njnt, clean.nu)
+    np.testing.assert_array_equal(m.body_mass, clean.body_mass)
+    np.testing.assert_array_equal(m.actuator_gear, clean.actuator_gear)
+    ignored = {e.source: e.detail for e in model.report.of(Status.IGNORED) if e.name == "sensor"}
+    assert set(ignored) == {"sensor 't1'", "sensor 't2'", "sensor 'p'"}, ignored
+    assert ignored["sensor 't2'"].startswith("touch: removed before compiling") and "head" in ignored["sensor 't2'"]
+    assert ignored["sensor 'p'"].startswith("jointpos")
+    with pytest.raises(wpp.SceneError) as err, pytest.warns(UserWarning, match="sensors"):
+        wpp.load_mjcf(str(path), 1, "cpu", strict=True)
+    assert "\n" not in str(err.value) and "sensor 't1'" in str(err.value)
+    # A file that fails for another reason still fails with MuJoCo's message.
+    other = tmp_path / "other.xml"
+    other.write_text(broken.replace('joint="j" gear', 'joint="nope" gear'))
+    with pytest.raises(wpp.SceneError) as err:
+        wpp.load_mjcf(str(other), 1, "cpu")
+    assert "MuJoCo could not compile" in str(err.value) and "nope" in str(err.value)

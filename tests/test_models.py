@@ -14,7 +14,8 @@ Numbers asserted on a model that loads:
   * after STEPS steps every body pose is finite, the solver flags no world, and every free or
     ball joint quaternion in joint_q has unit norm within 1e-5 (the step renormalizes it).
 
-Both packages are optional (``pip install -e ".[models]"``); without them the test skips.
+Newton's MJCF example assets too (its examples/assets/*.xml; the USD ones are tests/test_usd.py's).
+The packages are optional (``pip install -e ".[models]"``; newton apart); without them the test skips.
 Cost: one world, STEPS steps, one kernel compile per model (kernel compiles dominate; Warp
 caches them across runs). Marked ``slow`` (``--runslow``): humanoid_CMU (62 dofs), dog (its mesh
 hulls), humanoidstandup (humanoid's model again).
@@ -78,6 +79,13 @@ EXPECTED = {
     ("gymnasium", "swimmer.xml"): OK,
     ("gymnasium", "walker2d.xml"): OK,
     ("gymnasium", "walker2d_v5.xml"): OK,
+    # Newton's MJCF example assets. nv_humanoid.xml names a site 'head' in a touch sensor that it
+    # never defines, so MuJoCo's compiler refuses the file; the loader compiles it without its
+    # sensors (reported ignored). Its free root has stiffness 5 from the default class: MuJoCo's
+    # free-joint spring (tests/test_ball_springs.py).
+    ("newton", "nv_ant.xml"): OK,
+    ("newton", "nv_humanoid.xml"): OK,
+    ("newton", "tabletop.xml"): OK,
 }
 # lqr.xml is a template (no bodies: the suite adds them in code); not a model.
 NOT_MODELS = {("dm_control", "lqr.xml")}
@@ -92,6 +100,8 @@ def model_dir(package: str) -> str | None:
     if spec is None or not spec.submodule_search_locations:
         return None
     root = spec.submodule_search_locations[0]
+    if package == "newton":
+        return os.path.join(root, "examples", "assets")
     return os.path.join(root, "suite") if package == "dm_control" else os.path.join(root, "envs", "mujoco", "assets")
 
 
@@ -107,7 +117,7 @@ def _params():
     return out
 
 
-@pytest.mark.parametrize("package", ["dm_control", "gymnasium"])
+@pytest.mark.parametrize("package", ["dm_control", "gymnasium", "newton"])
 def test_table_lists_every_model(package):
     """No model of the installed package is missing from the table (a new asset file must get
     an expectation) and every table entry exists."""
@@ -138,7 +148,12 @@ def test_model(package, name, expected):
         warnings.simplefilter("ignore", UserWarning)
         model, mjm = wpp.load_mjcf(path, world_count=1, device="cpu")
     solver_type = default_solver(model)
-    assert solver_type == wpp.SolverType.REDUCED
+    # The reduced solver for articulations; a scene of free bodies only (Newton's tabletop) runs
+    # the maximal default, PGS. Here both are forced to the reduced solver, whose forward
+    # kinematics and joint_q are compared (the maximal path has its own tests).
+    only_free = all(int(t) == 0 for t in mjm.jnt_type)
+    assert solver_type == (wpp.SolverType.PGS if only_free else wpp.SolverType.REDUCED), solver_type
+    solver_type = wpp.SolverType.REDUCED
     solver = wpp.Solver(model, wpp.SolverConfig(solver=solver_type))
     state, control = model.state(), model.control()
 

@@ -30,6 +30,18 @@ def _name(m, objtype, i: int, fallback: str) -> str:
 
 def compile_mjcf(source: str, is_xml: bool | None = None):
     """Compile an MJCF file path (or an XML string) with MuJoCo; SceneError on any failure."""
+    return compile_mjcf_dropping_sensors(source, is_xml)[0]
+
+
+def compile_mjcf_dropping_sensors(source: str, is_xml: bool | None = None):
+    """(MjModel, dropped): compile with MuJoCo; where MuJoCo's compiler refuses the file only for
+    its sensors, compile it again without them. ``dropped`` is then (the compiler's message,
+    [(name, type name)] of the sensors removed), else None. SceneError on any other failure.
+
+    Why: sensors are never fatal here (they are not computed, and the report lists them), but a
+    sensor naming a missing object stops MuJoCo's whole compile: Newton's nv_humanoid.xml has a
+    touch sensor on a site 'head' that the file never defines, so MuJoCo 4.1 refuses the model
+    although its bodies, joints and actuators compile."""
     import mujoco
 
     if is_xml is None:
@@ -41,12 +53,24 @@ def compile_mjcf(source: str, is_xml: bool | None = None):
             raise SceneError(f"scene path is a directory, not an MJCF file: {source}")
     try:
         if is_xml:
-            return mujoco.MjModel.from_xml_string(source)
-        return mujoco.MjModel.from_xml_path(source)
+            return mujoco.MjModel.from_xml_string(source), None
+        return mujoco.MjModel.from_xml_path(source), None
     except Exception as e:  # mujoco raises ValueError with the compiler's message
         where = "<xml string>" if is_xml else source
         msg = " ".join(str(e).split())
-        raise SceneError(f"{where}: MuJoCo could not compile the MJCF: {msg}") from None
+        first = SceneError(f"{where}: MuJoCo could not compile the MJCF: {msg}")
+    try:
+        spec = mujoco.MjSpec.from_string(source) if is_xml else mujoco.MjSpec.from_file(source)
+        sensors = list(spec.sensors)
+        if not sensors:
+            raise first
+        dropped = [(x.name, mujoco.mjtSensor(int(x.type)).name.removeprefix("mjSENS_").lower()) for x in sensors]
+        for x in sensors:
+            spec.delete(x)
+        m = spec.compile()
+    except Exception:
+        raise first from None
+    return m, (msg, dropped)
 
 
 _JOINT_MAP = {0: JointType.FREE, 1: JointType.BALL, 2: JointType.SLIDE, 3: JointType.HINGE}
@@ -400,8 +424,12 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
     from .mjcf_report import mjcf_report
     from .tree import build_tree
 
-    m = compile_mjcf(source, is_xml)
+    m, dropped = compile_mjcf_dropping_sensors(source, is_xml)
     where = "<xml string>" if (is_xml or source.lstrip().startswith("<")) else source
+    if dropped is not None:
+        warnings.warn(f"{where}: MuJoCo's compiler refused the model's sensors ({dropped[0]}); compiled without"
+                      f" its {len(dropped[1])} sensor(s), which are not computed anyway (listed in the report)",
+                      stacklevel=2)
     # With strict, the import warnings wait until the report passes, so that a strict failure
     # is one line; a refusal (SceneError) still follows its warnings.
     held: list = []
@@ -418,14 +446,14 @@ def load_mjcf(source: str, world_count: int = 1, device=None, is_xml: bool | Non
             attach_fluid(model, m)
             model.tree = build_tree(m, world_count, model.device, where)
         except SceneError as e:
-            e.report = mjcf_report(m, where, error=str(e))
+            e.report = mjcf_report(m, where, error=str(e), dropped_sensors=dropped)
             held = list(caught or [])
             error = e
         else:
             error = None
             held = list(caught or [])
     if error is None:
-        model.report = mjcf_report(m, where, builder, model.tree)
+        model.report = mjcf_report(m, where, builder, model.tree, dropped_sensors=dropped)
         if strict:
             model.report.check_strict()
     for w in held:

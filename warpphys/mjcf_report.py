@@ -341,8 +341,9 @@ class _Builder:
                     r.honoured(s, "springref", f"{m.qpos_spring[q]:g}: the spring's rest position")
             if m.jnt_stiffness[j] > 0:
                 if t in (0, 1):
-                    r.add(s, "stiffness", Status.REFUSED, f"{m.jnt_stiffness[j]:g}: springs on ball or free joints"
-                          " are not supported")
+                    r.honoured(s, "stiffness", f"{m.jnt_stiffness[j]:g}: MuJoCo's spring toward qpos_spring ("
+                               + ("position and " if t == 0 else "") + "orientation, explicit) in the reduced"
+                               " solver" + (": 0 by <flag spring>" if self.no_spring else ""))
                 else:
                     r.honoured(s, "stiffness", f"{m.jnt_stiffness[j]:g} N m/rad (N/m)"
                                + (": 0 by <flag spring>" if self.no_spring else ""))
@@ -610,7 +611,8 @@ class _Builder:
                             " colored-gs, pgs) refuse: " + "; ".join(self.builder.maximal_unsupported))
 
 
-def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str | None = None) -> ConformanceReport:
+def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str | None = None,
+                dropped_sensors=None) -> ConformanceReport:
     """The conformance report of a compiled ``mujoco.MjModel``.
 
     ``builder`` (the Builder ``warpphys.mjcf.builder_from_mjmodel`` made) and ``tree`` (the
@@ -618,11 +620,19 @@ def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str |
     the integrator, what the maximal solvers refuse); without them (a model the loader refuses)
     those entries say less, and elements are marked REFUSED by the reasons the loader gives;
     ``error`` (the loader's SceneError message) is then the entry ``model load``, the
-    authoritative word. Never raises for content.
+    authoritative word. ``dropped_sensors`` (warpphys.mjcf.compile_mjcf_dropping_sensors: the
+    compiler's message and the (name, type) of the sensors removed before compiling) lists
+    those sensors as ignored. Never raises for content.
     """
     b = _Builder(m, source, builder, tree)
     if error is not None:
         b.r.add("model", "load", Status.REFUSED, error)
+    if dropped_sensors is not None:
+        msg, sensors = dropped_sensors
+        for k, (name, kind) in enumerate(sensors):
+            b.r.ignored(f"sensor '{name}'" if name else f"sensor #{k}", "sensor",
+                        f"{kind}: removed before compiling (MuJoCo's compiler refused the model's sensors: {msg});"
+                        " sensors are not computed")
     b.options()
     b.contacts()
     b.bodies()

@@ -91,6 +91,7 @@ class Tree:
     na: int = 0  # actuator activation states (MuJoCo's na; State.act is (W, na))
     act0: np.ndarray = field(repr=False, default=None)  # (na,) initial act (keyframe 0 or zeros)
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
+    ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -132,7 +133,7 @@ class Tree:
 
 def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
-    for what the reduced solver does not support (ball-joint cone limits, spatial tendon
+    for what the reduced solver does not support (ball-joint cone limits, gravcomp, spatial tendon
     wraps other than sites / pulleys / spheres / cylinders and spatial tendon armature,
     polynomial or plastic tendon springs, transmissions other than a joint or a fixed tendon,
     muscle, PID, DC-motor and user actuator dynamics, non-affine gains and biases,
@@ -150,10 +151,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
     if ball_lim:
         problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
-    spring_multi = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ)
-                    if m.jnt_type[j] in (MJ_FREE, MJ_BALL) and m.jnt_stiffness[j] > 0]
-    if spring_multi:
-        problems.append("stiffness on ball or free joints: " + ", ".join(spring_multi))
     grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
     if grav:
         problems.append("gravcomp: " + ", ".join(grav))
@@ -275,6 +272,19 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.jnt_spring_ref = shared(np.array([m.qpos_spring[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
                                         else 0.0 for j in range(NJ)], np.float32), float)
     t.jnt_stiffness = per_world(stiffness.astype(np.float32), float)
+    # Ball and free joint springs (kernels/dynamics.py ball_free_springs): the rest position and
+    # orientation from qpos_spring (zeros / identity for the other joints).
+    spring_pos = np.zeros((NJ, 3), np.float32)
+    spring_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NJ, 1))
+    for j in range(NJ):
+        a = int(m.jnt_qposadr[j])
+        if jnt_type[j] == MJ_FREE:
+            spring_pos[j] = m.qpos_spring[a:a + 3]
+            a += 3
+        if jnt_type[j] in (MJ_FREE, MJ_BALL):
+            spring_quat[j] = _xyzw(m.qpos_spring[a:a + 4] / np.linalg.norm(m.qpos_spring[a:a + 4]))
+    t.jnt_spring_pos = shared(spring_pos, wp.vec3)
+    t.jnt_spring_quat = shared(spring_quat, wp.quat)
     t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
     t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
     t.dof_jnt = shared(m.dof_jntid.astype(np.int32), int)
@@ -369,5 +379,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
-        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial)
+        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
+        ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)))
     return tree
