@@ -180,6 +180,8 @@ class TreeArrays:
     jnt_spring_ref: wp.array(dtype=float)  # (NJ,) spring rest coordinate (qpos_spring)
     jnt_spring_pos: wp.array(dtype=wp.vec3)  # (NJ,) free joint: spring rest position (qpos_spring) [m]
     jnt_spring_quat: wp.array(dtype=wp.quat)  # (NJ,) ball / free joint: spring rest orientation (x, y, z, w)
+    body_gravcomp: wp.array(dtype=float)  # (B,) MuJoCo gravcomp: weight fraction cancelled at the COM
+    dof_gravcomp: wp.array(dtype=float)  # (NV,) 1: the dof takes its gravcomp share; 0: dropped (actuatorgravcomp, no actuation)
     jnt_stiffness: wp.array2d(dtype=float)  # (W, NJ) [N m/rad or N/m]
     dof_body: wp.array(dtype=int)  # (NV,)
     dof_parent: wp.array(dtype=int)  # (NV,) -1: none

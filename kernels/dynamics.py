@@ -20,7 +20,7 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
-from .arrays import ControlArrays, TreeArrays, TreeScratch
+from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
 from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
 
@@ -179,6 +179,28 @@ def ball_free_springs(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float)
             dif = quat_difference(quat, t.jnt_spring_quat[j])
             for i in range(3):
                 ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * dif[i]
+
+
+@wp.func
+def gravity_compensation(m: ModelArrays, t: TreeArrays, ts: TreeScratch, com: wp.array2d(dtype=wp.vec3), world: int,
+                         gravity: wp.vec3):
+    """MuJoCo's gravcomp into ts.qfrc: on each body with gravcomp g, the force -g m gravity at
+    its COM, mapped to the dofs by J^T (MuJoCo's qfrc_gravcomp), each dof's share scaled by
+    t.dof_gravcomp (1: a passive force; a joint with actuatorgravcomp routes it through the
+    actuators instead, so MuJoCo drops it where the model has no actuators or actuation is
+    disabled: 0). Zero gravity (disabled or unset) gives zero, as MuJoCo skips it then. A
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for b in range(t.body_gravcomp.shape[0]):
+        g = t.body_gravcomp[b]
+        inv_m = m.body_inv_mass[world, b]
+        if g != 0.0 and inv_m > 0.0:
+            f = gravity * (-g / inv_m)
+            n_o = wp.cross(com[world, b] - ts.origin[world, b], f)
+            d = t.body_last_dof[b]
+            while d >= 0:
+                share = wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(ts.cdof_lin[world, d], f)
+                ts.qfrc[world, d] = ts.qfrc[world, d] + t.dof_gravcomp[d] * share
+                d = t.dof_parent[d]
 
 
 @wp.func

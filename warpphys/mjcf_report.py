@@ -53,10 +53,10 @@ _FIELDS = {
              "ignored user": "user data is not read",
              "ignored plugin": "engine plugins are not run"},
     "jnt": {"derived": "type qposadr dofadr bodyid limited range solref solimp pos axis stiffness margin actuatorid",
+            "handled": "actgravcomp",
             "ignored group": "visual grouping only",
             "ignored actfrclimited": "the actuator force on the joint is not clamped to actuatorfrcrange",
             "ignored actfrcrange": "the actuator force on the joint is not clamped to actuatorfrcrange",
-            "ignored actgravcomp": "gravity compensation is not simulated",
             "ignored stiffnesspoly": "only the linear spring term is simulated",
             "ignored springyield": "spring plasticity is not simulated",
             "ignored plasticadr": "spring plasticity is not simulated",
@@ -304,8 +304,9 @@ class _Builder:
                 extra = "; the maximal solvers refuse it (several joints)" if nj > 1 else ""
                 r.honoured(s, "body", f"mass {m.body_mass[i]:.6g} kg, inertia and COM as compiled, {how}{extra}")
             if m.body_gravcomp[i] != 0:
-                r.add(s, "gravcomp", Status.REFUSED, f"gravcomp={m.body_gravcomp[i]:g}: gravity compensation is"
-                      " not supported")
+                r.honoured(s, "gravcomp", f"{m.body_gravcomp[i]:g}: that fraction of the body's weight cancelled by a"
+                           " force at its COM (MuJoCo's qfrc_gravcomp), reduced solver"
+                           + (": 0 by <flag gravity>" if self.no_gravity else ""))
             self.generic("body", i, s)
 
     def joints(self) -> None:
@@ -319,6 +320,11 @@ class _Builder:
             dofs = slice(d, d + nd)
             where = {0: "", 1: f" at {_fmt(m.jnt_pos[j])}"}.get(t, f", axis {_fmt(m.jnt_axis[j])} at {_fmt(m.jnt_pos[j])}")
             r.honoured(s, "joint", f"{tnames[t]}{where}: coordinates of the reduced solver, a joint of the maximal ones")
+            if m.jnt_actgravcomp[j]:
+                dropped = m.nu == 0 or bool(m.opt.disableflags & int(self.mj.mjtDisableBit.mjDSBL_ACTUATION))
+                r.honoured(s, "actgravcomp", "gravity compensation on its dofs counts as actuator force, as in MuJoCo"
+                           + (": none, the model has no actuation (MuJoCo drops it too)" if dropped else
+                              " (actuatorfrcrange, which would clamp it, is not applied)"))
             if m.jnt_limited[j]:
                 if t == 1:
                     r.add(s, "range", Status.REFUSED, "ball joint cone limits are not supported")

@@ -299,7 +299,8 @@ def reduced_kernel(model: Model, broad_phase):
                                tree.has_implicit_damping, has_fluid=fluid is not None and fluid.shape[0] > 0,
                                has_equality=eq is not None and eq.shape[0] > 0,
                                has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree),
-                               has_ball_springs=getattr(tree, "ball_free_springs", 0) > 0)
+                               has_ball_springs=getattr(tree, "ball_free_springs", 0) > 0,
+                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0)
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
@@ -321,6 +322,8 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
         out.append("actuator activations (filter / integrator dynamics) are not in lanes yet")
     if getattr(tree, "ball_free_springs", 0):
         out.append("ball and free joint springs are not in lanes yet")
+    if getattr(tree, "gravcomp_bodies", 0):
+        out.append("gravity compensation (gravcomp) is not in lanes yet")
     return out
 
 

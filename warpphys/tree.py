@@ -92,6 +92,7 @@ class Tree:
     act0: np.ndarray = field(repr=False, default=None)  # (na,) initial act (keyframe 0 or zeros)
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
     ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
+    gravcomp_bodies: int = 0  # bodies with gravcomp != 0 (gravity compensation compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -133,7 +134,7 @@ class Tree:
 
 def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     """Read a compiled ``mujoco.MjModel`` into a Tree. Raises SceneError, naming the elements,
-    for what the reduced solver does not support (ball-joint cone limits, gravcomp, spatial tendon
+    for what the reduced solver does not support (ball-joint cone limits, spatial tendon
     wraps other than sites / pulleys / spheres / cylinders and spatial tendon armature,
     polynomial or plastic tendon springs, transmissions other than a joint or a fixed tendon,
     muscle, PID, DC-motor and user actuator dynamics, non-affine gains and biases,
@@ -151,9 +152,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
     if ball_lim:
         problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
-    grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
-    if grav:
-        problems.append("gravcomp: " + ", ".join(grav))
     NT = int(m.ntendon)
     # Tendons: fixed ones (every wrap a joint) and spatial ones (sites, pulleys, sphere and
     # cylinder wrapping: warpphys/spatial.py) are simulated; what spatial.py cannot do is named.
@@ -284,6 +282,14 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         if jnt_type[j] in (MJ_FREE, MJ_BALL):
             spring_quat[j] = _xyzw(m.qpos_spring[a:a + 4] / np.linalg.norm(m.qpos_spring[a:a + 4]))
     t.jnt_spring_pos = shared(spring_pos, wp.vec3)
+    # MuJoCo's gravcomp: the fraction of each body's weight cancelled by a force at its COM.
+    t.body_gravcomp = shared(m.body_gravcomp[1:].astype(np.float32), float)
+    # A joint with actuatorgravcomp takes its share as actuator force: MuJoCo adds none where the
+    # model has no actuators or actuation is disabled (measured: qfrc_passive and qfrc_actuator
+    # both leave it out then).
+    no_actuation = NU == 0 or off(DB.mjDSBL_ACTUATION)
+    t.dof_gravcomp = shared(np.array([0.0 if (no_actuation and m.jnt_actgravcomp[m.dof_jntid[d]]) else 1.0
+                                      for d in range(NV)], np.float32), float)
     t.jnt_spring_quat = shared(spring_quat, wp.quat)
     t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
     t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
@@ -380,5 +386,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
         na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
-        ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)))
+        ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)),
+        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])))
     return tree

@@ -1,5 +1,6 @@
-"""Springs on ball and free joints (MJCF ``stiffness`` on a ``ball`` or ``free`` joint) in the
-reduced solver, against MuJoCo's passive springs on the same model.
+"""Passive forces of the reduced solver against MuJoCo's on the same model: springs on ball and
+free joints (MJCF ``stiffness`` on a ``ball`` or ``free`` joint) and gravity compensation (body
+``gravcomp``).
 
 MuJoCo (engine_passive): a free joint's translational dofs get f = -k (p - p_spring) and its
 rotational dofs, like a ball joint's, tau = -k subQuat(q, q_spring), the rotation vector from the
@@ -94,3 +95,59 @@ def test_springs_pull_toward_rest():
     cross = next(i for i, x in enumerate(xs) if x <= 0.0) + 1
     t_cross = np.pi / 2 * np.sqrt(2.0 / 3.0)
     assert abs(cross * DT - t_cross) <= 2 * DT, (cross, t_cross / DT)
+
+
+GC_XML = """<mujoco><option timestep="0.002"/><worldbody>
+<body name="upper" pos="0 0 1"><joint name="shoulder" type="hinge" axis="0 1 0" damping="0.02"/>
+  <geom type="capsule" fromto="0 0 0 .4 0 0" size=".04" mass="1.5" contype="0" conaffinity="0"/>
+  <body name="lower" pos=".4 0 0" gravcomp="{g_lower}"><joint name="elbow" type="hinge" axis="0 1 0"/>
+    <geom type="capsule" fromto="0 0 0 .3 0 .1" size=".03" mass="0.7" contype="0" conaffinity="0"/>
+    <body name="tool" pos=".3 0 .1" gravcomp="{g_tool}"><joint name="wrist" type="ball" actuatorgravcomp="true"/>
+      <geom type="box" size=".05 .02 .08" pos="0 0 -.08" mass="0.4" contype="0" conaffinity="0"/></body>
+  </body></body></worldbody></mujoco>"""
+
+
+def test_gravity_compensation_follows_mujoco():
+    """MuJoCo's gravcomp: a force -gravcomp m g at each body's COM. Full compensation of every
+    body holds the arm where it starts (qvel stays 0 to float32 rounding: the compensated
+    forces cancel gravity's up to ~1e-7 relative, so |qvel| <= 1e-5 rad/s after 1 s), and a
+    partial one (0.5 on the forearm, 1 on the wrist's tool) swings as MuJoCo's over 500 steps
+    within (n + 1) 2e-7 rad, while without the compensation it would be > 0.1 rad away. The
+    wrist's actuatorgravcomp routes its share through the actuators: MuJoCo drops it in a model
+    without actuators and adds it in one with a (zero-control) motor; both cases are checked."""
+    full = GC_XML.format(g_lower=1, g_tool=1).replace('<body name="upper" pos="0 0 1">',
+                                                       '<body name="upper" pos="0 0 1" gravcomp="1">')
+    model, m = wpp.load_mjcf(full, 1, "cpu", is_xml=True)
+    assert model.tree.gravcomp_bodies == 3
+    state = model.state()
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    solver.step(state, state, model.control(), 0.002, steps=500)
+    solver.check()
+    assert np.abs(state.joint_qd.numpy()).max() <= 1e-5, state.joint_qd.numpy()
+
+    motor = '</worldbody><actuator><motor joint="elbow"/></actuator>'
+    cases = [(0.5, 1.0, False), (0.5, 1.0, True), (0.0, 0.0, False)]
+    mj_end = []
+    for g_lower, g_tool, actuated in cases:
+        xml = GC_XML.format(g_lower=g_lower, g_tool=g_tool)
+        model, m = wpp.load_mjcf(xml.replace("</worldbody>", motor) if actuated else xml, 1, "cpu", is_xml=True)
+        d = mujoco.MjData(m)
+        d.qpos[0], d.qpos[1] = 0.3, -0.4
+        d.qpos[2:6] = _quat([1, 1, 0], 0.6)
+        state = model.state()
+        write_mj_state(state, m, d)
+        solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+        solver.forward(state)
+        for _ in range(500):
+            mujoco.mj_step(m, d)
+        solver.step(state, state, model.control(), 0.002, steps=500)
+        q = joint_q_to_qpos(m, state.joint_q.numpy())[0]
+        mj_end.append(d.qpos.copy())
+        if g_lower == 0.5:
+            ours = q
+            err = float(np.abs(q - d.qpos).max())
+            print("gravcomp: actuated", actuated, "max |qpos - MuJoCo|", err)
+            assert err <= 501 * 2e-7, err
+        else:
+            assert np.abs(ours - d.qpos).max() > 0.1  # the compensation mattered
+    assert np.abs(mj_end[0] - mj_end[1]).max() > 0.01  # the routing through the actuators mattered
