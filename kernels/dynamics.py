@@ -22,6 +22,7 @@ import warp as wp
 from .activation import actuator_input
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
+from .math import rotation_vector
 from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
 
 
@@ -141,18 +142,9 @@ def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: flo
 
 @wp.func
 def quat_difference(qa: wp.quat, qb: wp.quat):
-    """The rotation vector [rad] (3,) that turns qb into qa in unit time, in qb's frame: axis
-    times angle of qb^-1 qa, the angle wrapped into (-pi, pi] (MuJoCo's mju_subQuat)."""
-    dq = wp.mul(wp.quat_inverse(qb), qa)
-    v = wp.vec3(dq[0], dq[1], dq[2])
-    s = wp.length(v)
-    out = wp.vec3(0.0)
-    if s > 0.0:
-        angle = 2.0 * wp.atan2(s, dq[3])
-        if angle > wp.pi:
-            angle = angle - 2.0 * wp.pi
-        out = v * (angle / s)
-    return out
+    """The rotation vector [rad] (3,) that turns qb into qa in unit time, in qb's frame: that of
+    qb^-1 qa (MuJoCo's mju_subQuat)."""
+    return rotation_vector(wp.mul(wp.quat_inverse(qb), qa))
 
 
 @wp.func

@@ -19,15 +19,15 @@ from typing import Any
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
-from .lanes import (L, any_, bc, both, cross3, dot3, fdiv, ge, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul,
-                    qnormalize, recip, pick)
+from .lanes import (L, any_, bc, bc3, both, cross3, dot3, fdiv, ge, gt, lane, len3, lt, mk3, mkq, fmul, nonzero,
+                    norm3, qmul, qnormalize, recip, pick)
 from .constants import (KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_ELLIPSOID, SHAPE_PLANE,
                         SHAPE_SPHERE)
 from .heightfield import SHAPE_HFIELD
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
-from .math import nearer_bound, quat_exp
+from .math import nearer_bound, quat_exp, rotation_vector
 from .rows import Row, RowLanes, row_delta
 
 BIG = wp.constant(1.0e30)
@@ -197,9 +197,20 @@ def prepare_tree_rows(t: Any, s: Any, ts: Any, q: Any, qd: Any, world: int, nv: 
         for i in range(nl):
             j = t.limit_jnt[i]
             d = t.jnt_dadr[j]
-            qv = q[world, t.jnt_qadr[j]]
+            a = t.jnt_qadr[j]
+            qv = q[world, a]
             zero = bc(0.0, qv)
             sign, gap = nearer_bound(qv, t.limit_lower[i], t.limit_upper[i])
+            # A ball joint's limit is a cone: MuJoCo's row on the rotation angle theta of its
+            # quaternion, gap = range_max - theta, Jacobian -axis on its three rotational dofs.
+            # The joint type is the same in every lane: a branch, not a mask.
+            ball = t.jnt_type[j] == 1
+            axis = bc3(wp.vec3(0.0), qv)
+            if ball:
+                rv = rotation_vector(qnormalize(mkq(qv, q[world, a + 1], q[world, a + 2], q[world, a + 3])))
+                angle = len3(rv)
+                axis = norm3(rv)
+                gap = bc(t.limit_upper[i], qv) - angle
             r = blank_row(qv)
             # MuJoCo's soft limit, as a velocity-level row: active while gap < margin, it solves
             # (K + R) lambda = jv0 + dt aref - jv with MuJoCo's aref and regularizer R, so the
@@ -211,11 +222,18 @@ def prepare_tree_rows(t: Any, s: Any, ts: Any, q: Any, qd: Any, world: int, nv: 
             near = lt(gap, bc(t.limit_margin[i], qv))
             if any_(near):
                 clear_row(ts, world, i, nv)
-                ts.jac[world, i, d] = sign
+                if ball:
+                    for c in range(3):
+                        ts.jac[world, i, d + c] = -axis[c]
+                else:
+                    ts.jac[world, i, d] = sign
                 k = pick(near, finish_row(t, ts, world, i, nv), zero)
             on = gt(k, bc(1.0e-12, qv))
             if any_(on):
                 jv0 = fmul(sign, qd[world, d])
+                if ball:
+                    jv0 = -(fmul(axis[0], qd[world, d]) + fmul(axis[1], qd[world, d + 1])
+                            + fmul(axis[2], qd[world, d + 2]))
                 aref, reg = soft_reference(t.limit_solref[i], t.limit_solimp[i], gap - bc(t.limit_margin[i], qv),
                                            jv0, t.limit_invweight[i], dt, t.refsafe)
                 active = soft_row(blank_row(qv), k, jv0, aref, reg, dt)

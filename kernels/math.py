@@ -62,6 +62,32 @@ def quat_exp(omega: lane3, dt: float):
 
 
 @wp.func
+def rotation_vector(q: wp.quat):
+    """The rotation vector [rad] (3,) of the unit quaternion q: its axis times its angle, the
+    angle wrapped into (-pi, pi] (MuJoCo's mju_quat2Vel over unit time)."""
+    v = wp.vec3(q[0], q[1], q[2])
+    s = wp.length(v)
+    out = wp.vec3(0.0)
+    if s > 0.0:
+        angle = 2.0 * wp.atan2(s, q[3])
+        if angle > wp.pi:
+            angle = angle - 2.0 * wp.pi
+        out = v * (angle / s)
+    return out
+
+
+@wp.func
+def rotation_vector(q: laneq):
+    """``rotation_vector`` of each world of a lane group."""
+    r = lane3()
+    for i in range(L):
+        v = rotation_vector(wp.quat(q[0, i], q[1, i], q[2, i], q[3, i]))
+        for k in range(3):
+            r[k, i] = v[k]
+    return r
+
+
+@wp.func
 def nearer_bound(x: float, lower: float, upper: float):
     """(sign, gap) of the bound of [lower, upper] nearer to x: sign +1 and gap x - lower for the
     lower bound, -1 and upper - x for the upper (a limit row pushes along sign, gap < 0 past it)."""

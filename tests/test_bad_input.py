@@ -38,8 +38,7 @@ def test_unsupported_mjcf_features_listed(tmp_path):
     with pytest.raises(wpp.SceneError) as e:
         wpp.load_mjcf(str(p))
     msg = str(e.value)
-    for word in ("spatial tendon 'rope': armature 0.1", "cone limits): j3"):
-        assert word in msg, msg
+    assert "spatial tendon 'rope': armature 0.1" in msg, msg
 
 
 def test_maximal_solver_refuses_what_only_the_reduced_solver_runs(tmp_path):
@@ -48,15 +47,17 @@ def test_maximal_solver_refuses_what_only_the_reduced_solver_runs(tmp_path):
     p = tmp_path / "multi.xml"
     p.write_text("""<mujoco><worldbody>
       <body name="a"><joint name="j1" type="hinge"/><joint name="j2" type="hinge" axis="1 0 0"/>
+        <geom size=".1" contype="0" conaffinity="0"/></body>
+      <body name="b" pos="1 0 0"><joint name="j3" type="ball" range="0 30"/>
         <geom size=".1" contype="0" conaffinity="0"/></body></worldbody>
       <actuator><motor name="m1" joint="j1"/></actuator></mujoco>""")
     model, _ = wpp.load_mjcf(str(p))
     with pytest.raises(wpp.SceneError) as e:
         wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.PGS))
     msg = str(e.value)
-    for word in ("actuators: m1", "more than one joint: a", "--solver reduced"):
+    for word in ("actuators: m1", "more than one joint: a", "cone limits): j3", "--solver reduced"):
         assert word in msg, msg
-    assert wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED)).tree.nv == 2
+    assert wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED)).tree.nv == 2 + 3  # two hinges, a ball
 
 
 def test_unsupported_joint_type():

@@ -254,7 +254,7 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
         maximal.append("damping/armature/stiffness on ball or free joints: " + ", ".join(passive_multi))
     ball_lim = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt) if m.jnt_type[j] == 1 and m.jnt_limited[j]]
     if ball_lim:
-        unsupported.append("ball joint range (cone limits): " + ", ".join(ball_lim))
+        maximal.append("ball joint range (cone limits): " + ", ".join(ball_lim))
     hinge_wide = [_name(m, OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(m.njnt)
                   if m.jnt_type[j] == 3 and m.jnt_limited[j]
                   and (m.jnt_range[j, 0] - m.qpos0[m.jnt_qposadr[j]] < -np.pi or m.jnt_range[j, 1] - m.qpos0[m.jnt_qposadr[j]] > np.pi)]

@@ -326,10 +326,12 @@ class _Builder:
                            + (": none, the model has no actuation (MuJoCo drops it too)" if dropped else
                               " (actuatorfrcrange, which would clamp it, is not applied)"))
             if m.jnt_limited[j]:
-                if t == 1:
-                    r.add(s, "range", Status.REFUSED, "ball joint cone limits are not supported")
-                elif self.no_limit:
+                if self.no_limit:
                     r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: off by <flag limit> / <flag constraint>")
+                elif t == 1:
+                    r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: a cone on the rotation angle (at most"
+                               f" {max(m.jnt_range[j]):g} rad), MuJoCo's soft limit row in the reduced solver; the"
+                               " maximal solvers refuse it")
                 else:
                     r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: MuJoCo's soft limit row (solref, solimp,"
                                " margin) in the reduced solver; the maximal solvers' limit rows use joint_hertz")

@@ -149,9 +149,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     B, NJ, NV, NU = m.nbody - 1, m.njnt, m.nv, m.nu
     problems = []
-    ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
-    if ball_lim:
-        problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
     NT = int(m.ntendon)
     # Tendons: fixed ones (every wrap a joint) and spatial ones (sites, pulleys, sphere and
     # cylinder wrapping: warpphys/spatial.py) are simulated; what spatial.py cannot do is named.
@@ -229,8 +226,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     DB = mujoco.mjtDisableBit
     off = lambda bit: bool(m.opt.disableflags & int(bit))  # noqa: E731
     no_constraint = off(DB.mjDSBL_CONSTRAINT)
-    # Limits: one row per limited hinge or slide joint (the nearer side is the active one).
-    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
+    # Limits: one row per limited hinge or slide joint (the nearer side is the active one) and per
+    # limited ball joint (a cone: the rotation angle at most max(range), as MuJoCo).
+    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE, MJ_BALL)
                             and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
     friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0
                              and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
@@ -298,8 +296,12 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.dof_damping = per_world(damping.astype(np.float32), float)
     t.dof_frictionloss = per_world(m.dof_frictionloss.astype(np.float32), float)
     t.limit_jnt = shared(limit_joint, int)
-    t.limit_lower = shared(np.array([m.jnt_range[j, 0] for j in limit_joint], np.float32), float)
-    t.limit_upper = shared(np.array([m.jnt_range[j, 1] for j in limit_joint], np.float32), float)
+    # A ball joint's row: upper the cone's angle max(range) [rad] (MuJoCo's), lower its negative
+    # (unread: kernels/joint_space.py prepare_tree_rows takes the angle's gap to upper).
+    cone = {j: float(max(m.jnt_range[j])) for j in limit_joint if jnt_type[j] == MJ_BALL}
+    t.limit_lower = shared(np.array([-cone[j] if j in cone else m.jnt_range[j, 0] for j in limit_joint], np.float32),
+                           float)
+    t.limit_upper = shared(np.array([cone.get(j, m.jnt_range[j, 1]) for j in limit_joint], np.float32), float)
     t.limit_margin = shared(np.array([m.jnt_margin[j] for j in limit_joint], np.float32), float)
     t.limit_solref = shared(m.jnt_solref[limit_joint].astype(np.float32).reshape(-1, 2), wp.vec2)
     t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
