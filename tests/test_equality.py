@@ -470,3 +470,35 @@ def test_dm_control_equalities_hold(name):
     tol = 8.0 * max(np.abs(mj32 - mj).max(), 1000 * F32)
     assert np.abs(ours - mj).max() <= tol, (np.abs(ours - mj).max(), tol)
     assert abs(mj[0]) > 0.05 and np.abs(ours[10:]).max() <= 0.6 * abs(ours[0]), (ours[0], np.abs(ours[10:]).max())
+
+
+MOCAP = """<mujoco><option timestep="0.002"/><worldbody><geom type="plane" size="2 2 .1"/>
+<body name="target" mocap="true" pos="0.2 0 0.8" quat="0.9 0.1 0.3 0">
+  <geom type="sphere" size=".02" contype="0" conaffinity="0"/></body>
+<body name="box" pos="0 0 0.5"><freejoint/><geom type="box" size=".05 .05 .05" mass="1"/></body>
+</worldbody><equality><weld body1="box" body2="target" solref="0.02 1"/></equality></mujoco>"""
+
+
+def test_mocap_body_is_static_and_holds_its_weld():
+    """A mocap body (the usual teleoperation target) loads as a static body at its model pose,
+    reported CONVERTED (moving it is not supported yet), and a box welded to it moves as in
+    MuJoCo: 300 steps with 50 sweeps (a converged solve) follow mj_step within (n + 1) 2e-7
+    (measured 1.8e-6; float32 accumulation as tests/test_activation.py)."""
+    model, m = wpp.load_mjcf(MOCAP, 1, "cpu", is_xml=True)
+    entry = model.report.get("body 'target'", "body")
+    assert entry.status == Status.CONVERTED and "mocap" in entry.detail
+    d = mujoco.MjData(m)
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, iterations=50))
+    state = model.state()
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+    solver.step(state, state, model.control(), 0.002, steps=300)
+    solver.check()
+    from warpphys.tree import joint_q_to_qpos
+
+    q = joint_q_to_qpos(m, state.joint_q.numpy())[0]
+    err = float(np.abs(q - d.qpos).max())
+    print("mocap weld: max |qpos - MuJoCo|", err)
+    assert err <= 301 * 2e-7, err
+    # The weld held: without it the box would have fallen onto the plane (z 0.05) in 0.6 s.
+    assert q[2] > 0.4

@@ -161,20 +161,20 @@ def test_inspect_prints_the_report(scene, capsys):
 
 
 def test_refused_model_reports_why_and_inspect_still_prints_it(tmp_path, capsys):
-    # (Equality constraints, the refused example until they ran in the reduced solver, load now:
-    # tests/test_equality.py.) Mocap bodies are refused.
-    xml = ("<mujoco><worldbody><body name='a'><freejoint/><geom size='0.1'/></body>"
-           "<body name='hand' mocap='true' pos='1 0 0'><geom size='0.1'/></body></worldbody></mujoco>")
-    path = tmp_path / "mocap.xml"
+    # (Equality constraints and then mocap bodies, the refused examples until they loaded:
+    # tests/test_equality.py.) Muscle actuators are refused.
+    xml = ("<mujoco><worldbody><body name='a'><joint name='j' type='hinge' range='-1 1' limited='true'/>"
+           "<geom size='0.1'/></body></worldbody><actuator><muscle name='mus' joint='j'/></actuator></mujoco>")
+    path = tmp_path / "muscle.xml"
     path.write_text(xml)
-    with pytest.raises(wpp.SceneError, match="mocap bodies: hand") as e:
+    with pytest.raises(wpp.SceneError, match="actuator 'mus': dyntype mjDYN_MUSCLE") as e:
         wpp.load_mjcf(str(path))
     r = e.value.report
-    assert r.get("body 'hand'", "body").status == Status.REFUSED
+    assert r.get("actuator 'mus'", "actuator").status == Status.REFUSED
     assert r.get("model", "load").detail == str(e.value)
     assert cli.main(["inspect", str(path)]) == 1
     out, err = capsys.readouterr()
-    assert "refused   body 'hand' body: mocap bodies are not supported" in out
+    assert "refused   actuator 'mus' actuator: dyntype mjDYN_MUSCLE" in out
     assert err.strip() == f"warpphys: error: {e.value}"
 
 

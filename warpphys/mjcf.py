@@ -219,9 +219,8 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     unsupported += check_fluid(m)
     if getattr(m, "nflex", 0):
         unsupported.append(f"flex objects: {m.nflex}")
-    mocap = [_name(m, OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_mocapid[i] >= 0]
-    if mocap:
-        unsupported.append("mocap bodies: " + ", ".join(mocap))
+    # Mocap bodies (children of the world without joints, MuJoCo requires) load as static bodies at
+    # their model pose (MuJoCo's mocap_pos / mocap_quat after reset); the report says so.
     # What only the maximal-coordinate solvers cannot simulate: the model still loads (the
     # reduced solver runs it) and Solver raises these for the maximal sweeps.
     maximal: list[str] = []

@@ -297,7 +297,8 @@ class _Builder:
             nj = int(m.body_jntnum[i])
             static[i] = nj == 0 and static[p]
             if m.body_mocapid[i] >= 0:
-                r.add(s, "body", Status.REFUSED, "mocap bodies are not supported")
+                r.add(s, "body", Status.CONVERTED, "mocap body: static at its model pose (MuJoCo's mocap_pos /"
+                      " mocap_quat after reset); moving it between steps is not supported yet")
             else:
                 how = ("static (welded to the world)" if static[i] else
                        "welded to its parent (fixed joint)" if nj == 0 else f"{nj} joint(s)")
