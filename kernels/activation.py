@@ -13,10 +13,12 @@ from typing import Any
 import warp as wp
 
 from .lanes import bc, clamp_, fdiv
+from .muscle import muscle_act_dot
 
 DYN_INTEGRATOR = wp.constant(1)
 DYN_FILTER = wp.constant(2)
 DYN_FILTEREXACT = wp.constant(3)
+DYN_MUSCLE = wp.constant(4)
 
 
 @wp.func
@@ -30,6 +32,8 @@ def next_activation(t: Any, a: int, act: Any, ctrl: Any, dt: float):
     act_dot = bc(0.0, act)
     if dyn == DYN_INTEGRATOR:
         act_dot = ctrl
+    elif dyn == DYN_MUSCLE:
+        act_dot = muscle_act_dot(ctrl, act, t.act_mdyn[a])
     elif dyn >= DYN_FILTER:
         act_dot = fdiv(ctrl - act, bc(tau, act))
     # Euler (integrator, filter), or the exact step of the linear filter: act_dot tau (1 - e^(-dt/tau))

@@ -14,6 +14,7 @@ from .rows import Row
 
 
 vec5 = wp.types.vector(length=5, dtype=float)
+vec9 = wp.types.vector(length=9, dtype=float)  # a muscle's gainprm / biasprm (kernels/muscle.py)
 
 
 @wp.struct
@@ -215,6 +216,14 @@ class TreeArrays:
     act_early: wp.array(dtype=int)  # (NU,) 1: the force takes the next act (MJCF actearly)
     act_lo: wp.array(dtype=float)  # (NU,) actrange clamp (+-3e38 where not actlimited)
     act_hi: wp.array(dtype=float)
+    act_mdyn: wp.array(dtype=wp.vec3)  # (NU,) muscle dynamics (tau_act, tau_deact, tausmooth) [s]
+    act_gaintype: wp.array(dtype=int)  # (NU,) MuJoCo mjtGain: 0 fixed, 1 affine, 2 muscle
+    act_biastype: wp.array(dtype=int)  # (NU,) MuJoCo mjtBias: 0 none, 1 affine, 2 muscle
+    act_gain_lv: wp.array(dtype=wp.vec2)  # (NU,) affine gain: gainprm[1] (length), gainprm[2] (velocity)
+    act_mgain: wp.array(dtype=vec9)  # (NU,) muscle gain parameters (gainprm[0:9], kernels/muscle.py)
+    act_mbias: wp.array(dtype=vec9)  # (NU,) muscle bias parameters (biasprm[0:9])
+    act_lrange: wp.array(dtype=wp.vec2)  # (NU,) MuJoCo actuator_lengthrange
+    act_acc0: wp.array(dtype=float)  # (NU,) MuJoCo actuator_acc0
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
     # (MuJoCo's raw qpos), velocity J . qd with a constant Jacobian (TreeScratch.ten_jacobian). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).

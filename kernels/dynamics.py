@@ -20,6 +20,7 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
+from .muscle import muscle_bias, muscle_gain
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
 from .math import rotation_vector
@@ -215,13 +216,33 @@ def tendon_forces(t: TreeArrays, ts: TreeScratch, world: int):
 
 
 @wp.func
+def actuator_gain_bias(t: Any, world: int, a: int, length: Any, vel: Any):
+    """(gain, bias) of actuator ``a`` at actuator length and velocity (gear x the joint's or
+    tendon's): MuJoCo's gain fixed (gainprm[0]), affine (+ gainprm[1] length + gainprm[2] vel)
+    or muscle (kernels/muscle.py), and its bias affine (biasprm . (1, length, vel)) or muscle."""
+    bias = t.act_bias[world, a]
+    gain = bc(0.0, vel) + t.act_gain[world, a]
+    gt_ = t.act_gaintype[a]
+    if gt_ == 1:
+        lv = t.act_gain_lv[a]
+        gain = gain + length * lv[0] + vel * lv[1]
+    elif gt_ == 2:
+        gain = muscle_gain(length, vel, t.act_lrange[a], t.act_acc0[a], t.act_mgain[a])
+    b = bias[0] + fmul(bias[1], length) + fmul(bias[2], vel)
+    if t.act_biastype[a] == 2:
+        b = b + muscle_bias(length, t.act_lrange[a], t.act_acc0[a], t.act_mbias[a])
+    return gain, b
+
+
+@wp.func
 def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actuator_damping_implicit: bool,
                     has_tendons: bool, has_act: bool, act: Any):
-    """Actuator forces (``applied_forces``): force = gain ctrl + bias . (1, length, velocity),
-    clamped, along the joint (or, with has_tendons, the tendon) times the gear; an unclamped
-    force's position and velocity gains go into ts.stiff / ts.damp for the implicit terms.
-    With has_act, an actuator with dynamics takes its activation (``act`` (W, NA), State.act)
-    in place of ctrl (kernels/activation.py actuator_input)."""
+    """Actuator forces (``applied_forces``): force = gain x input + bias (actuator_gain_bias;
+    input: the clamped ctrl, or the activation with has_act, kernels/activation.py
+    actuator_input), clamped to forcerange, along the joint (or, with has_tendons, the tendon)
+    times the gear. An unclamped force's affine position and velocity terms (bias, and an affine
+    gain's times the input) go into ts.stiff / ts.damp for the implicit terms; a muscle's do not
+    (MuJoCo's implicitfast differentiates affine gains and biases only)."""
     for a in range(t.act_dof.shape[0]):
         d = t.act_dof[a]
         gear = t.act_gear[a]
@@ -232,9 +253,9 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
                 ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
                 if has_act:
                     ctrl = actuator_input(t, act, world, a, ctrl, dt)
-                bias = t.act_bias[world, a]
-                force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1] * gear, ts.ten_length[world, te]) \
-                    + fmul(bias[2] * gear, ts.ten_velocity[world, te])
+                gain, bias = actuator_gain_bias(t, world, a, ts.ten_length[world, te] * gear,
+                                                ts.ten_velocity[world, te] * gear)
+                force = fmul(gain, ctrl) + bias
                 clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
                 tendon_force_to_dofs(t, ts, world, te, clamped * gear)
                 continue
@@ -244,15 +265,22 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
             ctrl = actuator_input(t, act, world, a, ctrl, dt)
         length = q[world, t.jnt_qadr[t.dof_jnt[d]]] * gear
         vel = ts.u[world, d] * gear
-        bias = t.act_bias[world, a]
-        force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1], length) + fmul(bias[2], vel)
+        gain, bias = actuator_gain_bias(t, world, a, length, vel)
+        force = fmul(gain, ctrl) + bias
         clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
         ts.qfrc[world, d] = ts.qfrc[world, d] + clamped * gear
         # A clamped force does not change with the state: no implicit term for it.
         free = eq(clamped, force)
-        ts.stiff[world, d] = pick(free, ts.stiff[world, d] - bias[1] * (gear * gear), ts.stiff[world, d])
+        affine = t.act_bias[world, a]
+        kp = affine[1]
+        kv = affine[2]
+        if t.act_gaintype[a] == 1:
+            lv = t.act_gain_lv[a]
+            kp = kp + ctrl * lv[0]
+            kv = kv + ctrl * lv[1]
+        ts.stiff[world, d] = pick(free, ts.stiff[world, d] - kp * (gear * gear), ts.stiff[world, d])
         if actuator_damping_implicit:
-            ts.damp[world, d] = pick(free, ts.damp[world, d] - bias[2] * (dt * gear * gear), ts.damp[world, d])
+            ts.damp[world, d] = pick(free, ts.damp[world, d] - kv * (dt * gear * gear), ts.damp[world, d])
 
 
 @wp.func

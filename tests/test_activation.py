@@ -162,8 +162,9 @@ def test_activation_memory_and_lanes(runs):
     assert s16.lanes == 1 and any("actuator activations" in b for b in s16.lane_blockers), s16.lane_blockers
 
 
-@pytest.mark.parametrize("actuator,dyn", [('<muscle name="mus" joint="j"/>', "mjDYN_MUSCLE"),
-                                          ('<general name="usr" joint="j" dyntype="user"/>', "mjDYN_USER")])
+@pytest.mark.parametrize("actuator,dyn", [('<general name="usr" joint="j" dyntype="user"/>', "dyntype mjDYN_USER"),
+                                          ('<general name="pid" joint="j" dyntype="pid" gaintype="pid"'
+                                           ' biastype="affine"/>', "more than one control (ctrlnum; supported: one)")])
 def test_unsupported_dynamics_are_refused_by_name(actuator, dyn):
     xml = ('<mujoco><worldbody><body><joint name="j" type="hinge" range="-1 1" limited="true"/>'
            f'<geom size=".1"/></body></worldbody><actuator>{actuator}</actuator></mujoco>')
@@ -171,7 +172,7 @@ def test_unsupported_dynamics_are_refused_by_name(actuator, dyn):
         wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
     msg = str(e.value)
     name = actuator.split('name="')[1].split('"')[0]
-    assert "\n" not in msg and f"actuator {name!r}: dyntype {dyn}" in msg, msg
+    assert "\n" not in msg and (f"actuator {name!r}: {dyn}" in msg or (dyn in msg and name in msg)), msg
 
 
 def test_report_lists_the_dynamics(runs):

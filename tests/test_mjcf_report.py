@@ -161,20 +161,21 @@ def test_inspect_prints_the_report(scene, capsys):
 
 
 def test_refused_model_reports_why_and_inspect_still_prints_it(tmp_path, capsys):
-    # (Equality constraints and then mocap bodies, the refused examples until they loaded:
-    # tests/test_equality.py.) Muscle actuators are refused.
+    # (Equality constraints, mocap bodies and muscles, the refused examples until they loaded:
+    # tests/test_equality.py, tests/test_muscle.py.) A PID actuator (two controls) is refused.
     xml = ("<mujoco><worldbody><body name='a'><joint name='j' type='hinge' range='-1 1' limited='true'/>"
-           "<geom size='0.1'/></body></worldbody><actuator><muscle name='mus' joint='j'/></actuator></mujoco>")
-    path = tmp_path / "muscle.xml"
+           "<geom size='0.1'/></body></worldbody><actuator><general name='pid' joint='j' dyntype='pid' gaintype='pid' biastype='affine'/></actuator>"
+           "</mujoco>")
+    path = tmp_path / "pid.xml"
     path.write_text(xml)
-    with pytest.raises(wpp.SceneError, match="actuator 'mus': dyntype mjDYN_MUSCLE") as e:
+    with pytest.raises(wpp.SceneError, match=r"actuators with more than one control \(ctrlnum; supported: one\): pid \(2\)") as e:
         wpp.load_mjcf(str(path))
     r = e.value.report
-    assert r.get("actuator 'mus'", "actuator").status == Status.REFUSED
+    assert r.get("actuator 'pid'", "actuator").status == Status.REFUSED
     assert r.get("model", "load").detail == str(e.value)
     assert cli.main(["inspect", str(path)]) == 1
     out, err = capsys.readouterr()
-    assert "refused   actuator 'mus' actuator: dyntype mjDYN_MUSCLE" in out
+    assert "refused   actuator 'pid' actuator: dyntype mjDYN_PID" in out
     assert err.strip() == f"warpphys: error: {e.value}"
 
 

@@ -16,10 +16,30 @@ dynamics are refused by name. The device side is kernels/activation.py.
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
 # MuJoCo's mjtDyn values, the device codes of kernels/activation.py.
-DYN_NONE, DYN_INTEGRATOR, DYN_FILTER, DYN_FILTEREXACT = 0, 1, 2, 3
-SUPPORTED = {DYN_NONE: "none", DYN_INTEGRATOR: "integrator", DYN_FILTER: "filter", DYN_FILTEREXACT: "filterexact"}
+DYN_NONE, DYN_INTEGRATOR, DYN_FILTER, DYN_FILTEREXACT, DYN_MUSCLE = 0, 1, 2, 3, 4
+SUPPORTED = {DYN_NONE: "none", DYN_INTEGRATOR: "integrator", DYN_FILTER: "filter", DYN_FILTEREXACT: "filterexact",
+             DYN_MUSCLE: "muscle"}
+# MuJoCo's mjtGain / mjtBias values the reduced solver runs (kernels/dynamics.py actuator_forces).
+GAIN_FIXED, GAIN_AFFINE, GAIN_MUSCLE = 0, 1, 2
+BIAS_NONE, BIAS_AFFINE, BIAS_MUSCLE = 0, 1, 2
+GAINS = {GAIN_FIXED: "fixed", GAIN_AFFINE: "affine", GAIN_MUSCLE: "muscle"}
+BIASES = {BIAS_NONE: "none", BIAS_AFFINE: "affine", BIAS_MUSCLE: "muscle"}
+
+
+def force_model_problems(m, a: int) -> list[str]:
+    """Why actuator ``a``'s gain or bias type cannot run (empty: it can), as phrases."""
+    import mujoco
+
+    out = []
+    gain, bias = int(m.actuator_gaintype[a]), int(m.actuator_biastype[a])
+    if gain not in GAINS:
+        out.append(f"gaintype {mujoco.mjtGain(gain).name} (supported: fixed, affine, muscle)")
+    if bias not in BIASES:
+        out.append(f"biastype {mujoco.mjtBias(bias).name} (supported: none, affine, muscle)")
+    return out
 
 
 def activation_problems(m, a: int, name: str) -> list[str]:
@@ -29,7 +49,7 @@ def activation_problems(m, a: int, name: str) -> list[str]:
     dyn = int(m.actuator_dyntype[a])
     if dyn not in SUPPORTED:
         return [(f"actuator {name!r}: dyntype {mujoco.mjtDyn(dyn).name} (supported: none, integrator, filter,"
-                 " filterexact; muscle, PID, DC-motor and user dynamics are not simulated)")]
+                 " filterexact, muscle; PID, DC-motor and user dynamics are not simulated)")]
     if dyn != DYN_NONE and int(m.actuator_actnum[a]) != 1:
         return [(f"actuator {name!r}: {int(m.actuator_actnum[a])} activation states (supported: one per actuator"
                  " with dynamics; actuator plugins are not run)")]
@@ -59,6 +79,53 @@ def build_activations(m, t, shared, actuation: bool = True) -> None:
     t.act_early = shared((np.asarray(m.actuator_actearly, bool).reshape(NU) & has).astype(np.int32), int)
     t.act_lo = shared(np.where(limited, rng[:, 0], -big).astype(np.float32), float)
     t.act_hi = shared(np.where(limited, rng[:, 1], big).astype(np.float32), float)
+    # Muscle dynamics: (tau_act, tau_deact, tausmooth) [s] (dynprm[0:3]); zeros elsewhere.
+    mdyn = np.asarray(m.actuator_dynprm, np.float64).reshape(NU, -1)[:, :3] if NU else np.zeros((0, 3))
+    t.act_mdyn = shared(np.where((dyn == DYN_MUSCLE)[:, None], mdyn, 0.0).astype(np.float32).reshape(-1, 3), wp.vec3)
+
+
+def force_model_phrase(m, a: int, inp: str) -> str:
+    """The report's words for actuator ``a``'s force: gain x ``inp`` + bias."""
+    gain, bias = int(m.actuator_gaintype[a]), int(m.actuator_biastype[a])
+    g, b = m.actuator_gainprm[a], m.actuator_biasprm[a]
+    fmt = lambda v: "[" + " ".join(f"{x:g}" for x in v) + "]"  # noqa: E731
+    gain_s = {GAIN_FIXED: f"gain {g[0]:g}", GAIN_AFFINE: f"gain {fmt(g[:3])} . (1, l, ldot)",
+              GAIN_MUSCLE: f"muscle gain (range {fmt(g[:2])}, force {g[2]:g}, scale {g[3]:g}, lmin {g[4]:g},"
+                           f" lmax {g[5]:g}, vmax {g[6]:g}, fvmax {g[8]:g}; lengthrange"
+                           f" {fmt(m.actuator_lengthrange[a])})"}.get(gain, "?")
+    bias_s = {BIAS_NONE: "", BIAS_AFFINE: f" + bias {fmt(b[:3])} . (1, l, ldot)",
+              BIAS_MUSCLE: f" + passive muscle force (fpmax {b[7]:g})"}.get(bias, " + ?")
+    return f"{gain_s} {inp}{bias_s}"
+
+
+def build_force_models(m, t, shared, actuation: bool = True) -> None:
+    """The gain and bias models of TreeArrays ``t`` beyond the per-world fixed gain and affine
+    bias (act_gain, act_bias): act_gaintype / act_biastype (NU,) GAIN_* / BIAS_* codes,
+    act_gain_lv (NU,) vec2 an affine gain's length and velocity terms (gainprm[1:3]),
+    act_mgain / act_mbias (NU,) the 9 muscle parameters of gainprm / biasprm, act_lrange (NU,)
+    vec2 MuJoCo's compiled actuator_lengthrange and act_acc0 (NU,) its actuator_acc0. Without
+    ``actuation`` (<flag actuation="disable">) every actuator is a fixed zero gain without bias,
+    as act_gain / act_bias are then zero: no actuator force."""
+    import mujoco
+
+    from .kernels.arrays import vec9
+
+    NU = int(m.nu)
+    gain = np.asarray(m.actuator_gaintype, np.int32).reshape(NU) * int(actuation)
+    bias = np.asarray(m.actuator_biastype, np.int32).reshape(NU) * int(actuation)
+    nprm = int(mujoco.mjNGAIN)
+    gprm = np.asarray(m.actuator_gainprm, np.float64).reshape(NU, nprm)
+    bprm = np.asarray(m.actuator_biasprm, np.float64).reshape(NU, nprm)
+    t.act_gaintype = shared(gain, int)
+    t.act_biastype = shared(bias, int)
+    t.act_gain_lv = shared(np.where((gain == GAIN_AFFINE)[:, None], gprm[:, 1:3], 0.0).astype(np.float32).reshape(-1, 2),
+                           wp.vec2)
+    t.act_mgain = shared(np.where((gain == GAIN_MUSCLE)[:, None], gprm[:, :9], 0.0).astype(np.float32).reshape(-1, 9),
+                         vec9)
+    t.act_mbias = shared(np.where((bias == BIAS_MUSCLE)[:, None], bprm[:, :9], 0.0).astype(np.float32).reshape(-1, 9),
+                         vec9)
+    t.act_lrange = shared(np.asarray(m.actuator_lengthrange, np.float32).reshape(-1, 2), wp.vec2)
+    t.act_acc0 = shared(np.asarray(m.actuator_acc0, np.float32).reshape(NU), float)
 
 
 def describe(m, a: int) -> str:
@@ -67,9 +134,12 @@ def describe(m, a: int) -> str:
     if dyn == DYN_NONE:
         return ""
     tau = float(m.actuator_dynprm[a, 0])
+    prm = m.actuator_dynprm[a]
     what = {DYN_INTEGRATOR: "integrator (act_dot = ctrl, Euler)",
             DYN_FILTER: f"filter (act_dot = (ctrl - act) / {tau:g}, Euler)",
-            DYN_FILTEREXACT: f"exact filter (act += (ctrl - act) (1 - exp(-dt / {tau:g})))"}[dyn]
+            DYN_FILTEREXACT: f"exact filter (act += (ctrl - act) (1 - exp(-dt / {tau:g})))",
+            DYN_MUSCLE: f"muscle activation (tau_act {prm[0]:g} s, tau_deact {prm[1]:g} s, tausmooth {prm[2]:g},"
+                        " Euler)"}[dyn]
     if m.actuator_actlimited[a]:
         what += f", act clamped to [{m.actuator_actrange[a, 0]:g}, {m.actuator_actrange[a, 1]:g}]"
     what += ", force from the next act (actearly)" if m.actuator_actearly[a] else ", force from the step-start act"

@@ -212,6 +212,13 @@ def builder_from_mjmodel(m, source: str = "<mjcf>") -> Builder:
     from .spatial import spatial_problems
 
     unsupported += spatial_problems(m, lambda i: _name(m, OBJ.mjOBJ_TENDON, i, f"#{i}"))
+    # MuJoCo 4 counts controls (nu) apart from actuators (nactuator): a PID actuator takes two.
+    # Every actuator here takes one control, so that ctrl (W, nu) is one entry per actuator.
+    nact = int(getattr(m, "nactuator", m.nu))
+    ctrlnum = np.asarray(getattr(m, "actuator_ctrlnum", np.ones(nact)), np.int64).reshape(nact)
+    multi = [f"{_name(m, OBJ.mjOBJ_ACTUATOR, i, f'#{i}')} ({int(ctrlnum[i])})" for i in range(nact) if ctrlnum[i] != 1]
+    if multi:
+        unsupported.append("actuators with more than one control (ctrlnum; supported: one): " + ", ".join(multi))
     # MuJoCo's inertia-box fluid model runs in the reduced solver (warpphys/fluid.py); its
     # ellipsoid model is refused by name.
     from .fluid import check_fluid

@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from .activation import activation_problems
+from .activation import activation_problems, force_model_phrase, force_model_problems
 from .activation import describe as describe_activation
 from .report import ConformanceReport, Status
 
@@ -425,7 +425,7 @@ class _Builder:
         import mujoco
 
         m, OBJ, r = self.m, mujoco.mjtObj, self.r
-        for a in range(m.nu):
+        for a in range(int(getattr(m, "nactuator", m.nu))):
             s = self.src("actuator", OBJ.mjOBJ_ACTUATOR, a)
             trn, j = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
             problems = []
@@ -435,10 +435,7 @@ class _Builder:
                 problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
                                 " a fixed tendon)")
             problems += [p.split(": ", 1)[1] for p in activation_problems(m, a, "")]
-            if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-                problems.append(f"gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name} (supported: fixed)")
-            if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-                problems.append(f"biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name} (supported: none, affine)")
+            problems += force_model_problems(m, a)
             if np.any(m.actuator_gear[a, 1:] != 0):
                 problems.append(f"gear {_fmt(m.actuator_gear[a])} (a joint transmission uses gear[0] only)")
             if m.actuator_damping[a] != 0 or m.actuator_armature[a] != 0 or np.any(m.actuator_dampingpoly[a] != 0):
@@ -455,9 +452,8 @@ class _Builder:
             if m.actuator_forcelimited[a]:
                 ranges.append(f"forcerange {_fmt(m.actuator_forcerange[a])}")
             dyn = describe_activation(m, a)
-            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x (gain"
-                       f" {m.actuator_gainprm[a, 0]:g} {'act' if dyn else 'ctrl'} + bias"
-                       f" {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
+            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x ("
+                       + force_model_phrase(m, a, "act" if dyn else "ctrl") + ")"
                        + (", " + ", ".join(ranges) if ranges else "") + (", " + dyn if dyn else "")
                        + " in the reduced solver; the maximal solvers refuse actuated models")
             self.generic("actuator", a, s)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .activation import activation_problems, build_activations
+from .activation import activation_problems, build_activations, build_force_models, force_model_problems
 from .equality import build_equalities
 from .errors import SceneError
 from .spatial import build_spatial, spatial_problems
@@ -183,12 +183,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         else:
             act_dof[a] = int(m.jnt_dofadr[j])
         problems.extend(activation_problems(m, a, an))
-        if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-            problems.append(f"actuator {an!r}: gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}"
-                            " (supported: fixed)")
-        if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-            problems.append(f"actuator {an!r}: biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name}"
-                            " (supported: none, affine)")
+        problems.extend(f"actuator {an!r}: {p}" for p in force_model_problems(m, a))
         if np.any(m.actuator_gear[a, 1:] != 0):
             problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
                             " transmission uses gear[0] only)")
@@ -366,6 +361,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     # Actuator activations (MuJoCo's act): integrator, filter and exact-filter dynamics.
     build_activations(m, t, shared, actuation)
+    build_force_models(m, t, shared, actuation)
 
     # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
     equality = build_equalities(m, t, W, dev, source)
