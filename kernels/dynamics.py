@@ -20,7 +20,7 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
-from .muscle import muscle_bias, muscle_gain
+from .muscle import muscle_bias, muscle_gain, muscle_gain_vel
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
 from .math import rotation_vector
@@ -241,8 +241,10 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
     input: the clamped ctrl, or the activation with has_act, kernels/activation.py
     actuator_input), clamped to forcerange, along the joint (or, with has_tendons, the tendon)
     times the gear. An unclamped force's affine position and velocity terms (bias, and an affine
-    gain's times the input) go into ts.stiff / ts.damp for the implicit terms; a muscle's do not
-    (MuJoCo's implicitfast differentiates affine gains and biases only)."""
+    gain's times the input, and a muscle gain's velocity derivative times the input: MuJoCo's
+    implicitfast qDeriv) go into ts.stiff / ts.damp for the implicit terms. (Tendon actuators'
+    velocity terms: tendon_implicit_damping; muscles and affine gains on tendons under
+    implicitfast are refused, warpphys/tree.py.)"""
     for a in range(t.act_dof.shape[0]):
         d = t.act_dof[a]
         gear = t.act_gear[a]
@@ -278,6 +280,9 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
             lv = t.act_gain_lv[a]
             kp = kp + ctrl * lv[0]
             kv = kv + ctrl * lv[1]
+        elif t.act_gaintype[a] == 2:
+            # MuJoCo's implicitfast differentiates the muscle's force-velocity curve too.
+            kv = kv + fmul(ctrl, muscle_gain_vel(length, vel, t.act_lrange[a], t.act_acc0[a], t.act_mgain[a]))
         ts.stiff[world, d] = pick(free, ts.stiff[world, d] - kp * (gear * gear), ts.stiff[world, d])
         if actuator_damping_implicit:
             ts.damp[world, d] = pick(free, ts.damp[world, d] - kv * (dt * gear * gear), ts.damp[world, d])

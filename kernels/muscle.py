@@ -94,6 +94,22 @@ def muscle_gain(length: float, vel: float, lrange: wp.vec2, acc0: float, prm: ve
 
 
 @wp.func
+def muscle_gain_vel(length: float, vel: float, lrange: wp.vec2, acc0: float, prm: vec9):
+    """d muscle_gain / d vel [N s / m per unit activation]: -F0 FL(L) FV'(V) / (L0 vmax), the term
+    MuJoCo's implicitfast puts in its velocity derivative (qDeriv, checked against it)."""
+    l0, x = _norm_length(length, lrange, prm)
+    scale = wp.max(MINVAL, l0 * prm[6])
+    v = vel / scale
+    c = prm[8] - 1.0
+    dfv = float(0.0)
+    if v > -1.0 and v <= 0.0:
+        dfv = 2.0 * (v + 1.0)
+    elif v > 0.0 and v <= c:
+        dfv = 2.0 * (c - v) / wp.max(MINVAL, c)
+    return -_peak_force(acc0, prm) * muscle_length_curve(x, prm[4], prm[5]) * dfv / scale
+
+
+@wp.func
 def muscle_bias(length: float, lrange: wp.vec2, acc0: float, prm: vec9):
     """MuJoCo's passive muscle force -F0 FP(L) [N]."""
     l0, x = _norm_length(length, lrange, prm)
@@ -138,6 +154,14 @@ def muscle_gain(length: lane, vel: lane, lrange: wp.vec2, acc0: float, prm: vec9
     r = lane()
     for i in range(L):
         r[i] = muscle_gain(length[i], vel[i], lrange, acc0, prm)
+    return r
+
+
+@wp.func
+def muscle_gain_vel(length: lane, vel: lane, lrange: wp.vec2, acc0: float, prm: vec9):
+    r = lane()
+    for i in range(L):
+        r[i] = muscle_gain_vel(length[i], vel[i], lrange, acc0, prm)
     return r
 
 

@@ -137,3 +137,35 @@ def test_muscle_arm_follows_mujoco():
     assert np.abs(d2.qpos - d.qpos).max() > 0.1
     entry = model.report.get("actuator 'shoulder_m'", "actuator")
     assert "muscle gain" in entry.detail and "muscle activation" in entry.detail, entry.detail
+
+
+def test_implicitfast_differentiates_the_muscle_like_mujoco():
+    """Under implicitfast MuJoCo puts the muscle's force-velocity slope (gear^2 act dgain/dvel,
+    its qDeriv) into the implicit step: the arm's joint muscles, the damper and the passive muscle
+    (the tendon muscle removed: refused under implicitfast, one line naming it) follow mj_step
+    within (n + 1) 2e-7 rad over 400 steps; without the muscle's slope they were 0.027 rad apart."""
+    xml = ARM.replace(f'<option timestep="{DT}"/>', f'<option timestep="{DT}" integrator="implicitfast"/>')
+    import pytest
+
+    with pytest.raises(wpp.SceneError) as e:
+        wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
+    assert "\n" not in str(e.value) and "actuator 'elbow_m': a muscle gain on a tendon under implicitfast" in str(e.value)
+    start = xml.index('  <muscle name="elbow_m"')
+    xml = xml[:start] + xml[xml.index("\n", start) + 1:]
+    model, m = wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
+    d = mujoco.MjData(m)
+    d.qpos[:] = [0.3, -0.6]
+    state, control = model.state(), model.control()
+    write_mj_state(state, m, d)
+    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
+    solver.forward(state)
+    err = 0.0
+    for k in range(STEPS):
+        u = _ctrl(k)[[0, 2, 3]]
+        d.ctrl[:] = u
+        control.ctrl.assign(u[None].astype(np.float32))
+        mujoco.mj_step(m, d)
+        solver.step(state, state, control, DT)
+        err = max(err, float(np.abs(joint_q_to_qpos(m, state.joint_q.numpy())[0] - d.qpos).max()))
+        assert err <= (k + 2) * 2e-7, (k + 1, err)
+    print("implicitfast muscle arm: max |qpos - MuJoCo|", err)

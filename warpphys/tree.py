@@ -184,6 +184,12 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             act_dof[a] = int(m.jnt_dofadr[j])
         problems.extend(activation_problems(m, a, an))
         problems.extend(f"actuator {an!r}: {p}" for p in force_model_problems(m, a))
+        if (act_tendon[a] >= 0 and int(m.opt.integrator) in (int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
+                                                             int(mujoco.mjtIntegrator.mjINT_IMPLICIT))
+                and int(m.actuator_gaintype[a]) in (1, 2)):
+            problems.append(f"actuator {an!r}: a {'muscle' if int(m.actuator_gaintype[a]) == 2 else 'affine'} gain"
+                            " on a tendon under implicitfast (its velocity derivative is not in the implicit step"
+                            " yet; supported: on a joint, or the Euler integrator)")
         if np.any(m.actuator_gear[a, 1:] != 0):
             problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
                             " transmission uses gear[0] only)")
