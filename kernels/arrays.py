@@ -224,6 +224,12 @@ class TreeArrays:
     act_mbias: wp.array(dtype=vec9)  # (NU,) muscle bias parameters (biasprm[0:9])
     act_lrange: wp.array(dtype=wp.vec2)  # (NU,) MuJoCo actuator_lengthrange
     act_acc0: wp.array(dtype=float)  # (NU,) MuJoCo actuator_acc0
+    act_site: wp.array(dtype=int)  # (NU,) MuJoCo site of a site transmission (-1: none)
+    act_site_body: wp.array(dtype=int)  # (NU,) that site's body (-1: the world or no site)
+    act_site_pos: wp.array(dtype=wp.vec3)  # (NU,) the site's position in its body frame [m]
+    act_site_quat: wp.array(dtype=wp.quat)  # (NU,) the site's orientation in its body frame
+    act_gear_lin: wp.array(dtype=wp.vec3)  # (NU,) gear[0:3]: a site actuator's force direction (site frame)
+    act_gear_rot: wp.array(dtype=wp.vec3)  # (NU,) gear[3:6]: its torque direction (site frame)
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
     # (MuJoCo's raw qpos), velocity J . qd with a constant Jacobian (TreeScratch.ten_jacobian). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).

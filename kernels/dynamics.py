@@ -261,6 +261,8 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
                 clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
                 tendon_force_to_dofs(t, ts, world, te, clamped * gear)
                 continue
+        if d < 0:
+            continue  # a site transmission: site_actuator_forces
         like = ts.u[world, d]
         ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
         if has_act:
@@ -286,6 +288,29 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
         ts.stiff[world, d] = pick(free, ts.stiff[world, d] - kp * (gear * gear), ts.stiff[world, d])
         if actuator_damping_implicit:
             ts.damp[world, d] = pick(free, ts.damp[world, d] - kv * (dt * gear * gear), ts.damp[world, d])
+
+
+@wp.func
+def site_actuator_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, body_q: wp.array2d(dtype=wp.transform),
+                         world: int, dt: float, has_act: bool, act: wp.array2d(dtype=float)):
+    """Actuators with a site transmission into ts.qfrc: the wrench force x (gear[0:3], gear[3:6])
+    in the site's frame, applied at the site (J^T of it, MuJoCo's moment for a site without a
+    refsite), force = gain x input + bias[0] clamped to forcerange (the loader refuses
+    length- or velocity-dependent forces on a site). A compile-time option of the scalar
+    reduced kernel (not in SIMD lanes)."""
+    for a in range(t.act_site.shape[0]):
+        b = t.act_site_body[a]
+        if t.act_site[a] >= 0 and b >= 0:
+            ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
+            if has_act:
+                ctrl = actuator_input(t, act, world, a, ctrl, dt)
+            bias = t.act_bias[world, a]
+            force = wp.clamp(t.act_gain[world, a] * ctrl + bias[0], t.act_force_lo[a], t.act_force_hi[a])
+            x = body_q[world, b]
+            rot = wp.transform_get_rotation(x) * t.act_site_quat[a]
+            point = wp.transform_point(x, t.act_site_pos[a])
+            body_force_to_dofs(t, ts, world, b, point, wp.quat_rotate(rot, t.act_gear_lin[a]) * force,
+                               wp.quat_rotate(rot, t.act_gear_rot[a]) * force)
 
 
 @wp.func

@@ -28,7 +28,7 @@ from .constants import BROAD_SAP, FLAG_NONFINITE
 from .contacts import begin_contacts, finish_contacts, store_contacts
 from .fluid import fluid_forces
 from .dynamics import (applied_forces, ball_free_springs, copy_mass, factor_mass, free_motion, gravity_compensation,
-                       implicit_step, mass_and_bias, tendon_state)
+                       implicit_step, mass_and_bias, site_actuator_forces, tendon_state)
 from .equality import prepare_equality_rows
 from .integrate import load_body
 from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows,
@@ -44,7 +44,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         has_actuators: bool = False, actuator_damping_implicit: bool = False,
                         has_tendons: bool = False, has_tendon_rows: bool = False, has_damping: bool = False, has_fluid: bool | None = None,
                         has_equality: bool | None = None, has_spatial: bool = False, has_act: bool = False,
-                        has_ball_springs: bool = False, has_gravcomp: bool = False):
+                        has_ball_springs: bool = False, has_gravcomp: bool = False, has_site_actuators: bool = False):
     """Reduced step kernel specialized to the contact pair types (sorted (a, b) ShapeType ints),
     the broad phase (BROAD_* int), and whether limit rows, friction-loss rows and actuators
     exist and actuator damping is implicit (MJCF implicitfast), whether the model has fixed
@@ -56,8 +56,9 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
     lengths and Jacobians from the body frames each step, kernels/tendon.py), and whether
     actuators have activation states (kernels/activation.py: State.act in act_in / act_out,
     (W, NA); without, both are unread), and whether ball or free joints have springs
-    (dynamics.ball_free_springs), and whether bodies have gravity compensation
-    (dynamics.gravity_compensation)."""
+    (dynamics.ball_free_springs), whether bodies have gravity compensation
+    (dynamics.gravity_compensation), and whether actuators act at sites
+    (dynamics.site_actuator_forces)."""
     contact_funcs = [PAIR_FUNCS[t] for t in contact_types]
     narrow_phase = make_narrow_phase(contact_types)
     has_contacts = len(contact_funcs) > 0
@@ -140,6 +141,8 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 ball_free_springs(t, ts, q_out, world)
             if wp.static(has_gravcomp):
                 gravity_compensation(m, t, ts, s.com, world, gravity)
+            if wp.static(has_site_actuators):
+                site_actuator_forces(t, c, ts, body_q_out, world, dt, wp.static(has_act), act_out)
             if wp.static(has_fluid is not False):
                 # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
                 # a no-op for a model without fluid, whose m.fluid_box is empty).
@@ -195,7 +198,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         ["spatial tendon paths and Jacobians"] if has_spatial else []) + [
         "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else "")
         + (" and ball / free joint springs" if has_ball_springs else "")
-        + (" and gravity compensation" if has_gravcomp else ""),
+        + (" and gravity compensation" if has_gravcomp else "") + (" and site actuators" if has_site_actuators else ""),
         "factor", "free motion"]
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (

@@ -429,11 +429,11 @@ class _Builder:
             s = self.src("actuator", OBJ.mjOBJ_ACTUATOR, a)
             trn, j = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
             problems = []
-            if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+            if trn in (int(mujoco.mjtTrn.mjTRN_TENDON), int(mujoco.mjtTrn.mjTRN_SITE)):
                 pass
             elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (2, 3):
                 problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
-                                " a fixed tendon)")
+                                " a tendon, a site)")
             problems += [p.split(": ", 1)[1] for p in activation_problems(m, a, "")]
             problems += force_model_problems(m, a)
             if np.any(m.actuator_gear[a, 1:] != 0):
@@ -445,7 +445,8 @@ class _Builder:
                 r.add(s, "actuator", Status.REFUSED, "; ".join(problems))
                 continue
             jn = (self.src("tendon", OBJ.mjOBJ_TENDON, j) if trn == int(mujoco.mjtTrn.mjTRN_TENDON)
-                  else self.src("joint", OBJ.mjOBJ_JOINT, j))
+                  else self.src("site", OBJ.mjOBJ_SITE, j) + f" (a wrench, gear {_fmt(m.actuator_gear[a])} in its frame)"
+                  if trn == int(mujoco.mjtTrn.mjTRN_SITE) else self.src("joint", OBJ.mjOBJ_JOINT, j))
             ranges = []
             if m.actuator_ctrllimited[a]:
                 ranges.append(f"ctrlrange {_fmt(m.actuator_ctrlrange[a])}")

@@ -300,7 +300,8 @@ def reduced_kernel(model: Model, broad_phase):
                                has_equality=eq is not None and eq.shape[0] > 0,
                                has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree),
                                has_ball_springs=getattr(tree, "ball_free_springs", 0) > 0,
-                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0)
+                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0,
+                               has_site_actuators=getattr(tree, "site_actuators", 0) > 0)
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
@@ -324,6 +325,8 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
         out.append("ball and free joint springs are not in lanes yet")
     if getattr(tree, "gravcomp_bodies", 0):
         out.append("gravity compensation (gravcomp) is not in lanes yet")
+    if getattr(tree, "site_actuators", 0):
+        out.append("actuators with a site transmission are not in lanes yet")
     return out
 
 

@@ -93,6 +93,7 @@ class Tree:
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
     ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
     gravcomp_bodies: int = 0  # bodies with gravcomp != 0 (gravity compensation compiled in)
+    site_actuators: int = 0  # actuators with a site transmission (their wrenches compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -166,6 +167,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " per-actuator forcerange)")
     act_dof = np.full(NU, -1, np.int32)
     act_tendon = np.full(NU, -1, np.int32)
+    act_site = np.full(NU, -1, np.int32)
     for a in range(NU):
         an = name(OBJ.mjOBJ_ACTUATOR, a, f"#{a}")
         trn = int(m.actuator_trntype[a])
@@ -176,9 +178,24 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " simulated: put them on the joint or tendon)")
         if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
             act_tendon[a] = j
+        elif trn == int(mujoco.mjtTrn.mjTRN_SITE):
+            # A wrench gear[0:3] force, gear[3:6] torque in the site's frame (kernels/dynamics.py
+            # site_actuator_forces): its length is 0 without a refsite, so only forces that read
+            # neither length nor velocity are exact here.
+            act_site[a] = j
+            why = []
+            if int(m.actuator_trnid[a, 1]) >= 0:
+                why.append("a refsite (the site's displacement as length)")
+            if int(m.actuator_gaintype[a]) != 0 or int(m.actuator_dyntype[a]) == 4:
+                why.append("a gain other than fixed")
+            if int(m.actuator_biastype[a]) != 0 and np.any(m.actuator_biasprm[a, 1:3] != 0):
+                why.append("a bias with length or velocity terms")
+            if why:
+                problems.append(f"actuator {an!r}: site transmission with " + ", ".join(why) + " (supported: a"
+                                " wrench at a site with a fixed gain and a constant bias)")
         elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
             problems.append(f"actuator {an!r}: transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or"
-                            " slide joint, a fixed tendon)")
+                            " slide joint, a tendon, a site)")
             continue
         else:
             act_dof[a] = int(m.jnt_dofadr[j])
@@ -190,7 +207,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             problems.append(f"actuator {an!r}: a {'muscle' if int(m.actuator_gaintype[a]) == 2 else 'affine'} gain"
                             " on a tendon under implicitfast (its velocity derivative is not in the implicit step"
                             " yet; supported: on a joint, or the Euler integrator)")
-        if np.any(m.actuator_gear[a, 1:] != 0):
+        if act_site[a] < 0 and np.any(m.actuator_gear[a, 1:] != 0):
             problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
                             " transmission uses gear[0] only)")
     if problems:
@@ -312,6 +329,22 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
     t.act_tendon = shared(act_tendon, int)
+    # Site transmissions: the site's body (warpphys index; -1 the world) and frame in it, and the
+    # gear's force and torque parts in the site frame.
+    on = act_site >= 0
+    sid = act_site[on]
+    site_body = np.full(NU, -1, np.int32)
+    site_pos = np.zeros((NU, 3), np.float32)
+    site_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NU, 1))
+    site_body[on] = m.site_bodyid[sid] - 1
+    site_pos[on] = m.site_pos[sid]
+    site_quat[on] = np.asarray([_xyzw(m.site_quat[i]) for i in sid], np.float32).reshape(-1, 4)
+    t.act_site = shared(act_site, int)
+    t.act_site_body = shared(site_body, int)
+    t.act_site_pos = shared(site_pos, wp.vec3)
+    t.act_site_quat = shared(site_quat, wp.quat)
+    t.act_gear_lin = shared(np.asarray(m.actuator_gear[:, 0:3], np.float32).reshape(-1, 3), wp.vec3)
+    t.act_gear_rot = shared(np.asarray(m.actuator_gear[:, 3:6], np.float32).reshape(-1, 3), wp.vec3)
     # Fixed tendons: J[i, dof] = sum of the coefficients of the tendon's joints at that dof (a
     # hinge or slide joint has one dof; MuJoCo's compiler accepts only those in a fixed tendon).
     ten_jac = np.zeros((NT, NV))
@@ -391,5 +424,5 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
         na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
         ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)),
-        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])))
+        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])), site_actuators=int(np.count_nonzero(act_site >= 0)))
     return tree
