@@ -14,6 +14,7 @@ from .rows import Row
 
 
 vec5 = wp.types.vector(length=5, dtype=float)
+vec9 = wp.types.vector(length=9, dtype=float)  # a muscle's gainprm / biasprm (kernels/muscle.py)
 
 
 @wp.struct
@@ -178,6 +179,10 @@ class TreeArrays:
     jnt_axis: wp.array(dtype=wp.vec3)  # (NJ,) unit axis in the body frame (hinge, slide)
     jnt_q0: wp.array(dtype=float)  # (NJ,) reference coordinate (MuJoCo qpos0) [rad or m]
     jnt_spring_ref: wp.array(dtype=float)  # (NJ,) spring rest coordinate (qpos_spring)
+    jnt_spring_pos: wp.array(dtype=wp.vec3)  # (NJ,) free joint: spring rest position (qpos_spring) [m]
+    jnt_spring_quat: wp.array(dtype=wp.quat)  # (NJ,) ball / free joint: spring rest orientation (x, y, z, w)
+    body_gravcomp: wp.array(dtype=float)  # (B,) MuJoCo gravcomp: weight fraction cancelled at the COM
+    dof_gravcomp: wp.array(dtype=float)  # (NV,) 1: the dof takes its gravcomp share; 0: dropped (actuatorgravcomp, no actuation)
     jnt_stiffness: wp.array2d(dtype=float)  # (W, NJ) [N m/rad or N/m]
     dof_body: wp.array(dtype=int)  # (NV,)
     dof_parent: wp.array(dtype=int)  # (NV,) -1: none
@@ -211,6 +216,20 @@ class TreeArrays:
     act_early: wp.array(dtype=int)  # (NU,) 1: the force takes the next act (MJCF actearly)
     act_lo: wp.array(dtype=float)  # (NU,) actrange clamp (+-3e38 where not actlimited)
     act_hi: wp.array(dtype=float)
+    act_mdyn: wp.array(dtype=wp.vec3)  # (NU,) muscle dynamics (tau_act, tau_deact, tausmooth) [s]
+    act_gaintype: wp.array(dtype=int)  # (NU,) MuJoCo mjtGain: 0 fixed, 1 affine, 2 muscle
+    act_biastype: wp.array(dtype=int)  # (NU,) MuJoCo mjtBias: 0 none, 1 affine, 2 muscle
+    act_gain_lv: wp.array(dtype=wp.vec2)  # (NU,) affine gain: gainprm[1] (length), gainprm[2] (velocity)
+    act_mgain: wp.array(dtype=vec9)  # (NU,) muscle gain parameters (gainprm[0:9], kernels/muscle.py)
+    act_mbias: wp.array(dtype=vec9)  # (NU,) muscle bias parameters (biasprm[0:9])
+    act_lrange: wp.array(dtype=wp.vec2)  # (NU,) MuJoCo actuator_lengthrange
+    act_acc0: wp.array(dtype=float)  # (NU,) MuJoCo actuator_acc0
+    act_site: wp.array(dtype=int)  # (NU,) MuJoCo site of a site transmission (-1: none)
+    act_site_body: wp.array(dtype=int)  # (NU,) that site's body (-1: the world or no site)
+    act_site_pos: wp.array(dtype=wp.vec3)  # (NU,) the site's position in its body frame [m]
+    act_site_quat: wp.array(dtype=wp.quat)  # (NU,) the site's orientation in its body frame
+    act_gear_lin: wp.array(dtype=wp.vec3)  # (NU,) gear[0:3]: a site actuator's force direction (site frame)
+    act_gear_rot: wp.array(dtype=wp.vec3)  # (NU,) gear[3:6]: its torque direction (site frame)
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
     # (MuJoCo's raw qpos), velocity J . qd with a constant Jacobian (TreeScratch.ten_jacobian). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).

@@ -20,7 +20,10 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
+from .muscle import muscle_bias, muscle_gain, muscle_gain_vel
+from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
+from .math import rotation_vector
 from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, lt, nonzero, pick, recip, svbottom, svtop
 
 
@@ -140,6 +143,61 @@ def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: flo
 
 
 @wp.func
+def quat_difference(qa: wp.quat, qb: wp.quat):
+    """The rotation vector [rad] (3,) that turns qb into qa in unit time, in qb's frame: that of
+    qb^-1 qa (MuJoCo's mju_subQuat)."""
+    return rotation_vector(wp.mul(wp.quat_inverse(qb), qa))
+
+
+@wp.func
+def ball_free_springs(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), world: int):
+    """Springs of ball and free joints into ts.qfrc, as MuJoCo's passive springs: a free joint
+    pulls its position toward the rest position (f = -k (p - p_spring) on its three translational
+    dofs) and, like a ball joint, turns toward the rest orientation (tau = -k subQuat(q, q_spring)
+    on its rotational dofs, the joint's body frame). Explicit, as in MuJoCo (hinge and slide
+    springs go implicit above the stability limit: passive_forces / implicit_stiffness); a
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for j in range(t.jnt_type.shape[0]):
+        jt = t.jnt_type[j]
+        k = t.jnt_stiffness[world, j]
+        if jt < 2 and k != 0.0:
+            a = t.jnt_qadr[j]
+            d = t.jnt_dadr[j]
+            if jt == 0:
+                p0 = t.jnt_spring_pos[j]
+                for i in range(3):
+                    ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * (q[world, a + i] - p0[i])
+                a += 3
+                d += 3
+            quat = wp.normalize(wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3]))
+            dif = quat_difference(quat, t.jnt_spring_quat[j])
+            for i in range(3):
+                ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * dif[i]
+
+
+@wp.func
+def gravity_compensation(m: ModelArrays, t: TreeArrays, ts: TreeScratch, com: wp.array2d(dtype=wp.vec3), world: int,
+                         gravity: wp.vec3):
+    """MuJoCo's gravcomp into ts.qfrc: on each body with gravcomp g, the force -g m gravity at
+    its COM, mapped to the dofs by J^T (MuJoCo's qfrc_gravcomp), each dof's share scaled by
+    t.dof_gravcomp (1: a passive force; a joint with actuatorgravcomp routes it through the
+    actuators instead, so MuJoCo drops it where the model has no actuators or actuation is
+    disabled: 0). Zero gravity (disabled or unset) gives zero, as MuJoCo skips it then. A
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for b in range(t.body_gravcomp.shape[0]):
+        g = t.body_gravcomp[b]
+        inv_m = m.body_inv_mass[world, b]
+        if g != 0.0 and inv_m > 0.0:
+            f = gravity * (-g / inv_m)
+            n_o = wp.cross(com[world, b] - ts.origin[world, b], f)
+            d = t.body_last_dof[b]
+            while d >= 0:
+                share = wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(ts.cdof_lin[world, d], f)
+                ts.qfrc[world, d] = ts.qfrc[world, d] + t.dof_gravcomp[d] * share
+                d = t.dof_parent[d]
+
+
+@wp.func
 def tendon_forces(t: Any, ts: Any, world: int):
     """Fixed tendon springs (outside the dead band), dampers and armature (``applied_forces``);
     per-lane masks where a lane group's tendons sit on different sides of the dead band."""
@@ -159,13 +217,35 @@ def tendon_forces(t: Any, ts: Any, world: int):
 
 
 @wp.func
+def actuator_gain_bias(t: Any, world: int, a: int, length: Any, vel: Any):
+    """(gain, bias) of actuator ``a`` at actuator length and velocity (gear x the joint's or
+    tendon's): MuJoCo's gain fixed (gainprm[0]), affine (+ gainprm[1] length + gainprm[2] vel)
+    or muscle (kernels/muscle.py), and its bias affine (biasprm . (1, length, vel)) or muscle."""
+    bias = t.act_bias[world, a]
+    gain = bc(0.0, vel) + t.act_gain[world, a]
+    gt_ = t.act_gaintype[a]
+    if gt_ == 1:
+        lv = t.act_gain_lv[a]
+        gain = gain + length * lv[0] + vel * lv[1]
+    elif gt_ == 2:
+        gain = muscle_gain(length, vel, t.act_lrange[a], t.act_acc0[a], t.act_mgain[a])
+    b = bias[0] + fmul(bias[1], length) + fmul(bias[2], vel)
+    if t.act_biastype[a] == 2:
+        b = b + muscle_bias(length, t.act_lrange[a], t.act_acc0[a], t.act_mbias[a])
+    return gain, b
+
+
+@wp.func
 def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actuator_damping_implicit: bool,
                     has_tendons: bool, has_act: bool, act: Any):
-    """Actuator forces (``applied_forces``): force = gain ctrl + bias . (1, length, velocity),
-    clamped, along the joint (or, with has_tendons, the tendon) times the gear; an unclamped
-    force's position and velocity gains go into ts.stiff / ts.damp for the implicit terms.
-    With has_act, an actuator with dynamics takes its activation (``act`` (W, NA), State.act)
-    in place of ctrl (kernels/activation.py actuator_input)."""
+    """Actuator forces (``applied_forces``): force = gain x input + bias (actuator_gain_bias;
+    input: the clamped ctrl, or the activation with has_act, kernels/activation.py
+    actuator_input), clamped to forcerange, along the joint (or, with has_tendons, the tendon)
+    times the gear. An unclamped force's affine position and velocity terms (bias, and an affine
+    gain's times the input, and a muscle gain's velocity derivative times the input: MuJoCo's
+    implicitfast qDeriv) go into ts.stiff / ts.damp for the implicit terms. (Tendon actuators'
+    velocity terms: tendon_implicit_damping; muscles and affine gains on tendons under
+    implicitfast are refused, warpphys/tree.py.)"""
     for a in range(t.act_dof.shape[0]):
         d = t.act_dof[a]
         gear = t.act_gear[a]
@@ -176,27 +256,62 @@ def actuator_forces(t: Any, c: Any, ts: Any, q: Any, world: int, dt: float, actu
                 ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
                 if has_act:
                     ctrl = actuator_input(t, act, world, a, ctrl, dt)
-                bias = t.act_bias[world, a]
-                force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1] * gear, ts.ten_length[world, te]) \
-                    + fmul(bias[2] * gear, ts.ten_velocity[world, te])
+                gain, bias = actuator_gain_bias(t, world, a, ts.ten_length[world, te] * gear,
+                                                ts.ten_velocity[world, te] * gear)
+                force = fmul(gain, ctrl) + bias
                 clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
                 tendon_force_to_dofs(t, ts, world, te, clamped * gear)
                 continue
+        if d < 0:
+            continue  # a site transmission: site_actuator_forces
         like = ts.u[world, d]
         ctrl = clamp_(c.ctrl[world, a], bc(t.act_ctrl_lo[a], like), bc(t.act_ctrl_hi[a], like))
         if has_act:
             ctrl = actuator_input(t, act, world, a, ctrl, dt)
         length = q[world, t.jnt_qadr[t.dof_jnt[d]]] * gear
         vel = ts.u[world, d] * gear
-        bias = t.act_bias[world, a]
-        force = fmul(t.act_gain[world, a], ctrl) + bias[0] + fmul(bias[1], length) + fmul(bias[2], vel)
+        gain, bias = actuator_gain_bias(t, world, a, length, vel)
+        force = fmul(gain, ctrl) + bias
         clamped = clamp_(force, bc(t.act_force_lo[a], like), bc(t.act_force_hi[a], like))
         ts.qfrc[world, d] = ts.qfrc[world, d] + clamped * gear
         # A clamped force does not change with the state: no implicit term for it.
         free = eq(clamped, force)
-        ts.stiff[world, d] = pick(free, ts.stiff[world, d] - bias[1] * (gear * gear), ts.stiff[world, d])
+        affine = t.act_bias[world, a]
+        kp = affine[1]
+        kv = affine[2]
+        if t.act_gaintype[a] == 1:
+            lv = t.act_gain_lv[a]
+            kp = kp + ctrl * lv[0]
+            kv = kv + ctrl * lv[1]
+        elif t.act_gaintype[a] == 2:
+            # MuJoCo's implicitfast differentiates the muscle's force-velocity curve too.
+            kv = kv + fmul(ctrl, muscle_gain_vel(length, vel, t.act_lrange[a], t.act_acc0[a], t.act_mgain[a]))
+        ts.stiff[world, d] = pick(free, ts.stiff[world, d] - kp * (gear * gear), ts.stiff[world, d])
         if actuator_damping_implicit:
-            ts.damp[world, d] = pick(free, ts.damp[world, d] - bias[2] * (dt * gear * gear), ts.damp[world, d])
+            ts.damp[world, d] = pick(free, ts.damp[world, d] - kv * (dt * gear * gear), ts.damp[world, d])
+
+
+@wp.func
+def site_actuator_forces(t: TreeArrays, c: ControlArrays, ts: TreeScratch, body_q: wp.array2d(dtype=wp.transform),
+                         world: int, dt: float, has_act: bool, act: wp.array2d(dtype=float)):
+    """Actuators with a site transmission into ts.qfrc: the wrench force x (gear[0:3], gear[3:6])
+    in the site's frame, applied at the site (J^T of it, MuJoCo's moment for a site without a
+    refsite), force = gain x input + bias[0] clamped to forcerange (the loader refuses
+    length- or velocity-dependent forces on a site). A compile-time option of the scalar
+    reduced kernel (not in SIMD lanes)."""
+    for a in range(t.act_site.shape[0]):
+        b = t.act_site_body[a]
+        if t.act_site[a] >= 0 and b >= 0:
+            ctrl = wp.clamp(c.ctrl[world, a], t.act_ctrl_lo[a], t.act_ctrl_hi[a])
+            if has_act:
+                ctrl = actuator_input(t, act, world, a, ctrl, dt)
+            bias = t.act_bias[world, a]
+            force = wp.clamp(t.act_gain[world, a] * ctrl + bias[0], t.act_force_lo[a], t.act_force_hi[a])
+            x = body_q[world, b]
+            rot = wp.transform_get_rotation(x) * t.act_site_quat[a]
+            point = wp.transform_point(x, t.act_site_pos[a])
+            body_force_to_dofs(t, ts, world, b, point, wp.quat_rotate(rot, t.act_gear_lin[a]) * force,
+                               wp.quat_rotate(rot, t.act_gear_rot[a]) * force)
 
 
 @wp.func

@@ -304,7 +304,10 @@ def reduced_kernel(model: Model, broad_phase):
                                tree.implicit_actuator_damping, tree.nt > 0, tree.tendon_rows > 0,
                                tree.has_implicit_damping, has_fluid=_has_fluid(model),
                                has_equality=eq is not None and eq.shape[0] > 0,
-                               has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree))
+                               has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree),
+                               has_ball_springs=getattr(tree, "ball_free_springs", 0) > 0,
+                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0,
+                               has_site_actuators=getattr(tree, "site_actuators", 0) > 0)
 
 
 def _has_fluid(model: Model) -> bool:
@@ -324,6 +327,12 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     eq = getattr(tree.arrays, "eq_type", None)
     if eq is not None and eq.shape[0] > 0:
         out.append("equality constraints are not in lanes yet")
+    if getattr(tree, "ball_free_springs", 0):
+        out.append("ball and free joint springs are not in lanes yet")
+    if getattr(tree, "gravcomp_bodies", 0):
+        out.append("gravity compensation (gravcomp) is not in lanes yet")
+    if getattr(tree, "site_actuators", 0):
+        out.append("actuators with a site transmission are not in lanes yet")
     return out
 
 
