@@ -494,8 +494,14 @@ def _activation_xml():
     return XML
 
 
+def _muscle_xml():
+    from .test_muscle import ARM
+
+    return ARM
+
+
 FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast"),
-            "fluid": lambda: FLUID_XML, "activations": _activation_xml}
+            "fluid": lambda: FLUID_XML, "activations": _activation_xml, "muscles": _muscle_xml}
 FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 
@@ -562,7 +568,9 @@ def test_feature_models_in_lanes_equal_scalar_bitwise(feature_runs, name):
     across two trees; tendon actuators with affine bias; Euler's explicit and implicitfast's
     implicit tendon damping), fluid forces (inertia boxes of a free body and a hinged chain,
     viscous, quadratic and wind terms) and actuator activations (filter, filterexact and
-    integrator, with and without actearly) step in lanes with the scalar kernel's functions:
+    integrator, with and without actearly; MuJoCo's muscles on a joint and on a fixed tendon, their
+    activation and force-length-velocity curves per lane) step in lanes with the scalar kernel's
+    functions:
     37 worlds of 150 steps give bitwise the scalar kernel's joint_q, joint_qd, body_q, act and
     final tendon lengths and velocities (Solver.tendons' arrays), with per-world tendon
     parameters and the worlds' motion distinct."""
