@@ -29,6 +29,7 @@ TASK_HOPPER = 3
 TASK_WALKER2D = 4
 TASK_ANT = 5
 TASK_HUMANOID = 6
+TASK_SWIMMER = 7
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -86,6 +87,7 @@ class TaskParams:
     site_pos: wp.vec3  # its position in the body frame [m]
     main_body: int  # Ant: the body whose xy velocity is rewarded (warpphys index)
     main_body_is_root: int  # its frame is the free joint's position qpos[0:3]
+    planar_xy: int  # the rewarded position is qpos[0:2] (Swimmer's slide joints)
     max_steps: int  # TimeLimit's max_episode_steps (0: none)
     noise_scale: float  # reset_noise_scale
     qvel_noise: int  # NOISE_UNIFORM or NOISE_NORMAL (qpos noise is always uniform)
@@ -233,8 +235,8 @@ def mass_center(m: ModelArrays, e: EnvArrays, body_x: wp.array2d(dtype=wp.transf
 @wp.func
 def rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float),
                 qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform), world: int, stale: float):
-    """The position whose change is the forward reward: qpos[0] (rootx), the xy of the
-    main body's frame (Ant: data.body(main_body).xpos[:2]) or of the mass center (Humanoid:
+    """The position whose change is the forward reward: qpos[0] (rootx), qpos[0:2] (Swimmer's
+    slide joints, ``planar_xy``), the xy of the main body's frame (Ant: data.body(main_body).xpos[:2]) or of the mass center (Humanoid:
     ``body_q`` the frames to read it at). Gymnasium reads xpos after mj_step, where it is the
     kinematics of the last substep's start (mj_step integrates after its forward pass):
     ``stale`` = that substep's dt moves a free root body back to it (x - dt v, exact for
@@ -247,6 +249,8 @@ def rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype
             return wp.vec2(qpos(e, q, world, 0) - stale * qd[world, 0], qpos(e, q, world, 1) - stale * qd[world, 1])
         x = wp.transform_get_translation(body_q[world, p.main_body])
         return wp.vec2(x[0], x[1])
+    if p.planar_xy != 0:
+        return wp.vec2(qpos(e, q, world, 0), qpos(e, q, world, 1))
     return wp.vec2(qpos(e, q, world, 0), 0.0)
 
 
@@ -529,13 +533,17 @@ def make_env_kernels(task: int):
             e.info[world, INFO_REWARD_SURVIVE] = alive
             e.info[world, INFO_DISTANCE_PENALTY] = -dist_penalty
             e.info[world, INFO_VELOCITY_PENALTY] = -vel_penalty
-        if wp.static(task == TASK_HALF_CHEETAH):
+        if wp.static(task == TASK_HALF_CHEETAH or task == TASK_SWIMMER):
             forward = p.forward_weight * vx
             reward = forward - ctrl_cost
             e.info[world, INFO_X_POSITION] = xy[0]
             e.info[world, INFO_X_VELOCITY] = vx
             e.info[world, INFO_REWARD_FORWARD] = forward
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            if wp.static(task == TASK_SWIMMER):
+                e.info[world, INFO_Y_POSITION] = xy[1]
+                e.info[world, INFO_Y_VELOCITY] = vy
+                e.info[world, INFO_DISTANCE_FROM_ORIGIN] = wp.length(xy)
         if wp.static(task == TASK_HOPPER or task == TASK_WALKER2D or task == TASK_ANT):
             healthy = bool(True)
             if wp.static(task == TASK_ANT):

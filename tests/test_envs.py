@@ -446,3 +446,30 @@ def test_fallback_box_sampling():
     x = np.stack([box.sample(np.random.default_rng(i)) for i in range(200)])
     assert x.dtype == np.float32 and x.min() >= -2.0 and x.max() <= 1.0 and box.contains(x[0])
     assert abs(x.mean() + 0.5) < 0.15  # uniform on [-2, 1]: mean -0.5, sd of the mean 0.87 / sqrt(600)
+
+
+def test_swimmer_matches_gymnasium():
+    """Swimmer-v5 (fluid forces, no contacts, no termination): from Gymnasium's own reset, 20
+    steps of random actions give Gymnasium's observations (qpos[2:], qvel), rewards
+    ((x after - x before) / dt - 1e-4 |a|^2) and info terms (positions, velocities, distance from
+    the origin, reward parts) to float32 rounding (TOL); the swimmer moved more than 1 cm."""
+    g = gym_env("Swimmer-v5", seed=4, euler=True)  # its model asks for RK4: module doc
+    env = make("Swimmer-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (8,)
+    u = g.unwrapped
+    x0 = u.data.qpos[:2].copy()
+    rng = np.random.default_rng(1)
+    for k in range(20):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        og, rg, teg, _, ig = g.step(a)
+        o, r, te, _tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        np.testing.assert_array_equal(o[0], o[1])
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("x_position", "y_position", "distance_from_origin", "x_velocity", "y_velocity",
+                    "reward_forward", "reward_ctrl"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key, info[key][0], ig[key])
+        assert not te.any() and not teg
+    assert np.abs(u.data.qpos[:2] - x0).max() > 0.01

@@ -109,7 +109,7 @@ class TaskSpec:
     frame_skip: int
     kwargs: dict
     info: tuple  # (name, EnvArrays.info column)
-    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 for all six
+    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 for every one of these
 
 
 _I = ke
@@ -147,6 +147,14 @@ TASKS = {
          "contact_force_range": (-1.0, 1.0), "reset_noise_scale": 0.1,
          "exclude_current_positions_from_observation": True, "include_cfrc_ext_in_observation": True},
         _LOCOMOTION_INFO + (("y_velocity", _I.INFO_Y_VELOCITY), ("reward_contact", _I.INFO_REWARD_CONTACT))),
+    "Swimmer-v5": TaskSpec(
+        ke.TASK_SWIMMER, "swimmer.xml", 4,
+        {"forward_reward_weight": 1.0, "ctrl_cost_weight": 1e-4, "reset_noise_scale": 0.1,
+         "exclude_current_positions_from_observation": True},
+        (("x_position", _I.INFO_X_POSITION), ("y_position", _I.INFO_Y_POSITION),
+         ("distance_from_origin", _I.INFO_DISTANCE_FROM_ORIGIN), ("x_velocity", _I.INFO_X_VELOCITY),
+         ("y_velocity", _I.INFO_Y_VELOCITY), ("reward_forward", _I.INFO_REWARD_FORWARD),
+         ("reward_ctrl", _I.INFO_REWARD_CTRL))),
     "Humanoid-v5": TaskSpec(
         ke.TASK_HUMANOID, "humanoid.xml", 5,
         {"forward_reward_weight": 1.25, "ctrl_cost_weight": 0.1, "contact_cost_weight": 5e-7,
@@ -283,7 +291,7 @@ class VecEnv(_VectorBase):
         p.dt = self.dt
         p.substep_dt = self.timestep
         excl = bool(opts.get("exclude_current_positions_from_observation", False))
-        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 1) if excl else 0
+        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID, ke.TASK_SWIMMER) else 1) if excl else 0
         p.vel_clip = 10.0 if spec.task in (ke.TASK_HOPPER, ke.TASK_WALKER2D) else float("inf")
         p.forward_weight = float(opts.get("forward_reward_weight", 0.0))
         p.ctrl_weight = float(opts.get("ctrl_cost_weight", 0.0))
@@ -301,6 +309,7 @@ class VecEnv(_VectorBase):
         p.cost_lo, p.cost_hi = (float(v) for v in opts.get("contact_cost_range", (0.0, 0.0)))
         humanoid = spec.task == ke.TASK_HUMANOID
         p.mass_center = int(humanoid)
+        p.planar_xy = int(spec.task == ke.TASK_SWIMMER)
         self.world_offset = int(kwargs.get("world_offset", 0))
         if self.world_offset < 0:
             raise WarpphysError(f"{env_id}: world_offset must be >= 0, got {self.world_offset}")
