@@ -30,6 +30,7 @@ TASK_WALKER2D = 4
 TASK_ANT = 5
 TASK_HUMANOID = 6
 TASK_SWIMMER = 7
+TASK_REACHER = 8
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -51,7 +52,8 @@ INFO_DISTANCE_PENALTY = 7
 INFO_VELOCITY_PENALTY = 8
 INFO_Y_POSITION = 9
 INFO_DISTANCE_FROM_ORIGIN = 10
-INFO_COLUMNS = 11
+INFO_REWARD_DIST = 11
+INFO_COLUMNS = 12
 
 
 @wp.struct
@@ -91,6 +93,11 @@ class TaskParams:
     max_steps: int  # TimeLimit's max_episode_steps (0: none)
     noise_scale: float  # reset_noise_scale
     qvel_noise: int  # NOISE_UNIFORM or NOISE_NORMAL (qpos noise is always uniform)
+    qvel_scale: float  # the qvel noise's scale (reset_noise_scale; Reacher: 0.005)
+    goal_radius: float  # Reacher: the target's last two qpos drawn in this disc (0: none)
+    fingertip_body: int  # Reacher: the fingertip and target bodies (warpphys indices)
+    target_body: int
+    dist_weight: float  # Reacher: reward_dist_weight
 
 
 @wp.struct
@@ -144,8 +151,8 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: C
                 body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector), world: int,
                 seed: int):
     """Gymnasium's reset_model for ``world``: init_qpos + U(-scale, scale) on every qpos entry
-    (drawn in qpos order), init_qvel + U(-scale, scale) or scale * N(0, 1) on every qvel
-    entry; the solver's warm start, flags and sweep order of the world back to a fresh
+    (drawn in qpos order), init_qvel + U(-s, s) or s * N(0, 1) on every qvel entry (s: the
+    qvel scale), Reacher's goal in its disc; the solver's warm start, flags and sweep order of the world back to a fresh
     world's; body frames by forward kinematics."""
     rng = world_rng(seed, world + p.world_offset, e.episode[world])
     e.episode[world] = e.episode[world] + 1
@@ -154,11 +161,26 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: C
     for i in range(nq):
         k = e.qpos_index[i]
         q[world, k] = e.q0[k] + wp.randf(rng, -scale, scale)
+    vscale = p.qvel_scale
     for d in range(qd.shape[1]):
         if p.qvel_noise == 1:
-            qd[world, d] = e.qd0[d] + scale * wp.randn(rng)
+            qd[world, d] = e.qd0[d] + vscale * wp.randn(rng)
         else:
-            qd[world, d] = e.qd0[d] + wp.randf(rng, -scale, scale)
+            qd[world, d] = e.qd0[d] + wp.randf(rng, -vscale, vscale)
+    if p.goal_radius > 0.0:
+        # Reacher: the goal uniform in the disc (Gymnasium's rejection sampling from the
+        # square), at rest, in the target's two slide coordinates (the last qpos and qvel).
+        r = p.goal_radius
+        gx = wp.randf(rng, -r, r)
+        gy = wp.randf(rng, -r, r)
+        while gx * gx + gy * gy >= r * r:
+            gx = wp.randf(rng, -r, r)
+            gy = wp.randf(rng, -r, r)
+        q[world, e.qpos_index[nq - 2]] = gx
+        q[world, e.qpos_index[nq - 1]] = gy
+        nv = qd.shape[1]
+        qd[world, nv - 2] = 0.0
+        qd[world, nv - 1] = 0.0
     # MuJoCo keeps the noisy quaternion in qpos and normalizes it where it uses it; the engine
     # stores unit quaternions, so the observation after a reset holds the normalized one.
     for j in range(e.quat_start.shape[0]):
@@ -423,7 +445,19 @@ def make_env_kernels(task: int):
         nq = q.shape[1]
         nv = qd.shape[1]
         o = int(0)
-        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
+        if wp.static(task == TASK_REACHER):
+            # cos, sin of the two arm angles, the target's qpos, the arm's qvel, and the
+            # fingertip minus the target (body frames ``body_x``), x and y.
+            for i in range(2):
+                e.obs[world, i] = wp.cos(qpos(e, q, world, i))
+                e.obs[world, 2 + i] = wp.sin(qpos(e, q, world, i))
+                e.obs[world, 4 + i] = qpos(e, q, world, nq - 2 + i)
+                e.obs[world, 6 + i] = qd[world, i]
+            vec = wp.transform_get_translation(body_x[world, p.fingertip_body]) - wp.transform_get_translation(
+                body_x[world, p.target_body])
+            e.obs[world, 8] = vec[0]
+            e.obs[world, 9] = vec[1]
+        elif wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
             e.obs[world, 0] = qpos(e, q, world, 0)
             for i in range(1, nq):
                 e.obs[world, i] = wp.sin(qpos(e, q, world, i))
@@ -499,10 +533,25 @@ def make_env_kernels(task: int):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
         if wp.static(task == TASK_ANT or task == TASK_HUMANOID):
             external_contact_forces(m, t, s, e, p, world)
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(task == TASK_REACHER):
+            # Gymnasium reads xpos after mj_step: the kinematics of the last substep's start,
+            # q - dt qd for these hinge and slide joints (Euler's position update).
+            for i in range(q.shape[1]):
+                e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
+            forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
+        if wp.static(task == TASK_HUMANOID or task == TASK_REACHER):
             observe(m, t, s, ts, e, p, q, qd, e.body_prev, e.body_qd_prev, world)
         else:
             observe(m, t, s, ts, e, p, q, qd, body_q, e.body_qd_prev, world)
+        if wp.static(task == TASK_REACHER):
+            # Gymnasium v5's reward after the step: -|fingertip - target| (3D) weighted, minus
+            # the control cost.
+            vec = wp.transform_get_translation(e.body_prev[world, p.fingertip_body]) - wp.transform_get_translation(
+                e.body_prev[world, p.target_body])
+            dist = -wp.length(vec) * p.dist_weight
+            reward = dist - ctrl_cost
+            e.info[world, INFO_REWARD_DIST] = dist
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
         if wp.static(task == TASK_INVERTED_PENDULUM):
             ok = bool(True)
             for k in range(e.obs.shape[1]):

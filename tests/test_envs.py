@@ -473,3 +473,39 @@ def test_swimmer_matches_gymnasium():
             assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key, info[key][0], ig[key])
         assert not te.any() and not teg
     assert np.abs(u.data.qpos[:2] - x0).max() > 0.01
+
+
+def test_reacher_matches_gymnasium():
+    """Reacher-v5: from Gymnasium's own reset (its goal), 20 steps of random actions give its
+    observations (cos / sin of the arm, the target, the arm's velocities, fingertip - target from
+    MuJoCo's post-step xpos), rewards (-|fingertip - target| - |a|^2, after the step as in v5)
+    and info terms to float32 rounding (TOL; its RK4 switched to Euler). Our own resets put the
+    goal in the 0.2 m disc at rest (200 worlds) and truncate at Gymnasium's 50 steps."""
+    g = gym_env("Reacher-v5", seed=2, euler=True)
+    env = make("Reacher-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (10,)
+    rng = np.random.default_rng(2)
+    for k in range(20):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        og, rg, _, _, ig = g.step(a)
+        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("reward_dist", "reward_ctrl"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key)
+        assert not te.any() and not tr.any()
+    many = make("Reacher-v5", 200, seed=5)
+    obs, _ = many.reset()
+    q, qd = many.state.joint_q.numpy(), many.state.joint_qd.numpy()
+    goal = q[:, 2:4]
+    assert (np.linalg.norm(goal, axis=1) < 0.2).all() and np.abs(goal).max() > 0.1
+    np.testing.assert_array_equal(qd[:, 2:], 0.0)
+    assert np.abs(qd[:, :2]).max() <= 0.005 and np.abs(q[:, :2]).max() <= 0.1
+    np.testing.assert_array_equal(obs[:, 4:6], goal)
+    for _ in range(49):
+        *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
+        assert not tr.any()
+    *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
+    assert tr.all()

@@ -109,7 +109,7 @@ class TaskSpec:
     frame_skip: int
     kwargs: dict
     info: tuple  # (name, EnvArrays.info column)
-    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 for every one of these
+    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 (Reacher: 50)
 
 
 _I = ke
@@ -155,6 +155,9 @@ TASKS = {
          ("distance_from_origin", _I.INFO_DISTANCE_FROM_ORIGIN), ("x_velocity", _I.INFO_X_VELOCITY),
          ("y_velocity", _I.INFO_Y_VELOCITY), ("reward_forward", _I.INFO_REWARD_FORWARD),
          ("reward_ctrl", _I.INFO_REWARD_CTRL))),
+    "Reacher-v5": TaskSpec(
+        ke.TASK_REACHER, "reacher.xml", 2, {"reward_dist_weight": 1.0, "reward_control_weight": 1.0},
+        (("reward_dist", _I.INFO_REWARD_DIST), ("reward_ctrl", _I.INFO_REWARD_CTRL)), max_episode_steps=50),
     "Humanoid-v5": TaskSpec(
         ke.TASK_HUMANOID, "humanoid.xml", 5,
         {"forward_reward_weight": 1.25, "ctrl_cost_weight": 0.1, "contact_cost_weight": 5e-7,
@@ -201,7 +204,7 @@ def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, 
     """A batched ``env_id`` (one of ``TASKS``) of ``num_envs`` worlds on ``device``.
 
     Keyword arguments: the task's Gymnasium v5 ones (``TASKS[env_id].kwargs``, same defaults),
-    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default 1000; 0: none),
+    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default the registered one: 1000, Reacher 50; 0: none),
     ``autoreset_mode`` (AutoresetMode), ``backend`` (ArrayBackend, default WARP),
     ``solver_config`` (a SolverConfig; default the reduced solver's) and ``world_offset`` (the
     global index of world 0 when these worlds are a shard of a larger batch: resets and
@@ -333,7 +336,22 @@ class VecEnv(_VectorBase):
             p.main_body_is_root = int(j >= 0 and int(m.jnt_type[j]) == MJ_FREE and int(m.jnt_qposadr[j]) == 0
                                       and np.allclose(m.jnt_pos[j], 0.0))
         p.max_steps = self.max_episode_steps
-        p.noise_scale = float(opts["reset_noise_scale"])
+        # Reacher-v5 has no reset_noise_scale: U(-0.1, 0.1) on qpos, U(-0.005, 0.005) on qvel.
+        reacher = spec.task == ke.TASK_REACHER
+        p.noise_scale = 0.1 if reacher else float(opts["reset_noise_scale"])
+        p.qvel_scale = 0.005 if reacher else p.noise_scale
+        p.goal_radius, p.fingertip_body, p.target_body, p.dist_weight = 0.0, -1, -1, 0.0
+        if reacher:
+            import mujoco
+
+            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("fingertip", "target")]
+            if min(ids) < 1 or m.nq < 4:
+                raise WarpphysError(f"{env_id}: {path}: the task reads bodies 'fingertip' and 'target' and the"
+                                    " target's two slide coordinates last in qpos")
+            p.goal_radius = 0.2
+            p.fingertip_body, p.target_body = ids[0] - 1, ids[1] - 1
+            p.dist_weight = float(opts["reward_dist_weight"])
+            p.ctrl_weight = float(opts["reward_control_weight"])
         # reset_model: qpos noise uniform in every task; qvel noise normal in
         # InvertedDoublePendulum, HalfCheetah and Ant, uniform in the others.
         p.qvel_noise = ke.NOISE_NORMAL if spec.task in (ke.TASK_INVERTED_DOUBLE_PENDULUM, ke.TASK_HALF_CHEETAH,
@@ -343,6 +361,8 @@ class VecEnv(_VectorBase):
         B = self.model.body_count
         if spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM:
             obs_dim = 2 * nq - 1 + nv + 1
+        elif reacher:
+            obs_dim = 10
         else:
             obs_dim = nq - p.skip_qpos + nv + (6 * B if (spec.task == ke.TASK_ANT and p.include_cfrc) else 0)
         if humanoid:
@@ -372,8 +392,8 @@ class VecEnv(_VectorBase):
         e.cfrc = z((W, B if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 0, 6))
         e.qfrc_constraint0 = z(W)
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
-        e.q_prev = z((W, nq if (idp or humanoid) else 0))
-        e.body_prev = z((W, B if (idp or humanoid) else 0), wp.transform)
+        e.q_prev = z((W, nq if (idp or humanoid or reacher) else 0))
+        e.body_prev = z((W, B if (idp or humanoid or reacher) else 0), wp.transform)
         e.qd_prev = z((W, nv if humanoid else 0))
         e.body_qd_prev = z((W, B if humanoid else 0), wp.spatial_vector)
         e.qfrc_actuator = z((W, nv if humanoid else 0))
