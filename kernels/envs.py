@@ -31,6 +31,7 @@ TASK_ANT = 5
 TASK_HUMANOID = 6
 TASK_SWIMMER = 7
 TASK_REACHER = 8
+TASK_HUMANOID_STANDUP = 9
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -53,7 +54,8 @@ INFO_VELOCITY_PENALTY = 8
 INFO_Y_POSITION = 9
 INFO_DISTANCE_FROM_ORIGIN = 10
 INFO_REWARD_DIST = 11
-INFO_COLUMNS = 12
+INFO_Z_DISTANCE = 12
+INFO_COLUMNS = 13
 
 
 @wp.struct
@@ -435,6 +437,8 @@ def refresh_rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array
 @functools.cache
 def make_env_kernels(task: int):
     """(pre_step, post_step, reset, observe) kernels specialized to ``task`` (TASK_*)."""
+    # HumanoidStandup-v5 observes and steps as Humanoid-v5; only its reward differs.
+    humanoid = task == TASK_HUMANOID or task == TASK_HUMANOID_STANDUP
 
     @wp.func
     def observe(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
@@ -479,7 +483,7 @@ def make_env_kernels(task: int):
                         for k in range(6):
                             e.obs[world, o] = wp.clamp(e.cfrc[world, b, k], p.contact_lo, p.contact_hi)
                             o += 1
-            if wp.static(task == TASK_HUMANOID):
+            if wp.static(humanoid):
                 o = com_based_obs(m, t, e, p, body_x, body_v, world, o)
                 if p.include_qfrc_actuator != 0:
                     for d in range(6, nv):
@@ -512,14 +516,14 @@ def make_env_kernels(task: int):
         for a in range(nu):
             ctrl_sq += e.actions[world, a] * e.actions[world, a]
         ctrl_cost = p.ctrl_weight * ctrl_sq
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(humanoid):
             # MuJoCo's kinematics, com-based quantities and actuator forces after mj_step are
             # those of the last substep's start (the env's snapshot of that state).
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
             tree_motion(m, t, ts, e.qd_prev, e.body_prev, e.body_qd_prev, world, m.gravity[world], s.com, False)
             actuator_qfrc(t, c, ts, e, e.q_prev, e.qd_prev, world, p.substep_dt)
         xy = wp.vec2(0.0)
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(humanoid):
             xy = rewarded_xy(m, e, p, q, qd, e.body_prev, world, 0.0)
         else:
             xy = rewarded_xy(m, e, p, q, qd, body_q, world, p.substep_dt)
@@ -531,7 +535,7 @@ def make_env_kernels(task: int):
         terminated = bool(False)
         if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
-        if wp.static(task == TASK_ANT or task == TASK_HUMANOID):
+        if wp.static(task == TASK_ANT or humanoid):
             external_contact_forces(m, t, s, e, p, world)
         if wp.static(task == TASK_REACHER):
             # Gymnasium reads xpos after mj_step: the kinematics of the last substep's start,
@@ -539,7 +543,7 @@ def make_env_kernels(task: int):
             for i in range(q.shape[1]):
                 e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
-        if wp.static(task == TASK_HUMANOID or task == TASK_REACHER):
+        if wp.static(humanoid or task == TASK_REACHER):
             observe(m, t, s, ts, e, p, q, qd, e.body_prev, e.body_qd_prev, world)
         else:
             observe(m, t, s, ts, e, p, q, qd, body_q, e.body_qd_prev, world)
@@ -633,6 +637,23 @@ def make_env_kernels(task: int):
             e.info[world, INFO_REWARD_FORWARD] = forward
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
             e.info[world, INFO_REWARD_SURVIVE] = survive
+        if wp.static(task == TASK_HUMANOID_STANDUP):
+            # Gymnasium's: (qpos[2] - 0) / the model timestep, minus the control cost and the
+            # clipped impact cost of cfrc_ext, plus 1; never terminated.
+            z = qpos(e, q, world, 2)
+            linup = p.forward_weight * z / p.substep_dt
+            sq = float(0.0)
+            for b in range(e.cfrc.shape[1]):
+                for k in range(6):
+                    sq += e.cfrc[world, b, k] * e.cfrc[world, b, k]
+            impact = wp.clamp(p.contact_weight * sq, p.cost_lo, p.cost_hi)
+            reward = linup - ctrl_cost - impact + 1.0
+            e.info[world, INFO_X_POSITION] = qpos(e, q, world, 0)
+            e.info[world, INFO_Y_POSITION] = qpos(e, q, world, 1)
+            e.info[world, INFO_Z_DISTANCE] = z - e.q0[e.qpos_index[2]]
+            e.info[world, INFO_REWARD_FORWARD] = linup
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_CONTACT] = -impact
         if wp.static(task == TASK_HUMANOID):
             z = qpos(e, q, world, 2)
             healthy = z > p.z_lo and z < p.z_hi

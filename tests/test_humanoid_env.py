@@ -125,3 +125,43 @@ def test_contact_forces_carry_the_weight_lying_down():
     assert np.abs(c[:, 3:5].sum(0)).max() < 0.01 * weight
     expect = 5e-7 * float(np.sum(c.astype(np.float64) ** 2))
     assert -info["reward_contact"][0] == pytest.approx(expect, rel=1e-5) and expect > 0.0
+
+
+def test_humanoid_standup_airborne_matches_gymnasium():
+    """HumanoidStandup-v5: Humanoid-v5's 348 observations and its own reward, (qpos[2] / the model
+    timestep) - 0.1 |ctrl|^2 - clip(0.5e-6 |cfrc_ext|^2, 10) + 1, never terminated. Lifted 1.5 m
+    off the floor and started once its hands have left its thighs (no contact, as the Humanoid
+    test above), 5 env steps of
+    random actions match Gymnasium's, same bounds as above; the reward's height term is 1 / 0.003
+    x qpos[2] (MuJoCo's timestep), so its bound scales with it."""
+    env = E.make_vec("HumanoidStandup-v5", 2, seed=0, backend=E.ArrayBackend.NUMPY,
+                     solver_config=wpp.SolverConfig(solver=wpp.SolverType.REDUCED, iterations=50))
+    g = gym.make("HumanoidStandup-v5")
+    g.reset(seed=1)
+    u = g.unwrapped
+    u.model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    assert env.single_observation_space.shape == g.observation_space.shape == (348,)
+    qpos = u.data.qpos.copy()
+    qpos[2] += 1.5
+    u.set_state(qpos, u.data.qvel.copy())
+    # Its lying pose rests the hands on the thighs (self-contacts, where the contact models
+    # differ): let Gymnasium's fall run until they part, then start both from that state.
+    while u.data.ncon:
+        g.step(np.zeros(17))
+    env.reset(seed=0)
+    env.set_state(np.tile(u.data.qpos, (2, 1)), np.tile(u.data.qvel, (2, 1)))
+    rng = np.random.default_rng(3)
+    for k in range(5):
+        a = rng.uniform(-0.4, 0.4, 17).astype(np.float32)
+        og, rg, teg, _, ig = g.step(a)
+        o, r, te, _, info = env.step(np.tile(a, (2, 1)))
+        assert u.data.ncon == 0 and not teg and not te.any()
+        off = 0
+        for name, n, tol in BLOCKS:
+            np.testing.assert_allclose(o[0, off:off + n], og[off:off + n], atol=tol, rtol=0,
+                                       err_msg=f"step {k} {name}")
+            off += n
+        assert r[0] == pytest.approx(rg, abs=1e-5 * abs(rg)), (k, r[0], rg)
+        for key in ("x_position", "y_position", "z_distance_from_origin", "reward_quadctrl", "reward_impact"):
+            assert info[key][0] == pytest.approx(ig[key], abs=5e-7), (k, key)
+        assert info["reward_linup"][0] == pytest.approx(ig["reward_linup"], abs=1e-5 * abs(ig["reward_linup"]))

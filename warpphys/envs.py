@@ -158,6 +158,16 @@ TASKS = {
     "Reacher-v5": TaskSpec(
         ke.TASK_REACHER, "reacher.xml", 2, {"reward_dist_weight": 1.0, "reward_control_weight": 1.0},
         (("reward_dist", _I.INFO_REWARD_DIST), ("reward_ctrl", _I.INFO_REWARD_CTRL)), max_episode_steps=50),
+    "HumanoidStandup-v5": TaskSpec(
+        ke.TASK_HUMANOID_STANDUP, "humanoidstandup.xml", 5,
+        {"uph_cost_weight": 1.0, "ctrl_cost_weight": 0.1, "impact_cost_weight": 0.5e-6,
+         "impact_cost_range": (-float("inf"), 10.0), "reset_noise_scale": 1e-2,
+         "exclude_current_positions_from_observation": True, "include_cinert_in_observation": True,
+         "include_cvel_in_observation": True, "include_qfrc_actuator_in_observation": True,
+         "include_cfrc_ext_in_observation": True},
+        (("x_position", _I.INFO_X_POSITION), ("y_position", _I.INFO_Y_POSITION),
+         ("z_distance_from_origin", _I.INFO_Z_DISTANCE), ("reward_linup", _I.INFO_REWARD_FORWARD),
+         ("reward_quadctrl", _I.INFO_REWARD_CTRL), ("reward_impact", _I.INFO_REWARD_CONTACT))),
     "Humanoid-v5": TaskSpec(
         ke.TASK_HUMANOID, "humanoid.xml", 5,
         {"forward_reward_weight": 1.25, "ctrl_cost_weight": 0.1, "contact_cost_weight": 5e-7,
@@ -294,7 +304,8 @@ class VecEnv(_VectorBase):
         p.dt = self.dt
         p.substep_dt = self.timestep
         excl = bool(opts.get("exclude_current_positions_from_observation", False))
-        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID, ke.TASK_SWIMMER) else 1) if excl else 0
+        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID, ke.TASK_HUMANOID_STANDUP, ke.TASK_SWIMMER)
+                       else 1) if excl else 0
         p.vel_clip = 10.0 if spec.task in (ke.TASK_HOPPER, ke.TASK_WALKER2D) else float("inf")
         p.forward_weight = float(opts.get("forward_reward_weight", 0.0))
         p.ctrl_weight = float(opts.get("ctrl_cost_weight", 0.0))
@@ -310,8 +321,14 @@ class VecEnv(_VectorBase):
         p.include_cvel = int(bool(opts.get("include_cvel_in_observation", False)))
         p.include_qfrc_actuator = int(bool(opts.get("include_qfrc_actuator_in_observation", False)))
         p.cost_lo, p.cost_hi = (float(v) for v in opts.get("contact_cost_range", (0.0, 0.0)))
-        humanoid = spec.task == ke.TASK_HUMANOID
-        p.mass_center = int(humanoid)
+        humanoid = spec.task in (ke.TASK_HUMANOID, ke.TASK_HUMANOID_STANDUP)
+        p.mass_center = int(spec.task == ke.TASK_HUMANOID)
+        if spec.task == ke.TASK_HUMANOID_STANDUP:
+            # Its reward terms in the Humanoid's parameters: the height rate's weight, the impact
+            # cost's weight and range.
+            p.forward_weight = float(opts["uph_cost_weight"])
+            p.contact_weight = float(opts["impact_cost_weight"])
+            p.cost_lo, p.cost_hi = (float(v) for v in opts["impact_cost_range"])
         p.planar_xy = int(spec.task == ke.TASK_SWIMMER)
         self.world_offset = int(kwargs.get("world_offset", 0))
         if self.world_offset < 0:
@@ -389,7 +406,7 @@ class VecEnv(_VectorBase):
         e.episode = z(W, int)
         e.xy_before = z(W, wp.vec2)
         e.info = z((W, ke.INFO_COLUMNS))
-        e.cfrc = z((W, B if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 0, 6))
+        e.cfrc = z((W, B if (spec.task == ke.TASK_ANT or humanoid) else 0, 6))
         e.qfrc_constraint0 = z(W)
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
         e.q_prev = z((W, nq if (idp or humanoid or reacher) else 0))
