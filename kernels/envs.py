@@ -32,6 +32,7 @@ TASK_HUMANOID = 6
 TASK_SWIMMER = 7
 TASK_REACHER = 8
 TASK_HUMANOID_STANDUP = 9
+TASK_PUSHER = 10
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -55,7 +56,8 @@ INFO_Y_POSITION = 9
 INFO_DISTANCE_FROM_ORIGIN = 10
 INFO_REWARD_DIST = 11
 INFO_Z_DISTANCE = 12
-INFO_COLUMNS = 13
+INFO_REWARD_NEAR = 13
+INFO_COLUMNS = 14
 
 
 @wp.struct
@@ -99,7 +101,10 @@ class TaskParams:
     goal_radius: float  # Reacher: the target's last two qpos drawn in this disc (0: none)
     fingertip_body: int  # Reacher: the fingertip and target bodies (warpphys indices)
     target_body: int
-    dist_weight: float  # Reacher: reward_dist_weight
+    dist_weight: float  # Reacher, Pusher: reward_dist_weight
+    near_weight: float  # Pusher: reward_near_weight
+    goal_body: int  # Pusher: the goal body (fingertip_body: tips_arm, target_body: object)
+    cylinder_reset: int  # Pusher: the object drawn at reset, the goal at the origin
 
 
 @wp.struct
@@ -183,6 +188,21 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: C
         nv = qd.shape[1]
         qd[world, nv - 2] = 0.0
         qd[world, nv - 1] = 0.0
+    if p.cylinder_reset != 0:
+        # Pusher: the object's two slides uniform in x [-0.3, 0], y [-0.2, 0.2] farther than
+        # 0.17 m from the goal at the origin (Gymnasium's rejection loop), both at rest.
+        cx = wp.randf(rng, -0.3, 0.0)
+        cy = wp.randf(rng, -0.2, 0.2)
+        while cx * cx + cy * cy <= 0.17 * 0.17:
+            cx = wp.randf(rng, -0.3, 0.0)
+            cy = wp.randf(rng, -0.2, 0.2)
+        q[world, e.qpos_index[nq - 4]] = cx
+        q[world, e.qpos_index[nq - 3]] = cy
+        q[world, e.qpos_index[nq - 2]] = 0.0
+        q[world, e.qpos_index[nq - 1]] = 0.0
+        nv4 = qd.shape[1]
+        for d in range(nv4 - 4, nv4):
+            qd[world, d] = 0.0
     # MuJoCo keeps the noisy quaternion in qpos and normalizes it where it uses it; the engine
     # stores unit quaternions, so the observation after a reset holds the normalized one.
     for j in range(e.quat_start.shape[0]):
@@ -449,7 +469,19 @@ def make_env_kernels(task: int):
         nq = q.shape[1]
         nv = qd.shape[1]
         o = int(0)
-        if wp.static(task == TASK_REACHER):
+        if wp.static(task == TASK_PUSHER):
+            # qpos[:7], qvel[:7], then the xpos of tips_arm, object and goal (``body_x``).
+            for i in range(7):
+                e.obs[world, i] = qpos(e, q, world, i)
+                e.obs[world, 7 + i] = qd[world, i]
+            tip = wp.transform_get_translation(body_x[world, p.fingertip_body])
+            obj = wp.transform_get_translation(body_x[world, p.target_body])
+            goal = wp.transform_get_translation(body_x[world, p.goal_body])
+            for k in range(3):
+                e.obs[world, 14 + k] = tip[k]
+                e.obs[world, 17 + k] = obj[k]
+                e.obs[world, 20 + k] = goal[k]
+        elif wp.static(task == TASK_REACHER):
             # cos, sin of the two arm angles, the target's qpos, the arm's qvel, and the
             # fingertip minus the target (body frames ``body_x``), x and y.
             for i in range(2):
@@ -537,13 +569,13 @@ def make_env_kernels(task: int):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
         if wp.static(task == TASK_ANT or humanoid):
             external_contact_forces(m, t, s, e, p, world)
-        if wp.static(task == TASK_REACHER):
+        if wp.static(task == TASK_REACHER or task == TASK_PUSHER):
             # Gymnasium reads xpos after mj_step: the kinematics of the last substep's start,
             # q - dt qd for these hinge and slide joints (Euler's position update).
             for i in range(q.shape[1]):
                 e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
-        if wp.static(humanoid or task == TASK_REACHER):
+        if wp.static(humanoid or task == TASK_REACHER or task == TASK_PUSHER):
             observe(m, t, s, ts, e, p, q, qd, e.body_prev, e.body_qd_prev, world)
         else:
             observe(m, t, s, ts, e, p, q, qd, body_q, e.body_qd_prev, world)
@@ -556,6 +588,16 @@ def make_env_kernels(task: int):
             reward = dist - ctrl_cost
             e.info[world, INFO_REWARD_DIST] = dist
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+        if wp.static(task == TASK_PUSHER):
+            # Gymnasium v5's reward after the step: -|object - tips_arm| weighted (near), -|object
+            # - goal| weighted (dist), minus the control cost.
+            obj = wp.transform_get_translation(e.body_prev[world, p.target_body])
+            near = -wp.length(obj - wp.transform_get_translation(e.body_prev[world, p.fingertip_body])) * p.near_weight
+            dist = -wp.length(obj - wp.transform_get_translation(e.body_prev[world, p.goal_body])) * p.dist_weight
+            reward = dist - ctrl_cost + near
+            e.info[world, INFO_REWARD_DIST] = dist
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_NEAR] = near
         if wp.static(task == TASK_INVERTED_PENDULUM):
             ok = bool(True)
             for k in range(e.obs.shape[1]):

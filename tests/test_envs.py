@@ -509,3 +509,41 @@ def test_reacher_matches_gymnasium():
         assert not tr.any()
     *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
     assert tr.all()
+
+
+def test_pusher_matches_gymnasium():
+    """Pusher-v5: from Gymnasium's own reset, 10 steps of random actions (its model is Euler).
+    The arm swings in free space while the object rests on the table (a soft contact in both
+    engines), so the 23 observations (qpos[:7], qvel[:7], the xpos of tips_arm, object and goal)
+    and the rewards (-0.5 |object - tips_arm| - |object - goal| - 0.1 |a|^2, after the step) equal
+    Gymnasium's to float32 rounding (TOL; measured 5.3e-7, the object 1.5e-8, rewards 1.3e-7).
+    Our resets: the goal at the origin, the object in its box farther than 0.17 m from it, at
+    rest; episodes truncate at Gymnasium's 100 steps."""
+    g = gym_env("Pusher-v5", seed=6)
+    env = make("Pusher-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (23,)
+    rng = np.random.default_rng(4)
+    for k in range(10):
+        a = (0.5 * rng.uniform(-2, 2, 7)).astype(np.float32)
+        og, rg, _, _, ig = g.step(a)
+        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("reward_dist", "reward_ctrl", "reward_near"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key)
+        assert not te.any() and not tr.any()
+    many = make("Pusher-v5", 200, seed=5)
+    obs, _ = many.reset()
+    q, qd = many.state.joint_q.numpy(), many.state.joint_qd.numpy()
+    cyl = q[:, -4:-2]
+    assert (np.linalg.norm(cyl, axis=1) > 0.17).all() and (cyl[:, 0] <= 0).all() and (np.abs(cyl[:, 1]) <= 0.2).all()
+    np.testing.assert_array_equal(q[:, -2:], 0.0)
+    np.testing.assert_array_equal(qd[:, -4:], 0.0)
+    assert np.abs(qd[:, :7]).max() <= 0.005
+    for _ in range(99):
+        *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
+        assert not tr.any()
+    *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
+    assert tr.all()

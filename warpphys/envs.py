@@ -109,7 +109,7 @@ class TaskSpec:
     frame_skip: int
     kwargs: dict
     info: tuple  # (name, EnvArrays.info column)
-    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 (Reacher: 50)
+    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 (Reacher: 50, Pusher: 100)
 
 
 _I = ke
@@ -158,6 +158,11 @@ TASKS = {
     "Reacher-v5": TaskSpec(
         ke.TASK_REACHER, "reacher.xml", 2, {"reward_dist_weight": 1.0, "reward_control_weight": 1.0},
         (("reward_dist", _I.INFO_REWARD_DIST), ("reward_ctrl", _I.INFO_REWARD_CTRL)), max_episode_steps=50),
+    "Pusher-v5": TaskSpec(
+        ke.TASK_PUSHER, "pusher_v5.xml", 5,
+        {"reward_near_weight": 0.5, "reward_dist_weight": 1.0, "reward_control_weight": 0.1},
+        (("reward_dist", _I.INFO_REWARD_DIST), ("reward_ctrl", _I.INFO_REWARD_CTRL),
+         ("reward_near", _I.INFO_REWARD_NEAR)), max_episode_steps=100),
     "HumanoidStandup-v5": TaskSpec(
         ke.TASK_HUMANOID_STANDUP, "humanoidstandup.xml", 5,
         {"uph_cost_weight": 1.0, "ctrl_cost_weight": 0.1, "impact_cost_weight": 0.5e-6,
@@ -214,7 +219,7 @@ def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, 
     """A batched ``env_id`` (one of ``TASKS``) of ``num_envs`` worlds on ``device``.
 
     Keyword arguments: the task's Gymnasium v5 ones (``TASKS[env_id].kwargs``, same defaults),
-    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default the registered one: 1000, Reacher 50; 0: none),
+    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default the registered one: 1000, Reacher 50, Pusher 100; 0: none),
     ``autoreset_mode`` (AutoresetMode), ``backend`` (ArrayBackend, default WARP),
     ``solver_config`` (a SolverConfig; default the reduced solver's) and ``world_offset`` (the
     global index of world 0 when these worlds are a shard of a larger batch: resets and
@@ -355,9 +360,23 @@ class VecEnv(_VectorBase):
         p.max_steps = self.max_episode_steps
         # Reacher-v5 has no reset_noise_scale: U(-0.1, 0.1) on qpos, U(-0.005, 0.005) on qvel.
         reacher = spec.task == ke.TASK_REACHER
-        p.noise_scale = 0.1 if reacher else float(opts["reset_noise_scale"])
-        p.qvel_scale = 0.005 if reacher else p.noise_scale
+        pusher = spec.task == ke.TASK_PUSHER
+        # Pusher-v5: init_qpos exactly (its object drawn), U(-0.005, 0.005) on qvel.
+        p.noise_scale = 0.1 if reacher else 0.0 if pusher else float(opts["reset_noise_scale"])
+        p.qvel_scale = 0.005 if (reacher or pusher) else p.noise_scale
         p.goal_radius, p.fingertip_body, p.target_body, p.dist_weight = 0.0, -1, -1, 0.0
+        p.near_weight, p.goal_body, p.cylinder_reset = 0.0, -1, int(pusher)
+        if pusher:
+            import mujoco
+
+            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("tips_arm", "object", "goal")]
+            if min(ids) < 1 or m.nq < 11 or m.nv < 11:
+                raise WarpphysError(f"{env_id}: {path}: the task reads bodies 'tips_arm', 'object', 'goal', the"
+                                    " arm's 7 joints first and the object's and goal's slides last")
+            p.fingertip_body, p.target_body, p.goal_body = ids[0] - 1, ids[1] - 1, ids[2] - 1
+            p.near_weight = float(opts["reward_near_weight"])
+            p.dist_weight = float(opts["reward_dist_weight"])
+            p.ctrl_weight = float(opts["reward_control_weight"])
         if reacher:
             import mujoco
 
@@ -380,6 +399,8 @@ class VecEnv(_VectorBase):
             obs_dim = 2 * nq - 1 + nv + 1
         elif reacher:
             obs_dim = 10
+        elif pusher:
+            obs_dim = 23
         else:
             obs_dim = nq - p.skip_qpos + nv + (6 * B if (spec.task == ke.TASK_ANT and p.include_cfrc) else 0)
         if humanoid:
@@ -409,8 +430,8 @@ class VecEnv(_VectorBase):
         e.cfrc = z((W, B if (spec.task == ke.TASK_ANT or humanoid) else 0, 6))
         e.qfrc_constraint0 = z(W)
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
-        e.q_prev = z((W, nq if (idp or humanoid or reacher) else 0))
-        e.body_prev = z((W, B if (idp or humanoid or reacher) else 0), wp.transform)
+        e.q_prev = z((W, nq if (idp or humanoid or reacher or pusher) else 0))
+        e.body_prev = z((W, B if (idp or humanoid or reacher or pusher) else 0), wp.transform)
         e.qd_prev = z((W, nv if humanoid else 0))
         e.body_qd_prev = z((W, B if humanoid else 0), wp.spatial_vector)
         e.qfrc_actuator = z((W, nv if humanoid else 0))
