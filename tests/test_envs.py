@@ -446,3 +446,104 @@ def test_fallback_box_sampling():
     x = np.stack([box.sample(np.random.default_rng(i)) for i in range(200)])
     assert x.dtype == np.float32 and x.min() >= -2.0 and x.max() <= 1.0 and box.contains(x[0])
     assert abs(x.mean() + 0.5) < 0.15  # uniform on [-2, 1]: mean -0.5, sd of the mean 0.87 / sqrt(600)
+
+
+def test_swimmer_matches_gymnasium():
+    """Swimmer-v5 (fluid forces, no contacts, no termination): from Gymnasium's own reset, 20
+    steps of random actions give Gymnasium's observations (qpos[2:], qvel), rewards
+    ((x after - x before) / dt - 1e-4 |a|^2) and info terms (positions, velocities, distance from
+    the origin, reward parts) to float32 rounding (TOL); the swimmer moved more than 1 cm."""
+    g = gym_env("Swimmer-v5", seed=4, euler=True)  # its model asks for RK4: module doc
+    env = make("Swimmer-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (8,)
+    u = g.unwrapped
+    x0 = u.data.qpos[:2].copy()
+    rng = np.random.default_rng(1)
+    for k in range(20):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        og, rg, teg, _, ig = g.step(a)
+        o, r, te, _tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        np.testing.assert_array_equal(o[0], o[1])
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("x_position", "y_position", "distance_from_origin", "x_velocity", "y_velocity",
+                    "reward_forward", "reward_ctrl"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key, info[key][0], ig[key])
+        assert not te.any() and not teg
+    assert np.abs(u.data.qpos[:2] - x0).max() > 0.01
+
+
+def test_reacher_matches_gymnasium():
+    """Reacher-v5: from Gymnasium's own reset (its goal), 20 steps of random actions give its
+    observations (cos / sin of the arm, the target, the arm's velocities, fingertip - target from
+    MuJoCo's post-step xpos), rewards (-|fingertip - target| - |a|^2, after the step as in v5)
+    and info terms to float32 rounding (TOL; its RK4 switched to Euler). Our own resets put the
+    goal in the 0.2 m disc at rest (200 worlds) and truncate at Gymnasium's 50 steps."""
+    g = gym_env("Reacher-v5", seed=2, euler=True)
+    env = make("Reacher-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (10,)
+    rng = np.random.default_rng(2)
+    for k in range(20):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        og, rg, _, _, ig = g.step(a)
+        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("reward_dist", "reward_ctrl"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key)
+        assert not te.any() and not tr.any()
+    many = make("Reacher-v5", 200, seed=5)
+    obs, _ = many.reset()
+    q, qd = many.state.joint_q.numpy(), many.state.joint_qd.numpy()
+    goal = q[:, 2:4]
+    assert (np.linalg.norm(goal, axis=1) < 0.2).all() and np.abs(goal).max() > 0.1
+    np.testing.assert_array_equal(qd[:, 2:], 0.0)
+    assert np.abs(qd[:, :2]).max() <= 0.005 and np.abs(q[:, :2]).max() <= 0.1
+    np.testing.assert_array_equal(obs[:, 4:6], goal)
+    for _ in range(49):
+        *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
+        assert not tr.any()
+    *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
+    assert tr.all()
+
+
+def test_pusher_matches_gymnasium():
+    """Pusher-v5: from Gymnasium's own reset, 10 steps of random actions (its model is Euler).
+    The arm swings in free space while the object rests on the table (a soft contact in both
+    engines), so the 23 observations (qpos[:7], qvel[:7], the xpos of tips_arm, object and goal)
+    and the rewards (-0.5 |object - tips_arm| - |object - goal| - 0.1 |a|^2, after the step) equal
+    Gymnasium's to float32 rounding (TOL; measured 5.3e-7, the object 1.5e-8, rewards 1.3e-7).
+    Our resets: the goal at the origin, the object in its box farther than 0.17 m from it, at
+    rest; episodes truncate at Gymnasium's 100 steps."""
+    g = gym_env("Pusher-v5", seed=6)
+    env = make("Pusher-v5", 2, seed=0)
+    env.reset()
+    start_from(env, g)
+    assert env.single_observation_space.shape == g.observation_space.shape == (23,)
+    rng = np.random.default_rng(4)
+    for k in range(10):
+        a = (0.5 * rng.uniform(-2, 2, 7)).astype(np.float32)
+        og, rg, _, _, ig = g.step(a)
+        o, r, te, tr, info = env.step(np.tile(a, (2, 1)))
+        np.testing.assert_allclose(o[0], og, atol=TOL, rtol=0, err_msg=f"step {k}")
+        assert abs(r[0] - rg) <= TOL * max(1.0, abs(rg)), (k, r[0], rg)
+        for key in ("reward_dist", "reward_ctrl", "reward_near"):
+            assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key)
+        assert not te.any() and not tr.any()
+    many = make("Pusher-v5", 200, seed=5)
+    obs, _ = many.reset()
+    q, qd = many.state.joint_q.numpy(), many.state.joint_qd.numpy()
+    cyl = q[:, -4:-2]
+    assert (np.linalg.norm(cyl, axis=1) > 0.17).all() and (cyl[:, 0] <= 0).all() and (np.abs(cyl[:, 1]) <= 0.2).all()
+    np.testing.assert_array_equal(q[:, -2:], 0.0)
+    np.testing.assert_array_equal(qd[:, -4:], 0.0)
+    assert np.abs(qd[:, :7]).max() <= 0.005
+    for _ in range(99):
+        *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
+        assert not tr.any()
+    *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
+    assert tr.all()
