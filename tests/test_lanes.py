@@ -290,7 +290,7 @@ def test_scalar_first_steps_then_lanes_bitwise():
     assert np.array_equal(state.joint_qd.numpy(), qd_scalar)
 
 
-@pytest.mark.parametrize("env_id", ["InvertedDoublePendulum-v5", "Ant-v5", "Hopper-v5", "Humanoid-v5"])
+@pytest.mark.parametrize("env_id", ["InvertedDoublePendulum-v5", "Ant-v5", "Hopper-v5", "Humanoid-v5", "Swimmer-v5"])
 def test_batched_environments_in_lanes_bitwise(env_id):
     """The batched Gymnasium tasks in lanes (16 worlds, the default) give bitwise the
     observations, rewards and terminations of one world per thread over 60 steps with random
@@ -298,7 +298,7 @@ def test_batched_environments_in_lanes_bitwise(env_id):
     read (constraint impulses and Jacobians: InvertedDoublePendulum's qfrc_constraint; contact
     rows and COMs: the ant's cfrc_ext), and a reset world's contact impulses start from zero;
     Humanoid-v5 with its fixed tendons (its cinert / cvel / qfrc_actuator / cfrc_ext
-    observation)."""
+    observation) and Swimmer-v5 with its fluid forces."""
     pytest.importorskip("gymnasium")
     from warpphys import envs
 
@@ -319,7 +319,7 @@ def test_batched_environments_in_lanes_bitwise(env_id):
         out[lanes] = (rows, resets)
     for a, b in zip(out[None][0], out[1][0]):
         assert np.array_equal(a, b)
-    if env_id not in ("Ant-v5", "Humanoid-v5"):
+    if env_id not in ("Ant-v5", "Humanoid-v5", "Swimmer-v5"):  # Swimmer-v5 never terminates
         assert out[1][1] > 0  # some worlds terminated and were reset within the run
 
 
