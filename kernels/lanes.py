@@ -390,6 +390,51 @@ def qrot_inv(q: laneq, v: lane3):
 
 
 @wp.func
+def qinv(q: wp.quat):
+    return wp.quat_inverse(q)
+
+
+@wp.func
+def qinv(q: laneq):
+    # Warp's quat_inverse: the conjugate (unit quaternions).
+    return mkq(-q[0], -q[1], -q[2], q[3])
+
+
+@wp.func
+def xident(like: float):
+    return wp.transform_identity()
+
+
+@wp.func
+def xident(like: lane):
+    return xmake(bc3(wp.vec3(0.0), like), bcq(wp.quat_identity(), like))
+
+
+@wp.func
+def sqrt_(a: float):
+    return wp.sqrt(a)
+
+
+@wp.func
+def sqrt_(a: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.sqrt(a[i])
+    return r
+
+
+@wp.func
+def on_(flag: int):
+    """A per-world on / off flag (int for a scalar world; a lane of 0 / 1 for a group) as a mask."""
+    return flag != 0
+
+
+@wp.func
+def on_(flag: lane):
+    return gt(flag, lane(0.0))
+
+
+@wp.func
 def qnormalize(q: wp.quat):
     return wp.normalize(q)
 

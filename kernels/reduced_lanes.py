@@ -19,11 +19,12 @@ compute the lanes together and mask (kernels/lanes.py ``pick``, ``any_``).
 In lanes: joints, limits, friction loss, actuators (joint and fixed-tendon transmissions,
 activations: StateLanes.act), damping, springs, fixed tendons (lengths, springs, dampers,
 armature, limit and friction-loss rows masked per lane; their constant Jacobians set once in
-every lane of TreeScratchLanes.ten_jacobian), the inertia-box fluid forces and the contact
-slots below. Not in lanes yet (the solver falls back to the scalar kernel and says so: warpphys/
-reduced.py ``lane_blockers``): spatial tendons (per-world paths and wrapping), equality
-constraints, and contact pairs other than a plane on the world against spheres, capsules and
-boxes or sphere / capsule pairs.
+every lane of TreeScratchLanes.ten_jacobian), the inertia-box fluid forces, equality-constraint
+rows (eq_active per lane) and the contact slots below. Not in lanes yet (the solver falls back
+to the scalar kernel and says so: warpphys/reduced.py ``lane_blockers``): spatial tendons
+(per-world paths and wrapping), ball and free joint springs, gravity compensation, site
+actuators, and contact pairs other than a plane on the world against spheres, capsules and boxes
+or sphere / capsule pairs.
 """
 
 import functools
@@ -43,6 +44,7 @@ from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contac
 from .rows import Row
 from .activation import advance_activations
 from .dynamics import applied_forces, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias, tendon_state
+from .equality import prepare_equality_rows
 from .fluid import fluid_forces
 from .joint_space import (integrate_joints, prepare_tendon_rows, prepare_tree_rows, tree_row_count, tree_sweep,
                           tree_warm_start)
@@ -53,7 +55,7 @@ from .rows import RowLanes
 # TreeArrays fields that hold per-world parameters (W, ...): lanes in TreeArraysLanes. The rest
 # (topology and shared parameters) are the same arrays in both structs.
 TREE_PER_WORLD = ("jnt_stiffness", "dof_armature", "dof_damping", "dof_frictionloss", "act_gain", "act_bias",
-                  "ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
+                  "ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss", "eq_active")
 
 # Warp unrolls constant loops up to max_unroll (16) iterations at code generation; every
 # per-lane loop of kernels/lanes.py is 16 long, so the default unrolls each of them into the
@@ -61,7 +63,8 @@ TREE_PER_WORLD = ("jnt_stiffness", "dof_armature", "dof_damping", "dof_frictionl
 MAX_UNROLL = int(os.environ.get("WARPPHYS_LANE_UNROLL", "1"))
 wp.set_module_options({"max_unroll": MAX_UNROLL})
 
-_LANE_OF = {wp.float32: lane, wp.vec3: lane3, wp.mat33: lane33}
+# An int per-world flag (eq_active) becomes a lane of 0.0 / 1.0 (kernels/lanes.py on_).
+_LANE_OF = {wp.float32: lane, wp.vec3: lane3, wp.mat33: lane33, wp.int32: lane}
 
 
 def _lane_struct(name: str, base, per_world, doc: str):
@@ -152,6 +155,15 @@ def pack2(src: wp.array2d(dtype=float), dst: wp.array2d(dtype=lane), g: int, cou
 
 
 @wp.func
+def pack2(src: wp.array2d(dtype=int), dst: wp.array2d(dtype=lane), g: int, count: int):
+    for k in range(src.shape[1]):
+        v = lane()
+        for i in range(L):
+            v[i] = float(src[wp.min(g * L + i, count - 1), k])
+        dst[g, k] = v
+
+
+@wp.func
 def pack2(src: wp.array2d(dtype=wp.vec3), dst: wp.array2d(dtype=lane3), g: int, count: int):
     for k in range(src.shape[1]):
         v = lane3()
@@ -237,6 +249,7 @@ def pack_inputs(m: ModelArrays, t: TreeArrays, c: ControlArrays, q: wp.array2d(d
     pack2(t.ten_damping, tl.ten_damping, g, count)
     pack2(t.ten_armature, tl.ten_armature, g, count)
     pack2(t.ten_frictionloss, tl.ten_frictionloss, g, count)
+    pack2(t.eq_active, tl.eq_active, g, count)
 
 
 @wp.kernel(enable_backward=False)
@@ -447,15 +460,17 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
 def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = False, has_actuators: bool = False,
                              actuator_damping_implicit: bool = False, has_damping: bool = False,
                              has_contacts: bool = False, has_tendons: bool = False, has_tendon_rows: bool = False,
-                             has_fluid: bool = False, has_act: bool = False):
+                             has_fluid: bool = False, has_act: bool = False, has_equality: bool = False):
     """Lane-group step kernel of a tree: the stages of kernels/reduced_step.py's kernel, same
     functions, same order, with the lane kernel's plane / sphere / capsule contact slots in place
-    of the scalar broad and narrow phase, and without spatial tendons and equality rows
-    (warpphys/reduced.py lane_blockers). has_tendons: fixed tendons (lengths, springs, dampers,
-    armature, tendon actuators; their constant Jacobians in TreeScratchLanes.ten_jacobian),
+    of the scalar broad and narrow phase, and without spatial tendons, ball / free joint springs,
+    gravity compensation and site actuators (warpphys/reduced.py lane_blockers). has_tendons:
+    fixed tendons (lengths, springs, dampers, armature, tendon actuators; their constant
+    Jacobians in TreeScratchLanes.ten_jacobian),
     has_tendon_rows: their limit and friction-loss rows, has_fluid: the inertia-box fluid forces,
-    has_act: actuator activations (StateLanes.act)."""
-    has_rows = has_limits or has_friction or has_contacts or has_tendon_rows
+    has_act: actuator activations (StateLanes.act), has_equality: equality-constraint rows
+    (kernels/equality.py; eq_active per lane)."""
+    has_rows = has_limits or has_friction or has_contacts or has_tendon_rows or has_equality
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"max_unroll": MAX_UNROLL})
     def step_lanes(
@@ -508,6 +523,9 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
                                       wp.static(has_friction))
                 if wp.static(has_tendon_rows):
                     prepare_tendon_rows(t, s, ts, g, nv, dt, tendon_row0)
+                if wp.static(has_equality):
+                    prepare_equality_rows(t, s, ts, st.q, st.qd, st.body_q, g, nv, dt,
+                                          tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0], gravity)
                 if wp.static(has_contacts):
                     lane_contact_rows(m, t, tab, s, ts, st, g, nv, dt, row0)
                 tree_warm_start(s, ts, g, nv, warm_start_factor)
@@ -540,6 +558,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
     if has_rows:
         stages += (["limit and friction rows"] if (has_limits or has_friction) else []) + (
             ["tendon limit and friction rows"] if has_tendon_rows else []) + (
+            ["equality rows"] if has_equality else []) + (
             ["contact rows in joint space (active slots)"] if has_contacts else []) + ["warm start",
                                                                                        "gauss-seidel sweeps"]
     if has_damping:

@@ -502,8 +502,16 @@ def _muscle_xml():
     return ARM
 
 
+def _equality_xml(key):
+    from .test_equality import MODELS
+
+    return MODELS[key]
+
+
 FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast"),
-            "fluid": lambda: FLUID_XML, "activations": _activation_xml, "muscles": _muscle_xml}
+            "fluid": lambda: FLUID_XML, "activations": _activation_xml, "muscles": _muscle_xml,
+            "equality-sites": lambda: _equality_xml("sites"), "equality-joint": lambda: _equality_xml("joint"),
+            "equality-tendon": lambda: _equality_xml("tendon")}
 FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 
@@ -525,6 +533,9 @@ def feature_inputs(name, worlds=37, seed=0):
     for key in PER_WORLD:
         v = getattr(model.tree.arrays, key).numpy()
         out[key] = (v * rng.uniform(0.5, 1.5, v.shape)).astype(np.float32)
+    # Equalities switched off in some worlds (MuJoCo's eq_active, per world: inert rows there).
+    v = model.tree.arrays.eq_active.numpy()
+    out["eq_active"] = (v * (rng.uniform(0.0, 1.0, v.shape) > 0.3)).astype(np.int32)
     return out
 
 
@@ -538,7 +549,7 @@ def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS):
     control.ctrl.assign(inputs["ctrl"][idx])
     if "act" in inputs:
         state.act.assign(inputs["act"][idx])
-    for key in PER_WORLD:
+    for key in PER_WORLD + ("eq_active",):
         getattr(model.tree.arrays, key).assign(inputs[key][idx])
     solver.compile()  # in lanes: wait for the lane kernel, so every step runs in lanes
     solver.step(state, state, control, mjm.opt.timestep, steps=steps)
@@ -571,8 +582,9 @@ def test_feature_models_in_lanes_equal_scalar_bitwise(feature_runs, name):
     implicit tendon damping), fluid forces (inertia boxes of a free body and a hinged chain,
     viscous, quadratic and wind terms) and actuator activations (filter, filterexact and
     integrator, with and without actearly; MuJoCo's muscles on a joint and on a fixed tendon, their
-    activation and force-length-velocity curves per lane) step in lanes with the scalar kernel's
-    functions:
+    activation and force-length-velocity curves per lane) and equality constraints (site connect
+    and weld, a joint polynomial, a tendon polynomial; each world's eq_active drawn, 30% off)
+    step in lanes with the scalar kernel's functions:
     37 worlds of 150 steps give bitwise the scalar kernel's joint_q, joint_qd, body_q, act and
     final tendon lengths and velocities (Solver.tendons' arrays), with per-world tendon
     parameters and the worlds' motion distinct."""

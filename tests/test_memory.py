@@ -386,3 +386,13 @@ def test_plan_equals_allocation_reduced_lanes_with_activations():
     p, measured = _measured_per_world(_load_xml(XML), wpp.SolverType.REDUCED)
     assert measured.get("lanes.state.act", 0) == 6 * 4
     _assert_plan_is_allocation(p, measured)
+
+
+def test_plan_equals_allocation_reduced_lanes_with_equalities():
+    """The reduced solver in lanes with equality constraints (tests/test_equality.py's site connect
+    and weld): the per-world eq_active flags' lane copy is planned, bytes per world exact."""
+    from .test_equality import SITES
+
+    p, measured = _measured_per_world(_load_xml(SITES), wpp.SolverType.REDUCED)
+    assert measured.get("lanes.tree.eq_active", 0) == 2 * 4  # two equalities, a float lane each
+    _assert_plan_is_allocation(p, measured)

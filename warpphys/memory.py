@@ -373,8 +373,8 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
                requested=None, world_count: int | None = None) -> int:
     """Worlds per lane group the reduced solver will use: ``requested`` (SolverConfig.lanes) or, for
     None, the CPU's width (kernels.lanes.LANES) where nothing blocks lanes (ReducedSolver's
-    lane_blockers for a built model; without one, from the dimensions: CPU, no contacts, spatial
-    tendons or equalities); 1 for an engine without lanes."""
+    lane_blockers for a built model; without one, from the dimensions: CPU, no contacts or
+    spatial tendons); 1 for an engine without lanes."""
     try:
         from .kernels.lanes import LANES
         from .reduced import lane_blockers
@@ -386,7 +386,7 @@ def lane_width(model=None, tree: TreeDims | None = None, contacts: bool = False,
         return LANES if not lane_blockers(model, model.tree) and model.world_count >= LANES // 2 else 1
     import warp as wp
 
-    ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.spatial == 0 and tree.ne == 0
+    ok = wp.get_device(device).is_cpu and not contacts and tree is not None and tree.spatial == 0
     ok = ok and (world_count is None or world_count >= LANES // 2)
     return LANES if ok else 1
 
@@ -413,7 +413,7 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0, P: int = 0)
     NV, NQ, NU, R = tree.nv, tree.nq, tree.nu, tree.rows
     inner = {"jnt_stiffness": tree.njnt, "dof_armature": NV, "dof_damping": NV, "dof_frictionloss": NV,
              "act_gain": NU, "act_bias": NU, "ten_stiffness": tree.nt, "ten_damping": tree.nt,
-             "ten_armature": tree.nt, "ten_frictionloss": tree.nt}
+             "ten_armature": tree.nt, "ten_frictionloss": tree.nt, "eq_active": tree.ne}
     tl = kl.TreeArraysLanes.cls.__annotations__
     e = [(f"lanes.tree.{key}", "lanes", inner[key] * per_lane(tl[key].dtype)) for key in kl.TREE_PER_WORLD]
     e += [("lanes.bodies.body_inv_mass", "lanes", B * per_lane(kl.lane)),

@@ -168,7 +168,7 @@ class ReducedSolver(Solver):
         self.lane_kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
                                                        tree.implicit_actuator_damping, tree.has_implicit_damping,
                                                        J > 0, tree.nt > 0, tree.tendon_rows > 0, _has_fluid(model),
-                                                       has_activations(tree))
+                                                       has_activations(tree), _has_equality(tree))
         self.group_count = G
         threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
@@ -310,6 +310,11 @@ def reduced_kernel(model: Model, broad_phase):
                                has_site_actuators=getattr(tree, "site_actuators", 0) > 0)
 
 
+def _has_equality(tree) -> bool:
+    eq = getattr(tree.arrays, "eq_type", None)
+    return eq is not None and eq.shape[0] > 0
+
+
 def _has_fluid(model: Model) -> bool:
     fluid = getattr(model.arrays, "fluid_box", None)
     return fluid is not None and fluid.shape[0] > 0
@@ -324,9 +329,6 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     out.extend(contact_lane_blockers(model, broad_phase))
     if getattr(tree, "spatial_tendons", 0) > 0:
         out.append("spatial tendons are not in lanes yet (fixed tendons are)")
-    eq = getattr(tree.arrays, "eq_type", None)
-    if eq is not None and eq.shape[0] > 0:
-        out.append("equality constraints are not in lanes yet")
     if getattr(tree, "ball_free_springs", 0):
         out.append("ball and free joint springs are not in lanes yet")
     if getattr(tree, "gravcomp_bodies", 0):
