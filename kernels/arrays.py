@@ -194,6 +194,8 @@ class TreeArrays:
     limit_invweight: wp.array(dtype=float)  # (NL,) MuJoCo's dof_invweight0 (its diagApprox)
     refsafe: float  # solref timeconst floor in steps (MuJoCo's refsafe: 2; 0 when disabled)
     cone_pyramidal: float  # 1: MuJoCo's pyramidal friction cone (option cone, the default), 0: elliptic
+    # (solved as the pyramid, with the elliptic cone's normal compliance: joint_space.map_contact)
+    impratio: float  # MuJoCo's option impratio: the pyramid's edge regularizer is divided by it
     friction_dof: wp.array(dtype=int)  # (NF,)
     act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide (-1: tendon transmission)
     act_tendon: wp.array(dtype=int)  # (NU,) tendon of a tendon transmission (-1: joint transmission)
@@ -304,6 +306,8 @@ class TreeScratch:
     stiff: wp.array2d(dtype=float)  # (W, NV) implicit stiffness of the step (dt^2 K goes into mass)
     jac: wp.array3d(dtype=float)  # (W, NR, NV) joint-space Jacobian of each constraint row
     minv_jt: wp.array3d(dtype=float)  # (W, NR + 1, NV) M^-1 J^T; the last slot is a work vector
+    cone: wp.array3d(dtype=float)  # (W, C, CONE_FIELDS) each contact's friction pyramid of the
+    # step (joint_space.map_contact): its 3x3 block of J M^-1 J^T, edge regularizer, mu, targets
     ten_length: wp.array2d(dtype=float)  # (W, NT) tendon length at the step start (after the last
     ten_velocity: wp.array2d(dtype=float)  # step: of the final state) [m], [m/s]
     ten_jacobian: wp.array3d(dtype=float)  # (W, NT, NV) tendon Jacobian dL/dqd: fixed tendons' constant

@@ -9,9 +9,13 @@ the maximal-coordinate sweeps use, with K_r = J_r Y_r:
 Rows, in sweep order: joint limits (one per limited hinge / slide, on the nearer bound,
 speculative inside the range like the maximal limit rows), dof friction loss (|lambda| <=
 frictionloss dt), fixed tendon limits and tendon friction loss (the same rows with J = +-J_ten),
-then the contacts of the narrow phase (normal, two friction rows; their
+then the contacts of the narrow phase (normal, two tangent rows; their
 body-space Jacobians are mapped through the tree: a body's COM velocity is
-sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d).
+sum_d (cdof_lin_d + cdof_ang_d x (com - origin)) qd_d). A contact is solved as MuJoCo's
+pyramidal friction cone: four soft edge rows J_n +- mu J_t with lambda_e >= 0, updated together
+on the contact's 3x3 block of J M^-1 J^T (``map_contact``, ``cone_sweep``); its three impulse
+slots keep (normal, friction t1, friction t2) = (sum lambda_e, mu (l+ - l-) per tangent), what
+the contact read-outs and the warm start use.
 """
 
 from typing import Any
@@ -19,15 +23,16 @@ from typing import Any
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
-from .lanes import (L, any_, bc, both, cross3, dot3, fdiv, ge, gt, lane, lt, mk3, mkq, fmul, nonzero, qmul,
-                    qnormalize, recip, pick)
+from .lanes import (L, abs_, any_, bc, both, cross3, dot3, fdiv, ge, gt, lane, lt, max_, min_, mk3, mkq, fmul,
+                    nonzero, qmul, qnormalize, recip, pick)
 from .constants import (KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_ELLIPSOID, SHAPE_PLANE,
                         SHAPE_SPHERE)
 from .heightfield import SHAPE_HFIELD
 from .contacts import active_contacts, contact_row0
 from .dynamics import solve_mass, solve_mass3
 from .kinematics import JNT_BALL, JNT_FREE, JNT_HINGE, JNT_SLIDE
-from .math import nearer_bound, quat_exp
+from .joint_rows import body_com
+from .math import contact_frame, nearer_bound, quat_exp
 from .rows import Row, RowLanes, row_delta
 
 BIG = wp.constant(1.0e30)
@@ -293,25 +298,35 @@ def prepare_tendon_rows(t: TreeArrays, s: Scratch, ts: TreeScratch, world: int, 
 @wp.func
 def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, qd: wp.array2d(dtype=float),
                      world: int, nv: int, dt: float):
-    """Map the narrow phase's contact rows (two bodies' Jacobians) into joint space; a contact's
-    three rows are solved together (solve_mass3).
+    """Map the narrow phase's contact rows (two bodies' Jacobians along the normal and the two
+    tangents) into joint space (solve_mass3: one walk of the factor for the three) and set up
+    each contact's friction pyramid (``map_contact``).
 
-    The normal row is MuJoCo's soft contact once the shapes' inflated surfaces (MJCF geom
-    margins) touch: it solves (K + R) lambda = jv0 + dt aref - jv with the pair's solref /
-    solimp (aref = -b jv0 - k d gap, R = (1 - d) / d diagApprox, diagApprox the two bodies'
-    translational invweight0), so a resting contact sinks as MuJoCo's does (dm cheetah: 0.56
-    mm in both). Without it the contacts were rigid and redundant supports (the ant's four feet)
-    had no unique forces: the Gauss-Seidel order tipped the ant and walked it 4.5 cm in 3 s where
-    MuJoCo stands still. The friction rows stay rigid (stick exactly, |lambda_t| <= mu lambda_n):
-    regularized like MuJoCo's (R / impratio) they let the Gymnasium hopper creep at 0.035 rad/s
-    after 3 s where MuJoCo settles to 0.0035 (MuJoCo's pyramid spreads R over its edges). While
-    still apart the normal row is speculative: it binds only for an approach that would go past
-    the surfaces by more than ``speculative_allowance`` in the step (no tunnelling), so a slower
-    approach moves into the floor freely as in MuJoCo, whose soft contact acts from the next
-    step."""
+    A contact is solved as MuJoCo's pyramidal cone (``cone_sweep``): edge rows J_n +- mu J_t
+    with lambda_e >= 0, each soft (MuJoCo's aref and regularizer). Before, the normal row was
+    soft and the two friction rows rigid in a Coulomb box; then redundant supports (the
+    quadruped's four feet) had no unique friction and the Gauss-Seidel order chose one (the
+    stance turned asymmetric and drifted 12 cm in 3 s at 4 sweeps), and regularizing the two
+    friction rows instead let the Gymnasium hopper creep (0.035 rad/s after 3 s, MuJoCo
+    0.0035)."""
     row0 = contact_row0(s)
     for c in range(active_contacts(s, world)):
         i0 = row0 + 3 * c
+        # The tangent rows along MuJoCo's contact frame (the narrow phase's perp_basis serves the
+        # maximal solvers' Coulomb box, which it leaves unchanged; the pyramid is frame-dependent).
+        n = s.contact_normal[world, c]
+        point = s.contact_point[world, c]
+        t1, t2 = contact_frame(n)
+        for k in range(1, 3):
+            r = s.rows[world, i0 + k]
+            tk = t1
+            if k == 2:
+                tk = t2
+            r.ja_lin = -tk
+            r.ja_ang = -wp.cross(point - body_com(s, world, r.body_a), tk)
+            r.jb_lin = tk
+            r.jb_ang = wp.cross(point - body_com(s, world, r.body_b), tk)
+            s.rows[world, i0 + k] = r
         for k in range(3):
             i = i0 + k
             r = s.rows[world, i]
@@ -326,7 +341,7 @@ def map_contact_rows(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch,
         sb = m.pair_b[p]
         gap = s.contact_sep[world, c] - (m.shape_inflate[sa] + m.shape_inflate[sb])
         rn = s.rows[world, i0]
-        map_contact(m, t, s, ts, qd, world, i0, nv, dt, gap, contact_diag(m, rn.body_a, rn.body_b), p)
+        map_contact(m, t, s, ts, qd, world, c, i0, nv, dt, gap, contact_diag(m, rn.body_a, rn.body_b), p, True)
 
 
 @wp.func
@@ -378,53 +393,218 @@ def speculative_allowance(m: ModelArrays, p: int):
     return out
 
 
+# A contact's friction pyramid of the step, TreeScratch.cone[world, c, :] (map_contact writes
+# it, cone_sweep reads it): the 3x3 block K = J M^-1 J^T of its basis rows (normal n, tangents
+# t1, t2), the edge regularizer R_e, the edge coefficient mu (0: the normal row alone) and the
+# three components of the edges' targets (edge e = n + s mu t_i: target_e = T_n + s mu T_i).
+CONE_KNN = wp.constant(0)
+CONE_KN1 = wp.constant(1)
+CONE_KN2 = wp.constant(2)
+CONE_K11 = wp.constant(3)
+CONE_K12 = wp.constant(4)
+CONE_K22 = wp.constant(5)
+CONE_R = wp.constant(6)
+CONE_MU = wp.constant(7)
+CONE_TN = wp.constant(8)
+CONE_T1 = wp.constant(9)
+CONE_T2 = wp.constant(10)
+CONE_FIELDS = 11
+# Gauss-Seidel passes over a contact's four edges per sweep. The edges of one contact are
+# strongly coupled (at mu 2 the + and - edges of a tangent have K = 15 and -13 times K_nn), and
+# a pass costs only local arithmetic on the 3x3 block (the joint-space work, 3 dot products and
+# 3 updates of u, is once per sweep), so each sweep solves the contact's block nearly exactly.
+CONE_PASSES = wp.constant(4)
+
+
 @wp.func
-def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, i0: int, nv: int, dt: float, gap: Any,
-                diag: float, p: int):
-    """The three joint-space rows i0 .. i0 + 2 of a contact of pair p whose Jacobians (ts.jac)
-    and M^-1 J^T (ts.minv_jt) are in place: the normal row MuJoCo's soft contact while the
-    inflated surfaces overlap (gap < 0), with the pyramidal cone's normal compliance when the
-    model's cone is pyramidal, else speculative (the narrow phase's target -gap / dt, less
-    ``speculative_allowance`` / dt); the friction rows rigid (``map_contact_rows``). A lane group
-    computes both kinds and keeps each lane's own."""
-    for k in range(3):
-        i = i0 + k
-        r = s.rows[world, i]
-        kq = bc(0.0, gap)
-        jv0 = bc(0.0, gap)
+def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, c: int, i0: int, nv: int, dt: float,
+                gap: Any, diag: float, p: int, on: Any):
+    """Contact c of pair p, rows i0 .. i0 + 2 (n, t1, t2) with their Jacobians (ts.jac) and
+    M^-1 J^T (ts.minv_jt) in place: its pyramid into ts.cone[world, c] (``CONE_*``), masked to
+    ``on`` (a lane group's worlds whose feature is within the margin; True for a scalar world).
+
+    While the inflated surfaces overlap (gap < 0) the contact is MuJoCo's pyramidal cone of
+    condim 3: four edges J_n +- mu J_t1, J_n +- mu J_t2, each with lambda_e >= 0, MuJoCo's
+    aref_e = -b J_e v0 - k d gap (every edge has the contact's distance, checked against
+    efc_pos / efc_aref) and R_e = (1 - d) / d diagApprox 2 mu^2 (1 + mu^2) / impratio (efc_R
+    for condim 3, 4, 6; the same for every edge), so the normal compliance of a load shared by
+    the edges is R_e / 4 and the friction is soft too. Converted (mjcf_report): condim 4 and 6
+    keep the four edges (no torsional or rolling friction) with R_e scaled by 4 / (2 (condim -
+    1)), the normal compliance of MuJoCo's 2 (condim - 1) edges; condim 1 is the normal row
+    alone with MuJoCo's plain R; an elliptic cone is this pyramid with the elliptic cone's normal
+    compliance (R_e = 4 R).
+
+    Still apart (gap >= 0) MuJoCo has no row; the contact is then the speculative normal row
+    alone, rigid and frictionless: the narrow phase's target -gap / dt less
+    ``speculative_allowance`` / dt, which binds only for an approach that would cross the
+    thinner shape's middle in the step (tunnelling). It carries no friction because MuJoCo has
+    no force there at all; the soft pyramid takes over on the next step, when the surfaces
+    overlap. The warm-start impulses (n, f1, f2) are projected onto this step's cone."""
+    zero = bc(0.0, gap)
+    knn = zero
+    kn1 = zero
+    kn2 = zero
+    k11 = zero
+    k12 = zero
+    k22 = zero
+    vn = zero
+    v1 = zero
+    v2 = zero
+    for d in range(nv):
+        jn = ts.jac[world, i0, d]
+        j1 = ts.jac[world, i0 + 1, d]
+        j2 = ts.jac[world, i0 + 2, d]
+        yn = ts.minv_jt[world, i0, d]
+        y1 = ts.minv_jt[world, i0 + 1, d]
+        y2 = ts.minv_jt[world, i0 + 2, d]
+        knn = knn + fmul(jn, yn)
+        kn1 = kn1 + fmul(jn, y1)
+        kn2 = kn2 + fmul(jn, y2)
+        k11 = k11 + fmul(j1, y1)
+        k12 = k12 + fmul(j1, y2)
+        k22 = k22 + fmul(j2, y2)
+        v = qd[world, d]
+        vn = vn + fmul(jn, v)
+        v1 = v1 + fmul(j1, v)
+        v2 = v2 + fmul(j2, v)
+    live = both(gt(knn, bc(1.0e-12, gap)), on)
+    rn = s.rows[world, i0]
+    mu = s.rows[world, i0 + 1].mu
+    tn = rn.target
+    apart = ge(gap, zero)
+    if any_(apart):
+        allow = speculative_allowance(m, p)
+        if allow > 0.0:
+            tn = pick(apart, tn - bc(allow / dt, gap), tn)
+    reg = zero
+    mue = zero
+    t1 = zero
+    t2 = zero
+    soft = both(live, lt(gap, zero))
+    if any_(soft):
+        aref, rp = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, vn, diag, dt, t.refsafe)
+        # A tangent's share of the edges' aref: -b v_t (the position term is the normal's).
+        a1, r1 = soft_reference(m.pair_solref[p], m.pair_solimp[p], zero, v1, diag, dt, t.refsafe)
+        a2, r2 = soft_reference(m.pair_solref[p], m.pair_solimp[p], zero, v2, diag, dt, t.refsafe)
+        edges = m.pair_edges[p]
+        rnorm = rp
+        if edges > 0.0:
+            mue = pick(soft, mu, zero)
+            if t.cone_pyramidal != 0.0:
+                mu2 = fmul(mu, mu)
+                rnorm = fmul(rp, fmul(mu2, bc(1.0, mu2) + mu2) * (2.0 / (edges * t.impratio)))
+        reg = pick(soft, rnorm * 4.0, zero)
+        tn = pick(soft, vn + aref * dt, tn)
+        t1 = pick(soft, v1 + a1 * dt, zero)
+        t2 = pick(soft, v2 + a2 * dt, zero)
+    rn.inv_k = pick(live, recip(knn), zero)
+    rn.imp_scale = zero
+    rn.floor_k = zero
+    s.rows[world, i0] = rn
+    ts.cone[world, c, CONE_KNN] = pick(live, knn, zero)
+    ts.cone[world, c, CONE_KN1] = pick(live, kn1, zero)
+    ts.cone[world, c, CONE_KN2] = pick(live, kn2, zero)
+    ts.cone[world, c, CONE_K11] = pick(live, k11, zero)
+    ts.cone[world, c, CONE_K12] = pick(live, k12, zero)
+    ts.cone[world, c, CONE_K22] = pick(live, k22, zero)
+    ts.cone[world, c, CONE_R] = reg
+    ts.cone[world, c, CONE_MU] = mue
+    ts.cone[world, c, CONE_TN] = pick(live, tn, zero)
+    ts.cone[world, c, CONE_T1] = t1
+    ts.cone[world, c, CONE_T2] = t2
+    # Warm start: last step's impulses onto this step's cone |f1| + |f2| <= mu n (none on a
+    # speculative or frictionless contact).
+    ln = pick(live, s.lam[world, i0], zero)
+    l1 = s.lam[world, i0 + 1]
+    l2 = s.lam[world, i0 + 2]
+    cap = fmul(mue, ln)
+    ft = abs_(l1) + abs_(l2)
+    over = gt(ft, cap)
+    scale = pick(over, fdiv(cap, max_(ft, bc(1.0e-30, gap))), bc(1.0, gap))
+    s.lam[world, i0] = ln
+    s.lam[world, i0 + 1] = fmul(l1, scale)
+    s.lam[world, i0 + 2] = fmul(l2, scale)
+
+
+@wp.func
+def cone_edge(l: Any, jn: Any, ji: Any, jo: Any, knn: Any, kni: Any, kii: Any, kno: Any, kio: Any, tn: Any,
+              ti: Any, ms: Any, reg: Any, relaxation: float):
+    """One projected update of the pyramid edge J_e = J_n + ms J_i (ms = +-mu; o the other
+    tangent) of impulse l >= 0: MuJoCo's soft row (K_e + R) dl = target_e - J_e u - R l, with
+    K_e = K_nn + 2 ms K_ni + ms^2 K_ii from the contact's 3x3 block, which also carries the
+    change into the contact's velocities (jn, ji, jo). Returns (l, jn, ji, jo)."""
+    z = bc(0.0, l)
+    ke = knn + fmul(ms, kni + kni) + fmul(fmul(ms, ms), kii)
+    den = ke + reg
+    inv = pick(gt(den, z), recip(den), z)
+    dl = fmul(fmul(inv, (tn + fmul(ms, ti)) - (jn + fmul(ms, ji)) - fmul(reg, l)), relaxation)
+    nl = max_(l + dl, z)
+    dl = nl - l
+    dt_ = fmul(ms, dl)
+    return nl, jn + fmul(knn, dl) + fmul(kni, dt_), ji + fmul(kni, dl) + fmul(kii, dt_), \
+        jo + fmul(kno, dl) + fmul(kio, dt_)
+
+
+@wp.func
+def cone_sweep(s: Any, ts: Any, world: int, c: int, i0: int, nv: int, relaxation: float):
+    """One Gauss-Seidel visit of contact c (rows i0 .. i0 + 2): its impulses (n, f1, f2) in
+    s.lam are expanded into the four edge impulses that carry them with the least regularizer
+    energy (for fixed (n, f1, f2) MuJoCo's objective depends on the split between the t1 and t2
+    edge pairs only through R sum l_e^2, smallest at an even split, clamped to the cone: so the
+    converged edges are this expansion of the converged (n, f1, f2) and the split needs no
+    storage), CONE_PASSES passes of ``cone_edge`` over them, and the change applied to u once.
+    A speculative or frictionless contact (mu 0) is four copies of its normal row."""
+    rn = s.rows[world, i0]
+    if any_(gt(rn.inv_k, bc(0.0, rn.inv_k))):
+        z = bc(0.0, rn.inv_k)
+        jn = z
+        j1 = z
+        j2 = z
         for d in range(nv):
-            kq = kq + fmul(ts.jac[world, i, d], ts.minv_jt[world, i, d])
-            jv0 = jv0 + fmul(ts.jac[world, i, d], qd[world, d])
-        zero = bc(0.0, gap)
-        pos = gt(kq, bc(1.0e-12, gap))
-        r.inv_k = pick(pos, recip(kq), zero)
-        r.imp_scale = zero
-        r.floor_k = zero
-        if k == 0:
-            apart = ge(gap, zero)
-            if any_(apart):
-                allow = speculative_allowance(m, p)
-                if allow > 0.0:
-                    r.target = pick(apart, r.target - bc(allow / dt, gap), r.target)
-            soft = both(pos, lt(gap, zero))
-            if any_(soft):
-                aref, reg = soft_reference(m.pair_solref[p], m.pair_solimp[p], gap, jv0, diag, dt, t.refsafe)
-                edges = m.pair_edges[p]
-                if t.cone_pyramidal != 0.0 and edges > 0.0:
-                    # MuJoCo's pyramidal cone solves a contact of condim c as 2 (c - 1) edge rows
-                    # J_n +- mu_i J_i, each with R_e = (1 - d) / d diagApprox (1 + mu^2) 2 mu^2
-                    # (checked against efc_R for condim 3, 4, 6); a normal load spread over the
-                    # edges is a normal compliance R_e / (2 (c - 1)). condim 1 is one plain row.
-                    # Measured: the Gymnasium hopper's foot (mu 2: 10x MuJoCo's plain R) sank
-                    # 13 mm where MuJoCo's sinks 24 mm under the same push.
-                    mu2 = fmul(s.rows[world, i0 + 1].mu, s.rows[world, i0 + 1].mu)
-                    reg = fmul(reg, fmul(mu2, bc(1.0, mu2) + mu2) * (2.0 / edges))
-                inv_k, imp_scale, target = soft_terms(kq, jv0, aref, reg, dt)
-                r.inv_k = pick(soft, inv_k, r.inv_k)
-                r.imp_scale = pick(soft, imp_scale, zero)
-                r.target = pick(soft, target, r.target)
-                r.target_relax = pick(soft, target, r.target_relax)
-        s.rows[world, i] = r
+            ud = ts.u[world, d]
+            jn = jn + fmul(ts.jac[world, i0, d], ud)
+            j1 = j1 + fmul(ts.jac[world, i0 + 1, d], ud)
+            j2 = j2 + fmul(ts.jac[world, i0 + 2, d], ud)
+        knn = ts.cone[world, c, CONE_KNN]
+        kn1 = ts.cone[world, c, CONE_KN1]
+        kn2 = ts.cone[world, c, CONE_KN2]
+        k11 = ts.cone[world, c, CONE_K11]
+        k12 = ts.cone[world, c, CONE_K12]
+        k22 = ts.cone[world, c, CONE_K22]
+        reg = ts.cone[world, c, CONE_R]
+        mu = ts.cone[world, c, CONE_MU]
+        tn = ts.cone[world, c, CONE_TN]
+        t1 = ts.cone[world, c, CONE_T1]
+        t2 = ts.cone[world, c, CONE_T2]
+        n0 = s.lam[world, i0]
+        f1 = s.lam[world, i0 + 1]
+        f2 = s.lam[world, i0 + 2]
+        inv_mu = pick(gt(mu, z), recip(mu), z)
+        q1 = fmul(f1, inv_mu)
+        q2 = fmul(f2, inv_mu)
+        a = min_(max_(fmul(n0, 0.5), abs_(q1)), n0 - abs_(q2))
+        b = n0 - a
+        lp1 = max_(fmul(a + q1, 0.5), z)
+        lm1 = max_(fmul(a - q1, 0.5), z)
+        lp2 = max_(fmul(b + q2, 0.5), z)
+        lm2 = max_(fmul(b - q2, 0.5), z)
+        for _pass in range(CONE_PASSES):
+            lp1, jn, j1, j2 = cone_edge(lp1, jn, j1, j2, knn, kn1, k11, kn2, k12, tn, t1, mu, reg, relaxation)
+            lm1, jn, j1, j2 = cone_edge(lm1, jn, j1, j2, knn, kn1, k11, kn2, k12, tn, t1, -mu, reg, relaxation)
+            lp2, jn, j2, j1 = cone_edge(lp2, jn, j2, j1, knn, kn2, k22, kn1, k12, tn, t2, mu, reg, relaxation)
+            lm2, jn, j2, j1 = cone_edge(lm2, jn, j2, j1, knn, kn2, k22, kn1, k12, tn, t2, -mu, reg, relaxation)
+        en = (lp1 + lm1) + (lp2 + lm2)
+        e1 = fmul(mu, lp1 - lm1)
+        e2 = fmul(mu, lp2 - lm2)
+        dn = en - n0
+        d1 = e1 - f1
+        d2 = e2 - f2
+        s.lam[world, i0] = en
+        s.lam[world, i0 + 1] = e1
+        s.lam[world, i0 + 2] = e2
+        for d in range(nv):
+            ts.u[world, d] = ts.u[world, d] + fmul(ts.minv_jt[world, i0, d], dn) \
+                + fmul(ts.minv_jt[world, i0 + 1, d], d1) + fmul(ts.minv_jt[world, i0 + 2, d], d2)
 
 
 @wp.func
@@ -449,17 +629,14 @@ def tree_warm_start(s: Any, ts: Any, world: int, nv: int, factor: float):
 
 @wp.func
 def tree_sweep(s: Any, ts: Any, world: int, nv: int, relaxation: float):
-    """One projected Gauss-Seidel sweep over the rows (a contact's normal row before its
-    friction rows, so their Coulomb bound follows the same sweep's normal impulse). A lane
-    group sweeps a row when any of its worlds has it active: the others' rows are inert
-    (inv_k = imp_scale = 0, lambda = lo = hi = 0), so their update is exactly zero."""
-    for r in range(tree_row_count(s, world)):
+    """One projected Gauss-Seidel sweep: the joint-space rows in order, then each contact's
+    pyramid (``cone_sweep``). A lane group sweeps a row when any of its worlds has it active:
+    the others' rows are inert (inv_k = imp_scale = 0, lambda = lo = hi = 0; a contact's cone
+    zero), so their update is exactly zero."""
+    row0 = contact_row0(s)
+    for r in range(row0):
         row = s.rows[world, r]
         if any_(gt(row.inv_k, bc(0.0, row.inv_k))):
-            if row.normal_row >= 0:
-                bound = fmul(row.mu, s.lam[world, row.normal_row])
-                row.lo = -bound
-                row.hi = bound
             jv = bc(0.0, row.inv_k)
             for d in range(nv):
                 jv = jv + fmul(ts.jac[world, r, d], ts.u[world, d])
@@ -468,6 +645,8 @@ def tree_sweep(s: Any, ts: Any, world: int, nv: int, relaxation: float):
             if nonzero(dl):
                 s.lam[world, r] = lam + dl
                 apply_row(ts, world, r, dl, nv)
+    for c in range(active_contacts(s, world)):
+        cone_sweep(s, ts, world, c, row0 + 3 * c, nv, relaxation)
 
 
 @wp.func

@@ -224,6 +224,16 @@ def max_(a: lane, b: lane):
     return wp.max(a, b)
 
 
+@wp.func
+def min_(a: float, b: float):
+    return wp.min(a, b)
+
+
+@wp.func
+def min_(a: lane, b: lane):
+    return wp.min(a, b)
+
+
 # ---------------------------------------------------------------- vec3 (wp.vec3 | lane3)
 
 @wp.func

@@ -31,6 +31,31 @@ def perp_basis(n: lane3):
 
 
 @wp.func
+def contact_frame(n: wp.vec3):
+    """MuJoCo's contact tangents for unit normal ``n`` (mju_makeFrame): t1 is the world y axis
+    (the z axis when |n_y| >= 0.5) made orthogonal to n, t2 = n x t1. The reduced solver's
+    friction pyramid lies along them (its edges J_n +- mu J_t depend on the tangent frame)."""
+    a = wp.vec3(0.0, 1.0, 0.0)
+    if wp.abs(n[1]) >= 0.5:
+        a = wp.vec3(0.0, 0.0, 1.0)
+    t1 = wp.normalize(a - n * wp.dot(n, a))
+    return t1, wp.cross(n, t1)
+
+
+@wp.func
+def contact_frame(n: lane3):
+    """``contact_frame`` of each world of a lane group (kernels/lanes.py)."""
+    t1 = lane3()
+    t2 = lane3()
+    for i in range(L):
+        a, b = contact_frame(wp.vec3(n[0, i], n[1, i], n[2, i]))
+        for k in range(3):
+            t1[k, i] = a[k]
+            t2[k, i] = b[k]
+    return t1, t2
+
+
+@wp.func
 def quat_integrate(q: wp.quat, omega: wp.vec3, dt: float):
     """Rotate ``q`` by the world-frame angular velocity ``omega`` [rad/s] held for ``dt`` [s].
 

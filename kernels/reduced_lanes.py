@@ -33,7 +33,7 @@ from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
 from .convex import closest_on_segment
 from .lanes import any_, bc, bc3, bcq, both, cross3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
-from .math import perp_basis
+from .math import contact_frame
 from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
 from .dynamics import (actuator_forces, copy_mass, factor_mass, implicit_damping, implicit_solve, implicit_stiffness,
@@ -397,7 +397,7 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
             sa = m.pair_a[p]
             sb = m.pair_b[p]
             n = s.slot_normal[g, j]
-            t1, t2 = perp_basis(n)
+            t1, t2 = contact_frame(n)
             point = s.slot_point[g, j]
             a = m.shape_body[sa]
             b = m.shape_body[sb]
@@ -417,7 +417,7 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
                     ts.minv_jt[g, i, dd] = ts.jac[g, i, dd]
             solve_mass3(t, ts, g, i0, nv)
             gap = s.slot_sep[g, j] - bc(m.shape_inflate[sa] + m.shape_inflate[sb], on)
-            map_contact(m, t, s, ts, st.qd, g, i0, nv, dt, gap, contact_diag(m, a, b), p)
+            map_contact(m, t, s, ts, st.qd, g, j, i0, nv, dt, gap, contact_diag(m, a, b), p, gt(on, bc(0.0, on)))
             for k in range(3):
                 s.rows[g, i0 + k] = keep_row(on, s.rows[g, i0 + k], blank_row(on))
 
@@ -538,7 +538,7 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
                         s.contact_point[w, n] = point
                         s.contact_normal[w, n] = nrm
                         s.contact_sep[w, n] = sc.slot_sep[g, j][i]
-                        t1, t2 = perp_basis(nrm)
+                        t1, t2 = contact_frame(nrm)
                         a = m.shape_body[sa]
                         b = m.shape_body[sb]
                         for k in range(3):

@@ -261,7 +261,10 @@ def scratch_entries(B: int, J: int, S: int, P: int, n_sap: int, R: int, C: int, 
 
 def tree_scratch_entries(B: int, tree: TreeDims, C: int) -> list:
     """Per-world arrays of the reduced solver's TreeScratch (``ReducedSolver.__init__``):
-    NR = tree rows + 3 C joint-space rows, each with a Jacobian row and an M^-1 J^T row."""
+    NR = tree rows + 3 C joint-space rows, each with a Jacobian row and an M^-1 J^T row, and
+    each contact's pyramid (joint_space.CONE_FIELDS floats)."""
+    from .kernels.joint_space import CONE_FIELDS
+
     nv, nr = tree.nv, tree.rows + 3 * C
     e = [(f"tree_scratch.{n}", "tree_scratch", B * VEC3)
          for n in ("origin", "cvel_ang", "cvel_lin", "cacc_ang", "cacc_lin", "frc_ang", "frc_lin", "crb_h")]
@@ -273,6 +276,8 @@ def tree_scratch_entries(B: int, tree: TreeDims, C: int) -> list:
     e += [(f"tree_scratch.{n}", "tree_scratch", nv * F) for n in ("damp", "rhs", "qfrc", "u", "stiff")]
     e += [("tree_scratch.jac", "tree_scratch", nr * nv * F),
           ("tree_scratch.minv_jt", "tree_scratch", (nr + 1) * nv * F),
+          # each contact's friction pyramid: its 3x3 J M^-1 J^T block, regularizer, mu, targets
+          ("tree_scratch.cone", "tree_scratch", C * CONE_FIELDS * F),
           ("tree_scratch.ten_length", "tree_scratch", tree.nt * F),
           ("tree_scratch.ten_velocity", "tree_scratch", tree.nt * F),
           ("tree_scratch.ten_jacobian", "tree_scratch", tree.nt * nv * F)]

@@ -289,6 +289,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
     t.refsafe = 0.0 if off(DB.mjDSBL_REFSAFE) else 2.0
     t.cone_pyramidal = 1.0 if int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL) else 0.0
+    t.impratio = float(max(m.opt.impratio, 1.0e-15))  # MuJoCo floors it at mjMINVAL
     t.limit_invweight = shared(m.dof_invweight0[m.jnt_dofadr[limit_joint]].astype(np.float32), float)
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
