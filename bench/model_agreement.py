@@ -13,7 +13,7 @@ Printed per model: the largest body-position distance [m] to the oracle at the e
 warpphys and of the dt / 2 twin, and their ratio (geometric mean over seeds). A ratio near or
 below 1 means warpphys is as close to MuJoCo as MuJoCo's own half-step run; contact-free models
 agree to float32 rounding (ratio << 1); impacts and loaded contacts part by the contact models'
-differences (warpphys's friction rows are a rigid Coulomb box where MuJoCo's pyramid is soft).
+differences (contact points, the Gauss-Seidel solve at its sweep count; both solve MuJoCo's soft pyramid).
 
     python bench/model_agreement.py [--seconds 0.15] [--seeds 1,2,3] [MODEL ...]
 

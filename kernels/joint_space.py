@@ -412,7 +412,9 @@ CONE_FIELDS = 11
 # Gauss-Seidel passes over a contact's four edges per sweep. The edges of one contact are
 # strongly coupled (at mu 2 the + and - edges of a tangent have K = 15 and -13 times K_nn), and
 # a pass costs only local arithmetic on the 3x3 block (the joint-space work, 3 dot products and
-# 3 updates of u, is once per sweep), so each sweep solves the contact's block nearly exactly.
+# 3 updates of u, is once per sweep). Measured on test_reduced's sliding, spinning box at mu 2
+# (per-contact force error against MuJoCo after one step): 4 passes 0.27 N at 10 sweeps and
+# 1.7e-4 N at 30, one pass 1.6 N and 7.8e-3 N (of 17 N); on the resting box the two are alike.
 CONE_PASSES = wp.constant(4)
 
 

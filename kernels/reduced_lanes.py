@@ -315,8 +315,8 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
     reach (broad_phase.compute_aabbs' formula), then every slot's point and separation
     (narrow_phase.plane_point_contact, as the scalar routines), whether it is within the pair's
     margin, and its rows' step-start targets (contacts.write_contact's: -gap / dt for the normal
-    row, the friction rows bounded by mu times the normal impulse); inactive lanes get inert rows
-    and no impulse. No broad phase: every feature within the margin is a contact, which is what
+    row, mu on the tangent rows, from which joint_space.map_contact builds the pyramid);
+    inactive lanes get inert rows and no impulse. No broad phase: every feature within the margin is a contact, which is what
     the scalar broad and narrow phase find (the bounding sphere never passes a plane a feature
     does not)."""
     like = gravity[0]
@@ -387,8 +387,9 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
 @wp.func
 def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: ScratchLanes, ts: TreeScratchLanes,
                       st: StateLanes, g: int, nv: int, dt: float, row0: int):
-    """Joint-space rows of every slot some lane of the group touches (joint_space.map_contact,
-    the scalar path's function), masked to the lanes within the margin."""
+    """Joint-space rows of every slot some lane of the group touches, along MuJoCo's contact
+    frame (math.contact_frame), and their pyramids (joint_space.map_contact, the scalar path's
+    function), masked to the lanes within the margin."""
     for j in range(tab.slot_pair.shape[0]):
         on = s.slot_on[g, j]
         i0 = row0 + 3 * j

@@ -267,16 +267,21 @@ def test_report_lists_the_hfield_converted(scene):
 # --------------------------------------------------------------------------------------------
 QUAD_T = 3.0  # s at the model's own dt (5 ms)
 QUAD_CTRL = np.tile([0.3, 0.4, -0.2], 4)  # yaw, lift, extend per leg: the filter actuators' targets
-# Bounds on the torso after 3 s (position [m], tilt between the two torso orientations [rad]).
-# MuJoCo's own integration error is far below them: its Euler and RK4 runs of the same drop end
-# 4e-6 m / 5e-4 rad apart on the flat terrain and 5 mm / 0.030 rad on the bumpy one (asserted
-# below as at most a fifth of each bound). What separates the engines is the contact model
-# (a rigid Coulomb box against MuJoCo's soft pyramid: the feet slide to different stances, the
-# legs rest 0.02-0.1 rad apart at the same servo targets), measured at 30 Gauss-Seidel sweeps
-# (converged: 100 sweeps move the torso by < 0.1 mm flat): flat 19.1 mm lower, tilt 0.038 rad,
-# xy 1e-6 m (both stand symmetric: bound 1 mm); bumpy xy 50 mm, z 19 mm, tilt 0.12 rad. Each
-# other bound is that measurement plus MuJoCo's Euler-vs-RK4 spread, rounded up by 30%.
-QUAD_BOUNDS = {"flat": dict(xy=1e-3, z=0.025, tilt=0.05), "bumpy": dict(xy=0.07, z=0.035, tilt=0.2)}
+# Bounds on the torso after 3 s (position [m], tilt between the two torso orientations [rad]),
+# at 30 Gauss-Seidel sweeps (below). The contacts are MuJoCo's soft pyramid in both engines
+# (joint_space.map_contact); measured, ours vs MuJoCo's Euler: flat xy 4.7e-7 m, z 9.9e-8 m,
+# tilt 4.1e-7 rad; flat with the model's ball left on the torso (it balances there in both)
+# xy 3.6e-5, z 1.1e-4, tilt 3.8e-5; bumpy xy 9.0 mm, z 0.23 mm, tilt 0.0066 rad (our terrain
+# contacts are not MuJoCo's: kernels/heightfield.py). (With the earlier rigid Coulomb box:
+# flat 19.1 mm lower, tilt 0.038; bumpy xy 50 mm, z 19 mm, tilt 0.12; the ball rolled off.)
+# MuJoCo's own Euler-vs-RK4 spread of the same runs: flat 3e-17 m / 3.9e-6 m / 5.1e-4 rad,
+# flat with the ball 6e-16 / 1.5e-5 / 5.8e-4, bumpy 1.7 mm / 5.1 mm / 0.030 rad. Each bound is
+# the measurement plus that spread, rounded up by 30% (asserted below: the spread fits inside).
+# At the default 4 sweeps the solve has not converged: flat xy 2.0 mm, z 5.9 mm, tilt 0.041,
+# the legs still at 2.2 rad/s after 3 s (MuJoCo 0.0061), and the ball rolls off; 20 sweeps
+# match 30 on the flat terrain.
+QUAD_BOUNDS = {"flat": dict(xy=1e-6, z=6e-6, tilt=7e-4), "flat_ball": dict(xy=5e-5, z=1.6e-4, tilt=8e-4),
+               "bumpy": dict(xy=0.014, z=0.007, tilt=0.048)}
 
 
 def quadruped_path():
@@ -300,7 +305,7 @@ def quadruped():
         warnings.simplefilter("ignore", UserWarning)  # sensors, cameras: reported ignored
         model, mjm = wpp.load_mjcf(path, world_count=1, device="cpu")
     # 30 sweeps: with the default 4 the quadruped's tendon-equality and contact rows do not
-    # converge (the stance drifts 12 cm in 3 s; the solve is the engine's, not this test's topic).
+    # converge (QUAD_BOUNDS; the solve is the engine's, not this test's topic).
     solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, iterations=30))
     return path, model, mjm, solver
 
@@ -315,15 +320,19 @@ def quadruped_bumps(mjm) -> np.ndarray:
     return 0.006 + 0.004 * (1 + np.sin(3.1 * x + 0.4) * np.cos(4.7 * y - 0.3))
 
 
-def quadruped_start(mjm, lift):
+def quadruped_start(mjm, lift, ball_on_torso=False):
     """qpos0 with the torso raised by ``lift`` [m] and the model's ball (which the file drops
-    on the torso; dm_control's tasks remove it) put on the floor 7 m away."""
+    on the torso; dm_control's tasks remove it) put on the floor 7 m away, or left where the
+    file drops it (raised with the torso)."""
     import mujoco
 
     q = mjm.qpos0.copy()
     q[2] += lift
     ball = int(mjm.jnt_qposadr[mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, "ball_root")])
-    q[ball:ball + 3] = (5.0, 5.0, 0.8)
+    if ball_on_torso:
+        q[ball + 2] += lift
+    else:
+        q[ball:ball + 3] = (5.0, 5.0, 0.8)
     return q
 
 
@@ -334,22 +343,25 @@ def torso_gap(a, b):
     return xy, abs(float(a[2] - b[2])), 2.0 * float(np.arccos(dot))
 
 
-@pytest.mark.parametrize("terrain", ["flat", "bumpy"])
+@pytest.mark.parametrize("terrain", ["flat", "flat_ball", "bumpy"])
 def test_quadruped_settles_on_its_terrain_like_mujoco(quadruped, terrain):
     """dm_control's quadruped (filter actuators, fixed tendons with tendon equalities, the
     heightfield its file leaves zero) dropped under constant controls: on the file's zero
-    terrain (the floor plane holds it; the hfield lies 1 cm below) and on bumps filled at run
-    time through Model.set_heightfield and the same data in MuJoCo's hfield_data, the torso
-    after 3 s is where MuJoCo's is, within QUAD_BOUNDS (derivation there)."""
+    terrain (the floor plane holds it; the hfield lies 1 cm below), there with the file's ball
+    left on the torso (it balances there in both engines), and on bumps filled at run time
+    through Model.set_heightfield and the same data in MuJoCo's hfield_data, the torso after 3 s
+    is where MuJoCo's is, within QUAD_BOUNDS (derivation there)."""
     import mujoco
 
     path, model, mjm, solver = quadruped
     nr, nc = int(mjm.hfield_nrow[0]), int(mjm.hfield_ncol[0])
-    heights = np.zeros((nr, nc)) if terrain == "flat" else quadruped_bumps(mjm)
-    lift = 0.0 if terrain == "flat" else 0.1
+    flat = terrain.startswith("flat")
+    ball = terrain == "flat_ball"
+    heights = np.zeros((nr, nc)) if flat else quadruped_bumps(mjm)
+    lift = 0.0 if flat else 0.1
     model.set_heightfield("terrain", heights)
     st, c = model.state(), model.control()
-    st.joint_q.assign(qpos_to_joint_q(mjm, quadruped_start(mjm, lift)[None]).astype(np.float32))
+    st.joint_q.assign(qpos_to_joint_q(mjm, quadruped_start(mjm, lift, ball)[None]).astype(np.float32))
     c.ctrl.assign(QUAD_CTRL[None].astype(np.float32))
     solver.reset()
     n = int(round(QUAD_T / mjm.opt.timestep))
@@ -362,7 +374,7 @@ def test_quadruped_settles_on_its_terrain_like_mujoco(quadruped, terrain):
         m.hfield_data[:] = heights.ravel()
         m.opt.integrator = integrator
         d = mujoco.MjData(m)
-        d.qpos[:] = quadruped_start(m, lift)
+        d.qpos[:] = quadruped_start(m, lift, ball)
         d.ctrl[:] = QUAD_CTRL
         for _ in range(n):
             mujoco.mj_step(m, d)
@@ -375,9 +387,12 @@ def test_quadruped_settles_on_its_terrain_like_mujoco(quadruped, terrain):
     gap = torso_gap(ours, d.qpos)
     msg = f"{terrain}: ours vs MuJoCo xy, dz, tilt {gap}; MuJoCo Euler vs RK4 {spread}"
     for (key, b), g, s in zip(bound.items(), gap, spread):
-        assert s <= b / 5, msg  # MuJoCo's own integration error is small next to the bound
+        assert s <= b, msg  # MuJoCo's own integration error fits inside the bound (its derivation)
         assert g <= b, msg
     # Both stand on their legs (the torso frame rests 0.57 m up at qpos0), on the terrain's top.
     assert ours[2] > 0.5 and d.qpos[2] > 0.5, msg
+    if ball:  # the ball (its center 0.15 m up on the floor) still rests on the torso in both
+        bq = int(mjm.jnt_qposadr[mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, "ball_root")])
+        assert ours[bq + 2] > 0.9 and d.qpos[bq + 2] > 0.9, (msg, ours[bq:bq + 3], d.qpos[bq:bq + 3])
     # The activations reached their (clamped) controls: 3 s is 30 filter time constants.
     np.testing.assert_allclose(st.act.numpy()[0], d.act, atol=1e-6)

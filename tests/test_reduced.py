@@ -478,6 +478,71 @@ def test_sphere_drop_follows_mujocos_soft_contact(mu, cone, vz, condim):
     assert np.abs(z - z_mj).max() <= 1e-6, (np.abs(z - z_mj).max(), z.min(), z_mj.min())
 
 
+BOX_XML = """<mujoco><option timestep="0.002" cone="pyramidal" impratio="{impratio}" gravity="{gx} 0 {gz}"/>
+<worldbody><geom type="plane" size="2 2 .1" friction="{mu} 0.01 0.001" condim="{condim}"/>
+<body pos="0 0 0.0995"><freejoint/>
+<geom type="box" size="0.1 0.1 0.1" mass="1" friction="{mu} 0.01 0.001" condim="{condim}"/></body>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("mu,tilt,vx,spin,condim,impratio,regime", [
+    (0.5, 0.0, 0.0, 0.0, 3, 1.0, "stick"),  # resting flat: four redundant supports
+    (0.5, 0.3, 0.0, 0.0, 3, 1.0, "stick"),  # incline, tan 0.31 < mu
+    (0.5, 0.6, 0.0, 0.0, 3, 1.0, "slide"),  # incline, tan 0.68 > mu
+    (2.0, 0.0, 0.5, 0.5, 3, 3.0, "mixed"),  # thrown sideways and spinning, impratio 3
+    (0.5, 0.0, 0.5, 0.5, 1, 1.0, "frictionless")])
+def test_one_step_contact_forces_follow_mujocos_pyramid(mu, tilt, vx, spin, condim, impratio, regime):
+    """One step of a 1 kg box (0.2 m cube) pressed 0.5 mm into a plane (an incline: gravity
+    tilted by ``tilt``), from the same state in both engines: each of the four corner contacts'
+    normal and friction force (ours: the impulses over dt, normal = sum of the edge impulses,
+    friction = mu (l+ - l-) along each tangent; MuJoCo: mj_contactForce of efc_force after
+    mj_forward, Newton at tolerance 1e-14) and the velocity after mj_step. Both solve MuJoCo's
+    soft pyramid (edges J_n +- mu J_t, aref and R_e = (1 - d) / d diagApprox 2 mu^2 (1 + mu^2)
+    / impratio); ours to convergence with 4000 Gauss-Seidel sweeps (the four stiff redundant
+    supports of the resting box converge slowest: 200 sweeps leave 0.07 N of 2.8 N, 1000
+    sweeps 5e-4 N, 4000 6e-6 N). Then what is left is float32: the Jacobians, K and targets
+    are rounded to 6e-8 relative and the block's condition (K_nn / R_e ~ 1e2) amplifies it, so
+    forces agree to 1e-5 of the largest force and velocities to 1e-6 m/s (measured: 1.6e-5 N of
+    17 N, 9e-6 N of 3.7 N; velocities 4e-7 m/s). The regime is asserted on MuJoCo's side: a
+    sticking contact lies inside the pyramid (|f1| + |f2| < mu n), a sliding one on it."""
+    g = 9.81 * np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    xml = BOX_XML.format(mu=mu, condim=condim, impratio=impratio, gx=g[0], gz=g[2])
+    model, mjm, solver = load(xml, iterations=4000)
+    mjm.opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    mjm.opt.tolerance = 1e-14
+    mjm.opt.iterations = 1000
+    d = mujoco.MjData(mjm)
+    d.qvel[0], d.qvel[1], d.qvel[5] = vx, 0.3 * vx, spin
+    state, control = model.state(), model.control()
+    set_start(solver, state, mjm, d.qpos, d.qvel)
+    mujoco.mj_forward(mjm, d)
+    mj = []
+    for i in range(d.ncon):
+        f = np.zeros(6)
+        mujoco.mj_contactForce(mjm, d, i, f)
+        frame = d.contact[i].frame.reshape(3, 3)  # rows: normal (plane to box), t1, t2
+        mj.append((d.contact[i].pos.copy(), f[0], frame[1:].T @ f[1:3], abs(f[1]) + abs(f[2])))
+    mujoco.mj_step(mjm, d)
+    solver.step(state, state, control, float(mjm.opt.timestep))
+    ours = solver.contacts(0)
+    assert len(mj) == 4 and len(ours["force"]) == 4
+    scale = max(max(abs(n) for _, n, _, _ in mj), max(np.abs(f).max() for _, _, f, _ in mj))
+    for pos, n, fric, tsum in mj:
+        k = int(np.argmin(np.linalg.norm(ours["point"] - pos, axis=1)))
+        assert np.linalg.norm(ours["point"][k] - pos) < 1e-6
+        assert abs(ours["force"][k] - n) <= 1e-5 * scale, (k, ours["force"][k], n)
+        np.testing.assert_allclose(ours["friction"][k], fric, rtol=0, atol=1e-5 * scale)
+        if regime == "stick":
+            assert tsum < 0.99 * mu * n
+        elif regime == "slide":
+            assert tsum > 0.999 * mu * n
+        elif regime == "frictionless":
+            assert tsum == 0.0 and np.abs(ours["friction"][k]).max() == 0.0
+    if regime == "mixed":
+        assert 0 < sum(t > 0.999 * mu * n for _, n, _, t in mj) < 4  # some contacts slide, some stick
+    np.testing.assert_allclose(state.joint_qd.numpy()[0], d.qvel, rtol=0, atol=1e-6)
+
+
 # --------------------------------------------------------------------------------------------
 # (e) contact models against MuJoCo
 # --------------------------------------------------------------------------------------------
@@ -491,34 +556,41 @@ def mj_penetration(d) -> float:
 
 
 # Tolerances of the settled comparison (3 s, zero control, perturbed_start seed 2 with 0.05
-# rad / 0.1 rad/s noise). The engine keeps its own contact model (rigid floor with a soft
-# push-out, speculative rows; MJCF solref / solimp of contacts and solimp of limits are not
-# modelled), so the trajectories part while landing and the comparison is on the state they
-# settle in. Measured (reduced vs MuJoCo at the model's own integrator and dt): final body
-# positions max |dx| cheetah 0.010, dm hopper 0.009, walker 0.047, ant 0.509, half_cheetah
-# 0.047, gym hopper 0.015, walker2d 0.153 m; torso-subtree COM height |dz| <= 0.028 m
-# (half_cheetah: MuJoCo's legs rest deeper in their soft limits, solimplimit 0 .8 .03); deepest
-# contact over the last second 0.0-0.6 mm (MuJoCo 0.0-4.2 mm); max |qvel| at 3 s <= 0.076.
-# MuJoCo's own outcome is well determined except for the ant: halving its dt moves its final
-# bodies by 0.001-0.011 m, the ant's by 0.30 m (its hips start outside their ranges and the
-# recovery decides where it walks), so the ant's position bound is twice that spread.
+# rad / 0.1 rad/s noise). The contacts are MuJoCo's soft pyramid (joint_space.map_contact),
+# but the contact points are the engine's and the solve is 4 Gauss-Seidel sweeps, so the
+# trajectories may part while landing and the comparison is on the state they settle in.
+# Measured (reduced vs MuJoCo at the model's own integrator and dt) with the pyramid: final body
+# positions max |dx| cheetah 1.2e-5, dm hopper 0.002, walker 0.018 (8 sweeps: 0.015), ant 0.197,
+# half_cheetah 1.5e-6, gym hopper 6.2e-5, walker2d 0.007 m (with the earlier rigid Coulomb box:
+# 0.010, 0.002, 0.049, 0.076, 0.042, 0.019, 0.048); torso-subtree COM height |dz| <= 0.0031 m
+# (was 0.023); deepest contact over the last second as MuJoCo's within 0.03 mm except the dm
+# hopper (1.0 vs 2.2 mm); max |qvel| at 3 s within 12% of MuJoCo's, the dm hopper at rest where
+# MuJoCo's rocks at 0.23 rad/s. MuJoCo's own outcome is well determined except for the ant:
+# halving its dt moves its final bodies by 0.001-0.011 m, the ant's by 0.30 m (its hips start
+# outside their ranges and the recovery decides where it walks), so the ant's position bound is
+# twice that spread. The bounds below are those of the rigid-box model, kept.
 POSITION_TOL = {"gym/ant.xml": 0.6}  # m; others DEFAULT_POSITION_TOL
 DEFAULT_POSITION_TOL = 0.2  # m: a fall (walker2d) lands 0.15 m apart; standing models 0.01-0.05
 COM_TOL = 0.04  # m
 # Penetration: the reduced solver's normal contact rows follow MuJoCo's soft law (solref,
 # solimp), so a resting contact sinks as MuJoCo's does (cheetah 0.56 vs 0.56 mm); how the load is
-# shared between contacts differs (a Coulomb box instead of MuJoCo's pyramid, our contact points),
+# shared between contacts can differ (our contact points, 4 sweeps),
 # so the bound is twice MuJoCo's own deepest contact, or 1 mm where MuJoCo's is shallower.
 PENETRATION_MAX = 1e-3  # m
 # The Gymnasium ant at zero control does not settle from every start, in MuJoCo either: its legs
 # rest on their ankle limits with the hips free (damping 1), and body yaw with counter-rotating
 # hips is a slow mode that some landings leave unstable. Measured, max |qvel| at 3 s from
 # perturbed_start seeds 0..6 (qpos 0.05, qvel 0.1): MuJoCo Euler 0.185 0.131 0.0033 0.123 0.057
-# 0.054 0.127, the reduced solver 0.160 0.130 0.029 0.140 0.031 0.073 0.153 (seed 2, the start of
-# the test above, is one where MuJoCo's comes to rest and ours keeps swinging; seed 4 the other
-# way). So the ant's settling is compared over those starts (test_ant_settling_over_starts), not
+# 0.054 0.127, the reduced solver 0.088 0.174 0.0041 0.118 0.051 0.161 0.129 (with the rigid
+# Coulomb box: 0.160 0.130 0.029 0.140 0.031 0.073 0.153, seed 2 swinging where MuJoCo's rests).
+# So the ant's settling is compared over those starts (test_ant_settling_over_starts), not
 # from one.
 ENSEMBLE_SETTLE = {"gym/ant.xml": range(7)}
+# Sweeps where the default 4 leave the settling to the solve rather than the contact model: the
+# dm walker's feet slip once near 3 s at 4 sweeps (max |qvel| 0.090 at 3.0 s, 0.003 at 4.0 s, 0
+# at 4.5 s, while MuJoCo's creeps at 0.035-0.050 rad/s from 2.5 s to 5 s, the same at dt / 2);
+# at 8 sweeps 0.045 at 3 s, at 50 sweeps 0.038 (MuJoCo 0.040).
+SETTLE_SWEEPS = {"dm/walker.xml": 8}
 
 
 @pytest.mark.parametrize("key", CONTACT_MODELS)
@@ -528,7 +600,7 @@ def test_contact_model_settles_like_mujoco(key):
     cannot run these (actuators): they refuse with a SceneError naming them (so there is no
     maximal column here; bench/robots.py records the same)."""
     path = model_path(key)
-    model, mjm, solver = load(path)
+    model, mjm, solver = load(path, **({"iterations": SETTLE_SWEEPS[key]} if key in SETTLE_SWEEPS else {}))
     # The engine steps an RK4 model as semi-implicit Euler (README, inspect): the oracle steps
     # the same integrator. MuJoCo's own RK4 and Euler runs of the ant part by 0.13 m in torso
     # height from this start, more than any tolerance here.

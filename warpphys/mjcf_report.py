@@ -214,7 +214,6 @@ class _Builder:
         done = {"timestep", "gravity", "integrator", "disableflags", "enableflags"}
         solve = "warpphys's projected Gauss-Seidel solve (SolverConfig.iterations) replaces MuJoCo's"
         why = {
-            "impratio": "friction and normal rows share the engine's soft step",
             "tolerance": solve, "ls_tolerance": solve, "ls_iterations": solve, "iterations": solve,
             "solver": solve, "jacobian": solve,
             "noslip_iterations": "no noslip post-pass", "noslip_tolerance": "no noslip post-pass",
@@ -250,10 +249,17 @@ class _Builder:
             elif f == "jacobian":
                 shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
             if f == "cone":
-                r.converted("option", f, f"{shown}: the reduced solver's normal contact rows take this cone's normal"
-                            " compliance (MuJoCo's R; the default pyramidal cone's is that of its four edge rows),"
-                            " friction stays two tangent rows each bounded by mu times the normal impulse; the"
-                            " maximal solvers use their own contact model")
+                r.converted("option", f, f"{shown}: the reduced solver solves MuJoCo's pyramidal cone (four soft"
+                            " edge rows per contact) with this cone's normal compliance (MuJoCo's R for the"
+                            " normal, R_e = 4 R on each edge): friction bounded by |f1| + |f2| <= mu n instead of"
+                            " the circle; the maximal solvers use their own contact model")
+            elif f == "impratio":
+                if int(o.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL):
+                    r.honoured("option", f, f"{shown}: divides the reduced solver's pyramid edge regularizer R_e"
+                               " (MuJoCo's efc_R); the maximal solvers' contacts do not use it")
+                else:
+                    r.ignored("option", f, f"{shown}: the elliptic cone is solved as the pyramid with the elliptic"
+                              " normal compliance (see cone), which does not use impratio")
             elif f in ("density", "viscosity", "wind"):
                 r.converted("option", f, f"{shown}: MuJoCo's inertia-box fluid forces (kernels/fluid.py), applied"
                             " by the reduced solver from the step-start velocities (explicit; MuJoCo's implicit"
@@ -277,10 +283,12 @@ class _Builder:
         self.mu_max = combine == "MAX"
         rule = ("max, as MuJoCo's for equal priorities," if self.mu_max else "geometric mean (MuJoCo: the max)"
                 if self.builder is not None else "importer's combination (Builder.friction_combine)")
-        self.r.converted("contact", "model", "MuJoCo's soft contact: in the reduced solver the normal row follows"
-                         " MuJoCo's solref / solimp law past the geoms' margins (the maximal solvers: contact_hertz,"
-                         " contact_damping_ratio); each contact a normal and two rigid tangent rows bounded by mu times"
-                         " the normal impulse (a Coulomb box, not MuJoCo's pyramid); mu is the "
+        self.r.converted("contact", "model", "MuJoCo's soft contact: in the reduced solver MuJoCo's pyramidal cone"
+                         " past the geoms' margins (four soft edge rows J_n +- mu J_t per contact with MuJoCo's"
+                         " solref / solimp aref and regularizer, in MuJoCo's contact frame; a rigid frictionless"
+                         " normal row only against tunnelling while apart); the maximal solvers: contact_hertz,"
+                         " contact_damping_ratio and two rigid tangent rows bounded by mu times the normal impulse"
+                         " (a Coulomb box); mu is the "
                          f"{rule} of the two shapes' friction[0]"
                          + ("; disabled by <flag contact> / <flag constraint>" if self.no_contact else ""))
 
@@ -396,10 +404,13 @@ class _Builder:
                         " rule (see contact model)")
             cd = int(m.geom_condim[g])
             if cd == 1:
-                r.ignored(s, "condim", "1 (frictionless in MuJoCo): warpphys applies friction[0] to every contact")
+                r.converted(s, "condim", "1: frictionless in the reduced solver (the normal row alone, as MuJoCo);"
+                            " the maximal solvers apply friction[0] to every contact")
             elif cd > 3:
                 r.ignored(s, "condim", f"{cd}: torsional and rolling friction are not simulated"
-                          f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3")
+                          f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3 (the reduced solver: MuJoCo's"
+                          f" four condim-3 pyramid edges, their regularizer scaled by 4 / {2 * (cd - 1)} so the"
+                          f" normal compliance is that of MuJoCo's {2 * (cd - 1)} edges)")
             if m.geom_margin[g] != 0 or m.geom_gap[g] != 0:
                 r.honoured(s, "margin", f"margin={m.geom_margin[g]:g} gap={m.geom_gap[g]:g}: the contact surface"
                            " lies margin - gap outside the shape, so a pair rests at the sum (every solver)")
@@ -588,8 +599,12 @@ class _Builder:
                 r.honoured(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's Coulomb coefficient")
             elif self.builder is not None and not np.isclose(m.pair_friction[p, 0], mu, rtol=1e-6, atol=0.0):
                 r.ignored(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's mu is {mu:g} from its geoms")
-            if int(m.pair_dim[p]) != 3:
-                r.ignored(s, "condim", f"{int(m.pair_dim[p])}: contacts are condim 3 with friction")
+            pd = int(m.pair_dim[p])
+            if pd == 1:
+                r.converted(s, "condim", "1: frictionless in the reduced solver; the maximal solvers apply friction")
+            elif pd > 3:
+                r.ignored(s, "condim", f"{pd}: torsional and rolling friction are not simulated; contacts are condim"
+                          f" 3 (the reduced solver: four pyramid edges with the normal compliance of {2 * (pd - 1)})")
             for f, why in (("margin", "the engine's contact_margin applies"), ("gap", "the engine's contact_margin applies")):
                 v = getattr(m, "pair_" + f)[p]
                 if v != 0:

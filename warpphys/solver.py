@@ -522,7 +522,9 @@ class Solver:
         """Contacts of ``world`` at the last step (synchronizes), in buffer order: ``pair``
         (K, 2) shape indices, ``feature`` (K,) the routine's feature number, ``point`` (K, 3)
         [m], ``normal`` (K, 3) from the first shape to the second, ``depth`` (K,) [m] (> 0:
-        penetration; < 0: a speculative contact still apart) and ``force`` (K,) normal force [N]."""
+        penetration; < 0: a speculative contact still apart), ``force`` (K,) normal force [N] and
+        ``friction`` (K, 3) friction force [N] on the second shape, world frame (the two tangent
+        rows' impulses along their directions, over dt)."""
         s = self.scratch
         if self.contact_capacity == 0:
             count = 0
@@ -530,14 +532,19 @@ class Solver:
             count = int(min(s.contact_count.numpy()[world], self.contact_capacity))
         key = s.contact_key.numpy()[world, :count]
         R = self.row_count
-        lam = s.lam.numpy()[world, R:R + 3 * count:3].astype(np.float64)
+        lam_all = s.lam.numpy()[world, R:R + 3 * count].astype(np.float64).reshape(count, 3)
+        lam = lam_all[:, 0]
+        tangents = s.rows.numpy()[world, R:R + 3 * count]["jb_lin"].astype(np.float64).reshape(count, 3, 3)[:, 1:]
+        friction = np.einsum("kt,ktj->kj", lam_all[:, 1:], tangents)
+        scale = 1.0 / self._last_dt if self._last_dt else 0.0
         return {
             "pair": self.model.shape_pairs[key // int(kc.KEY_SLOTS)].reshape(-1, 2),
             "feature": key % int(kc.KEY_SLOTS),
             "point": s.contact_point.numpy()[world, :count].astype(np.float64),
             "normal": s.contact_normal.numpy()[world, :count].astype(np.float64),
             "depth": -s.contact_sep.numpy()[world, :count].astype(np.float64),
-            "force": lam / self._last_dt if self._last_dt else lam * 0.0,
+            "force": lam * scale,
+            "friction": friction * scale,
         }
 
     def broad_pairs(self, world: int = 0) -> np.ndarray:
