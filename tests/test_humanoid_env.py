@@ -110,14 +110,17 @@ def test_termination_below_healthy_z(pair):
 
 def test_contact_forces_carry_the_weight_lying_down():
     """cfrc_ext on the ground: with zero actions (and no termination) the humanoid falls and
-    lies still by 250 env steps (3.75 s; |qvel| <= 0.07 measured); its contact forces then sum
-    to the weight M g upward (static equilibrium: measured 413.18 N against 413.16 N; bound 0.5%,
-    the residual creep's share) with a horizontal sum under 1% of it, and the contact cost is
-    contact_cost_weight sum cfrc_ext^2 of those forces (5e-7; clip range (-inf, 10))."""
+    lies still by 400 env steps (6 s); its contact forces then sum to the weight M g upward
+    (static equilibrium: measured 413.18 N against 413.16 N; bound 0.5%, the residual creep's
+    share) with a horizontal sum under 1% of it, and the contact cost is contact_cost_weight
+    sum cfrc_ext^2 of those forces (5e-7; clip range (-inf, 10)). (The fall ends in slips:
+    MuJoCo's vertical sum is 402-416 N up to step 175 and 413.17-413.31 N from 200 on; ours,
+    with the soft pyramid, 406 and 482 N at steps 225 and 250, 413.09-413.22 N from 275 on but
+    417 N at 325, 413.16-413.18 N from 350 on.)"""
     env = E.make_vec("Humanoid-v5", 2, seed=0, backend=E.ArrayBackend.NUMPY, reset_noise_scale=0.0,
                      terminate_when_unhealthy=False)
     env.reset()
-    for _ in range(250):
+    for _ in range(400):
         *_, info = env.step(np.zeros((2, 17), np.float32))
     weight = float(env.mjmodel.body_mass.sum()) * 9.81
     c = env.arrays.cfrc.numpy()[0]
