@@ -396,7 +396,8 @@ def speculative_allowance(m: ModelArrays, p: int):
 # A contact's friction pyramid of the step, TreeScratch.cone[world, c, :] (map_contact writes
 # it, cone_sweep reads it): the 3x3 block K = J M^-1 J^T of its basis rows (normal n, tangents
 # t1, t2), the edge regularizer R_e, the edge coefficient mu (0: the normal row alone) and the
-# three components of the edges' targets (edge e = n + s mu t_i: target_e = T_n + s mu T_i).
+# three components of the edges' targets (edge e = n + s mu t_i: target_e = T_n + s mu T_i),
+# and each edge's 1 / (K_e + R_e) (constant over the step's sweeps: computed once).
 CONE_KNN = wp.constant(0)
 CONE_KN1 = wp.constant(1)
 CONE_KN2 = wp.constant(2)
@@ -408,13 +409,17 @@ CONE_MU = wp.constant(7)
 CONE_TN = wp.constant(8)
 CONE_T1 = wp.constant(9)
 CONE_T2 = wp.constant(10)
-CONE_FIELDS = 11
+CONE_INV = wp.constant(11)  # 11 .. 14: 1 / (K_e + R_e) of the edges +t1, -t1, +t2, -t2 (0: none)
+CONE_FIELDS = 15
 # Gauss-Seidel passes over a contact's four edges per sweep. The edges of one contact are
 # strongly coupled (at mu 2 the + and - edges of a tangent have K = 15 and -13 times K_nn), and
 # a pass costs only local arithmetic on the 3x3 block (the joint-space work, 3 dot products and
 # 3 updates of u, is once per sweep). Measured on test_reduced's sliding, spinning box at mu 2
 # (per-contact force error against MuJoCo after one step): 4 passes 0.27 N at 10 sweeps and
 # 1.7e-4 N at 30, one pass 1.6 N and 7.8e-3 N (of 17 N); on the resting box the two are alike.
+# Cost (bench/RESULTS.md, lanes at 4096 worlds, CPU time): 4 passes take the Gymnasium hopper
+# (nv 6, where the local arithmetic dominates) to ~0.7x the rigid-box solver, 2 passes to 0.78x
+# (0.36 / 0.23 N at 30 / 10 sweeps on the mu 2 box); the ant (nv 14) 0.92x at 4.
 CONE_PASSES = wp.constant(4)
 
 
@@ -514,6 +519,17 @@ def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, c: int, i0
     ts.cone[world, c, CONE_TN] = pick(live, tn, zero)
     ts.cone[world, c, CONE_T1] = t1
     ts.cone[world, c, CONE_T2] = t2
+    for e in range(4):
+        ms = mue
+        if e % 2 == 1:
+            ms = -mue
+        kni = pick(live, kn1, zero)
+        kii = pick(live, k11, zero)
+        if e >= 2:
+            kni = pick(live, kn2, zero)
+            kii = pick(live, k22, zero)
+        den = (pick(live, knn, zero) + fmul(ms, kni + kni) + fmul(fmul(ms, ms), kii)) + reg
+        ts.cone[world, c, CONE_INV + e] = pick(gt(den, zero), recip(den), zero)
     # Warm start: last step's impulses onto this step's cone |f1| + |f2| <= mu n (none on a
     # speculative or frictionless contact).
     ln = pick(live, s.lam[world, i0], zero)
@@ -529,17 +545,14 @@ def map_contact(m: Any, t: Any, s: Any, ts: Any, qd: Any, world: int, c: int, i0
 
 
 @wp.func
-def cone_edge(l: Any, jn: Any, ji: Any, jo: Any, knn: Any, kni: Any, kii: Any, kno: Any, kio: Any, tn: Any,
-              ti: Any, ms: Any, reg: Any, relaxation: float):
+def cone_edge(l: Any, jn: Any, ji: Any, jo: Any, knn: Any, kni: Any, kii: Any, kno: Any, kio: Any, te: Any,
+              ms: Any, inv: Any, reg: Any, relaxation: float):
     """One projected update of the pyramid edge J_e = J_n + ms J_i (ms = +-mu; o the other
     tangent) of impulse l >= 0: MuJoCo's soft row (K_e + R) dl = target_e - J_e u - R l, with
-    K_e = K_nn + 2 ms K_ni + ms^2 K_ii from the contact's 3x3 block, which also carries the
-    change into the contact's velocities (jn, ji, jo). Returns (l, jn, ji, jo)."""
+    inv = 1 / (K_e + R), K_e = K_nn + 2 ms K_ni + ms^2 K_ii from the contact's 3x3 block, which
+    also carries the change into the contact's velocities (jn, ji, jo). Returns (l, jn, ji, jo)."""
     z = bc(0.0, l)
-    ke = knn + fmul(ms, kni + kni) + fmul(fmul(ms, ms), kii)
-    den = ke + reg
-    inv = pick(gt(den, z), recip(den), z)
-    dl = fmul(fmul(inv, (tn + fmul(ms, ti)) - (jn + fmul(ms, ji)) - fmul(reg, l)), relaxation)
+    dl = fmul(fmul(inv, te - (jn + fmul(ms, ji)) - fmul(reg, l)), relaxation)
     nl = max_(l + dl, z)
     dl = nl - l
     dt_ = fmul(ms, dl)
@@ -590,11 +603,21 @@ def cone_sweep(s: Any, ts: Any, world: int, c: int, i0: int, nv: int, relaxation
         lm1 = max_(fmul(a - q1, 0.5), z)
         lp2 = max_(fmul(b + q2, 0.5), z)
         lm2 = max_(fmul(b - q2, 0.5), z)
+        mt1 = fmul(mu, t1)
+        mt2 = fmul(mu, t2)
+        tp1 = tn + mt1
+        tm1 = tn - mt1
+        tp2 = tn + mt2
+        tm2 = tn - mt2
+        ip1 = ts.cone[world, c, CONE_INV]
+        im1 = ts.cone[world, c, CONE_INV + 1]
+        ip2 = ts.cone[world, c, CONE_INV + 2]
+        im2 = ts.cone[world, c, CONE_INV + 3]
         for _pass in range(CONE_PASSES):
-            lp1, jn, j1, j2 = cone_edge(lp1, jn, j1, j2, knn, kn1, k11, kn2, k12, tn, t1, mu, reg, relaxation)
-            lm1, jn, j1, j2 = cone_edge(lm1, jn, j1, j2, knn, kn1, k11, kn2, k12, tn, t1, -mu, reg, relaxation)
-            lp2, jn, j2, j1 = cone_edge(lp2, jn, j2, j1, knn, kn2, k22, kn1, k12, tn, t2, mu, reg, relaxation)
-            lm2, jn, j2, j1 = cone_edge(lm2, jn, j2, j1, knn, kn2, k22, kn1, k12, tn, t2, -mu, reg, relaxation)
+            lp1, jn, j1, j2 = cone_edge(lp1, jn, j1, j2, knn, kn1, k11, kn2, k12, tp1, mu, ip1, reg, relaxation)
+            lm1, jn, j1, j2 = cone_edge(lm1, jn, j1, j2, knn, kn1, k11, kn2, k12, tm1, -mu, im1, reg, relaxation)
+            lp2, jn, j2, j1 = cone_edge(lp2, jn, j2, j1, knn, kn2, k22, kn1, k12, tp2, mu, ip2, reg, relaxation)
+            lm2, jn, j2, j1 = cone_edge(lm2, jn, j2, j1, knn, kn2, k22, kn1, k12, tm2, -mu, im2, reg, relaxation)
         en = (lp1 + lm1) + (lp2 + lm2)
         e1 = fmul(mu, lp1 - lm1)
         e2 = fmul(mu, lp2 - lm2)
