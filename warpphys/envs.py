@@ -109,7 +109,7 @@ class TaskSpec:
     frame_skip: int
     kwargs: dict
     info: tuple  # (name, EnvArrays.info column)
-    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 for all six
+    max_episode_steps: int = 1000  # gymnasium/envs/__init__.py registers 1000 (Reacher: 50)
 
 
 _I = ke
@@ -147,6 +147,27 @@ TASKS = {
          "contact_force_range": (-1.0, 1.0), "reset_noise_scale": 0.1,
          "exclude_current_positions_from_observation": True, "include_cfrc_ext_in_observation": True},
         _LOCOMOTION_INFO + (("y_velocity", _I.INFO_Y_VELOCITY), ("reward_contact", _I.INFO_REWARD_CONTACT))),
+    "Swimmer-v5": TaskSpec(
+        ke.TASK_SWIMMER, "swimmer.xml", 4,
+        {"forward_reward_weight": 1.0, "ctrl_cost_weight": 1e-4, "reset_noise_scale": 0.1,
+         "exclude_current_positions_from_observation": True},
+        (("x_position", _I.INFO_X_POSITION), ("y_position", _I.INFO_Y_POSITION),
+         ("distance_from_origin", _I.INFO_DISTANCE_FROM_ORIGIN), ("x_velocity", _I.INFO_X_VELOCITY),
+         ("y_velocity", _I.INFO_Y_VELOCITY), ("reward_forward", _I.INFO_REWARD_FORWARD),
+         ("reward_ctrl", _I.INFO_REWARD_CTRL))),
+    "Reacher-v5": TaskSpec(
+        ke.TASK_REACHER, "reacher.xml", 2, {"reward_dist_weight": 1.0, "reward_control_weight": 1.0},
+        (("reward_dist", _I.INFO_REWARD_DIST), ("reward_ctrl", _I.INFO_REWARD_CTRL)), max_episode_steps=50),
+    "HumanoidStandup-v5": TaskSpec(
+        ke.TASK_HUMANOID_STANDUP, "humanoidstandup.xml", 5,
+        {"uph_cost_weight": 1.0, "ctrl_cost_weight": 0.1, "impact_cost_weight": 0.5e-6,
+         "impact_cost_range": (-float("inf"), 10.0), "reset_noise_scale": 1e-2,
+         "exclude_current_positions_from_observation": True, "include_cinert_in_observation": True,
+         "include_cvel_in_observation": True, "include_qfrc_actuator_in_observation": True,
+         "include_cfrc_ext_in_observation": True},
+        (("x_position", _I.INFO_X_POSITION), ("y_position", _I.INFO_Y_POSITION),
+         ("z_distance_from_origin", _I.INFO_Z_DISTANCE), ("reward_linup", _I.INFO_REWARD_FORWARD),
+         ("reward_quadctrl", _I.INFO_REWARD_CTRL), ("reward_impact", _I.INFO_REWARD_CONTACT))),
     "Humanoid-v5": TaskSpec(
         ke.TASK_HUMANOID, "humanoid.xml", 5,
         {"forward_reward_weight": 1.25, "ctrl_cost_weight": 0.1, "contact_cost_weight": 5e-7,
@@ -193,7 +214,7 @@ def make_vec(env_id: str, num_envs: int, device="cpu", seed: int | None = None, 
     """A batched ``env_id`` (one of ``TASKS``) of ``num_envs`` worlds on ``device``.
 
     Keyword arguments: the task's Gymnasium v5 ones (``TASKS[env_id].kwargs``, same defaults),
-    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default 1000; 0: none),
+    ``xml_file``, ``frame_skip``, ``max_episode_steps`` (TimeLimit, default the registered one: 1000, Reacher 50; 0: none),
     ``autoreset_mode`` (AutoresetMode), ``backend`` (ArrayBackend, default WARP),
     ``solver_config`` (a SolverConfig; default the reduced solver's) and ``world_offset`` (the
     global index of world 0 when these worlds are a shard of a larger batch: resets and
@@ -283,7 +304,8 @@ class VecEnv(_VectorBase):
         p.dt = self.dt
         p.substep_dt = self.timestep
         excl = bool(opts.get("exclude_current_positions_from_observation", False))
-        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 1) if excl else 0
+        p.skip_qpos = (2 if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID, ke.TASK_HUMANOID_STANDUP, ke.TASK_SWIMMER)
+                       else 1) if excl else 0
         p.vel_clip = 10.0 if spec.task in (ke.TASK_HOPPER, ke.TASK_WALKER2D) else float("inf")
         p.forward_weight = float(opts.get("forward_reward_weight", 0.0))
         p.ctrl_weight = float(opts.get("ctrl_cost_weight", 0.0))
@@ -299,8 +321,15 @@ class VecEnv(_VectorBase):
         p.include_cvel = int(bool(opts.get("include_cvel_in_observation", False)))
         p.include_qfrc_actuator = int(bool(opts.get("include_qfrc_actuator_in_observation", False)))
         p.cost_lo, p.cost_hi = (float(v) for v in opts.get("contact_cost_range", (0.0, 0.0)))
-        humanoid = spec.task == ke.TASK_HUMANOID
-        p.mass_center = int(humanoid)
+        humanoid = spec.task in (ke.TASK_HUMANOID, ke.TASK_HUMANOID_STANDUP)
+        p.mass_center = int(spec.task == ke.TASK_HUMANOID)
+        if spec.task == ke.TASK_HUMANOID_STANDUP:
+            # Its reward terms in the Humanoid's parameters: the height rate's weight, the impact
+            # cost's weight and range.
+            p.forward_weight = float(opts["uph_cost_weight"])
+            p.contact_weight = float(opts["impact_cost_weight"])
+            p.cost_lo, p.cost_hi = (float(v) for v in opts["impact_cost_range"])
+        p.planar_xy = int(spec.task == ke.TASK_SWIMMER)
         self.world_offset = int(kwargs.get("world_offset", 0))
         if self.world_offset < 0:
             raise WarpphysError(f"{env_id}: world_offset must be >= 0, got {self.world_offset}")
@@ -324,7 +353,22 @@ class VecEnv(_VectorBase):
             p.main_body_is_root = int(j >= 0 and int(m.jnt_type[j]) == MJ_FREE and int(m.jnt_qposadr[j]) == 0
                                       and np.allclose(m.jnt_pos[j], 0.0))
         p.max_steps = self.max_episode_steps
-        p.noise_scale = float(opts["reset_noise_scale"])
+        # Reacher-v5 has no reset_noise_scale: U(-0.1, 0.1) on qpos, U(-0.005, 0.005) on qvel.
+        reacher = spec.task == ke.TASK_REACHER
+        p.noise_scale = 0.1 if reacher else float(opts["reset_noise_scale"])
+        p.qvel_scale = 0.005 if reacher else p.noise_scale
+        p.goal_radius, p.fingertip_body, p.target_body, p.dist_weight = 0.0, -1, -1, 0.0
+        if reacher:
+            import mujoco
+
+            ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("fingertip", "target")]
+            if min(ids) < 1 or m.nq < 4:
+                raise WarpphysError(f"{env_id}: {path}: the task reads bodies 'fingertip' and 'target' and the"
+                                    " target's two slide coordinates last in qpos")
+            p.goal_radius = 0.2
+            p.fingertip_body, p.target_body = ids[0] - 1, ids[1] - 1
+            p.dist_weight = float(opts["reward_dist_weight"])
+            p.ctrl_weight = float(opts["reward_control_weight"])
         # reset_model: qpos noise uniform in every task; qvel noise normal in
         # InvertedDoublePendulum, HalfCheetah and Ant, uniform in the others.
         p.qvel_noise = ke.NOISE_NORMAL if spec.task in (ke.TASK_INVERTED_DOUBLE_PENDULUM, ke.TASK_HALF_CHEETAH,
@@ -334,6 +378,8 @@ class VecEnv(_VectorBase):
         B = self.model.body_count
         if spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM:
             obs_dim = 2 * nq - 1 + nv + 1
+        elif reacher:
+            obs_dim = 10
         else:
             obs_dim = nq - p.skip_qpos + nv + (6 * B if (spec.task == ke.TASK_ANT and p.include_cfrc) else 0)
         if humanoid:
@@ -360,11 +406,11 @@ class VecEnv(_VectorBase):
         e.episode = z(W, int)
         e.xy_before = z(W, wp.vec2)
         e.info = z((W, ke.INFO_COLUMNS))
-        e.cfrc = z((W, B if spec.task in (ke.TASK_ANT, ke.TASK_HUMANOID) else 0, 6))
+        e.cfrc = z((W, B if (spec.task == ke.TASK_ANT or humanoid) else 0, 6))
         e.qfrc_constraint0 = z(W)
         idp = spec.task == ke.TASK_INVERTED_DOUBLE_PENDULUM
-        e.q_prev = z((W, nq if (idp or humanoid) else 0))
-        e.body_prev = z((W, B if (idp or humanoid) else 0), wp.transform)
+        e.q_prev = z((W, nq if (idp or humanoid or reacher) else 0))
+        e.body_prev = z((W, B if (idp or humanoid or reacher) else 0), wp.transform)
         e.qd_prev = z((W, nv if humanoid else 0))
         e.body_qd_prev = z((W, B if humanoid else 0), wp.spatial_vector)
         e.qfrc_actuator = z((W, nv if humanoid else 0))

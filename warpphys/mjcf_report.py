@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from .activation import activation_problems
+from .activation import activation_problems, force_model_phrase, force_model_problems
 from .activation import describe as describe_activation
 from .report import ConformanceReport, Status
 
@@ -53,10 +53,10 @@ _FIELDS = {
              "ignored user": "user data is not read",
              "ignored plugin": "engine plugins are not run"},
     "jnt": {"derived": "type qposadr dofadr bodyid limited range solref solimp pos axis stiffness margin actuatorid",
+            "handled": "actgravcomp",
             "ignored group": "visual grouping only",
             "ignored actfrclimited": "the actuator force on the joint is not clamped to actuatorfrcrange",
             "ignored actfrcrange": "the actuator force on the joint is not clamped to actuatorfrcrange",
-            "ignored actgravcomp": "gravity compensation is not simulated",
             "ignored stiffnesspoly": "only the linear spring term is simulated",
             "ignored springyield": "spring plasticity is not simulated",
             "ignored plasticadr": "spring plasticity is not simulated",
@@ -305,15 +305,17 @@ class _Builder:
             nj = int(m.body_jntnum[i])
             static[i] = nj == 0 and static[p]
             if m.body_mocapid[i] >= 0:
-                r.add(s, "body", Status.REFUSED, "mocap bodies are not supported")
+                r.add(s, "body", Status.CONVERTED, "mocap body: static at its model pose (MuJoCo's mocap_pos /"
+                      " mocap_quat after reset); moving it between steps is not supported yet")
             else:
                 how = ("static (welded to the world)" if static[i] else
                        "welded to its parent (fixed joint)" if nj == 0 else f"{nj} joint(s)")
                 extra = "; the maximal solvers refuse it (several joints)" if nj > 1 else ""
                 r.honoured(s, "body", f"mass {m.body_mass[i]:.6g} kg, inertia and COM as compiled, {how}{extra}")
             if m.body_gravcomp[i] != 0:
-                r.add(s, "gravcomp", Status.REFUSED, f"gravcomp={m.body_gravcomp[i]:g}: gravity compensation is"
-                      " not supported")
+                r.honoured(s, "gravcomp", f"{m.body_gravcomp[i]:g}: that fraction of the body's weight cancelled by a"
+                           " force at its COM (MuJoCo's qfrc_gravcomp), reduced solver"
+                           + (": 0 by <flag gravity>" if self.no_gravity else ""))
             self.generic("body", i, s)
 
     def joints(self) -> None:
@@ -327,11 +329,18 @@ class _Builder:
             dofs = slice(d, d + nd)
             where = {0: "", 1: f" at {_fmt(m.jnt_pos[j])}"}.get(t, f", axis {_fmt(m.jnt_axis[j])} at {_fmt(m.jnt_pos[j])}")
             r.honoured(s, "joint", f"{tnames[t]}{where}: coordinates of the reduced solver, a joint of the maximal ones")
+            if m.jnt_actgravcomp[j]:
+                dropped = m.nu == 0 or bool(m.opt.disableflags & int(self.mj.mjtDisableBit.mjDSBL_ACTUATION))
+                r.honoured(s, "actgravcomp", "gravity compensation on its dofs counts as actuator force, as in MuJoCo"
+                           + (": none, the model has no actuation (MuJoCo drops it too)" if dropped else
+                              " (actuatorfrcrange, which would clamp it, is not applied)"))
             if m.jnt_limited[j]:
-                if t == 1:
-                    r.add(s, "range", Status.REFUSED, "ball joint cone limits are not supported")
-                elif self.no_limit:
+                if self.no_limit:
                     r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: off by <flag limit> / <flag constraint>")
+                elif t == 1:
+                    r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: a cone on the rotation angle (at most"
+                               f" {max(m.jnt_range[j]):g} rad), MuJoCo's soft limit row in the reduced solver; the"
+                               " maximal solvers refuse it")
                 else:
                     r.honoured(s, "range", f"{_fmt(m.jnt_range[j])}: MuJoCo's soft limit row (solref, solimp,"
                                " margin) in the reduced solver; the maximal solvers' limit rows use joint_hertz")
@@ -349,8 +358,9 @@ class _Builder:
                     r.honoured(s, "springref", f"{m.qpos_spring[q]:g}: the spring's rest position")
             if m.jnt_stiffness[j] > 0:
                 if t in (0, 1):
-                    r.add(s, "stiffness", Status.REFUSED, f"{m.jnt_stiffness[j]:g}: springs on ball or free joints"
-                          " are not supported")
+                    r.honoured(s, "stiffness", f"{m.jnt_stiffness[j]:g}: MuJoCo's spring toward qpos_spring ("
+                               + ("position and " if t == 0 else "") + "orientation, explicit) in the reduced"
+                               " solver" + (": 0 by <flag spring>" if self.no_spring else ""))
                 else:
                     r.honoured(s, "stiffness", f"{m.jnt_stiffness[j]:g} N m/rad (N/m)"
                                + (": 0 by <flag spring>" if self.no_spring else ""))
@@ -426,20 +436,17 @@ class _Builder:
         import mujoco
 
         m, OBJ, r = self.m, mujoco.mjtObj, self.r
-        for a in range(m.nu):
+        for a in range(int(getattr(m, "nactuator", m.nu))):
             s = self.src("actuator", OBJ.mjOBJ_ACTUATOR, a)
             trn, j = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
             problems = []
-            if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+            if trn in (int(mujoco.mjtTrn.mjTRN_TENDON), int(mujoco.mjtTrn.mjTRN_SITE)):
                 pass
             elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (2, 3):
                 problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
-                                " a fixed tendon)")
+                                " a tendon, a site)")
             problems += [p.split(": ", 1)[1] for p in activation_problems(m, a, "")]
-            if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-                problems.append(f"gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name} (supported: fixed)")
-            if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-                problems.append(f"biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name} (supported: none, affine)")
+            problems += force_model_problems(m, a)
             if np.any(m.actuator_gear[a, 1:] != 0):
                 problems.append(f"gear {_fmt(m.actuator_gear[a])} (a joint transmission uses gear[0] only)")
             if m.actuator_damping[a] != 0 or m.actuator_armature[a] != 0 or np.any(m.actuator_dampingpoly[a] != 0):
@@ -449,16 +456,16 @@ class _Builder:
                 r.add(s, "actuator", Status.REFUSED, "; ".join(problems))
                 continue
             jn = (self.src("tendon", OBJ.mjOBJ_TENDON, j) if trn == int(mujoco.mjtTrn.mjTRN_TENDON)
-                  else self.src("joint", OBJ.mjOBJ_JOINT, j))
+                  else self.src("site", OBJ.mjOBJ_SITE, j) + f" (a wrench, gear {_fmt(m.actuator_gear[a])} in its frame)"
+                  if trn == int(mujoco.mjtTrn.mjTRN_SITE) else self.src("joint", OBJ.mjOBJ_JOINT, j))
             ranges = []
             if m.actuator_ctrllimited[a]:
                 ranges.append(f"ctrlrange {_fmt(m.actuator_ctrlrange[a])}")
             if m.actuator_forcelimited[a]:
                 ranges.append(f"forcerange {_fmt(m.actuator_forcerange[a])}")
             dyn = describe_activation(m, a)
-            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x (gain"
-                       f" {m.actuator_gainprm[a, 0]:g} {'act' if dyn else 'ctrl'} + bias"
-                       f" {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
+            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x ("
+                       + force_model_phrase(m, a, "act" if dyn else "ctrl") + ")"
                        + (", " + ", ".join(ranges) if ranges else "") + (", " + dyn if dyn else "")
                        + " in the reduced solver; the maximal solvers refuse actuated models")
             self.generic("actuator", a, s)
@@ -625,7 +632,8 @@ class _Builder:
                             " colored-gs, pgs) refuse: " + "; ".join(self.builder.maximal_unsupported))
 
 
-def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str | None = None) -> ConformanceReport:
+def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str | None = None,
+                dropped_sensors=None) -> ConformanceReport:
     """The conformance report of a compiled ``mujoco.MjModel``.
 
     ``builder`` (the Builder ``warpphys.mjcf.builder_from_mjmodel`` made) and ``tree`` (the
@@ -633,11 +641,19 @@ def mjcf_report(m, source: str = "<mjcf>", builder=None, tree=None, error: str |
     the integrator, what the maximal solvers refuse); without them (a model the loader refuses)
     those entries say less, and elements are marked REFUSED by the reasons the loader gives;
     ``error`` (the loader's SceneError message) is then the entry ``model load``, the
-    authoritative word. Never raises for content.
+    authoritative word. ``dropped_sensors`` (warpphys.mjcf.compile_mjcf_dropping_sensors: the
+    compiler's message and the (name, type) of the sensors removed before compiling) lists
+    those sensors as ignored. Never raises for content.
     """
     b = _Builder(m, source, builder, tree)
     if error is not None:
         b.r.add("model", "load", Status.REFUSED, error)
+    if dropped_sensors is not None:
+        msg, sensors = dropped_sensors
+        for k, (name, kind) in enumerate(sensors):
+            b.r.ignored(f"sensor '{name}'" if name else f"sensor #{k}", "sensor",
+                        f"{kind}: removed before compiling (MuJoCo's compiler refused the model's sensors: {msg});"
+                        " sensors are not computed")
     b.options()
     b.contacts()
     b.bodies()

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .activation import activation_problems, build_activations
+from .activation import activation_problems, build_activations, build_force_models, force_model_problems
 from .equality import build_equalities
 from .errors import SceneError
 from .spatial import build_spatial, spatial_problems
@@ -91,6 +91,9 @@ class Tree:
     na: int = 0  # actuator activation states (MuJoCo's na; State.act is (W, na))
     act0: np.ndarray = field(repr=False, default=None)  # (na,) initial act (keyframe 0 or zeros)
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
+    ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
+    gravcomp_bodies: int = 0  # bodies with gravcomp != 0 (gravity compensation compiled in)
+    site_actuators: int = 0  # actuators with a site transmission (their wrenches compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -147,16 +150,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     B, NJ, NV, NU = m.nbody - 1, m.njnt, m.nv, m.nu
     problems = []
-    ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
-    if ball_lim:
-        problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
-    spring_multi = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ)
-                    if m.jnt_type[j] in (MJ_FREE, MJ_BALL) and m.jnt_stiffness[j] > 0]
-    if spring_multi:
-        problems.append("stiffness on ball or free joints: " + ", ".join(spring_multi))
-    grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
-    if grav:
-        problems.append("gravcomp: " + ", ".join(grav))
     NT = int(m.ntendon)
     # Tendons: fixed ones (every wrap a joint) and spatial ones (sites, pulleys, sphere and
     # cylinder wrapping: warpphys/spatial.py) are simulated; what spatial.py cannot do is named.
@@ -174,6 +167,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " per-actuator forcerange)")
     act_dof = np.full(NU, -1, np.int32)
     act_tendon = np.full(NU, -1, np.int32)
+    act_site = np.full(NU, -1, np.int32)
     for a in range(NU):
         an = name(OBJ.mjOBJ_ACTUATOR, a, f"#{a}")
         trn = int(m.actuator_trntype[a])
@@ -184,20 +178,36 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " simulated: put them on the joint or tendon)")
         if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
             act_tendon[a] = j
+        elif trn == int(mujoco.mjtTrn.mjTRN_SITE):
+            # A wrench gear[0:3] force, gear[3:6] torque in the site's frame (kernels/dynamics.py
+            # site_actuator_forces): its length is 0 without a refsite, so only forces that read
+            # neither length nor velocity are exact here.
+            act_site[a] = j
+            why = []
+            if int(m.actuator_trnid[a, 1]) >= 0:
+                why.append("a refsite (the site's displacement as length)")
+            if int(m.actuator_gaintype[a]) != 0 or int(m.actuator_dyntype[a]) == 4:
+                why.append("a gain other than fixed")
+            if int(m.actuator_biastype[a]) != 0 and np.any(m.actuator_biasprm[a, 1:3] != 0):
+                why.append("a bias with length or velocity terms")
+            if why:
+                problems.append(f"actuator {an!r}: site transmission with " + ", ".join(why) + " (supported: a"
+                                " wrench at a site with a fixed gain and a constant bias)")
         elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
             problems.append(f"actuator {an!r}: transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or"
-                            " slide joint, a fixed tendon)")
+                            " slide joint, a tendon, a site)")
             continue
         else:
             act_dof[a] = int(m.jnt_dofadr[j])
         problems.extend(activation_problems(m, a, an))
-        if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-            problems.append(f"actuator {an!r}: gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}"
-                            " (supported: fixed)")
-        if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-            problems.append(f"actuator {an!r}: biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name}"
-                            " (supported: none, affine)")
-        if np.any(m.actuator_gear[a, 1:] != 0):
+        problems.extend(f"actuator {an!r}: {p}" for p in force_model_problems(m, a))
+        if (act_tendon[a] >= 0 and int(m.opt.integrator) in (int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
+                                                             int(mujoco.mjtIntegrator.mjINT_IMPLICIT))
+                and int(m.actuator_gaintype[a]) in (1, 2)):
+            problems.append(f"actuator {an!r}: a {'muscle' if int(m.actuator_gaintype[a]) == 2 else 'affine'} gain"
+                            " on a tendon under implicitfast (its velocity derivative is not in the implicit step"
+                            " yet; supported: on a joint, or the Euler integrator)")
+        if act_site[a] < 0 and np.any(m.actuator_gear[a, 1:] != 0):
             problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
                             " transmission uses gear[0] only)")
     if problems:
@@ -234,8 +244,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     DB = mujoco.mjtDisableBit
     off = lambda bit: bool(m.opt.disableflags & int(bit))  # noqa: E731
     no_constraint = off(DB.mjDSBL_CONSTRAINT)
-    # Limits: one row per limited hinge or slide joint (the nearer side is the active one).
-    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
+    # Limits: one row per limited hinge or slide joint (the nearer side is the active one) and per
+    # limited ball joint (a cone: the rotation angle at most max(range), as MuJoCo).
+    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE, MJ_BALL)
                             and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
     friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0
                              and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
@@ -275,6 +286,27 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.jnt_spring_ref = shared(np.array([m.qpos_spring[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
                                         else 0.0 for j in range(NJ)], np.float32), float)
     t.jnt_stiffness = per_world(stiffness.astype(np.float32), float)
+    # Ball and free joint springs (kernels/dynamics.py ball_free_springs): the rest position and
+    # orientation from qpos_spring (zeros / identity for the other joints).
+    spring_pos = np.zeros((NJ, 3), np.float32)
+    spring_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NJ, 1))
+    for j in range(NJ):
+        a = int(m.jnt_qposadr[j])
+        if jnt_type[j] == MJ_FREE:
+            spring_pos[j] = m.qpos_spring[a:a + 3]
+            a += 3
+        if jnt_type[j] in (MJ_FREE, MJ_BALL):
+            spring_quat[j] = _xyzw(m.qpos_spring[a:a + 4] / np.linalg.norm(m.qpos_spring[a:a + 4]))
+    t.jnt_spring_pos = shared(spring_pos, wp.vec3)
+    # MuJoCo's gravcomp: the fraction of each body's weight cancelled by a force at its COM.
+    t.body_gravcomp = shared(m.body_gravcomp[1:].astype(np.float32), float)
+    # A joint with actuatorgravcomp takes its share as actuator force: MuJoCo adds none where the
+    # model has no actuators or actuation is disabled (measured: qfrc_passive and qfrc_actuator
+    # both leave it out then).
+    no_actuation = NU == 0 or off(DB.mjDSBL_ACTUATION)
+    t.dof_gravcomp = shared(np.array([0.0 if (no_actuation and m.jnt_actgravcomp[m.dof_jntid[d]]) else 1.0
+                                      for d in range(NV)], np.float32), float)
+    t.jnt_spring_quat = shared(spring_quat, wp.quat)
     t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
     t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
     t.dof_jnt = shared(m.dof_jntid.astype(np.int32), int)
@@ -282,8 +314,12 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.dof_damping = per_world(damping.astype(np.float32), float)
     t.dof_frictionloss = per_world(m.dof_frictionloss.astype(np.float32), float)
     t.limit_jnt = shared(limit_joint, int)
-    t.limit_lower = shared(np.array([m.jnt_range[j, 0] for j in limit_joint], np.float32), float)
-    t.limit_upper = shared(np.array([m.jnt_range[j, 1] for j in limit_joint], np.float32), float)
+    # A ball joint's row: upper the cone's angle max(range) [rad] (MuJoCo's), lower its negative
+    # (unread: kernels/joint_space.py prepare_tree_rows takes the angle's gap to upper).
+    cone = {j: float(max(m.jnt_range[j])) for j in limit_joint if jnt_type[j] == MJ_BALL}
+    t.limit_lower = shared(np.array([-cone[j] if j in cone else m.jnt_range[j, 0] for j in limit_joint], np.float32),
+                           float)
+    t.limit_upper = shared(np.array([cone.get(j, m.jnt_range[j, 1]) for j in limit_joint], np.float32), float)
     t.limit_margin = shared(np.array([m.jnt_margin[j] for j in limit_joint], np.float32), float)
     t.limit_solref = shared(m.jnt_solref[limit_joint].astype(np.float32).reshape(-1, 2), wp.vec2)
     t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
@@ -294,6 +330,22 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
     t.act_tendon = shared(act_tendon, int)
+    # Site transmissions: the site's body (warpphys index; -1 the world) and frame in it, and the
+    # gear's force and torque parts in the site frame.
+    on = act_site >= 0
+    sid = act_site[on]
+    site_body = np.full(NU, -1, np.int32)
+    site_pos = np.zeros((NU, 3), np.float32)
+    site_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NU, 1))
+    site_body[on] = m.site_bodyid[sid] - 1
+    site_pos[on] = m.site_pos[sid]
+    site_quat[on] = np.asarray([_xyzw(m.site_quat[i]) for i in sid], np.float32).reshape(-1, 4)
+    t.act_site = shared(act_site, int)
+    t.act_site_body = shared(site_body, int)
+    t.act_site_pos = shared(site_pos, wp.vec3)
+    t.act_site_quat = shared(site_quat, wp.quat)
+    t.act_gear_lin = shared(np.asarray(m.actuator_gear[:, 0:3], np.float32).reshape(-1, 3), wp.vec3)
+    t.act_gear_rot = shared(np.asarray(m.actuator_gear[:, 3:6], np.float32).reshape(-1, 3), wp.vec3)
     # Fixed tendons: J[i, dof] = sum of the coefficients of the tendon's joints at that dof (a
     # hinge or slide joint has one dof; MuJoCo's compiler accepts only those in a fixed tendon).
     ten_jac = np.zeros((NT, NV))
@@ -349,6 +401,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     # Actuator activations (MuJoCo's act): integrator, filter and exact-filter dynamics.
     build_activations(m, t, shared, actuation)
+    build_force_models(m, t, shared, actuation)
 
     # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
     equality = build_equalities(m, t, W, dev, source)
@@ -370,5 +423,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
-        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial)
+        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
+        ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)),
+        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])), site_actuators=int(np.count_nonzero(act_site >= 0)))
     return tree
