@@ -39,7 +39,7 @@ from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
 from .convex import closest_on_segment
 from .lanes import any_, bc, bc3, bcq, both, cross3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
-from .math import perp_basis
+from .math import contact_frame
 from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
 from .rows import Row
 from .activation import advance_activations
@@ -349,8 +349,8 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
     reach (broad_phase.compute_aabbs' formula), then every slot's point and separation
     (narrow_phase.plane_point_contact, as the scalar routines), whether it is within the pair's
     margin, and its rows' step-start targets (contacts.write_contact's: -gap / dt for the normal
-    row, the friction rows bounded by mu times the normal impulse); inactive lanes get inert rows
-    and no impulse. No broad phase: every feature within the margin is a contact, which is what
+    row, mu on the tangent rows, from which joint_space.map_contact builds the pyramid);
+    inactive lanes get inert rows and no impulse. No broad phase: every feature within the margin is a contact, which is what
     the scalar broad and narrow phase find (the bounding sphere never passes a plane a feature
     does not)."""
     like = gravity[0]
@@ -421,8 +421,9 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
 @wp.func
 def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: ScratchLanes, ts: TreeScratchLanes,
                       st: StateLanes, g: int, nv: int, dt: float, row0: int):
-    """Joint-space rows of every slot some lane of the group touches (joint_space.map_contact,
-    the scalar path's function), masked to the lanes within the margin."""
+    """Joint-space rows of every slot some lane of the group touches, along MuJoCo's contact
+    frame (math.contact_frame), and their pyramids (joint_space.map_contact, the scalar path's
+    function), masked to the lanes within the margin."""
     for j in range(tab.slot_pair.shape[0]):
         on = s.slot_on[g, j]
         i0 = row0 + 3 * j
@@ -431,7 +432,7 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
             sa = m.pair_a[p]
             sb = m.pair_b[p]
             n = s.slot_normal[g, j]
-            t1, t2 = perp_basis(n)
+            t1, t2 = contact_frame(n)
             point = s.slot_point[g, j]
             a = m.shape_body[sa]
             b = m.shape_body[sb]
@@ -451,7 +452,7 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
                     ts.minv_jt[g, i, dd] = ts.jac[g, i, dd]
             solve_mass3(t, ts, g, i0, nv)
             gap = s.slot_sep[g, j] - bc(m.shape_inflate[sa] + m.shape_inflate[sb], on)
-            map_contact(m, t, s, ts, st.qd, g, i0, nv, dt, gap, contact_diag(m, a, b), p)
+            map_contact(m, t, s, ts, st.qd, g, j, i0, nv, dt, gap, contact_diag(m, a, b), p, gt(on, bc(0.0, on)))
             for k in range(3):
                 s.rows[g, i0 + k] = keep_row(on, s.rows[g, i0 + k], blank_row(on))
 
@@ -598,7 +599,7 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
                         s.contact_point[w, n] = point
                         s.contact_normal[w, n] = nrm
                         s.contact_sep[w, n] = sc.slot_sep[g, j][i]
-                        t1, t2 = perp_basis(nrm)
+                        t1, t2 = contact_frame(nrm)
                         a = m.shape_body[sa]
                         b = m.shape_body[sb]
                         for k in range(3):
