@@ -20,6 +20,7 @@ from .arrays import ModelArrays, Scratch
 from .constants import FLAG_CONTACT_OVERFLOW, KEY_SLOTS, MAX_CONTACT_COLORS
 from .joint_rows import body_com, body_inv_inertia, body_inv_mass
 from .math import perp_basis
+from .lanes import bc, both, cross3, lt, max_, min_, not_, pick
 from .rows import jacobian_velocity, make_row
 
 RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
@@ -48,6 +49,42 @@ def previous_impulses(s: Scratch, world: int, p: int, key: int):
                 break
             i += 1
     return out
+
+
+@wp.func
+def contact_jacobian(ra: Any, rb: Any, d: Any):
+    """Jacobian (ja_lin, ja_ang, jb_lin, jb_ang) of a contact row along unit ``d`` (the normal
+    from a to b, or a friction direction) at lever arms ra, rb [m] from the bodies' COMs; one
+    world (vec3) or a lane group (lane3)."""
+    return -d, -cross3(ra, d), d, cross3(rb, d)
+
+
+@wp.func
+def contact_target(gap: Any, vn: Any, e: float, dt: float, contact_soft: wp.vec3):
+    """The normal row's target velocity [m/s] and whether Catto's soft step shapes it (a mask:
+    bool for one world, 0 / 1 lanes for a lane group), from the gap [m] to the inflated
+    surfaces, the approach velocity vn = J u [m/s] and the pair's restitution e: speculative
+    -gap / dt while apart, soft push-out min(hertz gap, MAX_PUSH) while penetrating, a bounce
+    max(target, -e vn) (rigid) above the restitution threshold."""
+    target = -gap / dt
+    soft = lt(gap, bc(0.0, gap))
+    target = pick(soft, min_((-contact_soft[0]) * gap, bc(MAX_PUSH, gap)), target)
+    if e > 0.0:
+        bounce = lt(vn, bc(-RESTITUTION_THRESHOLD, vn))
+        target = pick(bounce, max_(target, (-e) * vn), target)
+        soft = both(soft, not_(bounce))
+    return target, soft
+
+
+@wp.func
+def soft_normal(inv_k: Any, imp_scale: Any, soft: Any, contact_soft: wp.vec3):
+    """(inv_k, imp_scale, floor_k) of a normal row under the soft mask: Catto's soft step, d =
+    mass_scale K^-1 (target - v) - impulse_scale lambda, for the push-out only: the floor stops
+    the approach rigidly (a soft stop would let a fast body keep (1 - mass_scale) of its
+    approach speed into the surface)."""
+    zero = bc(0.0, inv_k)
+    return (pick(soft, inv_k * contact_soft[1], inv_k), pick(soft, contact_soft[2], imp_scale),
+            pick(soft, inv_k, zero))
 
 
 @wp.func
@@ -94,34 +131,25 @@ def write_contact(
     imb = body_inv_mass(m, world, b)
     iib = body_inv_inertia(s, world, b)
     big = 1.0e30
-    ja_ang = -wp.cross(ra, n)
-    jb_ang = wp.cross(rb, n)
-    vn = jacobian_velocity(a, b, -n, ja_ang, n, jb_ang, world, s.v, s.w)
+    ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, n)
+    vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, world, s.v, s.w)
     e = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
-    target = -gap / dt
-    soft = False
-    if gap < 0.0:
-        target = wp.min(-contact_soft[0] * gap, MAX_PUSH)
-        soft = True
-    if e > 0.0 and vn < -RESTITUTION_THRESHOLD:
-        target = wp.max(target, -e * vn)
-        soft = False
-    rn = make_row(a, b, -n, ja_ang, n, jb_ang, ima, iia, imb, iib, 0.0, target, 0.0, 0.0, big)
-    if soft:
-        # Catto's soft step: d = mass_scale K^-1 (target - v) - impulse_scale lambda, for the
-        # push-out only: the floor stops the approach rigidly (a soft stop would let a fast body
-        # keep (1 - mass_scale) of its approach speed into the surface).
-        rn.floor_k = rn.inv_k
-        rn.inv_k = rn.inv_k * contact_soft[1]
-        rn.imp_scale = contact_soft[2]
+    target, soft = contact_target(gap, vn, e, dt, contact_soft)
+    rn = make_row(a, b, ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb, iib, 0.0, target, 0.0, 0.0, big)
+    inv_k, imp_scale, floor_k = soft_normal(rn.inv_k, rn.imp_scale, soft, contact_soft)
+    rn.inv_k = inv_k
+    rn.imp_scale = imp_scale
+    rn.floor_k = floor_k
     s.rows[world, row] = rn
     mu = m.pair_mu[world, p]
     t1, t2 = perp_basis(n)
-    r1 = make_row(a, b, -t1, -wp.cross(ra, t1), t1, wp.cross(rb, t1), ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
+    ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, t1)
+    r1 = make_row(a, b, ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
     r1.normal_row = row
     r1.mu = mu
     s.rows[world, row + 1] = r1
-    r2 = make_row(a, b, -t2, -wp.cross(ra, t2), t2, wp.cross(rb, t2), ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
+    ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, t2)
+    r2 = make_row(a, b, ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb, iib, 0.0, 0.0, 0.0, 0.0, 0.0)
     r2.normal_row = row
     r2.mu = mu
     s.rows[world, row + 2] = r2
@@ -143,23 +171,34 @@ def begin_contacts(s: Scratch, world: int):
 
 
 @wp.func
+def record_demand(s: Scratch, world: int):
+    """The most contacts and broad-phase pairs the world has asked for (the capacity report)."""
+    s.contact_demand[world] = wp.max(s.contact_demand[world], s.contact_count[world])
+    s.pair_demand[world] = wp.max(s.pair_demand[world], s.broad_count[world])
+
+
+@wp.func
+def add_contact_load(m: ModelArrays, s: Scratch, world: int, b: int):
+    """One more contact on body b (the Jacobi weight counts dynamic bodies only)."""
+    if b >= 0:
+        if m.body_inv_mass[world, b] > 0.0:
+            s.body_load[world, b] = s.body_load[world, b] + 1
+
+
+@wp.func
 def finish_contacts(m: ModelArrays, s: Scratch, world: int, body_count: int, colored: bool):
     """After the narrow phase: record the demand, count the constraints on each body (the
     Jacobi weight; a contact counts once, see solve.jacobi_weight) and, for colored Gauss-Seidel, order the contacts by color (greedy: the
     lowest color neither dynamic body has yet; a color's contacts share no dynamic body)."""
-    s.contact_demand[world] = wp.max(s.contact_demand[world], s.contact_count[world])
-    s.pair_demand[world] = wp.max(s.pair_demand[world], s.broad_count[world])
+    record_demand(s, world)
     count = active_contacts(s, world)
     row0 = contact_row0(s)
     for b in range(body_count):
         s.body_load[world, b] = m.body_joint_load[b]
     for k in range(count):
         r = s.rows[world, row0 + 3 * k]
-        for side in range(2):
-            b = wp.where(side == 0, r.body_a, r.body_b)
-            if b >= 0:
-                if m.body_inv_mass[world, b] > 0.0:
-                    s.body_load[world, b] = s.body_load[world, b] + 1
+        add_contact_load(m, s, world, r.body_a)
+        add_contact_load(m, s, world, r.body_b)
     if colored:
         for b in range(body_count):
             s.body_color[world, b] = 0

@@ -224,6 +224,47 @@ def max_(a: lane, b: lane):
     return wp.max(a, b)
 
 
+@wp.func
+def min_(a: float, b: float):
+    return wp.min(a, b)
+
+
+@wp.func
+def min_(a: lane, b: lane):
+    return wp.min(a, b)
+
+
+@wp.func
+def le(a: float, b: float):
+    return a <= b
+
+
+@wp.func
+def le(a: lane, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(a[i] <= b[i], 1.0, 0.0)
+    return r
+
+
+@wp.func
+def not_(m: bool):
+    return not m
+
+
+@wp.func
+def not_(m: lane):
+    return lane(1.0) - m
+
+
+@wp.func
+def pick(m: lane, a: float, b: lane):
+    r = lane()
+    for i in range(L):
+        r[i] = wp.where(m[i] != 0.0, a, b[i])
+    return r
+
+
 # ---------------------------------------------------------------- vec3 (wp.vec3 | lane3)
 
 @wp.func
@@ -527,6 +568,16 @@ def xpoint(x: lanex, p: wp.vec3):
 @wp.func
 def xpoint(x: lanex, p: lane3):
     return qrot(xrot(x), p) + xpos(x)
+
+
+@wp.func
+def xvec(x: wp.transform, v: wp.vec3):
+    return wp.transform_vector(x, v)
+
+
+@wp.func
+def xvec(x: lanex, v: wp.vec3):
+    return qrot(xrot(x), bc3(v, x[0]))
 
 
 @wp.func

@@ -26,7 +26,7 @@ from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
                      collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
-from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3
+from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3, xpoint, xpos, xvec
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -66,13 +66,33 @@ def box_corner(half: wp.vec3, k: int):
 
 
 @wp.func
+def plane_sphere_feature(n: Any, p0: Any, xb: Any, size: wp.vec3, f: int):
+    """A sphere at pose xb against the plane through p0 with unit normal n: its center inflated
+    by its radius (plane_point_contact's point and separation [m]). One world (xb a transform, n
+    and p0 vec3) or a lane group (lanex, lane3: kernels/step_lanes.py)."""
+    return plane_point_contact(n, p0, xpos(xb), size[0])
+
+
+@wp.func
+def plane_capsule_feature(n: Any, p0: Any, xb: Any, size: wp.vec3, f: int):
+    """End f (0, 1) of a capsule's segment, inflated by its radius, against the plane."""
+    q = xpos(xb) + xvec(xb, wp.vec3(0.0, 0.0, size[1])) * (2.0 * float(f) - 1.0)
+    return plane_point_contact(n, p0, q, size[0])
+
+
+@wp.func
+def plane_box_feature(n: Any, p0: Any, xb: Any, size: wp.vec3, f: int):
+    """Corner f (0..7) of a box against the plane."""
+    return plane_point_contact(n, p0, xpoint(xb, box_corner(size, f)), 0.0)
+
+
+@wp.func
 def collide_plane_sphere(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
     sb: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
     n, p0 = plane_frame(m, body_q, world, sa)
-    c = wp.transform_get_translation(shape_pose(m, body_q, world, sb))
-    point, sep = plane_point_contact(n, p0, c, m.shape_size[sb][0])
+    point, sep = plane_sphere_feature(n, p0, shape_pose(m, body_q, world, sb), m.shape_size[sb], 0)
     write_contact(m, s, world, p, 0, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
@@ -83,11 +103,8 @@ def collide_plane_capsule(
 ):
     n, p0 = plane_frame(m, body_q, world, sa)
     xb = shape_pose(m, body_q, world, sb)
-    r = m.shape_size[sb][0]
-    h = wp.transform_vector(xb, wp.vec3(0.0, 0.0, m.shape_size[sb][1]))
-    c = wp.transform_get_translation(xb)
     for k in range(2):
-        point, sep = plane_point_contact(n, p0, c + h * (2.0 * float(k) - 1.0), r)
+        point, sep = plane_capsule_feature(n, p0, xb, m.shape_size[sb], k)
         write_contact(m, s, world, p, k, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
@@ -98,10 +115,9 @@ def collide_plane_box(
 ):
     n, p0 = plane_frame(m, body_q, world, sa)
     xb = shape_pose(m, body_q, world, sb)
-    half = m.shape_size[sb]
     # The manifold is every corner within the margin: a resting box stands on its four corners.
     for k in range(8):
-        point, sep = plane_point_contact(n, p0, wp.transform_point(xb, box_corner(half, k)), 0.0)
+        point, sep = plane_box_feature(n, p0, xb, m.shape_size[sb], k)
         write_contact(m, s, world, p, k, sa, sb, point, n, sep, margin, dt, contact_soft)
 
 
@@ -402,24 +418,41 @@ PAIR_SLOTS.update(HFIELD_PAIR_SLOTS)
 
 
 @functools.cache
+def make_pair_routine(contact_types: tuple, only: frozenset | None = None):
+    """One broad-phase pair ``p`` of one world through its routine (``m.pair_kind`` indexes
+    ``contact_types``, sorted (a, b) ShapeType ints), with the pair's speculative margin;
+    ``only``: just those types' routines are compiled in (a pair of another type does nothing)."""
+    funcs = [PAIR_FUNCS[t] if only is None or t in only else None for t in contact_types]
+    name = "pair_routine_" + "_".join(f"{a}{b}" for (a, b), f in zip(contact_types, funcs) if f is not None)
+
+    def pair_routine(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int,
+                     dt: float, contact_soft: wp.vec3):
+        sa = m.pair_a[p]
+        sb = m.pair_b[p]
+        kind = m.pair_kind[p]
+        pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+        for t in range(wp.static(len(funcs))):
+            if wp.static(funcs[t] is not None):
+                if kind == t:
+                    wp.static(funcs[t])(m, s, body_q, world, p, sa, sb, pair_margin, dt, contact_soft)
+
+    return wp.func(pair_routine, name=name, module="unique")
+
+
+@functools.cache
 def make_narrow_phase(contact_types: tuple):
     """The narrow phase of one world for the pair types ``contact_types`` (sorted (a, b)
     ShapeType ints; ``m.pair_kind`` indexes this tuple): every broad-phase pair of the world
-    through its routine, with the pair's speculative margin. One function for the three step
-    kernels (maximal, maximal lanes, reduced), compiled per scene's pair types."""
-    funcs = [PAIR_FUNCS[t] for t in contact_types]
+    from entry ``first`` on through its routine (make_pair_routine). One function for the three
+    step kernels (maximal, maximal lanes, reduced), compiled per scene's pair types; the
+    maximal lane kernel passes the world's plane pairs as ``first`` (it runs those in lanes),
+    the others 0."""
+    routine = make_pair_routine(contact_types)
     name = "narrow_phase_" + "_".join(f"{a}{b}" for a, b in contact_types)
 
     def narrow_phase(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, dt: float,
-                     contact_soft: wp.vec3):
-        for i in range(wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
-            p = s.broad_pairs[world, i]
-            sa = m.pair_a[p]
-            sb = m.pair_b[p]
-            kind = m.pair_kind[p]
-            pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
-            for t in range(wp.static(len(funcs))):
-                if kind == t:
-                    wp.static(funcs[t])(m, s, body_q, world, p, sa, sb, pair_margin, dt, contact_soft)
+                     contact_soft: wp.vec3, first: int):
+        for i in range(first, wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+            wp.static(routine)(m, s, body_q, world, s.broad_pairs[world, i], dt, contact_soft)
 
     return wp.func(narrow_phase, name=name, module="unique")

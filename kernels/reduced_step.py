@@ -122,7 +122,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                         broad_sap(m, s, world, sap_axis)
                     else:
                         broad_all_pairs(m, s, world)
-                wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
+                wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, 0)
                 finish_contacts(m, s, world, body_count, False)
 
             mass_and_bias(t, ts, world, body_count, nv)

@@ -19,7 +19,7 @@ from typing import Any
 
 import warp as wp
 
-from .lanes import bc, clamp_, dot3, gt, lane, max_, fmul, pick, smul3
+from .lanes import bc, clamp_, dot3, fdiv, gt, lane, max_, fmul, mv33, pick, recip, smul3
 
 
 @wp.struct
@@ -68,6 +68,24 @@ class RowLanes:
 
 
 @wp.func
+def row_mass(ja_lin: Any, ja_ang: Any, jb_lin: Any, jb_ang: Any, inv_mass_a: Any, inv_inertia_a: Any,
+             inv_mass_b: Any, inv_inertia_b: Any, gamma: float):
+    """A row's M^-1 J^T by parts (ma_lin, ma_ang, mb_lin, mb_ang) and its inv_k = 1 / (J M^-1 J^T
+    + gamma) and imp_scale = gamma inv_k, from the bodies' world-frame inverse mass [1/kg] and
+    inertia [1/(kg m^2)]; one world (vec3, float, mat33) or a lane group (lane3, lane, lane33:
+    kernels/step_lanes.py's contact rows). A row between two static sides has no mass to act
+    on: it is left inert (inv_k = imp_scale = 0) instead of dividing by 0."""
+    ma_lin = smul3(inv_mass_a, ja_lin)
+    ma_ang = mv33(inv_inertia_a, ja_ang)
+    mb_lin = smul3(inv_mass_b, jb_lin)
+    mb_ang = mv33(inv_inertia_b, jb_ang)
+    k = dot3(ja_lin, ma_lin) + dot3(ja_ang, ma_ang) + dot3(jb_lin, mb_lin) + dot3(jb_ang, mb_ang) + bc(gamma, inv_mass_a)
+    zero = bc(0.0, k)
+    on = gt(k, bc(1.0e-12, k))
+    return ma_lin, ma_ang, mb_lin, mb_ang, pick(on, recip(k), zero), pick(on, fdiv(bc(gamma, k), k), zero)
+
+
+@wp.func
 def make_row(
     body_a: int,
     body_b: int,
@@ -93,23 +111,14 @@ def make_row(
     r.ja_ang = ja_ang
     r.jb_lin = jb_lin
     r.jb_ang = jb_ang
-    r.ma_lin = ja_lin * inv_mass_a
-    r.ma_ang = inv_inertia_a * ja_ang
-    r.mb_lin = jb_lin * inv_mass_b
-    r.mb_ang = inv_inertia_b * jb_ang
-    k = (
-        wp.dot(ja_lin, r.ma_lin)
-        + wp.dot(ja_ang, r.ma_ang)
-        + wp.dot(jb_lin, r.mb_lin)
-        + wp.dot(jb_ang, r.mb_ang)
-        + gamma
-    )
-    r.inv_k = 0.0
-    r.imp_scale = 0.0
-    # A row between two static sides has no mass to act on; leave it inert instead of dividing by 0.
-    if k > 1.0e-12:
-        r.inv_k = 1.0 / k
-        r.imp_scale = gamma / k
+    ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, inv_mass_a,
+                                                                 inv_inertia_a, inv_mass_b, inv_inertia_b, gamma)
+    r.ma_lin = ma_lin
+    r.ma_ang = ma_ang
+    r.mb_lin = mb_lin
+    r.mb_ang = mb_ang
+    r.inv_k = inv_k
+    r.imp_scale = imp_scale
     r.target = target
     r.target_relax = target_relax
     r.lo = lo

@@ -136,7 +136,7 @@ def make_step_kernel(joint_types: tuple, has_limit: bool, has_drive: bool, solve
                         else:
                             broad_all_pairs(m, s, world)
                 if stop >= STAGE_NARROW:
-                    wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
+                    wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, 0)
                     finish_contacts(m, s, world, body_count, wp.static(colored))
 
             if stop >= STAGE_INTEGRATE_VELOCITY:

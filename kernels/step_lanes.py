@@ -44,13 +44,18 @@ from typing import Any
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs
-from .constants import KEY_SLOTS, SOLVER_JACOBI
-from .contacts import active_contacts, begin_contacts, contact_row0, finish_contacts, store_contacts
+from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pose
+from .constants import (FLAG_CONTACT_OVERFLOW, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE,
+                        SOLVER_JACOBI)
+from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
+                       contact_target, previous_impulses, record_demand, soft_normal, store_contacts)
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
-from .lanes import L, bc, fmul, lane, lane3, max_, recip
-from .narrow_phase import make_narrow_phase
-from .rows import apply_impulse, jacobian_velocity, row_delta_in
+from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lanex, max_, not_, pick, pick3, recip,
+                    zero3)
+from .math import perp_basis
+from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
+                           plane_sphere_feature)
+from .rows import Row, apply_impulse, jacobian_velocity, row_delta_in, row_mass
 from .step import (
     STAGE_AABBS,
     STAGE_BROAD,
@@ -103,6 +108,9 @@ class SlotLanes:
     slot_body_a: wp.array(dtype=int)  # (NS,) bodies of the slot's pair (-1: the world)
     slot_body_b: wp.array(dtype=int)
     pair_slot0: wp.array(dtype=int)  # (P,) first slot of each candidate pair (-1: none)
+    pair_lanes: wp.array2d(dtype=int)  # (G, P) bit i: lane i's world has plane pair p as a broad-phase candidate
+    world_planes: wp.array(dtype=int)  # (W,) the world's plane-pair entries at the head of its broad-phase list
+    slot_lane_rows: wp.array(dtype=int)  # (NS,) 1: the slot's rows are written in lanes (plane pairs), 0: packed
 
 
 @wp.struct
@@ -202,14 +210,8 @@ def pack_slot_row(s: Scratch, sl: SlotLanes, g: int, j: int, r: int, held: int, 
 
 
 @wp.func
-def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
-    """The held slots' rows and impulses, and the group's body velocities (and Jacobi loads),
-    into lanes; padding lanes hold zeros."""
-    for j in range(sl.held.shape[1]):
-        h = sl.held[g, j]
-        if h != 0:
-            for r in range(3):
-                pack_slot_row(s, sl, g, j, r, h, lanes)
+def pack_velocities(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
+    """The group's body velocities (and Jacobi loads) into lanes; padding lanes hold zeros."""
     for b in range(body_count):
         v = lane3()
         w = lane3()
@@ -227,6 +229,19 @@ def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, j
         sl.w[g, b] = w
         if jacobi:
             sl.load[g, b] = ld
+
+
+@wp.func
+def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
+    """The held slots' rows and impulses that the scalar narrow phase wrote (the lane-written
+    slots are in place already), and the group's body velocities (and Jacobi loads), into
+    lanes; padding lanes hold zeros."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0 and sl.slot_lane_rows[j] == 0:
+            for r in range(3):
+                pack_slot_row(s, sl, g, j, r, h, lanes)
+    pack_velocities(s, sl, g, lanes, body_count, jacobi)
 
 
 @wp.func
@@ -318,6 +333,228 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
                               sl.v, sl.w)
 
 
+@wp.func
+def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
+                   jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane,
+                   imp_scale: lane, target: lane, hi: lane, mu: lane, floor_k: lane, lam: lane):
+    """Row t of the group's slot arrays: the lanes in ``on`` get the row, the others the inert
+    all-zero row pack_slot_row gives them (exactly 0 update; a stale NaN stays out). lo and
+    target_relax are 0 for every contact row."""
+    z3 = zero3(on)
+    z = bc(0.0, on)
+    sl.ja_lin[g, t] = pick3(on, ja_lin, z3)
+    sl.ja_ang[g, t] = pick3(on, ja_ang, z3)
+    sl.jb_lin[g, t] = pick3(on, jb_lin, z3)
+    sl.jb_ang[g, t] = pick3(on, jb_ang, z3)
+    sl.ma_lin[g, t] = pick3(on, ma_lin, z3)
+    sl.ma_ang[g, t] = pick3(on, ma_ang, z3)
+    sl.mb_lin[g, t] = pick3(on, mb_lin, z3)
+    sl.mb_ang[g, t] = pick3(on, mb_ang, z3)
+    sl.inv_k[g, t] = pick(on, inv_k, z)
+    sl.imp_scale[g, t] = pick(on, imp_scale, z)
+    sl.target[g, t] = pick(on, target, z)
+    sl.target_relax[g, t] = z
+    sl.lo[g, t] = z
+    sl.hi[g, t] = pick(on, hi, z)
+    sl.mu[g, t] = pick(on, mu, z)
+    sl.floor_k[g, t] = pick(on, floor_k, z)
+    sl.lam[g, t] = pick(on, lam, z)
+
+
+@wp.func
+def write_contact_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, p: int, feature: int,
+                        sa: int, sb: int, point: lane3, n: lane3, sep: lane, near: lane, dt: float,
+                        contact_soft: wp.vec3):
+    """contacts.write_contact for the lanes ``near`` of a lane group (their worlds' feature is
+    within the pair's margin): each lane's world appends the contact to its buffer (key, point,
+    normal, separation; overflow flagged, as the scalar routine), and the slot's three rows are
+    built in lanes by the scalar routine's functions (contact_jacobian, contact_target,
+    row_mass, soft_normal, perp_basis) straight into the slot arrays, with each lane's
+    warm-start impulses. The velocities are the group's step-start ones (sl.v, sl.w)."""
+    a = m.shape_body[sa]
+    b = m.shape_body[sb]
+    key = p * KEY_SLOTS + feature
+    on = lane()
+    com_a = lane3()
+    com_b = lane3()
+    ima = lane()
+    imb = lane()
+    iia = lane33()
+    iib = lane33()
+    mu = lane()
+    lam_n = lane()
+    lam_1 = lane()
+    lam_2 = lane()
+    for i in range(lanes):
+        if near[i] != 0.0:
+            world = g * L + i
+            k = s.contact_count[world]
+            s.contact_count[world] = k + 1
+            if k >= s.contact_key.shape[1]:
+                s.world_flags[world] = s.world_flags[world] | FLAG_CONTACT_OVERFLOW
+            else:
+                on[i] = 1.0
+                s.contact_key[world, k] = key
+                s.contact_point[world, k] = wp.vec3(point[0, i], point[1, i], point[2, i])
+                s.contact_normal[world, k] = wp.vec3(n[0, i], n[1, i], n[2, i])
+                s.contact_sep[world, k] = sep[i]
+                if a >= 0:
+                    ca = s.com[world, a]
+                    ia = s.inv_inertia[world, a]
+                    for c in range(3):
+                        com_a[c, i] = ca[c]
+                        for e in range(3):
+                            iia[3 * c + e, i] = ia[c, e]
+                    ima[i] = m.body_inv_mass[world, a]
+                if b >= 0:
+                    cb = s.com[world, b]
+                    ib = s.inv_inertia[world, b]
+                    for c in range(3):
+                        com_b[c, i] = cb[c]
+                        for e in range(3):
+                            iib[3 * c + e, i] = ib[c, e]
+                    imb[i] = m.body_inv_mass[world, b]
+                mu[i] = m.pair_mu[world, p]
+                prev = previous_impulses(s, world, p, key)
+                lam_n[i] = prev[0]
+                lam_1[i] = prev[1]
+                lam_2[i] = prev[2]
+    if any_(on):
+        gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], sep)
+        ra = point - com_a
+        rb = point - com_b
+        t = 3 * (sl.pair_slot0[p] + feature)
+        ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, n)
+        vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, g, sl.v, sl.w)
+        target, soft = contact_target(gap, vn, wp.max(m.shape_restitution[sa], m.shape_restitution[sb]), dt,
+                                      contact_soft)
+        ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb,
+                                                                     iib, 0.0)
+        inv_k, imp_scale, floor_k = soft_normal(inv_k, imp_scale, soft, contact_soft)
+        z = bc(0.0, sep)
+        store_slot_row(sl, g, t, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k,
+                       imp_scale, target, bc(1.0e30, sep), z, floor_k, lam_n)
+        t1, t2 = perp_basis(n)
+        for r in range(1, 3):
+            d = t1
+            lam = lam_1
+            if r == 2:
+                d = t2
+                lam = lam_2
+            ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
+            ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb,
+                                                                         iib, 0.0)
+            store_slot_row(sl, g, t + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k,
+                           imp_scale, z, z, mu, z, lam)
+
+
+# Plane pairs whose features run in lanes (plane_pairs_lanes); the scene's other plane pairs
+# (plane-cylinder, -hull, -ellipsoid) run their scalar routine for each candidate lane's world, in
+# the same place of the pair order (so every world's contact buffer keeps the scalar order).
+PLANE_LANE_TYPES = frozenset({(SHAPE_PLANE, SHAPE_SPHERE), (SHAPE_PLANE, SHAPE_CAPSULE), (SHAPE_PLANE, SHAPE_BOX)})
+
+
+@functools.cache
+def make_plane_pairs_lanes(contact_types: tuple):
+    """plane_pairs_lanes for a scene's pair types (its scalar routines for the plane pairs not
+    in PLANE_LANE_TYPES)."""
+    routine = make_pair_routine(contact_types, frozenset(t for t in contact_types
+                                                         if t[0] == SHAPE_PLANE and t not in PLANE_LANE_TYPES))
+
+    def plane_pairs_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, body_q: wp.array2d(dtype=wp.transform), g: int,
+                          lanes: int, dt: float, contact_soft: wp.vec3):
+        """The narrow phase of the plane pairs (a plane with a sphere, a capsule or a box) for the
+        whole group, in the scalar narrow phase's order (pairs as broad_planes lists them, features
+        ascending): each candidate pair's features in lanes (narrow_phase's plane_*_feature, the
+        scalar routines' functions), written by write_contact_lanes to the lanes within the margin.
+        Lanes whose world does not list the pair compute on zeros and are masked off."""
+        for e in range(m.plane_pairs.shape[0]):
+            p = m.plane_pairs[e]
+            bits = sl.pair_lanes[g, p]
+            if bits != 0:
+                sl.pair_lanes[g, p] = 0
+                sa = m.pair_a[p]
+                sb = m.pair_b[p]
+                cand = lane()
+                margin = lane()
+                xb = lanex()
+                n = lane3()
+                p0 = lane3()
+                shared_plane = m.shape_body[sa] < 0
+                if shared_plane:
+                    # A plane on the world is the same in every world: its frame once, for every lane.
+                    n0, q0 = plane_frame(m, body_q, g * L, sa)
+                    n = bc3(n0, margin)
+                    p0 = bc3(q0, margin)
+                for i in range(lanes):
+                    if ((bits >> i) & 1) != 0:
+                        world = g * L + i
+                        cand[i] = 1.0
+                        margin[i] = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+                        x = shape_pose(m, body_q, world, sb)
+                        for c in range(7):
+                            xb[c, i] = x[c]
+                        if not shared_plane:
+                            ni, pi = plane_frame(m, body_q, world, sa)
+                            for c in range(3):
+                                n[c, i] = ni[c]
+                                p0[c, i] = pi[c]
+                tb = m.shape_type[sb]
+                size = m.shape_size[sb]
+                # A run-time feature count: one copy of write_contact_lanes, not one per unrolled corner.
+                nf = int(0)
+                if tb == SHAPE_SPHERE:
+                    nf = 1
+                elif tb == SHAPE_CAPSULE:
+                    nf = 2
+                elif tb == SHAPE_BOX:
+                    nf = 8
+                for f in range(nf):
+                    point = lane3()
+                    sep = lane()
+                    if tb == SHAPE_SPHERE:
+                        point, sep = plane_sphere_feature(n, p0, xb, size, f)
+                    elif tb == SHAPE_CAPSULE:
+                        point, sep = plane_capsule_feature(n, p0, xb, size, f)
+                    else:
+                        point, sep = plane_box_feature(n, p0, xb, size, f)
+                    # write_contact's test: nothing where sep > margin.
+                    near = both(cand, not_(gt(sep, margin)))
+                    write_contact_lanes(m, s, sl, g, lanes, p, f, sa, sb, point, n, sep, near, dt, contact_soft)
+                if nf == 0:
+                    # Not a lane routine: the scalar one for each candidate lane's world.
+                    for i in range(lanes):
+                        if ((bits >> i) & 1) != 0:
+                            wp.static(routine)(m, s, body_q, g * L + i, p, dt, contact_soft)
+
+    return wp.func(plane_pairs_lanes, name="plane_pairs_lanes_" + "_".join(f"{a}{b}" for a, b in contact_types),
+                   module="unique")
+
+
+@wp.func
+def mark_plane_candidates(sl: SlotLanes, s: Scratch, g: int, i: int, world: int):
+    """After world ``world``'s broad_planes: its plane pairs (the head of its broad-phase list)
+    as lane i's bits of sl.pair_lanes, and how many there are."""
+    n = wp.min(s.broad_count[world], s.broad_pairs.shape[1])
+    bit = 1 << i
+    for e in range(n):
+        p = s.broad_pairs[world, e]
+        sl.pair_lanes[g, p] = sl.pair_lanes[g, p] | bit
+    sl.world_planes[world] = n
+
+
+@wp.func
+def slot_loads(m: ModelArrays, s: Scratch, sl: SlotLanes, world: int, body_count: int):
+    """finish_contacts' body loads (the Jacobi weight) from the world's slots' bodies (its
+    lane-written rows are not in s.rows): the same count."""
+    for b in range(body_count):
+        s.body_load[world, b] = m.body_joint_load[b]
+    for k in range(sl.world_slot_count[world]):
+        j = sl.world_slot[world, k]
+        add_contact_load(m, s, world, sl.slot_body_a[j])
+        add_contact_load(m, s, world, sl.slot_body_b[j])
+
+
 @functools.cache
 def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, has_bounded: bool):
     """The lane-group step kernel of a model of free bodies (no joint constraint) with contacts:
@@ -327,6 +564,9 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     narrow_phase = make_narrow_phase(contact_types)
     jacobi = solver == SOLVER_JACOBI
     sweep = sweep_slots_jacobi if jacobi else sweep_slots_sequential
+    # The plane pairs in lanes when some of the scene's plane pair types have a lane routine.
+    has_plane_lanes = bool(has_planes and {t for t in contact_types if t[0] == SHAPE_PLANE} & PLANE_LANE_TYPES)
+    plane_pairs_lanes = make_plane_pairs_lanes(contact_types)
 
     @wp.kernel(enable_backward=False, module="unique")
     def step_lanes(
@@ -364,7 +604,8 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     body_qd_out[world, b] = body_qd_in[world, b]
 
         for _k in range(step_count):
-            # One world after another: the scalar stages of kernels/step.py, in its order.
+            # One world after another: the scalar stages of kernels/step.py, in its order, up to
+            # the broad phase.
             for i in range(nl):
                 world = g * L + i
                 if world < world_count:
@@ -377,17 +618,32 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     if wp.static(has_planes):
                         if stop >= STAGE_PLANE_PAIRS:
                             broad_planes(m, s, body_q_out, world)
+                            mark_plane_candidates(sl, s, g, i, world)
                     if wp.static(has_bounded):
                         if stop >= STAGE_BROAD:
                             broad_all_pairs(m, s, world)
+            # The plane pairs in lanes (their rows straight into the slots), then each world's
+            # other pairs with the scalar routines.
+            if wp.static(has_plane_lanes):
+                if stop >= STAGE_NARROW:
+                    pack_velocities(s, sl, g, nl, body_count, False)
+                    wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
+            for i in range(nl):
+                world = g * L + i
+                if world < world_count:
                     if stop >= STAGE_NARROW:
-                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
-                        finish_contacts(m, s, world, body_count, False)
+                        first = int(0)
+                        if wp.static(has_plane_lanes):
+                            first = sl.world_planes[world]
+                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, first)
+                        record_demand(s, world)
                     if stop >= STAGE_INTEGRATE_VELOCITY:
                         for b in range(body_count):
                             integrate_velocity(m, c, s, body_q_out, world, b, dt)
                     if stop >= STAGE_WARM_START:
                         claim_slots(s, sl, g, i, world)
+                        if wp.static(jacobi):
+                            slot_loads(m, s, sl, world, body_count)
 
             # The solve, every lane at once.
             if stop >= STAGE_WARM_START:
@@ -423,3 +679,50 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                             store_velocity(s, body_q_out, body_qd_out, world, b)
 
     return step_lanes
+
+
+@wp.kernel(enable_backward=False)
+def rows_from_slots(s: Scratch, sl: SlotLanes):
+    """The scalar rows (s.rows) of world tid's contacts whose rows the lane kernel wrote straight
+    into the slots (sl.slot_lane_rows), for the readouts that take rows (Solver.contact_forces):
+    the Row write_contact would have stored, field by field, from the lane of the world."""
+    world = wp.tid()
+    g = world // L
+    i = world % L
+    row0 = contact_row0(s)
+    for k in range(sl.world_slot_count[world]):
+        j = sl.world_slot[world, k]
+        if sl.slot_lane_rows[j] != 0:
+            for r in range(3):
+                t = 3 * j + r
+                x = Row()
+                x.body_a = sl.slot_body_a[j]
+                x.body_b = sl.slot_body_b[j]
+                ja_lin = sl.ja_lin[g, t]
+                ja_ang = sl.ja_ang[g, t]
+                jb_lin = sl.jb_lin[g, t]
+                jb_ang = sl.jb_ang[g, t]
+                ma_lin = sl.ma_lin[g, t]
+                ma_ang = sl.ma_ang[g, t]
+                mb_lin = sl.mb_lin[g, t]
+                mb_ang = sl.mb_ang[g, t]
+                x.ja_lin = wp.vec3(ja_lin[0, i], ja_lin[1, i], ja_lin[2, i])
+                x.ja_ang = wp.vec3(ja_ang[0, i], ja_ang[1, i], ja_ang[2, i])
+                x.jb_lin = wp.vec3(jb_lin[0, i], jb_lin[1, i], jb_lin[2, i])
+                x.jb_ang = wp.vec3(jb_ang[0, i], jb_ang[1, i], jb_ang[2, i])
+                x.ma_lin = wp.vec3(ma_lin[0, i], ma_lin[1, i], ma_lin[2, i])
+                x.ma_ang = wp.vec3(ma_ang[0, i], ma_ang[1, i], ma_ang[2, i])
+                x.mb_lin = wp.vec3(mb_lin[0, i], mb_lin[1, i], mb_lin[2, i])
+                x.mb_ang = wp.vec3(mb_ang[0, i], mb_ang[1, i], mb_ang[2, i])
+                x.inv_k = sl.inv_k[g, t][i]
+                x.imp_scale = sl.imp_scale[g, t][i]
+                x.target = sl.target[g, t][i]
+                x.target_relax = sl.target_relax[g, t][i]
+                x.lo = sl.lo[g, t][i]
+                x.hi = sl.hi[g, t][i]
+                x.mu = sl.mu[g, t][i]
+                x.floor_k = sl.floor_k[g, t][i]
+                x.normal_row = -1
+                if r > 0:
+                    x.normal_row = row0 + 3 * k
+                s.rows[world, row0 + 3 * k + r] = x

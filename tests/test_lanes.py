@@ -459,5 +459,7 @@ def test_maximal_lane_requests_refused_clearly():
     assert Solver(few, SolverConfig(solver=SolverType.PGS)).lanes == 1
     plan = solver_plan(pile, pgs.config)
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
-    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists.
-    assert 612 * 132 <= slot_bytes <= 612 * 132 + 8 * 24 + 4 * (204 + 204 + 1) + 204 * 4 / LANES + 1
+    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists
+    # (the held bits per slot, and the plane-candidate bits of the 36 pairs, over L lanes).
+    assert 612 * 132 <= slot_bytes <= (612 * 132 + 8 * 24 + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES
+                                       + 1)

@@ -50,25 +50,31 @@ def _LANE_PAIR_SLOTS(pair_slots: dict) -> dict:
 
 
 def slot_table(model: Model):
-    """(slot_body_a, slot_body_b, pair_slot0) of the contact slots, in the scalar contact buffer's
-    order: the candidate plane pairs in order, then the bounded pairs (all-pairs order), each
-    pair's features 0 .. PAIR_SLOTS - 1 (a routine writes its features in ascending order)."""
+    """(slot_body_a, slot_body_b, pair_slot0, slot_lane_rows) of the contact slots, in the scalar
+    contact buffer's order: the candidate plane pairs in order, then the bounded pairs
+    (all-pairs order), each pair's features 0 .. PAIR_SLOTS - 1 (a routine writes its features
+    in ascending order); slot_lane_rows 1 where the lane kernel writes the slot's rows in lanes
+    (the plane pairs of kernels/step_lanes.PLANE_LANE_TYPES), 0 where it packs the scalar rows."""
     from .kernels.narrow_phase import PAIR_SLOTS
+    from .kernels.step_lanes import PLANE_LANE_TYPES
 
     a = model.arrays
     pa, pb, kind = a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy()
     stype, sbody = a.shape_type.numpy(), a.shape_body.numpy()
     slot0 = np.full(max(1, len(pa)), -1, np.int32)
-    body_a, body_b = [], []
+    body_a, body_b, in_lanes = [], [], []
     for p in list(a.plane_pairs.numpy()) + list(a.bounded_pairs.numpy()):
         p = int(p)
         if kind[p] < 0:
             continue
-        n = PAIR_SLOTS[(int(stype[pa[p]]), int(stype[pb[p]]))]
+        t = (int(stype[pa[p]]), int(stype[pb[p]]))
+        n = PAIR_SLOTS[t]
         slot0[p] = len(body_a)
         body_a += [int(sbody[pa[p]])] * n
         body_b += [int(sbody[pb[p]])] * n
-    return np.asarray(body_a, np.int32), np.asarray(body_b, np.int32), slot0
+        in_lanes += [int(t in PLANE_LANE_TYPES)] * n
+    return (np.asarray(body_a, np.int32), np.asarray(body_b, np.int32), slot0,
+            np.asarray(in_lanes, np.int32))
 
 
 def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
@@ -81,7 +87,7 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
 
     W, B, dev = model.world_count, model.body_count, model.device
     G = (W + L - 1) // L
-    body_a, body_b, slot0 = slot_table(model)
+    body_a, body_b, slot0, in_lanes = slot_table(model)
     NS = len(body_a)
     z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)
     sl = ksl.SlotLanes()
@@ -101,6 +107,9 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.slot_body_a = wp.array(body_a, dtype=int, device=dev)
     sl.slot_body_b = wp.array(body_b, dtype=int, device=dev)
     sl.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
+    sl.pair_lanes = z((G, len(slot0)), int)
+    sl.world_planes = z(W, int)
+    sl.slot_lane_rows = wp.array(in_lanes, dtype=int, device=dev)
     return sl, NS, G
 
 
@@ -116,13 +125,15 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     from .memory import F, I
 
     NS = len(slot_table(model)[0])
+    P = len(model.arrays.pair_a.numpy())
     B = model.body_count
     # Named as Solver.slot_lanes' fields (what memory.held_arrays measures).
     e = [(f"slot_lanes.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
     e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE + ("lam",)]
     e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.v", "lanes", B * 3 * F),
           ("slot_lanes.w", "lanes", B * 3 * F), ("slot_lanes.world_slot", "lanes", C * I),
-          ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I)]
+          ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I),
+          ("slot_lanes.pair_lanes", "lanes", max(1, P) * I / L), ("slot_lanes.world_planes", "lanes", I)]
     if solver == SolverType.JACOBI:
         e += [("slot_lanes.dv", "lanes", B * 3 * F), ("slot_lanes.dw", "lanes", B * 3 * F),
               ("slot_lanes.load", "lanes", B * F)]

@@ -497,6 +497,12 @@ class Solver:
     def _contact_rows(self):
         """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
         R, C = self.row_count, self.contact_capacity
+        if self._lanes_on and getattr(self, "slot_lanes", None) is not None:
+            # The maximal lane kernel writes the plane contacts' rows straight into the slots.
+            from .kernels.step_lanes import rows_from_slots
+
+            wp.launch(rows_from_slots, dim=self.model.world_count, inputs=[self.scratch, self.slot_lanes],
+                      device=self.model.device)
         count = np.minimum(self.scratch.contact_count.numpy(), C)
         return count, self.scratch.rows.numpy()[:, R:R + 3 * C], self.scratch.lam.numpy()[:, R:R + 3 * C]
 
