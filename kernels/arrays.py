@@ -156,6 +156,9 @@ class Scratch:
     contact_demand: wp.array(dtype=int)
     pair_demand: wp.array(dtype=int)
     body_color: wp.array2d(dtype=int)  # (W, B) color bit set of each body while coloring contacts
+    # (1,) 1 while the maximal lane kernel steps (kernels/step_lanes.py): write_contact records the
+    # contact only, and the lane kernel builds its rows in lanes, straight into the contact slots.
+    rows_in_slots: wp.array(dtype=int)
 
 
 @wp.struct

@@ -121,6 +121,8 @@ def write_contact(
     s.contact_point[world, k] = point
     s.contact_normal[world, k] = n
     s.contact_sep[world, k] = sep
+    if s.rows_in_slots[0] != 0:
+        return  # the maximal lane kernel builds this contact's rows in lanes (step_lanes.slot_rows)
     row = contact_row0(s) + 3 * k
     a = m.shape_body[sa]
     b = m.shape_body[sb]

@@ -110,7 +110,14 @@ class SlotLanes:
     pair_slot0: wp.array(dtype=int)  # (P,) first slot of each candidate pair (-1: none)
     pair_lanes: wp.array2d(dtype=int)  # (G, P) bit i: lane i's world has plane pair p as a broad-phase candidate
     world_planes: wp.array(dtype=int)  # (W,) the world's plane-pair entries at the head of its broad-phase list
-    slot_lane_rows: wp.array(dtype=int)  # (NS,) 1: the slot's rows are written in lanes (plane pairs), 0: packed
+    slot_pair: wp.array(dtype=int)  # (NS,) the slot's pair and feature
+    slot_feature: wp.array(dtype=int)
+    com: wp.array2d(dtype=lane3)  # (G, B) step-start world COM [m], inverse inertia, inverse mass
+    inv_inertia: wp.array2d(dtype=lane33)
+    inv_mass: wp.array2d(dtype=lane)
+    slot_point: wp.array2d(dtype=lane3)  # (G, NS) the held lanes' contact point [m], normal, separation [m]
+    slot_normal: wp.array2d(dtype=lane3)
+    slot_sep: wp.array2d(dtype=lane)
 
 
 @wp.struct
@@ -142,74 +149,6 @@ def claim_slots(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
 
 
 @wp.func
-def pack_slot_row(s: Scratch, sl: SlotLanes, g: int, j: int, r: int, held: int, lanes: int):
-    """Row r (0 normal, 1 and 2 friction) of slot j for the whole group, from the scalar rows of
-    the lanes that hold the slot; the other lanes get an all-zero row (inv_k = imp_scale =
-    floor_k = 0 and M^-1 J^T = 0: its update is exactly 0; zero Jacobians keep a stale NaN out)."""
-    ja_lin = lane3()
-    ja_ang = lane3()
-    jb_lin = lane3()
-    jb_ang = lane3()
-    ma_lin = lane3()
-    ma_ang = lane3()
-    mb_lin = lane3()
-    mb_ang = lane3()
-    inv_k = lane()
-    imp_scale = lane()
-    target = lane()
-    target_relax = lane()
-    lo = lane()
-    hi = lane()
-    mu = lane()
-    floor_k = lane()
-    lam = lane()
-    row0 = contact_row0(s)
-    for i in range(lanes):
-        if ((held >> i) & 1) != 0:
-            world = g * L + i
-            q = row0 + 3 * sl.slot_contact[world, j] + r
-            x = s.rows[world, q]
-            # Component stores in place (a helper returning the lane3 copied it at every call:
-            # measured 8.7 us per world-step for the pack).
-            for c in range(3):
-                ja_lin[c, i] = x.ja_lin[c]
-                ja_ang[c, i] = x.ja_ang[c]
-                jb_lin[c, i] = x.jb_lin[c]
-                jb_ang[c, i] = x.jb_ang[c]
-                ma_lin[c, i] = x.ma_lin[c]
-                ma_ang[c, i] = x.ma_ang[c]
-                mb_lin[c, i] = x.mb_lin[c]
-                mb_ang[c, i] = x.mb_ang[c]
-            inv_k[i] = x.inv_k
-            imp_scale[i] = x.imp_scale
-            target[i] = x.target
-            target_relax[i] = x.target_relax
-            lo[i] = x.lo
-            hi[i] = x.hi
-            mu[i] = x.mu
-            floor_k[i] = x.floor_k
-            lam[i] = s.lam[world, q]
-    t = 3 * j + r
-    sl.ja_lin[g, t] = ja_lin
-    sl.ja_ang[g, t] = ja_ang
-    sl.jb_lin[g, t] = jb_lin
-    sl.jb_ang[g, t] = jb_ang
-    sl.ma_lin[g, t] = ma_lin
-    sl.ma_ang[g, t] = ma_ang
-    sl.mb_lin[g, t] = mb_lin
-    sl.mb_ang[g, t] = mb_ang
-    sl.inv_k[g, t] = inv_k
-    sl.imp_scale[g, t] = imp_scale
-    sl.target[g, t] = target
-    sl.target_relax[g, t] = target_relax
-    sl.lo[g, t] = lo
-    sl.hi[g, t] = hi
-    sl.mu[g, t] = mu
-    sl.floor_k[g, t] = floor_k
-    sl.lam[g, t] = lam
-
-
-@wp.func
 def pack_velocities(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
     """The group's body velocities (and Jacobi loads) into lanes; padding lanes hold zeros."""
     for b in range(body_count):
@@ -229,19 +168,6 @@ def pack_velocities(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: i
         sl.w[g, b] = w
         if jacobi:
             sl.load[g, b] = ld
-
-
-@wp.func
-def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
-    """The held slots' rows and impulses that the scalar narrow phase wrote (the lane-written
-    slots are in place already), and the group's body velocities (and Jacobi loads), into
-    lanes; padding lanes hold zeros."""
-    for j in range(sl.held.shape[1]):
-        h = sl.held[g, j]
-        if h != 0 and sl.slot_lane_rows[j] == 0:
-            for r in range(3):
-                pack_slot_row(s, sl, g, j, r, h, lanes)
-    pack_velocities(s, sl, g, lanes, body_count, jacobi)
 
 
 @wp.func
@@ -336,10 +262,11 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
 @wp.func
 def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
                    jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane,
-                   imp_scale: lane, target: lane, hi: lane, mu: lane, floor_k: lane, lam: lane):
+                   imp_scale: lane, target: lane, hi: lane, mu: lane, floor_k: lane):
     """Row t of the group's slot arrays: the lanes in ``on`` get the row, the others the inert
-    all-zero row pack_slot_row gives them (exactly 0 update; a stale NaN stays out). lo and
-    target_relax are 0 for every contact row."""
+    all-zero row (inv_k = imp_scale = floor_k = 0 and M^-1 J^T = 0: its update is exactly 0;
+    zero Jacobians keep a stale NaN out). lo and
+    target_relax are 0 for every contact row; the impulses are gather_slot_contacts'."""
     z3 = zero3(on)
     z = bc(0.0, on)
     sl.ja_lin[g, t] = pick3(on, ja_lin, z3)
@@ -358,33 +285,15 @@ def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_an
     sl.hi[g, t] = pick(on, hi, z)
     sl.mu[g, t] = pick(on, mu, z)
     sl.floor_k[g, t] = pick(on, floor_k, z)
-    sl.lam[g, t] = pick(on, lam, z)
 
 
 @wp.func
-def write_contact_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, p: int, feature: int,
-                        sa: int, sb: int, point: lane3, n: lane3, sep: lane, near: lane, dt: float,
-                        contact_soft: wp.vec3):
-    """contacts.write_contact for the lanes ``near`` of a lane group (their worlds' feature is
-    within the pair's margin): each lane's world appends the contact to its buffer (key, point,
-    normal, separation; overflow flagged, as the scalar routine), and the slot's three rows are
-    built in lanes by the scalar routine's functions (contact_jacobian, contact_target,
-    row_mass, soft_normal, perp_basis) straight into the slot arrays, with each lane's
-    warm-start impulses. The velocities are the group's step-start ones (sl.v, sl.w)."""
-    a = m.shape_body[sa]
-    b = m.shape_body[sb]
-    key = p * KEY_SLOTS + feature
-    on = lane()
-    com_a = lane3()
-    com_b = lane3()
-    ima = lane()
-    imb = lane()
-    iia = lane33()
-    iib = lane33()
-    mu = lane()
-    lam_n = lane()
-    lam_1 = lane()
-    lam_2 = lane()
+def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3, n: lane3, sep: lane,
+                          near: lane):
+    """contacts.write_contact's buffer part for the lanes ``near`` (their worlds' feature is
+    within the pair's margin): each lane's world appends the contact (key, point, normal,
+    separation; past the capacity it is dropped and flagged, as the scalar routine does). The
+    rows follow in slot_rows."""
     for i in range(lanes):
         if near[i] != 0.0:
             world = g * L + i
@@ -393,59 +302,150 @@ def write_contact_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes
             if k >= s.contact_key.shape[1]:
                 s.world_flags[world] = s.world_flags[world] | FLAG_CONTACT_OVERFLOW
             else:
-                on[i] = 1.0
                 s.contact_key[world, k] = key
                 s.contact_point[world, k] = wp.vec3(point[0, i], point[1, i], point[2, i])
                 s.contact_normal[world, k] = wp.vec3(n[0, i], n[1, i], n[2, i])
                 s.contact_sep[world, k] = sep[i]
-                if a >= 0:
-                    ca = s.com[world, a]
-                    ia = s.inv_inertia[world, a]
+
+
+@wp.func
+def pack_bodies(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
+    """The group's step-start body data the contact rows read (COM, world inverse inertia and
+    mass, velocities) into lanes; padding lanes hold zeros."""
+    for b in range(body_count):
+        com = lane3()
+        inv_i = lane33()
+        inv_m = lane()
+        v = lane3()
+        w = lane3()
+        for i in range(lanes):
+            world = g * L + i
+            x = s.com[world, b]
+            y = s.inv_inertia[world, b]
+            vi = s.v[world, b]
+            wi = s.w[world, b]
+            for c in range(3):
+                com[c, i] = x[c]
+                v[c, i] = vi[c]
+                w[c, i] = wi[c]
+                for e in range(3):
+                    inv_i[3 * c + e, i] = y[c, e]
+            inv_m[i] = m.body_inv_mass[world, b]
+        sl.com[g, b] = com
+        sl.inv_inertia[g, b] = inv_i
+        sl.inv_mass[g, b] = inv_m
+        sl.v[g, b] = v
+        sl.w[g, b] = w
+
+
+@wp.func
+def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
+    """Each held slot's contact from the buffers of the lanes holding it (point, normal,
+    separation, the pair's friction, the warm-start impulses), zeros in the other lanes."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0:
+            p = sl.slot_pair[j]
+            key = p * KEY_SLOTS + sl.slot_feature[j]
+            point = lane3()
+            n = lane3()
+            sep = lane()
+            mu = lane()
+            lam_n = lane()
+            lam_1 = lane()
+            lam_2 = lane()
+            for i in range(lanes):
+                if ((h >> i) & 1) != 0:
+                    world = g * L + i
+                    k = sl.slot_contact[world, j]
+                    x = s.contact_point[world, k]
+                    y = s.contact_normal[world, k]
                     for c in range(3):
-                        com_a[c, i] = ca[c]
-                        for e in range(3):
-                            iia[3 * c + e, i] = ia[c, e]
-                    ima[i] = m.body_inv_mass[world, a]
-                if b >= 0:
-                    cb = s.com[world, b]
-                    ib = s.inv_inertia[world, b]
-                    for c in range(3):
-                        com_b[c, i] = cb[c]
-                        for e in range(3):
-                            iib[3 * c + e, i] = ib[c, e]
-                    imb[i] = m.body_inv_mass[world, b]
-                mu[i] = m.pair_mu[world, p]
-                prev = previous_impulses(s, world, p, key)
-                lam_n[i] = prev[0]
-                lam_1[i] = prev[1]
-                lam_2[i] = prev[2]
-    if any_(on):
-        gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], sep)
-        ra = point - com_a
-        rb = point - com_b
-        t = 3 * (sl.pair_slot0[p] + feature)
-        ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, n)
-        vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, g, sl.v, sl.w)
-        target, soft = contact_target(gap, vn, wp.max(m.shape_restitution[sa], m.shape_restitution[sb]), dt,
-                                      contact_soft)
-        ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb,
-                                                                     iib, 0.0)
-        inv_k, imp_scale, floor_k = soft_normal(inv_k, imp_scale, soft, contact_soft)
-        z = bc(0.0, sep)
-        store_slot_row(sl, g, t, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k,
-                       imp_scale, target, bc(1.0e30, sep), z, floor_k, lam_n)
-        t1, t2 = perp_basis(n)
-        for r in range(1, 3):
-            d = t1
-            lam = lam_1
-            if r == 2:
-                d = t2
-                lam = lam_2
-            ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
-            ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima, iia, imb,
-                                                                         iib, 0.0)
-            store_slot_row(sl, g, t + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k,
-                           imp_scale, z, z, mu, z, lam)
+                        point[c, i] = x[c]
+                        n[c, i] = y[c]
+                    sep[i] = s.contact_sep[world, k]
+                    mu[i] = m.pair_mu[world, p]
+                    prev = previous_impulses(s, world, p, key)
+                    lam_n[i] = prev[0]
+                    lam_1[i] = prev[1]
+                    lam_2[i] = prev[2]
+            sl.slot_point[g, j] = point
+            sl.slot_normal[g, j] = n
+            sl.slot_sep[g, j] = sep
+            sl.mu[g, 3 * j + 1] = mu
+            sl.mu[g, 3 * j + 2] = mu
+            sl.lam[g, 3 * j] = lam_n
+            sl.lam[g, 3 * j + 1] = lam_1
+            sl.lam[g, 3 * j + 2] = lam_2
+
+
+@wp.func
+def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp.vec3, rows_per_contact: int):
+    """contacts.write_contact's rows for every held slot, in lanes, straight into the slot
+    arrays, by the scalar routine's own functions (contact_jacobian, contact_target, row_mass,
+    soft_normal, perp_basis), from the gathered contacts and the group's step-start body data;
+    the lanes not holding the slot get the inert all-zero row. ``rows_per_contact`` is 3, passed
+    at run time (see the loop below)."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0:
+            p = sl.slot_pair[j]
+            sa = m.pair_a[p]
+            sb = m.pair_b[p]
+            a = m.shape_body[sa]
+            b = m.shape_body[sb]
+            on = lane()
+            for i in range(L):
+                on[i] = float((h >> i) & 1)
+            point = sl.slot_point[g, j]
+            n = sl.slot_normal[g, j]
+            sep = sl.slot_sep[g, j]
+            com_a = lane3()
+            com_b = lane3()
+            ima = lane()
+            imb = lane()
+            iia = lane33()
+            iib = lane33()
+            if a >= 0:
+                com_a = sl.com[g, a]
+                ima = sl.inv_mass[g, a]
+                iia = sl.inv_inertia[g, a]
+            if b >= 0:
+                com_b = sl.com[g, b]
+                imb = sl.inv_mass[g, b]
+                iib = sl.inv_inertia[g, b]
+            gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], sep)
+            e_ab = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
+            ra = point - com_a
+            rb = point - com_b
+            z = bc(0.0, sep)
+            t1, t2 = perp_basis(n)
+            # The three rows (normal, two friction) in a run-time loop: one basic block per row.
+            # Unrolled, the three rows' math made one block too large for the compiler's
+            # vectorizer, which left it scalar (measured: 1482 scalar against 176 vector
+            # multiplies in slot_rows; the loop gives vector code).
+            for r in range(rows_per_contact):
+                d = n
+                if r == 1:
+                    d = t1
+                elif r == 2:
+                    d = t2
+                ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
+                ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima,
+                                                                             iia, imb, iib, 0.0)
+                target = z
+                hi = z
+                mu = z
+                floor_k = z
+                if r == 0:
+                    vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, g, sl.v, sl.w)
+                    target, soft = contact_target(gap, vn, e_ab, dt, contact_soft)
+                    inv_k, imp_scale, floor_k = soft_normal(inv_k, imp_scale, soft, contact_soft)
+                    hi = bc(1.0e30, sep)
+                else:
+                    mu = sl.mu[g, 3 * j + r]
+                store_slot_row(sl, g, 3 * j + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang,
+                               inv_k, imp_scale, target, hi, mu, floor_k)
 
 
 # Plane pairs whose features run in lanes (plane_pairs_lanes); the scene's other plane pairs
@@ -466,7 +466,7 @@ def make_plane_pairs_lanes(contact_types: tuple):
         """The narrow phase of the plane pairs (a plane with a sphere, a capsule or a box) for the
         whole group, in the scalar narrow phase's order (pairs as broad_planes lists them, features
         ascending): each candidate pair's features in lanes (narrow_phase's plane_*_feature, the
-        scalar routines' functions), written by write_contact_lanes to the lanes within the margin.
+        scalar routines' functions), appended to the buffers of the lanes within the margin.
         Lanes whose world does not list the pair compute on zeros and are masked off."""
         for e in range(m.plane_pairs.shape[0]):
             p = m.plane_pairs[e]
@@ -501,7 +501,7 @@ def make_plane_pairs_lanes(contact_types: tuple):
                                 p0[c, i] = pi[c]
                 tb = m.shape_type[sb]
                 size = m.shape_size[sb]
-                # A run-time feature count: one copy of write_contact_lanes, not one per unrolled corner.
+                # A run-time feature count: one copy of the feature code, not one per unrolled corner.
                 nf = int(0)
                 if tb == SHAPE_SPHERE:
                     nf = 1
@@ -520,7 +520,8 @@ def make_plane_pairs_lanes(contact_types: tuple):
                         point, sep = plane_box_feature(n, p0, xb, size, f)
                     # write_contact's test: nothing where sep > margin.
                     near = both(cand, not_(gt(sep, margin)))
-                    write_contact_lanes(m, s, sl, g, lanes, p, f, sa, sb, point, n, sep, near, dt, contact_soft)
+                    if any_(near):
+                        append_contacts_lanes(s, g, lanes, p * KEY_SLOTS + f, point, n, sep, near)
                 if nf == 0:
                     # Not a lane routine: the scalar one for each candidate lane's world.
                     for i in range(lanes):
@@ -622,11 +623,13 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     if wp.static(has_bounded):
                         if stop >= STAGE_BROAD:
                             broad_all_pairs(m, s, world)
-            # The plane pairs in lanes (their rows straight into the slots), then each world's
-            # other pairs with the scalar routines.
-            if wp.static(has_plane_lanes):
-                if stop >= STAGE_NARROW:
-                    pack_velocities(s, sl, g, nl, body_count, False)
+            # The plane pairs in lanes, then each world's other pairs with the scalar routines
+            # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
+            # slots claimed, and every held slot's rows built in lanes from the step-start
+            # velocities.
+            if stop >= STAGE_NARROW:
+                pack_bodies(m, s, sl, g, nl, body_count)
+                if wp.static(has_plane_lanes):
                     wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
             for i in range(nl):
                 world = g * L + i
@@ -637,17 +640,23 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                             first = sl.world_planes[world]
                         wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, first)
                         record_demand(s, world)
+                        claim_slots(s, sl, g, i, world)
+            if stop >= STAGE_NARROW:
+                gather_slot_contacts(m, s, sl, g, nl)
+                slot_rows(m, sl, g, dt, contact_soft, 3)
+            for i in range(nl):
+                world = g * L + i
+                if world < world_count:
                     if stop >= STAGE_INTEGRATE_VELOCITY:
                         for b in range(body_count):
                             integrate_velocity(m, c, s, body_q_out, world, b, dt)
-                    if stop >= STAGE_WARM_START:
-                        claim_slots(s, sl, g, i, world)
-                        if wp.static(jacobi):
+                    if wp.static(jacobi):
+                        if stop >= STAGE_WARM_START:
                             slot_loads(m, s, sl, world, body_count)
 
             # The solve, every lane at once.
             if stop >= STAGE_WARM_START:
-                pack_group(s, sl, g, nl, body_count, wp.static(jacobi))
+                pack_velocities(s, sl, g, nl, body_count, wp.static(jacobi))
                 warm_start_slots(sl, g, warm_start_factor)
             if stop >= STAGE_SWEEPS:
                 for it in range(iterations):
@@ -683,46 +692,45 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
 
 @wp.kernel(enable_backward=False)
 def rows_from_slots(s: Scratch, sl: SlotLanes):
-    """The scalar rows (s.rows) of world tid's contacts whose rows the lane kernel wrote straight
-    into the slots (sl.slot_lane_rows), for the readouts that take rows (Solver.contact_forces):
-    the Row write_contact would have stored, field by field, from the lane of the world."""
+    """The scalar rows (s.rows) of world tid's contacts, which the lane kernel builds straight
+    into the slots, for the readouts that take rows (Solver.contact_forces): the Row
+    write_contact would have stored, field by field, from the lane of the world."""
     world = wp.tid()
     g = world // L
     i = world % L
     row0 = contact_row0(s)
     for k in range(sl.world_slot_count[world]):
         j = sl.world_slot[world, k]
-        if sl.slot_lane_rows[j] != 0:
-            for r in range(3):
-                t = 3 * j + r
-                x = Row()
-                x.body_a = sl.slot_body_a[j]
-                x.body_b = sl.slot_body_b[j]
-                ja_lin = sl.ja_lin[g, t]
-                ja_ang = sl.ja_ang[g, t]
-                jb_lin = sl.jb_lin[g, t]
-                jb_ang = sl.jb_ang[g, t]
-                ma_lin = sl.ma_lin[g, t]
-                ma_ang = sl.ma_ang[g, t]
-                mb_lin = sl.mb_lin[g, t]
-                mb_ang = sl.mb_ang[g, t]
-                x.ja_lin = wp.vec3(ja_lin[0, i], ja_lin[1, i], ja_lin[2, i])
-                x.ja_ang = wp.vec3(ja_ang[0, i], ja_ang[1, i], ja_ang[2, i])
-                x.jb_lin = wp.vec3(jb_lin[0, i], jb_lin[1, i], jb_lin[2, i])
-                x.jb_ang = wp.vec3(jb_ang[0, i], jb_ang[1, i], jb_ang[2, i])
-                x.ma_lin = wp.vec3(ma_lin[0, i], ma_lin[1, i], ma_lin[2, i])
-                x.ma_ang = wp.vec3(ma_ang[0, i], ma_ang[1, i], ma_ang[2, i])
-                x.mb_lin = wp.vec3(mb_lin[0, i], mb_lin[1, i], mb_lin[2, i])
-                x.mb_ang = wp.vec3(mb_ang[0, i], mb_ang[1, i], mb_ang[2, i])
-                x.inv_k = sl.inv_k[g, t][i]
-                x.imp_scale = sl.imp_scale[g, t][i]
-                x.target = sl.target[g, t][i]
-                x.target_relax = sl.target_relax[g, t][i]
-                x.lo = sl.lo[g, t][i]
-                x.hi = sl.hi[g, t][i]
-                x.mu = sl.mu[g, t][i]
-                x.floor_k = sl.floor_k[g, t][i]
-                x.normal_row = -1
-                if r > 0:
-                    x.normal_row = row0 + 3 * k
-                s.rows[world, row0 + 3 * k + r] = x
+        for r in range(3):
+            t = 3 * j + r
+            x = Row()
+            x.body_a = sl.slot_body_a[j]
+            x.body_b = sl.slot_body_b[j]
+            ja_lin = sl.ja_lin[g, t]
+            ja_ang = sl.ja_ang[g, t]
+            jb_lin = sl.jb_lin[g, t]
+            jb_ang = sl.jb_ang[g, t]
+            ma_lin = sl.ma_lin[g, t]
+            ma_ang = sl.ma_ang[g, t]
+            mb_lin = sl.mb_lin[g, t]
+            mb_ang = sl.mb_ang[g, t]
+            x.ja_lin = wp.vec3(ja_lin[0, i], ja_lin[1, i], ja_lin[2, i])
+            x.ja_ang = wp.vec3(ja_ang[0, i], ja_ang[1, i], ja_ang[2, i])
+            x.jb_lin = wp.vec3(jb_lin[0, i], jb_lin[1, i], jb_lin[2, i])
+            x.jb_ang = wp.vec3(jb_ang[0, i], jb_ang[1, i], jb_ang[2, i])
+            x.ma_lin = wp.vec3(ma_lin[0, i], ma_lin[1, i], ma_lin[2, i])
+            x.ma_ang = wp.vec3(ma_ang[0, i], ma_ang[1, i], ma_ang[2, i])
+            x.mb_lin = wp.vec3(mb_lin[0, i], mb_lin[1, i], mb_lin[2, i])
+            x.mb_ang = wp.vec3(mb_ang[0, i], mb_ang[1, i], mb_ang[2, i])
+            x.inv_k = sl.inv_k[g, t][i]
+            x.imp_scale = sl.imp_scale[g, t][i]
+            x.target = sl.target[g, t][i]
+            x.target_relax = sl.target_relax[g, t][i]
+            x.lo = sl.lo[g, t][i]
+            x.hi = sl.hi[g, t][i]
+            x.mu = sl.mu[g, t][i]
+            x.floor_k = sl.floor_k[g, t][i]
+            x.normal_row = -1
+            if r > 0:
+                x.normal_row = row0 + 3 * k
+            s.rows[world, row0 + 3 * k + r] = x

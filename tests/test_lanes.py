@@ -459,7 +459,10 @@ def test_maximal_lane_requests_refused_clearly():
     assert Solver(few, SolverConfig(solver=SolverType.PGS)).lanes == 1
     plan = solver_plan(pile, pgs.config)
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
-    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, plus velocities and lists
-    # (the held bits per slot, and the plane-candidate bits of the 36 pairs, over L lanes).
-    assert 612 * 132 <= slot_bytes <= (612 * 132 + 8 * 24 + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES
-                                       + 1)
+    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, each slot's staged contact
+    # (point, normal: lane3, separation: lane) 204 x 28 B, the 8 bodies' step-start data (v, w,
+    # COM: lane3, inverse inertia: lane33, inverse mass: lane) 8 x 76 B, plus the lists (world
+    # slots, slot contacts, two counts) and the bits (held per slot, plane candidates of the 36
+    # pairs) over L lanes.
+    rows_and_data = 612 * 132 + 204 * 28 + 8 * 76
+    assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES + 1

@@ -50,19 +50,17 @@ def _LANE_PAIR_SLOTS(pair_slots: dict) -> dict:
 
 
 def slot_table(model: Model):
-    """(slot_body_a, slot_body_b, pair_slot0, slot_lane_rows) of the contact slots, in the scalar
-    contact buffer's order: the candidate plane pairs in order, then the bounded pairs
+    """(slot_body_a, slot_body_b, pair_slot0, slot_pair, slot_feature) of the contact slots, in
+    the scalar contact buffer's order: the candidate plane pairs in order, then the bounded pairs
     (all-pairs order), each pair's features 0 .. PAIR_SLOTS - 1 (a routine writes its features
-    in ascending order); slot_lane_rows 1 where the lane kernel writes the slot's rows in lanes
-    (the plane pairs of kernels/step_lanes.PLANE_LANE_TYPES), 0 where it packs the scalar rows."""
+    in ascending order)."""
     from .kernels.narrow_phase import PAIR_SLOTS
-    from .kernels.step_lanes import PLANE_LANE_TYPES
 
     a = model.arrays
     pa, pb, kind = a.pair_a.numpy(), a.pair_b.numpy(), a.pair_kind.numpy()
     stype, sbody = a.shape_type.numpy(), a.shape_body.numpy()
     slot0 = np.full(max(1, len(pa)), -1, np.int32)
-    body_a, body_b, in_lanes = [], [], []
+    body_a, body_b, pair, feature = [], [], [], []
     for p in list(a.plane_pairs.numpy()) + list(a.bounded_pairs.numpy()):
         p = int(p)
         if kind[p] < 0:
@@ -72,9 +70,10 @@ def slot_table(model: Model):
         slot0[p] = len(body_a)
         body_a += [int(sbody[pa[p]])] * n
         body_b += [int(sbody[pb[p]])] * n
-        in_lanes += [int(t in PLANE_LANE_TYPES)] * n
-    return (np.asarray(body_a, np.int32), np.asarray(body_b, np.int32), slot0,
-            np.asarray(in_lanes, np.int32))
+        pair += [p] * n
+        feature += list(range(n))
+    return (np.asarray(body_a, np.int32), np.asarray(body_b, np.int32), slot0, np.asarray(pair, np.int32),
+            np.asarray(feature, np.int32))
 
 
 def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
@@ -83,11 +82,11 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     import warp as wp
 
     from .kernels import step_lanes as ksl
-    from .kernels.lanes import lane, lane3
+    from .kernels.lanes import lane, lane3, lane33
 
     W, B, dev = model.world_count, model.body_count, model.device
     G = (W + L - 1) // L
-    body_a, body_b, slot0, in_lanes = slot_table(model)
+    body_a, body_b, slot0, slot_pair, slot_feature = slot_table(model)
     NS = len(body_a)
     z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=dev)
     sl = ksl.SlotLanes()
@@ -109,7 +108,14 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
     sl.pair_lanes = z((G, len(slot0)), int)
     sl.world_planes = z(W, int)
-    sl.slot_lane_rows = wp.array(in_lanes, dtype=int, device=dev)
+    sl.slot_pair = wp.array(slot_pair, dtype=int, device=dev)
+    sl.slot_feature = wp.array(slot_feature, dtype=int, device=dev)
+    sl.com = z((G, B), lane3)
+    sl.inv_inertia = z((G, B), lane33)
+    sl.inv_mass = z((G, B), lane)
+    sl.slot_point = z((G, NS), lane3)
+    sl.slot_normal = z((G, NS), lane3)
+    sl.slot_sep = z((G, NS), lane)
     return sl, NS, G
 
 
@@ -133,7 +139,10 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.v", "lanes", B * 3 * F),
           ("slot_lanes.w", "lanes", B * 3 * F), ("slot_lanes.world_slot", "lanes", C * I),
           ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I),
-          ("slot_lanes.pair_lanes", "lanes", max(1, P) * I / L), ("slot_lanes.world_planes", "lanes", I)]
+          ("slot_lanes.pair_lanes", "lanes", max(1, P) * I / L), ("slot_lanes.world_planes", "lanes", I),
+          ("slot_lanes.com", "lanes", B * 3 * F), ("slot_lanes.inv_inertia", "lanes", B * 9 * F),
+          ("slot_lanes.inv_mass", "lanes", B * F), ("slot_lanes.slot_point", "lanes", NS * 3 * F),
+          ("slot_lanes.slot_normal", "lanes", NS * 3 * F), ("slot_lanes.slot_sep", "lanes", NS * F)]
     if solver == SolverType.JACOBI:
         e += [("slot_lanes.dv", "lanes", B * 3 * F), ("slot_lanes.dw", "lanes", B * 3 * F),
               ("slot_lanes.load", "lanes", B * F)]

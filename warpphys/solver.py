@@ -258,6 +258,7 @@ def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool,
     s.broad_pairs = z((W, Q), int)
     s.broad_count = z(W, int)
     s.contact_key = z((W, C), int)
+    s.rows_in_slots = z(1, int)
     s.contact_point = z((W, C), wp.vec3)
     s.contact_normal = z((W, C), wp.vec3)
     s.contact_sep = z((W, C), float)
@@ -372,7 +373,9 @@ class Solver:
 
     def _entering_lanes(self) -> None:
         """What the switch to the lane kernel must carry over (nothing here: the lane kernel
-        reads the scalar Scratch)."""
+        reads the scalar Scratch); from here on write_contact leaves the contact rows to the lane
+        kernel (Scratch.rows_in_slots)."""
+        self.scratch.rows_in_slots.fill_(1)
 
     def _maybe_switch(self) -> None:
         """Between calls: switch to the lane kernel once it is loaded."""
