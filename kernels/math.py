@@ -2,7 +2,7 @@
 
 import warp as wp
 
-from .lanes import L, lane, lane3, laneq
+from .lanes import L, ge, lane, lane3, laneq, mk3, pick
 
 
 @wp.func
@@ -19,14 +19,15 @@ def perp_basis(n: wp.vec3):
 
 @wp.func
 def perp_basis(n: lane3):
-    """``perp_basis`` of each world of a lane group (kernels/lanes.py)."""
-    t1 = lane3()
-    t2 = lane3()
-    for i in range(L):
-        a, b = perp_basis(wp.vec3(n[0, i], n[1, i], n[2, i]))
-        for k in range(3):
-            t1[k, i] = a[k]
-            t2[k, i] = b[k]
+    """``perp_basis`` of each world of a lane group (kernels/lanes.py): the scalar formula's
+    operations in its order, lane-wise (bitwise the scalar result; a per-lane loop over the
+    scalar function kept the contact rows' math scalar)."""
+    one = lane(1.0)
+    s = pick(ge(n[2], lane(0.0)), one, -one)
+    a = wp.cw_div(-one, s + n[2])
+    b = wp.cw_mul(wp.cw_mul(n[0], n[1]), a)
+    t1 = mk3(one + wp.cw_mul(wp.cw_mul(wp.cw_mul(s, n[0]), n[0]), a), wp.cw_mul(s, b), wp.cw_mul(-s, n[0]))
+    t2 = mk3(b, s + wp.cw_mul(wp.cw_mul(n[1], n[1]), a), -n[1])
     return t1, t2
 
 

@@ -440,15 +440,15 @@ def make_pair_routine(contact_types: tuple, only: frozenset | None = None):
 
 
 @functools.cache
-def make_narrow_phase(contact_types: tuple):
+def make_narrow_phase(contact_types: tuple, only: frozenset | None = None):
     """The narrow phase of one world for the pair types ``contact_types`` (sorted (a, b)
     ShapeType ints; ``m.pair_kind`` indexes this tuple): every broad-phase pair of the world
     from entry ``first`` on through its routine (make_pair_routine). One function for the three
     step kernels (maximal, maximal lanes, reduced), compiled per scene's pair types; the
-    maximal lane kernel passes the world's plane pairs as ``first`` (it runs those in lanes),
-    the others 0."""
-    routine = make_pair_routine(contact_types)
-    name = "narrow_phase_" + "_".join(f"{a}{b}" for a, b in contact_types)
+    maximal lane kernel passes the world's plane pairs as ``first`` (it runs those in lanes) and
+    compiles only the other pairs' routines (``only``), the others 0 and None."""
+    routine = make_pair_routine(contact_types, only)
+    name = "narrow_phase_" + routine.key.removeprefix("pair_routine_")
 
     def narrow_phase(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, dt: float,
                      contact_soft: wp.vec3, first: int):

@@ -562,12 +562,14 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     the sweep (SOLVER_PGS or SOLVER_JACOBI), the pair routines present (sorted (a, b) ShapeType
     ints, as make_step_kernel), whether plane pairs and bounded pairs (all-pairs) exist. Launch
     over lane groups; ``group_offset`` is the first group."""
-    narrow_phase = make_narrow_phase(contact_types)
     jacobi = solver == SOLVER_JACOBI
     sweep = sweep_slots_jacobi if jacobi else sweep_slots_sequential
     # The plane pairs in lanes when some of the scene's plane pair types have a lane routine.
     has_plane_lanes = bool(has_planes and {t for t in contact_types if t[0] == SHAPE_PLANE} & PLANE_LANE_TYPES)
     plane_pairs_lanes = make_plane_pairs_lanes(contact_types)
+    # The per-world narrow phase starts after the plane pairs: their routines are not compiled in.
+    narrow_phase = make_narrow_phase(contact_types, frozenset(t for t in contact_types if t[0] != SHAPE_PLANE)
+                                     if has_plane_lanes else None)
 
     @wp.kernel(enable_backward=False, module="unique")
     def step_lanes(
