@@ -1,40 +1,63 @@
-"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the sweeps,
-warm start and their impulses in SIMD lanes over fixed contact slots, everything else one world
-after another in the thread with the scalar stage functions.
+"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the plane
+pairs' narrow phase, every contact row, the warm start and the sweeps in SIMD lanes over fixed
+contact slots; the other pairs' narrow phase and the per-body stages one world after another in
+the thread with the scalar stage functions.
 
-Layout (measured on the box pile, 4096 worlds, PGS, bench/RESULTS.md "SIMD world lanes"): the
-sweeps were 60% of the step and the narrow phase 40%. The narrow phase's box-box routine
-(separating axes, face clipping with a per-world point count, a face or edge manifold) branches
-on per-world data at every level, so it stays the scalar routine, run for each of the group's
-worlds in turn (the same cost as one world per thread, and no second copy of that math). The
-contacts it writes go, after the narrow phase, into **fixed slots**: one per feature of each
-candidate pair (narrow_phase.PAIR_SLOTS), in the order of the scalar contact buffer (plane pairs,
-then the all-pairs broad phase's bounded pairs, features ascending). A slot's bodies are its
-pair's, the same in every lane, so a slot's rows read and write the group's body velocities as
-whole lane vectors (no gather); a lane without that contact holds an inert row (all zero: its
-update is exactly 0), and a slot no lane holds is skipped. Sweeping the slots in order then
-visits each world's contacts in its buffer order, so PGS and Jacobi give every world bitwise the
-update sequence one world per thread gives it (tests/test_lanes.py). Colored Gauss-Seidel orders
-each world's contacts by its own coloring, which lanes cannot share: it stays one world per
-thread (warpphys.solver.maximal_lane_blockers).
+**Fixed slots**: one per feature of each candidate pair (narrow_phase.PAIR_SLOTS), in the order
+of the scalar contact buffer (plane pairs, then the all-pairs broad phase's bounded pairs,
+features ascending). A slot's bodies are its pair's, the same in every lane, so a slot's rows
+read and write the group's body data as whole lane vectors (no gather); a lane without that
+contact holds an inert row (all zero: its update is exactly 0), and a slot no lane holds is
+skipped. Sweeping the slots in order visits each world's contacts in its buffer order, so PGS
+and Jacobi give every world bitwise the update sequence one world per thread gives it
+(tests/test_lanes.py). Colored Gauss-Seidel orders each world's contacts by its own coloring,
+which lanes cannot share: it stays one world per thread (warpphys.solver.maximal_lane_blockers).
+
+**Narrow phase.** The plane pairs (a plane with a sphere, a capsule or a box:
+PLANE_LANE_TYPES) run in lanes: every lane of a pair computes the same features
+(narrow_phase.plane_*_feature, the functions the scalar routines call), masked to the lanes
+whose world lists the pair and whose feature is within the margin, so they branch on nothing
+per world. The box-box routine (and the convex pairs') stays the scalar routine for each world
+in turn: measured on the box pile with each world's bodies displaced by up to 1 cm
+(bench/lane_divergence.py), 99% of the touching box-box group-pair-steps hold different feature
+sets in their 16 lanes and 18.5% mix a face manifold with an edge-edge point, so a lane version
+would compute both branches and the clipping's per-lane point counts nearly always (with
+identical worlds, the benchmark's protocol, 0% differ). In this kernel write_contact records
+the contact only (Scratch.rows_in_slots).
+
+**Rows in lanes.** After the narrow phase each world claims its slots; gather_slot_contacts
+collects every held slot's contacts, and slot_rows builds the slot's three rows in lanes
+straight into the slot arrays with write_contact's own functions (contacts.contact_jacobian,
+contact_target, soft_normal; rows.row_mass; math.perp_basis), from the group's step-start body
+data (pack_bodies). Nothing is packed from scalar rows.
 
 Per step, in one thread for group g (worlds g L + i):
 
-    for each world: load bodies, AABBs, broad phase, narrow phase (scalar rows), integrate
-                    velocities, claim slots (lane i holds exactly the slots of its contacts)
-    lanes:          pack (each held slot's rows built whole from the scalar rows of the lanes
-                    holding it, zeros elsewhere; the body velocities), warm start, sweeps
-                    (kernels/rows.py: jacobian_velocity, row_delta_in, apply_impulse, the same
-                    functions the scalar sweep calls)
+    for each world: load bodies, AABBs, broad phase (the plane candidates as lane bits)
+    lanes:          step-start body data; the plane pairs' features, appended to each lane's
+                    buffer
+    for each world: the other pairs' narrow phase (scalar routines, contacts recorded), claim
+                    slots (lane i holds exactly the slots of its contacts)
+    lanes:          every held slot's contacts gathered, its rows built
+    for each world: integrate velocities
+    lanes:          velocities, warm start, sweeps (kernels/rows.py: jacobian_velocity,
+                    row_delta_in, apply_impulse, the functions the scalar sweep calls)
     for each world: unpack velocities and impulses, integrate positions, (relax sweeps in
                     lanes, unpack again), keep contacts, store
 
-Measured (box pile, 256 worlds settled, one thread, bench/lanes.py --maximal --stages): the
-sweeps 7.7 -> 1.9 us per world-step, the pack and warm start 0.5 -> 2.6, the narrow phase
-unchanged at 7.6; the whole step 17.0 -> 13.7.
+Measured (box pile, 256 worlds settled, one thread, stage probe, us per world-step,
+bench/RESULTS.md "Narrow phase and contact rows in lanes"): one world per thread 16.1; lanes
+with the scalar narrow phase and the pack 11.75 (narrow phase 5.73, pack and warm start 2.57,
+sweeps 1.98); now 8.7-8.9 (narrow phase 4.86: box-box scalar routines 1.94, slot rows 1.96,
+gathers 0.6; warm start 0.2; sweeps 2.25). slot_rows runs its three rows in a run-time loop:
+unrolled, the rows made one basic block too large for LLVM's vectorizer, which left the whole
+function scalar (1482 scalar multiplies against 248 vector ones with the loop).
 
-The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are only the
-solve's working copies, so this kernel and the scalar one can take turns between calls.
+The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are the
+narrow phase's and the solve's working copies. The solver switches from the scalar kernel to
+this one between two calls, once (Solver._entering_lanes sets Scratch.rows_in_slots); the
+scalar rows of the last step's contacts are rebuilt from the slots on demand (rows_from_slots,
+for Solver.contact_forces).
 """
 
 # ruff: noqa: SIM102  (wp.static(...) is resolved at compile time, the stop test at run time: they stay nested)

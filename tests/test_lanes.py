@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import warpphys as wpp
-from warpphys.errors import SceneError
+from warpphys.errors import SceneError, SimulationError
 from warpphys.kernels.lanes import LANES
 from warpphys.solver import Solver, SolverConfig
 from warpphys.types import SolverType
@@ -322,19 +322,22 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 
 
 # ---------------------------------------------------------------- maximal solvers (kernels/step_lanes.py)
-# PGS and Jacobi on free bodies with contacts: the contact solve in lanes over fixed contact slots,
-# the narrow phase one world after another. Each world starts from its own perturbed drop (its
-# own index's random offsets and velocities) with its own pair friction, so the worlds of a lane
-# group hold different contacts and coefficients and the masking of absent slots is exercised.
+# PGS and Jacobi on free bodies with contacts: the contact rows and solve in lanes over fixed contact
+# slots, the plane pairs' narrow phase in lanes, the other pairs' one world after another. Each
+# world starts from its own perturbed drop (its own index's random offsets and velocities) with its
+# own pair friction, so the worlds of a lane group hold different contacts and coefficients and the
+# masking of absent slots is exercised.
 
-def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None, relax=0):
+def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None, relax=0,
+                capacity=None, check=True):
     """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
     (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes;
-    ``relax``: SolverConfig.relax_iterations."""
+    ``relax``: SolverConfig.relax_iterations; ``capacity``: SolverConfig.contact_capacity;
+    ``check``: Solver.check() at the end."""
     from .conftest import scene_path
 
     model, _ = wpp.load_mjcf(scene_path(scene), worlds, "cpu")
-    s = Solver(model, SolverConfig(solver=solver, lanes=lanes, relax_iterations=relax))
+    s = Solver(model, SolverConfig(solver=solver, lanes=lanes, relax_iterations=relax, contact_capacity=capacity))
     state, control = model.state(), model.control()
     q, qd = state.body_q.numpy(), state.body_qd.numpy()
     mu = model.arrays.pair_mu.numpy()  # (W, P): per-world friction (Model.set_pair_friction)
@@ -356,7 +359,8 @@ def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hol
         steps -= hold_until
     s.compile()  # in lanes: wait for the lane kernel, so the remaining steps run in lanes
     s.step(state, state, control, dt, steps=steps)
-    s.check()
+    if check:
+        s.check()
     return s, state
 
 
@@ -426,10 +430,28 @@ def test_maximal_world_result_independent_of_lane_and_count(worlds):
         assert_same_run(lane, ls, alone, sa, worlds=(k, 0))
 
 
+def test_maximal_contact_overflow_in_lanes_bitwise():
+    """A contact buffer too small for the pile (6 contacts per world; a settled world of the box
+    pile holds 20 and more) drops the same contacts in lanes as one world per thread: the plane
+    pairs' lane append and the scalar routines count the demand and flag the overflow alike, so
+    the trajectories are bitwise the same, the demand is, and both solvers refuse in check()."""
+    lane, ls = maximal_run("box_pile.xml", 20, LANES, 200, capacity=6, check=False)
+    scalar, ss = maximal_run("box_pile.xml", 20, 1, 200, capacity=6, check=False)
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    demand = scalar.scratch.contact_demand.numpy()
+    assert demand.min() > 6
+    assert np.array_equal(lane.scratch.contact_demand.numpy(), demand)
+    for s in (lane, scalar):
+        with pytest.raises(SimulationError, match="contacts"):
+            s.check()
+
+
 def test_maximal_scalar_first_steps_then_lanes_bitwise():
     """The maximal solver steps with the scalar kernel while the lane kernel builds, and the
-    switch moves nothing (both kernels read and write the same Scratch): 150 scalar steps then
-    250 in lanes equal 400 scalar steps bitwise (box pile, 20 worlds)."""
+    switch moves nothing (both kernels read and write the same Scratch; write_contact then leaves
+    the rows to the lane kernel): 150 scalar steps then 250 in lanes equal 400 scalar steps
+    bitwise (box pile, 20 worlds)."""
     switched, s1 = maximal_run("box_pile.xml", 20, LANES, 400, hold_until=150)
     scalar, s2 = maximal_run("box_pile.xml", 20, 1, 400)
     assert switched.lanes_active

@@ -292,9 +292,10 @@ def inspect(args) -> str:
             lines.append("  lanes (pgs, jacobi): 1 world per thread (" + "; ".join(mblock) + ")")
         else:
             lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from {LANES} worlds on:"
-                         f" the contact solve over {len(slot_table(model)[0])} fixed contact slots,"
-                         " the narrow phase one world after another (kernels/step_lanes.py; bitwise the same as"
-                         " one world per thread; colored-gs stays one world per thread)")
+                         f" the contact rows and solve over {len(slot_table(model)[0])} fixed contact slots, the"
+                         " plane-sphere / capsule / box narrow phase in lanes, the other pairs' one world after"
+                         " another (kernels/step_lanes.py; bitwise the same as one world per thread; colored-gs"
+                         " stays one world per thread)")
     tree = model.tree
     if tree is not None:
         from .kernels.lanes import LANES

@@ -3,7 +3,8 @@ which models can step in lanes, the contact slot table, the lane arrays and thei
 
 The Solver (warpphys/solver.py) builds the lane kernel in a background thread while the scalar
 kernel steps, and switches between two calls (both give every world bitwise the same result, and
-both read and write the same scalar Scratch, so a switch moves nothing).
+both read and write the same scalar Scratch; the switch only tells write_contact to leave the
+contact rows to the lane kernel, Scratch.rows_in_slots).
 """
 
 from __future__ import annotations

@@ -346,7 +346,7 @@ class Solver:
         self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         # As the reduced solver: the scalar kernel steps while a background thread builds the
         # lane kernel; here the switch moves nothing (both kernels read and write the same
-        # scalar Scratch).
+        # scalar Scratch) and sets Scratch.rows_in_slots (_entering_lanes).
         self._init_lane_build()
 
     def _init_lane_build(self) -> None:
