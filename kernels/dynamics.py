@@ -20,8 +20,9 @@ from typing import Any
 import warp as wp
 
 from .activation import actuator_input
-from .arrays import ControlArrays, TreeArrays, TreeScratch
+from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
+from .math import rotation_vector
 from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, nonzero, pick, recip, svbottom, svtop
 
 
@@ -137,6 +138,61 @@ def passive_forces(t: Any, c: Any, ts: Any, q: Any, world: int, nv: int, dt: flo
         ts.stiff[world, d] = k
         ts.mass[world, d, d] = ts.mass[world, d, d] + t.dof_armature[world, d]
         ts.damp[world, d] = t.dof_damping[world, d] * dt
+
+
+@wp.func
+def quat_difference(qa: wp.quat, qb: wp.quat):
+    """The rotation vector [rad] (3,) that turns qb into qa in unit time, in qb's frame: that of
+    qb^-1 qa (MuJoCo's mju_subQuat)."""
+    return rotation_vector(wp.mul(wp.quat_inverse(qb), qa))
+
+
+@wp.func
+def ball_free_springs(t: TreeArrays, ts: TreeScratch, q: wp.array2d(dtype=float), world: int):
+    """Springs of ball and free joints into ts.qfrc, as MuJoCo's passive springs: a free joint
+    pulls its position toward the rest position (f = -k (p - p_spring) on its three translational
+    dofs) and, like a ball joint, turns toward the rest orientation (tau = -k subQuat(q, q_spring)
+    on its rotational dofs, the joint's body frame). Explicit, as in MuJoCo (hinge and slide
+    springs go implicit above the stability limit: passive_forces / implicit_stiffness); a
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for j in range(t.jnt_type.shape[0]):
+        jt = t.jnt_type[j]
+        k = t.jnt_stiffness[world, j]
+        if jt < 2 and k != 0.0:
+            a = t.jnt_qadr[j]
+            d = t.jnt_dadr[j]
+            if jt == 0:
+                p0 = t.jnt_spring_pos[j]
+                for i in range(3):
+                    ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * (q[world, a + i] - p0[i])
+                a += 3
+                d += 3
+            quat = wp.normalize(wp.quat(q[world, a], q[world, a + 1], q[world, a + 2], q[world, a + 3]))
+            dif = quat_difference(quat, t.jnt_spring_quat[j])
+            for i in range(3):
+                ts.qfrc[world, d + i] = ts.qfrc[world, d + i] - k * dif[i]
+
+
+@wp.func
+def gravity_compensation(m: ModelArrays, t: TreeArrays, ts: TreeScratch, com: wp.array2d(dtype=wp.vec3), world: int,
+                         gravity: wp.vec3):
+    """MuJoCo's gravcomp into ts.qfrc: on each body with gravcomp g, the force -g m gravity at
+    its COM, mapped to the dofs by J^T (MuJoCo's qfrc_gravcomp), each dof's share scaled by
+    t.dof_gravcomp (1: a passive force; a joint with actuatorgravcomp routes it through the
+    actuators instead, so MuJoCo drops it where the model has no actuators or actuation is
+    disabled: 0). Zero gravity (disabled or unset) gives zero, as MuJoCo skips it then. A
+    compile-time option of the scalar reduced kernel (not in SIMD lanes)."""
+    for b in range(t.body_gravcomp.shape[0]):
+        g = t.body_gravcomp[b]
+        inv_m = m.body_inv_mass[world, b]
+        if g != 0.0 and inv_m > 0.0:
+            f = gravity * (-g / inv_m)
+            n_o = wp.cross(com[world, b] - ts.origin[world, b], f)
+            d = t.body_last_dof[b]
+            while d >= 0:
+                share = wp.dot(ts.cdof_ang[world, d], n_o) + wp.dot(ts.cdof_lin[world, d], f)
+                ts.qfrc[world, d] = ts.qfrc[world, d] + t.dof_gravcomp[d] * share
+                d = t.dof_parent[d]
 
 
 @wp.func

@@ -91,6 +91,8 @@ class Tree:
     na: int = 0  # actuator activation states (MuJoCo's na; State.act is (W, na))
     act0: np.ndarray = field(repr=False, default=None)  # (na,) initial act (keyframe 0 or zeros)
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
+    ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
+    gravcomp_bodies: int = 0  # bodies with gravcomp != 0 (gravity compensation compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -147,16 +149,6 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     B, NJ, NV, NU = m.nbody - 1, m.njnt, m.nv, m.nu
     problems = []
-    ball_lim = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ) if m.jnt_type[j] == MJ_BALL and m.jnt_limited[j]]
-    if ball_lim:
-        problems.append("ball joint range (cone limits): " + ", ".join(ball_lim))
-    spring_multi = [name(OBJ.mjOBJ_JOINT, j, f"#{j}") for j in range(NJ)
-                    if m.jnt_type[j] in (MJ_FREE, MJ_BALL) and m.jnt_stiffness[j] > 0]
-    if spring_multi:
-        problems.append("stiffness on ball or free joints: " + ", ".join(spring_multi))
-    grav = [name(OBJ.mjOBJ_BODY, i, f"#{i}") for i in range(1, m.nbody) if m.body_gravcomp[i] != 0]
-    if grav:
-        problems.append("gravcomp: " + ", ".join(grav))
     NT = int(m.ntendon)
     # Tendons: fixed ones (every wrap a joint) and spatial ones (sites, pulleys, sphere and
     # cylinder wrapping: warpphys/spatial.py) are simulated; what spatial.py cannot do is named.
@@ -234,8 +226,9 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     DB = mujoco.mjtDisableBit
     off = lambda bit: bool(m.opt.disableflags & int(bit))  # noqa: E731
     no_constraint = off(DB.mjDSBL_CONSTRAINT)
-    # Limits: one row per limited hinge or slide joint (the nearer side is the active one).
-    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
+    # Limits: one row per limited hinge or slide joint (the nearer side is the active one) and per
+    # limited ball joint (a cone: the rotation angle at most max(range), as MuJoCo).
+    limit_joint = np.array([j for j in range(NJ) if m.jnt_limited[j] and jnt_type[j] in (MJ_HINGE, MJ_SLIDE, MJ_BALL)
                             and not (no_constraint or off(DB.mjDSBL_LIMIT))], np.int32)
     friction_dof = np.array([d for d in range(NV) if m.dof_frictionloss[d] > 0
                              and not (no_constraint or off(DB.mjDSBL_FRICTIONLOSS))], np.int32)
@@ -275,6 +268,27 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.jnt_spring_ref = shared(np.array([m.qpos_spring[m.jnt_qposadr[j]] if jnt_type[j] in (MJ_HINGE, MJ_SLIDE)
                                         else 0.0 for j in range(NJ)], np.float32), float)
     t.jnt_stiffness = per_world(stiffness.astype(np.float32), float)
+    # Ball and free joint springs (kernels/dynamics.py ball_free_springs): the rest position and
+    # orientation from qpos_spring (zeros / identity for the other joints).
+    spring_pos = np.zeros((NJ, 3), np.float32)
+    spring_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NJ, 1))
+    for j in range(NJ):
+        a = int(m.jnt_qposadr[j])
+        if jnt_type[j] == MJ_FREE:
+            spring_pos[j] = m.qpos_spring[a:a + 3]
+            a += 3
+        if jnt_type[j] in (MJ_FREE, MJ_BALL):
+            spring_quat[j] = _xyzw(m.qpos_spring[a:a + 4] / np.linalg.norm(m.qpos_spring[a:a + 4]))
+    t.jnt_spring_pos = shared(spring_pos, wp.vec3)
+    # MuJoCo's gravcomp: the fraction of each body's weight cancelled by a force at its COM.
+    t.body_gravcomp = shared(m.body_gravcomp[1:].astype(np.float32), float)
+    # A joint with actuatorgravcomp takes its share as actuator force: MuJoCo adds none where the
+    # model has no actuators or actuation is disabled (measured: qfrc_passive and qfrc_actuator
+    # both leave it out then).
+    no_actuation = NU == 0 or off(DB.mjDSBL_ACTUATION)
+    t.dof_gravcomp = shared(np.array([0.0 if (no_actuation and m.jnt_actgravcomp[m.dof_jntid[d]]) else 1.0
+                                      for d in range(NV)], np.float32), float)
+    t.jnt_spring_quat = shared(spring_quat, wp.quat)
     t.dof_body = shared((m.dof_bodyid - 1).astype(np.int32), int)
     t.dof_parent = shared(m.dof_parentid.astype(np.int32), int)
     t.dof_jnt = shared(m.dof_jntid.astype(np.int32), int)
@@ -282,8 +296,12 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.dof_damping = per_world(damping.astype(np.float32), float)
     t.dof_frictionloss = per_world(m.dof_frictionloss.astype(np.float32), float)
     t.limit_jnt = shared(limit_joint, int)
-    t.limit_lower = shared(np.array([m.jnt_range[j, 0] for j in limit_joint], np.float32), float)
-    t.limit_upper = shared(np.array([m.jnt_range[j, 1] for j in limit_joint], np.float32), float)
+    # A ball joint's row: upper the cone's angle max(range) [rad] (MuJoCo's), lower its negative
+    # (unread: kernels/joint_space.py prepare_tree_rows takes the angle's gap to upper).
+    cone = {j: float(max(m.jnt_range[j])) for j in limit_joint if jnt_type[j] == MJ_BALL}
+    t.limit_lower = shared(np.array([-cone[j] if j in cone else m.jnt_range[j, 0] for j in limit_joint], np.float32),
+                           float)
+    t.limit_upper = shared(np.array([cone.get(j, m.jnt_range[j, 1]) for j in limit_joint], np.float32), float)
     t.limit_margin = shared(np.array([m.jnt_margin[j] for j in limit_joint], np.float32), float)
     t.limit_solref = shared(m.jnt_solref[limit_joint].astype(np.float32).reshape(-1, 2), wp.vec2)
     t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
@@ -369,5 +387,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
             np.any(bias[:, 2] != 0) or (NT > 0 and np.any(t.ten_damping.numpy() > 0))))),
         ctrl_limited=ctrl_limited,
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
-        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial)
+        na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
+        ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)),
+        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])))
     return tree
