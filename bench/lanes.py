@@ -22,7 +22,10 @@ one world's, stepped in a lane group) next to MuJoCo's, and ``--stages`` the per
 [us per world-step] of a settled pile (1500 steps in), one thread, thread CPU time (robust to
 a shared machine's other load), scalar and lanes.
 
-    python bench/lanes.py --maximal [--worlds 1024,4096] [--stages]
+    python bench/lanes.py --maximal [--worlds 1024,4096] [--stages] [--cold]
+
+(``--cold`` with ``--maximal``: seconds to the first step and to the lane kernel loaded from a
+fresh interpreter with an empty kernel cache, 1024 worlds.)
 """
 
 from __future__ import annotations
@@ -95,6 +98,31 @@ def cold_first_step(path: str, lanes) -> float:
         env = dict(os.environ, WARP_CACHE_PATH=cache)
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
+
+
+MAXIMAL_COLD_CODE = r'''
+import time; t0 = time.perf_counter(); c0 = time.process_time()
+import warp as wp; wp.config.quiet = True; import warpphys as wpp
+model, _ = wpp.load_mjcf(SCENE, 1024, "cpu")
+solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.from_cli(SOLVER)))
+state, control = model.state(), model.control()
+solver.step(state, state, control, model.timestep); wp.synchronize_device("cpu")
+t1, c1 = time.perf_counter() - t0, time.process_time() - c0
+solver.compile()
+t2, c2 = time.perf_counter() - t0, time.process_time() - c0
+print(t1, c1, t2, c2, solver.lanes_active)
+'''
+
+
+def maximal_cold(path: str, solver: str) -> list:
+    """[wall, process CPU] seconds from a fresh interpreter with an empty kernel cache to the end
+    of the first step (the scalar kernel; the lane kernel builds in the background after it),
+    then [wall, CPU] to the lane kernel loaded (solver.compile()): 1024 worlds of ``path``."""
+    code = MAXIMAL_COLD_CODE.replace("SCENE", repr(path)).replace("SOLVER", repr(solver))
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, WARP_CACHE_PATH=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return [float(x) for x in out.stdout.strip().splitlines()[-1].split()[:4]]
 
 
 def maximal_quality(scene: str, solver_type, seconds: float, lanes) -> tuple:
@@ -247,6 +275,16 @@ def main_maximal(args):
         assert active
         print(f"| {name} | {mp * 1e3:.3f} | {md * 1e3:.2f} | {lp * 1e3:.3f} | {ld * 1e3:.2f} | {sp * 1e3:.3f} |"
               f" {sd * 1e3:.2f} |", flush=True)
+    if args.cold:
+        print()
+        print("Cold start, 1024 worlds, empty kernel cache, fresh interpreter [s]: to the end of the first step (scalar"
+              " kernel) and to the lane kernel loaded, wall clock and process CPU")
+        print()
+        print("| scene | first step wall | first step CPU | lane kernel loaded wall | lane kernel loaded CPU |")
+        print("|---|---|---|---|---|")
+        for name in scenes:
+            w1, c1, w2, c2 = maximal_cold(scene_path(name), st.cli_name)
+            print(f"| {name} | {w1:.1f} | {c1:.1f} | {w2:.1f} | {c2:.1f} |", flush=True)
     if args.stages:
         for name in scenes:
             path = scene_path(name)

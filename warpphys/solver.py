@@ -501,7 +501,7 @@ class Solver:
         """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
         R, C = self.row_count, self.contact_capacity
         if self._lanes_on and getattr(self, "slot_lanes", None) is not None:
-            # The maximal lane kernel writes the plane contacts' rows straight into the slots.
+            # The maximal lane kernel builds the contact rows straight into the slots.
             from .kernels.step_lanes import rows_from_slots
 
             wp.launch(rows_from_slots, dim=self.model.world_count, inputs=[self.scratch, self.slot_lanes],
