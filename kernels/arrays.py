@@ -14,6 +14,7 @@ from .rows import Row
 
 
 vec5 = wp.types.vector(length=5, dtype=float)
+vec9 = wp.types.vector(length=9, dtype=float)  # a muscle's gainprm / biasprm (kernels/muscle.py)
 
 
 @wp.struct
@@ -201,6 +202,8 @@ class TreeArrays:
     limit_invweight: wp.array(dtype=float)  # (NL,) MuJoCo's dof_invweight0 (its diagApprox)
     refsafe: float  # solref timeconst floor in steps (MuJoCo's refsafe: 2; 0 when disabled)
     cone_pyramidal: float  # 1: MuJoCo's pyramidal friction cone (option cone, the default), 0: elliptic
+    # (solved as the pyramid, with the elliptic cone's normal compliance: joint_space.map_contact)
+    impratio: float  # MuJoCo's option impratio: the pyramid's edge regularizer is divided by it
     friction_dof: wp.array(dtype=int)  # (NF,)
     act_dof: wp.array(dtype=int)  # (NU,) dof of the actuated hinge / slide (-1: tendon transmission)
     act_tendon: wp.array(dtype=int)  # (NU,) tendon of a tendon transmission (-1: joint transmission)
@@ -218,6 +221,20 @@ class TreeArrays:
     act_early: wp.array(dtype=int)  # (NU,) 1: the force takes the next act (MJCF actearly)
     act_lo: wp.array(dtype=float)  # (NU,) actrange clamp (+-3e38 where not actlimited)
     act_hi: wp.array(dtype=float)
+    act_mdyn: wp.array(dtype=wp.vec3)  # (NU,) muscle dynamics (tau_act, tau_deact, tausmooth) [s]
+    act_gaintype: wp.array(dtype=int)  # (NU,) MuJoCo mjtGain: 0 fixed, 1 affine, 2 muscle
+    act_biastype: wp.array(dtype=int)  # (NU,) MuJoCo mjtBias: 0 none, 1 affine, 2 muscle
+    act_gain_lv: wp.array(dtype=wp.vec2)  # (NU,) affine gain: gainprm[1] (length), gainprm[2] (velocity)
+    act_mgain: wp.array(dtype=vec9)  # (NU,) muscle gain parameters (gainprm[0:9], kernels/muscle.py)
+    act_mbias: wp.array(dtype=vec9)  # (NU,) muscle bias parameters (biasprm[0:9])
+    act_lrange: wp.array(dtype=wp.vec2)  # (NU,) MuJoCo actuator_lengthrange
+    act_acc0: wp.array(dtype=float)  # (NU,) MuJoCo actuator_acc0
+    act_site: wp.array(dtype=int)  # (NU,) MuJoCo site of a site transmission (-1: none)
+    act_site_body: wp.array(dtype=int)  # (NU,) that site's body (-1: the world or no site)
+    act_site_pos: wp.array(dtype=wp.vec3)  # (NU,) the site's position in its body frame [m]
+    act_site_quat: wp.array(dtype=wp.quat)  # (NU,) the site's orientation in its body frame
+    act_gear_lin: wp.array(dtype=wp.vec3)  # (NU,) gear[0:3]: a site actuator's force direction (site frame)
+    act_gear_rot: wp.array(dtype=wp.vec3)  # (NU,) gear[3:6]: its torque direction (site frame)
     # Fixed tendons (NT of them): length L = sum_k coef_k q_k over hinge / slide coordinates
     # (MuJoCo's raw qpos), velocity J . qd with a constant Jacobian (TreeScratch.ten_jacobian). Each tendon's
     # dofs (merged when a joint appears twice) are ten_dof[start .. start + count).
@@ -311,6 +328,8 @@ class TreeScratch:
     stiff: wp.array2d(dtype=float)  # (W, NV) implicit stiffness of the step (dt^2 K goes into mass)
     jac: wp.array3d(dtype=float)  # (W, NR, NV) joint-space Jacobian of each constraint row
     minv_jt: wp.array3d(dtype=float)  # (W, NR + 1, NV) M^-1 J^T; the last slot is a work vector
+    cone: wp.array3d(dtype=float)  # (W, C, CONE_FIELDS) each contact's friction pyramid of the
+    # step (joint_space.map_contact): its 3x3 block of J M^-1 J^T, edge regularizer, mu, targets
     ten_length: wp.array2d(dtype=float)  # (W, NT) tendon length at the step start (after the last
     ten_velocity: wp.array2d(dtype=float)  # step: of the final state) [m], [m/s]
     ten_jacobian: wp.array3d(dtype=float)  # (W, NT, NV) tendon Jacobian dL/dqd: fixed tendons' constant

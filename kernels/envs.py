@@ -29,6 +29,10 @@ TASK_HOPPER = 3
 TASK_WALKER2D = 4
 TASK_ANT = 5
 TASK_HUMANOID = 6
+TASK_SWIMMER = 7
+TASK_REACHER = 8
+TASK_HUMANOID_STANDUP = 9
+TASK_PUSHER = 10
 
 NOISE_UNIFORM = 0
 NOISE_NORMAL = 1
@@ -50,7 +54,10 @@ INFO_DISTANCE_PENALTY = 7
 INFO_VELOCITY_PENALTY = 8
 INFO_Y_POSITION = 9
 INFO_DISTANCE_FROM_ORIGIN = 10
-INFO_COLUMNS = 11
+INFO_REWARD_DIST = 11
+INFO_Z_DISTANCE = 12
+INFO_REWARD_NEAR = 13
+INFO_COLUMNS = 14
 
 
 @wp.struct
@@ -86,9 +93,18 @@ class TaskParams:
     site_pos: wp.vec3  # its position in the body frame [m]
     main_body: int  # Ant: the body whose xy velocity is rewarded (warpphys index)
     main_body_is_root: int  # its frame is the free joint's position qpos[0:3]
+    planar_xy: int  # the rewarded position is qpos[0:2] (Swimmer's slide joints)
     max_steps: int  # TimeLimit's max_episode_steps (0: none)
     noise_scale: float  # reset_noise_scale
     qvel_noise: int  # NOISE_UNIFORM or NOISE_NORMAL (qpos noise is always uniform)
+    qvel_scale: float  # the qvel noise's scale (reset_noise_scale; Reacher: 0.005)
+    goal_radius: float  # Reacher: the target's last two qpos drawn in this disc (0: none)
+    fingertip_body: int  # Reacher: the fingertip and target bodies (warpphys indices)
+    target_body: int
+    dist_weight: float  # Reacher, Pusher: reward_dist_weight
+    near_weight: float  # Pusher: reward_near_weight
+    goal_body: int  # Pusher: the goal body (fingertip_body: tips_arm, target_body: object)
+    cylinder_reset: int  # Pusher: the object drawn at reset, the goal at the origin
 
 
 @wp.struct
@@ -142,8 +158,8 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: C
                 body_q: wp.array2d(dtype=wp.transform), body_qd: wp.array2d(dtype=wp.spatial_vector), world: int,
                 seed: int):
     """Gymnasium's reset_model for ``world``: init_qpos + U(-scale, scale) on every qpos entry
-    (drawn in qpos order), init_qvel + U(-scale, scale) or scale * N(0, 1) on every qvel
-    entry; the solver's warm start, flags and sweep order of the world back to a fresh
+    (drawn in qpos order), init_qvel + U(-s, s) or s * N(0, 1) on every qvel entry (s: the
+    qvel scale), Reacher's goal in its disc; the solver's warm start, flags and sweep order of the world back to a fresh
     world's; body frames by forward kinematics."""
     rng = world_rng(seed, world + p.world_offset, e.episode[world])
     e.episode[world] = e.episode[world] + 1
@@ -152,11 +168,41 @@ def reset_world(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, c: C
     for i in range(nq):
         k = e.qpos_index[i]
         q[world, k] = e.q0[k] + wp.randf(rng, -scale, scale)
+    vscale = p.qvel_scale
     for d in range(qd.shape[1]):
         if p.qvel_noise == 1:
-            qd[world, d] = e.qd0[d] + scale * wp.randn(rng)
+            qd[world, d] = e.qd0[d] + vscale * wp.randn(rng)
         else:
-            qd[world, d] = e.qd0[d] + wp.randf(rng, -scale, scale)
+            qd[world, d] = e.qd0[d] + wp.randf(rng, -vscale, vscale)
+    if p.goal_radius > 0.0:
+        # Reacher: the goal uniform in the disc (Gymnasium's rejection sampling from the
+        # square), at rest, in the target's two slide coordinates (the last qpos and qvel).
+        r = p.goal_radius
+        gx = wp.randf(rng, -r, r)
+        gy = wp.randf(rng, -r, r)
+        while gx * gx + gy * gy >= r * r:
+            gx = wp.randf(rng, -r, r)
+            gy = wp.randf(rng, -r, r)
+        q[world, e.qpos_index[nq - 2]] = gx
+        q[world, e.qpos_index[nq - 1]] = gy
+        nv = qd.shape[1]
+        qd[world, nv - 2] = 0.0
+        qd[world, nv - 1] = 0.0
+    if p.cylinder_reset != 0:
+        # Pusher: the object's two slides uniform in x [-0.3, 0], y [-0.2, 0.2] farther than
+        # 0.17 m from the goal at the origin (Gymnasium's rejection loop), both at rest.
+        cx = wp.randf(rng, -0.3, 0.0)
+        cy = wp.randf(rng, -0.2, 0.2)
+        while cx * cx + cy * cy <= 0.17 * 0.17:
+            cx = wp.randf(rng, -0.3, 0.0)
+            cy = wp.randf(rng, -0.2, 0.2)
+        q[world, e.qpos_index[nq - 4]] = cx
+        q[world, e.qpos_index[nq - 3]] = cy
+        q[world, e.qpos_index[nq - 2]] = 0.0
+        q[world, e.qpos_index[nq - 1]] = 0.0
+        nv4 = qd.shape[1]
+        for d in range(nv4 - 4, nv4):
+            qd[world, d] = 0.0
     # MuJoCo keeps the noisy quaternion in qpos and normalizes it where it uses it; the engine
     # stores unit quaternions, so the observation after a reset holds the normalized one.
     for j in range(e.quat_start.shape[0]):
@@ -233,8 +279,8 @@ def mass_center(m: ModelArrays, e: EnvArrays, body_x: wp.array2d(dtype=wp.transf
 @wp.func
 def rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype=float),
                 qd: wp.array2d(dtype=float), body_q: wp.array2d(dtype=wp.transform), world: int, stale: float):
-    """The position whose change is the forward reward: qpos[0] (rootx), the xy of the
-    main body's frame (Ant: data.body(main_body).xpos[:2]) or of the mass center (Humanoid:
+    """The position whose change is the forward reward: qpos[0] (rootx), qpos[0:2] (Swimmer's
+    slide joints, ``planar_xy``), the xy of the main body's frame (Ant: data.body(main_body).xpos[:2]) or of the mass center (Humanoid:
     ``body_q`` the frames to read it at). Gymnasium reads xpos after mj_step, where it is the
     kinematics of the last substep's start (mj_step integrates after its forward pass):
     ``stale`` = that substep's dt moves a free root body back to it (x - dt v, exact for
@@ -247,6 +293,8 @@ def rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array2d(dtype
             return wp.vec2(qpos(e, q, world, 0) - stale * qd[world, 0], qpos(e, q, world, 1) - stale * qd[world, 1])
         x = wp.transform_get_translation(body_q[world, p.main_body])
         return wp.vec2(x[0], x[1])
+    if p.planar_xy != 0:
+        return wp.vec2(qpos(e, q, world, 0), qpos(e, q, world, 1))
     return wp.vec2(qpos(e, q, world, 0), 0.0)
 
 
@@ -409,6 +457,8 @@ def refresh_rewarded_xy(m: ModelArrays, e: EnvArrays, p: TaskParams, q: wp.array
 @functools.cache
 def make_env_kernels(task: int):
     """(pre_step, post_step, reset, observe) kernels specialized to ``task`` (TASK_*)."""
+    # HumanoidStandup-v5 observes and steps as Humanoid-v5; only its reward differs.
+    humanoid = task == TASK_HUMANOID or task == TASK_HUMANOID_STANDUP
 
     @wp.func
     def observe(m: ModelArrays, t: TreeArrays, s: Scratch, ts: TreeScratch, e: EnvArrays, p: TaskParams,
@@ -419,7 +469,31 @@ def make_env_kernels(task: int):
         nq = q.shape[1]
         nv = qd.shape[1]
         o = int(0)
-        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
+        if wp.static(task == TASK_PUSHER):
+            # qpos[:7], qvel[:7], then the xpos of tips_arm, object and goal (``body_x``).
+            for i in range(7):
+                e.obs[world, i] = qpos(e, q, world, i)
+                e.obs[world, 7 + i] = qd[world, i]
+            tip = wp.transform_get_translation(body_x[world, p.fingertip_body])
+            obj = wp.transform_get_translation(body_x[world, p.target_body])
+            goal = wp.transform_get_translation(body_x[world, p.goal_body])
+            for k in range(3):
+                e.obs[world, 14 + k] = tip[k]
+                e.obs[world, 17 + k] = obj[k]
+                e.obs[world, 20 + k] = goal[k]
+        elif wp.static(task == TASK_REACHER):
+            # cos, sin of the two arm angles, the target's qpos, the arm's qvel, and the
+            # fingertip minus the target (body frames ``body_x``), x and y.
+            for i in range(2):
+                e.obs[world, i] = wp.cos(qpos(e, q, world, i))
+                e.obs[world, 2 + i] = wp.sin(qpos(e, q, world, i))
+                e.obs[world, 4 + i] = qpos(e, q, world, nq - 2 + i)
+                e.obs[world, 6 + i] = qd[world, i]
+            vec = wp.transform_get_translation(body_x[world, p.fingertip_body]) - wp.transform_get_translation(
+                body_x[world, p.target_body])
+            e.obs[world, 8] = vec[0]
+            e.obs[world, 9] = vec[1]
+        elif wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
             e.obs[world, 0] = qpos(e, q, world, 0)
             for i in range(1, nq):
                 e.obs[world, i] = wp.sin(qpos(e, q, world, i))
@@ -441,7 +515,7 @@ def make_env_kernels(task: int):
                         for k in range(6):
                             e.obs[world, o] = wp.clamp(e.cfrc[world, b, k], p.contact_lo, p.contact_hi)
                             o += 1
-            if wp.static(task == TASK_HUMANOID):
+            if wp.static(humanoid):
                 o = com_based_obs(m, t, e, p, body_x, body_v, world, o)
                 if p.include_qfrc_actuator != 0:
                     for d in range(6, nv):
@@ -474,14 +548,14 @@ def make_env_kernels(task: int):
         for a in range(nu):
             ctrl_sq += e.actions[world, a] * e.actions[world, a]
         ctrl_cost = p.ctrl_weight * ctrl_sq
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(humanoid):
             # MuJoCo's kinematics, com-based quantities and actuator forces after mj_step are
             # those of the last substep's start (the env's snapshot of that state).
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
             tree_motion(m, t, ts, e.qd_prev, e.body_prev, e.body_qd_prev, world, m.gravity[world], s.com, False)
             actuator_qfrc(t, c, ts, e, e.q_prev, e.qd_prev, world, p.substep_dt)
         xy = wp.vec2(0.0)
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(humanoid):
             xy = rewarded_xy(m, e, p, q, qd, e.body_prev, world, 0.0)
         else:
             xy = rewarded_xy(m, e, p, q, qd, body_q, world, p.substep_dt)
@@ -493,12 +567,37 @@ def make_env_kernels(task: int):
         terminated = bool(False)
         if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
-        if wp.static(task == TASK_ANT or task == TASK_HUMANOID):
+        if wp.static(task == TASK_ANT or humanoid):
             external_contact_forces(m, t, s, e, p, world)
-        if wp.static(task == TASK_HUMANOID):
+        if wp.static(task == TASK_REACHER or task == TASK_PUSHER):
+            # Gymnasium reads xpos after mj_step: the kinematics of the last substep's start,
+            # q - dt qd for these hinge and slide joints (Euler's position update).
+            for i in range(q.shape[1]):
+                e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
+            forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
+        if wp.static(humanoid or task == TASK_REACHER or task == TASK_PUSHER):
             observe(m, t, s, ts, e, p, q, qd, e.body_prev, e.body_qd_prev, world)
         else:
             observe(m, t, s, ts, e, p, q, qd, body_q, e.body_qd_prev, world)
+        if wp.static(task == TASK_REACHER):
+            # Gymnasium v5's reward after the step: -|fingertip - target| (3D) weighted, minus
+            # the control cost.
+            vec = wp.transform_get_translation(e.body_prev[world, p.fingertip_body]) - wp.transform_get_translation(
+                e.body_prev[world, p.target_body])
+            dist = -wp.length(vec) * p.dist_weight
+            reward = dist - ctrl_cost
+            e.info[world, INFO_REWARD_DIST] = dist
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+        if wp.static(task == TASK_PUSHER):
+            # Gymnasium v5's reward after the step: -|object - tips_arm| weighted (near), -|object
+            # - goal| weighted (dist), minus the control cost.
+            obj = wp.transform_get_translation(e.body_prev[world, p.target_body])
+            near = -wp.length(obj - wp.transform_get_translation(e.body_prev[world, p.fingertip_body])) * p.near_weight
+            dist = -wp.length(obj - wp.transform_get_translation(e.body_prev[world, p.goal_body])) * p.dist_weight
+            reward = dist - ctrl_cost + near
+            e.info[world, INFO_REWARD_DIST] = dist
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_NEAR] = near
         if wp.static(task == TASK_INVERTED_PENDULUM):
             ok = bool(True)
             for k in range(e.obs.shape[1]):
@@ -529,13 +628,17 @@ def make_env_kernels(task: int):
             e.info[world, INFO_REWARD_SURVIVE] = alive
             e.info[world, INFO_DISTANCE_PENALTY] = -dist_penalty
             e.info[world, INFO_VELOCITY_PENALTY] = -vel_penalty
-        if wp.static(task == TASK_HALF_CHEETAH):
+        if wp.static(task == TASK_HALF_CHEETAH or task == TASK_SWIMMER):
             forward = p.forward_weight * vx
             reward = forward - ctrl_cost
             e.info[world, INFO_X_POSITION] = xy[0]
             e.info[world, INFO_X_VELOCITY] = vx
             e.info[world, INFO_REWARD_FORWARD] = forward
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            if wp.static(task == TASK_SWIMMER):
+                e.info[world, INFO_Y_POSITION] = xy[1]
+                e.info[world, INFO_Y_VELOCITY] = vy
+                e.info[world, INFO_DISTANCE_FROM_ORIGIN] = wp.length(xy)
         if wp.static(task == TASK_HOPPER or task == TASK_WALKER2D or task == TASK_ANT):
             healthy = bool(True)
             if wp.static(task == TASK_ANT):
@@ -576,6 +679,23 @@ def make_env_kernels(task: int):
             e.info[world, INFO_REWARD_FORWARD] = forward
             e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
             e.info[world, INFO_REWARD_SURVIVE] = survive
+        if wp.static(task == TASK_HUMANOID_STANDUP):
+            # Gymnasium's: (qpos[2] - 0) / the model timestep, minus the control cost and the
+            # clipped impact cost of cfrc_ext, plus 1; never terminated.
+            z = qpos(e, q, world, 2)
+            linup = p.forward_weight * z / p.substep_dt
+            sq = float(0.0)
+            for b in range(e.cfrc.shape[1]):
+                for k in range(6):
+                    sq += e.cfrc[world, b, k] * e.cfrc[world, b, k]
+            impact = wp.clamp(p.contact_weight * sq, p.cost_lo, p.cost_hi)
+            reward = linup - ctrl_cost - impact + 1.0
+            e.info[world, INFO_X_POSITION] = qpos(e, q, world, 0)
+            e.info[world, INFO_Y_POSITION] = qpos(e, q, world, 1)
+            e.info[world, INFO_Z_DISTANCE] = z - e.q0[e.qpos_index[2]]
+            e.info[world, INFO_REWARD_FORWARD] = linup
+            e.info[world, INFO_REWARD_CTRL] = -ctrl_cost
+            e.info[world, INFO_REWARD_CONTACT] = -impact
         if wp.static(task == TASK_HUMANOID):
             z = qpos(e, q, world, 2)
             healthy = z > p.z_lo and z < p.z_hi

@@ -235,19 +235,6 @@ def min_(a: lane, b: lane):
 
 
 @wp.func
-def le(a: float, b: float):
-    return a <= b
-
-
-@wp.func
-def le(a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(a[i] <= b[i], 1.0, 0.0)
-    return r
-
-
-@wp.func
 def not_(m: bool):
     return not m
 

@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from .activation import activation_problems
+from .activation import activation_problems, force_model_phrase, force_model_problems
 from .activation import describe as describe_activation
 from .report import ConformanceReport, Status
 
@@ -214,7 +214,6 @@ class _Builder:
         done = {"timestep", "gravity", "integrator", "disableflags", "enableflags"}
         solve = "warpphys's projected Gauss-Seidel solve (SolverConfig.iterations) replaces MuJoCo's"
         why = {
-            "impratio": "friction and normal rows share the engine's soft step",
             "tolerance": solve, "ls_tolerance": solve, "ls_iterations": solve, "iterations": solve,
             "solver": solve, "jacobian": solve,
             "noslip_iterations": "no noslip post-pass", "noslip_tolerance": "no noslip post-pass",
@@ -250,10 +249,17 @@ class _Builder:
             elif f == "jacobian":
                 shown = mujoco.mjtJacobian(int(val)).name.removeprefix("mjJAC_").lower()
             if f == "cone":
-                r.converted("option", f, f"{shown}: the reduced solver's normal contact rows take this cone's normal"
-                            " compliance (MuJoCo's R; the default pyramidal cone's is that of its four edge rows),"
-                            " friction stays two tangent rows each bounded by mu times the normal impulse; the"
-                            " maximal solvers use their own contact model")
+                r.converted("option", f, f"{shown}: the reduced solver solves MuJoCo's pyramidal cone (four soft"
+                            " edge rows per contact) with this cone's normal compliance (MuJoCo's R for the"
+                            " normal, R_e = 4 R on each edge): friction bounded by |f1| + |f2| <= mu n instead of"
+                            " the circle; the maximal solvers use their own contact model")
+            elif f == "impratio":
+                if int(o.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL):
+                    r.honoured("option", f, f"{shown}: divides the reduced solver's pyramid edge regularizer R_e"
+                               " (MuJoCo's efc_R); the maximal solvers' contacts do not use it")
+                else:
+                    r.ignored("option", f, f"{shown}: the elliptic cone is solved as the pyramid with the elliptic"
+                              " normal compliance (see cone), which does not use impratio")
             elif f in ("density", "viscosity", "wind"):
                 r.converted("option", f, f"{shown}: MuJoCo's inertia-box fluid forces (kernels/fluid.py), applied"
                             " by the reduced solver from the step-start velocities (explicit; MuJoCo's implicit"
@@ -277,10 +283,12 @@ class _Builder:
         self.mu_max = combine == "MAX"
         rule = ("max, as MuJoCo's for equal priorities," if self.mu_max else "geometric mean (MuJoCo: the max)"
                 if self.builder is not None else "importer's combination (Builder.friction_combine)")
-        self.r.converted("contact", "model", "MuJoCo's soft contact: in the reduced solver the normal row follows"
-                         " MuJoCo's solref / solimp law past the geoms' margins (the maximal solvers: contact_hertz,"
-                         " contact_damping_ratio); each contact a normal and two rigid tangent rows bounded by mu times"
-                         " the normal impulse (a Coulomb box, not MuJoCo's pyramid); mu is the "
+        self.r.converted("contact", "model", "MuJoCo's soft contact: in the reduced solver MuJoCo's pyramidal cone"
+                         " past the geoms' margins (four soft edge rows J_n +- mu J_t per contact with MuJoCo's"
+                         " solref / solimp aref and regularizer, in MuJoCo's contact frame; a rigid frictionless"
+                         " normal row only against tunnelling while apart); the maximal solvers: contact_hertz,"
+                         " contact_damping_ratio and two rigid tangent rows bounded by mu times the normal impulse"
+                         " (a Coulomb box); mu is the "
                          f"{rule} of the two shapes' friction[0]"
                          + ("; disabled by <flag contact> / <flag constraint>" if self.no_contact else ""))
 
@@ -406,10 +414,13 @@ class _Builder:
                         " rule (see contact model)")
             cd = int(m.geom_condim[g])
             if cd == 1:
-                r.ignored(s, "condim", "1 (frictionless in MuJoCo): warpphys applies friction[0] to every contact")
+                r.converted(s, "condim", "1: frictionless in the reduced solver (the normal row alone, as MuJoCo);"
+                            " the maximal solvers apply friction[0] to every contact")
             elif cd > 3:
                 r.ignored(s, "condim", f"{cd}: torsional and rolling friction are not simulated"
-                          f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3")
+                          f" (friction[1:] = {_fmt(fr[1:])}); contacts are condim 3 (the reduced solver: MuJoCo's"
+                          f" four condim-3 pyramid edges, their regularizer scaled by 4 / {2 * (cd - 1)} so the"
+                          f" normal compliance is that of MuJoCo's {2 * (cd - 1)} edges)")
             if m.geom_margin[g] != 0 or m.geom_gap[g] != 0:
                 r.honoured(s, "margin", f"margin={m.geom_margin[g]:g} gap={m.geom_gap[g]:g}: the contact surface"
                            " lies margin - gap outside the shape, so a pair rests at the sum (every solver)")
@@ -425,20 +436,17 @@ class _Builder:
         import mujoco
 
         m, OBJ, r = self.m, mujoco.mjtObj, self.r
-        for a in range(m.nu):
+        for a in range(int(getattr(m, "nactuator", m.nu))):
             s = self.src("actuator", OBJ.mjOBJ_ACTUATOR, a)
             trn, j = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
             problems = []
-            if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+            if trn in (int(mujoco.mjtTrn.mjTRN_TENDON), int(mujoco.mjtTrn.mjTRN_SITE)):
                 pass
             elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (2, 3):
                 problems.append(f"transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or slide joint,"
-                                " a fixed tendon)")
+                                " a tendon, a site)")
             problems += [p.split(": ", 1)[1] for p in activation_problems(m, a, "")]
-            if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-                problems.append(f"gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name} (supported: fixed)")
-            if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-                problems.append(f"biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name} (supported: none, affine)")
+            problems += force_model_problems(m, a)
             if np.any(m.actuator_gear[a, 1:] != 0):
                 problems.append(f"gear {_fmt(m.actuator_gear[a])} (a joint transmission uses gear[0] only)")
             if m.actuator_damping[a] != 0 or m.actuator_armature[a] != 0 or np.any(m.actuator_dampingpoly[a] != 0):
@@ -448,16 +456,16 @@ class _Builder:
                 r.add(s, "actuator", Status.REFUSED, "; ".join(problems))
                 continue
             jn = (self.src("tendon", OBJ.mjOBJ_TENDON, j) if trn == int(mujoco.mjtTrn.mjTRN_TENDON)
-                  else self.src("joint", OBJ.mjOBJ_JOINT, j))
+                  else self.src("site", OBJ.mjOBJ_SITE, j) + f" (a wrench, gear {_fmt(m.actuator_gear[a])} in its frame)"
+                  if trn == int(mujoco.mjtTrn.mjTRN_SITE) else self.src("joint", OBJ.mjOBJ_JOINT, j))
             ranges = []
             if m.actuator_ctrllimited[a]:
                 ranges.append(f"ctrlrange {_fmt(m.actuator_ctrlrange[a])}")
             if m.actuator_forcelimited[a]:
                 ranges.append(f"forcerange {_fmt(m.actuator_forcerange[a])}")
             dyn = describe_activation(m, a)
-            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x (gain"
-                       f" {m.actuator_gainprm[a, 0]:g} {'act' if dyn else 'ctrl'} + bias"
-                       f" {_fmt(m.actuator_biasprm[a, :3])} . (1, q, qd))"
+            r.honoured(s, "actuator", f"on {jn}: force = gear ({m.actuator_gear[a, 0]:g}) x ("
+                       + force_model_phrase(m, a, "act" if dyn else "ctrl") + ")"
                        + (", " + ", ".join(ranges) if ranges else "") + (", " + dyn if dyn else "")
                        + " in the reduced solver; the maximal solvers refuse actuated models")
             self.generic("actuator", a, s)
@@ -598,8 +606,12 @@ class _Builder:
                 r.honoured(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's Coulomb coefficient")
             elif self.builder is not None and not np.isclose(m.pair_friction[p, 0], mu, rtol=1e-6, atol=0.0):
                 r.ignored(s, "friction", f"{m.pair_friction[p, 0]:g}: the pair's mu is {mu:g} from its geoms")
-            if int(m.pair_dim[p]) != 3:
-                r.ignored(s, "condim", f"{int(m.pair_dim[p])}: contacts are condim 3 with friction")
+            pd = int(m.pair_dim[p])
+            if pd == 1:
+                r.converted(s, "condim", "1: frictionless in the reduced solver; the maximal solvers apply friction")
+            elif pd > 3:
+                r.ignored(s, "condim", f"{pd}: torsional and rolling friction are not simulated; contacts are condim"
+                          f" 3 (the reduced solver: four pyramid edges with the normal compliance of {2 * (pd - 1)})")
             for f, why in (("margin", "the engine's contact_margin applies"), ("gap", "the engine's contact_margin applies")):
                 v = getattr(m, "pair_" + f)[p]
                 if v != 0:

@@ -16,6 +16,7 @@ from .errors import SceneError
 from .kernels import reduced_lanes as kl
 from .kernels.arrays import TreeScratch
 from .kernels.lanes import LANES
+from .kernels.joint_space import CONE_FIELDS
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
 from .types import BroadPhase, Control, Model, ShapeType, SolverType, State
@@ -66,6 +67,7 @@ class ReducedSolver(Solver):
         ts.stiff = z((W, NV), float)
         ts.jac = z((W, NR, NV), float)
         ts.minv_jt = z((W, NR + 1, NV), float)
+        ts.cone = z((W, C, CONE_FIELDS), float)
         ts.ten_length = z((W, tree.nt), float)
         ts.ten_velocity = z((W, tree.nt), float)
         # Fixed tendons' Jacobians are constant (set here once); the step rewrites the spatial rows.
@@ -156,6 +158,8 @@ class ReducedSolver(Solver):
                 shape = (W, NR, NV)
             elif key == "minv_jt":
                 shape = (W, NR + 1, NV)
+            elif key == "cone":
+                shape = (W, J, CONE_FIELDS)
             setattr(ts, key, z((G,) + shape[1:] if shape[0] else shape, ty.dtype))
         self._lanes = (bl, tl, cl, sl, sc, ts)
         self.tree_scratch_lanes = ts
@@ -300,7 +304,8 @@ def reduced_kernel(model: Model, broad_phase):
                                has_equality=eq is not None and eq.shape[0] > 0,
                                has_spatial=getattr(tree, "spatial_tendons", 0) > 0, has_act=has_activations(tree),
                                has_ball_springs=getattr(tree, "ball_free_springs", 0) > 0,
-                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0)
+                               has_gravcomp=getattr(tree, "gravcomp_bodies", 0) > 0,
+                               has_site_actuators=getattr(tree, "site_actuators", 0) > 0)
 
 
 def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
@@ -324,6 +329,8 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
         out.append("ball and free joint springs are not in lanes yet")
     if getattr(tree, "gravcomp_bodies", 0):
         out.append("gravity compensation (gravcomp) is not in lanes yet")
+    if getattr(tree, "site_actuators", 0):
+        out.append("actuators with a site transmission are not in lanes yet")
     return out
 
 

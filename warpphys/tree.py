@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from .activation import activation_problems, build_activations
+from .activation import activation_problems, build_activations, build_force_models, force_model_problems
 from .equality import build_equalities
 from .errors import SceneError
 from .spatial import build_spatial, spatial_problems
@@ -93,6 +93,7 @@ class Tree:
     tendon_spatial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (NT,) spatial tendons
     ball_free_springs: int = 0  # ball and free joints with stiffness (their springs compiled in)
     gravcomp_bodies: int = 0  # bodies with gravcomp != 0 (gravity compensation compiled in)
+    site_actuators: int = 0  # actuators with a site transmission (their wrenches compiled in)
 
     @property
     def spatial_tendons(self) -> int:
@@ -166,6 +167,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " per-actuator forcerange)")
     act_dof = np.full(NU, -1, np.int32)
     act_tendon = np.full(NU, -1, np.int32)
+    act_site = np.full(NU, -1, np.int32)
     for a in range(NU):
         an = name(OBJ.mjOBJ_ACTUATOR, a, f"#{a}")
         trn = int(m.actuator_trntype[a])
@@ -176,20 +178,36 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
                             " simulated: put them on the joint or tendon)")
         if trn == int(mujoco.mjtTrn.mjTRN_TENDON):
             act_tendon[a] = j
+        elif trn == int(mujoco.mjtTrn.mjTRN_SITE):
+            # A wrench gear[0:3] force, gear[3:6] torque in the site's frame (kernels/dynamics.py
+            # site_actuator_forces): its length is 0 without a refsite, so only forces that read
+            # neither length nor velocity are exact here.
+            act_site[a] = j
+            why = []
+            if int(m.actuator_trnid[a, 1]) >= 0:
+                why.append("a refsite (the site's displacement as length)")
+            if int(m.actuator_gaintype[a]) != 0 or int(m.actuator_dyntype[a]) == 4:
+                why.append("a gain other than fixed")
+            if int(m.actuator_biastype[a]) != 0 and np.any(m.actuator_biasprm[a, 1:3] != 0):
+                why.append("a bias with length or velocity terms")
+            if why:
+                problems.append(f"actuator {an!r}: site transmission with " + ", ".join(why) + " (supported: a"
+                                " wrench at a site with a fixed gain and a constant bias)")
         elif trn != int(mujoco.mjtTrn.mjTRN_JOINT) or m.jnt_type[j] not in (MJ_HINGE, MJ_SLIDE):
             problems.append(f"actuator {an!r}: transmission {mujoco.mjtTrn(trn).name} (supported: a hinge or"
-                            " slide joint, a fixed tendon)")
+                            " slide joint, a tendon, a site)")
             continue
         else:
             act_dof[a] = int(m.jnt_dofadr[j])
         problems.extend(activation_problems(m, a, an))
-        if int(m.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-            problems.append(f"actuator {an!r}: gaintype {mujoco.mjtGain(int(m.actuator_gaintype[a])).name}"
-                            " (supported: fixed)")
-        if int(m.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
-            problems.append(f"actuator {an!r}: biastype {mujoco.mjtBias(int(m.actuator_biastype[a])).name}"
-                            " (supported: none, affine)")
-        if np.any(m.actuator_gear[a, 1:] != 0):
+        problems.extend(f"actuator {an!r}: {p}" for p in force_model_problems(m, a))
+        if (act_tendon[a] >= 0 and int(m.opt.integrator) in (int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
+                                                             int(mujoco.mjtIntegrator.mjINT_IMPLICIT))
+                and int(m.actuator_gaintype[a]) in (1, 2)):
+            problems.append(f"actuator {an!r}: a {'muscle' if int(m.actuator_gaintype[a]) == 2 else 'affine'} gain"
+                            " on a tendon under implicitfast (its velocity derivative is not in the implicit step"
+                            " yet; supported: on a joint, or the Euler integrator)")
+        if act_site[a] < 0 and np.any(m.actuator_gear[a, 1:] != 0):
             problems.append(f"actuator {an!r}: gear {m.actuator_gear[a].tolist()} (a joint or tendon"
                             " transmission uses gear[0] only)")
     if problems:
@@ -307,10 +325,27 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
     t.limit_solimp = shared(m.jnt_solimp[limit_joint].astype(np.float32).reshape(-1, 5), vec5)
     t.refsafe = 0.0 if off(DB.mjDSBL_REFSAFE) else 2.0
     t.cone_pyramidal = 1.0 if int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL) else 0.0
+    t.impratio = float(max(m.opt.impratio, 1.0e-15))  # MuJoCo floors it at mjMINVAL
     t.limit_invweight = shared(m.dof_invweight0[m.jnt_dofadr[limit_joint]].astype(np.float32), float)
     t.friction_dof = shared(friction_dof, int)
     t.act_dof = shared(act_dof, int)
     t.act_tendon = shared(act_tendon, int)
+    # Site transmissions: the site's body (warpphys index; -1 the world) and frame in it, and the
+    # gear's force and torque parts in the site frame.
+    on = act_site >= 0
+    sid = act_site[on]
+    site_body = np.full(NU, -1, np.int32)
+    site_pos = np.zeros((NU, 3), np.float32)
+    site_quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0], np.float32), (NU, 1))
+    site_body[on] = m.site_bodyid[sid] - 1
+    site_pos[on] = m.site_pos[sid]
+    site_quat[on] = np.asarray([_xyzw(m.site_quat[i]) for i in sid], np.float32).reshape(-1, 4)
+    t.act_site = shared(act_site, int)
+    t.act_site_body = shared(site_body, int)
+    t.act_site_pos = shared(site_pos, wp.vec3)
+    t.act_site_quat = shared(site_quat, wp.quat)
+    t.act_gear_lin = shared(np.asarray(m.actuator_gear[:, 0:3], np.float32).reshape(-1, 3), wp.vec3)
+    t.act_gear_rot = shared(np.asarray(m.actuator_gear[:, 3:6], np.float32).reshape(-1, 3), wp.vec3)
     # Fixed tendons: J[i, dof] = sum of the coefficients of the tendon's joints at that dof (a
     # hinge or slide joint has one dof; MuJoCo's compiler accepts only those in a fixed tendon).
     ten_jac = np.zeros((NT, NV))
@@ -366,6 +401,7 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
 
     # Actuator activations (MuJoCo's act): integrator, filter and exact-filter dynamics.
     build_activations(m, t, shared, actuation)
+    build_force_models(m, t, shared, actuation)
 
     # Equality constraints (connect, weld, joint, tendon) as soft joint-space rows.
     equality = build_equalities(m, t, W, dev, source)
@@ -389,5 +425,5 @@ def build_tree(m, world_count: int, device, source: str = "<mjcf>") -> Tree:
         ctrl_range=m.actuator_ctrlrange.copy().reshape(-1, 2), arrays=t, equality=equality,
         na=int(m.na), act0=d.act.copy(), tendon_spatial=ten_spatial,
         ball_free_springs=int(sum(1 for j in range(NJ) if jnt_type[j] in (MJ_FREE, MJ_BALL) and stiffness[j] != 0)),
-        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])))
+        gravcomp_bodies=int(np.count_nonzero(m.body_gravcomp[1:])), site_actuators=int(np.count_nonzero(act_site >= 0)))
     return tree
