@@ -1,40 +1,63 @@
-"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the sweeps,
-warm start and their impulses in SIMD lanes over fixed contact slots, everything else one world
-after another in the thread with the scalar stage functions.
+"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the plane
+pairs' narrow phase, every contact row, the warm start and the sweeps in SIMD lanes over fixed
+contact slots; the other pairs' narrow phase and the per-body stages one world after another in
+the thread with the scalar stage functions.
 
-Layout (measured on the box pile, 4096 worlds, PGS, bench/RESULTS.md "SIMD world lanes"): the
-sweeps were 60% of the step and the narrow phase 40%. The narrow phase's box-box routine
-(separating axes, face clipping with a per-world point count, a face or edge manifold) branches
-on per-world data at every level, so it stays the scalar routine, run for each of the group's
-worlds in turn (the same cost as one world per thread, and no second copy of that math). The
-contacts it writes go, after the narrow phase, into **fixed slots**: one per feature of each
-candidate pair (narrow_phase.PAIR_SLOTS), in the order of the scalar contact buffer (plane pairs,
-then the all-pairs broad phase's bounded pairs, features ascending). A slot's bodies are its
-pair's, the same in every lane, so a slot's rows read and write the group's body velocities as
-whole lane vectors (no gather); a lane without that contact holds an inert row (all zero: its
-update is exactly 0), and a slot no lane holds is skipped. Sweeping the slots in order then
-visits each world's contacts in its buffer order, so PGS and Jacobi give every world bitwise the
-update sequence one world per thread gives it (tests/test_lanes.py). Colored Gauss-Seidel orders
-each world's contacts by its own coloring, which lanes cannot share: it stays one world per
-thread (warpphys.solver.maximal_lane_blockers).
+**Fixed slots**: one per feature of each candidate pair (narrow_phase.PAIR_SLOTS), in the order
+of the scalar contact buffer (plane pairs, then the all-pairs broad phase's bounded pairs,
+features ascending). A slot's bodies are its pair's, the same in every lane, so a slot's rows
+read and write the group's body data as whole lane vectors (no gather); a lane without that
+contact holds an inert row (all zero: its update is exactly 0), and a slot no lane holds is
+skipped. Sweeping the slots in order visits each world's contacts in its buffer order, so PGS
+and Jacobi give every world bitwise the update sequence one world per thread gives it
+(tests/test_lanes.py). Colored Gauss-Seidel orders each world's contacts by its own coloring,
+which lanes cannot share: it stays one world per thread (warpphys.solver.maximal_lane_blockers).
+
+**Narrow phase.** The plane pairs (a plane with a sphere, a capsule or a box:
+PLANE_LANE_TYPES) run in lanes: every lane of a pair computes the same features
+(narrow_phase.plane_*_feature, the functions the scalar routines call), masked to the lanes
+whose world lists the pair and whose feature is within the margin, so they branch on nothing
+per world. The box-box routine (and the convex pairs') stays the scalar routine for each world
+in turn: measured on the box pile with each world's bodies displaced by up to 1 cm
+(bench/lane_divergence.py), 99% of the touching box-box group-pair-steps hold different feature
+sets in their 16 lanes and 18.5% mix a face manifold with an edge-edge point, so a lane version
+would compute both branches and the clipping's per-lane point counts nearly always (with
+identical worlds, the benchmark's protocol, 0% differ). In this kernel write_contact records
+the contact only (Scratch.rows_in_slots).
+
+**Rows in lanes.** After the narrow phase each world claims its slots; gather_slot_contacts
+collects every held slot's contacts, and slot_rows builds the slot's three rows in lanes
+straight into the slot arrays with write_contact's own functions (contacts.contact_jacobian,
+contact_target, soft_normal; rows.row_mass; math.perp_basis), from the group's step-start body
+data (pack_bodies). Nothing is packed from scalar rows.
 
 Per step, in one thread for group g (worlds g L + i):
 
-    for each world: load bodies, AABBs, broad phase, narrow phase (scalar rows), integrate
-                    velocities, claim slots (lane i holds exactly the slots of its contacts)
-    lanes:          pack (each held slot's rows built whole from the scalar rows of the lanes
-                    holding it, zeros elsewhere; the body velocities), warm start, sweeps
-                    (kernels/rows.py: jacobian_velocity, row_delta_in, apply_impulse, the same
-                    functions the scalar sweep calls)
+    for each world: load bodies, AABBs, broad phase (the plane candidates as lane bits)
+    lanes:          step-start body data; the plane pairs' features, appended to each lane's
+                    buffer
+    for each world: the other pairs' narrow phase (scalar routines, contacts recorded), claim
+                    slots (lane i holds exactly the slots of its contacts)
+    lanes:          every held slot's contacts gathered, its rows built
+    for each world: integrate velocities
+    lanes:          velocities, warm start, sweeps (kernels/rows.py: jacobian_velocity,
+                    row_delta_in, apply_impulse, the functions the scalar sweep calls)
     for each world: unpack velocities and impulses, integrate positions, (relax sweeps in
                     lanes, unpack again), keep contacts, store
 
-Measured (box pile, 256 worlds settled, one thread, bench/lanes.py --maximal --stages): the
-sweeps 7.7 -> 1.9 us per world-step, the pack and warm start 0.5 -> 2.6, the narrow phase
-unchanged at 7.6; the whole step 17.0 -> 13.7.
+Measured (box pile, 256 worlds settled, one thread, stage probe, us per world-step,
+bench/RESULTS.md "Narrow phase and contact rows in lanes"): one world per thread 16.1; lanes
+with the scalar narrow phase and the pack 11.75 (narrow phase 5.73, pack and warm start 2.57,
+sweeps 1.98); now 8.7-8.9 (narrow phase 4.86: box-box scalar routines 1.94, slot rows 1.96,
+gathers 0.6; warm start 0.2; sweeps 2.25). slot_rows runs its three rows in a run-time loop:
+unrolled, the rows made one basic block too large for LLVM's vectorizer, which left the whole
+function scalar (1482 scalar multiplies against 248 vector ones with the loop).
 
-The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are only the
-solve's working copies, so this kernel and the scalar one can take turns between calls.
+The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are the
+narrow phase's and the solve's working copies. The solver switches from the scalar kernel to
+this one between two calls, once (Solver._entering_lanes sets Scratch.rows_in_slots); the
+scalar rows of the last step's contacts are rebuilt from the slots on demand (rows_from_slots,
+for Solver.contact_forces).
 """
 
 # ruff: noqa: SIM102  (wp.static(...) is resolved at compile time, the stop test at run time: they stay nested)
@@ -44,13 +67,18 @@ from typing import Any
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs
-from .constants import KEY_SLOTS, SOLVER_JACOBI
-from .contacts import active_contacts, begin_contacts, contact_row0, finish_contacts, store_contacts
+from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pose
+from .constants import (FLAG_CONTACT_OVERFLOW, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE,
+                        SOLVER_JACOBI)
+from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
+                       contact_target, previous_impulses, record_demand, soft_normal, store_contacts)
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
-from .lanes import L, bc, fmul, lane, lane3, max_, recip
-from .narrow_phase import make_narrow_phase
-from .rows import apply_impulse, jacobian_velocity, row_delta_in
+from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lanex, max_, not_, pick, pick3, recip,
+                    zero3)
+from .math import perp_basis
+from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
+                           plane_sphere_feature)
+from .rows import Row, apply_impulse, jacobian_velocity, row_delta_in, row_mass
 from .step import (
     STAGE_AABBS,
     STAGE_BROAD,
@@ -103,6 +131,16 @@ class SlotLanes:
     slot_body_a: wp.array(dtype=int)  # (NS,) bodies of the slot's pair (-1: the world)
     slot_body_b: wp.array(dtype=int)
     pair_slot0: wp.array(dtype=int)  # (P,) first slot of each candidate pair (-1: none)
+    pair_lanes: wp.array2d(dtype=int)  # (G, P) bit i: lane i's world has plane pair p as a broad-phase candidate
+    world_planes: wp.array(dtype=int)  # (W,) the world's plane-pair entries at the head of its broad-phase list
+    slot_pair: wp.array(dtype=int)  # (NS,) the slot's pair and feature
+    slot_feature: wp.array(dtype=int)
+    com: wp.array2d(dtype=lane3)  # (G, B) step-start world COM [m], inverse inertia, inverse mass
+    inv_inertia: wp.array2d(dtype=lane33)
+    inv_mass: wp.array2d(dtype=lane)
+    slot_point: wp.array2d(dtype=lane3)  # (G, NS) the held lanes' contact point [m], normal, separation [m]
+    slot_normal: wp.array2d(dtype=lane3)
+    slot_sep: wp.array2d(dtype=lane)
 
 
 @wp.struct
@@ -134,82 +172,8 @@ def claim_slots(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
 
 
 @wp.func
-def pack_slot_row(s: Scratch, sl: SlotLanes, g: int, j: int, r: int, held: int, lanes: int):
-    """Row r (0 normal, 1 and 2 friction) of slot j for the whole group, from the scalar rows of
-    the lanes that hold the slot; the other lanes get an all-zero row (inv_k = imp_scale =
-    floor_k = 0 and M^-1 J^T = 0: its update is exactly 0; zero Jacobians keep a stale NaN out)."""
-    ja_lin = lane3()
-    ja_ang = lane3()
-    jb_lin = lane3()
-    jb_ang = lane3()
-    ma_lin = lane3()
-    ma_ang = lane3()
-    mb_lin = lane3()
-    mb_ang = lane3()
-    inv_k = lane()
-    imp_scale = lane()
-    target = lane()
-    target_relax = lane()
-    lo = lane()
-    hi = lane()
-    mu = lane()
-    floor_k = lane()
-    lam = lane()
-    row0 = contact_row0(s)
-    for i in range(lanes):
-        if ((held >> i) & 1) != 0:
-            world = g * L + i
-            q = row0 + 3 * sl.slot_contact[world, j] + r
-            x = s.rows[world, q]
-            # Component stores in place (a helper returning the lane3 copied it at every call:
-            # measured 8.7 us per world-step for the pack).
-            for c in range(3):
-                ja_lin[c, i] = x.ja_lin[c]
-                ja_ang[c, i] = x.ja_ang[c]
-                jb_lin[c, i] = x.jb_lin[c]
-                jb_ang[c, i] = x.jb_ang[c]
-                ma_lin[c, i] = x.ma_lin[c]
-                ma_ang[c, i] = x.ma_ang[c]
-                mb_lin[c, i] = x.mb_lin[c]
-                mb_ang[c, i] = x.mb_ang[c]
-            inv_k[i] = x.inv_k
-            imp_scale[i] = x.imp_scale
-            target[i] = x.target
-            target_relax[i] = x.target_relax
-            lo[i] = x.lo
-            hi[i] = x.hi
-            mu[i] = x.mu
-            floor_k[i] = x.floor_k
-            lam[i] = s.lam[world, q]
-    t = 3 * j + r
-    sl.ja_lin[g, t] = ja_lin
-    sl.ja_ang[g, t] = ja_ang
-    sl.jb_lin[g, t] = jb_lin
-    sl.jb_ang[g, t] = jb_ang
-    sl.ma_lin[g, t] = ma_lin
-    sl.ma_ang[g, t] = ma_ang
-    sl.mb_lin[g, t] = mb_lin
-    sl.mb_ang[g, t] = mb_ang
-    sl.inv_k[g, t] = inv_k
-    sl.imp_scale[g, t] = imp_scale
-    sl.target[g, t] = target
-    sl.target_relax[g, t] = target_relax
-    sl.lo[g, t] = lo
-    sl.hi[g, t] = hi
-    sl.mu[g, t] = mu
-    sl.floor_k[g, t] = floor_k
-    sl.lam[g, t] = lam
-
-
-@wp.func
-def pack_group(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
-    """The held slots' rows and impulses, and the group's body velocities (and Jacobi loads),
-    into lanes; padding lanes hold zeros."""
-    for j in range(sl.held.shape[1]):
-        h = sl.held[g, j]
-        if h != 0:
-            for r in range(3):
-                pack_slot_row(s, sl, g, j, r, h, lanes)
+def pack_velocities(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
+    """The group's body velocities (and Jacobi loads) into lanes; padding lanes hold zeros."""
     for b in range(body_count):
         v = lane3()
         w = lane3()
@@ -318,15 +282,317 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
                               sl.v, sl.w)
 
 
+@wp.func
+def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
+                   jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane,
+                   imp_scale: lane, target: lane, hi: lane, mu: lane, floor_k: lane):
+    """Row t of the group's slot arrays: the lanes in ``on`` get the row, the others the inert
+    all-zero row (inv_k = imp_scale = floor_k = 0 and M^-1 J^T = 0: its update is exactly 0;
+    zero Jacobians keep a stale NaN out). lo and
+    target_relax are 0 for every contact row; the impulses are gather_slot_contacts'."""
+    z3 = zero3(on)
+    z = bc(0.0, on)
+    sl.ja_lin[g, t] = pick3(on, ja_lin, z3)
+    sl.ja_ang[g, t] = pick3(on, ja_ang, z3)
+    sl.jb_lin[g, t] = pick3(on, jb_lin, z3)
+    sl.jb_ang[g, t] = pick3(on, jb_ang, z3)
+    sl.ma_lin[g, t] = pick3(on, ma_lin, z3)
+    sl.ma_ang[g, t] = pick3(on, ma_ang, z3)
+    sl.mb_lin[g, t] = pick3(on, mb_lin, z3)
+    sl.mb_ang[g, t] = pick3(on, mb_ang, z3)
+    sl.inv_k[g, t] = pick(on, inv_k, z)
+    sl.imp_scale[g, t] = pick(on, imp_scale, z)
+    sl.target[g, t] = pick(on, target, z)
+    sl.target_relax[g, t] = z
+    sl.lo[g, t] = z
+    sl.hi[g, t] = pick(on, hi, z)
+    sl.mu[g, t] = pick(on, mu, z)
+    sl.floor_k[g, t] = pick(on, floor_k, z)
+
+
+@wp.func
+def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3, n: lane3, sep: lane,
+                          near: lane):
+    """contacts.write_contact's buffer part for the lanes ``near`` (their worlds' feature is
+    within the pair's margin): each lane's world appends the contact (key, point, normal,
+    separation; past the capacity it is dropped and flagged, as the scalar routine does). The
+    rows follow in slot_rows."""
+    for i in range(lanes):
+        if near[i] != 0.0:
+            world = g * L + i
+            k = s.contact_count[world]
+            s.contact_count[world] = k + 1
+            if k >= s.contact_key.shape[1]:
+                s.world_flags[world] = s.world_flags[world] | FLAG_CONTACT_OVERFLOW
+            else:
+                s.contact_key[world, k] = key
+                s.contact_point[world, k] = wp.vec3(point[0, i], point[1, i], point[2, i])
+                s.contact_normal[world, k] = wp.vec3(n[0, i], n[1, i], n[2, i])
+                s.contact_sep[world, k] = sep[i]
+
+
+@wp.func
+def pack_bodies(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
+    """The group's step-start body data the contact rows read (COM, world inverse inertia and
+    mass, velocities) into lanes; padding lanes hold zeros."""
+    for b in range(body_count):
+        com = lane3()
+        inv_i = lane33()
+        inv_m = lane()
+        v = lane3()
+        w = lane3()
+        for i in range(lanes):
+            world = g * L + i
+            x = s.com[world, b]
+            y = s.inv_inertia[world, b]
+            vi = s.v[world, b]
+            wi = s.w[world, b]
+            for c in range(3):
+                com[c, i] = x[c]
+                v[c, i] = vi[c]
+                w[c, i] = wi[c]
+                for e in range(3):
+                    inv_i[3 * c + e, i] = y[c, e]
+            inv_m[i] = m.body_inv_mass[world, b]
+        sl.com[g, b] = com
+        sl.inv_inertia[g, b] = inv_i
+        sl.inv_mass[g, b] = inv_m
+        sl.v[g, b] = v
+        sl.w[g, b] = w
+
+
+@wp.func
+def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
+    """Each held slot's contact from the buffers of the lanes holding it (point, normal,
+    separation, the pair's friction, the warm-start impulses), zeros in the other lanes."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0:
+            p = sl.slot_pair[j]
+            key = p * KEY_SLOTS + sl.slot_feature[j]
+            point = lane3()
+            n = lane3()
+            sep = lane()
+            mu = lane()
+            lam_n = lane()
+            lam_1 = lane()
+            lam_2 = lane()
+            for i in range(lanes):
+                if ((h >> i) & 1) != 0:
+                    world = g * L + i
+                    k = sl.slot_contact[world, j]
+                    x = s.contact_point[world, k]
+                    y = s.contact_normal[world, k]
+                    for c in range(3):
+                        point[c, i] = x[c]
+                        n[c, i] = y[c]
+                    sep[i] = s.contact_sep[world, k]
+                    mu[i] = m.pair_mu[world, p]
+                    prev = previous_impulses(s, world, p, key)
+                    lam_n[i] = prev[0]
+                    lam_1[i] = prev[1]
+                    lam_2[i] = prev[2]
+            sl.slot_point[g, j] = point
+            sl.slot_normal[g, j] = n
+            sl.slot_sep[g, j] = sep
+            sl.mu[g, 3 * j + 1] = mu
+            sl.mu[g, 3 * j + 2] = mu
+            sl.lam[g, 3 * j] = lam_n
+            sl.lam[g, 3 * j + 1] = lam_1
+            sl.lam[g, 3 * j + 2] = lam_2
+
+
+@wp.func
+def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp.vec3, rows_per_contact: int):
+    """contacts.write_contact's rows for every held slot, in lanes, straight into the slot
+    arrays, by the scalar routine's own functions (contact_jacobian, contact_target, row_mass,
+    soft_normal, perp_basis), from the gathered contacts and the group's step-start body data;
+    the lanes not holding the slot get the inert all-zero row. ``rows_per_contact`` is 3, passed
+    at run time (see the loop below)."""
+    for j in range(sl.held.shape[1]):
+        h = sl.held[g, j]
+        if h != 0:
+            p = sl.slot_pair[j]
+            sa = m.pair_a[p]
+            sb = m.pair_b[p]
+            a = m.shape_body[sa]
+            b = m.shape_body[sb]
+            on = lane()
+            for i in range(L):
+                on[i] = float((h >> i) & 1)
+            point = sl.slot_point[g, j]
+            n = sl.slot_normal[g, j]
+            sep = sl.slot_sep[g, j]
+            com_a = lane3()
+            com_b = lane3()
+            ima = lane()
+            imb = lane()
+            iia = lane33()
+            iib = lane33()
+            if a >= 0:
+                com_a = sl.com[g, a]
+                ima = sl.inv_mass[g, a]
+                iia = sl.inv_inertia[g, a]
+            if b >= 0:
+                com_b = sl.com[g, b]
+                imb = sl.inv_mass[g, b]
+                iib = sl.inv_inertia[g, b]
+            gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], sep)
+            e_ab = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
+            ra = point - com_a
+            rb = point - com_b
+            z = bc(0.0, sep)
+            t1, t2 = perp_basis(n)
+            # The three rows (normal, two friction) in a run-time loop: one basic block per row.
+            # Unrolled, the three rows' math made one block too large for the compiler's
+            # vectorizer, which left it scalar (measured: 1482 scalar against 176 vector
+            # multiplies in slot_rows; the loop gives vector code).
+            for r in range(rows_per_contact):
+                d = n
+                if r == 1:
+                    d = t1
+                elif r == 2:
+                    d = t2
+                ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
+                ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima,
+                                                                             iia, imb, iib, 0.0)
+                target = z
+                hi = z
+                mu = z
+                floor_k = z
+                if r == 0:
+                    vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, g, sl.v, sl.w)
+                    target, soft = contact_target(gap, vn, e_ab, dt, contact_soft)
+                    inv_k, imp_scale, floor_k = soft_normal(inv_k, imp_scale, soft, contact_soft)
+                    hi = bc(1.0e30, sep)
+                else:
+                    mu = sl.mu[g, 3 * j + r]
+                store_slot_row(sl, g, 3 * j + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang,
+                               inv_k, imp_scale, target, hi, mu, floor_k)
+
+
+# Plane pairs whose features run in lanes (plane_pairs_lanes); the scene's other plane pairs
+# (plane-cylinder, -hull, -ellipsoid) run their scalar routine for each candidate lane's world, in
+# the same place of the pair order (so every world's contact buffer keeps the scalar order).
+PLANE_LANE_TYPES = frozenset({(SHAPE_PLANE, SHAPE_SPHERE), (SHAPE_PLANE, SHAPE_CAPSULE), (SHAPE_PLANE, SHAPE_BOX)})
+
+
+@functools.cache
+def make_plane_pairs_lanes(contact_types: tuple):
+    """plane_pairs_lanes for a scene's pair types (its scalar routines for the plane pairs not
+    in PLANE_LANE_TYPES)."""
+    routine = make_pair_routine(contact_types, frozenset(t for t in contact_types
+                                                         if t[0] == SHAPE_PLANE and t not in PLANE_LANE_TYPES))
+
+    def plane_pairs_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, body_q: wp.array2d(dtype=wp.transform), g: int,
+                          lanes: int, dt: float, contact_soft: wp.vec3):
+        """The narrow phase of the plane pairs (a plane with a sphere, a capsule or a box) for the
+        whole group, in the scalar narrow phase's order (pairs as broad_planes lists them, features
+        ascending): each candidate pair's features in lanes (narrow_phase's plane_*_feature, the
+        scalar routines' functions), appended to the buffers of the lanes within the margin.
+        Lanes whose world does not list the pair compute on zeros and are masked off."""
+        for e in range(m.plane_pairs.shape[0]):
+            p = m.plane_pairs[e]
+            bits = sl.pair_lanes[g, p]
+            if bits != 0:
+                sl.pair_lanes[g, p] = 0
+                sa = m.pair_a[p]
+                sb = m.pair_b[p]
+                cand = lane()
+                margin = lane()
+                xb = lanex()
+                n = lane3()
+                p0 = lane3()
+                shared_plane = m.shape_body[sa] < 0
+                if shared_plane:
+                    # A plane on the world is the same in every world: its frame once, for every lane.
+                    n0, q0 = plane_frame(m, body_q, g * L, sa)
+                    n = bc3(n0, margin)
+                    p0 = bc3(q0, margin)
+                for i in range(lanes):
+                    if ((bits >> i) & 1) != 0:
+                        world = g * L + i
+                        cand[i] = 1.0
+                        margin[i] = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+                        x = shape_pose(m, body_q, world, sb)
+                        for c in range(7):
+                            xb[c, i] = x[c]
+                        if not shared_plane:
+                            ni, pi = plane_frame(m, body_q, world, sa)
+                            for c in range(3):
+                                n[c, i] = ni[c]
+                                p0[c, i] = pi[c]
+                tb = m.shape_type[sb]
+                size = m.shape_size[sb]
+                # A run-time feature count: one copy of the feature code, not one per unrolled corner.
+                nf = int(0)
+                if tb == SHAPE_SPHERE:
+                    nf = 1
+                elif tb == SHAPE_CAPSULE:
+                    nf = 2
+                elif tb == SHAPE_BOX:
+                    nf = 8
+                for f in range(nf):
+                    point = lane3()
+                    sep = lane()
+                    if tb == SHAPE_SPHERE:
+                        point, sep = plane_sphere_feature(n, p0, xb, size, f)
+                    elif tb == SHAPE_CAPSULE:
+                        point, sep = plane_capsule_feature(n, p0, xb, size, f)
+                    else:
+                        point, sep = plane_box_feature(n, p0, xb, size, f)
+                    # write_contact's test: nothing where sep > margin.
+                    near = both(cand, not_(gt(sep, margin)))
+                    if any_(near):
+                        append_contacts_lanes(s, g, lanes, p * KEY_SLOTS + f, point, n, sep, near)
+                if nf == 0:
+                    # Not a lane routine: the scalar one for each candidate lane's world.
+                    for i in range(lanes):
+                        if ((bits >> i) & 1) != 0:
+                            wp.static(routine)(m, s, body_q, g * L + i, p, dt, contact_soft)
+
+    return wp.func(plane_pairs_lanes, name="plane_pairs_lanes_" + "_".join(f"{a}{b}" for a, b in contact_types),
+                   module="unique")
+
+
+@wp.func
+def mark_plane_candidates(sl: SlotLanes, s: Scratch, g: int, i: int, world: int):
+    """After world ``world``'s broad_planes: its plane pairs (the head of its broad-phase list)
+    as lane i's bits of sl.pair_lanes, and how many there are."""
+    n = wp.min(s.broad_count[world], s.broad_pairs.shape[1])
+    bit = 1 << i
+    for e in range(n):
+        p = s.broad_pairs[world, e]
+        sl.pair_lanes[g, p] = sl.pair_lanes[g, p] | bit
+    sl.world_planes[world] = n
+
+
+@wp.func
+def slot_loads(m: ModelArrays, s: Scratch, sl: SlotLanes, world: int, body_count: int):
+    """finish_contacts' body loads (the Jacobi weight) from the world's slots' bodies (its
+    lane-written rows are not in s.rows): the same count."""
+    for b in range(body_count):
+        s.body_load[world, b] = m.body_joint_load[b]
+    for k in range(sl.world_slot_count[world]):
+        j = sl.world_slot[world, k]
+        add_contact_load(m, s, world, sl.slot_body_a[j])
+        add_contact_load(m, s, world, sl.slot_body_b[j])
+
+
 @functools.cache
 def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, has_bounded: bool):
     """The lane-group step kernel of a model of free bodies (no joint constraint) with contacts:
     the sweep (SOLVER_PGS or SOLVER_JACOBI), the pair routines present (sorted (a, b) ShapeType
     ints, as make_step_kernel), whether plane pairs and bounded pairs (all-pairs) exist. Launch
     over lane groups; ``group_offset`` is the first group."""
-    narrow_phase = make_narrow_phase(contact_types)
     jacobi = solver == SOLVER_JACOBI
     sweep = sweep_slots_jacobi if jacobi else sweep_slots_sequential
+    # The plane pairs in lanes when some of the scene's plane pair types have a lane routine.
+    has_plane_lanes = bool(has_planes and {t for t in contact_types if t[0] == SHAPE_PLANE} & PLANE_LANE_TYPES)
+    plane_pairs_lanes = make_plane_pairs_lanes(contact_types)
+    # The per-world narrow phase starts after the plane pairs: their routines are not compiled in.
+    narrow_phase = make_narrow_phase(contact_types, frozenset(t for t in contact_types if t[0] != SHAPE_PLANE)
+                                     if has_plane_lanes else None)
 
     @wp.kernel(enable_backward=False, module="unique")
     def step_lanes(
@@ -364,7 +630,8 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     body_qd_out[world, b] = body_qd_in[world, b]
 
         for _k in range(step_count):
-            # One world after another: the scalar stages of kernels/step.py, in its order.
+            # One world after another: the scalar stages of kernels/step.py, in its order, up to
+            # the broad phase.
             for i in range(nl):
                 world = g * L + i
                 if world < world_count:
@@ -377,21 +644,44 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     if wp.static(has_planes):
                         if stop >= STAGE_PLANE_PAIRS:
                             broad_planes(m, s, body_q_out, world)
+                            mark_plane_candidates(sl, s, g, i, world)
                     if wp.static(has_bounded):
                         if stop >= STAGE_BROAD:
                             broad_all_pairs(m, s, world)
+            # The plane pairs in lanes, then each world's other pairs with the scalar routines
+            # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
+            # slots claimed, and every held slot's rows built in lanes from the step-start
+            # velocities.
+            if stop >= STAGE_NARROW:
+                pack_bodies(m, s, sl, g, nl, body_count)
+                if wp.static(has_plane_lanes):
+                    wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
+            for i in range(nl):
+                world = g * L + i
+                if world < world_count:
                     if stop >= STAGE_NARROW:
-                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft)
-                        finish_contacts(m, s, world, body_count, False)
+                        first = int(0)
+                        if wp.static(has_plane_lanes):
+                            first = sl.world_planes[world]
+                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, first)
+                        record_demand(s, world)
+                        claim_slots(s, sl, g, i, world)
+            if stop >= STAGE_NARROW:
+                gather_slot_contacts(m, s, sl, g, nl)
+                slot_rows(m, sl, g, dt, contact_soft, 3)
+            for i in range(nl):
+                world = g * L + i
+                if world < world_count:
                     if stop >= STAGE_INTEGRATE_VELOCITY:
                         for b in range(body_count):
                             integrate_velocity(m, c, s, body_q_out, world, b, dt)
-                    if stop >= STAGE_WARM_START:
-                        claim_slots(s, sl, g, i, world)
+                    if wp.static(jacobi):
+                        if stop >= STAGE_WARM_START:
+                            slot_loads(m, s, sl, world, body_count)
 
             # The solve, every lane at once.
             if stop >= STAGE_WARM_START:
-                pack_group(s, sl, g, nl, body_count, wp.static(jacobi))
+                pack_velocities(s, sl, g, nl, body_count, wp.static(jacobi))
                 warm_start_slots(sl, g, warm_start_factor)
             if stop >= STAGE_SWEEPS:
                 for it in range(iterations):
@@ -423,3 +713,49 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                             store_velocity(s, body_q_out, body_qd_out, world, b)
 
     return step_lanes
+
+
+@wp.kernel(enable_backward=False)
+def rows_from_slots(s: Scratch, sl: SlotLanes):
+    """The scalar rows (s.rows) of world tid's contacts, which the lane kernel builds straight
+    into the slots, for the readouts that take rows (Solver.contact_forces): the Row
+    write_contact would have stored, field by field, from the lane of the world."""
+    world = wp.tid()
+    g = world // L
+    i = world % L
+    row0 = contact_row0(s)
+    for k in range(sl.world_slot_count[world]):
+        j = sl.world_slot[world, k]
+        for r in range(3):
+            t = 3 * j + r
+            x = Row()
+            x.body_a = sl.slot_body_a[j]
+            x.body_b = sl.slot_body_b[j]
+            ja_lin = sl.ja_lin[g, t]
+            ja_ang = sl.ja_ang[g, t]
+            jb_lin = sl.jb_lin[g, t]
+            jb_ang = sl.jb_ang[g, t]
+            ma_lin = sl.ma_lin[g, t]
+            ma_ang = sl.ma_ang[g, t]
+            mb_lin = sl.mb_lin[g, t]
+            mb_ang = sl.mb_ang[g, t]
+            x.ja_lin = wp.vec3(ja_lin[0, i], ja_lin[1, i], ja_lin[2, i])
+            x.ja_ang = wp.vec3(ja_ang[0, i], ja_ang[1, i], ja_ang[2, i])
+            x.jb_lin = wp.vec3(jb_lin[0, i], jb_lin[1, i], jb_lin[2, i])
+            x.jb_ang = wp.vec3(jb_ang[0, i], jb_ang[1, i], jb_ang[2, i])
+            x.ma_lin = wp.vec3(ma_lin[0, i], ma_lin[1, i], ma_lin[2, i])
+            x.ma_ang = wp.vec3(ma_ang[0, i], ma_ang[1, i], ma_ang[2, i])
+            x.mb_lin = wp.vec3(mb_lin[0, i], mb_lin[1, i], mb_lin[2, i])
+            x.mb_ang = wp.vec3(mb_ang[0, i], mb_ang[1, i], mb_ang[2, i])
+            x.inv_k = sl.inv_k[g, t][i]
+            x.imp_scale = sl.imp_scale[g, t][i]
+            x.target = sl.target[g, t][i]
+            x.target_relax = sl.target_relax[g, t][i]
+            x.lo = sl.lo[g, t][i]
+            x.hi = sl.hi[g, t][i]
+            x.mu = sl.mu[g, t][i]
+            x.floor_k = sl.floor_k[g, t][i]
+            x.normal_row = -1
+            if r > 0:
+                x.normal_row = row0 + 3 * k
+            s.rows[world, row0 + 3 * k + r] = x

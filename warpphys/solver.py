@@ -258,6 +258,7 @@ def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool,
     s.broad_pairs = z((W, Q), int)
     s.broad_count = z(W, int)
     s.contact_key = z((W, C), int)
+    s.rows_in_slots = z(1, int)
     s.contact_point = z((W, C), wp.vec3)
     s.contact_normal = z((W, C), wp.vec3)
     s.contact_sep = z((W, C), float)
@@ -345,7 +346,7 @@ class Solver:
         self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         # As the reduced solver: the scalar kernel steps while a background thread builds the
         # lane kernel; here the switch moves nothing (both kernels read and write the same
-        # scalar Scratch).
+        # scalar Scratch) and sets Scratch.rows_in_slots (_entering_lanes).
         self._init_lane_build()
 
     def _init_lane_build(self) -> None:
@@ -372,7 +373,9 @@ class Solver:
 
     def _entering_lanes(self) -> None:
         """What the switch to the lane kernel must carry over (nothing here: the lane kernel
-        reads the scalar Scratch)."""
+        reads the scalar Scratch); from here on write_contact leaves the contact rows to the lane
+        kernel (Scratch.rows_in_slots)."""
+        self.scratch.rows_in_slots.fill_(1)
 
     def _maybe_switch(self) -> None:
         """Between calls: switch to the lane kernel once it is loaded."""
@@ -497,6 +500,12 @@ class Solver:
     def _contact_rows(self):
         """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
         R, C = self.row_count, self.contact_capacity
+        if self._lanes_on and getattr(self, "slot_lanes", None) is not None:
+            # The maximal lane kernel builds the contact rows straight into the slots.
+            from .kernels.step_lanes import rows_from_slots
+
+            wp.launch(rows_from_slots, dim=self.model.world_count, inputs=[self.scratch, self.slot_lanes],
+                      device=self.model.device)
         count = np.minimum(self.scratch.contact_count.numpy(), C)
         return count, self.scratch.rows.numpy()[:, R:R + 3 * C], self.scratch.lam.numpy()[:, R:R + 3 * C]
 
