@@ -69,14 +69,13 @@ def test_reset_observation_matches_gymnasium(pair):
     assert np.abs(obs[0, 22 + 23 + 130 + 78:]).max() == 0.0  # qfrc_actuator, cfrc_ext
 
 
-def test_airborne_steps_match_gymnasium(pair):
-    env, g = pair
-    g.reset(seed=1)
+def _airborne_steps(env, g, steps, seed):
+    """Step the env and Gymnasium's with the same random actions; assert no contact and no
+    termination in either and every observation block within its bound; yield (obs, reward,
+    info, Gymnasium's reward, Gymnasium's info) of each step."""
     u = g.unwrapped
-    env.reset(seed=0)
-    env.set_state(np.tile(u.data.qpos, (2, 1)), np.tile(u.data.qvel, (2, 1)))
-    rng = np.random.default_rng(0)
-    for k in range(9):
+    rng = np.random.default_rng(seed)
+    for k in range(steps):
         a = rng.uniform(-0.4, 0.4, 17).astype(np.float32)
         og, rg, teg, _, ig = g.step(a)
         o, r, te, _, info = env.step(np.tile(a, (2, 1)))
@@ -86,6 +85,16 @@ def test_airborne_steps_match_gymnasium(pair):
             np.testing.assert_allclose(o[0, off:off + n], og[off:off + n], atol=tol, rtol=0,
                                        err_msg=f"step {k} {name}")
             off += n
+        yield o, r, info, rg, ig
+
+
+def test_airborne_steps_match_gymnasium(pair):
+    env, g = pair
+    g.reset(seed=1)
+    u = g.unwrapped
+    env.reset(seed=0)
+    env.set_state(np.tile(u.data.qpos, (2, 1)), np.tile(u.data.qvel, (2, 1)))
+    for k, (o, r, info, rg, ig) in enumerate(_airborne_steps(env, g, 9, seed=0)):
         np.testing.assert_array_equal(o[0], o[1])
         assert r[0] == pytest.approx(rg, abs=1e-5)
         for key in ("x_position", "y_position", "distance_from_origin", "reward_survive", "reward_ctrl",
@@ -153,17 +162,7 @@ def test_humanoid_standup_airborne_matches_gymnasium():
         g.step(np.zeros(17))
     env.reset(seed=0)
     env.set_state(np.tile(u.data.qpos, (2, 1)), np.tile(u.data.qvel, (2, 1)))
-    rng = np.random.default_rng(3)
-    for k in range(5):
-        a = rng.uniform(-0.4, 0.4, 17).astype(np.float32)
-        og, rg, teg, _, ig = g.step(a)
-        o, r, te, _, info = env.step(np.tile(a, (2, 1)))
-        assert u.data.ncon == 0 and not teg and not te.any()
-        off = 0
-        for name, n, tol in BLOCKS:
-            np.testing.assert_allclose(o[0, off:off + n], og[off:off + n], atol=tol, rtol=0,
-                                       err_msg=f"step {k} {name}")
-            off += n
+    for k, (o, r, info, rg, ig) in enumerate(_airborne_steps(env, g, 5, seed=3)):
         assert r[0] == pytest.approx(rg, abs=1e-5 * abs(rg)), (k, r[0], rg)
         for key in ("x_position", "y_position", "z_distance_from_origin", "reward_quadctrl", "reward_impact"):
             assert info[key][0] == pytest.approx(ig[key], abs=5e-7), (k, key)

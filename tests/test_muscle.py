@@ -106,15 +106,22 @@ def _ctrl(k):
     return np.array([0.8 if on else 0.0, 0.3 if on else 1.0, 0.5, 0.0])
 
 
-def test_muscle_arm_follows_mujoco():
-    model, m = wpp.load_mjcf(ARM, 1, "cpu", is_xml=True)
-    assert list(m.actuator_gaintype) == [2, 2, 1, 0] and list(m.actuator_biastype) == [2, 2, 0, 2]
+def _arm(xml):
+    """The arm loaded and started 0.3 / -0.6 rad in both engines: (model, m, d, state, control,
+    solver)."""
+    model, m = wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
     d = mujoco.MjData(m)
     d.qpos[:] = [0.3, -0.6]
     state, control = model.state(), model.control()
     write_mj_state(state, m, d)
     solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
     solver.forward(state)
+    return model, m, d, state, control, solver
+
+
+def test_muscle_arm_follows_mujoco():
+    model, m, d, state, control, solver = _arm(ARM)
+    assert list(m.actuator_gaintype) == [2, 2, 1, 0] and list(m.actuator_biastype) == [2, 2, 0, 2]
     q_err, act_err, start = 0.0, 0.0, d.qpos.copy()
     for k in range(STEPS):
         d.ctrl[:] = _ctrl(k)
@@ -152,13 +159,7 @@ def test_implicitfast_differentiates_the_muscle_like_mujoco():
     assert "\n" not in str(e.value) and "actuator 'elbow_m': a muscle gain on a tendon under implicitfast" in str(e.value)
     start = xml.index('  <muscle name="elbow_m"')
     xml = xml[:start] + xml[xml.index("\n", start) + 1:]
-    model, m = wpp.load_mjcf(xml, 1, "cpu", is_xml=True)
-    d = mujoco.MjData(m)
-    d.qpos[:] = [0.3, -0.6]
-    state, control = model.state(), model.control()
-    write_mj_state(state, m, d)
-    solver = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED))
-    solver.forward(state)
+    model, m, d, state, control, solver = _arm(xml)
     err = 0.0
     for k in range(STEPS):
         u = _ctrl(k)[[0, 2, 3]]
