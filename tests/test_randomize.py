@@ -4,7 +4,8 @@ environments' randomize(friction_scale=, com_offset=, inertia_scale=).
 Each randomized parameter is checked three ways: it changes exactly the worlds it targets (the
 others bitwise unchanged), the randomized world steps as a fresh build whose model has that
 value (bitwise where the value is exact in float32, else MuJoCo as the oracle within float32
-rounding), and a closed form where one exists (a box sliding on a plane decelerates at mu g).
+rounding), and MuJoCo on the same model where the physics is checked (a box sliding on a plane
+at each world's friction).
 """
 
 import numpy as np
@@ -33,10 +34,10 @@ def box_model(worlds, mu=0.5):
     return wpp.load_mjcf(BOX_XML.format(dt=DT, g=G, mu=mu), world_count=worlds, is_xml=True)[0]
 
 
-def slide(model, v0, settle=250, steps=150, lanes=None):
+def slide(model, v0, settle=250, steps=150, lanes=None, iterations=None):
     """Settle the box on the plane, give it v0 along x, step; returns the (steps, W) x velocity
     (joint_qd[0]) after each step and the final joint_q."""
-    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, lanes=lanes))
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, lanes=lanes, iterations=iterations))
     st, c = model.state(), model.control()
     s.step(st, st, c, DT, steps=settle)
     qd = st.joint_qd.numpy()
@@ -64,18 +65,43 @@ def test_pair_friction_is_per_world(box3):
     np.testing.assert_array_equal(mu[:, 0], np.float32([0.5, 0.2, 0.5]))
 
 
-def test_sliding_box_decelerates_at_mu_g(box3):
-    """Coulomb sliding: v(t) = v0 - mu g t while v > 0. Per step the friction impulse is mu
-    times the normal impulse, which at rest on the soft contact is m g dt, so each step takes
-    mu g dt off v; the measured slope over 100 steps (0.2 s) agrees to 1e-4 relative (float32
-    velocities and the normal impulse's residual oscillation after settling: measured 9e-7 at
-    mu 0.5, 1.3e-5 at mu 0.2)."""
-    _, (v, _) = box3
+def mujoco_slide(mu, v0, settle=250, steps=150):
+    """The same slide in MuJoCo: (steps,) x velocity after each step."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string(BOX_XML.format(dt=DT, g=G, mu=mu))
+    d = mujoco.MjData(m)
+    for _ in range(settle):
+        mujoco.mj_step(m, d)
+    d.qvel[0] = v0
+    out = []
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+        out.append(d.qvel[0])
+    return np.array(out)
+
+
+def test_sliding_box_decelerates_as_mujocos_pyramid():
+    """A per-world friction acts as that friction: the box slides on the plane at mu 0.5 in world
+    0 and, set per world, mu 0.2 in world 1, and each world's x velocity follows MuJoCo's at that
+    friction (the file edited) step by step. Not exactly the Coulomb closed form v0 - mu g t:
+    MuJoCo's pyramidal cone decelerates this box at 5.240 m/s^2 where mu g = 4.905 (mu 0.5) and
+    1.922 where mu g = 1.962 (mu 0.2). With a converged solve (100 sweeps: the default 4 left
+    0.15 m/s at mu 0.5, 20 sweeps 7.8e-5) the velocities agree within 1e-4 m/s over 150 steps
+    (measured 6e-6 at mu 0.5; float32 velocities of 2 m/s) and the slopes within 1e-4 relative."""
+    model = box_model(2)
+    model.set_pair_friction("floor", "box", 0.2, worlds=[1])
+    v, _ = slide(model, 2.0, iterations=100)
     for w, mu in ((0, 0.5), (1, 0.2)):
-        a = (v[10, w] - v[110, w]) / (100 * DT)
-        assert a == pytest.approx(mu * G, rel=1e-4), (w, a, mu * G)
-    # The slower world stops later: mu = 0.5 stops within v0 / (mu g) = 0.41 s, not mu = 0.2.
-    assert v[-1, 1] > 0.5
+        ref = mujoco_slide(mu, 2.0)
+        err = float(np.abs(v[:, w] - ref).max())
+        a, a_ref = (v[10, w] - v[110, w]) / (100 * DT), (ref[10] - ref[110]) / (100 * DT)
+        print("mu", mu, "max |v - MuJoCo|", err, "decel", a, "MuJoCo", a_ref, "mu g", mu * G)
+        assert err <= 1e-4, (w, err)
+        assert a == pytest.approx(a_ref, rel=1e-4), (w, a, a_ref)
+        assert abs(a_ref - mu * G) > 0.02  # the pyramid is not the Coulomb box: the oracle, not the closed form
+    # After 0.3 s the mu 0.2 world keeps 2 - 1.922 x 0.3 = 1.42 m/s, the mu 0.5 one 0.43.
+    assert v[-1, 1] > 1.4 and v[-1, 0] < 0.6
 
 
 def test_other_worlds_bitwise_and_fresh_build(box3):
