@@ -569,9 +569,10 @@ def make_env_kernels(task: int):
             e.qfrc_constraint0[world] = constraint_force_dof0(s, ts, p, world)
         if wp.static(task == TASK_ANT or humanoid):
             external_contact_forces(m, t, s, e, p, world)
-        if wp.static(task == TASK_REACHER or task == TASK_PUSHER):
-            # Gymnasium reads xpos after mj_step: the kinematics of the last substep's start,
-            # q - dt qd for these hinge and slide joints (Euler's position update).
+        if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM or task == TASK_REACHER or task == TASK_PUSHER):
+            # Gymnasium reads xpos / site_xpos after mj_step: the kinematics of the last
+            # substep's start, q - dt qd for these hinge and slide joints (Euler's position
+            # update), into e.body_prev for the observation and the reward.
             for i in range(q.shape[1]):
                 e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
             forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
@@ -608,11 +609,6 @@ def make_env_kernels(task: int):
                 reward = 1.0
             e.info[world, INFO_REWARD_SURVIVE] = reward
         if wp.static(task == TASK_INVERTED_DOUBLE_PENDULUM):
-            # Gymnasium reads site_xpos after mj_step: the kinematics of the last substep's
-            # start, q - dt qd for these hinge and slide joints (Euler's position update).
-            for i in range(q.shape[1]):
-                e.q_prev[world, i] = q[world, i] - p.substep_dt * qd[world, i]
-            forward_kinematics(t, ts, e.q_prev, e.body_prev, world)
             tip = wp.transform_point(e.body_prev[world, p.site_body], p.site_pos)
             x = tip[0]
             y = tip[2]
