@@ -475,6 +475,14 @@ def test_swimmer_matches_gymnasium():
     assert np.abs(u.data.qpos[:2] - x0).max() > 0.01
 
 
+def assert_truncates_at(env, steps):
+    """Every world of a fresh reset truncates at exactly ``steps`` (TimeLimit), not before."""
+    zero = np.zeros((env.num_envs, env.single_action_space.shape[0]), np.float32)
+    for k in range(steps):
+        *_, tr, _ = env.step(zero)
+        assert tr.all() if k == steps - 1 else not tr.any(), k
+
+
 def test_reacher_matches_gymnasium():
     """Reacher-v5: from Gymnasium's own reset (its goal), 20 steps of random actions give its
     observations (cos / sin of the arm, the target, the arm's velocities, fingertip - target from
@@ -504,11 +512,7 @@ def test_reacher_matches_gymnasium():
     np.testing.assert_array_equal(qd[:, 2:], 0.0)
     assert np.abs(qd[:, :2]).max() <= 0.005 and np.abs(q[:, :2]).max() <= 0.1
     np.testing.assert_array_equal(obs[:, 4:6], goal)
-    for _ in range(49):
-        *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
-        assert not tr.any()
-    *_, tr, _ = many.step(np.zeros((200, 2), np.float32))
-    assert tr.all()
+    assert_truncates_at(many, 50)
 
 
 def test_pusher_matches_gymnasium():
@@ -542,8 +546,4 @@ def test_pusher_matches_gymnasium():
     np.testing.assert_array_equal(q[:, -2:], 0.0)
     np.testing.assert_array_equal(qd[:, -4:], 0.0)
     assert np.abs(qd[:, :7]).max() <= 0.005
-    for _ in range(99):
-        *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
-        assert not tr.any()
-    *_, tr, _ = many.step(np.zeros((200, 7), np.float32))
-    assert tr.all()
+    assert_truncates_at(many, 100)
