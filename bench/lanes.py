@@ -189,6 +189,53 @@ def stage_times(path: str, solver_type, worlds: int, lanes, warm: int = 1500, st
     return out, prev
 
 
+REDUCED_STAGES = ("pack, forward kinematics, tree motion, unpack", "contacts (broad / narrow phase; lanes: slots)",
+                  "mass matrix, bias, tendons, applied forces, factor, free motion", "rows in joint space",
+                  "warm start", "gauss-seidel sweeps", "implicit damping, integrate joints, checks")
+
+
+def reduced_stage_times(path: str, worlds: int, lanes, warm: int = 200, steps: int = 20,
+                        repeat: int = 3) -> tuple[list, float]:
+    """[(stage, us per world-step)], total of the reduced solver: its own launch with
+    ``ReducedSolver.stage_stop`` = each stage number in turn (kernels/constants.py RSTAGE_*: a
+    launch runs every step's stages up to that one), from the state after ``warm`` steps, one
+    thread, best of ``repeat`` thread-CPU times, differences of consecutive prefixes. Zero
+    controls; the same stages in both kernels (lanes: the pack and unpack go with stage 0)."""
+    import math
+
+    import warp as wp
+
+    import warpphys as wpp
+    from warpphys.kernels.constants import RSTAGE_ALL
+
+    model, mjm = wpp.load_mjcf(path, world_count=worlds)
+    s = wpp.Solver(model, wpp.SolverConfig(solver=wpp.SolverType.REDUCED, lanes=lanes, graph=False, threads=1))
+    s.compile()
+    state, control = model.state(), model.control()
+    dt = mjm.opt.timestep
+    s.step(state, state, control, dt, steps=warm)
+    wp.synchronize_device("cpu")
+    start, work = model.state(), model.state()
+    start.assign(state)
+    best = [math.inf] * (RSTAGE_ALL + 1)
+    for _ in range(repeat):
+        for n in range(RSTAGE_ALL + 1):
+            work.assign(start)
+            s.stage_stop = n
+            wp.synchronize_device("cpu")
+            t = time.thread_time()
+            s.step(work, work, control, dt, steps=steps)
+            wp.synchronize_device("cpu")
+            best[n] = min(best[n], time.thread_time() - t)
+    s.stage_stop = RSTAGE_ALL
+    out, prev = [], 0.0
+    for n in range(RSTAGE_ALL + 1):
+        t = best[n] / (worlds * steps) * 1e6
+        out.append((REDUCED_STAGES[n], t - prev))
+        prev = t
+    return out, prev
+
+
 def time_cpu(fn) -> tuple[float, float]:
     """(wall s, process CPU s over all threads) of ``fn()``."""
     t, c = time.perf_counter(), time.process_time()
@@ -325,7 +372,7 @@ def main():
     ap.add_argument("--json", action="store_true", help="also print one JSON line per row")
     ap.add_argument("--maximal", action="store_true", help="the maximal solvers in lanes on the contact scenes")
     ap.add_argument("--solver", default="pgs", choices=("pgs", "jacobi"), help="with --maximal")
-    ap.add_argument("--stages", action="store_true", help="with --maximal: per-stage time, scalar and lanes")
+    ap.add_argument("--stages", action="store_true", help="per-stage time, scalar and lanes (256 worlds, one thread)")
     ap.add_argument("--quality-seconds", type=float, default=4.0, help="with --maximal")
     args = ap.parse_args()
     if args.maximal:
@@ -368,6 +415,22 @@ def main():
                 print(json.dumps({"scene": name, "worlds": w, "lanes": width, "lanes_ws": lane_rate,
                                   "scalar_ws": scalar_rate, "mujoco_loop_ws": loop, "mujoco_rollout_ws": roll,
                                   **extra}))
+    if args.stages:
+        for name in args.scenes.split(","):
+            path = scene_path(name)
+            if path is None:
+                continue
+            rows = {lanes: reduced_stage_times(path, 256, lanes) for lanes in (1, None)}
+            print()
+            print(f"Per-stage time, {name}, reduced, 256 worlds after 200 steps, one thread [us per world-step;"
+                  " a negative difference is noise]")
+            print()
+            print("| stage | one world per thread | lanes | scalar / lanes |")
+            print("|---|---|---|---|")
+            for (n, a), (_, b) in zip(rows[1][0], rows[None][0]):
+                print(f"| {n} | {a:.3f} | {b:.3f} | {a / b if b > 0 else float('nan'):.2f} |")
+            print(f"| (total) | {rows[1][1]:.3f} | {rows[None][1]:.3f} | {rows[1][1] / rows[None][1]:.2f} |",
+                  flush=True)
     if args.cold:
         print()
         print("| scene | first step, cold, lanes [s] | first step, cold, scalar [s] | ratio |"

@@ -108,18 +108,24 @@ def push_pair(s: Scratch, world: int, p: int):
 
 
 @wp.func
+def plane_pair_near(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int):
+    """Whether plane pair ``p``'s other shape's bounding sphere comes within the pair's margin."""
+    sa = m.pair_a[p]
+    sb = m.pair_b[p]
+    xa = shape_pose(m, body_q, world, sa)
+    n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
+    # The AABB is symmetric about the shape origin: its center is that origin.
+    c = 0.5 * (s.aabb_lo[world, sb] + s.aabb_hi[world, sb])
+    gap = wp.dot(n, c - wp.transform_get_translation(xa)) - m.shape_radius[sb]
+    return gap <= s.shape_margin[world, sa] + s.shape_margin[world, sb]
+
+
+@wp.func
 def broad_planes(m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int):
     """Plane pairs whose other shape's bounding sphere comes within the pair's margin."""
     for i in range(m.plane_pairs.shape[0]):
         p = m.plane_pairs[i]
-        sa = m.pair_a[p]
-        sb = m.pair_b[p]
-        xa = shape_pose(m, body_q, world, sa)
-        n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
-        # The AABB is symmetric about the shape origin: its center is that origin.
-        c = 0.5 * (s.aabb_lo[world, sb] + s.aabb_hi[world, sb])
-        gap = wp.dot(n, c - wp.transform_get_translation(xa)) - m.shape_radius[sb]
-        if gap <= s.shape_margin[world, sa] + s.shape_margin[world, sb]:
+        if plane_pair_near(m, s, body_q, world, p):
             push_pair(s, world, p)
 
 

@@ -1,6 +1,13 @@
 """Device-visible integer codes. The host enums in ``warpphys.types`` use the same values."""
 
+import pathlib
+import zlib
+
 import warp as wp
+
+# A digest of this package's source (every kernels/*.py), for functions whose Warp module hash
+# misses some callee (kernels/narrow_phase.py make_pair_routine): an edit rebuilds them.
+SOURCE_DIGEST = zlib.crc32(b"".join(p.read_bytes() for p in sorted(pathlib.Path(__file__).parent.glob("*.py")))) & 0x7FFFFFFF
 
 # Joint types (values match warpphys.types.JointType).
 JOINT_FREE = wp.constant(0)
@@ -48,3 +55,15 @@ KEY_SLOTS = wp.constant(16)
 # Contact colors of the colored Gauss-Seidel sweep (bits of an int); a contact finding every
 # color taken by its bodies goes to the last one.
 MAX_CONTACT_COLORS = wp.constant(31)
+
+
+# Stages of the reduced step kernels (kernels/reduced_step.py, reduced_lanes.py), for the per-stage
+# timing (bench/lanes.py --stages): a launch with stop = k runs every step's stages numbered <= k
+# (forward kinematics and tree motion always); the solver passes RSTAGE_ALL.
+RSTAGE_CONTACTS = wp.constant(1)  # broad and narrow phase (in lanes: the contact slots)
+RSTAGE_DYNAMICS = wp.constant(2)  # mass matrix, bias, tendons, applied / fluid forces, factor, free motion
+RSTAGE_ROWS = wp.constant(3)  # limit, friction, tendon, equality and contact rows in joint space
+RSTAGE_WARM_START = wp.constant(4)
+RSTAGE_SWEEPS = wp.constant(5)
+RSTAGE_INTEGRATE = wp.constant(6)  # implicit damping, joint integration, activations, checks, warm-start keep
+RSTAGE_ALL = 6

@@ -24,7 +24,8 @@ from .muscle import muscle_bias, muscle_gain, muscle_gain_vel
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .kinematics import cross_force, inertia_mul
 from .math import rotation_vector
-from .lanes import any_, bc, both, clamp_, cross3, fdiv, dot3, eq, ge, gt, fmul, lt, nonzero, pick, recip, svbottom, svtop
+from .contacts import active_contacts, contact_row0
+from .lanes import any_, bc, both, clamp_, contact_slot, cross3, fdiv, dot3, eq, ge, gt, fmul, lt, nonzero, pick, recip, svbottom, svtop
 
 
 @wp.func
@@ -427,7 +428,7 @@ def solve_tree(parent: wp.array(dtype=int), lt: Any, x: Any, nv: int):
 
 
 @wp.func
-def implicit_step(t: Any, ts: Any, lam: Any, qd: Any, world: int, nv: int, dt: float, row_count: int,
+def implicit_step(t: Any, ts: Any, s: Any, qd: Any, world: int, nv: int, dt: float, has_rows: bool,
                   has_tendons: bool, actuator_damping_implicit: bool):
     """MuJoCo's implicit-damping velocity update: with the constraint impulses lambda solved on
     M (what MuJoCo's constraint solver uses), u' = u + (M + D)^-1 (dt f - dt^2 K u + J^T lambda)
@@ -439,7 +440,7 @@ def implicit_step(t: Any, ts: Any, lam: Any, qd: Any, world: int, nv: int, dt: f
     implicit_damping(ts, world, nv)
     if has_tendons and actuator_damping_implicit:
         tendon_implicit_damping(t, ts, world, dt)
-    implicit_solve(t, ts, lam, qd, world, nv, row_count)
+    implicit_solve(t, ts, s, qd, world, nv, has_rows)
 
 
 @wp.func
@@ -467,22 +468,36 @@ def tendon_implicit_damping(t: Any, ts: Any, world: int, dt: float):
 
 
 @wp.func
-def implicit_solve(t: Any, ts: Any, lam: Any, qd: Any, world: int, nv: int, row_count: int):
-    """Factor M + D and set u = qd + (M + D)^-1 (rhs + J^T lambda) (``implicit_step``)."""
+def implicit_solve(t: Any, ts: Any, s: Any, qd: Any, world: int, nv: int, has_rows: bool):
+    """Factor M + D and set u = qd + (M + D)^-1 (rhs + J^T lambda) (``implicit_step``; lambda:
+    the joint rows' and the active contacts' impulses in s.lam, none without rows)."""
     slot = ts.minv_jt.shape[1] - 1
     mh = ts.mass_hat[world]
     factor_tree(t.dof_parent, mh, nv)
     x = ts.minv_jt[world, slot]
     for d in range(nv):
         x[d] = ts.rhs[world, d]
-    for r in range(row_count):
-        lr = lam[world, r]
-        if nonzero(lr):
-            for d in range(nv):
-                x[d] = x[d] + fmul(ts.jac[world, r, d], lr)
+    if has_rows:
+        row0 = contact_row0(s)
+        for r in range(row0):
+            add_row_impulse(ts, s.lam, x, world, r, nv)
+        like = ts.u[world, 0]
+        for c in range(active_contacts(s, world)):
+            i0 = row0 + 3 * contact_slot(s.contact_key, world, c, like)
+            for k in range(3):
+                add_row_impulse(ts, s.lam, x, world, i0 + k, nv)
     solve_tree(t.dof_parent, mh, x, nv)
     for d in range(nv):
         ts.u[world, d] = qd[world, d] + x[d]
+
+
+@wp.func
+def add_row_impulse(ts: Any, lam: Any, x: Any, world: int, r: int, nv: int):
+    """x += J_r^T lambda_r (row r's generalized impulse), skipped where lambda_r is 0."""
+    lr = lam[world, r]
+    if nonzero(lr):
+        for d in range(nv):
+            x[d] = x[d] + fmul(ts.jac[world, r, d], lr)
 
 
 @wp.func

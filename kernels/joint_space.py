@@ -23,7 +23,7 @@ from typing import Any
 import warp as wp
 
 from .arrays import ModelArrays, Scratch, TreeArrays, TreeScratch, vec5
-from .lanes import (L, abs_, any_, bc, bc3, both, cross3, dot3, fdiv, ge, gt, lane, len3, lt, max_, min_, mk3, mkq,
+from .lanes import (L, abs_, any_, bc, bc3, both, contact_slot, cross3, dot3, fdiv, ge, gt, lane, len3, lt, max_, min_, mk3, mkq,
                     fmul, nonzero, norm3, qmul, qnormalize, recip, pick)
 from .constants import (KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_ELLIPSOID, SHAPE_PLANE,
                         SHAPE_SPHERE)
@@ -669,11 +669,24 @@ def apply_row(ts: Any, world: int, r: int, d_lambda: Any, nv: int):
 
 @wp.func
 def tree_warm_start(s: Any, ts: Any, world: int, nv: int, factor: float):
-    for r in range(tree_row_count(s, world)):
-        lam = s.lam[world, r] * factor
-        s.lam[world, r] = lam
-        if nonzero(lam):
-            apply_row(ts, world, r, lam, nv)
+    """u += M^-1 J^T (factor lambda) over the joint rows and the active contacts' rows (a lane
+    group's slots no lane holds have lambda 0 and are not visited: lanes.contact_slot)."""
+    row0 = contact_row0(s)
+    for r in range(row0):
+        warm_start_row(s, ts, world, r, nv, factor)
+    like = ts.u[world, 0]
+    for c in range(active_contacts(s, world)):
+        i0 = row0 + 3 * contact_slot(s.contact_key, world, c, like)
+        for k in range(3):
+            warm_start_row(s, ts, world, i0 + k, nv, factor)
+
+
+@wp.func
+def warm_start_row(s: Any, ts: Any, world: int, r: int, nv: int, factor: float):
+    lam = s.lam[world, r] * factor
+    s.lam[world, r] = lam
+    if nonzero(lam):
+        apply_row(ts, world, r, lam, nv)
 
 
 @wp.func
@@ -694,8 +707,10 @@ def tree_sweep(s: Any, ts: Any, world: int, nv: int, relaxation: float):
             if nonzero(dl):
                 s.lam[world, r] = lam + dl
                 apply_row(ts, world, r, dl, nv)
+    like = ts.u[world, 0]
     for c in range(active_contacts(s, world)):
-        cone_sweep(s, ts, world, c, row0 + 3 * c, nv, relaxation)
+        j = contact_slot(s.contact_key, world, c, like)
+        cone_sweep(s, ts, world, j, row0 + 3 * j, nv, relaxation)
 
 
 @wp.func

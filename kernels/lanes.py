@@ -726,3 +726,40 @@ def abs_(a: float):
 @wp.func
 def abs_(a: lane):
     return wp.abs(a)
+
+
+# ---------------------------------------------------------------- one lane of a group
+
+@wp.func
+def lane_x(x: lanex, i: int):
+    """Lane i of a lane transform, as one world's wp.transform."""
+    return wp.transform(wp.vec3(x[0, i], x[1, i], x[2, i]), wp.quat(x[3, i], x[4, i], x[5, i], x[6, i]))
+
+
+@wp.func
+def lane_v3(x: lane3, i: int):
+    """Lane i of a lane3, as one world's vec3."""
+    return wp.vec3(x[0, i], x[1, i], x[2, i])
+
+
+@wp.func
+def with_v3(x: lane3, i: int, v: wp.vec3):
+    """``x`` with lane i set to ``v``."""
+    out = x
+    for c in range(3):
+        out[c, i] = v[c]
+    return out
+
+
+@wp.func
+def contact_slot(order: wp.array2d(dtype=int), world: int, c: int, like: float):
+    """Where contact c of a world's buffer keeps its rows: contact c itself (one world per
+    thread: the buffer holds only this step's contacts)."""
+    return c
+
+
+@wp.func
+def contact_slot(order: wp.array2d(dtype=int), world: int, c: int, like: lane):
+    """Where active contact c of a lane group keeps its rows: its fixed slot order[world, c]
+    (ScratchLanes.contact_key, the slots some lane holds this step, ascending)."""
+    return order[world, c]

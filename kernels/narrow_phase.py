@@ -22,6 +22,7 @@ from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLIND
                         SHAPE_ELLIPSOID as ELLIPSOID, SHAPE_HULL as HULL, SHAPE_PLANE as PLANE,
                         SHAPE_SPHERE as SPHERE)
 from .broad_phase import shape_pose
+from .constants import SOURCE_DIGEST
 from .contacts import write_contact
 from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
                      collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
@@ -343,9 +344,14 @@ def collide_box_box(
     index = int(0)
     axis_best = wp.vec3(0.0, 0.0, 1.0)
     for i in range(6):
-        axis = wp.vec3(ra[0, i], ra[1, i], ra[2, i])
+        # Column i of ra, then of rb (never an index past a column: out of bounds is undefined,
+        # and in a loop Warp does not unroll (max_unroll 1, the lane kernels) it crashed).
+        r = ra
+        col = i
         if i >= 3:
-            axis = wp.vec3(rb[0, i - 3], rb[1, i - 3], rb[2, i - 3])
+            r = rb
+            col = i - 3
+        axis = wp.vec3(r[0, col], r[1, col], r[2, col])
         overlap = box_overlap(ra, ha, rb, hb, d, axis)
         if overlap < best:
             best = overlap
@@ -431,6 +437,11 @@ def make_pair_routine(contact_types: tuple, only: frozenset | None = None):
         sb = m.pair_b[p]
         kind = m.pair_kind[p]
         pair_margin = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+        # Warp hashes the wp.static(funcs[t]) below under its expression text, once for every t,
+        # so an edit to any routine but the last left the module hash unchanged and a stale
+        # kernel in the cache (found when an edit to collide_box_box did not reach the reduced
+        # kernels). The kernels' source digest makes every edit rebuild the module.
+        _digest = wp.static(SOURCE_DIGEST)
         for t in range(wp.static(len(funcs))):
             if wp.static(funcs[t] is not None):
                 if kind == t:

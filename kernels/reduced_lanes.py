@@ -23,8 +23,18 @@ every lane of TreeScratchLanes.ten_jacobian), the inertia-box fluid forces, equa
 rows (eq_active per lane) and the contact slots below. Not in lanes yet (the solver falls back
 to the scalar kernel and says so: warpphys/reduced.py ``lane_blockers``): spatial tendons
 (per-world paths and wrapping), ball and free joint springs, gravity compensation, site
-actuators, and contact pairs other than a plane on the world against spheres, capsules and boxes
-or sphere / capsule pairs.
+actuators, heightfield contacts.
+
+Contact pairs: a plane on the world against spheres, capsules and boxes, and sphere / capsule
+pairs, run in lanes (lane_contacts). Every other pair type (box-box, cylinders, ellipsoids, hulls,
+capsule-box, a plane on a moving body) runs its scalar narrow-phase routine (the one the scalar
+kernel calls) for each world of the group in turn (scalar_slots): the world's lane of the body
+frames goes to the scalar (W, B) frames, its AABBs are computed, each such pair passing the
+broad-phase test runs its routine into the world's scalar contact buffer (Scratch.rows_in_slots:
+contacts recorded, no rows), and the contacts go to their slots (pair, feature) in that lane. The
+routines write features in ascending order, so slot order is each world's buffer order and the
+sweep visits every world's contacts as one world per thread does (tests/test_lanes.py:
+bitwise).
 """
 
 import functools
@@ -34,22 +44,26 @@ import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, TreeArrays, TreeScratch
 from .arrays import Scratch
-from .constants import FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE
+from .broad_phase import aabbs_overlap, compute_aabbs, plane_pair_near
+from .contacts import active_contacts, begin_contacts
+from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, RSTAGE_CONTACTS, RSTAGE_DYNAMICS,
+                        RSTAGE_INTEGRATE, RSTAGE_ROWS, RSTAGE_SWEEPS, RSTAGE_WARM_START, SHAPE_CAPSULE, SHAPE_PLANE,
+                        SHAPE_SPHERE)
 from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
 from .convex import closest_on_segment
-from .lanes import any_, bc, bc3, bcq, both, cross3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
+from .lanes import any_, bc, bc3, bcq, both, cross3, dot3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
 from .math import contact_frame
-from .narrow_phase import box_corner, capsule_capsule_points, plane_point_contact, sphere_pair_contact
+from .narrow_phase import PAIR_FUNCS, box_corner, capsule_capsule_points, make_pair_routine, plane_point_contact, sphere_pair_contact
 from .rows import Row
 from .activation import advance_activations
 from .dynamics import applied_forces, copy_mass, factor_mass, free_motion, implicit_step, mass_and_bias, tendon_state
 from .equality import prepare_equality_rows
 from .fluid import fluid_forces
-from .joint_space import (integrate_joints, prepare_tendon_rows, prepare_tree_rows, tree_row_count, tree_sweep,
+from .joint_space import (integrate_joints, prepare_tendon_rows, prepare_tree_rows, tree_sweep,
                           tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
-from .lanes import L, lane, lane3, lane6, lane33, laneq, lanex
+from .lanes import L, lane, lane3, lane6, lane33, lane_v3, lane_x, laneq, lanex, with_v3
 from .rows import RowLanes
 
 # TreeArrays fields that hold per-world parameters (W, ...): lanes in TreeArraysLanes. The rest
@@ -113,8 +127,9 @@ class ScratchLanes:
     rows: wp.array2d(dtype=RowLanes)  # (G, R + 3 J)
     lam: wp.array2d(dtype=lane)  # (G, R + 3 J) accumulated impulses (warm start)
     com: wp.array2d(dtype=lane3)  # (G, B) body COMs of the step [m]
-    contact_key: wp.array2d(dtype=int)  # (G, J): shape only (contact_row0)
-    contact_count: wp.array(dtype=int)  # (G,) J: every slot is swept (inactive lanes inert)
+    contact_key: wp.array2d(dtype=int)  # (G, J) the slots some lane holds this step, ascending (lanes.contact_slot)
+    contact_count: wp.array(dtype=int)  # (G,) how many: the sweeps, warm start and J^T lambda visit only those
+    slot_live: wp.array2d(dtype=int)  # (G, J) 1 where some lane held the slot last step (its impulses to clear)
     shape_margin: wp.array2d(dtype=lane)  # (G, S) speculative reach of each shape [m]
     slot_point: wp.array2d(dtype=lane3)  # (G, J) contact point of the step [m]
     slot_sep: wp.array2d(dtype=lane)  # (G, J) separation [m] (< 0: penetration)
@@ -126,12 +141,16 @@ class ScratchLanes:
 @wp.struct
 class SlotTable:
     """Contact slots of the lane kernel, shared by all worlds: slot j is feature slot_feature[j]
-    of candidate pair slot_pair[j] (a plane on the world and a sphere, capsule or box; or two of
-    spheres and capsules); pair_slot0 (P,) is a pair's first slot, -1 for pairs without slots."""
+    of candidate pair slot_pair[j]; pair_slot0 (P,) is a pair's first slot, -1 for pairs without
+    slots. slot_scalar (J,) is 1 where the slot's pair runs its scalar routine per world
+    (scalar_slots), 0 where lane_contacts computes it (a plane on the world and a sphere, capsule
+    or box; two of spheres and capsules); scalar_pairs lists those pairs in slot order."""
 
     slot_pair: wp.array(dtype=int)
     slot_feature: wp.array(dtype=int)
     pair_slot0: wp.array(dtype=int)
+    slot_scalar: wp.array(dtype=int)
+    scalar_pairs: wp.array(dtype=int)
 
 
 @wp.struct
@@ -280,9 +299,7 @@ def unpack_state(sl: StateLanes, sc: ScratchLanes, tsl: TreeScratchLanes, q: wp.
                 ten_length[w, k] = tsl.ten_length[g, k][i]
                 ten_velocity[w, k] = tsl.ten_velocity[g, k][i]
             for b in range(body_q.shape[1]):
-                x = sl.body_q[g, b]
-                body_q[w, b] = wp.transform(wp.vec3(x[0, i], x[1, i], x[2, i]),
-                                            wp.quat(x[3, i], x[4, i], x[5, i], x[6, i]))
+                body_q[w, b] = lane_x(sl.body_q[g, b], i)
                 v = sl.body_qd[g, b]
                 body_qd[w, b] = wp.spatial_vector(v[0, i], v[1, i], v[2, i], v[3, i], v[4, i], v[5, i])
 
@@ -344,15 +361,11 @@ def lane_bounded_contact(m: ModelArrays, st: StateLanes, g: int, sa: int, sb: in
 
 @wp.func
 def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLanes, st: StateLanes, g: int,
-                  margin: float, dt: float, gravity: lane3, row0: int):
-    """The narrow phase of the lane kernel (after forward kinematics): each shape's speculative
-    reach (broad_phase.compute_aabbs' formula), then every slot's point and separation
-    (narrow_phase.plane_point_contact, as the scalar routines), whether it is within the pair's
-    margin, and its rows' step-start targets (contacts.write_contact's: -gap / dt for the normal
-    row, mu on the tangent rows, from which joint_space.map_contact builds the pyramid);
-    inactive lanes get inert rows and no impulse. No broad phase: every feature within the margin is a contact, which is what
-    the scalar broad and narrow phase find (the bounding sphere never passes a plane a feature
-    does not)."""
+                  margin: float, dt: float, gravity: lane3):
+    """The lane pairs' broad phase (after forward kinematics): the step-start COMs and each
+    shape's speculative reach (broad_phase.compute_aabbs' formula). No pair test: every feature
+    of a lane pair within the margin is a contact (lane_slot_contacts), which is what the scalar
+    broad and narrow phase find (the bounding sphere never passes a plane a feature does not)."""
     like = gravity[0]
     zero = bc(0.0, like)
     g2 = len3(gravity) * dt * dt
@@ -368,6 +381,52 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
             reach = (len3(v) + fmul(len3(w), bl.shape_reach[g, k])) * dt + g2
             e = pick(gt(bl.body_inv_mass[g, b], zero), e + reach, e)
         s.shape_margin[g, k] = e
+
+
+@wp.func
+def lane_pair_far(m: ModelArrays, st: StateLanes, s: ScratchLanes, g: int, p: int, like: lane):
+    """Whether lane pair p is beyond its margin in every lane of group g by its bounding spheres
+    (m.shape_radius about each shape's origin; the plane's distance for a plane pair), with a
+    slack far above float32 rounding (1e-3 of the radii and margins, plus 10 um), so no lane
+    whose feature would be within the margin is skipped: what the scalar broad phase's AABB and
+    bounding-sphere tests do, in lanes. Measured on dm_control's manipulator (599 slots): its
+    capsule pairs' closest points in every lane of every slot each step cost more than the
+    scalar kernel's whole step."""
+    sa = m.pair_a[p]
+    sb = m.pair_b[p]
+    reach = s.shape_margin[g, sa] + s.shape_margin[g, sb]
+    pb, qb = lane_shape_pose(m, st, g, sb, like)
+    gap = like
+    radii = m.shape_radius[sb]
+    if m.shape_type[sa] == SHAPE_PLANE:
+        xa = m.shape_X[sa]
+        n = bc3(wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0)), like)
+        gap = dot3(n, pb - bc3(wp.transform_get_translation(xa), like)) - bc(radii, like)
+    else:
+        pa, qa = lane_shape_pose(m, st, g, sa, like)
+        radii = radii + m.shape_radius[sa]
+        gap = len3(pb - pa) - bc(radii, like)
+    slack = reach * 1.0e-3 + bc(radii * 1.0e-3 + 1.0e-5, like)
+    return not any_(ge(reach + slack, gap))
+
+
+@wp.func
+def lane_slot_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLanes, st: StateLanes, g: int,
+                       dt: float, gravity: lane3, row0: int):
+    """Every slot's point, normal and separation (computed here in lanes, or read where
+    scalar_slots filled it), whether it is within the pair's margin, and for the slots some lane
+    holds (listed in s.contact_key, ascending: what the sweeps visit) their rows' step-start
+    targets (contacts.write_contact's: -gap / dt for the normal row, mu on the tangent rows,
+    from which joint_space.map_contact builds the pyramid); the lanes not holding such a slot get
+    inert rows and no impulse. A slot no lane holds is not visited after this: its impulses are
+    cleared when it stops being held (slot_live), so a contact that returns starts from zero, as
+    the scalar warm start's key match does. Measured on dm_control's manipulator (599 slots, at
+    most 7 contacts): writing every slot's rows each step made lanes 0.57-0.66x one world per
+    thread."""
+    like = gravity[0]
+    zero = bc(0.0, like)
+    held = int(0)
+    far = bool(False)
     for j in range(tab.slot_pair.shape[0]):
         p = tab.slot_pair[j]
         f = tab.slot_feature[j]
@@ -377,7 +436,17 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
         nl = bc3(wp.vec3(0.0, 0.0, 1.0), like)
         sep = zero
         exists = bc(1.0, like)
-        if m.shape_type[sa] == SHAPE_PLANE:
+        on = zero
+        if f == 0 and tab.slot_scalar[j] == 0:
+            far = lane_pair_far(m, st, s, g, p, like)  # for all the pair's slots (consecutive)
+        if tab.slot_scalar[j] != 0:
+            # Filled by scalar_slots: lanes without the contact hold zero point and separation,
+            # normal +z, on 0 (inert rows).
+            point = s.slot_point[g, j]
+            nl = s.slot_normal[g, j]
+            sep = s.slot_sep[g, j]
+            on = s.slot_on[g, j]
+        elif m.shape_type[sa] == SHAPE_PLANE and not far:  # far: beyond the margin in every lane, on stays 0
             xa = m.shape_X[sa]  # the plane is on the world: its frame is the shape frame
             n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
             p0 = wp.transform_get_translation(xa)
@@ -395,27 +464,101 @@ def lane_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: ScratchLan
                 q = qrot(rot, bc3(box_corner(size, f), like)) + pos
             nl = bc3(n, like)
             point, sep = plane_point_contact(nl, bc3(p0, like), q, r)
-        else:
+            on = ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep)
+        elif m.shape_type[sa] != SHAPE_PLANE and not far:
             point, nl, sep, exists = lane_bounded_contact(m, st, g, sa, sb, f, like)
-        on = both(ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep), gt(exists, zero))
-        s.slot_point[g, j] = point
-        s.slot_normal[g, j] = nl
-        s.slot_sep[g, j] = sep
-        s.slot_on[g, j] = on
-        gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], like)
+            on = both(ge(s.shape_margin[g, sa] + s.shape_margin[g, sb], sep), gt(exists, zero))
         i0 = row0 + 3 * j
-        rn = blank_row(like)
-        rn.target = -gap / dt
-        rn.hi = bc(BIG, like)
-        s.rows[g, i0] = rn
-        mu = bl.pair_mu[g, p]
-        for k in range(1, 3):
-            rt = blank_row(like)
-            rt.normal_row = i0
-            rt.mu = mu
-            s.rows[g, i0 + k] = rt
-        for k in range(3):
-            s.lam[g, i0 + k] = pick(on, s.lam[g, i0 + k], zero)
+        if any_(gt(on, zero)):
+            if tab.slot_scalar[j] == 0:
+                s.slot_point[g, j] = point
+                s.slot_normal[g, j] = nl
+                s.slot_sep[g, j] = sep
+                s.slot_on[g, j] = on
+            gap = sep - bc(m.shape_inflate[sa] + m.shape_inflate[sb], like)
+            rn = blank_row(like)
+            rn.target = -gap / dt
+            rn.hi = bc(BIG, like)
+            s.rows[g, i0] = rn
+            mu = bl.pair_mu[g, p]
+            for k in range(1, 3):
+                rt = blank_row(like)
+                rt.normal_row = i0
+                rt.mu = mu
+                s.rows[g, i0 + k] = rt
+            for k in range(3):
+                s.lam[g, i0 + k] = pick(on, s.lam[g, i0 + k], zero)
+            s.contact_key[g, held] = j
+            held += 1
+            s.slot_live[g, j] = 1
+        elif s.slot_live[g, j] != 0:
+            for k in range(3):
+                s.lam[g, i0 + k] = zero
+            s.slot_live[g, j] = 0
+    s.contact_count[g] = held
+
+
+@functools.cache
+def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
+    """scalar_slots for a scene's pair types (sorted (a, b) ShapeType ints, m.pair_kind's
+    index) with the routines of ``scalar_types`` compiled in (narrow_phase.make_pair_routine)."""
+    routine = make_pair_routine(contact_types, scalar_types)
+
+    def scalar_slots(m: ModelArrays, tab: SlotTable, s: ScratchLanes, st: StateLanes, s1: Scratch,
+                     body_q1: wp.array2d(dtype=wp.transform), g: int, margin: float, dt: float):
+        """The slots of the pairs without a lane routine (tab.scalar_pairs), for each real world
+        of group g in turn: its lane of the body frames and velocities into the scalar (W, B)
+        frames and Scratch.v / w, its AABBs (broad_phase.compute_aabbs), each pair passing the
+        scalar broad phase's test (plane_pair_near, aabbs_overlap) through its routine into the
+        world's contact buffer, and each contact into lane i of slot pair_slot0[pair] + feature.
+        Lanes without a contact in a slot hold zeros (normal +z) and on 0."""
+        zero = lane()
+        up = bc3(wp.vec3(0.0, 0.0, 1.0), zero)
+        # Only a slot held last step holds a contact to clear: the others are still as allocated
+        # (ReducedSolver._setup_lanes: zeros, normal +z).
+        for j in range(tab.slot_pair.shape[0]):
+            if tab.slot_scalar[j] != 0 and s.slot_live[g, j] != 0:
+                s.slot_point[g, j] = lane3()
+                s.slot_normal[g, j] = up
+                s.slot_sep[g, j] = zero
+                s.slot_on[g, j] = zero
+        world_count = s1.contact_count.shape[0]
+        body_count = st.body_q.shape[1]
+        # A run-time bound: Warp unrolls a constant range of up to 16, which would copy every
+        # routine L times (kernels/step_lanes.py measured 54 s compiles that way).
+        nl = wp.min(L, world_count - g * L)
+        for i in range(nl):
+            w = g * L + i
+            for b in range(body_count):
+                body_q1[w, b] = lane_x(st.body_q[g, b], i)
+                qd = st.body_qd[g, b]
+                s1.v[w, b] = lane_v3(svtop(qd), i)
+                s1.w[w, b] = lane_v3(svbottom(qd), i)
+            begin_contacts(s1, w)
+            compute_aabbs(m, s1, body_q1, w, margin, dt)
+            for q in range(tab.scalar_pairs.shape[0]):
+                p = tab.scalar_pairs[q]
+                sa = m.pair_a[p]
+                near = bool(False)
+                if m.shape_type[sa] == SHAPE_PLANE:
+                    near = plane_pair_near(m, s1, body_q1, w, p)
+                else:
+                    near = aabbs_overlap(s1, w, sa, m.pair_b[p])
+                if near:
+                    wp.static(routine)(m, s1, body_q1, w, p, dt, wp.vec3(0.0))
+            for k in range(active_contacts(s1, w)):
+                key = s1.contact_key[w, k]
+                j = tab.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
+                s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, s1.contact_point[w, k])
+                s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, s1.contact_normal[w, k])
+                sep = s.slot_sep[g, j]
+                sep[i] = s1.contact_sep[w, k]
+                s.slot_sep[g, j] = sep
+                on = s.slot_on[g, j]
+                on[i] = 1.0
+                s.slot_on[g, j] = on
+
+    return wp.func(scalar_slots, name="scalar_slots_" + routine.key.removeprefix("pair_routine_"), module="unique")
 
 
 @wp.func
@@ -424,7 +567,8 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
     """Joint-space rows of every slot some lane of the group touches, along MuJoCo's contact
     frame (math.contact_frame), and their pyramids (joint_space.map_contact, the scalar path's
     function), masked to the lanes within the margin."""
-    for j in range(tab.slot_pair.shape[0]):
+    for c in range(s.contact_count[g]):
+        j = s.contact_key[g, c]
         on = s.slot_on[g, j]
         i0 = row0 + 3 * j
         if any_(gt(on, bc(0.0, on))):
@@ -461,17 +605,23 @@ def lane_contact_rows(m: ModelArrays, t: TreeArraysLanes, tab: SlotTable, s: Scr
 def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = False, has_actuators: bool = False,
                              actuator_damping_implicit: bool = False, has_damping: bool = False,
                              has_contacts: bool = False, has_tendons: bool = False, has_tendon_rows: bool = False,
-                             has_fluid: bool = False, has_act: bool = False, has_equality: bool = False):
+                             has_fluid: bool = False, has_act: bool = False, has_equality: bool = False,
+                             contact_types: tuple = (), scalar_types: frozenset = frozenset()):
     """Lane-group step kernel of a tree: the stages of kernels/reduced_step.py's kernel, same
-    functions, same order, with the lane kernel's plane / sphere / capsule contact slots in place
-    of the scalar broad and narrow phase, and without spatial tendons, ball / free joint springs,
-    gravity compensation and site actuators (warpphys/reduced.py lane_blockers). has_tendons:
+    functions, same order, with the lane kernel's contact slots in place of the scalar broad and
+    narrow phase (the pair types ``scalar_types`` of the scene's ``contact_types`` through their
+    scalar routines per world: scalar_slots), and without spatial tendons, ball / free joint
+    springs, gravity compensation and site actuators (warpphys/reduced.py lane_blockers). has_tendons:
     fixed tendons (lengths, springs, dampers, armature, tendon actuators; their constant
     Jacobians in TreeScratchLanes.ten_jacobian),
     has_tendon_rows: their limit and friction-loss rows, has_fluid: the inertia-box fluid forces,
     has_act: actuator activations (StateLanes.act), has_equality: equality-constraint rows
     (kernels/equality.py; eq_active per lane)."""
     has_rows = has_limits or has_friction or has_contacts or has_tendon_rows or has_equality
+    has_scalar = bool(scalar_types)
+    # Always a Warp function: Warp resolves every wp.static() of the kernel, also in a branch it
+    # drops (None made it parse the factory itself); without scalar pairs it is never called.
+    scalar_slots = make_scalar_slots(contact_types, frozenset(scalar_types))
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"max_unroll": MAX_UNROLL})
     def step_lanes(
@@ -485,6 +635,8 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         ts: TreeScratchLanes,
         st: StateLanes,
         world_flags: wp.array(dtype=int),
+        s1: Scratch,
+        body_q1: wp.array2d(dtype=wp.transform),
         dt: float,
         iterations: int,
         relaxation: float,
@@ -492,6 +644,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         stiff_ratio: float,
         step_count: int,
         group_offset: int,
+        stop: int,
     ):
         g = wp.tid() + group_offset
         body_count = st.body_q.shape[1]
@@ -503,56 +656,64 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
             forward_kinematics(t, ts, st.q, st.body_q, g)
             tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, True)
             if wp.static(has_contacts):
-                lane_contacts(m, bl, tab, s, st, g, margin, dt, gravity, row0)
+                if stop >= RSTAGE_CONTACTS:
+                    lane_contacts(m, bl, tab, s, st, g, margin, dt, gravity)
+                    if wp.static(has_scalar):
+                        wp.static(scalar_slots)(m, tab, s, st, s1, body_q1, g, margin, dt)
+                    lane_slot_contacts(m, bl, tab, s, st, g, dt, gravity, row0)
             for d in range(nv):
                 ts.u[g, d] = st.qd[g, d]
-            mass_and_bias(t, ts, g, body_count, nv)
-            if wp.static(has_tendons):
-                tendon_state(t, ts, st.q, ts.u, g)
-            applied_forces(t, c, ts, st.q, s.com, g, body_count, nv, dt, wp.static(has_actuators),
-                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
-                           wp.static(has_act), st.act)
-            if wp.static(has_fluid):
-                fluid_forces(m, t, ts, st.body_q, st.body_qd, s.com, g)
-            if wp.static(has_damping):
-                copy_mass(ts, t.dof_parent, g, nv)
-            factor_mass(t, ts, g, nv)
-            free_motion(t, ts, g, nv, dt)
+            if stop >= RSTAGE_DYNAMICS:
+                mass_and_bias(t, ts, g, body_count, nv)
+                if wp.static(has_tendons):
+                    tendon_state(t, ts, st.q, ts.u, g)
+                applied_forces(t, c, ts, st.q, s.com, g, body_count, nv, dt, wp.static(has_actuators),
+                               wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
+                               wp.static(has_act), st.act)
+                if wp.static(has_fluid):
+                    fluid_forces(m, t, ts, st.body_q, st.body_qd, s.com, g)
+                if wp.static(has_damping):
+                    copy_mass(ts, t.dof_parent, g, nv)
+                factor_mass(t, ts, g, nv)
+                free_motion(t, ts, g, nv, dt)
             if wp.static(has_rows):
-                if wp.static(has_limits or has_friction):
-                    prepare_tree_rows(t, s, ts, st.q, st.qd, g, nv, dt, wp.static(has_limits),
-                                      wp.static(has_friction))
-                if wp.static(has_tendon_rows):
-                    prepare_tendon_rows(t, s, ts, g, nv, dt, tendon_row0)
-                if wp.static(has_equality):
-                    prepare_equality_rows(t, s, ts, st.q, st.qd, st.body_q, g, nv, dt,
-                                          tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0], gravity)
-                if wp.static(has_contacts):
-                    lane_contact_rows(m, t, tab, s, ts, st, g, nv, dt, row0)
-                tree_warm_start(s, ts, g, nv, warm_start_factor)
-                for _it in range(iterations):
-                    tree_sweep(s, ts, g, nv, relaxation)
-            if wp.static(has_damping):
-                rc = int(0)
-                if wp.static(has_rows):
-                    rc = tree_row_count(s, g)
-                implicit_step(t, ts, s.lam, st.qd, g, nv, dt, rc, wp.static(has_tendons),
-                              wp.static(actuator_damping_implicit))
-            total = integrate_joints(t, ts, st.q, st.qd, g, dt)
-            if wp.static(has_act):
-                advance_activations(t, c, st.act, g, dt)
-            for i in range(L):
-                if not (total[i] < 1.0e30):
-                    w = g * L + i
-                    if w < world_flags.shape[0]:
-                        world_flags[w] = world_flags[w] | FLAG_NONFINITE
+                if stop >= RSTAGE_ROWS:
+                    if wp.static(has_limits or has_friction):
+                        prepare_tree_rows(t, s, ts, st.q, st.qd, g, nv, dt, wp.static(has_limits),
+                                          wp.static(has_friction))
+                    if wp.static(has_tendon_rows):
+                        prepare_tendon_rows(t, s, ts, g, nv, dt, tendon_row0)
+                    if wp.static(has_equality):
+                        prepare_equality_rows(t, s, ts, st.q, st.qd, st.body_q, g, nv, dt,
+                                              tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0],
+                                              gravity)
+                    if wp.static(has_contacts):
+                        lane_contact_rows(m, t, tab, s, ts, st, g, nv, dt, row0)
+                if stop >= RSTAGE_WARM_START:
+                    tree_warm_start(s, ts, g, nv, warm_start_factor)
+                if stop >= RSTAGE_SWEEPS:
+                    for _it in range(iterations):
+                        tree_sweep(s, ts, g, nv, relaxation)
+            if stop >= RSTAGE_INTEGRATE:
+                if wp.static(has_damping):
+                    implicit_step(t, ts, s, st.qd, g, nv, dt, wp.static(has_rows), wp.static(has_tendons),
+                                  wp.static(actuator_damping_implicit))
+                total = integrate_joints(t, ts, st.q, st.qd, g, dt)
+                if wp.static(has_act):
+                    advance_activations(t, c, st.act, g, dt)
+                for i in range(L):
+                    if not (total[i] < 1.0e30):
+                        w = g * L + i
+                        if w < world_flags.shape[0]:
+                            world_flags[w] = world_flags[w] | FLAG_NONFINITE
         forward_kinematics(t, ts, st.q, st.body_q, g)
         tree_motion(bl, t, ts, st.qd, st.body_q, st.body_qd, g, gravity, s.com, False)
         if wp.static(has_tendons):
             tendon_state(t, ts, st.q, st.qd, g)
 
     stages = ["pack inputs (W -> lanes)", "forward kinematics", "tree motion"] + (
-        ["plane contact slots (margins, points, separations)"] if has_contacts else []) + ["mass matrix and bias"] + (
+        ["contact slots (margins" + (", scalar routines per world" if has_scalar else "") + ", points, separations)"]
+        if has_contacts else []) + ["mass matrix and bias"] + (
         ["tendon lengths and velocities"] if has_tendons else []) + [
         "applied forces" + (" and tendons" if has_tendons else "") + (" and actuators" if has_actuators else "")] + (
         ["fluid forces"] if has_fluid else []) + ["factor", "free motion"]
@@ -568,7 +729,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
         "forward kinematics (final)"] + (["tendon state (final)"] if has_tendons else []) + [
         "unpack state (lanes -> W)"]
     step_lanes.stages = tuple(stages)
-    step_lanes.pair_routines = ()
+    step_lanes.pair_routines = tuple(PAIR_FUNCS[t].key for t in contact_types if t in scalar_types)
     return step_lanes
 
 
@@ -585,7 +746,8 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
         w = g * L + i
         if w < count:
             n = int(0)
-            for j in range(tab.slot_pair.shape[0]):
+            for c in range(sc.contact_count[g]):
+                j = sc.contact_key[g, c]
                 if sc.slot_on[g, j][i] > 0.0:
                     if n < s.contact_key.shape[1]:
                         p = tab.slot_pair[j]
@@ -664,3 +826,4 @@ def contacts_to_lanes(s: Scratch, tab: SlotTable, sc: ScratchLanes, joint_rows: 
                         v = sc.lam[g, joint_rows + 3 * j + k]
                         v[i] = s.prev_lam[w, 3 * c + k]
                         sc.lam[g, joint_rows + 3 * j + k] = v
+                    sc.slot_live[g, j] = 1  # cleared by the first lane step if no lane holds it

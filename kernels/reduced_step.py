@@ -24,7 +24,8 @@ import warp as wp
 from .activation import advance_activations
 from .arrays import ControlArrays, ModelArrays, Scratch, TreeArrays, TreeScratch
 from .broad_phase import broad_all_pairs, broad_planes, broad_sap, compute_aabbs
-from .constants import BROAD_SAP, FLAG_NONFINITE
+from .constants import (BROAD_SAP, FLAG_NONFINITE, RSTAGE_CONTACTS, RSTAGE_DYNAMICS, RSTAGE_INTEGRATE, RSTAGE_ROWS,
+                        RSTAGE_SWEEPS, RSTAGE_WARM_START)
 from .contacts import begin_contacts, finish_contacts, store_contacts
 from .fluid import fluid_forces
 from .dynamics import (applied_forces, ball_free_springs, copy_mass, factor_mass, free_motion, gravity_compensation,
@@ -32,7 +33,7 @@ from .dynamics import (applied_forces, ball_free_springs, copy_mass, factor_mass
 from .equality import prepare_equality_rows
 from .integrate import load_body
 from .joint_space import (integrate_joints, map_contact_rows, prepare_tendon_rows, prepare_tree_rows,
-                          tree_row_count, tree_sweep, tree_warm_start)
+                          tree_sweep, tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
 from .narrow_phase import PAIR_FUNCS, make_narrow_phase
 from .tendon import spatial_tendon_state
@@ -92,6 +93,7 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
         stiff_ratio: float,
         step_count: int,
         world_offset: int,
+        stop: int,
     ):
         world = wp.tid() + world_offset
         body_count = body_q_out.shape[1]
@@ -117,70 +119,74 @@ def make_reduced_kernel(contact_types: tuple = (), broad_phase: int = 0, has_pla
                 ts.u[world, d] = qd_out[world, d]
 
             if wp.static(has_contacts):
-                begin_contacts(s, world)
-                compute_aabbs(m, s, body_q_out, world, margin, dt)
-                if wp.static(has_planes):
-                    broad_planes(m, s, body_q_out, world)
-                if wp.static(has_bounded):
-                    if wp.static(use_sap):
-                        broad_sap(m, s, world, sap_axis)
-                    else:
-                        broad_all_pairs(m, s, world)
-                wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, 0)
-                finish_contacts(m, s, world, body_count, False)
+                if stop >= RSTAGE_CONTACTS:
+                    begin_contacts(s, world)
+                    compute_aabbs(m, s, body_q_out, world, margin, dt)
+                    if wp.static(has_planes):
+                        broad_planes(m, s, body_q_out, world)
+                    if wp.static(has_bounded):
+                        if wp.static(use_sap):
+                            broad_sap(m, s, world, sap_axis)
+                        else:
+                            broad_all_pairs(m, s, world)
+                    wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, 0)
+                    finish_contacts(m, s, world, body_count, False)
 
-            mass_and_bias(t, ts, world, body_count, nv)
-            if wp.static(has_tendons):
-                tendon_state(t, ts, q_out, ts.u, world)
-                if wp.static(has_spatial):
-                    spatial_tendon_state(t, ts, body_q_out, ts.u, world)
-            applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
-                           wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
-                           wp.static(has_act), act_out)
-            if wp.static(has_ball_springs):
-                ball_free_springs(t, ts, q_out, world)
-            if wp.static(has_gravcomp):
-                gravity_compensation(m, t, ts, s.com, world, gravity)
-            if wp.static(has_site_actuators):
-                site_actuator_forces(t, c, ts, body_q_out, world, dt, wp.static(has_act), act_out)
-            if wp.static(has_fluid is not False):
-                # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
-                # a no-op for a model without fluid, whose m.fluid_box is empty).
-                fluid_forces(m, t, ts, body_q_out, body_qd_out, s.com, world)
-            if wp.static(has_damping):
-                copy_mass(ts, t.dof_parent, world, nv)
-            factor_mass(t, ts, world, nv)
-            # Free motion on M: u += M^-1 (dt f - dt^2 K u), in the work slot after the rows.
-            free_motion(t, ts, world, nv, dt)
+            if stop >= RSTAGE_DYNAMICS:
+                mass_and_bias(t, ts, world, body_count, nv)
+                if wp.static(has_tendons):
+                    tendon_state(t, ts, q_out, ts.u, world)
+                    if wp.static(has_spatial):
+                        spatial_tendon_state(t, ts, body_q_out, ts.u, world)
+                applied_forces(t, c, ts, q_out, s.com, world, body_count, nv, dt, wp.static(has_actuators),
+                               wp.static(actuator_damping_implicit), stiff_ratio, wp.static(has_tendons),
+                               wp.static(has_act), act_out)
+                if wp.static(has_ball_springs):
+                    ball_free_springs(t, ts, q_out, world)
+                if wp.static(has_gravcomp):
+                    gravity_compensation(m, t, ts, s.com, world, gravity)
+                if wp.static(has_site_actuators):
+                    site_actuator_forces(t, c, ts, body_q_out, world, dt, wp.static(has_act), act_out)
+                if wp.static(has_fluid is not False):
+                    # MuJoCo's inertia-box fluid forces (kernels/fluid.py; has_fluid None: compiled in,
+                    # a no-op for a model without fluid, whose m.fluid_box is empty).
+                    fluid_forces(m, t, ts, body_q_out, body_qd_out, s.com, world)
+                if wp.static(has_damping):
+                    copy_mass(ts, t.dof_parent, world, nv)
+                factor_mass(t, ts, world, nv)
+                # Free motion on M: u += M^-1 (dt f - dt^2 K u), in the work slot after the rows.
+                free_motion(t, ts, world, nv, dt)
 
             if wp.static(has_rows):
-                if wp.static(has_limits or has_friction):
-                    prepare_tree_rows(t, s, ts, q_out, qd_out, world, nv, dt, wp.static(has_limits),
-                                      wp.static(has_friction))
-                if wp.static(has_tendon_rows):
-                    prepare_tendon_rows(t, s, ts, world, nv, dt, tendon_row0)
-                if wp.static(has_eq_rows):
-                    prepare_equality_rows(t, s, ts, q_out, qd_out, body_q_out, world, nv, dt,
-                                          tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0], gravity)
-                if wp.static(has_contacts):
-                    map_contact_rows(m, t, s, ts, qd_out, world, nv, dt)
-                tree_warm_start(s, ts, world, nv, warm_start_factor)
-                for _it in range(iterations):
-                    tree_sweep(s, ts, world, nv, relaxation)
-            if wp.static(has_damping):
-                rc = int(0)
-                if wp.static(has_rows):
-                    rc = tree_row_count(s, world)
-                implicit_step(t, ts, s.lam, qd_out, world, nv, dt, rc, wp.static(has_tendons),
-                              wp.static(actuator_damping_implicit))
+                if stop >= RSTAGE_ROWS:
+                    if wp.static(has_limits or has_friction):
+                        prepare_tree_rows(t, s, ts, q_out, qd_out, world, nv, dt, wp.static(has_limits),
+                                          wp.static(has_friction))
+                    if wp.static(has_tendon_rows):
+                        prepare_tendon_rows(t, s, ts, world, nv, dt, tendon_row0)
+                    if wp.static(has_eq_rows):
+                        prepare_equality_rows(t, s, ts, q_out, qd_out, body_q_out, world, nv, dt,
+                                              tendon_row0 + t.tlimit_ten.shape[0] + t.tfriction_ten.shape[0],
+                                              gravity)
+                    if wp.static(has_contacts):
+                        map_contact_rows(m, t, s, ts, qd_out, world, nv, dt)
+                if stop >= RSTAGE_WARM_START:
+                    tree_warm_start(s, ts, world, nv, warm_start_factor)
+                if stop >= RSTAGE_SWEEPS:
+                    for _it in range(iterations):
+                        tree_sweep(s, ts, world, nv, relaxation)
+            if stop >= RSTAGE_INTEGRATE:
+                if wp.static(has_damping):
+                    implicit_step(t, ts, s, qd_out, world, nv, dt, wp.static(has_rows), wp.static(has_tendons),
+                                  wp.static(actuator_damping_implicit))
 
-            total = integrate_joints(t, ts, q_out, qd_out, world, dt)
-            if wp.static(has_act):
-                advance_activations(t, c, act_out, world, dt)
-            if not (total < 1.0e30):
-                s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE
-            if wp.static(has_contacts):
-                store_contacts(s, world)
+                total = integrate_joints(t, ts, q_out, qd_out, world, dt)
+                if wp.static(has_act):
+                    advance_activations(t, c, act_out, world, dt)
+                if not (total < 1.0e30):
+                    s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE
+                if wp.static(has_contacts):
+                    store_contacts(s, world)
 
         # Body frames and velocities of the final state (the npz contract and user reads).
         forward_kinematics(t, ts, q_out, body_q_out, world)

@@ -184,17 +184,14 @@ def test_nonfinite_world_flagged_alone():
 
 
 def test_lane_requests_refused_clearly():
-    """lanes=L on a model lanes cannot run names why (here a capsule-box contact pair); an
+    """lanes=L on a model lanes cannot run names why (here gravity compensation); an
     unsupported width names what is."""
-    xml = CONTACT_XML.replace('<geom name="arm" type="capsule" fromto="0 0 0 0.4 0 0" size="0.04" contype="1"'
-                              ' conaffinity="0"/>', '<geom name="arm" type="capsule" fromto="0 0 0 0.4 0 0" size="0.04"/>')
-    xml = xml.replace('<geom name="tip" type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" contype="1"'
-                      ' conaffinity="0"/>', '<geom name="tip" type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>')
+    xml = CONTACT_XML.replace('<body name="arm" pos="0.1 0 0">', '<body name="arm" pos="0.1 0 0" gravcomp="1">')
     model, _ = wpp.load_mjcf(xml, world_count=2, is_xml=True)
-    with pytest.raises(SceneError, match="contact pairs other than plane.*: capsule-box"):
+    with pytest.raises(SceneError, match="gravity compensation"):
         Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=LANES))
     auto = Solver(model, SolverConfig(solver=SolverType.REDUCED))
-    assert auto.lanes == 1 and any("capsule-box" in b for b in auto.lane_blockers)
+    assert auto.lanes == 1 and any("gravcomp" in b for b in auto.lane_blockers)
     with pytest.raises(ValueError, match="supported are None"):
         Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=3))
 
@@ -535,10 +532,26 @@ def _equality_xml(key):
     return MODELS[key]
 
 
+# Contact pairs without a lane routine, through their scalar routines per world inside the lane
+# kernel (kernels/reduced_lanes.py scalar_slots), beside lane pairs: a box on a platform box
+# (box-box, plane-box in lanes), a cylinder (plane-cylinder, cylinder-box), an ellipsoid (plane-ellipsoid,
+# box-ellipsoid), a hinged capsule arm over them (capsule-box, capsule-cylinder, capsule-ellipsoid)
+# and a sphere (plane-sphere and sphere-box in lanes and not).
+SCALAR_PAIRS_XML = """<mujoco model="scalar_pairs"><option timestep="0.005"/>
+<worldbody><geom name="floor" type="plane" size="3 3 0.1" friction="0.7"/>
+<body name="box1" pos="0 0 0.06"><freejoint/><geom type="box" size="0.3 0.3 0.05"/></body>
+<body name="box2" pos="0.02 0 0.22"><freejoint/><geom type="box" size="0.07 0.06 0.1"/></body>
+<body name="cyl" pos="0.22 0 0.1"><freejoint/><geom type="cylinder" size="0.06 0.08"/></body>
+<body name="ell" pos="-0.2 0.05 0.08"><freejoint/><geom type="ellipsoid" size="0.08 0.05 0.06"/></body>
+<body name="ball" pos="0 0.2 0.06"><freejoint/><geom type="sphere" size="0.05"/></body>
+<body name="arm" pos="0 -0.25 0.35"><joint name="hinge" type="hinge" axis="1 0 0" damping="0.1"/>
+<geom type="capsule" fromto="0 0 0 0 0.3 -0.15" size="0.03"/></body>
+</worldbody><actuator><motor joint="hinge" gear="2"/></actuator></mujoco>"""
+
 FEATURES = {"tendons-euler": lambda: _tendon_arm("Euler"), "tendons-implicitfast": lambda: _tendon_arm("implicitfast"),
             "fluid": lambda: FLUID_XML, "activations": _activation_xml, "muscles": _muscle_xml,
             "equality-sites": lambda: _equality_xml("sites"), "equality-joint": lambda: _equality_xml("joint"),
-            "equality-tendon": lambda: _equality_xml("tendon")}
+            "equality-tendon": lambda: _equality_xml("tendon"), "scalar-pairs": lambda: SCALAR_PAIRS_XML}
 FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 

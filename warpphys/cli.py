@@ -299,8 +299,7 @@ def inspect(args) -> str:
     tree = model.tree
     if tree is not None:
         from .kernels.lanes import LANES
-        from .kernels.reduced_lanes import make_reduced_lane_kernel
-        from .reduced import contact_slots, lane_blockers, reduced_kernel
+        from .reduced import lane_blockers, reduced_kernel, reduced_lane_kernel
 
         lines.append(f"reduced solver (joint space): nq {tree.nq}, nv {tree.nv}, {tree.nu} actuators,"
                      f" {tree.limit_rows} limit rows, {tree.friction_rows} friction-loss rows")
@@ -332,9 +331,7 @@ def inspect(args) -> str:
         if blockers:
             lines.append("  lanes: 1 world per thread (" + "; ".join(blockers) + ")")
         else:
-            lk = make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
-                                          tree.implicit_actuator_damping, tree.has_implicit_damping,
-                                          len(contact_slots(model)[0]) > 0)
+            lk = reduced_lane_kernel(model)
             lines.append(f"  lanes: {LANES} worlds per CPU thread in SIMD lanes from {LANES // 2} worlds on"
                          " (kernels/reduced_lanes.py; bitwise the same as one world per thread,"
                          " SolverConfig.lanes / --lanes choose)")

@@ -441,6 +441,7 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0, P: int = 0)
           ("lanes.scratch.contact_count", "lanes", I / L)]
     if C > 0:
         e += [("lanes.scratch.contact_key", "lanes", C * I / L),
+              ("lanes.scratch.slot_live", "lanes", C * I / L),
               ("lanes.scratch.shape_margin", "lanes", S * per_lane(kl.lane)),
               ("lanes.scratch.slot_point", "lanes", C * per_lane(kl.lane3)),
               ("lanes.scratch.slot_sep", "lanes", C * per_lane(kl.lane)),
@@ -465,8 +466,12 @@ def reduced_lane_entries(model, solver, C, Q, config) -> list:
 
     if solver != SolverType.REDUCED or model.tree is None:
         return []
+    from .reduced import contact_slots
+
     L = lane_width(model, requested=getattr(config, "lanes", None) if config is not None else None)
-    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), C, L, int(model.arrays.shape_type.shape[0]),
+    # The lane kernel's contact slots: one per feature of each candidate pair (not the buffer's C).
+    J = len(contact_slots(model)[0]) if C > 0 else 0
+    return lane_entries(model.body_count, TreeDims.of_tree(model.tree), J, L, int(model.arrays.shape_type.shape[0]),
                         int(model.arrays.pair_mu.shape[1]))
 
 

@@ -19,6 +19,8 @@ from .kernels.lanes import LANES
 from .kernels.joint_space import CONE_FIELDS
 from .kernels.reduced_step import make_reduced_kernel
 from .solver import Solver, SolverConfig, allocate_scratch, configure, resolve_broad_phase, soft_step
+from .kernels.constants import RSTAGE_ALL
+from .kernels.narrow_phase import PAIR_SLOTS
 from .types import BroadPhase, Control, Model, ShapeType, SolverType, State
 
 
@@ -33,6 +35,9 @@ class ReducedSolver(Solver):
             raise SceneError(f"{model.source}: the reduced solver needs the model's joint tree, which the MJCF"
                              " loader builds (warpphys.load_mjcf); Builder scenes run the maximal solvers")
         self.tree = tree
+        # The last stage each step runs (kernels/constants.py RSTAGE_*): every one; bench/lanes.py's
+        # per-stage timing truncates (a launch with fewer stages does not advance the state).
+        self.stage_stop = RSTAGE_ALL
         f = model.features
         c = self.config
         self.broad_phase = resolve_broad_phase(model, c.broad_phase)
@@ -131,12 +136,15 @@ class ReducedSolver(Solver):
         sl.body_q = z((G, B), kl.lanex)
         sl.body_qd = z((G, B), kl.lane6)
         R = self.row_count
-        pairs, features, slot0 = contact_slots(model)
+        pairs, features, slot0, scalar, scalar_pairs = contact_slots(model)
         J = len(pairs)
         tab = kl.SlotTable()
         tab.slot_pair = wp.array(np.asarray(pairs, np.int32), dtype=int, device=dev)
         tab.slot_feature = wp.array(np.asarray(features, np.int32), dtype=int, device=dev)
         tab.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
+        tab.slot_scalar = wp.array(np.asarray(scalar, np.int32), dtype=int, device=dev)
+        tab.scalar_pairs = wp.array(np.asarray(scalar_pairs, np.int32), dtype=int, device=dev)
+        self._scalar_pairs = len(scalar_pairs)
         self.slot_table = tab
         self.slot_count = J
         sc = kl.ScratchLanes()
@@ -144,12 +152,16 @@ class ReducedSolver(Solver):
         sc.lam = z((G, R + 3 * J), kl.lane)
         sc.com = z((G, B), kl.lane3)
         sc.contact_key = z((G, J), int)
-        sc.contact_count = wp.array(np.full(G, J, np.int32), dtype=int, device=dev)
+        sc.contact_count = z(G, int)
+        sc.slot_live = z((G, J), int)
         sc.shape_margin = z((G, model.arrays.shape_type.shape[0] if J else 0), kl.lane)
         sc.slot_point = z((G, J), kl.lane3)
         sc.slot_sep = z((G, J), kl.lane)
         sc.slot_on = z((G, J), kl.lane)
-        sc.slot_normal = z((G, J), kl.lane3)
+        # A slot's lanes without a contact hold normal +z (kernels/reduced_lanes.py scalar_slots).
+        up = np.zeros((G, J, 3, L), np.float32)
+        up[:, :, 2, :] = 1.0
+        sc.slot_normal = wp.array(up, dtype=kl.lane3, device=dev)
         sc.com0 = z((G, B if J else 0), kl.lane3)
         ts = kl.TreeScratchLanes()
         NR = R + 3 * J
@@ -169,10 +181,7 @@ class ReducedSolver(Solver):
         self._lanes = (bl, tl, cl, sl, sc, ts)
         self.tree_scratch_lanes = ts
         self.scalar_kernel = self.kernel
-        self.lane_kernel = kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
-                                                       tree.implicit_actuator_damping, tree.has_implicit_damping,
-                                                       J > 0, tree.nt > 0, tree.tendon_rows > 0, _has_fluid(model),
-                                                       has_activations(tree), _has_equality(tree))
+        self.lane_kernel = reduced_lane_kernel(model)
         self.group_count = G
         threads = max(1, min(len(self._split), G))
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
@@ -189,6 +198,9 @@ class ReducedSolver(Solver):
         return [kl.pack_inputs.module, self.lane_kernel.module]
 
     def _entering_lanes(self) -> None:
+        if self._scalar_pairs:
+            # The lane kernel's scalar routines record contacts only (its slots build the rows).
+            self.scratch.rows_in_slots.fill_(1)
         if self.slot_count:
             # The scalar steps' contact impulses (by feature key) into the lane slots.
             wp.launch(kl.contacts_to_lanes, dim=self.group_count, device=self.model.device,
@@ -214,13 +226,14 @@ class ReducedSolver(Solver):
         wp.launch(kl.pack_inputs, dim=count, device=dev,
                   inputs=[self.arrays, self.tree.arrays, control.arrays(), state_in.joint_q, state_in.joint_qd,
                           self._act(state_in), self.scratch.lam, self.scratch.prev_count, bl, tl, cl, sl, sc, R, W, offset])
-        head = [self.arrays, self.slot_table, float(c.contact_margin), bl, tl, cl, sc, ts, sl, self.scratch.world_flags]
+        head = [self.arrays, self.slot_table, float(c.contact_margin), bl, tl, cl, sc, ts, sl, self.scratch.world_flags,
+                self.scratch, state_out.body_q]
         if steps > 0:
             wp.launch(self.kernel, dim=count, device=dev,
                       inputs=head + [float(dt), int(c.iterations), self.relaxation, float(c.warm_start),
-                                     float(c.implicit_stiffness_ratio), int(steps), offset])
+                                     float(c.implicit_stiffness_ratio), int(steps), offset, self.stage_stop])
         else:
-            wp.launch(self.kernel, dim=count, device=dev, inputs=head + [1.0, 0, 1.0, 1.0, 1.0, 0, offset])
+            wp.launch(self.kernel, dim=count, device=dev, inputs=head + [1.0, 0, 1.0, 1.0, 1.0, 0, offset, RSTAGE_ALL])
         wp.launch(kl.unpack_state, dim=count, device=dev,
                   inputs=[sl, sc, ts, state_out.joint_q, state_out.joint_qd, self._act(state_out), state_out.body_q,
                           state_out.body_qd, self.scratch.lam, self.tree_scratch.jac, self.tree_scratch.ten_length,
@@ -246,7 +259,8 @@ class ReducedSolver(Solver):
                     soft_step(0.5 / dt if c.joint_hertz is None else c.joint_hertz, c.joint_damping_ratio, dt),
                     soft_step(0.25 / dt if c.contact_hertz is None else c.contact_hertz,
                               c.contact_damping_ratio, dt), float(c.contact_margin),
-                    int(self.model.sap_axis), float(c.implicit_stiffness_ratio), int(steps), int(offset)],
+                    int(self.model.sap_axis), float(c.implicit_stiffness_ratio), int(steps), int(offset),
+                    self.stage_stop],
         )
 
     def forward(self, state: State) -> None:
@@ -265,7 +279,8 @@ class ReducedSolver(Solver):
                       inputs=[self.arrays, self.tree.arrays, self._zero_control().arrays(),
                               self.scratch, self.tree_scratch, state.joint_q, state.joint_qd, state.joint_q,
                               state.joint_qd, self._act(state), self._act(state), state.body_q, state.body_qd,
-                              1.0, 0, 1.0, 1.0, wp.vec3(0.0), wp.vec3(0.0), float(c.contact_margin), int(self.model.sap_axis), 1.0, 0, int(offset)])
+                              1.0, 0, 1.0, 1.0, wp.vec3(0.0), wp.vec3(0.0), float(c.contact_margin),
+                              int(self.model.sap_axis), 1.0, 0, int(offset), RSTAGE_ALL])
 
     def tendons(self, state: State) -> tuple[np.ndarray, np.ndarray]:
         """Tendon lengths [m] and velocities [m/s] (fixed and spatial) of ``state``, each (W, NT) in MuJoCo's
@@ -314,6 +329,17 @@ def reduced_kernel(model: Model, broad_phase):
                                has_site_actuators=getattr(tree, "site_actuators", 0) > 0)
 
 
+def reduced_lane_kernel(model: Model):
+    """The lane-group reduced step kernel specialized to what ``model`` contains
+    (kernels/reduced_lanes.py), for a model without lane blockers."""
+    tree = model.tree
+    return kl.make_reduced_lane_kernel(tree.limit_rows > 0, tree.friction_rows > 0, tree.nu > 0,
+                                       tree.implicit_actuator_damping, tree.has_implicit_damping,
+                                       len(contact_slots(model)[0]) > 0, tree.nt > 0, tree.tendon_rows > 0,
+                                       _has_fluid(model), has_activations(tree), _has_equality(tree),
+                                       tuple(model.features.contact_types), scalar_pair_types(model))
+
+
 def _has_equality(tree) -> bool:
     eq = getattr(tree.arrays, "eq_type", None)
     return eq is not None and eq.shape[0] > 0
@@ -342,8 +368,12 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
     return out
 
 
-# Pairs the lane kernel steps, with their contact slots (narrow_phase.PAIR_SLOTS): a plane on the
-# world against spheres, capsules and boxes; spheres and capsules against each other.
+# Pairs the lane kernel computes in lanes, with their contact slots (narrow_phase.PAIR_SLOTS): a
+# plane on the world against spheres, capsules and boxes; spheres and capsules against each other.
+# Every other pair type runs its scalar routine per world in the lane kernel (scalar_slots) with
+# PAIR_SLOTS slots, except heightfields: their routine writes its 16 deepest contacts in depth
+# order with feature numbers (grid parities) that repeat, which slots swept in feature order
+# cannot reproduce.
 LANE_PLANE_SLOTS = {int(ShapeType.SPHERE): 1, int(ShapeType.CAPSULE): 2, int(ShapeType.BOX): 8}
 LANE_PAIR_SLOTS = {(int(ShapeType.SPHERE), int(ShapeType.SPHERE)): 1, (int(ShapeType.SPHERE), int(ShapeType.CAPSULE)): 1,
                    (int(ShapeType.CAPSULE), int(ShapeType.CAPSULE)): 2}
@@ -355,25 +385,30 @@ def _pair_arrays(model: Model):
             a.plane_pairs.numpy(), a.bounded_pairs.numpy(), a.shape_restitution.numpy())
 
 
+def _lane_pair(p: int, plane_set, stype, sbody, pa, pb) -> bool:
+    """Whether candidate pair p is computed in lanes (else its scalar routine runs per world)."""
+    ta, tb = int(stype[pa[p]]), int(stype[pb[p]])
+    if p in plane_set:
+        return tb in LANE_PLANE_SLOTS and sbody[pa[p]] < 0
+    return (ta, tb) in LANE_PAIR_SLOTS
+
+
 def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
-    """Why the contacts of ``model`` cannot step in lanes: the lane kernel has fixed slots for a
-    plane on the world against spheres, capsules and boxes, and for sphere / capsule pairs (what
-    the dm_control and Gymnasium walkers touch the floor and themselves with), in the all-pairs
-    broad phase's order; other pairs need the scalar narrow phase."""
+    """Why the contacts of ``model`` cannot step in lanes: the lane kernel computes a plane on
+    the world against spheres, capsules and boxes and sphere / capsule pairs in lanes, and runs
+    every other pair type's scalar routine per world into fixed slots, in the all-pairs broad
+    phase's order; heightfield pairs (contacts in depth order), restitution and the
+    sweep-and-prune order need the scalar kernel."""
     if len(model.features.contact_types) == 0:
         return []
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
     name = lambda p: ShapeType(int(stype[pa[p]])).name.lower() + "-" + ShapeType(int(stype[pb[p]])).name.lower()  # noqa: E731
-    plane_set = set(int(p) for p in plane_pairs)
     out = []
-    bad = sorted({name(p) for p in range(len(pa)) if kind[p] >= 0 and (
-        (p in plane_set and int(stype[pb[p]]) not in LANE_PLANE_SLOTS)
-        or (p not in plane_set and (int(stype[pa[p]]), int(stype[pb[p]])) not in LANE_PAIR_SLOTS))})
+    bad = sorted({name(p) for p in range(len(pa)) if kind[p] >= 0 and int(ShapeType.HFIELD) in (
+        int(stype[pa[p]]), int(stype[pb[p]]))})
     if bad:
-        out.append("contact pairs other than plane-sphere / capsule / box and sphere / capsule pairs are not in"
-                   " lanes yet: " + ", ".join(bad))
-    if any(kind[p] >= 0 and sbody[pa[p]] >= 0 for p in plane_set):
-        out.append("a plane on a moving body is not in lanes yet")
+        out.append("heightfield contacts are not in lanes yet (a pair's feature numbers repeat and come in depth"
+                   " order, which fixed slots cannot hold): " + ", ".join(bad))
     if (rest > 0).any():
         out.append("restitution is not in lanes yet")
     bp = resolve_broad_phase(model, BroadPhase.AUTO) if broad_phase is None else broad_phase
@@ -383,23 +418,41 @@ def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
 
 
 def contact_slots(model: Model):
-    """(slot_pair, slot_feature, pair_slot0 (P,)) of the lane kernel's contact slots, in the
-    scalar narrow phase's order (candidate plane pairs in order, then the all-pairs broad
-    phase's bounded pairs in order; each pair's features in order)."""
+    """(slot_pair, slot_feature, pair_slot0 (P,), slot_scalar, scalar_pairs) of the lane kernel's
+    contact slots, in the scalar narrow phase's order (candidate plane pairs in order, then the
+    all-pairs broad phase's bounded pairs in order; each pair's features in order): slot_scalar
+    1 for the slots of pairs that run their scalar routine per world (narrow_phase.PAIR_SLOTS
+    slots each), scalar_pairs those pairs in order."""
     npair = max(1, len(model.arrays.pair_a.numpy()))
     if len(model.features.contact_types) == 0:
-        return [], [], np.full(npair, -1, np.int32)
+        return [], [], np.full(npair, -1, np.int32), [], []
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
-    pairs, features = [], []
+    plane_set = set(int(p) for p in plane_pairs)
+    pairs, features, scalar, scalar_pairs = [], [], [], []
     slot0 = np.full(npair, -1, np.int32)
     for p in list(plane_pairs) + list(bounded):
         p = int(p)
         if kind[p] < 0:
             continue
         ta, tb = int(stype[pa[p]]), int(stype[pb[p]])
-        n = LANE_PLANE_SLOTS[tb] if ta == int(ShapeType.PLANE) else LANE_PAIR_SLOTS[(ta, tb)]
+        in_lanes = _lane_pair(p, plane_set, stype, sbody, pa, pb)
+        if in_lanes:
+            n = LANE_PLANE_SLOTS[tb] if p in plane_set else LANE_PAIR_SLOTS[(ta, tb)]
+        else:
+            n = PAIR_SLOTS[(ta, tb)]
+            scalar_pairs.append(p)
         slot0[p] = len(pairs)
         for f in range(n):
             pairs.append(p)
             features.append(f)
-    return pairs, features, slot0
+            scalar.append(0 if in_lanes else 1)
+    return pairs, features, slot0, scalar, scalar_pairs
+
+
+def scalar_pair_types(model: Model) -> frozenset:
+    """The (a, b) ShapeType ints of the pairs the lane kernel runs through their scalar routines."""
+    if len(model.features.contact_types) == 0:
+        return frozenset()
+    pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
+    _, _, _, _, scalar_pairs = contact_slots(model)
+    return frozenset((int(stype[pa[p]]), int(stype[pb[p]])) for p in scalar_pairs)
