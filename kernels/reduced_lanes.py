@@ -23,17 +23,19 @@ every lane of TreeScratchLanes.ten_jacobian), the inertia-box fluid forces, equa
 rows (eq_active per lane) and the contact slots below. Not in lanes yet (the solver falls back
 to the scalar kernel and says so: warpphys/reduced.py ``lane_blockers``): spatial tendons
 (per-world paths and wrapping), ball and free joint springs, gravity compensation, site
-actuators, heightfield contacts.
+actuators.
 
 Contact pairs: a plane on the world against spheres, capsules and boxes, and sphere / capsule
 pairs, run in lanes (lane_contacts). Every other pair type (box-box, cylinders, ellipsoids, hulls,
-capsule-box, a plane on a moving body) runs its scalar narrow-phase routine (the one the scalar
-kernel calls) for each world of the group in turn (scalar_slots): the world's lane of the body
-frames goes to the scalar (W, B) frames, its AABBs are computed, each such pair passing the
-broad-phase test runs its routine into the world's scalar contact buffer (Scratch.rows_in_slots:
-contacts recorded, no rows), and the contacts go to their slots (pair, feature) in that lane. The
-routines write features in ascending order, so slot order is each world's buffer order and the
-sweep visits every world's contacts as one world per thread does (tests/test_lanes.py:
+capsule-box, heightfields, a plane on a moving body) runs its scalar narrow-phase routine (the
+one the scalar kernel calls) for each world of the group in turn (scalar_slots): the world's lane
+of the body frames goes to the scalar (W, B) frames, its AABBs are computed, each such pair
+passing the broad-phase test runs its routine into the world's scalar contact buffer
+(Scratch.rows_in_slots: contacts recorded, no rows), and the contacts go to their slots in that
+lane: by feature (the routines write features in ascending order), or for a heightfield pair by
+position (its features repeat and come in depth order; the warm start then matches features as
+contacts.previous_impulses does: position_slots). So slot order is each world's buffer order and
+the sweep visits every world's contacts as one world per thread does (tests/test_lanes.py:
 bitwise).
 """
 
@@ -51,7 +53,7 @@ from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, RSTAGE
                         SHAPE_SPHERE)
 from .dynamics import solve_mass3
 from .joint_space import blank_row, body_jacobian_add, clear_row, contact_diag, keep_row, map_contact
-from .convex import closest_on_segment
+from .convex import closest_on_segment, vec16
 from .lanes import any_, bc, bc3, bcq, both, cross3, dot3, fmul, ge, gt, len3, pick, qmul, qrot, svbottom, svtop, xpoint, xrot
 from .math import contact_frame
 from .narrow_phase import PAIR_FUNCS, box_corner, capsule_capsule_points, make_pair_routine, plane_point_contact, sphere_pair_contact
@@ -130,6 +132,7 @@ class ScratchLanes:
     contact_key: wp.array2d(dtype=int)  # (G, J) the slots some lane holds this step, ascending (lanes.contact_slot)
     contact_count: wp.array(dtype=int)  # (G,) how many: the sweeps, warm start and J^T lambda visit only those
     slot_live: wp.array2d(dtype=int)  # (G, J) 1 where some lane held the slot last step (its impulses to clear)
+    slot_feat: wp.array2d(dtype=lane)  # (G, J) feature number of a SLOT_BY_POSITION slot's contact (else unread)
     shape_margin: wp.array2d(dtype=lane)  # (G, S) speculative reach of each shape [m]
     slot_point: wp.array2d(dtype=lane3)  # (G, J) contact point of the step [m]
     slot_sep: wp.array2d(dtype=lane)  # (G, J) separation [m] (< 0: penetration)
@@ -142,15 +145,23 @@ class ScratchLanes:
 class SlotTable:
     """Contact slots of the lane kernel, shared by all worlds: slot j is feature slot_feature[j]
     of candidate pair slot_pair[j]; pair_slot0 (P,) is a pair's first slot, -1 for pairs without
-    slots. slot_scalar (J,) is 1 where the slot's pair runs its scalar routine per world
-    (scalar_slots), 0 where lane_contacts computes it (a plane on the world and a sphere, capsule
-    or box; two of spheres and capsules); scalar_pairs lists those pairs in slot order."""
+    slots. slot_scalar (J,) is 0 where lane_slot_contacts computes the slot (a plane on the
+    world and a sphere, capsule or box; two of spheres and capsules), SLOT_BY_FEATURE where the
+    slot's pair runs its scalar routine per world (scalar_slots) and slot f holds its feature f,
+    SLOT_BY_POSITION for a heightfield pair (its routine's feature numbers repeat and come in
+    depth order): slot k holds its k-th contact, the feature in ScratchLanes.slot_feat;
+    scalar_pairs lists the scalar pairs in slot order, position_pairs the heightfield ones."""
 
     slot_pair: wp.array(dtype=int)
     slot_feature: wp.array(dtype=int)
     pair_slot0: wp.array(dtype=int)
     slot_scalar: wp.array(dtype=int)
     scalar_pairs: wp.array(dtype=int)
+    position_pairs: wp.array(dtype=int)
+
+
+SLOT_BY_FEATURE = wp.constant(1)
+SLOT_BY_POSITION = wp.constant(2)
 
 
 @wp.struct
@@ -498,6 +509,61 @@ def lane_slot_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: Scrat
     s.contact_count[g] = held
 
 
+@wp.func
+def set_lane(x: lane, i: int, v: float):
+    out = x
+    out[i] = v
+    return out
+
+
+@wp.func
+def position_slots(s1: Scratch, tab: SlotTable, s: ScratchLanes, g: int, i: int, w: int, n: int, p: int, row0: int):
+    """Lane i's slots of heightfield pair p (SLOT_BY_POSITION): the k-th of the pair's contacts in
+    world w's buffer (n contacts) into slot k, its feature into slot_feat, and its warm start as
+    contacts.previous_impulses finds it: the impulses of the first of last step's contacts of the
+    pair (slots held by lane i, in order) with the same feature, else zero."""
+    j0 = tab.pair_slot0[p]
+    prev_on = vec16()
+    prev_feat = vec16()
+    l0 = vec16()
+    l1 = vec16()
+    l2 = vec16()
+    up = wp.vec3(0.0, 0.0, 1.0)
+    for k in range(16):
+        j = j0 + k
+        i0 = row0 + 3 * j
+        prev_on[k] = s.slot_on[g, j][i]
+        prev_feat[k] = s.slot_feat[g, j][i]
+        l0[k] = s.lam[g, i0][i]
+        l1[k] = s.lam[g, i0 + 1][i]
+        l2[k] = s.lam[g, i0 + 2][i]
+        s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 0.0)
+        s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, wp.vec3(0.0))
+        s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, up)
+        s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, 0.0)
+        for r in range(3):
+            s.lam[g, i0 + r] = set_lane(s.lam[g, i0 + r], i, 0.0)
+    pos = int(0)
+    for k in range(n):
+        key = s1.contact_key[w, k]
+        if key // KEY_SLOTS == p and pos < 16:
+            feat = float(key % KEY_SLOTS)
+            j = j0 + pos
+            i0 = row0 + 3 * j
+            s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, s1.contact_point[w, k])
+            s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, s1.contact_normal[w, k])
+            s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, s1.contact_sep[w, k])
+            s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 1.0)
+            s.slot_feat[g, j] = set_lane(s.slot_feat[g, j], i, feat)
+            for kk in range(16):
+                if prev_on[kk] > 0.0 and prev_feat[kk] == feat:
+                    s.lam[g, i0] = set_lane(s.lam[g, i0], i, l0[kk])
+                    s.lam[g, i0 + 1] = set_lane(s.lam[g, i0 + 1], i, l1[kk])
+                    s.lam[g, i0 + 2] = set_lane(s.lam[g, i0 + 2], i, l2[kk])
+                    break
+            pos += 1
+
+
 @functools.cache
 def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
     """scalar_slots for a scene's pair types (sorted (a, b) ShapeType ints, m.pair_kind's
@@ -505,7 +571,7 @@ def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
     routine = make_pair_routine(contact_types, scalar_types)
 
     def scalar_slots(m: ModelArrays, tab: SlotTable, s: ScratchLanes, st: StateLanes, s1: Scratch,
-                     body_q1: wp.array2d(dtype=wp.transform), g: int, margin: float, dt: float):
+                     body_q1: wp.array2d(dtype=wp.transform), g: int, margin: float, dt: float, row0: int):
         """The slots of the pairs without a lane routine (tab.scalar_pairs), for each real world
         of group g in turn: its lane of the body frames and velocities into the scalar (W, B)
         frames and Scratch.v / w, its AABBs (broad_phase.compute_aabbs), each pair passing the
@@ -517,7 +583,7 @@ def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
         # Only a slot held last step holds a contact to clear: the others are still as allocated
         # (ReducedSolver._setup_lanes: zeros, normal +z).
         for j in range(tab.slot_pair.shape[0]):
-            if tab.slot_scalar[j] != 0 and s.slot_live[g, j] != 0:
+            if tab.slot_scalar[j] == SLOT_BY_FEATURE and s.slot_live[g, j] != 0:
                 s.slot_point[g, j] = lane3()
                 s.slot_normal[g, j] = up
                 s.slot_sep[g, j] = zero
@@ -546,9 +612,12 @@ def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
                     near = aabbs_overlap(s1, w, sa, m.pair_b[p])
                 if near:
                     wp.static(routine)(m, s1, body_q1, w, p, dt, wp.vec3(0.0))
-            for k in range(active_contacts(s1, w)):
+            n = active_contacts(s1, w)
+            for k in range(n):
                 key = s1.contact_key[w, k]
                 j = tab.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
+                if tab.slot_scalar[j] == SLOT_BY_POSITION:
+                    continue  # position_slots below
                 s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, s1.contact_point[w, k])
                 s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, s1.contact_normal[w, k])
                 sep = s.slot_sep[g, j]
@@ -557,6 +626,8 @@ def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
                 on = s.slot_on[g, j]
                 on[i] = 1.0
                 s.slot_on[g, j] = on
+            for q in range(tab.position_pairs.shape[0]):
+                position_slots(s1, tab, s, g, i, w, n, tab.position_pairs[q], row0)
 
     return wp.func(scalar_slots, name="scalar_slots_" + routine.key.removeprefix("pair_routine_"), module="unique")
 
@@ -659,7 +730,7 @@ def make_reduced_lane_kernel(has_limits: bool = False, has_friction: bool = Fals
                 if stop >= RSTAGE_CONTACTS:
                     lane_contacts(m, bl, tab, s, st, g, margin, dt, gravity)
                     if wp.static(has_scalar):
-                        wp.static(scalar_slots)(m, tab, s, st, s1, body_q1, g, margin, dt)
+                        wp.static(scalar_slots)(m, tab, s, st, s1, body_q1, g, margin, dt, row0)
                     lane_slot_contacts(m, bl, tab, s, st, g, dt, gravity, row0)
             for d in range(nv):
                 ts.u[g, d] = st.qd[g, d]
@@ -757,7 +828,10 @@ def unpack_contacts(m: ModelArrays, tab: SlotTable, sc: ScratchLanes, s: Scratch
                         nrm = wp.vec3(nx[0, i], nx[1, i], nx[2, i])
                         x = sc.slot_point[g, j]
                         point = wp.vec3(x[0, i], x[1, i], x[2, i])
-                        s.contact_key[w, n] = p * KEY_SLOTS + tab.slot_feature[j]
+                        f = tab.slot_feature[j]
+                        if tab.slot_scalar[j] == SLOT_BY_POSITION:
+                            f = int(sc.slot_feat[g, j][i])
+                        s.contact_key[w, n] = p * KEY_SLOTS + f
                         s.contact_point[w, n] = point
                         s.contact_normal[w, n] = nrm
                         s.contact_sep[w, n] = sc.slot_sep[g, j][i]
@@ -822,6 +896,11 @@ def contacts_to_lanes(s: Scratch, tab: SlotTable, sc: ScratchLanes, joint_rows: 
                 j0 = tab.pair_slot0[key // KEY_SLOTS]
                 if j0 >= 0:
                     j = j0 + key % KEY_SLOTS
+                    if tab.slot_scalar[j0] == SLOT_BY_POSITION:
+                        # The contact's place among its pair's (the list keeps a pair's contacts together).
+                        j = j0 + c - s.pair_prev[w, key // KEY_SLOTS]
+                        sc.slot_on[g, j] = set_lane(sc.slot_on[g, j], i, 1.0)
+                        sc.slot_feat[g, j] = set_lane(sc.slot_feat[g, j], i, float(key % KEY_SLOTS))
                     for k in range(3):
                         v = sc.lam[g, joint_rows + 3 * j + k]
                         v[i] = s.prev_lam[w, 3 * c + k]

@@ -535,10 +535,18 @@ def _equality_xml(key):
 # Contact pairs without a lane routine, through their scalar routines per world inside the lane
 # kernel (kernels/reduced_lanes.py scalar_slots), beside lane pairs: a box on a platform box
 # (box-box, plane-box in lanes), a cylinder (plane-cylinder, cylinder-box), an ellipsoid (plane-ellipsoid,
-# box-ellipsoid), a hinged capsule arm over them (capsule-box, capsule-cylinder, capsule-ellipsoid)
-# and a sphere (plane-sphere and sphere-box in lanes and not).
+# box-ellipsoid), a hinged capsule arm over them (capsule-box, capsule-cylinder, capsule-ellipsoid),
+# a sphere (plane-sphere and sphere-box in lanes and not), and a bumpy heightfield under a sphere,
+# a capsule and a box (heightfield pairs: slots by position, kernels/reduced_lanes.py
+# position_slots).
 SCALAR_PAIRS_XML = """<mujoco model="scalar_pairs"><option timestep="0.005"/>
+<asset><hfield name="bumps" nrow="5" ncol="5" size="0.35 0.35 0.08 0.05"
+ elevation="0 .3 .1 .6 0  .2 .9 .4 .1 .3  .5 .1 1 .2 .6  .1 .4 .3 .8 .2  0 .2 .6 .1 .4"/></asset>
 <worldbody><geom name="floor" type="plane" size="3 3 0.1" friction="0.7"/>
+<geom name="terrain" type="hfield" hfield="bumps" pos="0.9 0 0"/>
+<body name="hball" pos="0.85 0.1 0.2"><freejoint/><geom type="sphere" size="0.05"/></body>
+<body name="hcap" pos="0.95 -0.1 0.22"><freejoint/><geom type="capsule" fromto="-0.08 0 0 0.08 0 0" size="0.03"/></body>
+<body name="hbox" pos="0.9 0.05 0.3"><freejoint/><geom type="box" size="0.06 0.05 0.04"/></body>
 <body name="box1" pos="0 0 0.06"><freejoint/><geom type="box" size="0.3 0.3 0.05"/></body>
 <body name="box2" pos="0.02 0 0.22"><freejoint/><geom type="box" size="0.07 0.06 0.1"/></body>
 <body name="cyl" pos="0.22 0 0.1"><freejoint/><geom type="cylinder" size="0.06 0.08"/></body>
@@ -579,8 +587,9 @@ def feature_inputs(name, worlds=37, seed=0):
     return out
 
 
-def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS):
-    """Worlds idx of ``inputs`` (feature_inputs) stepped ``steps``: (solver, state arrays)."""
+def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS, hold=0):
+    """Worlds idx of ``inputs`` (feature_inputs) stepped ``steps``: (solver, state arrays).
+    ``hold``: the first that many steps with the scalar kernel, the rest in lanes."""
     model, mjm = wpp.load_mjcf(FEATURES[name](), world_count=len(idx), is_xml=True)
     solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
     state, control = model.state(), model.control()
@@ -591,8 +600,13 @@ def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS):
         state.act.assign(inputs["act"][idx])
     for key in PER_WORLD + ("eq_active",):
         getattr(model.tree.arrays, key).assign(inputs[key][idx])
+    if hold:
+        solver._start_lane_build = lambda: None
+        solver.step(state, state, control, mjm.opt.timestep, steps=hold)
+        assert not solver.lanes_active
+        del solver._start_lane_build
     solver.compile()  # in lanes: wait for the lane kernel, so every step runs in lanes
-    solver.step(state, state, control, mjm.opt.timestep, steps=steps)
+    solver.step(state, state, control, mjm.opt.timestep, steps=steps - hold)
     solver.check()
     out = {"joint_q": state.joint_q.numpy(), "joint_qd": state.joint_qd.numpy(), "body_q": state.body_q.numpy()}
     if model.tree.na:
@@ -639,6 +653,27 @@ def test_feature_models_in_lanes_equal_scalar_bitwise(feature_runs, name):
     assert np.abs(so["joint_q"][1] - so["joint_q"][0]).max() > 1e-3
 
 
+def test_scalar_pairs_contacts_and_switch_bitwise(feature_runs):
+    """The scalar routines' contacts in the lane kernel (box-box, cylinders, ellipsoids, capsule-
+    box and the heightfield pairs, whose slots hold contacts by position): every world's contact
+    buffer after the run (Solver.contacts: pair, feature, point, normal, depth, force) is the
+    scalar kernel's, heightfield contacts among them, and a run that switches from the scalar
+    kernel to lanes at step 75 of 150 (the contacts' warm-start impulses carried into the slots,
+    a heightfield contact by its place among its pair's) equals the all-scalar run."""
+    inputs, (lane, lo), (scalar, so) = feature_runs["scalar-pairs"]
+    types = scalar.model.arrays.shape_type.numpy()
+    hfield = 0
+    for w in range(37):
+        cl, cs = lane.contacts(w), scalar.contacts(w)
+        for key in ("pair", "feature", "point", "normal", "depth", "force"):
+            assert np.array_equal(cl[key], cs[key]), (w, key)
+        hfield += int((types[cs["pair"][:, 1]] == int(wpp.ShapeType.HFIELD)).sum()) if len(cs["pair"]) else 0
+    assert hfield > 0
+    _, switched = feature_run("scalar-pairs", inputs, np.arange(37), None, hold=FEATURE_STEPS // 2)
+    for key in ("joint_q", "joint_qd"):
+        assert np.array_equal(switched[key], so[key]), (key, np.abs(switched[key] - so[key]).max())
+
+
 @pytest.mark.parametrize("name", list(FEATURES))
 @pytest.mark.parametrize("worlds", [1, 15, 17, 64])
 def test_feature_world_result_independent_of_lane_and_count(feature_runs, name, worlds):
@@ -671,13 +706,17 @@ def _real_model(name):
 
 @pytest.mark.slow  # each lane kernel compiles for 30-60 s on a cold cache
 @pytest.mark.parametrize("name,speed", [("gym:humanoid.xml", 0.3), ("dm:point_mass.xml", 0.3), ("dm:swimmer.xml", 0.3),
-                                        ("dm:fish.xml", 0.1)])
+                                        ("dm:fish.xml", 0.1), ("dm:quadruped.xml", 0.3), ("dm:stacker.xml", 0.3),
+                                        ("dm:manipulator.xml", 0.3), ("dm:finger.xml", 0.3),
+                                        ("gym:pusher_v5.xml", 0.3)])
 def test_real_models_in_lanes_equal_scalar_bitwise(name, speed):
     """Models that lanes now run: Gymnasium's Humanoid-v5 (fixed tendons, plane-capsule / sphere
     contacts, RK4 stepped as Euler), dm_control's point_mass (two slide joints driven through
     fixed tendons, limits), swimmer (fluid forces, plane contacts) and fish (fixed tendons and
     fluid forces; from joint velocities of std 0.3 some of its worlds diverge in both kernels
-    alike, so 0.1). 37 worlds, 200 steps from per-world random velocities (std ``speed``) and
+    alike, so 0.1), and the models whose contacts run their scalar routines inside the lane
+    kernel: dm_control's quadruped (heightfield, ellipsoids, cylinders), stacker (box-box),
+    manipulator (capsule-box), finger (cylinders) and Gymnasium's Pusher-v5. 37 worlds, 200 steps from per-world random velocities (std ``speed``) and
     controls, in lanes and with one world per thread: bitwise the same joint_q / joint_qd."""
     import warnings
 

@@ -442,6 +442,7 @@ def lane_entries(B: int, tree: TreeDims, C: int, L: int, S: int = 0, P: int = 0)
     if C > 0:
         e += [("lanes.scratch.contact_key", "lanes", C * I / L),
               ("lanes.scratch.slot_live", "lanes", C * I / L),
+              ("lanes.scratch.slot_feat", "lanes", C * per_lane(kl.lane)),
               ("lanes.scratch.shape_margin", "lanes", S * per_lane(kl.lane)),
               ("lanes.scratch.slot_point", "lanes", C * per_lane(kl.lane3)),
               ("lanes.scratch.slot_sep", "lanes", C * per_lane(kl.lane)),

@@ -136,7 +136,7 @@ class ReducedSolver(Solver):
         sl.body_q = z((G, B), kl.lanex)
         sl.body_qd = z((G, B), kl.lane6)
         R = self.row_count
-        pairs, features, slot0, scalar, scalar_pairs = contact_slots(model)
+        pairs, features, slot0, scalar, scalar_pairs, position_pairs = contact_slots(model)
         J = len(pairs)
         tab = kl.SlotTable()
         tab.slot_pair = wp.array(np.asarray(pairs, np.int32), dtype=int, device=dev)
@@ -144,6 +144,7 @@ class ReducedSolver(Solver):
         tab.pair_slot0 = wp.array(slot0, dtype=int, device=dev)
         tab.slot_scalar = wp.array(np.asarray(scalar, np.int32), dtype=int, device=dev)
         tab.scalar_pairs = wp.array(np.asarray(scalar_pairs, np.int32), dtype=int, device=dev)
+        tab.position_pairs = wp.array(np.asarray(position_pairs, np.int32), dtype=int, device=dev)
         self._scalar_pairs = len(scalar_pairs)
         self.slot_table = tab
         self.slot_count = J
@@ -154,6 +155,7 @@ class ReducedSolver(Solver):
         sc.contact_key = z((G, J), int)
         sc.contact_count = z(G, int)
         sc.slot_live = z((G, J), int)
+        sc.slot_feat = z((G, J), kl.lane)
         sc.shape_margin = z((G, model.arrays.shape_type.shape[0] if J else 0), kl.lane)
         sc.slot_point = z((G, J), kl.lane3)
         sc.slot_sep = z((G, J), kl.lane)
@@ -371,9 +373,9 @@ def lane_blockers(model: Model, tree, broad_phase=None) -> list[str]:
 # Pairs the lane kernel computes in lanes, with their contact slots (narrow_phase.PAIR_SLOTS): a
 # plane on the world against spheres, capsules and boxes; spheres and capsules against each other.
 # Every other pair type runs its scalar routine per world in the lane kernel (scalar_slots) with
-# PAIR_SLOTS slots, except heightfields: their routine writes its 16 deepest contacts in depth
-# order with feature numbers (grid parities) that repeat, which slots swept in feature order
-# cannot reproduce.
+# PAIR_SLOTS slots: by feature, except heightfield pairs, whose routine writes its 16 deepest
+# contacts in depth order with feature numbers (grid parities) that repeat: their slots hold the
+# pair's contacts by position (kernels/reduced_lanes.py position_slots).
 LANE_PLANE_SLOTS = {int(ShapeType.SPHERE): 1, int(ShapeType.CAPSULE): 2, int(ShapeType.BOX): 8}
 LANE_PAIR_SLOTS = {(int(ShapeType.SPHERE), int(ShapeType.SPHERE)): 1, (int(ShapeType.SPHERE), int(ShapeType.CAPSULE)): 1,
                    (int(ShapeType.CAPSULE), int(ShapeType.CAPSULE)): 2}
@@ -397,18 +399,13 @@ def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
     """Why the contacts of ``model`` cannot step in lanes: the lane kernel computes a plane on
     the world against spheres, capsules and boxes and sphere / capsule pairs in lanes, and runs
     every other pair type's scalar routine per world into fixed slots, in the all-pairs broad
-    phase's order; heightfield pairs (contacts in depth order), restitution and the
-    sweep-and-prune order need the scalar kernel."""
+    phase's order; restitution and the sweep-and-prune order need the scalar kernel (the
+    sweep-and-prune models, dm_control's dog and humanoid_CMU, have 5677 and 1069 candidate
+    pairs: as slots, 3 rows of joint-space Jacobian each, 27 and 1.6 MB per world)."""
     if len(model.features.contact_types) == 0:
         return []
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
-    name = lambda p: ShapeType(int(stype[pa[p]])).name.lower() + "-" + ShapeType(int(stype[pb[p]])).name.lower()  # noqa: E731
     out = []
-    bad = sorted({name(p) for p in range(len(pa)) if kind[p] >= 0 and int(ShapeType.HFIELD) in (
-        int(stype[pa[p]]), int(stype[pb[p]]))})
-    if bad:
-        out.append("heightfield contacts are not in lanes yet (a pair's feature numbers repeat and come in depth"
-                   " order, which fixed slots cannot hold): " + ", ".join(bad))
     if (rest > 0).any():
         out.append("restitution is not in lanes yet")
     bp = resolve_broad_phase(model, BroadPhase.AUTO) if broad_phase is None else broad_phase
@@ -418,17 +415,18 @@ def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
 
 
 def contact_slots(model: Model):
-    """(slot_pair, slot_feature, pair_slot0 (P,), slot_scalar, scalar_pairs) of the lane kernel's
+    """(slot_pair, slot_feature, pair_slot0 (P,), slot_scalar, scalar_pairs, position_pairs) of the lane kernel's
     contact slots, in the scalar narrow phase's order (candidate plane pairs in order, then the
     all-pairs broad phase's bounded pairs in order; each pair's features in order): slot_scalar
     1 for the slots of pairs that run their scalar routine per world (narrow_phase.PAIR_SLOTS
-    slots each), scalar_pairs those pairs in order."""
+    slots each: by feature), 2 for a heightfield pair's (by position), scalar_pairs those pairs
+    in order, position_pairs the heightfield ones."""
     npair = max(1, len(model.arrays.pair_a.numpy()))
     if len(model.features.contact_types) == 0:
-        return [], [], np.full(npair, -1, np.int32), [], []
+        return [], [], np.full(npair, -1, np.int32), [], [], []
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
     plane_set = set(int(p) for p in plane_pairs)
-    pairs, features, scalar, scalar_pairs = [], [], [], []
+    pairs, features, scalar, scalar_pairs, position_pairs = [], [], [], [], []
     slot0 = np.full(npair, -1, np.int32)
     for p in list(plane_pairs) + list(bounded):
         p = int(p)
@@ -441,12 +439,15 @@ def contact_slots(model: Model):
         else:
             n = PAIR_SLOTS[(ta, tb)]
             scalar_pairs.append(p)
+        by_position = not in_lanes and int(ShapeType.HFIELD) in (ta, tb)
+        if by_position:
+            position_pairs.append(p)
         slot0[p] = len(pairs)
         for f in range(n):
             pairs.append(p)
             features.append(f)
-            scalar.append(0 if in_lanes else 1)
-    return pairs, features, slot0, scalar, scalar_pairs
+            scalar.append(0 if in_lanes else (2 if by_position else 1))
+    return pairs, features, slot0, scalar, scalar_pairs, position_pairs
 
 
 def scalar_pair_types(model: Model) -> frozenset:
@@ -454,5 +455,5 @@ def scalar_pair_types(model: Model) -> frozenset:
     if len(model.features.contact_types) == 0:
         return frozenset()
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
-    _, _, _, _, scalar_pairs = contact_slots(model)
+    scalar_pairs = contact_slots(model)[4]
     return frozenset((int(stype[pa[p]]), int(stype[pb[p]])) for p in scalar_pairs)
