@@ -76,7 +76,9 @@ def time_rollout(task: str, n: int, steps: int, repeats: int, nthread: int = 2, 
     d = mujoco.MjData(m)
     init = np.zeros((n, mujoco.mj_stateSize(m, spec)))
     rng = np.random.default_rng(0)
-    s = spec_t.kwargs["reset_noise_scale"]
+    # The start states' spread (Reacher-v5 and Pusher-v5 reset otherwise and name no scale; the
+    # rate of the rollout does not hinge on it).
+    s = spec_t.kwargs.get("reset_noise_scale", 0.005)
     for w in range(n):
         d.qpos[:] = m.qpos0 + rng.uniform(-s, s, m.nq)
         d.qvel[:] = rng.uniform(-s, s, m.nv)
