@@ -235,17 +235,19 @@ def update_slot_row(sl: SlotLanes, g: int, j: int, k: int, a: int, b: int, use_b
 
 
 @wp.func
-def sweep_slots_sequential(sl: SlotLanes, g: int, body_count: int, use_bias: bool, relaxation: float):
+def sweep_slots_sequential(sl: SlotLanes, g: int, body_count: int, use_bias: bool, relaxation: float,
+                           rows_per_contact: int):
     for j in range(sl.held.shape[1]):
         if sl.held[g, j] != 0:
             a = sl.slot_body_a[j]
             b = sl.slot_body_b[j]
-            for k in range(3):
+            for k in range(rows_per_contact):
                 update_slot_row(sl, g, j, k, a, b, use_bias, relaxation, sl.v, sl.w)
 
 
 @wp.func
-def sweep_slots_jacobi(sl: SlotLanes, g: int, body_count: int, use_bias: bool, relaxation: float):
+def sweep_slots_jacobi(sl: SlotLanes, g: int, body_count: int, use_bias: bool, relaxation: float,
+                       rows_per_contact: int):
     for b in range(body_count):
         sl.dv[g, b] = lane3()
         sl.dw[g, b] = lane3()
@@ -260,7 +262,7 @@ def sweep_slots_jacobi(sl: SlotLanes, g: int, body_count: int, use_bias: bool, r
             if b >= 0:
                 n = max_(n, sl.load[g, b])
             weight = recip(n) * relaxation
-            for k in range(3):
+            for k in range(rows_per_contact):
                 update_slot_row(sl, g, j, k, a, b, use_bias, weight, sl.dv, sl.dw)
     for b in range(body_count):
         sl.v[g, b] = sl.v[g, b] + sl.dv[g, b]
@@ -685,7 +687,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                 warm_start_slots(sl, g, warm_start_factor)
             if stop >= STAGE_SWEEPS:
                 for it in range(iterations):
-                    sweep(sl, g, body_count, True, relaxation)
+                    sweep(sl, g, body_count, True, relaxation, 3)
 
             for i in range(nl):
                 world = g * L + i
@@ -697,7 +699,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                             integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
             if relax_iterations > 0 and stop >= STAGE_INTEGRATE_POSITION:
                 for it in range(relax_iterations):
-                    sweep(sl, g, body_count, False, relaxation)
+                    sweep(sl, g, body_count, False, relaxation, 3)
                 for i in range(nl):
                     world = g * L + i
                     if world < world_count:
