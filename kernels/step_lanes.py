@@ -100,7 +100,15 @@ class SlotLanes:
     j's normal row, 3 j + 1 and 3 j + 2 its friction rows), B bodies, W worlds, C the contact
     capacity per world. The rows' fields are separate arrays (one lane3 or lane per load) rather
     than an array of a 2 KB row struct, which Warp copies whole at every read (measured: the
-    sweeps and pack of the box pile 1.3 + 2.9 us per world-step with the struct)."""
+    sweeps and pack of the box pile 1.3 + 2.9 us per world-step with the struct).
+
+    Only what a contact row needs is stored (the fields of rows.Row that write_contact makes
+    constant are not): lo = 0 and hi = 1e30 on the normal row, +-mu lambda_n on the friction
+    rows, target_relax = 0; the normal row's imp_scale, target and floor_k and the friction
+    coefficient once per slot (the friction rows' are 0 and mu, the normal row's mu 0). Per row
+    8 lane3 + 2 lane instead of 8 lane3 + 9 lane: 3 x 104 + 16 B per slot and world instead of
+    3 x 132. (ja_lin = -jb_lin, contact_jacobian's -d and d, is stored all the same: negating
+    jb_lin in the sweep made LLVM's vectorizer leave the sweep scalar, 272 vmulss.)"""
 
     ja_lin: wp.array2d(dtype=lane3)  # (G, 3 NS) the fields of rows.Row, per lane
     ja_ang: wp.array2d(dtype=lane3)
@@ -111,14 +119,11 @@ class SlotLanes:
     mb_lin: wp.array2d(dtype=lane3)
     mb_ang: wp.array2d(dtype=lane3)
     inv_k: wp.array2d(dtype=lane)
-    imp_scale: wp.array2d(dtype=lane)
-    target: wp.array2d(dtype=lane)
-    target_relax: wp.array2d(dtype=lane)
-    lo: wp.array2d(dtype=lane)
-    hi: wp.array2d(dtype=lane)
-    mu: wp.array2d(dtype=lane)
-    floor_k: wp.array2d(dtype=lane)
     lam: wp.array2d(dtype=lane)  # (G, 3 NS) accumulated impulses [N s]
+    imp_scale: wp.array2d(dtype=lane)  # (G, NS + 1) the normal row's; column NS: 0, the friction rows'
+    target: wp.array2d(dtype=lane)  # (G, NS + 1) the normal row's [m/s]; column NS: 0
+    floor_k: wp.array2d(dtype=lane)  # (G, NS + 1) the normal row's; column NS: 0
+    mu: wp.array2d(dtype=lane)  # (G, NS) the friction rows' coefficient (the normal row's: 0)
     held: wp.array2d(dtype=int)  # (G, NS) bit i: lane i's world has a contact in the slot this step
     v: wp.array2d(dtype=lane3)  # (G, B) COM velocity being solved [m/s]
     w: wp.array2d(dtype=lane3)  # (G, B) angular velocity [rad/s]
@@ -211,23 +216,31 @@ def unpack_world(s: Scratch, sl: SlotLanes, g: int, i: int, world: int, body_cou
 @wp.func
 def update_slot_row(sl: SlotLanes, g: int, j: int, k: int, a: int, b: int, use_bias: bool, relaxation: Any,
                     write_v: wp.array2d(dtype=lane3), write_w: wp.array2d(dtype=lane3)):
-    """solve.update_constraint's row update for row k of slot j, every lane at once."""
+    """solve.update_constraint's row update for row k of slot j, every lane at once, with the
+    contact row's constant fields given (SlotLanes). The lanes not holding the slot have
+    inv_k = imp_scale = target = floor_k = mu = 0 and lambda = 0: their update is exactly +0
+    whatever their bounds (the normal row's hi 1e30 here, 0 in their Row)."""
     r = 3 * j + k
     lam = sl.lam[g, r]
-    lo = sl.lo[g, r]
-    hi = sl.hi[g, r]
+    zero = lane()
+    lo = zero
+    hi = lane(1.0e30)
     if k > 0:
         # Coulomb: the friction bound follows the current normal impulse.
-        bound = fmul(sl.mu[g, r], sl.lam[g, 3 * j])
+        bound = fmul(sl.mu[g, j], sl.lam[g, 3 * j])
         lo = -bound
         hi = bound
-    jv = jacobian_velocity(a, b, sl.ja_lin[g, r], sl.ja_ang[g, r], sl.jb_lin[g, r], sl.jb_ang[g, r], g, sl.v, sl.w)
+    # The normal row's per-slot coefficients; a friction row reads the all-zero last column.
+    # An index, not a select or a branch on k: either left the sweep scalar (LLVM's SLP
+    # vectorizer; objdump of the sweep: 272 vmulss against 60 vmulps).
+    c = wp.where(k == 0, j, sl.imp_scale.shape[1] - 1)
     coef = SlotCoef()
     coef.inv_k = sl.inv_k[g, r]
-    coef.imp_scale = sl.imp_scale[g, r]
-    coef.target = sl.target[g, r]
-    coef.target_relax = sl.target_relax[g, r]
-    coef.floor_k = sl.floor_k[g, r]
+    coef.imp_scale = sl.imp_scale[g, c]
+    coef.target = sl.target[g, c]
+    coef.target_relax = zero
+    coef.floor_k = sl.floor_k[g, c]
+    jv = jacobian_velocity(a, b, sl.ja_lin[g, r], sl.ja_ang[g, r], sl.jb_lin[g, r], sl.jb_ang[g, r], g, sl.v, sl.w)
     d = row_delta_in(coef, lam, jv, lo, hi, use_bias, relaxation)
     sl.lam[g, r] = lam + d
     apply_impulse(a, b, sl.ma_lin[g, r], sl.ma_ang[g, r], sl.mb_lin[g, r], sl.mb_ang[g, r], d, g, write_v,
@@ -286,12 +299,12 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
 
 @wp.func
 def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
-                   jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane,
-                   imp_scale: lane, target: lane, hi: lane, mu: lane, floor_k: lane):
+                   jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane):
     """Row t of the group's slot arrays: the lanes in ``on`` get the row, the others the inert
-    all-zero row (inv_k = imp_scale = floor_k = 0 and M^-1 J^T = 0: its update is exactly 0;
-    zero Jacobians keep a stale NaN out). lo and
-    target_relax are 0 for every contact row; the impulses are gather_slot_contacts'."""
+    all-zero row (inv_k = 0 and M^-1 J^T = 0: its update is exactly 0; zero Jacobians keep a
+    stale NaN out). The fields write_contact makes constant are not stored (SlotLanes), the
+    normal row's per-slot ones are stored by slot_rows, mu and the impulses by
+    gather_slot_contacts."""
     z3 = zero3(on)
     z = bc(0.0, on)
     sl.ja_lin[g, t] = pick3(on, ja_lin, z3)
@@ -303,13 +316,6 @@ def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_an
     sl.mb_lin[g, t] = pick3(on, mb_lin, z3)
     sl.mb_ang[g, t] = pick3(on, mb_ang, z3)
     sl.inv_k[g, t] = pick(on, inv_k, z)
-    sl.imp_scale[g, t] = pick(on, imp_scale, z)
-    sl.target[g, t] = pick(on, target, z)
-    sl.target_relax[g, t] = z
-    sl.lo[g, t] = z
-    sl.hi[g, t] = pick(on, hi, z)
-    sl.mu[g, t] = pick(on, mu, z)
-    sl.floor_k[g, t] = pick(on, floor_k, z)
 
 
 @wp.func
@@ -397,8 +403,7 @@ def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lane
             sl.slot_point[g, j] = point
             sl.slot_normal[g, j] = n
             sl.slot_sep[g, j] = sep
-            sl.mu[g, 3 * j + 1] = mu
-            sl.mu[g, 3 * j + 2] = mu
+            sl.mu[g, j] = mu
             sl.lam[g, 3 * j] = lam_n
             sl.lam[g, 3 * j + 1] = lam_1
             sl.lam[g, 3 * j + 2] = lam_2
@@ -449,6 +454,9 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
             # Unrolled, the three rows' math made one block too large for the compiler's
             # vectorizer, which left it scalar (measured: 1482 scalar against 176 vector
             # multiplies in slot_rows; the loop gives vector code).
+            imp_n = z
+            target_n = z
+            floor_n = z
             for r in range(rows_per_contact):
                 d = n
                 if r == 1:
@@ -458,19 +466,18 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
                 ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
                 ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima,
                                                                              iia, imb, iib, 0.0)
-                target = z
-                hi = z
-                mu = z
-                floor_k = z
                 if r == 0:
                     vn = jacobian_velocity(a, b, ja_lin, ja_ang, jb_lin, jb_ang, g, sl.v, sl.w)
                     target, soft = contact_target(gap, vn, e_ab, dt, contact_soft)
                     inv_k, imp_scale, floor_k = soft_normal(inv_k, imp_scale, soft, contact_soft)
-                    hi = bc(1.0e30, sep)
-                else:
-                    mu = sl.mu[g, 3 * j + r]
-                store_slot_row(sl, g, 3 * j + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang,
-                               inv_k, imp_scale, target, hi, mu, floor_k)
+                    # The normal row's fields the friction rows hold as 0 (SlotLanes), per slot.
+                    imp_n = imp_scale
+                    target_n = target
+                    floor_n = floor_k
+                store_slot_row(sl, g, 3 * j + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k)
+            sl.imp_scale[g, j] = pick(on, imp_n, z)
+            sl.target[g, j] = pick(on, target_n, z)
+            sl.floor_k[g, j] = pick(on, floor_n, z)
 
 
 # Plane pairs whose features run in lanes (plane_pairs_lanes); the scene's other plane pairs
@@ -750,14 +757,21 @@ def rows_from_slots(s: Scratch, sl: SlotLanes):
             x.mb_lin = wp.vec3(mb_lin[0, i], mb_lin[1, i], mb_lin[2, i])
             x.mb_ang = wp.vec3(mb_ang[0, i], mb_ang[1, i], mb_ang[2, i])
             x.inv_k = sl.inv_k[g, t][i]
-            x.imp_scale = sl.imp_scale[g, t][i]
-            x.target = sl.target[g, t][i]
-            x.target_relax = sl.target_relax[g, t][i]
-            x.lo = sl.lo[g, t][i]
-            x.hi = sl.hi[g, t][i]
-            x.mu = sl.mu[g, t][i]
-            x.floor_k = sl.floor_k[g, t][i]
+            # The fields SlotLanes does not store: write_contact's constants (lo = target_relax = 0).
+            x.imp_scale = 0.0
+            x.target = 0.0
+            x.target_relax = 0.0
+            x.lo = 0.0
+            x.hi = 0.0
+            x.mu = 0.0
+            x.floor_k = 0.0
             x.normal_row = -1
-            if r > 0:
+            if r == 0:
+                x.imp_scale = sl.imp_scale[g, j][i]
+                x.target = sl.target[g, j][i]
+                x.hi = 1.0e30
+                x.floor_k = sl.floor_k[g, j][i]
+            else:
+                x.mu = sl.mu[g, j][i]
                 x.normal_row = row0 + 3 * k
             s.rows[world, row0 + 3 * k + r] = x

@@ -483,12 +483,13 @@ def test_maximal_lane_requests_refused_clearly():
     assert Solver(few, SolverConfig(solver=SolverType.PGS)).lanes == 1
     plan = solver_plan(pile, pgs.config)
     slot_bytes = sum(b for n, _, b in plan.entries if n.startswith("slot_lanes."))
-    # 204 slots x 3 rows x (8 lane3 + 9 lane fields) = 612 x 132 B, each slot's staged contact
-    # (point, normal: lane3, separation: lane) 204 x 28 B, the 8 bodies' step-start data (v, w,
-    # COM: lane3, inverse inertia: lane33, inverse mass: lane) 8 x 76 B, plus the lists (world
-    # slots, slot contacts, two counts) and the bits (held per slot, plane candidates of the 36
-    # pairs) over L lanes.
-    rows_and_data = 612 * 132 + 204 * 28 + 8 * 76
+    # 204 slots x 3 rows x (8 lane3 fields + inv_k, lambda) = 612 x 104 B, per slot the normal
+    # row's imp_scale, target, floor_k (each with one all-zero column, the friction rows') and
+    # mu: 204 x 16 + 3 x 4 B, each slot's staged contact (point, normal: lane3, separation:
+    # lane) 204 x 28 B, the 8 bodies' step-start data (v, w, COM: lane3, inverse inertia:
+    # lane33, inverse mass: lane) 8 x 76 B, plus the lists (world slots, slot contacts, two
+    # counts) and the bits (held per slot, plane candidates of the 36 pairs) over L lanes.
+    rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * 76
     assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES + 1
 
 

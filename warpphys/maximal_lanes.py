@@ -93,8 +93,11 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl = ksl.SlotLanes()
     for name in SLOT_ROW_LANE3:
         setattr(sl, name, z((G, 3 * NS), lane3))
-    for name in SLOT_ROW_LANE + ("lam",):
+    for name in SLOT_ROW_LANE:
         setattr(sl, name, z((G, 3 * NS), lane))
+    for name in SLOT_LANE:
+        setattr(sl, name, z((G, NS + 1), lane))  # column NS stays 0: the friction rows' (sweeps read it)
+    sl.mu = z((G, NS), lane)
     sl.held = z((G, NS), int)
     sl.v = z((G, B), lane3)
     sl.w = z((G, B), lane3)
@@ -120,8 +123,11 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     return sl, NS, G
 
 
+# The contact rows' stored fields (kernels/step_lanes.SlotLanes: what write_contact makes
+# constant is not stored): per row (G, 3 NS) and per slot (G, NS).
 SLOT_ROW_LANE3 = ("ja_lin", "ja_ang", "jb_lin", "jb_ang", "ma_lin", "ma_ang", "mb_lin", "mb_ang")
-SLOT_ROW_LANE = ("inv_k", "imp_scale", "target", "target_relax", "lo", "hi", "mu", "floor_k")
+SLOT_ROW_LANE = ("inv_k", "lam")
+SLOT_LANE = ("imp_scale", "target", "floor_k")
 
 
 def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
@@ -136,7 +142,9 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     B = model.body_count
     # Named as Solver.slot_lanes' fields (what memory.held_arrays measures).
     e = [(f"slot_lanes.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
-    e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE + ("lam",)]
+    e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE]
+    e += [(f"slot_lanes.{n}", "lanes", (NS + 1) * F) for n in SLOT_LANE]
+    e += [("slot_lanes.mu", "lanes", NS * F)]
     e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.v", "lanes", B * 3 * F),
           ("slot_lanes.w", "lanes", B * 3 * F), ("slot_lanes.world_slot", "lanes", C * I),
           ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I),
