@@ -219,7 +219,8 @@ def update_slot_row(sl: SlotLanes, g: int, j: int, k: int, a: int, b: int, use_b
     """solve.update_constraint's row update for row k of slot j, every lane at once, with the
     contact row's constant fields given (SlotLanes). The lanes not holding the slot have
     inv_k = imp_scale = target = floor_k = mu = 0 and lambda = 0: their update is exactly +0
-    whatever their bounds (the normal row's hi 1e30 here, 0 in their Row)."""
+    whatever their bounds (the normal row's hi 1e30 here, 0 in their Row) and the signs of their
+    zero Jacobians (target - J u = +0 - (+-0) = +0)."""
     r = 3 * j + k
     lam = sl.lam[g, r]
     zero = lane()
@@ -300,22 +301,21 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
 @wp.func
 def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
                    jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane):
-    """Row t of the group's slot arrays: the lanes in ``on`` get the row, the others the inert
-    all-zero row (inv_k = 0 and M^-1 J^T = 0: its update is exactly 0; zero Jacobians keep a
-    stale NaN out). The fields write_contact makes constant are not stored (SlotLanes), the
-    normal row's per-slot ones are stored by slot_rows, mu and the impulses by
-    gather_slot_contacts."""
-    z3 = zero3(on)
-    z = bc(0.0, on)
-    sl.ja_lin[g, t] = pick3(on, ja_lin, z3)
-    sl.ja_ang[g, t] = pick3(on, ja_ang, z3)
-    sl.jb_lin[g, t] = pick3(on, jb_lin, z3)
-    sl.jb_ang[g, t] = pick3(on, jb_ang, z3)
-    sl.ma_lin[g, t] = pick3(on, ma_lin, z3)
-    sl.ma_ang[g, t] = pick3(on, ma_ang, z3)
-    sl.mb_lin[g, t] = pick3(on, mb_lin, z3)
-    sl.mb_ang[g, t] = pick3(on, mb_ang, z3)
-    sl.inv_k[g, t] = pick(on, inv_k, z)
+    """Row t of the group's slot arrays, as built: the lanes not in ``on`` hold the inert row,
+    zero because its direction is (slot_rows: J = 0, M^-1 J^T = 0 and inv_k = 0 in a world
+    with finite COMs and inertias; the Jacobians' zeros may be -0, which leaves their update
+    +0: SlotLanes.update_slot_row). The fields write_contact makes constant are not stored
+    (SlotLanes), the normal row's per-slot ones are stored by slot_rows, mu and the impulses
+    by gather_slot_contacts."""
+    sl.ja_lin[g, t] = ja_lin
+    sl.ja_ang[g, t] = ja_ang
+    sl.jb_lin[g, t] = jb_lin
+    sl.jb_ang[g, t] = jb_ang
+    sl.ma_lin[g, t] = ma_lin
+    sl.ma_ang[g, t] = ma_ang
+    sl.mb_lin[g, t] = mb_lin
+    sl.mb_ang[g, t] = mb_ang
+    sl.inv_k[g, t] = inv_k
 
 
 @wp.func
@@ -449,6 +449,7 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
             ra = point - com_a
             rb = point - com_b
             z = bc(0.0, sep)
+            z3 = zero3(sep)
             t1, t2 = perp_basis(n)
             # The three rows (normal, two friction) in a run-time loop: one basic block per row.
             # Unrolled, the three rows' math made one block too large for the compiler's
@@ -463,6 +464,10 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
                     d = t1
                 elif r == 2:
                     d = t2
+                # The lanes not holding the slot get the inert row: a zero direction makes its
+                # Jacobians, M^-1 J^T and inv_k zero (one select per row, not one per stored
+                # field: box pile narrow phase 4.33-4.68 -> 4.16-4.21 us per world-step).
+                d = pick3(on, d, z3)
                 ja_lin, ja_ang, jb_lin, jb_ang = contact_jacobian(ra, rb, d)
                 ma_lin, ma_ang, mb_lin, mb_ang, inv_k, imp_scale = row_mass(ja_lin, ja_ang, jb_lin, jb_ang, ima,
                                                                              iia, imb, iib, 0.0)
