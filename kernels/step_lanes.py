@@ -49,9 +49,14 @@ Measured (box pile, 256 worlds settled, one thread, stage probe, us per world-st
 bench/RESULTS.md "Narrow phase and contact rows in lanes"): one world per thread 16.1; lanes
 with the scalar narrow phase and the pack 11.75 (narrow phase 5.73, pack and warm start 2.57,
 sweeps 1.98); now 8.7-8.9 (narrow phase 4.86: box-box scalar routines 1.94, slot rows 1.96,
-gathers 0.6; warm start 0.2; sweeps 2.25). slot_rows runs its three rows in a run-time loop:
-unrolled, the rows made one basic block too large for LLVM's vectorizer, which left the whole
-function scalar (1482 scalar multiplies against 248 vector ones with the loop).
+gathers 0.6; warm start 0.2; sweeps 2.25); now 7.3-7.6 (narrow phase 4.2-4.4, sweeps 1.3-1.4:
+bench/RESULTS.md "Maximal lane kernel: sweep calls, contact slot layout, inert rows").
+slot_rows runs its three rows in a run-time loop: unrolled, the rows made one basic block too
+large for LLVM's vectorizer, which left the whole function scalar (1482 scalar multiplies
+against 248 vector ones with the loop). The sweeps' row update likewise runs in a run-time
+loop, so it has one call site and is inlined: out of line it took SlotLanes by value, a
+2,184-byte copy before every row (sweeps 2.0 -> 1.35 us per world-step). The vectorizer is
+fragile here: check `objdump -d` of the module's .o (vmulss against vmulps) after a change.
 
 The public State and the scalar Scratch keep their (W, ...) layout: the lane arrays are the
 narrow phase's and the solve's working copies. The solver switches from the scalar kernel to
