@@ -304,12 +304,12 @@ def warm_start_slots(sl: SlotLanes, g: int, factor: float):
 
 
 @wp.func
-def store_slot_row(sl: SlotLanes, g: int, t: int, on: lane, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3,
-                   jb_ang: lane3, ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane):
-    """Row t of the group's slot arrays, as built: the lanes not in ``on`` hold the inert row,
-    zero because its direction is (slot_rows: J = 0, M^-1 J^T = 0 and inv_k = 0 in a world
+def store_slot_row(sl: SlotLanes, g: int, t: int, ja_lin: lane3, ja_ang: lane3, jb_lin: lane3, jb_ang: lane3,
+                   ma_lin: lane3, ma_ang: lane3, mb_lin: lane3, mb_ang: lane3, inv_k: lane):
+    """Row t of the group's slot arrays, as built: the lanes not holding the slot hold the inert
+    row, zero because its direction is (slot_rows: J = 0, M^-1 J^T = 0 and inv_k = 0 in a world
     with finite COMs and inertias; the Jacobians' zeros may be -0, which leaves their update
-    +0: SlotLanes.update_slot_row). The fields write_contact makes constant are not stored
+    +0: update_slot_row). The fields write_contact makes constant are not stored
     (SlotLanes), the normal row's per-slot ones are stored by slot_rows, mu and the impulses
     by gather_slot_contacts."""
     sl.ja_lin[g, t] = ja_lin
@@ -484,7 +484,8 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
                     imp_n = imp_scale
                     target_n = target
                     floor_n = floor_k
-                store_slot_row(sl, g, 3 * j + r, on, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang, inv_k)
+                store_slot_row(sl, g, 3 * j + r, ja_lin, ja_ang, jb_lin, jb_ang, ma_lin, ma_ang, mb_lin, mb_ang,
+                               inv_k)
             sl.imp_scale[g, j] = pick(on, imp_n, z)
             sl.target[g, j] = pick(on, target_n, z)
             sl.floor_k[g, j] = pick(on, floor_n, z)
