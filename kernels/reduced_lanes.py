@@ -452,11 +452,12 @@ def lane_slot_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: Scrat
             far = lane_pair_far(m, st, s, g, p, like)  # for all the pair's slots (consecutive)
         if tab.slot_scalar[j] != 0:
             # Filled by scalar_slots: lanes without the contact hold zero point and separation,
-            # normal +z, on 0 (inert rows).
-            point = s.slot_point[g, j]
-            nl = s.slot_normal[g, j]
-            sep = s.slot_sep[g, j]
+            # normal +z, on 0 (inert rows). The geometry is read only where some lane holds it.
             on = s.slot_on[g, j]
+            if any_(gt(on, zero)):
+                point = s.slot_point[g, j]
+                nl = s.slot_normal[g, j]
+                sep = s.slot_sep[g, j]
         elif m.shape_type[sa] == SHAPE_PLANE and not far:  # far: beyond the margin in every lane, on stays 0
             xa = m.shape_X[sa]  # the plane is on the world: its frame is the shape frame
             n = wp.transform_vector(xa, wp.vec3(0.0, 0.0, 1.0))
@@ -529,20 +530,26 @@ def position_slots(s1: Scratch, tab: SlotTable, s: ScratchLanes, g: int, i: int,
     l1 = vec16()
     l2 = vec16()
     up = wp.vec3(0.0, 0.0, 1.0)
+    # A slot lane i did not hold is already as cleared (zeros, normal +z, impulses 0: position_slots
+    # and lane_slot_contacts keep it so), so only the held ones are read and cleared. Clearing all
+    # 16 of every pair in every lane made the quadruped's contacts 1.7x slower in lanes than one
+    # world per thread (bench/lanes.py --stages).
     for k in range(16):
         j = j0 + k
-        i0 = row0 + 3 * j
-        prev_on[k] = s.slot_on[g, j][i]
-        prev_feat[k] = s.slot_feat[g, j][i]
-        l0[k] = s.lam[g, i0][i]
-        l1[k] = s.lam[g, i0 + 1][i]
-        l2[k] = s.lam[g, i0 + 2][i]
-        s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 0.0)
-        s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, wp.vec3(0.0))
-        s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, up)
-        s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, 0.0)
-        for r in range(3):
-            s.lam[g, i0 + r] = set_lane(s.lam[g, i0 + r], i, 0.0)
+        on = s.slot_on[g, j][i]
+        prev_on[k] = on
+        if on > 0.0:
+            i0 = row0 + 3 * j
+            prev_feat[k] = s.slot_feat[g, j][i]
+            l0[k] = s.lam[g, i0][i]
+            l1[k] = s.lam[g, i0 + 1][i]
+            l2[k] = s.lam[g, i0 + 2][i]
+            s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 0.0)
+            s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, wp.vec3(0.0))
+            s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, up)
+            s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, 0.0)
+            for r in range(3):
+                s.lam[g, i0 + r] = set_lane(s.lam[g, i0 + r], i, 0.0)
     pos = int(0)
     for k in range(n):
         key = s1.contact_key[w, k]
