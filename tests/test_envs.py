@@ -13,6 +13,8 @@ import pytest
 import warp as wp
 
 from warpphys.errors import WarpphysError
+from warpphys.solver import SolverConfig
+from warpphys.types import SolverType
 
 gym = pytest.importorskip("gymnasium")
 mujoco = pytest.importorskip("mujoco")
@@ -538,7 +540,10 @@ def test_pusher_matches_gymnasium():
         for key in ("reward_dist", "reward_ctrl", "reward_near"):
             assert abs(info[key][0] - ig[key]) <= TOL * max(1.0, abs(ig[key])), (k, key)
         assert not te.any() and not tr.any()
-    many = make("Pusher-v5", 200, seed=5)
+    # One world per thread: the reset distribution is the subject, and 200 worlds would otherwise
+    # build the Pusher's lane kernel (its cylinder routines in it) in the background, ~45 s of the
+    # suite's CI budget for nothing this test reads (lanes are bitwise the same: test_lanes).
+    many = make("Pusher-v5", 200, seed=5, solver_config=SolverConfig(solver=SolverType.REDUCED, lanes=1))
     obs, _ = many.reset()
     q, qd = many.state.joint_q.numpy(), many.state.joint_qd.numpy()
     cyl = q[:, -4:-2]
