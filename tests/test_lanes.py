@@ -535,12 +535,27 @@ def _equality_xml(key):
 
 # Contact pairs without a lane routine, through their scalar routines per world inside the lane
 # kernel (kernels/reduced_lanes.py scalar_slots), beside lane pairs: a box on a platform box
-# (box-box, plane-box in lanes), a cylinder (plane-cylinder, cylinder-box), an ellipsoid (plane-ellipsoid,
-# box-ellipsoid), a hinged capsule arm over them (capsule-box, capsule-cylinder, capsule-ellipsoid),
-# a sphere (plane-sphere and sphere-box in lanes and not), and a bumpy heightfield under a sphere,
-# a capsule and a box (heightfield pairs: slots by position, kernels/reduced_lanes.py
-# position_slots).
+# (box-box: slots by feature; plane-box in lanes), a sphere (plane-sphere in lanes, sphere-box by
+# feature), and a bumpy heightfield under a box and a sphere (heightfield pairs: slots by
+# position, position_slots). Few pair types, so both kernels compile fast (CI's budget);
+# ALL_PAIRS_XML below has 21 touching pair types (slow).
 SCALAR_PAIRS_XML = """<mujoco model="scalar_pairs"><option timestep="0.005"/>
+<asset><hfield name="bumps" nrow="5" ncol="5" size="0.35 0.35 0.08 0.05"
+ elevation="0 .3 .1 .6 0  .2 .9 .4 .1 .3  .5 .1 1 .2 .6  .1 .4 .3 .8 .2  0 .2 .6 .1 .4"/></asset>
+<worldbody><geom name="floor" type="plane" size="3 3 0.1" friction="0.7"/>
+<geom name="terrain" type="hfield" hfield="bumps" pos="0.7 0 0"/>
+<body name="hball" pos="0.65 0.1 0.2"><freejoint/><geom type="sphere" size="0.05"/></body>
+<body name="hbox" pos="0.7 -0.05 0.3"><freejoint/><geom type="box" size="0.06 0.05 0.04"/></body>
+<body name="box1" pos="0 0 0.06"><freejoint/><geom type="box" size="0.3 0.3 0.05"/></body>
+<body name="box2" pos="0.02 0 0.22"><freejoint/><geom type="box" size="0.07 0.06 0.1"/></body>
+<body name="ball" pos="0 0.2 0.18"><freejoint/><geom type="sphere" size="0.05"/></body>
+</worldbody></mujoco>"""
+
+# Every pair type at once (slow: its kernels compile for ~60 s): SCALAR_PAIRS_XML's bodies and a
+# cylinder (plane-cylinder, cylinder-box), an ellipsoid (plane-ellipsoid, box-ellipsoid), a
+# hinged capsule arm over them (capsule-box, capsule-cylinder, capsule-ellipsoid) and a capsule on
+# the heightfield.
+ALL_PAIRS_XML = """<mujoco model="all_pairs"><option timestep="0.005"/>
 <asset><hfield name="bumps" nrow="5" ncol="5" size="0.35 0.35 0.08 0.05"
  elevation="0 .3 .1 .6 0  .2 .9 .4 .1 .3  .5 .1 1 .2 .6  .1 .4 .3 .8 .2  0 .2 .6 .1 .4"/></asset>
 <worldbody><geom name="floor" type="plane" size="3 3 0.1" friction="0.7"/>
@@ -565,9 +580,16 @@ FEATURE_STEPS = 150
 PER_WORLD = ("ten_stiffness", "ten_damping", "ten_armature", "ten_frictionloss")
 
 
+SLOW_FEATURES = {"all-pairs": lambda: ALL_PAIRS_XML}
+
+
+def feature_xml(name):
+    return {**FEATURES, **SLOW_FEATURES}[name]()
+
+
 def feature_inputs(name, worlds=37, seed=0):
     """Per-world starts and parameters of ``worlds`` worlds of feature model ``name``."""
-    model, mjm = wpp.load_mjcf(FEATURES[name](), world_count=worlds, is_xml=True)
+    model, mjm = wpp.load_mjcf(feature_xml(name), world_count=worlds, is_xml=True)
     state = model.state()
     rng = np.random.default_rng(seed)
     q = state.joint_q.numpy() + 0.2 * rng.standard_normal(state.joint_q.shape).astype(np.float32)
@@ -591,7 +613,7 @@ def feature_inputs(name, worlds=37, seed=0):
 def feature_run(name, inputs, idx, lanes, steps=FEATURE_STEPS, hold=0):
     """Worlds idx of ``inputs`` (feature_inputs) stepped ``steps``: (solver, state arrays).
     ``hold``: the first that many steps with the scalar kernel, the rest in lanes."""
-    model, mjm = wpp.load_mjcf(FEATURES[name](), world_count=len(idx), is_xml=True)
+    model, mjm = wpp.load_mjcf(feature_xml(name), world_count=len(idx), is_xml=True)
     solver = Solver(model, SolverConfig(solver=SolverType.REDUCED, lanes=lanes))
     state, control = model.state(), model.control()
     state.joint_q.assign(inputs["joint_q"][idx])
@@ -652,6 +674,27 @@ def test_feature_models_in_lanes_equal_scalar_bitwise(feature_runs, name):
     moved = np.abs(so["joint_q"] - inputs["joint_q"]).max()
     assert moved > 0.05, moved
     assert np.abs(so["joint_q"][1] - so["joint_q"][0]).max() > 1e-3
+
+
+@pytest.mark.slow  # its two kernels compile for ~60 s on a cold cache
+def test_all_pair_types_in_lanes_bitwise():
+    """ALL_PAIRS_XML (21 touching pair types: box-box, cylinders, ellipsoids, capsule-box and five
+    heightfield pairs beside the lane pairs): 37 worlds, 150 steps in lanes give bitwise the
+    scalar kernel's joint_q, joint_qd and body_q, and every world's contact buffer."""
+    inputs = feature_inputs("all-pairs")
+    idx = np.arange(37)
+    (lane, lo), (scalar, so) = feature_run("all-pairs", inputs, idx, None), feature_run("all-pairs", inputs, idx, 1)
+    assert lane.lanes_active and lane.lane_blockers == []
+    for key in ("joint_q", "joint_qd", "body_q"):
+        assert np.array_equal(lo[key], so[key]), (key, np.abs(lo[key] - so[key]).max())
+    types = scalar.model.arrays.shape_type.numpy()
+    touching = set()
+    for w in range(37):
+        cl, cs = lane.contacts(w), scalar.contacts(w)
+        for key in ("pair", "feature", "point", "normal", "depth", "force"):
+            assert np.array_equal(cl[key], cs[key]), (w, key)
+        touching |= {(int(types[a]), int(types[b])) for a, b in cs["pair"]}
+    assert len(touching) >= 15, touching
 
 
 def test_scalar_pairs_contacts_and_switch_bitwise(feature_runs):
