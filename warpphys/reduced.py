@@ -401,7 +401,8 @@ def contact_lane_blockers(model: Model, broad_phase=None) -> list[str]:
     every other pair type's scalar routine per world into fixed slots, in the all-pairs broad
     phase's order; restitution and the sweep-and-prune order need the scalar kernel (the
     sweep-and-prune models, dm_control's dog and humanoid_CMU, have 5677 and 1069 candidate
-    pairs: as slots, 3 rows of joint-space Jacobian each, 27 and 1.6 MB per world)."""
+    pairs: 22,698 and 2,164 slots of 3 rows, whose J and M^-1 J^T rows (85 and 62 dofs) alone
+    would take 46 and 3.2 MB per world)."""
     if len(model.features.contact_types) == 0:
         return []
     pa, pb, kind, stype, sbody, plane_pairs, bounded, rest = _pair_arrays(model)
