@@ -657,11 +657,6 @@ def cone_sweep(s: Any, ts: Any, world: int, c: int, i0: int, nv: int, relaxation
 
 
 @wp.func
-def tree_row_count(s: Any, world: int):
-    return contact_row0(s) + 3 * active_contacts(s, world)
-
-
-@wp.func
 def apply_row(ts: Any, world: int, r: int, d_lambda: Any, nv: int):
     for d in range(nv):
         ts.u[world, d] = ts.u[world, d] + fmul(ts.minv_jt[world, r, d], d_lambda)

@@ -743,6 +743,14 @@ def lane_v3(x: lane3, i: int):
 
 
 @wp.func
+def with_lane(x: lane, i: int, v: float):
+    """``x`` with lane i set to ``v``."""
+    out = x
+    out[i] = v
+    return out
+
+
+@wp.func
 def with_v3(x: lane3, i: int, v: wp.vec3):
     """``x`` with lane i set to ``v``."""
     out = x

@@ -65,7 +65,7 @@ from .fluid import fluid_forces
 from .joint_space import (integrate_joints, prepare_tendon_rows, prepare_tree_rows, tree_sweep,
                           tree_warm_start)
 from .kinematics import forward_kinematics, tree_motion
-from .lanes import L, lane, lane3, lane6, lane33, lane_v3, lane_x, laneq, lanex, with_v3
+from .lanes import L, lane, lane3, lane6, lane33, lane_v3, lane_x, laneq, lanex, with_lane, with_v3
 from .rows import RowLanes
 
 # TreeArrays fields that hold per-world parameters (W, ...): lanes in TreeArraysLanes. The rest
@@ -511,13 +511,6 @@ def lane_slot_contacts(m: ModelArrays, bl: BodiesLanes, tab: SlotTable, s: Scrat
 
 
 @wp.func
-def set_lane(x: lane, i: int, v: float):
-    out = x
-    out[i] = v
-    return out
-
-
-@wp.func
 def position_slots(s1: Scratch, tab: SlotTable, s: ScratchLanes, g: int, i: int, w: int, n: int, p: int, row0: int):
     """Lane i's slots of heightfield pair p (SLOT_BY_POSITION): the k-th of the pair's contacts in
     world w's buffer (n contacts) into slot k, its feature into slot_feat, and its warm start as
@@ -544,12 +537,12 @@ def position_slots(s1: Scratch, tab: SlotTable, s: ScratchLanes, g: int, i: int,
             l0[k] = s.lam[g, i0][i]
             l1[k] = s.lam[g, i0 + 1][i]
             l2[k] = s.lam[g, i0 + 2][i]
-            s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 0.0)
+            s.slot_on[g, j] = with_lane(s.slot_on[g, j], i, 0.0)
             s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, wp.vec3(0.0))
             s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, up)
-            s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, 0.0)
+            s.slot_sep[g, j] = with_lane(s.slot_sep[g, j], i, 0.0)
             for r in range(3):
-                s.lam[g, i0 + r] = set_lane(s.lam[g, i0 + r], i, 0.0)
+                s.lam[g, i0 + r] = with_lane(s.lam[g, i0 + r], i, 0.0)
     pos = int(0)
     for k in range(n):
         key = s1.contact_key[w, k]
@@ -559,14 +552,14 @@ def position_slots(s1: Scratch, tab: SlotTable, s: ScratchLanes, g: int, i: int,
             i0 = row0 + 3 * j
             s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, s1.contact_point[w, k])
             s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, s1.contact_normal[w, k])
-            s.slot_sep[g, j] = set_lane(s.slot_sep[g, j], i, s1.contact_sep[w, k])
-            s.slot_on[g, j] = set_lane(s.slot_on[g, j], i, 1.0)
-            s.slot_feat[g, j] = set_lane(s.slot_feat[g, j], i, feat)
+            s.slot_sep[g, j] = with_lane(s.slot_sep[g, j], i, s1.contact_sep[w, k])
+            s.slot_on[g, j] = with_lane(s.slot_on[g, j], i, 1.0)
+            s.slot_feat[g, j] = with_lane(s.slot_feat[g, j], i, feat)
             for kk in range(16):
                 if prev_on[kk] > 0.0 and prev_feat[kk] == feat:
-                    s.lam[g, i0] = set_lane(s.lam[g, i0], i, l0[kk])
-                    s.lam[g, i0 + 1] = set_lane(s.lam[g, i0 + 1], i, l1[kk])
-                    s.lam[g, i0 + 2] = set_lane(s.lam[g, i0 + 2], i, l2[kk])
+                    s.lam[g, i0] = with_lane(s.lam[g, i0], i, l0[kk])
+                    s.lam[g, i0 + 1] = with_lane(s.lam[g, i0 + 1], i, l1[kk])
+                    s.lam[g, i0 + 2] = with_lane(s.lam[g, i0 + 2], i, l2[kk])
                     break
             pos += 1
 
@@ -627,12 +620,8 @@ def make_scalar_slots(contact_types: tuple, scalar_types: frozenset):
                     continue  # position_slots below
                 s.slot_point[g, j] = with_v3(s.slot_point[g, j], i, s1.contact_point[w, k])
                 s.slot_normal[g, j] = with_v3(s.slot_normal[g, j], i, s1.contact_normal[w, k])
-                sep = s.slot_sep[g, j]
-                sep[i] = s1.contact_sep[w, k]
-                s.slot_sep[g, j] = sep
-                on = s.slot_on[g, j]
-                on[i] = 1.0
-                s.slot_on[g, j] = on
+                s.slot_sep[g, j] = with_lane(s.slot_sep[g, j], i, s1.contact_sep[w, k])
+                s.slot_on[g, j] = with_lane(s.slot_on[g, j], i, 1.0)
             for q in range(tab.position_pairs.shape[0]):
                 position_slots(s1, tab, s, g, i, w, n, tab.position_pairs[q], row0)
 
@@ -906,10 +895,9 @@ def contacts_to_lanes(s: Scratch, tab: SlotTable, sc: ScratchLanes, joint_rows: 
                     if tab.slot_scalar[j0] == SLOT_BY_POSITION:
                         # The contact's place among its pair's (the list keeps a pair's contacts together).
                         j = j0 + c - s.pair_prev[w, key // KEY_SLOTS]
-                        sc.slot_on[g, j] = set_lane(sc.slot_on[g, j], i, 1.0)
-                        sc.slot_feat[g, j] = set_lane(sc.slot_feat[g, j], i, float(key % KEY_SLOTS))
+                        sc.slot_on[g, j] = with_lane(sc.slot_on[g, j], i, 1.0)
+                        sc.slot_feat[g, j] = with_lane(sc.slot_feat[g, j], i, float(key % KEY_SLOTS))
                     for k in range(3):
-                        v = sc.lam[g, joint_rows + 3 * j + k]
-                        v[i] = s.prev_lam[w, 3 * c + k]
-                        sc.lam[g, joint_rows + 3 * j + k] = v
+                        r = joint_rows + 3 * j + k
+                        sc.lam[g, r] = with_lane(sc.lam[g, r], i, s.prev_lam[w, 3 * c + k])
                     sc.slot_live[g, j] = 1  # cleared by the first lane step if no lane holds it
