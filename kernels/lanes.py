@@ -471,10 +471,14 @@ def qnormalize(q: wp.quat):
 def qnormalize(q: laneq):
     n2 = wp.cw_mul(q[0], q[0]) + wp.cw_mul(q[1], q[1]) + wp.cw_mul(q[2], q[2]) + wp.cw_mul(q[3], q[3])
     inv = lane()
+    ok = lane()
     for i in range(L):
         n = wp.sqrt(n2[i])
         inv[i] = wp.where(n > 0.0, 1.0 / n, 0.0)
-    return mkq(wp.cw_mul(q[0], inv), wp.cw_mul(q[1], inv), wp.cw_mul(q[2], inv), wp.cw_mul(q[3], inv))
+        ok[i] = wp.where(n > 0.0, 1.0, 0.0)
+    # Warp's normalize returns the identity where the norm is not > 0 (zero or NaN), as here.
+    return mkq(pick(ok, wp.cw_mul(q[0], inv), lane()), pick(ok, wp.cw_mul(q[1], inv), lane()),
+               pick(ok, wp.cw_mul(q[2], inv), lane()), pick(ok, wp.cw_mul(q[3], inv), lane(1.0)))
 
 
 @wp.func
@@ -514,6 +518,116 @@ def qmat(q: laneq):
 
 
 # ---------------------------------------------------------------- 3x3 matrices (wp.mat33 | lane33)
+
+@wp.func
+def e33(m: wp.mat33, r: int, c: int):
+    """Entry (r, c) of a 3x3 matrix (of every world of a lane group: lane33 row 3 r + c)."""
+    return m[r, c]
+
+
+@wp.func
+def e33(m: lane33, r: int, c: int):
+    return m[3 * r + c]
+
+
+@wp.func
+def mk33(a00: float, a01: float, a02: float, a10: float, a11: float, a12: float, a20: float, a21: float,
+         a22: float):
+    return wp.mat33(a00, a01, a02, a10, a11, a12, a20, a21, a22)
+
+
+@wp.func
+def mk33(a00: lane, a01: lane, a02: lane, a10: lane, a11: lane, a12: lane, a20: lane, a21: lane, a22: lane):
+    r = lane33()
+    r[0] = a00
+    r[1] = a01
+    r[2] = a02
+    r[3] = a10
+    r[4] = a11
+    r[5] = a12
+    r[6] = a20
+    r[7] = a21
+    r[8] = a22
+    return r
+
+
+@wp.func
+def zero33(like: float):
+    return wp.mat33(0.0)
+
+
+@wp.func
+def zero33(like: lane):
+    return lane33()
+
+
+@wp.func
+def tr33(m: wp.mat33):
+    return wp.transpose(m)
+
+
+@wp.func
+def tr33(m: lane33):
+    return mk33(m[0], m[3], m[6], m[1], m[4], m[7], m[2], m[5], m[8])
+
+
+@wp.func
+def skew3(v: wp.vec3):
+    """The cross-product matrix [v]x (Warp's skew)."""
+    return wp.skew(v)
+
+
+@wp.func
+def skew3(v: lane3):
+    z = lane()
+    return mk33(z, -v[2], v[1], v[2], z, -v[0], -v[1], v[0], z)
+
+
+@wp.func
+def pick33(m: bool, a: wp.mat33, b: wp.mat33):
+    out = b
+    if m:
+        out = a
+    return out
+
+
+@wp.func
+def pick33(m: lane, a: lane33, b: lane33):
+    r = lane33()
+    for k in range(9):
+        r[k] = pick(m, a[k], b[k])
+    return r
+
+
+@wp.func_native(f"""
+    wp::vec_t<{L}, wp::float32> r;
+    for (int i = 0; i < {L}; ++i)
+        r.c[i] = fmaf(a2.c[i], b2.c[i], fmaf(a1.c[i], b1.c[i], fmaf(a0.c[i], b0.c[i], 0.0f)));
+    return r;
+""")
+def fused_dot3(a0: lane, a1: lane, a2: lane, b0: lane, b1: lane, b2: lane) -> lane:
+    """fma(a2, b2, fma(a1, b1, fma(a0, b0, +0))) in every lane: an entry of Warp's mat33 product,
+    which accumulates with fmaf (native mat.h mul(mat, mat)), while Warp's language has no fused
+    multiply-add. Native, because a per-lane loop over Warp's own 1x3 by 3x1 product (the same
+    rounding) stayed scalar: body_frame 1936 scalar multiplies against 78 packed (objdump); this
+    loop is packed vfmadd."""
+    ...
+
+
+@wp.func
+def mm33(a: wp.mat33, b: wp.mat33):
+    """The 3x3 matrix product a b (Warp's, whose entries are fused multiply-add chains)."""
+    return a * b
+
+
+@wp.func
+def mm33(a: lane33, b: lane33):
+    r = lane33()
+    for i in range(3):
+        for j in range(3):
+            r[3 * i + j] = fused_dot3(a[3 * i], a[3 * i + 1], a[3 * i + 2], b[j], b[3 + j], b[6 + j])
+    return r
+
 
 
 @wp.func

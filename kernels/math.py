@@ -1,8 +1,10 @@
 """Small spatial-math helpers shared by every stage. Quaternions are Warp's (x, y, z, w)."""
 
+from typing import Any
+
 import warp as wp
 
-from .lanes import L, ge, lane, lane3, laneq, mk3, pick
+from .lanes import L, bc, e33, eq, fdiv, fmul, ge, lane, lane3, laneq, mk3, mk33, not_, pick, pick33, qmul, qnormalize, zero33
 
 
 @wp.func
@@ -57,13 +59,14 @@ def contact_frame(n: lane3):
 
 
 @wp.func
-def quat_integrate(q: wp.quat, omega: wp.vec3, dt: float):
-    """Rotate ``q`` by the world-frame angular velocity ``omega`` [rad/s] held for ``dt`` [s].
+def quat_integrate(q: Any, omega: Any, dt: float):
+    """Rotate ``q`` by the world-frame angular velocity ``omega`` [rad/s] held for ``dt`` [s]
+    (a wp.quat and wp.vec3, or a laneq and lane3 of a lane group).
 
     Uses the exact exponential map q' = exp(omega dt / 2) q, then renormalizes so the unit norm
     cannot drift over long runs.
     """
-    return wp.normalize(quat_exp(omega, dt) * q)
+    return qnormalize(qmul(quat_exp(omega, dt), q))
 
 
 @wp.func
@@ -85,6 +88,28 @@ def quat_exp(omega: lane3, dt: float):
         for k in range(4):
             r[k, i] = q[k]
     return r
+
+
+@wp.func
+def inv33(m: Any):
+    """The inverse of a 3x3 matrix (wp.mat33, or lane33: every world of a lane group), zero where
+    the determinant is 0: Warp's wp.inverse for mat33 (native mat.h: the cofactors, det =
+    row 0 . (row 1 x row 2), each cofactor times 1 / det), operation for operation, so a scalar
+    world gets bitwise wp.inverse's result (checked on 10^5 random matrices) and a lane the same."""
+    c00 = fmul(e33(m, 1, 1), e33(m, 2, 2)) - fmul(e33(m, 1, 2), e33(m, 2, 1))
+    c10 = fmul(e33(m, 1, 2), e33(m, 2, 0)) - fmul(e33(m, 1, 0), e33(m, 2, 2))
+    c20 = fmul(e33(m, 1, 0), e33(m, 2, 1)) - fmul(e33(m, 1, 1), e33(m, 2, 0))
+    c01 = fmul(e33(m, 0, 2), e33(m, 2, 1)) - fmul(e33(m, 0, 1), e33(m, 2, 2))
+    c11 = fmul(e33(m, 0, 0), e33(m, 2, 2)) - fmul(e33(m, 0, 2), e33(m, 2, 0))
+    c21 = fmul(e33(m, 0, 1), e33(m, 2, 0)) - fmul(e33(m, 0, 0), e33(m, 2, 1))
+    c02 = fmul(e33(m, 0, 1), e33(m, 1, 2)) - fmul(e33(m, 0, 2), e33(m, 1, 1))
+    c12 = fmul(e33(m, 0, 2), e33(m, 1, 0)) - fmul(e33(m, 0, 0), e33(m, 1, 2))
+    c22 = fmul(e33(m, 0, 0), e33(m, 1, 1)) - fmul(e33(m, 0, 1), e33(m, 1, 0))
+    det = fmul(e33(m, 0, 0), c00) + fmul(e33(m, 0, 1), c10) + fmul(e33(m, 0, 2), c20)
+    r = fdiv(bc(1.0, det), det)
+    out = mk33(fmul(c00, r), fmul(c01, r), fmul(c02, r), fmul(c10, r), fmul(c11, r), fmul(c12, r), fmul(c20, r),
+               fmul(c21, r), fmul(c22, r))
+    return pick33(not_(eq(det, bc(0.0, det))), out, zero33(det))
 
 
 @wp.func

@@ -1,6 +1,7 @@
-"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the plane
-pairs' narrow phase, every contact row, the warm start and the sweeps in SIMD lanes over fixed
-contact slots; the other pairs' narrow phase and the per-body stages one world after another in
+"""The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the per-body
+stages (load, integrate velocities and positions, the non-finite check), the plane pairs'
+narrow phase, every contact row, the warm start and the sweeps in SIMD lanes over fixed contact
+slots; the AABBs, the broad phase and the other pairs' narrow phase one world after another in
 the thread with the scalar stage functions.
 
 **Fixed slots**: one per feature of each candidate pair (narrow_phase.PAIR_SLOTS), in the order
@@ -29,21 +30,34 @@ the contact only (Scratch.rows_in_slots).
 collects every held slot's contacts, and slot_rows builds the slot's three rows in lanes
 straight into the slot arrays with write_contact's own functions (contacts.contact_jacobian,
 contact_target, soft_normal; rows.row_mass; math.perp_basis), from the group's step-start body
-data (pack_bodies). Nothing is packed from scalar rows.
+data (load_bodies_lanes). Nothing is packed from scalar rows.
+
+**Bodies in lanes.** The per-body stages are kernels/integrate.py's generic functions
+(body_frame, velocity_prepare / velocity_finish, position_update, state_nonfinite: the ones the
+scalar stage functions call) on a body's L worlds at once. Each launch gathers the group's
+poses, velocities, per-world body parameters and controls into lanes once (load_group: they
+are constant during a call); then the pose and velocities stay in lanes from step to step
+(sl.x, sl.v, sl.w), and only what the per-world stages or the caller read is scattered: the
+step-start velocities to Scratch.v / w (compute_aabbs), the new poses to body_q_out (AABBs,
+broad and narrow phase, the output), the velocities to body_qd_out after the launch's last
+step, the contact impulses to Scratch.lam (store_contacts, Solver.contact_forces).
+Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
+records the contact only here) or on the host reads them.
 
 Per step, in one thread for group g (worlds g L + i):
 
-    for each world: load bodies, AABBs, broad phase (the plane candidates as lane bits)
-    lanes:          step-start body data; the plane pairs' features, appended to each lane's
-                    buffer
+    lanes:          load bodies (step-start COM and inverse inertia; velocities to Scratch)
+    for each world: AABBs, broad phase (the plane candidates as lane bits)
+    lanes:          the plane pairs' features, appended to each lane's buffer
     for each world: the other pairs' narrow phase (scalar routines, contacts recorded), claim
                     slots (lane i holds exactly the slots of its contacts)
-    lanes:          every held slot's contacts gathered, its rows built
-    for each world: integrate velocities
-    lanes:          velocities, warm start, sweeps (kernels/rows.py: jacobian_velocity,
-                    row_delta_in, apply_impulse, the functions the scalar sweep calls)
-    for each world: unpack velocities and impulses, integrate positions, (relax sweeps in
-                    lanes, unpack again), keep contacts, store
+    lanes:          every held slot's contacts gathered, its rows built; integrate velocities;
+                    warm start, sweeps (kernels/rows.py: jacobian_velocity, row_delta_in,
+                    apply_impulse, the functions the scalar sweep calls); integrate positions
+                    (poses to body_q_out), relax sweeps
+    for each world: unpack impulses, keep contacts
+    lanes:          the non-finite check (flags per world); velocities to body_qd_out (last
+                    step)
 
 Measured (box pile, 256 worlds settled, one thread, stage probe, us per world-step,
 bench/RESULTS.md "Narrow phase and contact rows in lanes"): one world per thread 16.1; lanes
@@ -73,13 +87,13 @@ import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
 from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pose
-from .constants import (FLAG_CONTACT_OVERFLOW, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE,
-                        SOLVER_JACOBI)
+from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE,
+                        SHAPE_SPHERE, SOLVER_JACOBI)
 from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
                        contact_target, previous_impulses, record_demand, soft_normal, store_contacts)
-from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
-from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lanex, max_, not_, pick, pick3, recip,
-                    zero3)
+from .integrate import body_frame, position_update, state_nonfinite, velocity_finish, velocity_prepare
+from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lane_v3, lane_x, lanex, max_, not_, pick,
+                    pick3, recip, with_v3, xident, xrot, zero3)
 from .math import perp_basis
 from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
                            plane_sphere_feature)
@@ -145,9 +159,22 @@ class SlotLanes:
     world_planes: wp.array(dtype=int)  # (W,) the world's plane-pair entries at the head of its broad-phase list
     slot_pair: wp.array(dtype=int)  # (NS,) the slot's pair and feature
     slot_feature: wp.array(dtype=int)
-    com: wp.array2d(dtype=lane3)  # (G, B) step-start world COM [m], inverse inertia, inverse mass
+    com: wp.array2d(dtype=lane3)  # (G, B) step-start world COM [m], world inverse inertia, inverse mass
     inv_inertia: wp.array2d(dtype=lane33)
     inv_mass: wp.array2d(dtype=lane)
+    # The bodies in lanes (load_group, once per launch; padding lanes: a static body at the
+    # origin, identity pose, zero inertias and velocities): pose (the step-start pose until the
+    # position update), body-frame COM [m], inverse inertia and inertia, gravity (G,) [m/s^2],
+    # applied force [N] and torque [N m].
+    x: wp.array2d(dtype=lanex)
+    body_com: wp.array2d(dtype=lane3)
+    body_inv_inertia: wp.array2d(dtype=lane33)
+    body_inertia: wp.array2d(dtype=lane33)
+    gravity: wp.array(dtype=lane3)
+    f_lin: wp.array2d(dtype=lane3)
+    f_ang: wp.array2d(dtype=lane3)
+    w_body: wp.array2d(dtype=lane3)  # (G, B) integrate_velocity_lanes' intermediates (see there)
+    jac_inv: wp.array2d(dtype=lane33)
     slot_point: wp.array2d(dtype=lane3)  # (G, NS) the held lanes' contact point [m], normal, separation [m]
     slot_normal: wp.array2d(dtype=lane3)
     slot_sep: wp.array2d(dtype=lane)
@@ -182,35 +209,150 @@ def claim_slots(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
 
 
 @wp.func
-def pack_velocities(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int, jacobi: bool):
-    """The group's body velocities (and Jacobi loads) into lanes; padding lanes hold zeros."""
+def load_group(m: ModelArrays, c: ControlArrays, sl: SlotLanes, body_q_in: wp.array2d(dtype=wp.transform),
+               body_qd_in: wp.array2d(dtype=wp.spatial_vector), body_q_out: wp.array2d(dtype=wp.transform),
+               body_qd_out: wp.array2d(dtype=wp.spatial_vector), g: int, lanes: int, body_count: int):
+    """Once per launch: the group's state copied to the output (every step then works in place,
+    as kernels/step.py), and its poses, velocities and the per-world body parameters and
+    controls (constant during a call) into lanes. Padding lanes hold a static body at the
+    origin (identity pose, inverse mass 0, zero inertias and velocities): finite, and inert in
+    velocity_update."""
+    grav = lane3()
+    for i in range(lanes):
+        grav = with_v3(grav, i, m.gravity[g * L + i])
+    sl.gravity[g] = grav
     for b in range(body_count):
+        x = xident(lane())
         v = lane3()
         w = lane3()
-        ld = lane()
+        com = lane3()
+        inv_i = lane33()
+        inertia = lane33()
+        inv_m = lane()
+        f_lin = lane3()
+        f_ang = lane3()
         for i in range(lanes):
             world = g * L + i
-            vi = s.v[world, b]
-            wi = s.w[world, b]
-            for c in range(3):
-                v[c, i] = vi[c]
-                w[c, i] = wi[c]
-            if jacobi:
-                ld[i] = float(s.body_load[world, b])
+            xi = body_q_in[world, b]
+            qd = body_qd_in[world, b]
+            body_q_out[world, b] = xi
+            body_qd_out[world, b] = qd
+            f = c.body_f[world, b]
+            y = m.body_inv_inertia[world, b]
+            z = m.body_inertia[world, b]
+            for k in range(7):
+                x[k, i] = xi[k]
+            for k in range(3):
+                v[k, i] = qd[k]
+                w[k, i] = qd[3 + k]
+                f_lin[k, i] = f[k]
+                f_ang[k, i] = f[3 + k]
+                for e in range(3):
+                    inv_i[3 * k + e, i] = y[k, e]
+                    inertia[3 * k + e, i] = z[k, e]
+            com = with_v3(com, i, m.body_com[world, b])
+            inv_m[i] = m.body_inv_mass[world, b]
+        sl.x[g, b] = x
         sl.v[g, b] = v
         sl.w[g, b] = w
-        if jacobi:
-            sl.load[g, b] = ld
+        sl.body_com[g, b] = com
+        sl.body_inv_inertia[g, b] = inv_i
+        sl.body_inertia[g, b] = inertia
+        sl.inv_mass[g, b] = inv_m
+        sl.f_lin[g, b] = f_lin
+        sl.f_ang[g, b] = f_ang
 
 
 @wp.func
-def unpack_world(s: Scratch, sl: SlotLanes, g: int, i: int, world: int, body_count: int):
-    """Lane i's body velocities and contact impulses back into world ``world``'s Scratch."""
+def load_bodies_lanes(s: Scratch, sl: SlotLanes, body_qd: wp.array2d(dtype=wp.spatial_vector), g: int, lanes: int,
+                      body_count: int, reload_velocity: bool):
+    """integrate.load_body for the group's worlds at once (body_frame in lanes): the step-start
+    world COM and inverse inertia into the lanes the contact rows read; the step-start
+    velocities are the lanes' (the last step's result, what body_qd holds; ``reload_velocity``
+    reads them from body_qd: a stage-truncated launch that stores none). The velocities are also
+    scattered to Scratch, for the per-world AABBs (broad_phase.compute_aabbs)."""
+    for b in range(body_count):
+        com, inv_i = body_frame(sl.x[g, b], sl.body_com[g, b], sl.body_inv_inertia[g, b])
+        sl.com[g, b] = com
+        sl.inv_inertia[g, b] = inv_i
+        v = sl.v[g, b]
+        w = sl.w[g, b]
+        if reload_velocity:
+            for i in range(lanes):
+                qd = body_qd[g * L + i, b]
+                v = with_v3(v, i, wp.spatial_top(qd))
+                w = with_v3(w, i, wp.spatial_bottom(qd))
+            sl.v[g, b] = v
+            sl.w[g, b] = w
+        for i in range(lanes):
+            s.v[g * L + i, b] = lane_v3(v, i)
+            s.w[g * L + i, b] = lane_v3(w, i)
+
+
+@wp.func
+def integrate_velocity_lanes(sl: SlotLanes, g: int, body_count: int, dt: float):
+    """integrate.integrate_velocity for the group's worlds at once: velocity_update in lanes, its
+    two halves in two loops over the bodies (velocity_prepare's body-frame angular velocity and
+    gyroscopic Jacobian inverse through sl.w_body / sl.jac_inv): in one loop LLVM left the
+    inverse and the Newton step scalar (objdump: 1104 vmulss against 138 vmulps)."""
+    for b in range(body_count):
+        w_body, jac_inv = velocity_prepare(sl.w[g, b], xrot(sl.x[g, b]), sl.body_inertia[g, b], dt)
+        sl.w_body[g, b] = w_body
+        sl.jac_inv[g, b] = jac_inv
+    gravity = sl.gravity[g]
+    for b in range(body_count):
+        v, w = velocity_finish(sl.v[g, b], sl.w_body[g, b], sl.jac_inv[g, b], xrot(sl.x[g, b]), sl.body_inertia[g, b],
+                               sl.inv_inertia[g, b], sl.inv_mass[g, b], gravity, sl.f_lin[g, b], sl.f_ang[g, b], dt)
+        sl.v[g, b] = v
+        sl.w[g, b] = w
+
+
+@wp.func
+def integrate_position_lanes(sl: SlotLanes, body_q_out: wp.array2d(dtype=wp.transform), g: int, lanes: int,
+                             body_count: int, dt: float):
+    """integrate.integrate_position for the group's worlds at once (position_update in lanes),
+    scattered to body_q_out: the output, and what the next step's per-world stages read."""
+    for b in range(body_count):
+        x = position_update(sl.x[g, b], sl.com[g, b], sl.v[g, b], sl.w[g, b], sl.body_com[g, b], dt)
+        sl.x[g, b] = x
+        for i in range(lanes):
+            body_q_out[g * L + i, b] = lane_x(x, i)
+
+
+@wp.func
+def store_lanes(s: Scratch, sl: SlotLanes, body_qd_out: wp.array2d(dtype=wp.spatial_vector), g: int, lanes: int,
+                body_count: int, write_velocity: bool):
+    """integrate.store_velocity for the group's worlds at once: the non-finite check in lanes
+    (state_nonfinite), flagged per world; the velocities into body_qd_out where
+    ``write_velocity`` (the launch's last step: the next step reads the lanes)."""
     for b in range(body_count):
         v = sl.v[g, b]
         w = sl.w[g, b]
-        s.v[world, b] = wp.vec3(v[0, i], v[1, i], v[2, i])
-        s.w[world, b] = wp.vec3(w[0, i], w[1, i], w[2, i])
+        bad = state_nonfinite(v, w, sl.x[g, b])
+        if any_(bad):
+            for i in range(lanes):
+                if bad[i] != 0.0:
+                    world = g * L + i
+                    s.world_flags[world] = s.world_flags[world] | FLAG_NONFINITE
+        if write_velocity:
+            for i in range(lanes):
+                body_qd_out[g * L + i, b] = wp.spatial_vector(lane_v3(v, i), lane_v3(w, i))
+
+
+@wp.func
+def pack_loads(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
+    """The group's Jacobi body loads (slot_loads) into lanes; padding lanes hold zeros."""
+    for b in range(body_count):
+        ld = lane()
+        for i in range(lanes):
+            ld[i] = float(s.body_load[g * L + i, b])
+        sl.load[g, b] = ld
+
+
+@wp.func
+def unpack_impulses(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
+    """Lane i's contact impulses back into world ``world``'s Scratch (store_contacts keeps them
+    for the next step's warm start; Solver.contact_forces reads them)."""
     row0 = contact_row0(s)
     for k in range(sl.world_slot_count[world]):
         j = sl.world_slot[world, k]
@@ -342,36 +484,6 @@ def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3
                 s.contact_point[world, k] = wp.vec3(point[0, i], point[1, i], point[2, i])
                 s.contact_normal[world, k] = wp.vec3(n[0, i], n[1, i], n[2, i])
                 s.contact_sep[world, k] = sep[i]
-
-
-@wp.func
-def pack_bodies(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
-    """The group's step-start body data the contact rows read (COM, world inverse inertia and
-    mass, velocities) into lanes; padding lanes hold zeros."""
-    for b in range(body_count):
-        com = lane3()
-        inv_i = lane33()
-        inv_m = lane()
-        v = lane3()
-        w = lane3()
-        for i in range(lanes):
-            world = g * L + i
-            x = s.com[world, b]
-            y = s.inv_inertia[world, b]
-            vi = s.v[world, b]
-            wi = s.w[world, b]
-            for c in range(3):
-                com[c, i] = x[c]
-                v[c, i] = vi[c]
-                w[c, i] = wi[c]
-                for e in range(3):
-                    inv_i[3 * c + e, i] = y[c, e]
-            inv_m[i] = m.body_inv_mass[world, b]
-        sl.com[g, b] = com
-        sl.inv_inertia[g, b] = inv_i
-        sl.inv_mass[g, b] = inv_m
-        sl.v[g, b] = v
-        sl.w[g, b] = w
 
 
 @wp.func
@@ -642,22 +754,18 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
         # of up to 16, which copied the whole scalar narrow phase 16 times (measured on the box
         # pile: narrow phase 7.4 -> 18.8 us per world-step and a 54 s compile).
         nl = wp.min(L, world_count - g * L)
-        for i in range(nl):
-            world = g * L + i
-            if world < world_count:
-                for b in range(body_count):
-                    body_q_out[world, b] = body_q_in[world, b]
-                    body_qd_out[world, b] = body_qd_in[world, b]
+        # The group's state to the output and into lanes, with its per-world body parameters
+        # and controls (constant during the call): the body stages run in lanes from here on.
+        load_group(m, c, sl, body_q_in, body_qd_in, body_q_out, body_qd_out, g, nl, body_count)
 
         for _k in range(step_count):
-            # One world after another: the scalar stages of kernels/step.py, in its order, up to
-            # the broad phase.
+            # The step-start body data in lanes (the contact rows read it), then one world after
+            # another: the scalar stages of kernels/step.py, in its order, up to the broad phase.
+            if stop >= STAGE_LOAD:
+                load_bodies_lanes(s, sl, body_qd_out, g, nl, body_count, stop < STAGE_STORE)
             for i in range(nl):
                 world = g * L + i
                 if world < world_count:
-                    if stop >= STAGE_LOAD:
-                        for b in range(body_count):
-                            load_body(m, s, body_q_out, body_qd_out, world, b)
                     if stop >= STAGE_AABBS:
                         begin_contacts(s, world)
                         compute_aabbs(m, s, body_q_out, world, margin, dt)
@@ -672,9 +780,8 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
             # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
             # slots claimed, and every held slot's rows built in lanes from the step-start
             # velocities.
-            if stop >= STAGE_NARROW:
-                pack_bodies(m, s, sl, g, nl, body_count)
-                if wp.static(has_plane_lanes):
+            if wp.static(has_plane_lanes):
+                if stop >= STAGE_NARROW:
                     wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
             for i in range(nl):
                 world = g * L + i
@@ -689,48 +796,34 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
             if stop >= STAGE_NARROW:
                 gather_slot_contacts(m, s, sl, g, nl)
                 slot_rows(m, sl, g, dt, contact_soft, 3)
-            for i in range(nl):
-                world = g * L + i
-                if world < world_count:
-                    if stop >= STAGE_INTEGRATE_VELOCITY:
-                        for b in range(body_count):
-                            integrate_velocity(m, c, s, body_q_out, world, b, dt)
-                    if wp.static(jacobi):
-                        if stop >= STAGE_WARM_START:
-                            slot_loads(m, s, sl, world, body_count)
+            if stop >= STAGE_INTEGRATE_VELOCITY:
+                integrate_velocity_lanes(sl, g, body_count, dt)
+            if wp.static(jacobi):
+                if stop >= STAGE_WARM_START:
+                    for i in range(nl):
+                        slot_loads(m, s, sl, g * L + i, body_count)
+                    pack_loads(s, sl, g, nl, body_count)
 
             # The solve, every lane at once.
             if stop >= STAGE_WARM_START:
-                pack_velocities(s, sl, g, nl, body_count, wp.static(jacobi))
                 warm_start_slots(sl, g, warm_start_factor)
             if stop >= STAGE_SWEEPS:
                 for it in range(iterations):
                     sweep(sl, g, body_count, True, relaxation, 3)
 
-            for i in range(nl):
-                world = g * L + i
-                if world < world_count:
-                    if stop >= STAGE_INTEGRATE_POSITION:
-                        if stop >= STAGE_WARM_START:
-                            unpack_world(s, sl, g, i, world, body_count)
-                        for b in range(body_count):
-                            integrate_position(m, s, body_q_out, body_q_out, world, b, dt)
-            if relax_iterations > 0 and stop >= STAGE_INTEGRATE_POSITION:
+            if stop >= STAGE_INTEGRATE_POSITION:
+                integrate_position_lanes(sl, body_q_out, g, nl, body_count, dt)
                 for it in range(relax_iterations):
                     sweep(sl, g, body_count, False, relaxation, 3)
-                for i in range(nl):
-                    world = g * L + i
-                    if world < world_count:
-                        unpack_world(s, sl, g, i, world, body_count)
 
             for i in range(nl):
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:
+                        unpack_impulses(s, sl, g, i, world)
                         store_contacts(s, world)
-                    if stop >= STAGE_STORE:
-                        for b in range(body_count):
-                            store_velocity(s, body_q_out, body_qd_out, world, b)
+            if stop >= STAGE_STORE:
+                store_lanes(s, sl, body_qd_out, g, nl, body_count, _k == step_count - 1)
 
     return step_lanes
 

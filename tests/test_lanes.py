@@ -328,11 +328,12 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 # masking of absent slots is exercised.
 
 def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None, relax=0,
-                capacity=None, check=True):
+                capacity=None, check=True, poison=None):
     """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
     (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes;
     ``relax``: SolverConfig.relax_iterations; ``capacity``: SolverConfig.contact_capacity;
-    ``check``: Solver.check() at the end."""
+    ``check``: Solver.check() at the end; ``poison``: a world whose first body starts with a NaN
+    velocity."""
     from .conftest import scene_path
 
     model, _ = wpp.load_mjcf(scene_path(scene), worlds, "cpu")
@@ -346,6 +347,8 @@ def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hol
         q[w, :, :2] += rng.uniform(-0.03, 0.03, (B, 2)).astype(np.float32)
         qd[w] = rng.uniform(-0.4, 0.4, (B, 6)).astype(np.float32)
         mu[w] = rng.uniform(0.3, 1.0, mu.shape[1]).astype(np.float32)
+    if poison is not None:
+        qd[poison, 0, 0] = np.nan
     state.body_q.assign(q)
     state.body_qd.assign(qd)
     model.arrays.pair_mu.assign(mu)
@@ -446,6 +449,24 @@ def test_maximal_contact_overflow_in_lanes_bitwise():
             s.check()
 
 
+def test_maximal_nonfinite_world_flagged_alone():
+    """A NaN velocity in world 6 of 17 (box pile, PGS, 20 steps) is flagged by the lanes' body
+    stages (integrate.state_nonfinite in lanes) for world 6 only, as one world per thread flags
+    it; the 16 other worlds, of its lane group and of the padded second group, step bitwise as
+    without it, and the padding lanes raise no flag."""
+    base, sb = maximal_run("box_pile.xml", 17, LANES, 20)
+    lane, ls = maximal_run("box_pile.xml", 17, LANES, 20, check=False, poison=6)
+    scalar, ss = maximal_run("box_pile.xml", 17, 1, 20, check=False, poison=6)
+    assert lane.lanes_active
+    assert list(lane.nonfinite_worlds()) == [6] and list(scalar.nonfinite_worlds()) == [6]
+    assert list(base.nonfinite_worlds()) == []
+    others = [w for w in range(17) if w != 6]
+    for name in ("body_q", "body_qd"):
+        x, y = getattr(ls, name).numpy(), getattr(sb, name).numpy()
+        assert x[others].tobytes() == y[others].tobytes(), name
+    assert np.isnan(ls.body_qd.numpy()[6]).any()
+
+
 def test_maximal_scalar_first_steps_then_lanes_bitwise():
     """The maximal solver steps with the scalar kernel while the lane kernel builds, and the
     switch moves nothing (both kernels read and write the same Scratch; write_contact then leaves
@@ -483,10 +504,13 @@ def test_maximal_lane_requests_refused_clearly():
     # 204 slots x 3 rows x (8 lane3 fields + inv_k, lambda) = 612 x 104 B, per slot the normal
     # row's imp_scale, target, floor_k (each with one all-zero column, the friction rows') and
     # mu: 204 x 16 + 3 x 4 B, each slot's staged contact (point, normal: lane3, separation:
-    # lane) 204 x 28 B, the 8 bodies' step-start data (v, w, COM: lane3, inverse inertia:
-    # lane33, inverse mass: lane) 8 x 76 B, plus the lists (world slots, slot contacts, two
-    # counts) and the bits (held per slot, plane candidates of the 36 pairs) over L lanes.
-    rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * 76
+    # lane) 204 x 28 B, the 8 bodies' step data (v, w, COM: lane3, inverse inertia:
+    # lane33, inverse mass: lane; the body stages' pose: lanex, body-frame COM, force, torque,
+    # body-frame angular velocity: lane3, body-frame inverse inertia, inertia and gyroscopic
+    # Jacobian inverse: lane33) 8 x (76 + 28 + 4 x 12 + 3 x 36) B and gravity (lane3) 12 B,
+    # plus the lists (world slots, slot contacts, two counts) and the bits (held per slot,
+    # plane candidates of the 36 pairs) over L lanes.
+    rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * (76 + 28 + 4 * 12 + 3 * 36) + 12
     assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES + 1
 
 

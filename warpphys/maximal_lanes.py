@@ -83,7 +83,7 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     import warp as wp
 
     from .kernels import step_lanes as ksl
-    from .kernels.lanes import lane, lane3, lane33
+    from .kernels.lanes import lane, lane3, lane33, lanex
 
     W, B, dev = model.world_count, model.body_count, model.device
     G = (W + L - 1) // L
@@ -117,6 +117,15 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.com = z((G, B), lane3)
     sl.inv_inertia = z((G, B), lane33)
     sl.inv_mass = z((G, B), lane)
+    sl.x = z((G, B), lanex)
+    sl.body_com = z((G, B), lane3)
+    sl.body_inv_inertia = z((G, B), lane33)
+    sl.body_inertia = z((G, B), lane33)
+    sl.gravity = z(G, lane3)
+    sl.f_lin = z((G, B), lane3)
+    sl.f_ang = z((G, B), lane3)
+    sl.w_body = z((G, B), lane3)
+    sl.jac_inv = z((G, B), lane33)
     sl.slot_point = z((G, NS), lane3)
     sl.slot_normal = z((G, NS), lane3)
     sl.slot_sep = z((G, NS), lane)
@@ -150,7 +159,11 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
           ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I),
           ("slot_lanes.pair_lanes", "lanes", max(1, P) * I / L), ("slot_lanes.world_planes", "lanes", I),
           ("slot_lanes.com", "lanes", B * 3 * F), ("slot_lanes.inv_inertia", "lanes", B * 9 * F),
-          ("slot_lanes.inv_mass", "lanes", B * F), ("slot_lanes.slot_point", "lanes", NS * 3 * F),
+          ("slot_lanes.inv_mass", "lanes", B * F), ("slot_lanes.x", "lanes", B * 7 * F),
+          ("slot_lanes.body_com", "lanes", B * 3 * F), ("slot_lanes.body_inv_inertia", "lanes", B * 9 * F),
+          ("slot_lanes.body_inertia", "lanes", B * 9 * F), ("slot_lanes.gravity", "lanes", 3 * F),
+          ("slot_lanes.f_lin", "lanes", B * 3 * F), ("slot_lanes.f_ang", "lanes", B * 3 * F),
+          ("slot_lanes.w_body", "lanes", B * 3 * F), ("slot_lanes.jac_inv", "lanes", B * 9 * F), ("slot_lanes.slot_point", "lanes", NS * 3 * F),
           ("slot_lanes.slot_normal", "lanes", NS * 3 * F), ("slot_lanes.slot_sep", "lanes", NS * F)]
     if solver == SolverType.JACOBI:
         e += [("slot_lanes.dv", "lanes", B * 3 * F), ("slot_lanes.dw", "lanes", B * 3 * F),
