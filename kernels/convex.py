@@ -467,58 +467,133 @@ def clip16(px: vec16, py: vec16, pz: vec16, count: int, axis: wp.vec3, offset: f
     return ox, oy, oz, n
 
 
+@wp.struct
+class ManifoldPick:
+    """The manifold policy's running choice over a contact polygon's points (manifold_take):
+    for each diagonal slot 0..3 (directions -fu-fv, fu-fv, fu+fv, -fu+fv of the reference face's
+    basis) the point of greatest projection so far, its projection and separation; and the
+    deepest point. Points are fed one at a time, so a routine that knows its polygon's vertices
+    (box_face_contacts) never stores the polygon."""
+
+    value: wp.vec4  # each slot's greatest projection [m] (-1e30: no point yet)
+    sep: wp.vec4  # its point's separation [m]
+    q0: wp.vec3  # each slot's point [m]
+    q1: wp.vec3
+    q2: wp.vec3
+    q3: wp.vec3
+    deep_q: wp.vec3  # the deepest point [m] and its separation
+    deep_sep: float
+
+
+@wp.func
+def manifold_start():
+    pk = ManifoldPick()
+    pk.value = wp.vec4(-1.0e30)
+    pk.deep_sep = 1.0e30
+    return pk
+
+
+@wp.func
+def manifold_take(pk: ManifoldPick, q: wp.vec3, sep: float, a: float, b: float):
+    """``pk`` after point q [m] with separation ``sep`` [m] and coordinates (a, b) [m] along the
+    face basis (fu, fv) (any common offset: only their order matters). The first of equal
+    projections is kept."""
+    out = pk
+    v = pk.value
+    t = pk.sep
+    d0 = -a - b
+    d1 = a - b
+    d2 = a + b
+    d3 = b - a
+    if d0 > v[0]:
+        v[0] = d0
+        t[0] = sep
+        out.q0 = q
+    if d1 > v[1]:
+        v[1] = d1
+        t[1] = sep
+        out.q1 = q
+    if d2 > v[2]:
+        v[2] = d2
+        t[2] = sep
+        out.q2 = q
+    if d3 > v[3]:
+        v[3] = d3
+        t[3] = sep
+        out.q3 = q
+    out.value = v
+    out.sep = t
+    if sep < pk.deep_sep:
+        out.deep_sep = sep
+        out.deep_q = q
+    return out
+
+
+@wp.func
+def manifold_slot_point(pk: ManifoldPick, slot: int):
+    q = pk.q0
+    if slot == 1:
+        q = pk.q1
+    elif slot == 2:
+        q = pk.q2
+    elif slot == 3:
+        q = pk.q3
+    return q
+
+
+@wp.func
+def manifold_write(
+    m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, pk: ManifoldPick, nr: wp.vec3,
+    n_ab: wp.vec3, margin: float, dt: float, contact_soft: wp.vec3,
+):
+    """The contacts of a polygon's pick (manifold_take over all its points, touching or not: a
+    slot whose corner lifts off stays empty rather than taking another corner, and that corner's
+    warm start the wrong impulse): each diagonal slot's point within the margin (features 0..3,
+    each holding the same corner step after step for the warm start; a point that serves two
+    diagonals counts once), and the deepest point (feature 4) when it is deeper than those by
+    more than 0.1 mm (a tilted disc's lowest rim point lies between two diagonals). A contact
+    sits halfway between the point and the reference plane (outward normal nr). Returns how
+    many were written."""
+    kept = wp.vec4i(0, 0, 0, 0)
+    written = int(0)
+    picked_sep = float(1.0e30)
+    for slot in range(4):
+        if pk.value[slot] > -1.0e30:
+            q = manifold_slot_point(pk, slot)
+            ok = int(1)
+            for j in range(slot):
+                if kept[j] != 0:
+                    if wp.length(manifold_slot_point(pk, j) - q) < 1.0e-6:
+                        ok = 0
+            kept[slot] = ok
+            if ok != 0:
+                sep = pk.sep[slot]
+                picked_sep = wp.min(picked_sep, sep)
+                if sep <= margin:
+                    write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
+                                  contact_soft)
+                    written += 1
+    if pk.deep_sep < picked_sep - 1.0e-4 and pk.deep_sep <= margin:
+        write_contact(m, s, world, p, 4, sa, sb, pk.deep_q - nr * (0.5 * pk.deep_sep), n_ab, pk.deep_sep, margin,
+                      dt, contact_soft)
+        written += 1
+    return written
+
+
 @wp.func
 def write_manifold(
     m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, px: vec16, py: vec16, pz: vec16,
     count: int, nr: wp.vec3, ref_point: wp.vec3, fu: wp.vec3, fv: wp.vec3, n_ab: wp.vec3, margin: float,
     dt: float, contact_soft: wp.vec3,
 ):
-    """Contacts of clipped points against the reference plane (outward normal nr through
-    ref_point): the extremes along the diagonals of (fu, fv), a basis of the plane, that lie within the margin (features
-    0..3, each holding the same corner step after step for the warm start), and the
-    deepest point (feature 4) when it is deeper than those by more than 0.1 mm (a tilted disc's
-    lowest rim point lies between two diagonals). Returns how many were written."""
-    picked = wp.vec4i(-1, -1, -1, -1)
-    written = int(0)
-    deepest = int(-1)
-    deepest_sep = float(1.0e30)
+    """Contacts of clipped points (count of px, py, pz) against the reference plane (outward
+    normal nr through ref_point), (fu, fv) a basis of the plane: manifold_write's choice.
+    Returns how many were written."""
+    pk = manifold_start()
     for i in range(count):
-        si = wp.dot(nr, wp.vec3(px[i], py[i], pz[i]) - ref_point)
-        if si < deepest_sep:
-            deepest_sep = si
-            deepest = i
-    picked_sep = float(1.0e30)
-    for slot in range(4):
-        dirn = fu * wp.where(slot == 0 or slot == 3, -1.0, 1.0) + fv * wp.where(slot < 2, -1.0, 1.0)
-        best_i = int(-1)
-        best_d = float(-1.0e30)
-        # Extremes of all points, touching or not: a slot whose corner lifts off stays empty
-        # rather than taking another corner (and that corner's warm start the wrong impulse).
-        for i in range(count):
-            di = wp.dot(wp.vec3(px[i], py[i], pz[i]), dirn)
-            if di > best_d:
-                best_d = di
-                best_i = i
-        for j in range(slot):
-            if picked[j] >= 0 and best_i >= 0:
-                o = wp.vec3(px[picked[j]], py[picked[j]], pz[picked[j]])
-                if wp.length(o - wp.vec3(px[best_i], py[best_i], pz[best_i])) < 1.0e-6:
-                    best_i = -1  # one point serves two diagonals once
-        picked[slot] = best_i
-        if best_i >= 0:
-            q = wp.vec3(px[best_i], py[best_i], pz[best_i])
-            sep = wp.dot(nr, q - ref_point)
-            picked_sep = wp.min(picked_sep, sep)
-            if sep <= margin:
-                write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
-                              contact_soft)
-                written += 1
-    if deepest >= 0 and deepest_sep < picked_sep - 1.0e-4 and deepest_sep <= margin:
-        q = wp.vec3(px[deepest], py[deepest], pz[deepest])
-        write_contact(m, s, world, p, 4, sa, sb, q - nr * (0.5 * deepest_sep), n_ab, deepest_sep, margin, dt,
-                      contact_soft)
-        written += 1
-    return written
+        q = wp.vec3(px[i], py[i], pz[i])
+        pk = manifold_take(pk, q, wp.dot(nr, q - ref_point), wp.dot(q, fu), wp.dot(q, fv))
+    return manifold_write(m, s, world, p, sa, sb, pk, nr, n_ab, margin, dt, contact_soft)
 
 
 @wp.func

@@ -24,8 +24,8 @@ from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLIND
 from .broad_phase import shape_pose
 from .constants import SOURCE_DIGEST
 from .contacts import write_contact
-from .convex import (clip16, closest_on_segment, collide_convex, collide_convex_curved,
-                     collide_plane_convex, ellipsoid_support_local, put, vec16, write_manifold)
+from .convex import (ManifoldPick, closest_on_segment, collide_convex, collide_convex_curved, collide_plane_convex,
+                     ellipsoid_support_local, manifold_start, manifold_take, manifold_write)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
 from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3, xpoint, xpos, xvec
 
@@ -261,14 +261,31 @@ def collide_sphere_sphere(
 
 
 @wp.func
+def box_face_take(pk: ManifoldPick, fc: wp.vec3, fu: wp.vec3, fv: wp.vec3, nr: wp.vec3, u: float, v: float,
+                  sep: float):
+    """manifold_take of the point at (u, v) [m] in the reference face's basis about its center fc,
+    ``sep`` [m] above it along nr."""
+    return manifold_take(pk, fc + fu * u + fv * v + nr * sep, sep, u, v)
+
+
+@wp.func
 def box_face_contacts(
     m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, ref: wp.transform,
     ref_half: wp.vec3, face: int, nr: wp.vec3, inc: wp.transform, inc_half: wp.vec3, n_ab: wp.vec3,
     margin: float, dt: float, contact_soft: wp.vec3,
 ):
     """Face contact of two boxes: the incident face of box ``inc`` clipped to the side planes of
-    face ``face`` of box ``ref`` (outward normal nr); every clipped point within the margin of
-    the reference face is a contact with normal n_ab (first shape to second)."""
+    face ``face`` of box ``ref`` (outward normal nr); the clipped polygon's points go through the
+    manifold policy (convex.manifold_take / manifold_write), with normal n_ab (first shape to
+    second).
+
+    The clipping is done in the reference face's basis (fu, fv, nr) about its center, where the
+    side planes are |u| <= hu, |v| <= hv: the polygon's vertices are the incident corners inside
+    the rectangle, the crossings of the incident edges with its sides that lie on the rectangle,
+    and the rectangle's corners inside the incident face (lifted onto the incident plane), each
+    fed to the policy as it is found. The same polygon as Sutherland-Hodgman's (convex.clip16)
+    without storing it: clipping the stored polygon four times took 0.67 us of the box pile's
+    1.9 us per world-step of box-box routines (two face manifolds a world, lane kernel)."""
     rr = wp.quat_to_matrix(wp.transform_get_rotation(ref))
     ri = wp.quat_to_matrix(wp.transform_get_rotation(inc))
     cr = wp.transform_get_translation(ref)
@@ -287,37 +304,69 @@ def box_face_contacts(
     k2 = (k + 2) % 3
     e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
     e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
-    c = ci + nk * inc_half[k]
-    px = vec16()
-    py = vec16()
-    pz = vec16()
+    a1 = (face + 1) % 3
+    a2 = (face + 2) % 3
+    fu = wp.vec3(rr[0, a1], rr[1, a1], rr[2, a1])
+    fv = wp.vec3(rr[0, a2], rr[1, a2], rr[2, a2])
+    hu = ref_half[a1]
+    hv = ref_half[a2]
+    # The incident face c + x e1 + y e2 (|x|, |y| <= 1) in the face basis.
+    rel = ci + nk * inc_half[k] - fc
+    c = wp.vec3(wp.dot(rel, fu), wp.dot(rel, fv), wp.dot(rel, nr))
+    g1 = wp.vec3(wp.dot(e1, fu), wp.dot(e1, fv), wp.dot(e1, nr))
+    g2 = wp.vec3(wp.dot(e2, fu), wp.dot(e2, fv), wp.dot(e2, nr))
+    # Its corners in loop order (x, y) = (-1, -1), (1, -1), (1, 1), (-1, 1).
+    cu = wp.vec4()
+    cv = wp.vec4()
+    cs = wp.vec4()
     for v in range(4):
         sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
         sy = wp.where(v < 2, -1.0, 1.0)
-        px, py, pz = put(px, py, pz, v, c + e1 * sx + e2 * sy)
-    count = int(4)
-    # Clip against the four side planes of the reference face.
-    for t in range(2):
-        a = (face + 1 + t) % 3
-        u = wp.vec3(rr[0, a], rr[1, a], rr[2, a])
-        px, py, pz, count = clip16(px, py, pz, count, u, wp.dot(u, cr) + ref_half[a])
-        px, py, pz, count = clip16(px, py, pz, count, -u, -wp.dot(u, cr) + ref_half[a])
-    # Up to 8 points (a slight yaw turns 4 corners into 8); write_manifold keeps the extremes
-    # along the face's diagonals (and the deepest), each slot holding the same corner step after
-    # step, which their warm-start impulses rely on.
-    fu = wp.vec3(rr[0, (face + 1) % 3], rr[1, (face + 1) % 3], rr[2, (face + 1) % 3])
-    fv = wp.vec3(rr[0, (face + 2) % 3], rr[1, (face + 2) % 3], rr[2, (face + 2) % 3])
-    write_manifold(m, s, world, p, sa, sb, px, py, pz, count, nr, fc, fu, fv, n_ab, margin, dt, contact_soft)
-
-
-@wp.func
-def box_overlap(ra: wp.mat33, ha: wp.vec3, rb: wp.mat33, hb: wp.vec3, d: wp.vec3, axis: wp.vec3):
-    """Overlap [m] of two boxes' projections on unit ``axis`` (d: center of b minus center of a)."""
-    la = wp.transpose(ra) * axis
-    lb = wp.transpose(rb) * axis
-    return (wp.abs(la[0]) * ha[0] + wp.abs(la[1]) * ha[1] + wp.abs(la[2]) * ha[2]
-            + wp.abs(lb[0]) * hb[0] + wp.abs(lb[1]) * hb[1] + wp.abs(lb[2]) * hb[2]
-            - wp.abs(wp.dot(d, axis)))
+        q = c + g1 * sx + g2 * sy
+        cu[v] = q[0]
+        cv[v] = q[1]
+        cs[v] = q[2]
+    pk = manifold_start()
+    for v in range(4):
+        u0 = cu[v]
+        v0 = cv[v]
+        s0 = cs[v]
+        if wp.abs(u0) <= hu and wp.abs(v0) <= hv:
+            pk = box_face_take(pk, fc, fu, fv, nr, u0, v0, s0)
+        w = (v + 1) % 4
+        u1 = cu[w]
+        v1 = cv[w]
+        s1 = cs[w]
+        # The edge's crossings of the lines u = +-hu and v = +-hv, where on the rectangle.
+        for side in range(4):
+            h = wp.where(side % 2 == 0, 1.0, -1.0) * wp.where(side < 2, hu, hv)
+            a0 = wp.where(side < 2, u0, v0)
+            b0 = wp.where(side < 2, u1, v1)
+            if (a0 - h <= 0.0) != (b0 - h <= 0.0):
+                t = (h - a0) / (b0 - a0)
+                st = s0 + (s1 - s0) * t
+                if side < 2:
+                    vt = v0 + (v1 - v0) * t
+                    if wp.abs(vt) <= hv:
+                        pk = box_face_take(pk, fc, fu, fv, nr, h, vt, st)
+                else:
+                    ut = u0 + (u1 - u0) * t
+                    if wp.abs(ut) <= hu:
+                        pk = box_face_take(pk, fc, fu, fv, nr, ut, h, st)
+    # The rectangle's corners inside the incident face: solve (u, v) = c + x g1 + y g2 for x, y
+    # (det != 0: the incident face is the one most facing nr, |nk . nr| >= 1 / sqrt 3).
+    det = g1[0] * g2[1] - g2[0] * g1[1]
+    if det != 0.0:
+        for v in range(4):
+            ru = hu * wp.where(v == 0 or v == 3, -1.0, 1.0)
+            rv = hv * wp.where(v < 2, -1.0, 1.0)
+            du = ru - c[0]
+            dv = rv - c[1]
+            x = (du * g2[1] - g2[0] * dv) / det
+            y = (g1[0] * dv - du * g1[1]) / det
+            if wp.abs(x) <= 1.0 and wp.abs(y) <= 1.0:
+                pk = box_face_take(pk, fc, fu, fv, nr, ru, rv, c[2] + g1[2] * x + g2[2] * y)
+    manifold_write(m, s, world, p, sa, sb, pk, nr, n_ab, margin, dt, contact_soft)
 
 
 @wp.func
@@ -339,37 +388,58 @@ def collide_box_box(
     # crosses repeat the face normals, got one edge-edge point at the middle of the longer
     # edge instead of the face manifold (a 1 cm box at 10 m/s went through a 5 mm wall:
     # `python -m warpphys.envelope --case tunnelling`).
+    #
+    # Every projection comes from the relative rotation c[i, j] = a_i . b_j (a_i, b_j: the boxes'
+    # axes) and the center offset in each box's frame, the classic OBB test: for the face axis
+    # a_i the overlap is ha_i + sum_j |c_ij| hb_j - |ta_i|; for the edge axis a_i x b_j (length
+    # ln) the radii are ha_i1 |c_i2j| + ha_i2 |c_i1j| and hb_j1 |c_ij2| + hb_j2 |c_ij1| and the
+    # offset ta_i2 c_i1j - ta_i1 c_i2j, all over ln (i1, i2 and j1, j2: the other two axes in
+    # cyclic order). Projecting both boxes on each of the 15 axes instead (two 3x3 products per
+    # axis) took 0.84 us per world-step of the box pile's lane kernel for its 3 candidate pairs.
+    c = wp.transpose(ra) * rb
+    ac = wp.mat33(wp.abs(c[0, 0]), wp.abs(c[0, 1]), wp.abs(c[0, 2]), wp.abs(c[1, 0]), wp.abs(c[1, 1]),
+                  wp.abs(c[1, 2]), wp.abs(c[2, 0]), wp.abs(c[2, 1]), wp.abs(c[2, 2]))
+    ta = wp.transpose(ra) * d
+    tb = wp.transpose(rb) * d
     best = float(1.0e30)
     kind = int(0)
     index = int(0)
-    axis_best = wp.vec3(0.0, 0.0, 1.0)
-    for i in range(6):
-        # Column i of ra, then of rb (never an index past a column: out of bounds is undefined,
-        # and in a loop Warp does not unroll (max_unroll 1, the lane kernels) it crashed).
-        r = ra
-        col = i
-        if i >= 3:
-            r = rb
-            col = i - 3
-        axis = wp.vec3(r[0, col], r[1, col], r[2, col])
-        overlap = box_overlap(ra, ha, rb, hb, d, axis)
+    for i in range(3):
+        overlap = ha[i] + ac[i, 0] * hb[0] + ac[i, 1] * hb[1] + ac[i, 2] * hb[2] - wp.abs(ta[i])
         if overlap < best:
             best = overlap
-            kind = wp.where(i < 3, 0, 1)
-            index = i % 3
-            axis_best = axis
+            index = i
+    for j in range(3):
+        overlap = ac[0, j] * ha[0] + ac[1, j] * ha[1] + ac[2, j] * ha[2] + hb[j] - wp.abs(tb[j])
+        if overlap < best:
+            best = overlap
+            kind = 1
+            index = j
+    edge_ln = float(1.0)
     for i in range(3):
+        i1 = (i + 1) % 3
+        i2 = (i + 2) % 3
         for j in range(3):
-            axis = wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j]))
-            ln = wp.length(axis)
+            j1 = (j + 1) % 3
+            j2 = (j + 2) % 3
+            ln = wp.length(wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j])))
             if ln > 1.0e-6:
-                axis = axis / ln
-                overlap = box_overlap(ra, ha, rb, hb, d, axis)
+                overlap = (ha[i1] * ac[i2, j] + ha[i2] * ac[i1, j] + hb[j1] * ac[i, j2] + hb[j2] * ac[i, j1]
+                           - wp.abs(ta[i2] * c[i1, j] - ta[i1] * c[i2, j])) / ln
                 if overlap < best - 0.05 * wp.abs(best) - 1.0e-4:
                     best = overlap
                     kind = 2
                     index = 3 * i + j
-                    axis_best = axis
+                    edge_ln = ln
+    axis_best = wp.vec3(0.0)
+    if kind == 0:
+        axis_best = wp.vec3(ra[0, index], ra[1, index], ra[2, index])
+    elif kind == 1:
+        axis_best = wp.vec3(rb[0, index], rb[1, index], rb[2, index])
+    else:
+        ie = index // 3
+        je = index % 3
+        axis_best = wp.cross(wp.vec3(ra[0, ie], ra[1, ie], ra[2, ie]), wp.vec3(rb[0, je], rb[1, je], rb[2, je])) / edge_ln
     n = axis_best
     if wp.dot(d, n) < 0.0:
         n = -n
