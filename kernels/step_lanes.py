@@ -43,7 +43,8 @@ Per step, in one thread for group g (worlds g L + i):
     lanes:          velocities, warm start, sweeps (kernels/rows.py: jacobian_velocity,
                     row_delta_in, apply_impulse, the functions the scalar sweep calls)
     for each world: unpack velocities and impulses, integrate positions, (relax sweeps in
-                    lanes, unpack again), keep contacts, store
+                    lanes, unpack again), keep the contact count (the keys and impulses stay
+                    in the slots: the next step's warm start, gather_slot_contacts), store
 
 Measured (box pile, 256 worlds settled, one thread, stage probe, us per world-step,
 bench/RESULTS.md "Narrow phase and contact rows in lanes"): one world per thread 16.1; lanes
@@ -76,10 +77,10 @@ from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pos
 from .constants import (FLAG_CONTACT_OVERFLOW, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE, SHAPE_SPHERE,
                         SOLVER_JACOBI)
 from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
-                       contact_target, previous_impulses, record_demand, soft_normal, store_contacts)
+                       contact_target, record_demand, soft_normal)
 from .integrate import integrate_position, integrate_velocity, load_body, store_velocity
 from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lanex, max_, not_, pick, pick3, recip,
-                    zero3)
+                    with_lane, zero3)
 from .math import perp_basis
 from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
                            plane_sphere_feature)
@@ -130,6 +131,7 @@ class SlotLanes:
     floor_k: wp.array2d(dtype=lane)  # (G, NS + 1) the normal row's; column NS: 0
     mu: wp.array2d(dtype=lane)  # (G, NS) the friction rows' coefficient (the normal row's: 0)
     held: wp.array2d(dtype=int)  # (G, NS) bit i: lane i's world has a contact in the slot this step
+    held_prev: wp.array2d(dtype=int)  # (G, NS) the same at the end of the previous step (the warm start's match)
     v: wp.array2d(dtype=lane3)  # (G, B) COM velocity being solved [m/s]
     w: wp.array2d(dtype=lane3)  # (G, B) angular velocity [rad/s]
     dv: wp.array2d(dtype=lane3)  # (G, B) Jacobi accumulators (empty otherwise)
@@ -377,19 +379,28 @@ def pack_bodies(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, b
 @wp.func
 def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
     """Each held slot's contact from the buffers of the lanes holding it (point, normal,
-    separation, the pair's friction, the warm-start impulses), zeros in the other lanes."""
+    separation, the pair's friction), zeros in the other lanes; and its warm-start impulses.
+
+    A slot is one contact key (pair and feature), so the scalar warm start's match
+    (contacts.previous_impulses: last step's contact with the same key) is the slot's own impulses
+    in the lanes that held it at the end of the last step (held_prev) and hold it now; the other
+    lanes start from +0, as do the worlds whose Scratch.prev_count is 0 (no contact last step, or
+    reset since: Solver.reset, the environments' resets). The slots keep the final impulses of
+    their step (the sweeps leave an inert row's +0 as it is). Searching each lane's previous
+    contacts instead took 0.2 us per world-step of the box pile (36 contacts a world)."""
+    alive = int(0)
+    for i in range(lanes):
+        if s.prev_count[g * L + i] != 0:
+            alive = alive | (1 << i)
+    zero = lane()
     for j in range(sl.held.shape[1]):
         h = sl.held[g, j]
         if h != 0:
             p = sl.slot_pair[j]
-            key = p * KEY_SLOTS + sl.slot_feature[j]
             point = lane3()
             n = lane3()
             sep = lane()
             mu = lane()
-            lam_n = lane()
-            lam_1 = lane()
-            lam_2 = lane()
             for i in range(lanes):
                 if ((h >> i) & 1) != 0:
                     world = g * L + i
@@ -401,17 +412,23 @@ def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lane
                         n[c, i] = y[c]
                     sep[i] = s.contact_sep[world, k]
                     mu[i] = m.pair_mu[world, p]
-                    prev = previous_impulses(s, world, p, key)
-                    lam_n[i] = prev[0]
-                    lam_1[i] = prev[1]
-                    lam_2[i] = prev[2]
+            warm = h & sl.held_prev[g, j] & alive
+            keep = lane()
+            for i in range(L):
+                keep[i] = float((warm >> i) & 1)
             sl.slot_point[g, j] = point
             sl.slot_normal[g, j] = n
             sl.slot_sep[g, j] = sep
             sl.mu[g, j] = mu
-            sl.lam[g, 3 * j] = lam_n
-            sl.lam[g, 3 * j + 1] = lam_1
-            sl.lam[g, 3 * j + 2] = lam_2
+            for r in range(3):
+                sl.lam[g, 3 * j + r] = pick(keep, sl.lam[g, 3 * j + r], zero)
+
+
+@wp.func
+def keep_held(sl: SlotLanes, g: int):
+    """Before the group's claims: the slots each lane holds at the end of the last step."""
+    for j in range(sl.held.shape[1]):
+        sl.held_prev[g, j] = sl.held[g, j]
 
 
 @wp.func
@@ -673,6 +690,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
             # slots claimed, and every held slot's rows built in lanes from the step-start
             # velocities.
             if stop >= STAGE_NARROW:
+                keep_held(sl, g)
                 pack_bodies(m, s, sl, g, nl, body_count)
                 if wp.static(has_plane_lanes):
                     wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
@@ -727,12 +745,36 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:
-                        store_contacts(s, world)
+                        # The keys and impulses stay in the slots (gather_slot_contacts); the
+                        # count is what a reset zeroes.
+                        s.prev_count[world] = active_contacts(s, world)
                     if stop >= STAGE_STORE:
                         for b in range(body_count):
                             store_velocity(s, body_q_out, body_qd_out, world, b)
 
     return step_lanes
+
+
+@wp.kernel(enable_backward=False)
+def slots_from_previous(s: Scratch, sl: SlotLanes):
+    """At the switch from the scalar kernel (Solver._entering_lanes), group tid: the slots of each
+    lane's last contacts (Scratch.prev_key, written by the scalar kernel's store_contacts) held,
+    with their impulses, as the lane kernel leaves them at the end of a step."""
+    g = wp.tid()
+    world_count = s.prev_count.shape[0]
+    for i in range(L):
+        world = g * L + i
+        if world < world_count:
+            n = s.prev_count[world]
+            for k in range(n):
+                key = s.prev_key[world, k]
+                j = sl.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
+                sl.held[g, j] = sl.held[g, j] | (1 << i)
+                sl.slot_contact[world, j] = k
+                sl.world_slot[world, k] = j
+                for r in range(3):
+                    sl.lam[g, 3 * j + r] = with_lane(sl.lam[g, 3 * j + r], i, s.prev_lam[world, 3 * k + r])
+            sl.world_slot_count[world] = n
 
 
 @wp.kernel(enable_backward=False)

@@ -447,14 +447,36 @@ def test_maximal_contact_overflow_in_lanes_bitwise():
 
 
 def test_maximal_scalar_first_steps_then_lanes_bitwise():
-    """The maximal solver steps with the scalar kernel while the lane kernel builds, and the
-    switch moves nothing (both kernels read and write the same Scratch; write_contact then leaves
-    the rows to the lane kernel): 150 scalar steps then 250 in lanes equal 400 scalar steps
-    bitwise (box pile, 20 worlds)."""
+    """The maximal solver steps with the scalar kernel while the lane kernel builds; the switch
+    moves the last contacts' impulses into the slots (step_lanes.slots_from_previous: the lane
+    kernel's warm start reads them there) and write_contact then leaves the rows to the lane
+    kernel: 150 scalar steps then 250 in lanes equal 400 scalar steps bitwise (box pile, 20
+    worlds)."""
     switched, s1 = maximal_run("box_pile.xml", 20, LANES, 400, hold_until=150)
     scalar, s2 = maximal_run("box_pile.xml", 20, 1, 400)
     assert switched.lanes_active
     assert_same_run(switched, s1, scalar, s2)
+
+
+def test_maximal_reset_in_lanes_bitwise():
+    """Solver.reset(worlds) forgets those worlds' warm-start impulses in lanes as one world per
+    thread does (the lane kernel keeps them in its slots and drops a world's when its
+    Scratch.prev_count is 0): box pile, 20 worlds, 200 steps, then worlds 3 and 17 reset (their
+    state kept) and 150 more steps, bitwise the scalar run's; and the reset changed those worlds'
+    motion (against the same run without it), so a lane kernel that ignored it would fail."""
+    finals = []
+    for lanes, reset in ((LANES, True), (1, True), (1, False)):
+        s, state = maximal_run("box_pile.xml", 20, lanes, 200)
+        if reset:
+            s.reset([3, 17])
+        s.step(state, state, s.model.control(), s.model.timestep, steps=150)
+        finals.append((s, state))
+    (lane, ls), (scalar, ss), (kept, ks) = finals
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    qd, qd_kept = ss.body_qd.numpy(), ks.body_qd.numpy()
+    assert not np.array_equal(qd[[3, 17]], qd_kept[[3, 17]])
+    assert np.array_equal(np.delete(qd, [3, 17], 0), np.delete(qd_kept, [3, 17], 0))
 
 
 def test_maximal_lane_requests_refused_clearly():
@@ -485,9 +507,10 @@ def test_maximal_lane_requests_refused_clearly():
     # mu: 204 x 16 + 3 x 4 B, each slot's staged contact (point, normal: lane3, separation:
     # lane) 204 x 28 B, the 8 bodies' step-start data (v, w, COM: lane3, inverse inertia:
     # lane33, inverse mass: lane) 8 x 76 B, plus the lists (world slots, slot contacts, two
-    # counts) and the bits (held per slot, plane candidates of the 36 pairs) over L lanes.
+    # counts) and the bits (held per slot this step and last, plane candidates of the 36 pairs)
+    # over L lanes.
     rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * 76
-    assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (204 + 36) * 4 / LANES + 1
+    assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (2 * 204 + 36) * 4 / LANES + 1
 
 
 # ---------------------------------------------------------------- fixed tendons, fluid forces, activations

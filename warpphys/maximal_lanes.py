@@ -3,8 +3,10 @@ which models can step in lanes, the contact slot table, the lane arrays and thei
 
 The Solver (warpphys/solver.py) builds the lane kernel in a background thread while the scalar
 kernel steps, and switches between two calls (both give every world bitwise the same result, and
-both read and write the same scalar Scratch; the switch only tells write_contact to leave the
-contact rows to the lane kernel, Scratch.rows_in_slots).
+both read and write the same scalar Scratch, but for the warm-start impulses, which the lane
+kernel keeps in its slots: the switch moves the last contacts' impulses there,
+step_lanes.slots_from_previous, and tells write_contact to leave the contact rows to the lane
+kernel, Scratch.rows_in_slots).
 """
 
 from __future__ import annotations
@@ -99,6 +101,7 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
         setattr(sl, name, z((G, NS + 1), lane))  # column NS stays 0: the friction rows' (sweeps read it)
     sl.mu = z((G, NS), lane)
     sl.held = z((G, NS), int)
+    sl.held_prev = z((G, NS), int)
     sl.v = z((G, B), lane3)
     sl.w = z((G, B), lane3)
     sl.dv = z((G, B if jacobi else 0), lane3)
@@ -145,7 +148,8 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE]
     e += [(f"slot_lanes.{n}", "lanes", (NS + 1) * F) for n in SLOT_LANE]
     e += [("slot_lanes.mu", "lanes", NS * F)]
-    e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.v", "lanes", B * 3 * F),
+    e += [("slot_lanes.held", "lanes", NS * I / L), ("slot_lanes.held_prev", "lanes", NS * I / L),
+          ("slot_lanes.v", "lanes", B * 3 * F),
           ("slot_lanes.w", "lanes", B * 3 * F), ("slot_lanes.world_slot", "lanes", C * I),
           ("slot_lanes.world_slot_count", "lanes", I), ("slot_lanes.slot_contact", "lanes", NS * I),
           ("slot_lanes.pair_lanes", "lanes", max(1, P) * I / L), ("slot_lanes.world_planes", "lanes", I),

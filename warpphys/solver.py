@@ -345,8 +345,9 @@ class Solver:
         bounds = np.linspace(0, G, threads + 1).round().astype(int)
         self._group_split = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         # As the reduced solver: the scalar kernel steps while a background thread builds the
-        # lane kernel; here the switch moves nothing (both kernels read and write the same
-        # scalar Scratch) and sets Scratch.rows_in_slots (_entering_lanes).
+        # lane kernel; the switch (_entering_lanes) moves the last contacts' impulses into the
+        # slots, where the lane kernel keeps them (both kernels read and write the same scalar
+        # Scratch otherwise), and sets Scratch.rows_in_slots.
         self._init_lane_build()
 
     def _init_lane_build(self) -> None:
@@ -372,10 +373,15 @@ class Solver:
         self._lanes_ready.set()
 
     def _entering_lanes(self) -> None:
-        """What the switch to the lane kernel must carry over (nothing here: the lane kernel
-        reads the scalar Scratch); from here on write_contact leaves the contact rows to the lane
+        """What the switch to the lane kernel must carry over: the last step's contacts and their
+        impulses into the slots (the lane kernel's warm start reads them there: step_lanes
+        .slots_from_previous); from here on write_contact leaves the contact rows to the lane
         kernel (Scratch.rows_in_slots)."""
+        from .kernels.step_lanes import slots_from_previous
+
         self.scratch.rows_in_slots.fill_(1)
+        wp.launch(slots_from_previous, dim=self.group_count, inputs=[self.scratch, self.slot_lanes],
+                  device=self.model.device)
 
     def _maybe_switch(self) -> None:
         """Between calls: switch to the lane kernel once it is loaded."""
