@@ -24,7 +24,7 @@ from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLIND
 from .broad_phase import shape_pose
 from .constants import SOURCE_DIGEST
 from .contacts import write_contact
-from .convex import (ManifoldPick, closest_on_segment, collide_convex, collide_convex_curved, collide_plane_convex,
+from .convex import (closest_on_segment, collide_convex, collide_convex_curved, collide_plane_convex,
                      ellipsoid_support_local, manifold_start, manifold_take, manifold_write)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
 from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3, xpoint, xpos, xvec
@@ -261,11 +261,53 @@ def collide_sphere_sphere(
 
 
 @wp.func
-def box_face_take(pk: ManifoldPick, fc: wp.vec3, fu: wp.vec3, fv: wp.vec3, nr: wp.vec3, u: float, v: float,
-                  sep: float):
-    """manifold_take of the point at (u, v) [m] in the reference face's basis about its center fc,
-    ``sep`` [m] above it along nr."""
-    return manifold_take(pk, fc + fu * u + fv * v + nr * sep, sep, u, v)
+def box_face_vertex(c: int, cu: wp.vec4, cv: wp.vec4, cs: wp.vec4, hu: float, hv: float, g0: wp.vec3,
+                    g1: wp.vec3, g2: wp.vec3, det: float):
+    """Candidate c (0..23) for a vertex of the incident face (corners (cu, cv, cs) in loop order;
+    center g0, half edges g1, g2) clipped to the rectangle |u| <= hu, |v| <= hv, all in the
+    reference face's basis: (is a vertex, u, v, separation). 0..3: the incident corners on the
+    rectangle; 4..19: edge (c - 4) // 4's crossing of side (c - 4) % 4 (u = hu, -hu, v = hv,
+    -hv) where it lies on the rectangle; 20..23: the rectangle's corners inside the incident
+    face, lifted onto it (g1, g2's determinant ``det`` != 0)."""
+    found = False
+    u = float(0.0)
+    v = float(0.0)
+    sep = float(0.0)
+    if c < 4:
+        u = cu[c]
+        v = cv[c]
+        sep = cs[c]
+        found = wp.abs(u) <= hu and wp.abs(v) <= hv
+    elif c < 20:
+        e = (c - 4) // 4
+        side = (c - 4) % 4
+        f = (e + 1) % 4
+        h = wp.where(side % 2 == 0, 1.0, -1.0) * wp.where(side < 2, hu, hv)
+        a0 = wp.where(side < 2, cu[e], cv[e])
+        a1 = wp.where(side < 2, cu[f], cv[f])
+        # Sutherland-Hodgman's crossing test (convex.clip16): one end inside, the other out.
+        if (a0 - h <= 0.0) != (a1 - h <= 0.0):
+            t = (h - a0) / (a1 - a0)
+            sep = cs[e] + (cs[f] - cs[e]) * t
+            if side < 2:
+                u = h
+                v = cv[e] + (cv[f] - cv[e]) * t
+                found = wp.abs(v) <= hv
+            else:
+                u = cu[e] + (cu[f] - cu[e]) * t
+                v = h
+                found = wp.abs(u) <= hu
+    elif det != 0.0:
+        r = c - 20
+        u = hu * wp.where(r == 0 or r == 3, -1.0, 1.0)
+        v = hv * wp.where(r < 2, -1.0, 1.0)
+        du = u - g0[0]
+        dv = v - g0[1]
+        x = (du * g2[1] - g2[0] * dv) / det
+        y = (g1[0] * dv - du * g1[1]) / det
+        sep = g0[2] + g1[2] * x + g2[2] * y
+        found = wp.abs(x) <= 1.0 and wp.abs(y) <= 1.0
+    return found, u, v, sep
 
 
 @wp.func
@@ -310,62 +352,32 @@ def box_face_contacts(
     fv = wp.vec3(rr[0, a2], rr[1, a2], rr[2, a2])
     hu = ref_half[a1]
     hv = ref_half[a2]
-    # The incident face c + x e1 + y e2 (|x|, |y| <= 1) in the face basis.
+    # The incident face g0 + x g1 + y g2 (|x|, |y| <= 1) in the face basis.
     rel = ci + nk * inc_half[k] - fc
-    c = wp.vec3(wp.dot(rel, fu), wp.dot(rel, fv), wp.dot(rel, nr))
+    g0 = wp.vec3(wp.dot(rel, fu), wp.dot(rel, fv), wp.dot(rel, nr))
     g1 = wp.vec3(wp.dot(e1, fu), wp.dot(e1, fv), wp.dot(e1, nr))
     g2 = wp.vec3(wp.dot(e2, fu), wp.dot(e2, fv), wp.dot(e2, nr))
     # Its corners in loop order (x, y) = (-1, -1), (1, -1), (1, 1), (-1, 1).
     cu = wp.vec4()
     cv = wp.vec4()
     cs = wp.vec4()
-    for v in range(4):
-        sx = wp.where(v == 0 or v == 3, -1.0, 1.0)
-        sy = wp.where(v < 2, -1.0, 1.0)
-        q = c + g1 * sx + g2 * sy
-        cu[v] = q[0]
-        cv[v] = q[1]
-        cs[v] = q[2]
-    pk = manifold_start()
-    for v in range(4):
-        u0 = cu[v]
-        v0 = cv[v]
-        s0 = cs[v]
-        if wp.abs(u0) <= hu and wp.abs(v0) <= hv:
-            pk = box_face_take(pk, fc, fu, fv, nr, u0, v0, s0)
-        w = (v + 1) % 4
-        u1 = cu[w]
-        v1 = cv[w]
-        s1 = cs[w]
-        # The edge's crossings of the lines u = +-hu and v = +-hv, where on the rectangle.
-        for side in range(4):
-            h = wp.where(side % 2 == 0, 1.0, -1.0) * wp.where(side < 2, hu, hv)
-            a0 = wp.where(side < 2, u0, v0)
-            b0 = wp.where(side < 2, u1, v1)
-            if (a0 - h <= 0.0) != (b0 - h <= 0.0):
-                t = (h - a0) / (b0 - a0)
-                st = s0 + (s1 - s0) * t
-                if side < 2:
-                    vt = v0 + (v1 - v0) * t
-                    if wp.abs(vt) <= hv:
-                        pk = box_face_take(pk, fc, fu, fv, nr, h, vt, st)
-                else:
-                    ut = u0 + (u1 - u0) * t
-                    if wp.abs(ut) <= hu:
-                        pk = box_face_take(pk, fc, fu, fv, nr, ut, h, st)
-    # The rectangle's corners inside the incident face: solve (u, v) = c + x g1 + y g2 for x, y
-    # (det != 0: the incident face is the one most facing nr, |nk . nr| >= 1 / sqrt 3).
+    for j in range(4):
+        sx = wp.where(j == 0 or j == 3, -1.0, 1.0)
+        sy = wp.where(j < 2, -1.0, 1.0)
+        q = g0 + g1 * sx + g2 * sy
+        cu[j] = q[0]
+        cv[j] = q[1]
+        cs[j] = q[2]
+    # det != 0: the incident face is the one most facing nr (|nk . nr| >= 1 / sqrt 3).
     det = g1[0] * g2[1] - g2[0] * g1[1]
-    if det != 0.0:
-        for v in range(4):
-            ru = hu * wp.where(v == 0 or v == 3, -1.0, 1.0)
-            rv = hv * wp.where(v < 2, -1.0, 1.0)
-            du = ru - c[0]
-            dv = rv - c[1]
-            x = (du * g2[1] - g2[0] * dv) / det
-            y = (g1[0] * dv - du * g1[1]) / det
-            if wp.abs(x) <= 1.0 and wp.abs(y) <= 1.0:
-                pk = box_face_take(pk, fc, fu, fv, nr, ru, rv, c[2] + g1[2] * x + g2[2] * y)
+    # One loop over the 24 candidates with one call site of the policy: unrolled, every call
+    # site's ManifoldPick was a separate local the function zeroed on entry (a perf profile of
+    # the box pile's lane kernel: a fifth of box_face_contacts in that prologue).
+    pk = manifold_start()
+    for c in range(24):
+        found, u, v, sep = box_face_vertex(c, cu, cv, cs, hu, hv, g0, g1, g2, det)
+        if found:
+            pk = manifold_take(pk, fc + fu * u + fv * v + nr * sep, sep, u, v)
     manifold_write(m, s, world, p, sa, sb, pk, nr, n_ab, margin, dt, contact_soft)
 
 
