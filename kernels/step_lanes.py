@@ -631,7 +631,11 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     narrow_phase = make_narrow_phase(contact_types, frozenset(t for t in contact_types if t[0] != SHAPE_PLANE)
                                      if has_plane_lanes else None)
 
-    @wp.kernel(enable_backward=False, module="unique")
+    # optimization_level 3 (Warp's CPU default is 2): box pile stage probe, 256 worlds, one thread,
+    # two rounds against O2: 5.71 / 5.77 against 6.35 / 6.13 us per world-step (the narrow phase
+    # 2.7 against 3.3); its cold build 18.6 s against 17.2 (background, after the first step).
+    # LLVM's 512-bit vectors instead (-mprefer-vector-width=512): 7.7-9.1, slower.
+    @wp.kernel(enable_backward=False, module="unique", module_options={"optimization_level": 3})
     def step_lanes(
         m: ModelArrays,
         c: ControlArrays,
