@@ -40,7 +40,7 @@ are constant during a call); then the pose and velocities stay in lanes from ste
 (sl.x, sl.v, sl.w), and only what the per-world stages or the caller read is scattered: the
 step-start velocities to Scratch.v / w (compute_aabbs), the new poses to body_q_out (AABBs,
 broad and narrow phase, the output), the velocities to body_qd_out after the launch's last
-step, the contact impulses to Scratch.lam (store_contacts, Solver.contact_forces).
+step, the contact impulses to Scratch.lam (Solver.contact_forces, Solver.contacts).
 Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
 records the contact only here) or on the host reads them.
 
@@ -55,7 +55,8 @@ Per step, in one thread for group g (worlds g L + i):
                     warm start, sweeps (kernels/rows.py: jacobian_velocity, row_delta_in,
                     apply_impulse, the functions the scalar sweep calls); integrate positions
                     (poses to body_q_out), relax sweeps
-    for each world: unpack impulses, keep contacts
+    for each world: unpack impulses, keep the contact count (the keys and impulses stay in
+                    the slots: the next step's warm start, gather_slot_contacts)
     lanes:          the non-finite check (flags per world); velocities to body_qd_out (last
                     step)
 
@@ -97,10 +98,10 @@ from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pos
 from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE,
                         SHAPE_SPHERE, SOLVER_JACOBI)
 from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
-                       contact_target, previous_impulses, record_demand, soft_normal, store_contacts)
+                       contact_target, record_demand, soft_normal)
 from .integrate import body_frame, position_update, state_nonfinite, velocity_finish, velocity_prepare
 from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lane_v3, lane_x, lanex, max_, not_, pick,
-                    pick3, recip, with_v3, xident, xrot, zero3)
+                    pick3, recip, with_lane, with_v3, xident, xrot, zero3)
 from .math import perp_basis
 from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
                            plane_sphere_feature)
@@ -151,6 +152,7 @@ class SlotLanes:
     floor_k: wp.array2d(dtype=lane)  # (G, NS + 1) the normal row's; column NS: 0
     mu: wp.array2d(dtype=lane)  # (G, NS) the friction rows' coefficient (the normal row's: 0)
     held: wp.array2d(dtype=int)  # (G, NS) bit i: lane i's world has a contact in the slot this step
+    held_prev: wp.array2d(dtype=int)  # (G, NS) the same at the end of the previous step (the warm start's match)
     v: wp.array2d(dtype=lane3)  # (G, B) COM velocity being solved [m/s]
     w: wp.array2d(dtype=lane3)  # (G, B) angular velocity [rad/s]
     dv: wp.array2d(dtype=lane3)  # (G, B) Jacobi accumulators (empty otherwise)
@@ -358,8 +360,9 @@ def pack_loads(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
 
 @wp.func
 def unpack_impulses(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
-    """Lane i's contact impulses back into world ``world``'s Scratch (store_contacts keeps them
-    for the next step's warm start; Solver.contact_forces reads them)."""
+    """Lane i's contact impulses back into world ``world``'s Scratch.lam, what
+    Solver.contact_forces and Solver.contacts read (the next step's warm start reads the
+    slots)."""
     row0 = contact_row0(s)
     for k in range(sl.world_slot_count[world]):
         j = sl.world_slot[world, k]
@@ -496,19 +499,28 @@ def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3
 @wp.func
 def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
     """Each held slot's contact from the buffers of the lanes holding it (point, normal,
-    separation, the pair's friction, the warm-start impulses), zeros in the other lanes."""
+    separation, the pair's friction), zeros in the other lanes; and its warm-start impulses.
+
+    A slot is one contact key (pair and feature), so the scalar warm start's match
+    (contacts.previous_impulses: last step's contact with the same key) is the slot's own impulses
+    in the lanes that held it at the end of the last step (held_prev) and hold it now; the other
+    lanes start from +0, as do the worlds whose Scratch.prev_count is 0 (no contact last step, or
+    reset since: Solver.reset, the environments' resets). The slots keep the final impulses of
+    their step (the sweeps leave an inert row's +0 as it is). Searching each lane's previous
+    contacts instead took 0.2 us per world-step of the box pile (36 contacts a world)."""
+    alive = int(0)
+    for i in range(lanes):
+        if s.prev_count[g * L + i] != 0:
+            alive = alive | (1 << i)
+    zero = lane()
     for j in range(sl.held.shape[1]):
         h = sl.held[g, j]
         if h != 0:
             p = sl.slot_pair[j]
-            key = p * KEY_SLOTS + sl.slot_feature[j]
             point = lane3()
             n = lane3()
             sep = lane()
             mu = lane()
-            lam_n = lane()
-            lam_1 = lane()
-            lam_2 = lane()
             for i in range(lanes):
                 if ((h >> i) & 1) != 0:
                     world = g * L + i
@@ -520,17 +532,23 @@ def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lane
                         n[c, i] = y[c]
                     sep[i] = s.contact_sep[world, k]
                     mu[i] = m.pair_mu[world, p]
-                    prev = previous_impulses(s, world, p, key)
-                    lam_n[i] = prev[0]
-                    lam_1[i] = prev[1]
-                    lam_2[i] = prev[2]
+            warm = h & sl.held_prev[g, j] & alive
+            keep = lane()
+            for i in range(L):
+                keep[i] = float((warm >> i) & 1)
             sl.slot_point[g, j] = point
             sl.slot_normal[g, j] = n
             sl.slot_sep[g, j] = sep
             sl.mu[g, j] = mu
-            sl.lam[g, 3 * j] = lam_n
-            sl.lam[g, 3 * j + 1] = lam_1
-            sl.lam[g, 3 * j + 2] = lam_2
+            for r in range(3):
+                sl.lam[g, 3 * j + r] = pick(keep, sl.lam[g, 3 * j + r], zero)
+
+
+@wp.func
+def keep_held(sl: SlotLanes, g: int):
+    """Before the group's claims: the slots each lane holds at the end of the last step."""
+    for j in range(sl.held.shape[1]):
+        sl.held_prev[g, j] = sl.held[g, j]
 
 
 @wp.func
@@ -733,7 +751,11 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     narrow_phase = make_narrow_phase(contact_types, frozenset(t for t in contact_types if t[0] != SHAPE_PLANE)
                                      if has_plane_lanes else None)
 
-    @wp.kernel(enable_backward=False, module="unique")
+    # optimization_level 3 (Warp's CPU default is 2): box pile stage probe, 256 worlds, one thread,
+    # two rounds against O2: 5.71 / 5.77 against 6.35 / 6.13 us per world-step (the narrow phase
+    # 2.7 against 3.3); its cold build 18.6 s against 17.2 (background, after the first step).
+    # LLVM's 512-bit vectors instead (-mprefer-vector-width=512): 7.7-9.1, slower.
+    @wp.kernel(enable_backward=False, module="unique", module_options={"optimization_level": 3})
     def step_lanes(
         m: ModelArrays,
         c: ControlArrays,
@@ -787,8 +809,9 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
             # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
             # slots claimed, and every held slot's rows built in lanes from the step-start
             # velocities.
-            if wp.static(has_plane_lanes):
-                if stop >= STAGE_NARROW:
+            if stop >= STAGE_NARROW:
+                keep_held(sl, g)
+                if wp.static(has_plane_lanes):
                     wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
             for i in range(nl):
                 world = g * L + i
@@ -828,11 +851,35 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:
                         unpack_impulses(s, sl, g, i, world)
-                        store_contacts(s, world)
+                        # The keys and impulses stay in the slots (gather_slot_contacts); the
+                        # count is what a reset zeroes.
+                        s.prev_count[world] = active_contacts(s, world)
             if stop >= STAGE_STORE:
                 store_lanes(s, sl, body_qd_out, g, nl, body_count, _k == step_count - 1)
 
     return step_lanes
+
+
+@wp.kernel(enable_backward=False)
+def slots_from_previous(s: Scratch, sl: SlotLanes):
+    """At the switch from the scalar kernel (Solver._entering_lanes), group tid: the slots of each
+    lane's last contacts (Scratch.prev_key, written by the scalar kernel's store_contacts) held,
+    with their impulses, as the lane kernel leaves them at the end of a step."""
+    g = wp.tid()
+    world_count = s.prev_count.shape[0]
+    for i in range(L):
+        world = g * L + i
+        if world < world_count:
+            n = s.prev_count[world]
+            for k in range(n):
+                key = s.prev_key[world, k]
+                j = sl.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
+                sl.held[g, j] = sl.held[g, j] | (1 << i)
+                sl.slot_contact[world, j] = k
+                sl.world_slot[world, k] = j
+                for r in range(3):
+                    sl.lam[g, 3 * j + r] = with_lane(sl.lam[g, 3 * j + r], i, s.prev_lam[world, 3 * k + r])
+            sl.world_slot_count[world] = n
 
 
 @wp.kernel(enable_backward=False)
