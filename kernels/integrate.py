@@ -50,34 +50,36 @@ def gyroscopic_jacobian_inverse(inertia: Any, w: Any, dt: float):
 
 
 @wp.func
-def gyroscopic_newton(inertia: Any, w: Any, jac_inv: Any, dt: float):
-    """One Newton step of the implicit gyroscopic update from w, given the Jacobian's inverse."""
-    return w - mv33(jac_inv, dt * cross3(w, mv33(inertia, w)))
+def gyroscopic_residual(inertia: Any, w: Any, dt: float):
+    """dt w x I w: the implicit gyroscopic residual at w (body frame) [kg m^2 rad/s]."""
+    return dt * cross3(w, mv33(inertia, w))
 
 
 @wp.func
 def gyroscopic_step(inertia: Any, w: Any, dt: float):
     """Body-frame angular velocity [rad/s] after dt of torque-free motion (one implicit Newton
     step); ``inertia`` the body-frame inertia [kg m^2]."""
-    return gyroscopic_newton(inertia, w, gyroscopic_jacobian_inverse(inertia, w, dt), dt)
+    return w - mv33(gyroscopic_jacobian_inverse(inertia, w, dt), gyroscopic_residual(inertia, w, dt))
 
 
 @wp.func
 def velocity_prepare(w: Any, q: Any, inertia: Any, dt: float):
-    """The first half of velocity_update: the body-frame angular velocity and its gyroscopic
-    Jacobian's inverse. (The lane kernel stores them between two loops over the bodies: in one
-    basic block with the second half, LLVM's SLP vectorizer left the inverse and the Newton step
-    scalar, 1104 scalar multiplies against 138 packed; apart, both are packed.)"""
+    """The first half of velocity_update: the body-frame angular velocity, its gyroscopic
+    Jacobian's inverse and residual. (The lane kernel stores them between two loops over the
+    bodies: in one basic block with the second half, LLVM's SLP vectorizer left the inverse and
+    the Newton step scalar, 1104 scalar multiplies against 138 packed; the residual's cross
+    product feeding the Newton step's matrix product left that part scalar at optimization level
+    3, 399 scalar against 257 packed; apart, all packed.)"""
     w_body = qrot_inv(q, w)
-    return w_body, gyroscopic_jacobian_inverse(inertia, w_body, dt)
+    return w_body, gyroscopic_jacobian_inverse(inertia, w_body, dt), gyroscopic_residual(inertia, w_body, dt)
 
 
 @wp.func
-def velocity_finish(v: Any, w_body: Any, jac_inv: Any, q: Any, inertia: Any, inv_inertia: Any, inv_mass: Any,
+def velocity_finish(v: Any, w_body: Any, jac_inv: Any, residual: Any, q: Any, inv_inertia: Any, inv_mass: Any,
                     gravity: Any, f_lin: Any, f_ang: Any, dt: float):
     """The second half of velocity_update, from velocity_prepare's results."""
     v1 = v + dt * (gravity + smul3(inv_mass, f_lin))
-    w1 = qrot(q, gyroscopic_newton(inertia, w_body, jac_inv, dt)) + dt * mv33(inv_inertia, f_ang)
+    w1 = qrot(q, w_body - mv33(jac_inv, residual)) + dt * mv33(inv_inertia, f_ang)
     dynamic = not_(eq(inv_mass, bc(0.0, inv_mass)))
     z = zero3(inv_mass)
     return pick3(dynamic, v1, z), pick3(dynamic, w1, z)
@@ -90,8 +92,8 @@ def velocity_update(v: Any, w: Any, q: Any, inertia: Any, inv_inertia: Any, inv_
     at rotation q, body-frame inertia, world inverse inertia (body_frame), inverse mass [1/kg],
     gravity [m/s^2], applied force [N] and torque [N m]; zero where the body is static (inverse
     mass 0)."""
-    w_body, jac_inv = velocity_prepare(w, q, inertia, dt)
-    return velocity_finish(v, w_body, jac_inv, q, inertia, inv_inertia, inv_mass, gravity, f_lin, f_ang, dt)
+    w_body, jac_inv, residual = velocity_prepare(w, q, inertia, dt)
+    return velocity_finish(v, w_body, jac_inv, residual, q, inv_inertia, inv_mass, gravity, f_lin, f_ang, dt)
 
 
 @wp.func

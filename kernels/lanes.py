@@ -600,9 +600,21 @@ def pick33(m: lane, a: lane33, b: lane33):
 
 
 @wp.func_native(f"""
+    // Explicit {L}-wide vectors (clang's ext_vector_type): the fused multiply-adds stay packed
+    // whatever the SLP vectorizer makes of the code around them (a scalar loop of fmaf was
+    // packed at optimization level 2 but not at 3, the lane kernel's level).
+    typedef float wp_lane_v __attribute__((ext_vector_type({L})));
+    wp_lane_v x0, x1, x2, y0, y1, y2;
+    __builtin_memcpy(&x0, a0.c, sizeof(x0));
+    __builtin_memcpy(&x1, a1.c, sizeof(x1));
+    __builtin_memcpy(&x2, a2.c, sizeof(x2));
+    __builtin_memcpy(&y0, b0.c, sizeof(y0));
+    __builtin_memcpy(&y1, b1.c, sizeof(y1));
+    __builtin_memcpy(&y2, b2.c, sizeof(y2));
+    wp_lane_v zero = 0.0f;
+    wp_lane_v acc = __builtin_elementwise_fma(x2, y2, __builtin_elementwise_fma(x1, y1, __builtin_elementwise_fma(x0, y0, zero)));
     wp::vec_t<{L}, wp::float32> r;
-    for (int i = 0; i < {L}; ++i)
-        r.c[i] = fmaf(a2.c[i], b2.c[i], fmaf(a1.c[i], b1.c[i], fmaf(a0.c[i], b0.c[i], 0.0f)));
+    __builtin_memcpy(r.c, &acc, sizeof(acc));
     return r;
 """)
 def fused_dot3(a0: lane, a1: lane, a2: lane, b0: lane, b1: lane, b2: lane) -> lane:

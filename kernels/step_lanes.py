@@ -184,6 +184,7 @@ class SlotLanes:
     f_ang: wp.array2d(dtype=lane3)
     w_body: wp.array2d(dtype=lane3)  # (G, B) integrate_velocity_lanes' intermediates (see there)
     jac_inv: wp.array2d(dtype=lane33)
+    gyro_residual: wp.array2d(dtype=lane3)
     slot_point: wp.array2d(dtype=lane3)  # (G, NS) the held lanes' contact point [m], normal, separation [m]
     slot_normal: wp.array2d(dtype=lane3)
     slot_sep: wp.array2d(dtype=lane)
@@ -301,17 +302,19 @@ def load_bodies_lanes(s: Scratch, sl: SlotLanes, body_qd: wp.array2d(dtype=wp.sp
 @wp.func
 def integrate_velocity_lanes(sl: SlotLanes, g: int, body_count: int, dt: float):
     """integrate.integrate_velocity for the group's worlds at once: velocity_update in lanes, its
-    two halves in two loops over the bodies (velocity_prepare's body-frame angular velocity and
-    gyroscopic Jacobian inverse through sl.w_body / sl.jac_inv): in one loop LLVM left the
-    inverse and the Newton step scalar (objdump: 1104 vmulss against 138 vmulps)."""
+    two halves in two loops over the bodies (velocity_prepare's body-frame angular velocity,
+    gyroscopic Jacobian inverse and residual through sl.w_body / jac_inv / gyro_residual): in
+    one loop LLVM left the inverse and the Newton step scalar (see velocity_prepare)."""
     for b in range(body_count):
-        w_body, jac_inv = velocity_prepare(sl.w[g, b], xrot(sl.x[g, b]), sl.body_inertia[g, b], dt)
+        w_body, jac_inv, residual = velocity_prepare(sl.w[g, b], xrot(sl.x[g, b]), sl.body_inertia[g, b], dt)
         sl.w_body[g, b] = w_body
         sl.jac_inv[g, b] = jac_inv
+        sl.gyro_residual[g, b] = residual
     gravity = sl.gravity[g]
     for b in range(body_count):
-        v, w = velocity_finish(sl.v[g, b], sl.w_body[g, b], sl.jac_inv[g, b], xrot(sl.x[g, b]), sl.body_inertia[g, b],
-                               sl.inv_inertia[g, b], sl.inv_mass[g, b], gravity, sl.f_lin[g, b], sl.f_ang[g, b], dt)
+        v, w = velocity_finish(sl.v[g, b], sl.w_body[g, b], sl.jac_inv[g, b], sl.gyro_residual[g, b],
+                               xrot(sl.x[g, b]), sl.inv_inertia[g, b], sl.inv_mass[g, b], gravity, sl.f_lin[g, b],
+                               sl.f_ang[g, b], dt)
         sl.v[g, b] = v
         sl.w[g, b] = w
 

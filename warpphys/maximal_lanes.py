@@ -129,6 +129,7 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.f_ang = z((G, B), lane3)
     sl.w_body = z((G, B), lane3)
     sl.jac_inv = z((G, B), lane33)
+    sl.gyro_residual = z((G, B), lane3)
     sl.slot_point = z((G, NS), lane3)
     sl.slot_normal = z((G, NS), lane3)
     sl.slot_sep = z((G, NS), lane)
@@ -168,6 +169,7 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
           ("slot_lanes.body_inertia", "lanes", B * 9 * F), ("slot_lanes.gravity", "lanes", 3 * F),
           ("slot_lanes.f_lin", "lanes", B * 3 * F), ("slot_lanes.f_ang", "lanes", B * 3 * F),
           ("slot_lanes.w_body", "lanes", B * 3 * F), ("slot_lanes.jac_inv", "lanes", B * 9 * F),
+          ("slot_lanes.gyro_residual", "lanes", B * 3 * F),
           ("slot_lanes.slot_point", "lanes", NS * 3 * F), ("slot_lanes.slot_normal", "lanes", NS * 3 * F),
           ("slot_lanes.slot_sep", "lanes", NS * F)]
     if solver == SolverType.JACOBI:
