@@ -621,8 +621,8 @@ def fused_dot3(a0: lane, a1: lane, a2: lane, b0: lane, b1: lane, b2: lane) -> la
     """fma(a2, b2, fma(a1, b1, fma(a0, b0, +0))) in every lane: an entry of Warp's mat33 product,
     which accumulates with fmaf (native mat.h mul(mat, mat)), while Warp's language has no fused
     multiply-add. Native, because a per-lane loop over Warp's own 1x3 by 3x1 product (the same
-    rounding) stayed scalar: body_frame 1936 scalar multiplies against 78 packed (objdump); this
-    loop is packed vfmadd."""
+    rounding) stayed scalar: body_frame 1936 scalar multiplies against 78 packed (objdump); the
+    explicit vectors give packed vfmadd at optimization levels 2 and 3."""
     ...
 
 

@@ -67,12 +67,15 @@ sweeps 1.98); now 8.7-8.9 (narrow phase 4.86: box-box scalar routines 1.94, slot
 gathers 0.6; warm start 0.2; sweeps 2.25); now 7.3-7.6 (narrow phase 4.2-4.4, sweeps 1.3-1.4:
 bench/RESULTS.md "Maximal lane kernel: sweep calls, contact slot layout, inert rows"). With the
 body stages in lanes, the whole step 6.75-6.93 -> 6.08-6.13 (main's box-box narrow phase of
-8c19e2d in both; bench/RESULTS.md "Maximal lane kernel: the body stages in lanes").
+8c19e2d in both), and at optimization level 3 5.56 -> 5.41 on average (body stages 1.03-1.11 ->
+0.55; bench/RESULTS.md "Maximal lane kernel: the body stages in lanes").
 integrate_velocity_lanes runs velocity_update's two halves in two loops over the bodies: in one
 loop LLVM left the Jacobian inverse and the Newton step scalar (1104 vmulss against 138
-vmulps); apart, 316 vmulps and none scalar. Warp's mat33 product fuses its multiply-adds
-(fmaf), which Warp's language cannot say: lanes.fused_dot3 is a native fmaf loop (a per-lane
-loop over Warp's own 1x3 by 3x1 product stayed scalar: body_frame 1936 vmulss).
+vmulps; at O3 the residual's cross product feeding the Newton step did too: it is computed in
+the first loop); apart, all packed. Warp's mat33 product fuses its multiply-adds (fmaf), which
+Warp's language cannot say: lanes.fused_dot3 is native code on explicit vectors (a per-lane
+loop over Warp's own 1x3 by 3x1 product stayed scalar, body_frame 1936 vmulss; a scalar fmaf
+loop was packed at O2 but not at O3).
 slot_rows runs its three rows in a run-time loop: unrolled, the rows made one basic block too
 large for LLVM's vectorizer, which left the whole function scalar (1482 scalar multiplies
 against 248 vector ones with the loop). The sweeps' row update likewise runs in a run-time
