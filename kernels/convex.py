@@ -30,8 +30,10 @@ from clipping the shapes' support features.
    cap or side line, a capsule's side line, a sphere's point). The best-aligned face is the
    reference; the other feature is clipped to its side planes (Sutherland-Hodgman), and each
    clipped point within the margin is a contact (up to 4, the extremes along the reference
-   face's diagonals, as for box-box). Two near-parallel side lines give their overlap's two
-   ends. Otherwise the pair has one contact, at the support points along the normal.
+   face's diagonals, and the deepest point: the policy of ManifoldPick / manifold_take /
+   manifold_write, which box-box uses too, fed one point at a time). Two near-parallel side
+   lines give their overlap's two ends. Otherwise the pair has one contact, at the support
+   points along the normal.
 """
 
 from typing import Any

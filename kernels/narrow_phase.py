@@ -7,9 +7,11 @@ the pair's margin are not written. The normal points from shape a (lower ShapeTy
 
 plane-sphere (1 feature), plane-capsule (2 ends), plane-box (8 corners), sphere-sphere (1),
 sphere-capsule (1), sphere-box (1), capsule-capsule (2: closest points, and the far end of a
-near-parallel pair), box-box (separating axes; a face contact clips the incident face: 4
-diagonal extremes and the deepest point; an edge contact: 1), plane-ellipsoid (1: the deepest
-point); every other convex pair (cylinders, hulls, ellipsoids, capsule-box) through convex.py.
+near-parallel pair), box-box (the 15 separating axes from the relative rotation; a face contact
+clips the incident face to the reference face in its basis and keeps, through convex.py's
+manifold policy, 4 diagonal extremes and the deepest point; an edge contact: 1), plane-ellipsoid
+(1: the deepest point); every other convex pair (cylinders, hulls, ellipsoids, capsule-box)
+through convex.py.
 """
 
 import functools
