@@ -469,6 +469,9 @@ def clip16(px: vec16, py: vec16, pz: vec16, count: int, axis: wp.vec3, offset: f
     return ox, oy, oz, n
 
 
+mat43 = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
+
+
 @wp.struct
 class ManifoldPick:
     """The manifold policy's running choice over a contact polygon's points (manifold_take):
@@ -479,10 +482,7 @@ class ManifoldPick:
 
     value: wp.vec4  # each slot's greatest projection [m] (-1e30: no point yet)
     sep: wp.vec4  # its point's separation [m]
-    q0: wp.vec3  # each slot's point [m]
-    q1: wp.vec3
-    q2: wp.vec3
-    q3: wp.vec3
+    q: mat43  # row k: slot k's point [m]
     deep_q: wp.vec3  # the deepest point [m] and its separation
     deep_sep: float
 
@@ -503,44 +503,20 @@ def manifold_take(pk: ManifoldPick, q: wp.vec3, sep: float, a: float, b: float):
     out = pk
     v = pk.value
     t = pk.sep
-    d0 = -a - b
-    d1 = a - b
-    d2 = a + b
-    d3 = b - a
-    if d0 > v[0]:
-        v[0] = d0
-        t[0] = sep
-        out.q0 = q
-    if d1 > v[1]:
-        v[1] = d1
-        t[1] = sep
-        out.q1 = q
-    if d2 > v[2]:
-        v[2] = d2
-        t[2] = sep
-        out.q2 = q
-    if d3 > v[3]:
-        v[3] = d3
-        t[3] = sep
-        out.q3 = q
+    pts = pk.q
+    d = wp.vec4(-a - b, a - b, a + b, b - a)
+    for k in range(4):
+        if d[k] > v[k]:
+            v[k] = d[k]
+            t[k] = sep
+            pts[k] = q
     out.value = v
     out.sep = t
+    out.q = pts
     if sep < pk.deep_sep:
         out.deep_sep = sep
         out.deep_q = q
     return out
-
-
-@wp.func
-def manifold_slot_point(pk: ManifoldPick, slot: int):
-    q = pk.q0
-    if slot == 1:
-        q = pk.q1
-    elif slot == 2:
-        q = pk.q2
-    elif slot == 3:
-        q = pk.q3
-    return q
 
 
 @wp.func
@@ -561,11 +537,11 @@ def manifold_write(
     picked_sep = float(1.0e30)
     for slot in range(4):
         if pk.value[slot] > -1.0e30:
-            q = manifold_slot_point(pk, slot)
+            q = pk.q[slot]
             ok = int(1)
             for j in range(slot):
                 if kept[j] != 0:
-                    if wp.length(manifold_slot_point(pk, j) - q) < 1.0e-6:
+                    if wp.length(pk.q[j] - q) < 1.0e-6:
                         ok = 0
             kept[slot] = ok
             if ok != 0:
