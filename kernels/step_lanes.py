@@ -40,8 +40,8 @@ are constant during a call); then the pose and velocities stay in lanes from ste
 (sl.x, sl.v, sl.w), and only what the per-world stages or the caller read is scattered: the
 step-start velocities to Scratch.v / w (compute_aabbs), the new poses to body_q_out (AABBs,
 broad and narrow phase, the output), the velocities to body_qd_out after the launch's last
-step, the contact impulses to Scratch.lam (Solver.contact_forces, Solver.contacts).
-Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
+step. The contact rows and impulses stay in the slots; the readouts (Solver.contact_forces,
+Solver.contacts) copy them into Scratch.rows / lam on demand (rows_from_slots). Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
 records the contact only here) or on the host reads them.
 
 Per step, in one thread for group g (worlds g L + i):
@@ -55,8 +55,8 @@ Per step, in one thread for group g (worlds g L + i):
                     warm start, sweeps (kernels/rows.py: jacobian_velocity, row_delta_in,
                     apply_impulse, the functions the scalar sweep calls); integrate positions
                     (poses to body_q_out), relax sweeps
-    for each world: unpack impulses, keep the contact count (the keys and impulses stay in
-                    the slots: the next step's warm start, gather_slot_contacts)
+    for each world: keep the contact count (the keys and impulses stay in the slots: the next
+                    step's warm start, gather_slot_contacts)
     lanes:          the non-finite check (flags per world); velocities to body_qd_out (last
                     step)
 
@@ -362,18 +362,6 @@ def pack_loads(s: Scratch, sl: SlotLanes, g: int, lanes: int, body_count: int):
         for i in range(lanes):
             ld[i] = float(s.body_load[g * L + i, b])
         sl.load[g, b] = ld
-
-
-@wp.func
-def unpack_impulses(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
-    """Lane i's contact impulses back into world ``world``'s Scratch.lam, what
-    Solver.contact_forces and Solver.contacts read (the next step's warm start reads the
-    slots)."""
-    row0 = contact_row0(s)
-    for k in range(sl.world_slot_count[world]):
-        j = sl.world_slot[world, k]
-        for r in range(3):
-            s.lam[world, row0 + 3 * k + r] = sl.lam[g, 3 * j + r][i]
 
 
 @wp.func
@@ -856,9 +844,9 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:
-                        unpack_impulses(s, sl, g, i, world)
-                        # The keys and impulses stay in the slots (gather_slot_contacts); the
-                        # count is what a reset zeroes.
+                        # The keys and impulses stay in the slots (gather_slot_contacts; the
+                        # readouts get them from rows_from_slots); the count is what a reset
+                        # zeroes.
                         s.prev_count[world] = active_contacts(s, world)
             if stop >= STAGE_STORE:
                 store_lanes(s, sl, body_qd_out, g, nl, body_count, _k == step_count - 1)
@@ -890,9 +878,10 @@ def slots_from_previous(s: Scratch, sl: SlotLanes):
 
 @wp.kernel(enable_backward=False)
 def rows_from_slots(s: Scratch, sl: SlotLanes):
-    """The scalar rows (s.rows) of world tid's contacts, which the lane kernel builds straight
-    into the slots, for the readouts that take rows (Solver.contact_forces): the Row
-    write_contact would have stored, field by field, from the lane of the world."""
+    """The scalar rows (s.rows) and impulses (s.lam) of world tid's contacts, which the lane
+    kernel keeps in the slots, for the readouts (Solver.contact_forces, Solver.contacts, on
+    demand: Solver._rows_from_slots): the Row write_contact would have stored, field by field,
+    and the row's impulse, from the lane of the world."""
     world = wp.tid()
     g = world // L
     i = world % L
@@ -939,3 +928,4 @@ def rows_from_slots(s: Scratch, sl: SlotLanes):
                 x.mu = sl.mu[g, j][i]
                 x.normal_row = row0 + 3 * k
             s.rows[world, row0 + 3 * k + r] = x
+            s.lam[world, row0 + 3 * k + r] = sl.lam[g, t][i]

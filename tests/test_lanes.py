@@ -394,7 +394,7 @@ def test_maximal_pgs_lanes_equal_scalar_bitwise(scene, worlds, steps):
     assert np.array_equal(lane.scratch.contact_count.numpy(), counts)
     for w in (0, worlds - 1):
         cl, cs = lane.contacts(w), scalar.contacts(w)
-        for key in ("pair", "feature", "point", "normal", "depth", "force"):
+        for key in ("pair", "feature", "point", "normal", "depth", "force", "friction"):
             assert np.array_equal(cl[key], cs[key]), (w, key)
     assert np.array_equal(lane.contact_forces(), scalar.contact_forces())
 

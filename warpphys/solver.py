@@ -503,15 +503,19 @@ class Solver:
             self._graphs[key] = graphs = (graphs, state_in, state_out, control)
         self._run(lambda i: wp.capture_launch(graphs[0][i]), len(graphs[0]))
 
-    def _contact_rows(self):
-        """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
-        R, C = self.row_count, self.contact_capacity
+    def _rows_from_slots(self) -> None:
+        """The maximal lane kernel keeps the contact rows and impulses in its slots: copy the last
+        step's into Scratch.rows / lam for the readouts (contact_forces, contacts)."""
         if self._lanes_on and getattr(self, "slot_lanes", None) is not None:
-            # The maximal lane kernel builds the contact rows straight into the slots.
             from .kernels.step_lanes import rows_from_slots
 
             wp.launch(rows_from_slots, dim=self.model.world_count, inputs=[self.scratch, self.slot_lanes],
                       device=self.model.device)
+
+    def _contact_rows(self):
+        """(count (W,), rows (W, 3 C), lam (W, 3 C)) of the contacts of the last step."""
+        R, C = self.row_count, self.contact_capacity
+        self._rows_from_slots()
         count = np.minimum(self.scratch.contact_count.numpy(), C)
         return count, self.scratch.rows.numpy()[:, R:R + 3 * C], self.scratch.lam.numpy()[:, R:R + 3 * C]
 
@@ -541,6 +545,7 @@ class Solver:
         ``friction`` (K, 3) friction force [N] on the second shape, world frame (the two tangent
         rows' impulses along their directions, over dt)."""
         s = self.scratch
+        self._rows_from_slots()
         if self.contact_capacity == 0:
             count = 0
         else:
