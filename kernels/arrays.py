@@ -116,6 +116,26 @@ class ControlArrays:
 
 
 @wp.struct
+class SlotWrite:
+    """Where write_contact records a contact while the maximal lane kernel steps (kernels/
+    step_lanes.py; empty arrays otherwise): element views of the lane group's slot arrays
+    (SlotLanes.slot_point, slot_normal, slot_sep, mu as floats: group g, slot j, component c,
+    lane i), the slots each lane holds (SlotLanes.held, bit i: lane i) and each world's slot
+    lists (SlotLanes.slot_contact, world_slot), and the first slot of each pair (pair_slot0).
+    Writing the lane of the world's slot as the contact is found replaced a gather of every held
+    slot's contacts from the world buffers after the narrow phase."""
+
+    point: wp.array4d(dtype=float)  # (G, NS, 3, L) [m]
+    normal: wp.array4d(dtype=float)  # (G, NS, 3, L)
+    sep: wp.array3d(dtype=float)  # (G, NS, L) [m]
+    mu: wp.array3d(dtype=float)  # (G, NS, L) the pair's friction coefficient
+    held: wp.array2d(dtype=int)  # (G, NS)
+    slot_contact: wp.array2d(dtype=int)  # (W, NS) the world's contact index in slot j
+    world_slot: wp.array2d(dtype=int)  # (W, C) the slot of the world's contact k
+    pair_slot0: wp.array(dtype=int)  # (P,)
+
+
+@wp.struct
 class Scratch:
     blocks: wp.array2d(dtype=Block)  # (W, J) prepared joint blocks of the current step
     block_lam_lin: wp.array2d(dtype=wp.vec3)  # (W, J) accumulated block impulses, joint frame
@@ -160,6 +180,7 @@ class Scratch:
     # (1,) 1 while the maximal lane kernel steps (kernels/step_lanes.py): write_contact records the
     # contact only, and the lane kernel builds its rows in lanes, straight into the contact slots.
     rows_in_slots: wp.array(dtype=int)
+    slots: SlotWrite  # the lane kernel's slots, for write_contact (empty but there)
 
 
 @wp.struct

@@ -20,7 +20,7 @@ from .arrays import ModelArrays, Scratch
 from .constants import FLAG_CONTACT_OVERFLOW, KEY_SLOTS, MAX_CONTACT_COLORS
 from .joint_rows import body_com, body_inv_inertia, body_inv_mass
 from .math import perp_basis
-from .lanes import bc, both, cross3, lt, max_, min_, not_, pick
+from .lanes import L, bc, both, cross3, lt, max_, min_, not_, pick
 from .rows import jacobian_velocity, make_row
 
 RESTITUTION_THRESHOLD = wp.constant(1.0)  # [m/s] approach speed below which e is not applied
@@ -88,6 +88,25 @@ def soft_normal(inv_k: Any, imp_scale: Any, soft: Any, contact_soft: wp.vec3):
 
 
 @wp.func
+def slot_record(m: ModelArrays, s: Scratch, world: int, p: int, feature: int, k: int, point: wp.vec3, n: wp.vec3,
+                sep: float):
+    """Contact k of world ``world`` (feature ``feature`` of pair p) into its slot's lane of the
+    maximal lane kernel (Scratch.slots): the point [m], normal, separation [m] and the pair's
+    friction, the slot held by the world's lane, and the world's slot lists."""
+    g = world // L
+    i = world % L
+    j = s.slots.pair_slot0[p] + feature
+    for c in range(3):
+        s.slots.point[g, j, c, i] = point[c]
+        s.slots.normal[g, j, c, i] = n[c]
+    s.slots.sep[g, j, i] = sep
+    s.slots.mu[g, j, i] = m.pair_mu[world, p]
+    s.slots.held[g, j] = s.slots.held[g, j] | (1 << i)
+    s.slots.slot_contact[world, j] = k
+    s.slots.world_slot[world, k] = j
+
+
+@wp.func
 def write_contact(
     m: ModelArrays,
     s: Scratch,
@@ -122,7 +141,11 @@ def write_contact(
     s.contact_normal[world, k] = n
     s.contact_sep[world, k] = sep
     if s.rows_in_slots[0] != 0:
-        return  # the maximal lane kernel builds this contact's rows in lanes (step_lanes.slot_rows)
+        # The lane kernels build this contact's rows in lanes; the maximal one reads it from
+        # its world's lane of the slot (step_lanes.slot_rows).
+        if s.slots.held.shape[0] != 0:
+            slot_record(m, s, world, p, feature, k, point, n, sep)
+        return
     row = contact_row0(s) + 3 * k
     a = m.shape_body[sa]
     b = m.shape_body[sb]

@@ -40,7 +40,8 @@ from typing import Any
 
 import warp as wp
 
-from .lanes import bc, clamp_, dot3, fdiv, gt, pick, smul3
+from .lanes import (both, bc, clamp_, dot3, fdiv, flag_, gt, lane, lane3, lane4, lane12, len3, lt, mat43, min_, mk4,
+                    not_, on_, pick, pick3, row43, smul3, with_row43, zero4)
 
 from .arrays import ModelArrays, Scratch
 from .constants import (SHAPE_BOX as BOX, SHAPE_CAPSULE as CAPSULE, SHAPE_CYLINDER as CYLINDER,
@@ -469,16 +470,14 @@ def clip16(px: vec16, py: vec16, pz: vec16, count: int, axis: wp.vec3, offset: f
     return ox, oy, oz, n
 
 
-mat43 = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
-
-
 @wp.struct
 class ManifoldPick:
     """The manifold policy's running choice over a contact polygon's points (manifold_take):
     for each diagonal slot 0..3 (directions -fu-fv, fu-fv, fu+fv, -fu+fv of the reference face's
     basis) the point of greatest projection so far, its projection and separation; and the
     deepest point. Points are fed one at a time, so a routine that knows its polygon's vertices
-    (box_face_contacts) never stores the polygon."""
+    (box_face_contacts) never stores the polygon. ManifoldPickLanes: the same of a lane group
+    (the box-box pairs of kernels/step_lanes.py)."""
 
     value: wp.vec4  # each slot's greatest projection [m] (-1e30: no point yet)
     sep: wp.vec4  # its point's separation [m]
@@ -487,8 +486,17 @@ class ManifoldPick:
     deep_sep: float
 
 
+@wp.struct
+class ManifoldPickLanes:
+    value: lane4
+    sep: lane4
+    q: lane12  # rows 3 k .. 3 k + 2: slot k's point [m]
+    deep_q: lane3
+    deep_sep: lane
+
+
 @wp.func
-def manifold_start():
+def manifold_start(like: float):
     pk = ManifoldPick()
     pk.value = wp.vec4(-1.0e30)
     pk.deep_sep = 1.0e30
@@ -496,27 +504,57 @@ def manifold_start():
 
 
 @wp.func
-def manifold_take(pk: ManifoldPick, q: wp.vec3, sep: float, a: float, b: float):
+def manifold_start(like: lane):
+    pk = ManifoldPickLanes()
+    v = lane4()
+    for k in range(4):
+        v[k] = lane(-1.0e30)
+    pk.value = v
+    pk.deep_sep = lane(1.0e30)
+    return pk
+
+
+@wp.func
+def manifold_take(pk: Any, q: Any, sep: Any, a: Any, b: Any, found: Any):
     """``pk`` after point q [m] with separation ``sep`` [m] and coordinates (a, b) [m] along the
-    face basis (fu, fv) (any common offset: only their order matters). The first of equal
-    projections is kept."""
+    face basis (fu, fv) (any common offset: only their order matters) where ``found`` holds
+    (one world: ManifoldPick, bool; a lane group: ManifoldPickLanes, a lane mask). The first of
+    equal projections is kept."""
     out = pk
     v = pk.value
     t = pk.sep
     pts = pk.q
-    d = wp.vec4(-a - b, a - b, a + b, b - a)
+    d = mk4(-a - b, a - b, a + b, b - a)
     for k in range(4):
-        if d[k] > v[k]:
-            v[k] = d[k]
-            t[k] = sep
-            pts[k] = q
+        take = both(found, gt(d[k], v[k]))
+        v[k] = pick(take, d[k], v[k])
+        t[k] = pick(take, sep, t[k])
+        pts = with_row43(pts, k, pick3(take, q, row43(pts, k)))
     out.value = v
     out.sep = t
     out.q = pts
-    if sep < pk.deep_sep:
-        out.deep_sep = sep
-        out.deep_q = q
+    deep = both(found, lt(sep, pk.deep_sep))
+    out.deep_sep = pick(deep, sep, pk.deep_sep)
+    out.deep_q = pick3(deep, q, pk.deep_q)
     return out
+
+
+@wp.func
+def manifold_kept(pk: Any):
+    """Which diagonal slots of a pick hold a contact (flag_ 0 / 1 per slot: a point, not the
+    point of an earlier slot: a point that serves two diagonals counts once), and the least
+    separation among them [m] (1e30: none). One world or a lane group (as manifold_take)."""
+    like = pk.deep_sep
+    kept = zero4(like)
+    picked = bc(1.0e30, like)
+    for slot in range(4):
+        q = row43(pk.q, slot)
+        ok = gt(pk.value[slot], bc(-1.0e30, like))
+        for j in range(slot):
+            ok = both(ok, not_(both(on_(kept[j]), lt(len3(row43(pk.q, j) - q), bc(1.0e-6, like)))))
+        kept[slot] = flag_(ok)
+        picked = pick(ok, min_(picked, pk.sep[slot]), picked)
+    return kept, picked
 
 
 @wp.func
@@ -526,31 +564,21 @@ def manifold_write(
 ):
     """The contacts of a polygon's pick (manifold_take over all its points, touching or not: a
     slot whose corner lifts off stays empty rather than taking another corner, and that corner's
-    warm start the wrong impulse): each diagonal slot's point within the margin (features 0..3,
-    each holding the same corner step after step for the warm start; a point that serves two
-    diagonals counts once), and the deepest point (feature 4) when it is deeper than those by
-    more than 0.1 mm (a tilted disc's lowest rim point lies between two diagonals). A contact
-    sits halfway between the point and the reference plane (outward normal nr). Returns how
-    many were written."""
-    kept = wp.vec4i(0, 0, 0, 0)
+    warm start the wrong impulse): each kept diagonal slot's point within the margin (features
+    0..3, each holding the same corner step after step for the warm start; manifold_kept), and
+    the deepest point (feature 4) when it is deeper than those by more than 0.1 mm (a tilted
+    disc's lowest rim point lies between two diagonals). A contact sits halfway between the point
+    and the reference plane (outward normal nr). Returns how many were written. The lane
+    group's: step_lanes.box_box_lanes, with these tests."""
+    kept, picked_sep = manifold_kept(pk)
     written = int(0)
-    picked_sep = float(1.0e30)
     for slot in range(4):
-        if pk.value[slot] > -1.0e30:
-            q = pk.q[slot]
-            ok = int(1)
-            for j in range(slot):
-                if kept[j] != 0:
-                    if wp.length(pk.q[j] - q) < 1.0e-6:
-                        ok = 0
-            kept[slot] = ok
-            if ok != 0:
-                sep = pk.sep[slot]
-                picked_sep = wp.min(picked_sep, sep)
-                if sep <= margin:
-                    write_contact(m, s, world, p, slot, sa, sb, q - nr * (0.5 * sep), n_ab, sep, margin, dt,
-                                  contact_soft)
-                    written += 1
+        if kept[slot] != 0.0:
+            sep = pk.sep[slot]
+            if sep <= margin:
+                write_contact(m, s, world, p, slot, sa, sb, pk.q[slot] - nr * (0.5 * sep), n_ab, sep, margin, dt,
+                              contact_soft)
+                written += 1
     if pk.deep_sep < picked_sep - 1.0e-4 and pk.deep_sep <= margin:
         write_contact(m, s, world, p, 4, sa, sb, pk.deep_q - nr * (0.5 * pk.deep_sep), n_ab, pk.deep_sep, margin,
                       dt, contact_soft)
@@ -567,10 +595,10 @@ def write_manifold(
     """Contacts of clipped points (count of px, py, pz) against the reference plane (outward
     normal nr through ref_point), (fu, fv) a basis of the plane: manifold_write's choice.
     Returns how many were written."""
-    pk = manifold_start()
+    pk = manifold_start(0.0)
     for i in range(count):
         q = wp.vec3(px[i], py[i], pz[i])
-        pk = manifold_take(pk, q, wp.dot(nr, q - ref_point), wp.dot(q, fu), wp.dot(q, fv))
+        pk = manifold_take(pk, q, wp.dot(nr, q - ref_point), wp.dot(q, fu), wp.dot(q, fv), True)
     return manifold_write(m, s, world, p, sa, sb, pk, nr, n_ab, margin, dt, contact_soft)
 
 

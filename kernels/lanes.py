@@ -24,6 +24,7 @@ machine's AVX-512.
 """
 
 import os
+from typing import Any
 
 import warp as wp
 
@@ -53,6 +54,79 @@ laneq = wp.types.matrix(shape=(4, L), dtype=wp.float32)
 lane33 = wp.types.matrix(shape=(9, L), dtype=wp.float32)
 lanex = wp.types.matrix(shape=(7, L), dtype=wp.float32)
 lane6 = wp.types.matrix(shape=(6, L), dtype=wp.float32)
+
+
+# ---------------------------------------------------------------- native lane primitives
+# Comparisons and selects on explicit L-wide vectors (clang's ext_vector_type), as lanes.
+# fused_dot3 below: written as a loop over the lanes in Warp's language, each is L scalar
+# statements that LLVM's SLP vectorizer must pack again, and in a large function (the box-box
+# routine in lanes) it left most of them scalar (box_face_pick: 794 scalar multiplies against
+# 94 packed); explicit vectors are packed whatever the code around them. Same results: a
+# comparison is 1.0 or 0.0 per lane, a select takes a or b whole.
+
+_NATIVE_HEAD = f"""
+    typedef float wp_lv __attribute__((ext_vector_type({L})));
+    typedef int wp_li __attribute__((ext_vector_type({L})));
+"""
+
+
+def _native_compare(op: str) -> str:
+    return _NATIVE_HEAD + f"""
+    wp_lv x, y, one = 1.0f;
+    __builtin_memcpy(&x, a.c, sizeof(x));
+    __builtin_memcpy(&y, b.c, sizeof(y));
+    wp_li m = x {op} y;
+    wp_li r = m & __builtin_bit_cast(wp_li, one);
+    wp::vec_t<{L}, wp::float32> out;
+    __builtin_memcpy(out.c, &r, sizeof(r));
+    return out;
+"""
+
+
+@wp.func_native(_native_compare("<"))
+def lt_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_native_compare(">"))
+def gt_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_native_compare(">="))
+def ge_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_native_compare("<="))
+def le_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_native_compare("=="))
+def eq_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_native_compare("!="))
+def ne_lanes(a: lane, b: lane) -> lane:
+    ...
+
+
+@wp.func_native(_NATIVE_HEAD + f"""
+    wp_lv x, y, z;
+    __builtin_memcpy(&x, m.c, sizeof(x));
+    __builtin_memcpy(&y, a.c, sizeof(y));
+    __builtin_memcpy(&z, b.c, sizeof(z));
+    wp_li k = x != 0.0f;
+    wp_li r = (k & __builtin_bit_cast(wp_li, y)) | (~k & __builtin_bit_cast(wp_li, z));
+    wp::vec_t<{L}, wp::float32> out;
+    __builtin_memcpy(out.c, &r, sizeof(r));
+    return out;
+""")
+def pick_lanes(m: lane, a: lane, b: lane) -> lane:
+    """a where the mask m is not 0, else b, in every lane."""
+    ...
 
 
 # ---------------------------------------------------------------- scalars (float | lane)
@@ -113,10 +187,7 @@ def lt(a: float, b: float):
 
 @wp.func
 def lt(a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(a[i] < b[i], 1.0, 0.0)
-    return r
+    return lt_lanes(a, b)
 
 
 @wp.func
@@ -126,10 +197,7 @@ def gt(a: float, b: float):
 
 @wp.func
 def gt(a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(a[i] > b[i], 1.0, 0.0)
-    return r
+    return gt_lanes(a, b)
 
 
 @wp.func
@@ -139,10 +207,7 @@ def ge(a: float, b: float):
 
 @wp.func
 def ge(a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(a[i] >= b[i], 1.0, 0.0)
-    return r
+    return ge_lanes(a, b)
 
 
 @wp.func
@@ -152,10 +217,7 @@ def eq(a: float, b: float):
 
 @wp.func
 def eq(a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(a[i] == b[i], 1.0, 0.0)
-    return r
+    return eq_lanes(a, b)
 
 
 @wp.func
@@ -198,10 +260,7 @@ def pick(m: bool, a: float, b: float):
 
 @wp.func
 def pick(m: lane, a: lane, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(m[i] != 0.0, a[i], b[i])
-    return r
+    return pick_lanes(m, a, b)
 
 
 @wp.func
@@ -246,10 +305,7 @@ def not_(m: lane):
 
 @wp.func
 def pick(m: lane, a: float, b: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = wp.where(m[i] != 0.0, a, b[i])
-    return r
+    return pick_lanes(m, lane(a), b)
 
 
 # ---------------------------------------------------------------- vec3 (wp.vec3 | lane3)
@@ -897,3 +953,149 @@ def contact_slot(order: wp.array2d(dtype=int), world: int, c: int, like: lane):
     """Where active contact c of a lane group keeps its rows: its fixed slot order[world, c]
     (ScratchLanes.contact_key, the slots some lane holds this step, ascending)."""
     return order[world, c]
+
+
+# ---------------------------------------------------------------- box-box helpers (narrow_phase.py)
+# 4-vectors (a box face's corners, the manifold policy's slots: wp.vec4 | lane4, row k of every
+# world) and four points (wp.mat43 rows | lane12, rows 3 k .. 3 k + 2), comparisons the box-box
+# routine needs, and a vector's component or a matrix's column by a per-world index (a float
+# 0, 1, 2 for a scalar world; a lane of them for a group).
+
+lane4 = wp.types.matrix(shape=(4, L), dtype=wp.float32)
+lane12 = wp.types.matrix(shape=(12, L), dtype=wp.float32)
+mat43 = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
+
+
+@wp.func
+def le(a: float, b: float):
+    return a <= b
+
+
+@wp.func
+def le(a: lane, b: lane):
+    return le_lanes(a, b)
+
+
+@wp.func
+def ne(a: bool, b: bool):
+    """Masks that differ (exclusive or)."""
+    return a != b
+
+
+@wp.func
+def ne(a: float, b: float):
+    return a != b
+
+
+@wp.func
+def ne(a: lane, b: lane):
+    return ne_lanes(a, b)
+
+
+@wp.func
+def either(a: bool, b: bool):
+    return a or b
+
+
+@wp.func
+def either(a: lane, b: lane):
+    return wp.max(a, b)
+
+
+@wp.func
+def flag_(m: bool):
+    """A mask as a stored 0 / 1 (on_ reads it back)."""
+    return wp.where(m, 1.0, 0.0)
+
+
+@wp.func
+def flag_(m: lane):
+    return m
+
+
+@wp.func
+def on_(flag: float):
+    return flag != 0.0
+
+
+@wp.func
+def zero4(like: float):
+    return wp.vec4()
+
+
+@wp.func
+def zero4(like: lane):
+    return lane4()
+
+
+@wp.func
+def mk4(a: float, b: float, c: float, d: float):
+    return wp.vec4(a, b, c, d)
+
+
+@wp.func
+def mk4(a: lane, b: lane, c: lane, d: lane):
+    r = lane4()
+    r[0] = a
+    r[1] = b
+    r[2] = c
+    r[3] = d
+    return r
+
+
+@wp.func
+def row43(m: mat43, k: int):
+    return m[k]
+
+
+@wp.func
+def row43(m: lane12, k: int):
+    return mk3(m[3 * k], m[3 * k + 1], m[3 * k + 2])
+
+
+@wp.func
+def with_row43(m: mat43, k: int, v: wp.vec3):
+    r = m
+    r[k] = v
+    return r
+
+
+@wp.func
+def with_row43(m: lane12, k: int, v: lane3):
+    r = m
+    r[3 * k] = v[0]
+    r[3 * k + 1] = v[1]
+    r[3 * k + 2] = v[2]
+    return r
+
+
+@wp.func
+def col3(r: Any, i: int):
+    """Column i (a constant) of a 3x3 matrix (wp.mat33 | lane33)."""
+    return mk3(e33(r, 0, i), e33(r, 1, i), e33(r, 2, i))
+
+
+@wp.func
+def col3_at(r: Any, i: Any):
+    """Column i of a 3x3 matrix, i a per-world index (float | lane of 0, 1, 2)."""
+    return pick3(eq(i, bc(0.0, i)), col3(r, 0), pick3(eq(i, bc(1.0, i)), col3(r, 1), col3(r, 2)))
+
+
+@wp.func
+def comp_at(v: Any, i: Any):
+    """Component i of a vector (wp.vec3 | lane3), i a per-world index (float | lane of 0, 1, 2)."""
+    return pick(eq(i, bc(0.0, i)), v[0], pick(eq(i, bc(1.0, i)), v[1], v[2]))
+
+
+@wp.func
+def next3(i: Any):
+    """(i + 1) mod 3 of a per-world index (float | lane of 0, 1, 2)."""
+    return pick(eq(i, bc(2.0, i)), bc(0.0, i), i + bc(1.0, i))
+
+
+@wp.func
+def rt(n: int):
+    """``n`` as a run-time value: Warp unrolls a loop over a constant range, and the box-box
+    routine's unrolled axis and candidate loops made basic blocks too large for LLVM's vectorizer
+    in a lane group (box_sat: 2356 scalar multiplies against 115 vector ones)."""
+    return n

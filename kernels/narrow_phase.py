@@ -29,7 +29,9 @@ from .contacts import write_contact
 from .convex import (closest_on_segment, collide_convex, collide_convex_curved, collide_plane_convex,
                      ellipsoid_support_local, manifold_start, manifold_take, manifold_write)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
-from .lanes import abs_, bc, bc3, div3, dot3, gt, len3, norm3, pick3, smul3, xpoint, xpos, xvec
+from .lanes import (abs_, bc, bc3, both, col3, col3_at, comp_at, cross3, div3, dot3, e33, eq, fdiv, fmul, gt, le,
+                    len3, lt, mk3, mk33, mm33, mv33, ne, next3, norm3, pick, pick3, rt, smul3, tr33, xpoint, xpos, xvec,
+                    zero4)
 
 # (ShapeType a, ShapeType b) -> the most contacts one pair writes in a step.
 PAIR_SLOTS = {(PLANE, SPHERE): 1, (PLANE, CAPSULE): 2, (PLANE, BOX): 8, (SPHERE, SPHERE): 1,
@@ -263,65 +265,70 @@ def collide_sphere_sphere(
 
 
 @wp.func
-def box_face_vertex(c: int, cu: wp.vec4, cv: wp.vec4, cs: wp.vec4, hu: float, hv: float, g0: wp.vec3,
-                    g1: wp.vec3, g2: wp.vec3, det: float):
+def box_face_vertex(c: int, cu: Any, cv: Any, cs: Any, hu: Any, hv: Any, g0: Any, g1: Any, g2: Any, det: Any):
     """Candidate c (0..23) for a vertex of the incident face (corners (cu, cv, cs) in loop order;
     center g0, half edges g1, g2) clipped to the rectangle |u| <= hu, |v| <= hv, all in the
     reference face's basis: (is a vertex, u, v, separation). 0..3: the incident corners on the
     rectangle; 4..19: edge (c - 4) // 4's crossing of side (c - 4) % 4 (u = hu, -hu, v = hv,
     -hv) where it lies on the rectangle; 20..23: the rectangle's corners inside the incident
-    face, lifted onto it (g1, g2's determinant ``det`` != 0)."""
-    found = False
-    u = float(0.0)
-    v = float(0.0)
-    sep = float(0.0)
+    face, lifted onto it (g1, g2's determinant ``det`` != 0). One world (floats, wp.vec4 corners)
+    or a lane group (lanes, lane4): c is the same in every lane, the tests on the geometry are
+    masks (u, v and the separation are whatever where the candidate is not a vertex)."""
+    zero = bc(0.0, hu)
+    one = bc(1.0, hu)
+    found = gt(zero, zero)
+    u = zero
+    v = zero
+    sep = zero
     if c < 4:
         u = cu[c]
         v = cv[c]
         sep = cs[c]
-        found = wp.abs(u) <= hu and wp.abs(v) <= hv
+        found = both(le(abs_(u), hu), le(abs_(v), hv))
     elif c < 20:
         e = (c - 4) // 4
         side = (c - 4) % 4
         f = (e + 1) % 4
-        h = wp.where(side % 2 == 0, 1.0, -1.0) * wp.where(side < 2, hu, hv)
-        a0 = wp.where(side < 2, cu[e], cv[e])
-        a1 = wp.where(side < 2, cu[f], cv[f])
+        sign = wp.where(side % 2 == 0, 1.0, -1.0)
+        h = hv * sign
+        a0 = cv[e]
+        a1 = cv[f]
+        if side < 2:
+            h = hu * sign
+            a0 = cu[e]
+            a1 = cu[f]
         # Sutherland-Hodgman's crossing test (convex.clip16): one end inside, the other out.
-        if (a0 - h <= 0.0) != (a1 - h <= 0.0):
-            t = (h - a0) / (a1 - a0)
-            sep = cs[e] + (cs[f] - cs[e]) * t
-            if side < 2:
-                u = h
-                v = cv[e] + (cv[f] - cv[e]) * t
-                found = wp.abs(v) <= hv
-            else:
-                u = cu[e] + (cu[f] - cu[e]) * t
-                v = h
-                found = wp.abs(u) <= hu
-    elif det != 0.0:
+        cross = ne(le(a0 - h, zero), le(a1 - h, zero))
+        t = fdiv(h - a0, a1 - a0)
+        sep = cs[e] + fmul(cs[f] - cs[e], t)
+        if side < 2:
+            u = h
+            v = cv[e] + fmul(cv[f] - cv[e], t)
+            found = both(cross, le(abs_(v), hv))
+        else:
+            u = cu[e] + fmul(cu[f] - cu[e], t)
+            v = h
+            found = both(cross, le(abs_(u), hu))
+    else:
         r = c - 20
         u = hu * wp.where(r == 0 or r == 3, -1.0, 1.0)
         v = hv * wp.where(r < 2, -1.0, 1.0)
         du = u - g0[0]
         dv = v - g0[1]
-        x = (du * g2[1] - g2[0] * dv) / det
-        y = (g1[0] * dv - du * g1[1]) / det
-        sep = g0[2] + g1[2] * x + g2[2] * y
-        found = wp.abs(x) <= 1.0 and wp.abs(y) <= 1.0
+        x = fdiv(fmul(du, g2[1]) - fmul(g2[0], dv), det)
+        y = fdiv(fmul(g1[0], dv) - fmul(du, g1[1]), det)
+        sep = g0[2] + fmul(g1[2], x) + fmul(g2[2], y)
+        found = both(ne(det, zero), both(le(abs_(x), one), le(abs_(y), one)))
     return found, u, v, sep
 
 
 @wp.func
-def box_face_contacts(
-    m: ModelArrays, s: Scratch, world: int, p: int, sa: int, sb: int, ref: wp.transform,
-    ref_half: wp.vec3, face: int, nr: wp.vec3, inc: wp.transform, inc_half: wp.vec3, n_ab: wp.vec3,
-    margin: float, dt: float, contact_soft: wp.vec3,
-):
-    """Face contact of two boxes: the incident face of box ``inc`` clipped to the side planes of
-    face ``face`` of box ``ref`` (outward normal nr); the clipped polygon's points go through the
-    manifold policy (convex.manifold_take / manifold_write), with normal n_ab (first shape to
-    second).
+def box_face_pick(rr: Any, ri: Any, cr: Any, ci: Any, ref_half: Any, inc_half: Any, face: Any, nr: Any):
+    """Face contact of two boxes: the incident face of box ``inc`` (rotation ri, center ci, half
+    extents inc_half) clipped to the side planes of face ``face`` (an index 0..2) of box ``ref``
+    (rr, cr, ref_half; outward normal nr), through the manifold policy (convex.manifold_take):
+    the pick, and the reference face's center. One world (mat33, vec3, face a float) or a lane
+    group (lane33, lane3, a lane of indices: convex.ManifoldPickLanes).
 
     The clipping is done in the reference face's basis (fu, fv, nr) about its center, where the
     side planes are |u| <= hu, |v| <= hv: the polygon's vertices are the incident corners inside
@@ -330,40 +337,38 @@ def box_face_contacts(
     fed to the policy as it is found. The same polygon as Sutherland-Hodgman's (convex.clip16)
     without storing it: clipping the stored polygon four times took 0.67 us of the box pile's
     1.9 us per world-step of box-box routines (two face manifolds a world, lane kernel)."""
-    rr = wp.quat_to_matrix(wp.transform_get_rotation(ref))
-    ri = wp.quat_to_matrix(wp.transform_get_rotation(inc))
-    cr = wp.transform_get_translation(ref)
-    ci = wp.transform_get_translation(inc)
-    fc = cr + nr * ref_half[face]
+    like = nr[0]
+    zero = bc(0.0, like)
+    fc = cr + smul3(comp_at(ref_half, face), nr)
     # Incident face: the face of inc whose normal is most opposed to nr.
-    k = int(0)
-    best = float(0.0)
-    for i in range(3):
-        dk = wp.dot(wp.vec3(ri[0, i], ri[1, i], ri[2, i]), nr)
-        if wp.abs(dk) > wp.abs(best):
-            best = dk
-            k = i
-    nk = wp.vec3(ri[0, k], ri[1, k], ri[2, k]) * wp.where(best > 0.0, -1.0, 1.0)
-    k1 = (k + 1) % 3
-    k2 = (k + 2) % 3
-    e1 = wp.vec3(ri[0, k1], ri[1, k1], ri[2, k1]) * inc_half[k1]
-    e2 = wp.vec3(ri[0, k2], ri[1, k2], ri[2, k2]) * inc_half[k2]
-    a1 = (face + 1) % 3
-    a2 = (face + 2) % 3
-    fu = wp.vec3(rr[0, a1], rr[1, a1], rr[2, a1])
-    fv = wp.vec3(rr[0, a2], rr[1, a2], rr[2, a2])
-    hu = ref_half[a1]
-    hv = ref_half[a2]
+    k = zero
+    best = zero
+    for i in range(rt(3)):
+        dk = dot3(col3(ri, i), nr)
+        take = gt(abs_(dk), abs_(best))
+        best = pick(take, dk, best)
+        k = pick(take, bc(float(i), like), k)
+    nk = smul3(pick(gt(best, zero), bc(-1.0, like), bc(1.0, like)), col3_at(ri, k))
+    k1 = next3(k)
+    k2 = next3(k1)
+    e1 = smul3(comp_at(inc_half, k1), col3_at(ri, k1))
+    e2 = smul3(comp_at(inc_half, k2), col3_at(ri, k2))
+    a1 = next3(face)
+    a2 = next3(a1)
+    fu = col3_at(rr, a1)
+    fv = col3_at(rr, a2)
+    hu = comp_at(ref_half, a1)
+    hv = comp_at(ref_half, a2)
     # The incident face g0 + x g1 + y g2 (|x|, |y| <= 1) in the face basis.
-    rel = ci + nk * inc_half[k] - fc
-    g0 = wp.vec3(wp.dot(rel, fu), wp.dot(rel, fv), wp.dot(rel, nr))
-    g1 = wp.vec3(wp.dot(e1, fu), wp.dot(e1, fv), wp.dot(e1, nr))
-    g2 = wp.vec3(wp.dot(e2, fu), wp.dot(e2, fv), wp.dot(e2, nr))
+    rel = ci + smul3(comp_at(inc_half, k), nk) - fc
+    g0 = mk3(dot3(rel, fu), dot3(rel, fv), dot3(rel, nr))
+    g1 = mk3(dot3(e1, fu), dot3(e1, fv), dot3(e1, nr))
+    g2 = mk3(dot3(e2, fu), dot3(e2, fv), dot3(e2, nr))
     # Its corners in loop order (x, y) = (-1, -1), (1, -1), (1, 1), (-1, 1).
-    cu = wp.vec4()
-    cv = wp.vec4()
-    cs = wp.vec4()
-    for j in range(4):
+    cu = zero4(like)
+    cv = zero4(like)
+    cs = zero4(like)
+    for j in range(rt(4)):
         sx = wp.where(j == 0 or j == 3, -1.0, 1.0)
         sy = wp.where(j < 2, -1.0, 1.0)
         q = g0 + g1 * sx + g2 * sy
@@ -371,16 +376,117 @@ def box_face_contacts(
         cv[j] = q[1]
         cs[j] = q[2]
     # det != 0: the incident face is the one most facing nr (|nk . nr| >= 1 / sqrt 3).
-    det = g1[0] * g2[1] - g2[0] * g1[1]
+    det = fmul(g1[0], g2[1]) - fmul(g2[0], g1[1])
     # One loop over the 24 candidates with one call site of the policy: unrolled, every call
     # site's ManifoldPick was a separate local the function zeroed on entry (a perf profile of
     # the box pile's lane kernel: a fifth of box_face_contacts in that prologue).
-    pk = manifold_start()
+    pk = manifold_start(like)
     for c in range(24):
         found, u, v, sep = box_face_vertex(c, cu, cv, cs, hu, hv, g0, g1, g2, det)
-        if found:
-            pk = manifold_take(pk, fc + fu * u + fv * v + nr * sep, sep, u, v)
-    manifold_write(m, s, world, p, sa, sb, pk, nr, n_ab, margin, dt, contact_soft)
+        pk = manifold_take(pk, fc + smul3(u, fu) + smul3(v, fv) + smul3(sep, nr), sep, u, v, found)
+    return pk
+
+
+@wp.func
+def box_sat(ra: Any, rb: Any, ha: wp.vec3, hb: wp.vec3, d: Any):
+    """The separating axis test of boxes a and b (rotations ra, rb, half extents ha, hb [m],
+    center offset d = cb - ca [m]): (best, kind, index, ie, je, edge_ln): the least overlap [m]
+    (< 0: apart by -best), its axis kind (0: a face of a, 1: a face of b, 2: an edge pair),
+    the face index, the edge pair's axes and cross product length. One world (floats: the
+    kind and indices as exact small floats) or a lane group (lanes).
+
+    3 + 3 face normals, 9 edge-edge cross products; keep the least overlap, preferring faces (an
+    edge axis must beat the best face by 5% of its magnitude) for stable face manifolds. The
+    margin is |best|, not 0.95 best: while the boxes are still apart (best < 0, a speculative
+    contact) 0.95 best is the easier bound, and two aligned boxes, whose edge crosses repeat the
+    face normals, got one edge-edge point at the middle of the longer edge instead of the face
+    manifold (a 1 cm box at 10 m/s went through a 5 mm wall: `python -m warpphys.envelope
+    --case tunnelling`).
+
+    Every projection comes from the relative rotation c[i, j] = a_i . b_j (a_i, b_j: the boxes'
+    axes) and the center offset in each box's frame, the classic OBB test: for the face axis
+    a_i the overlap is ha_i + sum_j |c_ij| hb_j - |ta_i|; for the edge axis a_i x b_j (length
+    ln) the radii are ha_i1 |c_i2j| + ha_i2 |c_i1j| and hb_j1 |c_ij2| + hb_j2 |c_ij1| and the
+    offset ta_i2 c_i1j - ta_i1 c_i2j, all over ln (i1, i2 and j1, j2: the other two axes in
+    cyclic order). Projecting both boxes on each of the 15 axes instead (two 3x3 products per
+    axis) took 0.84 us per world-step of the box pile's lane kernel for its 3 candidate pairs."""
+    c = mm33(tr33(ra), rb)
+    ac = mk33(abs_(e33(c, 0, 0)), abs_(e33(c, 0, 1)), abs_(e33(c, 0, 2)), abs_(e33(c, 1, 0)), abs_(e33(c, 1, 1)),
+              abs_(e33(c, 1, 2)), abs_(e33(c, 2, 0)), abs_(e33(c, 2, 1)), abs_(e33(c, 2, 2)))
+    ta = mv33(tr33(ra), d)
+    tb = mv33(tr33(rb), d)
+    like = ta[0]
+    best = bc(1.0e30, like)
+    kind = bc(0.0, like)
+    index = bc(0.0, like)
+    for i in range(rt(3)):
+        overlap = (bc(ha[i], like) + e33(ac, i, 0) * hb[0] + e33(ac, i, 1) * hb[1] + e33(ac, i, 2) * hb[2]
+                   - abs_(ta[i]))
+        take = lt(overlap, best)
+        best = pick(take, overlap, best)
+        index = pick(take, bc(float(i), like), index)
+    for j in range(rt(3)):
+        overlap = (e33(ac, 0, j) * ha[0] + e33(ac, 1, j) * ha[1] + e33(ac, 2, j) * ha[2] + bc(hb[j], like)
+                   - abs_(tb[j]))
+        take = lt(overlap, best)
+        best = pick(take, overlap, best)
+        kind = pick(take, bc(1.0, like), kind)
+        index = pick(take, bc(float(j), like), index)
+    edge_ln = bc(1.0, like)
+    ie = bc(0.0, like)
+    je = bc(0.0, like)
+    for i in range(rt(3)):
+        i1 = (i + 1) % 3
+        i2 = (i + 2) % 3
+        for j in range(rt(3)):
+            j1 = (j + 1) % 3
+            j2 = (j + 2) % 3
+            ln = len3(cross3(col3(ra, i), col3(rb, j)))
+            overlap = fdiv(e33(ac, i2, j) * ha[i1] + e33(ac, i1, j) * ha[i2] + e33(ac, i, j2) * hb[j1]
+                           + e33(ac, i, j1) * hb[j2] - abs_(fmul(ta[i2], e33(c, i1, j)) - fmul(ta[i1], e33(c, i2, j))),
+                           ln)
+            take = both(gt(ln, bc(1.0e-6, like)), lt(overlap, best - abs_(best) * 0.05 - bc(1.0e-4, like)))
+            best = pick(take, overlap, best)
+            kind = pick(take, bc(2.0, like), kind)
+            ie = pick(take, bc(float(i), like), ie)
+            je = pick(take, bc(float(j), like), je)
+            edge_ln = pick(take, ln, edge_ln)
+    return best, kind, index, ie, je, edge_ln
+
+
+@wp.func
+def box_sat_normal(ra: Any, rb: Any, kind: Any, index: Any, ie: Any, je: Any, edge_ln: Any, d: Any):
+    """The unit contact normal from a to b of box_sat's axis (d = cb - ca)."""
+    edge = div3(cross3(col3_at(ra, ie), col3_at(rb, je)), edge_ln)
+    axis = pick3(eq(kind, bc(0.0, kind)), col3_at(ra, index), pick3(eq(kind, bc(1.0, kind)), col3_at(rb, index),
+                                                                    edge))
+    return pick3(lt(dot3(d, axis), bc(0.0, kind)), -axis, axis)
+
+
+@wp.func
+def box_edge_point(ra: Any, rb: Any, ca: Any, cb: Any, ha: wp.vec3, hb: wp.vec3, ie: Any, je: Any, n: Any):
+    """Edge-edge contact point of boxes a and b (centers ca, cb) on box_sat's edge axes ie of a
+    and je of b (normal n from a to b): the supporting edges of a (along n) and b (along -n),
+    their closest points' midpoint."""
+    like = ie
+    zero = bc(0.0, like)
+    ea = smul3(comp_at(bc3(ha, like), ie), col3_at(ra, ie))
+    eb = smul3(comp_at(bc3(hb, like), je), col3_at(rb, je))
+    pa = ca
+    pb = cb
+    for k in range(rt(3)):
+        ak = col3(ra, k)
+        bk = col3(rb, k)
+        sa = pick(gt(dot3(ak, n), zero), bc(1.0, like), bc(-1.0, like))
+        sb = pick(gt(dot3(bk, n), zero), bc(1.0, like), bc(-1.0, like))
+        pa = pick3(ne(ie, bc(float(k), like)), pa + smul3(sa * ha[k], ak), pa)
+        pb = pick3(ne(je, bc(float(k), like)), pb - smul3(sb * hb[k], bk), pb)
+    qa = closest_on_segment(pb, pa - ea, pa + ea)
+    qb = closest_on_segment(qa, pb - eb, pb + eb)
+    for _it in range(rt(3)):
+        qa = closest_on_segment(qb, pa - ea, pa + ea)
+        qb = closest_on_segment(qa, pb - eb, pb + eb)
+    return (qa + qb) * 0.5
 
 
 @wp.func
@@ -388,103 +494,32 @@ def collide_box_box(
     m: ModelArrays, s: Scratch, body_q: wp.array2d(dtype=wp.transform), world: int, p: int, sa: int,
     sb: int, margin: float, dt: float, contact_soft: wp.vec3,
 ):
+    """Box-box of one world: box_sat, then the face manifold (box_face_pick, convex.
+    manifold_write) or the edge-edge point (feature 4: not one of the face slots, so a face
+    manifold never inherits its impulse). The lane group's, with the same functions:
+    step_lanes.box_box_lanes."""
     xa = shape_pose(m, body_q, world, sa)
     xb = shape_pose(m, body_q, world, sb)
     ra = wp.quat_to_matrix(wp.transform_get_rotation(xa))
     rb = wp.quat_to_matrix(wp.transform_get_rotation(xb))
     ha = m.shape_size[sa]
     hb = m.shape_size[sb]
-    d = wp.transform_get_translation(xb) - wp.transform_get_translation(xa)
-    # Separating axes: 3 + 3 face normals, 9 edge-edge cross products; keep the least overlap,
-    # preferring faces (an edge axis must beat the best face by 5% of its magnitude) for stable
-    # face manifolds. The margin is |best|, not 0.95 best: while the boxes are still apart (best
-    # < 0, a speculative contact) 0.95 best is the easier bound, and two aligned boxes, whose edge
-    # crosses repeat the face normals, got one edge-edge point at the middle of the longer
-    # edge instead of the face manifold (a 1 cm box at 10 m/s went through a 5 mm wall:
-    # `python -m warpphys.envelope --case tunnelling`).
-    #
-    # Every projection comes from the relative rotation c[i, j] = a_i . b_j (a_i, b_j: the boxes'
-    # axes) and the center offset in each box's frame, the classic OBB test: for the face axis
-    # a_i the overlap is ha_i + sum_j |c_ij| hb_j - |ta_i|; for the edge axis a_i x b_j (length
-    # ln) the radii are ha_i1 |c_i2j| + ha_i2 |c_i1j| and hb_j1 |c_ij2| + hb_j2 |c_ij1| and the
-    # offset ta_i2 c_i1j - ta_i1 c_i2j, all over ln (i1, i2 and j1, j2: the other two axes in
-    # cyclic order). Projecting both boxes on each of the 15 axes instead (two 3x3 products per
-    # axis) took 0.84 us per world-step of the box pile's lane kernel for its 3 candidate pairs.
-    c = wp.transpose(ra) * rb
-    ac = wp.mat33(wp.abs(c[0, 0]), wp.abs(c[0, 1]), wp.abs(c[0, 2]), wp.abs(c[1, 0]), wp.abs(c[1, 1]),
-                  wp.abs(c[1, 2]), wp.abs(c[2, 0]), wp.abs(c[2, 1]), wp.abs(c[2, 2]))
-    ta = wp.transpose(ra) * d
-    tb = wp.transpose(rb) * d
-    best = float(1.0e30)
-    kind = int(0)
-    index = int(0)
-    for i in range(3):
-        overlap = ha[i] + ac[i, 0] * hb[0] + ac[i, 1] * hb[1] + ac[i, 2] * hb[2] - wp.abs(ta[i])
-        if overlap < best:
-            best = overlap
-            index = i
-    for j in range(3):
-        overlap = ac[0, j] * ha[0] + ac[1, j] * ha[1] + ac[2, j] * ha[2] + hb[j] - wp.abs(tb[j])
-        if overlap < best:
-            best = overlap
-            kind = 1
-            index = j
-    edge_ln = float(1.0)
-    for i in range(3):
-        i1 = (i + 1) % 3
-        i2 = (i + 2) % 3
-        for j in range(3):
-            j1 = (j + 1) % 3
-            j2 = (j + 2) % 3
-            ln = wp.length(wp.cross(wp.vec3(ra[0, i], ra[1, i], ra[2, i]), wp.vec3(rb[0, j], rb[1, j], rb[2, j])))
-            if ln > 1.0e-6:
-                overlap = (ha[i1] * ac[i2, j] + ha[i2] * ac[i1, j] + hb[j1] * ac[i, j2] + hb[j2] * ac[i, j1]
-                           - wp.abs(ta[i2] * c[i1, j] - ta[i1] * c[i2, j])) / ln
-                if overlap < best - 0.05 * wp.abs(best) - 1.0e-4:
-                    best = overlap
-                    kind = 2
-                    index = 3 * i + j
-                    edge_ln = ln
-    axis_best = wp.vec3(0.0)
-    if kind == 0:
-        axis_best = wp.vec3(ra[0, index], ra[1, index], ra[2, index])
-    elif kind == 1:
-        axis_best = wp.vec3(rb[0, index], rb[1, index], rb[2, index])
-    else:
-        ie = index // 3
-        je = index % 3
-        axis_best = wp.cross(wp.vec3(ra[0, ie], ra[1, ie], ra[2, ie]), wp.vec3(rb[0, je], rb[1, je], rb[2, je])) / edge_ln
-    n = axis_best
-    if wp.dot(d, n) < 0.0:
-        n = -n
+    pa = wp.transform_get_translation(xa)
+    pb = wp.transform_get_translation(xb)
+    d = pb - pa
+    best, kind, index, ie, je, edge_ln = box_sat(ra, rb, ha, hb, d)
+    n = box_sat_normal(ra, rb, kind, index, ie, je, edge_ln, d)
     if -best > margin:
         return
-    if kind == 0:
-        box_face_contacts(m, s, world, p, sa, sb, xa, ha, index, n, xb, hb, n, margin, dt, contact_soft)
-    elif kind == 1:
-        box_face_contacts(m, s, world, p, sa, sb, xb, hb, index, -n, xa, ha, n, margin, dt, contact_soft)
+    if kind == 0.0:
+        pk = box_face_pick(ra, rb, pa, pb, ha, hb, index, n)
+        manifold_write(m, s, world, p, sa, sb, pk, n, n, margin, dt, contact_soft)
+    elif kind == 1.0:
+        pk = box_face_pick(rb, ra, pb, pa, hb, ha, index, -n)
+        manifold_write(m, s, world, p, sa, sb, pk, -n, n, margin, dt, contact_soft)
     else:
-        # Edge-edge: the supporting edges of a (along n) and b (along -n), closest points.
-        i = index // 3
-        j = index % 3
-        ea = wp.vec3(ra[0, i], ra[1, i], ra[2, i]) * ha[i]
-        eb = wp.vec3(rb[0, j], rb[1, j], rb[2, j]) * hb[j]
-        pa = wp.transform_get_translation(xa)
-        pb = wp.transform_get_translation(xb)
-        for k in range(3):
-            ak = wp.vec3(ra[0, k], ra[1, k], ra[2, k])
-            bk = wp.vec3(rb[0, k], rb[1, k], rb[2, k])
-            if k != i:
-                pa += ak * (ha[k] * wp.where(wp.dot(ak, n) > 0.0, 1.0, -1.0))
-            if k != j:
-                pb -= bk * (hb[k] * wp.where(wp.dot(bk, n) > 0.0, 1.0, -1.0))
-        qa = closest_on_segment(pb, pa - ea, pa + ea)
-        qb = closest_on_segment(qa, pb - eb, pb + eb)
-        for _it in range(3):
-            qa = closest_on_segment(qb, pa - ea, pa + ea)
-            qb = closest_on_segment(qa, pb - eb, pb + eb)
-        # Feature 4: not one of the face slots, so a face manifold never inherits its impulse.
-        write_contact(m, s, world, p, 4, sa, sb, 0.5 * (qa + qb), n, -best, margin, dt, contact_soft)
+        write_contact(m, s, world, p, 4, sa, sb, box_edge_point(ra, rb, pa, pb, ha, hb, ie, je, n), n, -best, margin,
+                      dt, contact_soft)
 
 
 PAIR_FUNCS = {

@@ -14,20 +14,35 @@ and Jacobi give every world bitwise the update sequence one world per thread giv
 (tests/test_lanes.py). Colored Gauss-Seidel orders each world's contacts by its own coloring,
 which lanes cannot share: it stays one world per thread (warpphys.solver.maximal_lane_blockers).
 
-**Narrow phase.** The plane pairs (a plane with a sphere, a capsule or a box:
-PLANE_LANE_TYPES) run in lanes: every lane of a pair computes the same features
-(narrow_phase.plane_*_feature, the functions the scalar routines call), masked to the lanes
-whose world lists the pair and whose feature is within the margin, so they branch on nothing
-per world. The box-box routine (and the convex pairs') stays the scalar routine for each world
-in turn: measured on the box pile with each world's bodies displaced by up to 1 cm
-(bench/lane_divergence.py), 99% of the touching box-box group-pair-steps hold different feature
-sets in their 16 lanes and 18.5% mix a face manifold with an edge-edge point, so a lane version
-would compute both branches and the clipping's per-lane point counts nearly always (with
-identical worlds, the benchmark's protocol, 0% differ). In this kernel write_contact records
-the contact only (Scratch.rows_in_slots).
+**Narrow phase.** Each candidate pair runs once for the group, in the scalar narrow phase's
+order (the plane pairs, then the all-pairs broad phase's bounded pairs), over the lanes whose
+world lists it (sl.pair_lanes). The plane pairs with a sphere, a capsule or a box
+(PLANE_LANE_TYPES) and the box-box pairs run in lanes with the scalar routines' own functions
+(narrow_phase.plane_*_feature; box_sat, box_face_pick, box_edge_point and convex.manifold_kept,
+written once for a world and a lane group), every per-world choice a mask: a box-box pair
+computes the face manifold where some lane has a face axis and the edge-edge point where some
+lane has an edge axis, each lane keeping its own (measured on the box pile with each world's
+bodies displaced by up to 1 cm, bench/lane_divergence.py: 99% of the touching box-box
+group-pair-steps hold different feature sets in their 16 lanes and 18.5% mix a face manifold
+with an edge-edge point; the masks make that cost the union of the two paths, not a branch per
+lane). The other pairs (convex, heightfield) run their scalar routine for each lane's world in
+the same place of the order, so every world's contact buffer keeps the scalar order. Box pile
+stage probe (256 worlds, one thread, two rounds against the scalar box-box routine per world):
+the narrow phase 2.47 / 2.76 -> 2.04 / 2.15 us per world-step, the step 4.79 / 5.09 -> 4.28 /
+4.41; it needed lanes' native comparisons and selects (lanes.pick_lanes): with Warp-language
+ones the routine stayed mostly scalar and took longer than the scalar routine.
 
-**Rows in lanes.** After the narrow phase each world claims its slots; gather_slot_contacts
-collects every held slot's contacts, and slot_rows builds the slot's three rows in lanes
+A contact found in lanes goes to its lanes' buffers and to its slot as whole lane vectors
+(append_contacts_lanes); a scalar routine's write_contact records the contact only
+(Scratch.rows_in_slots), in the world's buffer and in its lane of the contact's slot
+(contacts.slot_record through Scratch.slots, float views of the slot arrays). Each contact
+sets its lane's bit of the slot, so the slots a lane holds are exactly its world's contacts.
+(Until 2026-12-16 each world claimed its slots from its buffer's keys after the narrow
+phase and every held slot gathered its lanes' contacts back from the buffers: box pile stage
+probe, 256 worlds, one thread, three rounds, the narrow phase 2.81 / 2.80 / 2.74 -> 2.72 /
+2.69 / 2.63 us per world-step.)
+
+**Rows in lanes.** slot_rows builds each held slot's three rows in lanes
 straight into the slot arrays with write_contact's own functions (contacts.contact_jacobian,
 contact_target, soft_normal; rows.row_mass; math.perp_basis), from the group's step-start body
 data (load_bodies_lanes). Nothing is packed from scalar rows.
@@ -47,16 +62,15 @@ records the contact only here) or on the host reads them.
 Per step, in one thread for group g (worlds g L + i):
 
     lanes:          load bodies (step-start COM and inverse inertia; velocities to Scratch)
-    for each world: AABBs, broad phase (the plane candidates as lane bits)
-    lanes:          the plane pairs' features, appended to each lane's buffer
-    for each world: the other pairs' narrow phase (scalar routines, contacts recorded), claim
-                    slots (lane i holds exactly the slots of its contacts)
-    lanes:          every held slot's contacts gathered, its rows built; integrate velocities;
+    for each world: AABBs, broad phase (the candidate pairs as lane bits)
+    each pair:      the plane pairs', then the bounded pairs' contacts (in lanes, or each
+                    lane's scalar routine), to each lane's buffer and slot
+    lanes:          every held slot's rows built and impulses matched; integrate velocities;
                     warm start, sweeps (kernels/rows.py: jacobian_velocity, row_delta_in,
                     apply_impulse, the functions the scalar sweep calls); integrate positions
                     (poses to body_q_out), relax sweeps
     for each world: keep the contact count (the keys and impulses stay in the slots: the next
-                    step's warm start, gather_slot_contacts)
+                    step's warm start, slot_rows)
     lanes:          the non-finite check (flags per world); velocities to body_qd_out (last
                     step)
 
@@ -103,11 +117,13 @@ from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_
 from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
                        contact_target, record_demand, soft_normal)
 from .integrate import body_frame, position_update, state_nonfinite, velocity_finish, velocity_prepare
-from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lane_v3, lane_x, lanex, max_, not_, pick,
-                    pick3, recip, with_lane, with_v3, xident, xrot, zero3)
+from .lanes import (L, any_, bc, bc3, both, either, eq, fmul, gt, lane, lane3, lane33, lane_v3, lane_x, lanex, le, lt,
+                    max_, not_, on_, pick, pick3, pick33, qmat, recip, row43, rt, smul3, with_lane, with_v3, xident, xpos,
+                    xrot)
 from .math import perp_basis
-from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
-                           plane_sphere_feature)
+from .convex import manifold_kept
+from .narrow_phase import (box_edge_point, box_face_pick, box_sat, box_sat_normal, make_pair_routine, plane_box_feature,
+                           plane_capsule_feature, plane_frame, plane_sphere_feature)
 from .rows import Row, apply_impulse, jacobian_velocity, row_delta_in, row_mass
 from .step import (
     STAGE_AABBS,
@@ -202,23 +218,6 @@ class SlotCoef:
     target: lane
     target_relax: lane
     floor_k: lane
-
-
-@wp.func
-def claim_slots(s: Scratch, sl: SlotLanes, g: int, i: int, world: int):
-    """After world ``world``'s narrow phase: lane i holds exactly the slots of its contacts."""
-    bit = 1 << i
-    for k in range(sl.world_slot_count[world]):
-        j = sl.world_slot[world, k]
-        sl.held[g, j] = sl.held[g, j] & ~bit
-    n = active_contacts(s, world)
-    for k in range(n):
-        key = s.contact_key[world, k]
-        j = sl.pair_slot0[key // KEY_SLOTS] + key % KEY_SLOTS
-        sl.held[g, j] = sl.held[g, j] | bit
-        sl.slot_contact[world, j] = k
-        sl.world_slot[world, k] = j
-    sl.world_slot_count[world] = n
 
 
 @wp.func
@@ -456,8 +455,8 @@ def store_slot_row(sl: SlotLanes, g: int, t: int, ja_lin: lane3, ja_ang: lane3, 
     row, zero because its direction is (slot_rows: J = 0, M^-1 J^T = 0 and inv_k = 0 in a world
     with finite COMs and inertias; the Jacobians' zeros may be -0, which leaves their update
     +0: update_slot_row). The fields write_contact makes constant are not stored
-    (SlotLanes), the normal row's per-slot ones are stored by slot_rows, mu and the impulses
-    by gather_slot_contacts."""
+    (SlotLanes); the normal row's per-slot ones, mu and the impulses are stored by
+    slot_rows."""
     sl.ja_lin[g, t] = ja_lin
     sl.ja_ang[g, t] = ja_ang
     sl.jb_lin[g, t] = jb_lin
@@ -470,12 +469,20 @@ def store_slot_row(sl: SlotLanes, g: int, t: int, ja_lin: lane3, ja_ang: lane3, 
 
 
 @wp.func
-def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3, n: lane3, sep: lane,
-                          near: lane):
+def append_contacts_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, p: int, f: int, point: lane3,
+                          n: lane3, sep: lane, near: lane):
     """contacts.write_contact's buffer part for the lanes ``near`` (their worlds' feature is
     within the pair's margin): each lane's world appends the contact (key, point, normal,
-    separation; past the capacity it is dropped and flagged, as the scalar routine does). The
-    rows follow in slot_rows."""
+    separation; past the capacity it is dropped and flagged, as the scalar routine does), and
+    holds the slot of the feature (contacts.slot_record's lists and friction; the geometry goes
+    to the slot for every lane at once, slot_rows masks the lanes not holding it). The rows
+    follow in slot_rows."""
+    j = sl.pair_slot0[p] + f
+    sl.slot_point[g, j] = point
+    sl.slot_normal[g, j] = n
+    sl.slot_sep[g, j] = sep
+    key = p * KEY_SLOTS + f
+    held = sl.held[g, j]
     for i in range(lanes):
         if near[i] != 0.0:
             world = g * L + i
@@ -488,70 +495,45 @@ def append_contacts_lanes(s: Scratch, g: int, lanes: int, key: int, point: lane3
                 s.contact_point[world, k] = wp.vec3(point[0, i], point[1, i], point[2, i])
                 s.contact_normal[world, k] = wp.vec3(n[0, i], n[1, i], n[2, i])
                 s.contact_sep[world, k] = sep[i]
-
-
-@wp.func
-def gather_slot_contacts(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
-    """Each held slot's contact from the buffers of the lanes holding it (point, normal,
-    separation, the pair's friction), zeros in the other lanes; and its warm-start impulses.
-
-    A slot is one contact key (pair and feature), so the scalar warm start's match
-    (contacts.previous_impulses: last step's contact with the same key) is the slot's own impulses
-    in the lanes that held it at the end of the last step (held_prev) and hold it now; the other
-    lanes start from +0, as do the worlds whose Scratch.prev_count is 0 (no contact last step, or
-    reset since: Solver.reset, the environments' resets). The slots keep the final impulses of
-    their step (the sweeps leave an inert row's +0 as it is). Searching each lane's previous
-    contacts instead took 0.2 us per world-step of the box pile (36 contacts a world)."""
-    alive = int(0)
-    for i in range(lanes):
-        if s.prev_count[g * L + i] != 0:
-            alive = alive | (1 << i)
-    zero = lane()
-    for j in range(sl.held.shape[1]):
-        h = sl.held[g, j]
-        if h != 0:
-            p = sl.slot_pair[j]
-            point = lane3()
-            n = lane3()
-            sep = lane()
-            mu = lane()
-            for i in range(lanes):
-                if ((h >> i) & 1) != 0:
-                    world = g * L + i
-                    k = sl.slot_contact[world, j]
-                    x = s.contact_point[world, k]
-                    y = s.contact_normal[world, k]
-                    for c in range(3):
-                        point[c, i] = x[c]
-                        n[c, i] = y[c]
-                    sep[i] = s.contact_sep[world, k]
-                    mu[i] = m.pair_mu[world, p]
-            warm = h & sl.held_prev[g, j] & alive
-            keep = lane()
-            for i in range(L):
-                keep[i] = float((warm >> i) & 1)
-            sl.slot_point[g, j] = point
-            sl.slot_normal[g, j] = n
-            sl.slot_sep[g, j] = sep
-            sl.mu[g, j] = mu
-            for r in range(3):
-                sl.lam[g, 3 * j + r] = pick(keep, sl.lam[g, 3 * j + r], zero)
+                s.slots.mu[g, j, i] = m.pair_mu[world, p]
+                held = held | (1 << i)
+                sl.slot_contact[world, j] = k
+                sl.world_slot[world, k] = j
+    sl.held[g, j] = held
 
 
 @wp.func
 def keep_held(sl: SlotLanes, g: int):
-    """Before the group's claims: the slots each lane holds at the end of the last step."""
+    """Before the group's narrow phase: the slots each lane holds at the end of the last step
+    (held_prev), and none held yet this step (the contacts' records set their lanes' bits:
+    append_contacts_lanes, contacts.slot_record)."""
     for j in range(sl.held.shape[1]):
         sl.held_prev[g, j] = sl.held[g, j]
+        sl.held[g, j] = 0
 
 
 @wp.func
-def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp.vec3, rows_per_contact: int):
+def slot_rows(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, dt: float, contact_soft: wp.vec3,
+              rows_per_contact: int):
     """contacts.write_contact's rows for every held slot, in lanes, straight into the slot
     arrays, by the scalar routine's own functions (contact_jacobian, contact_target, row_mass,
-    soft_normal, perp_basis), from the gathered contacts and the group's step-start body data;
-    the lanes not holding the slot get the inert all-zero row. ``rows_per_contact`` is 3, passed
-    at run time (see the loop below)."""
+    soft_normal, perp_basis), from the slot's contacts (recorded in the slot by the narrow
+    phase; zeros taken in the lanes not holding it) and the group's step-start body data; the
+    lanes not holding the slot get the inert all-zero row. ``rows_per_contact`` is 3, passed at
+    run time (see the loop below).
+
+    And the slot's warm-start impulses. A slot is one contact key (pair and feature), so the
+    scalar warm start's match (contacts.previous_impulses: last step's contact with the same
+    key) is the slot's own impulses in the lanes that held it at the end of the last step
+    (held_prev) and hold it now; the other lanes start from +0, as do the worlds whose
+    Scratch.prev_count is 0 (no contact last step, or reset since: Solver.reset, the
+    environments' resets). The slots keep the final impulses of their step (the sweeps leave an
+    inert row's +0 as it is). Searching each lane's previous contacts instead took 0.2 us per
+    world-step of the box pile (36 contacts a world)."""
+    alive = int(0)
+    for i in range(lanes):
+        if s.prev_count[g * L + i] != 0:
+            alive = alive | (1 << i)
     for j in range(sl.held.shape[1]):
         h = sl.held[g, j]
         if h != 0:
@@ -561,11 +543,19 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
             a = m.shape_body[sa]
             b = m.shape_body[sb]
             on = lane()
+            keep = lane()
+            warm = h & sl.held_prev[g, j] & alive
             for i in range(L):
                 on[i] = float((h >> i) & 1)
-            point = sl.slot_point[g, j]
-            n = sl.slot_normal[g, j]
-            sep = sl.slot_sep[g, j]
+                keep[i] = float((warm >> i) & 1)
+            z = lane()
+            z3 = lane3()
+            point = pick3(on, sl.slot_point[g, j], z3)
+            n = pick3(on, sl.slot_normal[g, j], z3)
+            sep = pick(on, sl.slot_sep[g, j], z)
+            sl.mu[g, j] = pick(on, sl.mu[g, j], z)
+            for r in range(3):
+                sl.lam[g, 3 * j + r] = pick(keep, sl.lam[g, 3 * j + r], z)
             com_a = lane3()
             com_b = lane3()
             ima = lane()
@@ -584,8 +574,6 @@ def slot_rows(m: ModelArrays, sl: SlotLanes, g: int, dt: float, contact_soft: wp
             e_ab = wp.max(m.shape_restitution[sa], m.shape_restitution[sb])
             ra = point - com_a
             rb = point - com_b
-            z = bc(0.0, sep)
-            z3 = zero3(sep)
             t1, t2 = perp_basis(n)
             # The three rows (normal, two friction) in a run-time loop: one basic block per row.
             # Unrolled, the three rows' math made one block too large for the compiler's
@@ -695,7 +683,7 @@ def make_plane_pairs_lanes(contact_types: tuple):
                     # write_contact's test: nothing where sep > margin.
                     near = both(cand, not_(gt(sep, margin)))
                     if any_(near):
-                        append_contacts_lanes(s, g, lanes, p * KEY_SLOTS + f, point, n, sep, near)
+                        append_contacts_lanes(m, s, sl, g, lanes, p, f, point, n, sep, near)
                 if nf == 0:
                     # Not a lane routine: the scalar one for each candidate lane's world.
                     for i in range(lanes):
@@ -704,6 +692,120 @@ def make_plane_pairs_lanes(contact_types: tuple):
 
     return wp.func(plane_pairs_lanes, name="plane_pairs_lanes_" + "_".join(f"{a}{b}" for a, b in contact_types),
                    module="unique")
+
+
+@wp.func
+def box_box_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, body_q: wp.array2d(dtype=wp.transform), g: int,
+                  lanes: int, p: int, bits: int):
+    """narrow_phase.collide_box_box for the lanes ``bits`` of box-box pair p at once: the same
+    functions (box_sat, box_sat_normal, box_face_pick, convex.manifold_kept, box_edge_point) on
+    the group's lanes, the per-world choices as masks: each lane's face manifold (box a's face
+    or box b's, by its own axis) and edge-edge point are computed where some lane needs them and
+    each lane keeps its own; its contacts go to its buffer and the pair's slots in the scalar
+    routine's order (features 0..3, then 4). Lanes not listing the pair hold the identity pose
+    and are masked off."""
+    sa = m.pair_a[p]
+    sb = m.pair_b[p]
+    cand = lane()
+    margin = lane()
+    xa = xident(margin)
+    xb = xident(margin)
+    for i in range(lanes):
+        if ((bits >> i) & 1) != 0:
+            world = g * L + i
+            cand[i] = 1.0
+            margin[i] = s.shape_margin[world, sa] + s.shape_margin[world, sb]
+            x = shape_pose(m, body_q, world, sa)
+            y = shape_pose(m, body_q, world, sb)
+            for c in range(7):
+                xa[c, i] = x[c]
+                xb[c, i] = y[c]
+    ha = m.shape_size[sa]
+    hb = m.shape_size[sb]
+    ra = qmat(xrot(xa))
+    rb = qmat(xrot(xb))
+    pa = xpos(xa)
+    pb = xpos(xb)
+    d = pb - pa
+    best, kind, index, ie, je, edge_ln = box_sat(ra, rb, ha, hb, d)
+    n = box_sat_normal(ra, rb, kind, index, ie, je, edge_ln, d)
+    act = both(cand, not_(gt(-best, margin)))
+    if any_(act):
+        zero = lane()
+        two = lane(2.0)
+        face = both(act, lt(kind, two))
+        deep_near = zero
+        deep_point = lane3()
+        deep_sep = zero
+        if any_(face):
+            isb = eq(kind, lane(1.0))
+            nr = pick3(isb, -n, n)
+            hal = bc3(ha, zero)
+            hbl = bc3(hb, zero)
+            pk = box_face_pick(pick33(isb, rb, ra), pick33(isb, ra, rb), pick3(isb, pb, pa), pick3(isb, pa, pb),
+                               pick3(isb, hbl, hal), pick3(isb, hal, hbl), index, nr)
+            kept, picked = manifold_kept(pk)
+            # A run-time bound (a constant range is unrolled): one copy of the contact append.
+            for f in range(rt(4)):
+                sep = pk.sep[f]
+                near = both(face, both(on_(kept[f]), le(sep, margin)))
+                if any_(near):
+                    append_contacts_lanes(m, s, sl, g, lanes, p, f, row43(pk.q, f) - smul3(sep * 0.5, nr), n, sep,
+                                          near)
+            deep_near = both(face, both(lt(pk.deep_sep, picked - lane(1.0e-4)), le(pk.deep_sep, margin)))
+            deep_point = pk.deep_q - smul3(pk.deep_sep * 0.5, nr)
+            deep_sep = pk.deep_sep
+        edge = both(act, eq(kind, two))
+        if any_(edge):
+            deep_point = pick3(edge, box_edge_point(ra, rb, pa, pb, ha, hb, ie, je, n), deep_point)
+            deep_sep = pick(edge, -best, deep_sep)
+            deep_near = either(deep_near, edge)
+        # Feature 4: the face manifold's deepest point, or the edge-edge point.
+        if any_(deep_near):
+            append_contacts_lanes(m, s, sl, g, lanes, p, 4, deep_point, n, deep_sep, deep_near)
+
+
+@functools.cache
+def make_bounded_pairs_lanes(contact_types: tuple):
+    """bounded_pairs_lanes for a scene's pair types (box-box in lanes, the scalar routines of
+    the other bounded pairs)."""
+    has_box_box = (SHAPE_BOX, SHAPE_BOX) in contact_types
+    routine = make_pair_routine(contact_types, frozenset(t for t in contact_types
+                                                         if t[0] != SHAPE_PLANE and t != (SHAPE_BOX, SHAPE_BOX)))
+
+    def bounded_pairs_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, body_q: wp.array2d(dtype=wp.transform),
+                            g: int, lanes: int, dt: float, contact_soft: wp.vec3):
+        """The narrow phase of the bounded pairs (all-pairs broad phase) for the whole group, in
+        the scalar narrow phase's order (m.bounded_pairs' order, the broad phase's list): a
+        box-box pair in lanes (box_box_lanes), any other pair through its scalar routine for
+        each lane listing it (sl.pair_lanes), so every world's contact buffer keeps its order."""
+        for e in range(m.bounded_pairs.shape[0]):
+            p = m.bounded_pairs[e]
+            bits = sl.pair_lanes[g, p]
+            if bits != 0:
+                sl.pair_lanes[g, p] = 0
+                lane_pair = False
+                if wp.static(has_box_box):
+                    if m.shape_type[m.pair_a[p]] == SHAPE_BOX and m.shape_type[m.pair_b[p]] == SHAPE_BOX:
+                        lane_pair = True
+                        box_box_lanes(m, s, sl, body_q, g, lanes, p, bits)
+                if not lane_pair:
+                    for i in range(lanes):
+                        if ((bits >> i) & 1) != 0:
+                            wp.static(routine)(m, s, body_q, g * L + i, p, dt, contact_soft)
+
+    return wp.func(bounded_pairs_lanes, name="bounded_pairs_lanes_" + "_".join(f"{a}{b}" for a, b in contact_types),
+                   module="unique")
+
+
+@wp.func
+def mark_bounded_candidates(sl: SlotLanes, s: Scratch, g: int, i: int, world: int):
+    """After world ``world``'s broad_all_pairs: its bounded pairs (its broad-phase list after the
+    plane pairs, within the capacity) as lane i's bits of sl.pair_lanes."""
+    bit = 1 << i
+    for e in range(sl.world_planes[world], wp.min(s.broad_count[world], s.broad_pairs.shape[1])):
+        p = s.broad_pairs[world, e]
+        sl.pair_lanes[g, p] = sl.pair_lanes[g, p] | bit
 
 
 @wp.func
@@ -739,11 +841,8 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
     jacobi = solver == SOLVER_JACOBI
     sweep = sweep_slots_jacobi if jacobi else sweep_slots_sequential
     # The plane pairs in lanes when some of the scene's plane pair types have a lane routine.
-    has_plane_lanes = bool(has_planes and {t for t in contact_types if t[0] == SHAPE_PLANE} & PLANE_LANE_TYPES)
     plane_pairs_lanes = make_plane_pairs_lanes(contact_types)
-    # The per-world narrow phase starts after the plane pairs: their routines are not compiled in.
-    narrow_phase = make_narrow_phase(contact_types, frozenset(t for t in contact_types if t[0] != SHAPE_PLANE)
-                                     if has_plane_lanes else None)
+    bounded_pairs_lanes = make_bounded_pairs_lanes(contact_types)
 
     # optimization_level 3 (Warp's CPU default is 2): box pile stage probe, 256 worlds, one thread,
     # two rounds against O2: 5.71 / 5.77 against 6.35 / 6.13 us per world-step (the narrow phase
@@ -799,27 +898,26 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                     if wp.static(has_bounded):
                         if stop >= STAGE_BROAD:
                             broad_all_pairs(m, s, world)
-            # The plane pairs in lanes, then each world's other pairs with the scalar routines
-            # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
-            # slots claimed, and every held slot's rows built in lanes from the step-start
+                            mark_bounded_candidates(sl, s, g, i, world)
+            # The plane pairs, then the bounded pairs, each pair for the group's lanes at once
+            # (in lanes, or the scalar routine for each lane listing it; write_contact records
+            # the contacts only, in the buffer and the slot's lane: Scratch.rows_in_slots,
+            # Scratch.slots), then every held slot's rows built in lanes from the step-start
             # velocities.
             if stop >= STAGE_NARROW:
                 keep_held(sl, g)
-                if wp.static(has_plane_lanes):
+                if wp.static(has_planes):
                     wp.static(plane_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
+                if wp.static(has_bounded):
+                    wp.static(bounded_pairs_lanes)(m, s, sl, body_q_out, g, nl, dt, contact_soft)
             for i in range(nl):
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_NARROW:
-                        first = int(0)
-                        if wp.static(has_plane_lanes):
-                            first = sl.world_planes[world]
-                        wp.static(narrow_phase)(m, s, body_q_out, world, dt, contact_soft, first)
                         record_demand(s, world)
-                        claim_slots(s, sl, g, i, world)
+                        sl.world_slot_count[world] = active_contacts(s, world)
             if stop >= STAGE_NARROW:
-                gather_slot_contacts(m, s, sl, g, nl)
-                slot_rows(m, sl, g, dt, contact_soft, 3)
+                slot_rows(m, s, sl, g, nl, dt, contact_soft, 3)
             if stop >= STAGE_INTEGRATE_VELOCITY:
                 integrate_velocity_lanes(sl, g, body_count, dt)
             if wp.static(jacobi):
@@ -844,7 +942,7 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
                 world = g * L + i
                 if world < world_count:
                     if stop >= STAGE_KEEP_CONTACTS:
-                        # The keys and impulses stay in the slots (gather_slot_contacts; the
+                        # The keys and impulses stay in the slots (slot_rows' warm start; the
                         # readouts get them from rows_from_slots); the count is what a reset
                         # zeroes.
                         s.prev_count[world] = active_contacts(s, world)

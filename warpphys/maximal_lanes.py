@@ -136,6 +136,52 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     return sl, NS, G
 
 
+def slot_write(sl, L: int):
+    """kernels/arrays.SlotWrite over the lane arrays ``sl`` (SlotLanes) of lane width L: float
+    views of the slots' contact arrays (no copy; ``sl`` owns the memory) and its slot lists."""
+    import warp as wp
+
+    from .kernels.arrays import SlotWrite
+
+    G, NS = sl.slot_point.shape
+    dev = sl.slot_point.device
+
+    def view(a, shape, dtype=float):
+        # No deleter: the memory plan counts the owner only (memory.held_arrays).
+        if not a.ptr:
+            return wp.zeros(shape, dtype=dtype, device=dev)  # empty
+        return wp.array(ptr=a.ptr, dtype=dtype, shape=shape, device=dev, copy=False)
+
+    w = SlotWrite()
+    w.point = view(sl.slot_point, (G, NS, 3, L))
+    w.normal = view(sl.slot_normal, (G, NS, 3, L))
+    w.sep = view(sl.slot_sep, (G, NS, L))
+    w.mu = view(sl.mu, (G, NS, L))
+    w.held = view(sl.held, sl.held.shape, int)
+    w.slot_contact = view(sl.slot_contact, sl.slot_contact.shape, int)
+    w.world_slot = view(sl.world_slot, sl.world_slot.shape, int)
+    w.pair_slot0 = view(sl.pair_slot0, sl.pair_slot0.shape, int)
+    return w
+
+
+def empty_slot_write(device):
+    """An empty SlotWrite (the scalar and reduced kernels write no slot)."""
+    import warp as wp
+
+    from .kernels.arrays import SlotWrite
+
+    w = SlotWrite()
+    w.point = wp.zeros((0, 0, 3, 1), dtype=float, device=device)
+    w.normal = wp.zeros((0, 0, 3, 1), dtype=float, device=device)
+    w.sep = wp.zeros((0, 0, 1), dtype=float, device=device)
+    w.mu = wp.zeros((0, 0, 1), dtype=float, device=device)
+    w.held = wp.zeros((0, 0), dtype=int, device=device)
+    w.slot_contact = wp.zeros((0, 0), dtype=int, device=device)
+    w.world_slot = wp.zeros((0, 0), dtype=int, device=device)
+    w.pair_slot0 = wp.zeros(0, dtype=int, device=device)
+    return w
+
+
 # The contact rows' stored fields (kernels/step_lanes.SlotLanes: what write_contact makes
 # constant is not stored): per row (G, 3 NS) and per slot (G, NS).
 SLOT_ROW_LANE3 = ("ja_lin", "ja_ang", "jb_lin", "jb_ang", "ma_lin", "ma_ang", "mb_lin", "mb_ang")

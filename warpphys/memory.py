@@ -551,6 +551,8 @@ def held_arrays(obj, exclude=None) -> dict:
 
     def visit(name, v, depth, sink):
         if isinstance(v, wp.array):
+            if v.ptr and v.deleter is None:
+                return  # a view of memory an owner holds (Scratch.slots: maximal_lanes.slot_write)
             k = key(v)
             if k not in seen:
                 seen.add(k)

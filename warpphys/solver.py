@@ -19,6 +19,7 @@ from .errors import SceneError, SimulationError
 from .kernels import constants as kc
 from .kernels.arrays import ModelArrays, Scratch
 from .kernels.blocks import Block
+from .maximal_lanes import empty_slot_write
 from .kernels.rows import Row
 from .kernels import step as kstep
 from .kernels.step import make_step_kernel
@@ -272,6 +273,7 @@ def allocate_scratch(model: Model, C: int, Q: int, R: int, colored: bool,
     s.contact_demand = z(W, int)
     s.pair_demand = z(W, int)
     s.body_color = z((W, B if colored else 0), int)
+    s.slots = empty_slot_write(dev)  # the maximal lane kernel's (Solver._setup_maximal_lanes)
     return s
 
 class Solver:
@@ -326,7 +328,7 @@ class Solver:
     def _setup_maximal_lanes(self) -> None:
         from .kernels.lanes import LANES
         from .kernels.step_lanes import make_step_lane_kernel
-        from .maximal_lanes import allocate_slot_lanes, maximal_lane_blockers
+        from .maximal_lanes import allocate_slot_lanes, maximal_lane_blockers, slot_write
 
         model, c = self.model, self.config
         self.lane_blockers = maximal_lane_blockers(model, c.solver, self.broad_phase)
@@ -337,6 +339,7 @@ class Solver:
         f = model.features
         self.slot_lanes, self.slot_count, self.group_count = allocate_slot_lanes(
             model, self.contact_capacity, c.solver == SolverType.JACOBI, self.lanes)
+        self.scratch.slots = slot_write(self.slot_lanes, self.lanes)
         self.scalar_kernel = self.kernel
         self.lane_kernel = make_step_lane_kernel(int(c.solver), f.contact_types, f.has_plane_pairs,
                                                  f.has_bounded_pairs)
