@@ -419,13 +419,13 @@ def box_sat(ra: Any, rb: Any, ha: wp.vec3, hb: wp.vec3, d: Any):
     best = bc(1.0e30, like)
     kind = bc(0.0, like)
     index = bc(0.0, like)
-    for i in range(rt(3)):
+    for i in range(3):
         overlap = (bc(ha[i], like) + e33(ac, i, 0) * hb[0] + e33(ac, i, 1) * hb[1] + e33(ac, i, 2) * hb[2]
                    - abs_(ta[i]))
         take = lt(overlap, best)
         best = pick(take, overlap, best)
         index = pick(take, bc(float(i), like), index)
-    for j in range(rt(3)):
+    for j in range(3):
         overlap = (e33(ac, 0, j) * ha[0] + e33(ac, 1, j) * ha[1] + e33(ac, 2, j) * ha[2] + bc(hb[j], like)
                    - abs_(tb[j]))
         take = lt(overlap, best)
@@ -435,10 +435,10 @@ def box_sat(ra: Any, rb: Any, ha: wp.vec3, hb: wp.vec3, d: Any):
     edge_ln = bc(1.0, like)
     ie = bc(0.0, like)
     je = bc(0.0, like)
-    for i in range(rt(3)):
+    for i in range(3):
         i1 = (i + 1) % 3
         i2 = (i + 2) % 3
-        for j in range(rt(3)):
+        for j in range(3):
             j1 = (j + 1) % 3
             j2 = (j + 2) % 3
             ln = len3(cross3(col3(ra, i), col3(rb, j)))
