@@ -399,6 +399,69 @@ def test_maximal_pgs_lanes_equal_scalar_bitwise(scene, worlds, steps):
     assert np.array_equal(lane.contact_forces(), scalar.contact_forces())
 
 
+# A static box turned 45 degrees about x (its top an edge along x) and a free box, no gravity:
+# the free box's pose per world (test_maximal_box_box_face_and_edge_in_one_group_bitwise).
+BOX_EDGE_XML = """
+<mujoco model="box_edge">
+  <option timestep="0.002" gravity="0 0 0"/>
+  <worldbody>
+    <geom name="base" type="box" size="0.1 0.1 0.1" euler="45 0 0"/>
+    <body name="top" pos="0 0 1"><freejoint/><geom type="box" size="0.1 0.1 0.1" density="500"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_maximal_box_box_face_and_edge_in_one_group_bitwise():
+    """The box-box routine in lanes (step_lanes.box_box_lanes) keeps each lane's own separating
+    axis: in one group of 16 worlds the even worlds press the free box face on against the static
+    box's tilted face, the odd worlds cross it edge on edge (the free box turned 45 degrees about
+    y over the static box's top edge), both 2 mm deep and moving apart at 0.05 m/s; lanes and one
+    world per thread agree bitwise over 30 steps (poses, velocities, contacts, forces), and both
+    kinds happen (from the first step's contacts: an edge world holds the pair's feature 4 alone,
+    a face world a manifold of features 0..3)."""
+    s22 = np.sin(np.pi / 8)
+    c22 = np.cos(np.pi / 8)
+    n = np.array([0.0, -np.sin(np.pi / 4), np.cos(np.pi / 4)])  # the static box's tilted face normal
+    runs = []
+    for lanes in (LANES, 1):
+        model, _ = wpp.load_mjcf(BOX_EDGE_XML, 16, "cpu")
+        s = Solver(model, SolverConfig(solver=SolverType.PGS, lanes=lanes))
+        state, control = model.state(), model.control()
+        q, qd = state.body_q.numpy(), state.body_qd.numpy()
+        for w in range(16):
+            if w % 2 == 0:  # face on face: the free box turned as the static one, along its face normal
+                q[w, 0, :3] = (0.198 + 0.0001 * w) * n
+                q[w, 0, 3:] = (s22, 0.0, 0.0, c22)
+                qd[w, 0, :3] = 0.05 * n
+            else:  # its bottom edge (along y) across the static box's top edge (along x)
+                q[w, 0, :3] = (0.0005 * w, 0.0, 2 * np.sqrt(2) * 0.1 - 0.002)
+                q[w, 0, 3:] = (0.0, s22, 0.0, c22)
+                qd[w, 0, :3] = (0.0, 0.0, 0.05)
+        state.body_q.assign(q)
+        state.body_qd.assign(qd)
+        s.compile()
+        s.step(state, state, control, model.timestep, steps=1)
+        first = [s.contacts(w)["feature"].copy() for w in range(16)]
+        s.step(state, state, control, model.timestep, steps=29)
+        s.check()
+        runs.append((s, state, first))
+    (lane, ls, lane_first), (scalar, ss, scalar_first) = runs
+    assert lane.lanes_active and scalar.lanes == 1
+    for w in range(16):
+        assert np.array_equal(lane_first[w], scalar_first[w]), w
+        if w % 2:
+            assert list(scalar_first[w]) == [4], (w, scalar_first[w])
+        else:
+            assert len(scalar_first[w]) >= 3 and max(scalar_first[w]) <= 4 and min(scalar_first[w]) == 0, \
+                (w, scalar_first[w])
+    assert_same_run(lane, ls, scalar, ss)
+    for w in (0, 1, 15):
+        cl, cs = lane.contacts(w), scalar.contacts(w)
+        for key in ("pair", "feature", "point", "normal", "depth", "force", "friction"):
+            assert np.array_equal(cl[key], cs[key]), (w, key)
+
+
 def test_maximal_jacobi_lanes_equal_scalar_bitwise():
     """The Jacobi sweep in lanes (per-lane weights 1 / max(load_a, load_b), accumulated in slot
     order) is bitwise one world per thread's on the box pile, 20 worlds, 300 steps."""
