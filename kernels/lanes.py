@@ -129,6 +129,72 @@ def pick_lanes(m: lane, a: lane, b: lane) -> lane:
     ...
 
 
+@wp.func_native(_NATIVE_HEAD + f"""
+    wp_lv x0, x1, x2, y0, y1, y2;
+    __builtin_memcpy(&x0, a.data[0], sizeof(x0));
+    __builtin_memcpy(&x1, a.data[1], sizeof(x1));
+    __builtin_memcpy(&x2, a.data[2], sizeof(x2));
+    __builtin_memcpy(&y0, b.data[0], sizeof(y0));
+    __builtin_memcpy(&y1, b.data[1], sizeof(y1));
+    __builtin_memcpy(&y2, b.data[2], sizeof(y2));
+    wp_lv r = x0 * y0 + x1 * y1 + x2 * y2;
+    wp::vec_t<{L}, wp::float32> out;
+    __builtin_memcpy(out.c, &r, sizeof(r));
+    return out;
+""")
+def dot3_lanes(a: lane3, b: lane3) -> lane:
+    """Each lane's a . b, in wp.dot's order (the sweeps' J u: as Warp-language lane code the SLP
+    vectorizer packed it into pairs of floats, vmovsd loads and 4-wide products)."""
+    ...
+
+
+def _native_load3(name: str, var: str) -> str:
+    return "".join(f"    __builtin_memcpy(&{var}{k}, {name}.data[{k}], sizeof({var}{k}));\n" for k in range(3))
+
+
+_NATIVE_STORE3 = f"""
+    wp::mat_t<3, {L}, wp::float32> out;
+    __builtin_memcpy(out.data[0], &r0, sizeof(r0));
+    __builtin_memcpy(out.data[1], &r1, sizeof(r1));
+    __builtin_memcpy(out.data[2], &r2, sizeof(r2));
+    return out;
+"""
+
+
+@wp.func_native(_NATIVE_HEAD + "    wp_lv x0, x1, x2, y0, y1, y2;\n" + _native_load3("a", "x") + _native_load3("b", "y") + """
+    wp_lv r0 = x1 * y2 - x2 * y1;
+    wp_lv r1 = x2 * y0 - x0 * y2;
+    wp_lv r2 = x0 * y1 - x1 * y0;
+""" + _NATIVE_STORE3)
+def cross3_lanes(a: lane3, b: lane3) -> lane3:
+    """Each lane's a x b, in wp.cross's order."""
+    ...
+
+
+@wp.func_native(_NATIVE_HEAD + "    wp_lv s, y0, y1, y2;\n    __builtin_memcpy(&s, a.c, sizeof(s));\n"
+                + _native_load3("v", "y") + """
+    wp_lv r0 = s * y0;
+    wp_lv r1 = s * y1;
+    wp_lv r2 = s * y2;
+""" + _NATIVE_STORE3)
+def smul3_lanes(a: lane, v: lane3) -> lane3:
+    """Each lane's scalar times its vector."""
+    ...
+
+
+@wp.func_native(_NATIVE_HEAD + f"""
+    wp_lv x, one = 1.0f;
+    __builtin_memcpy(&x, a.c, sizeof(x));
+    wp_lv r = one / x;
+    wp::vec_t<{L}, wp::float32> out;
+    __builtin_memcpy(out.c, &r, sizeof(r));
+    return out;
+""")
+def recip_lanes(a: lane) -> lane:
+    """Each lane's 1 / a."""
+    ...
+
+
 # ---------------------------------------------------------------- scalars (float | lane)
 
 @wp.func
@@ -163,10 +229,7 @@ def recip(a: float):
 
 @wp.func
 def recip(a: lane):
-    r = lane()
-    for i in range(L):
-        r[i] = 1.0 / a[i]
-    return r
+    return recip_lanes(a)
 
 
 @wp.func
@@ -355,7 +418,7 @@ def dot3(a: wp.vec3, b: wp.vec3):
 
 @wp.func
 def dot3(a: lane3, b: lane3):
-    return wp.cw_mul(a[0], b[0]) + wp.cw_mul(a[1], b[1]) + wp.cw_mul(a[2], b[2])
+    return dot3_lanes(a, b)
 
 
 @wp.func
@@ -370,8 +433,7 @@ def cross3(a: wp.vec3, b: wp.vec3):
 
 @wp.func
 def cross3(a: lane3, b: lane3):
-    return mk3(wp.cw_mul(a[1], b[2]) - wp.cw_mul(a[2], b[1]), wp.cw_mul(a[2], b[0]) - wp.cw_mul(a[0], b[2]),
-               wp.cw_mul(a[0], b[1]) - wp.cw_mul(a[1], b[0]))
+    return cross3_lanes(a, b)
 
 
 @wp.func
@@ -382,7 +444,7 @@ def smul3(s: float, v: wp.vec3):
 
 @wp.func
 def smul3(s: lane, v: lane3):
-    return mk3(wp.cw_mul(s, v[0]), wp.cw_mul(s, v[1]), wp.cw_mul(s, v[2]))
+    return smul3_lanes(s, v)
 
 
 # ---------------------------------------------------------------- quaternions (wp.quat | laneq)
