@@ -748,6 +748,18 @@ def xpoint(x: lanex, p: lane3):
 
 
 @wp.func
+def xmul(a: wp.transform, b: wp.transform):
+    """The pose a b (Warp's transform_multiply) of a shared frame ``b`` in a per-world frame ``a``."""
+    return a * b
+
+
+@wp.func
+def xmul(a: lanex, b: wp.transform):
+    # transform_multiply's (quat_rotate(a.q, b.p) + a.p, a.q b.q), the same operations.
+    return xmake(xpoint(a, wp.transform_get_translation(b)), qmul(xrot(a), bcq(wp.transform_get_rotation(b), a[0])))
+
+
+@wp.func
 def xvec(x: wp.transform, v: wp.vec3):
     return wp.transform_vector(x, v)
 
@@ -855,6 +867,15 @@ def abs_(a: lane):
 
 
 # ---------------------------------------------------------------- one lane of a group
+
+@wp.func
+def lane_bits(m: lane, n: int):
+    """The mask ``m`` of a lane group as bits (bit i: lane i holds), lanes n and up left out."""
+    bits = int(0)
+    for i in range(L):
+        bits = bits | wp.where(m[i] != 0.0, 1 << i, 0)
+    return bits & ((1 << n) - 1)
+
 
 @wp.func
 def lane_x(x: lanex, i: int):

@@ -1,7 +1,7 @@
 """The maximal step (kernels/step.py) for a lane group of L worlds per CPU thread: the per-body
-stages (load, integrate velocities and positions, the non-finite check), the plane pairs'
-narrow phase, every contact row, the warm start and the sweeps in SIMD lanes over fixed contact
-slots; the AABBs, the broad phase and the other pairs' narrow phase one world after another in
+stages (load, integrate velocities and positions, the non-finite check), the AABBs and the
+broad phase, the plane pairs' narrow phase, every contact row, the warm start and the sweeps in
+SIMD lanes over fixed contact slots; the other pairs' narrow phase one world after another in
 the thread with the scalar stage functions.
 
 **Fixed slots**: one per feature of each candidate pair (narrow_phase.PAIR_SLOTS), in the order
@@ -38,16 +38,17 @@ scalar stage functions call) on a body's L worlds at once. Each launch gathers t
 poses, velocities, per-world body parameters and controls into lanes once (load_group: they
 are constant during a call); then the pose and velocities stay in lanes from step to step
 (sl.x, sl.v, sl.w), and only what the per-world stages or the caller read is scattered: the
-step-start velocities to Scratch.v / w (compute_aabbs), the new poses to body_q_out (AABBs,
-broad and narrow phase, the output), the velocities to body_qd_out after the launch's last
-step. The contact rows and impulses stay in the slots; the readouts (Solver.contact_forces,
-Solver.contacts) copy them into Scratch.rows / lam on demand (rows_from_slots). Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
+new poses to body_q_out (the narrow phase, the output), the velocities to body_qd_out after the
+launch's last step (Scratch.v / w are not written: the AABBs read the lanes). The contact rows
+and impulses stay in the slots; the readouts (Solver.contact_forces, Solver.contacts) copy them into Scratch.rows / lam on demand (rows_from_slots). Scratch.com / inv_inertia are not written in this kernel: nothing on its path (write_contact
 records the contact only here) or on the host reads them.
 
 Per step, in one thread for group g (worlds g L + i):
 
-    lanes:          load bodies (step-start COM and inverse inertia; velocities to Scratch)
-    for each world: AABBs, broad phase (the plane candidates as lane bits)
+    lanes:          load bodies (step-start COM and inverse inertia)
+    lanes:          AABBs (margins to Scratch), broad phase: each pair's test as a lane mask, the
+                    pair pushed to the lists of its lanes' worlds (Scratch.broad_pairs), the
+                    plane candidates as lane bits
     lanes:          the plane pairs' features, appended to each lane's buffer
     for each world: the other pairs' narrow phase (scalar routines, contacts recorded), claim
                     slots (lane i holds exactly the slots of its contacts)
@@ -97,14 +98,14 @@ from typing import Any
 import warp as wp
 
 from .arrays import ControlArrays, ModelArrays, Scratch
-from .broad_phase import broad_all_pairs, broad_planes, compute_aabbs, shape_pose
+from .broad_phase import aabb_overlap, plane_frame_in, plane_pair_near_in, push_pair, shape_aabbs, shape_pose
 from .constants import (FLAG_CONTACT_OVERFLOW, FLAG_NONFINITE, KEY_SLOTS, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_PLANE,
                         SHAPE_SPHERE, SOLVER_JACOBI)
 from .contacts import (active_contacts, add_contact_load, begin_contacts, contact_jacobian, contact_row0,
                        contact_target, record_demand, soft_normal)
 from .integrate import body_frame, position_update, state_nonfinite, velocity_finish, velocity_prepare
-from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lane_v3, lane_x, lanex, max_, not_, pick,
-                    pick3, recip, with_lane, with_v3, xident, xrot, zero3)
+from .lanes import (L, any_, bc, bc3, both, fmul, gt, lane, lane3, lane33, lane_bits, lane_v3, lane_x, lanex, max_,
+                    not_, pick, pick3, recip, with_lane, with_v3, xident, xrot, zero3)
 from .math import perp_basis
 from .narrow_phase import (make_narrow_phase, make_pair_routine, plane_box_feature, plane_capsule_feature, plane_frame,
                            plane_sphere_feature)
@@ -191,6 +192,13 @@ class SlotLanes:
     slot_point: wp.array2d(dtype=lane3)  # (G, NS) the held lanes' contact point [m], normal, separation [m]
     slot_normal: wp.array2d(dtype=lane3)
     slot_sep: wp.array2d(dtype=lane)
+    # The broad phase in lanes (aabbs_lanes; S shapes): each shape's reach about its body's COM
+    # [m] (load_shape_reach, once per launch), speculative margin [m] and AABB [m].
+    shape_reach: wp.array2d(dtype=lane)  # (G, S)
+    shape_margin: wp.array2d(dtype=lane)  # (G, S)
+    aabb_lo: wp.array2d(dtype=lane3)  # (G, S)
+    aabb_hi: wp.array2d(dtype=lane3)
+    pair_near: wp.array2d(dtype=lane)  # (G, P) the pair's broad-phase test in each lane (1: a candidate)
 
 
 @wp.struct
@@ -277,13 +285,25 @@ def load_group(m: ModelArrays, c: ControlArrays, sl: SlotLanes, body_q_in: wp.ar
 
 
 @wp.func
-def load_bodies_lanes(s: Scratch, sl: SlotLanes, body_qd: wp.array2d(dtype=wp.spatial_vector), g: int, lanes: int,
+def load_shape_reach(m: ModelArrays, sl: SlotLanes, g: int, lanes: int):
+    """Once per launch: the shapes' reach about their body's COM (per world, constant) into lanes
+    (padding lanes: 0)."""
+    for k in range(m.shape_type.shape[0]):
+        r = lane()
+        for i in range(lanes):
+            r[i] = m.shape_reach[g * L + i, k]
+        sl.shape_reach[g, k] = r
+
+
+@wp.func
+def load_bodies_lanes(sl: SlotLanes, body_qd: wp.array2d(dtype=wp.spatial_vector), g: int, lanes: int,
                       body_count: int, reload_velocity: bool):
     """integrate.load_body for the group's worlds at once (body_frame in lanes): the step-start
     world COM and inverse inertia into the lanes the contact rows read; the step-start
     velocities are the lanes' (the last step's result, what body_qd holds; ``reload_velocity``
-    reads them from body_qd: a stage-truncated launch that stores none). The velocities are also
-    scattered to Scratch, for the per-world AABBs (broad_phase.compute_aabbs)."""
+    reads them from body_qd: a stage-truncated launch that stores none). Scratch.v / w are not
+    written: in this kernel only the AABBs read the step-start velocities, from the lanes
+    (aabbs_lanes)."""
     for b in range(body_count):
         com, inv_i = body_frame(sl.x[g, b], sl.body_com[g, b], sl.body_inv_inertia[g, b])
         sl.com[g, b] = com
@@ -297,9 +317,6 @@ def load_bodies_lanes(s: Scratch, sl: SlotLanes, body_qd: wp.array2d(dtype=wp.sp
                 w = with_v3(w, i, wp.spatial_bottom(qd))
             sl.v[g, b] = v
             sl.w[g, b] = w
-        for i in range(lanes):
-            s.v[g * L + i, b] = lane_v3(v, i)
-            s.w[g * L + i, b] = lane_v3(w, i)
 
 
 @wp.func
@@ -707,15 +724,74 @@ def make_plane_pairs_lanes(contact_types: tuple):
 
 
 @wp.func
-def mark_plane_candidates(sl: SlotLanes, s: Scratch, g: int, i: int, world: int):
-    """After world ``world``'s broad_planes: its plane pairs (the head of its broad-phase list)
-    as lane i's bits of sl.pair_lanes, and how many there are."""
-    n = wp.min(s.broad_count[world], s.broad_pairs.shape[1])
-    bit = 1 << i
-    for e in range(n):
-        p = s.broad_pairs[world, e]
-        sl.pair_lanes[g, p] = sl.pair_lanes[g, p] | bit
-    sl.world_planes[world] = n
+def aabbs_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int, margin: float, dt: float):
+    """compute_aabbs for the group's worlds at once (broad_phase.shape_aabbs in lanes, from the
+    step-start poses and velocities in lanes) into sl.shape_margin / aabb_lo / aabb_hi; the
+    margins also to Scratch.shape_margin, which the per-world narrow phase reads."""
+    shape_aabbs(m, sl.x, sl.inv_mass, sl.v, sl.w, sl.shape_reach, sl.gravity, sl.shape_margin, sl.aabb_lo,
+                sl.aabb_hi, g, margin, dt)
+    for k in range(m.shape_type.shape[0]):
+        e = sl.shape_margin[g, k]
+        for i in range(lanes):
+            s.shape_margin[g * L + i, k] = e[i]
+
+
+@wp.func
+def push_pair_lanes(s: Scratch, g: int, lanes: int, bits: int, p: int):
+    """push_pair of pair ``p`` for each lane of ``bits``; returns the bits of the lanes whose list
+    had room (the others overflow)."""
+    stored = int(0)
+    for i in range(lanes):
+        if ((bits >> i) & 1) != 0:
+            world = g * L + i
+            if s.broad_count[world] < s.broad_pairs.shape[1]:
+                stored = stored | (1 << i)
+            push_pair(s, world, p)
+    return stored
+
+
+@wp.func
+def broad_planes_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
+    """broad_planes for the group's worlds at once (broad_phase.plane_pair_near_in in lanes): the
+    near plane pairs to each world's broad-phase list in m.plane_pairs order, the stored ones as
+    lane bits of sl.pair_lanes (the lane narrow phase's candidates) and their count per world
+    (sl.world_planes: where the world's other pairs start)."""
+    plane = int(-1)
+    n = lane3()
+    origin = lane3()
+    for e in range(m.plane_pairs.shape[0]):
+        p = m.plane_pairs[e]
+        # The plane's frame once for the pairs of one plane in a row (every plane pair of the box
+        # pile's: the stage 0.072 -> 0.058 us per world-step).
+        if m.pair_a[p] != plane:
+            plane = m.pair_a[p]
+            n, origin = plane_frame_in(m, sl.x, g, plane, lane())
+        # Through memory: taken straight into lane_bits, the test was left partly scalar by LLVM's
+        # SLP vectorizer (objdump of this function: 308 scalar multiplies against 152 packed;
+        # stored first, 0 against 282).
+        sl.pair_near[g, p] = plane_pair_near_in(m, n, origin, sl.shape_margin, sl.aabb_lo, sl.aabb_hi, g, p)
+        bits = lane_bits(sl.pair_near[g, p], lanes)
+        if bits != 0:
+            sl.pair_lanes[g, p] = sl.pair_lanes[g, p] | push_pair_lanes(s, g, lanes, bits, p)
+    for i in range(lanes):
+        world = g * L + i
+        sl.world_planes[world] = wp.min(s.broad_count[world], s.broad_pairs.shape[1])
+
+
+@wp.func
+def broad_all_pairs_lanes(m: ModelArrays, s: Scratch, sl: SlotLanes, g: int, lanes: int):
+    """broad_all_pairs for the group's worlds at once (broad_phase.aabb_overlap in lanes)."""
+    for e in range(m.bounded_pairs.shape[0]):
+        p = m.bounded_pairs[e]
+        a = m.pair_a[p]
+        b = m.pair_b[p]
+        # Through memory too: straight into lane_bits, LLVM combined the six compares lane by lane
+        # in mask registers (objdump: 70 kshiftrq, 42 kandb; the stage 0.079 -> 0.024-0.032 us
+        # per world-step through the store).
+        sl.pair_near[g, p] = aabb_overlap(sl.aabb_lo[g, a], sl.aabb_hi[g, a], sl.aabb_lo[g, b], sl.aabb_hi[g, b])
+        bits = lane_bits(sl.pair_near[g, p], lanes)
+        if bits != 0:
+            push_pair_lanes(s, g, lanes, bits, p)
 
 
 @wp.func
@@ -780,25 +856,23 @@ def make_step_lane_kernel(solver: int, contact_types: tuple, has_planes: bool, h
         # The group's state to the output and into lanes, with its per-world body parameters
         # and controls (constant during the call): the body stages run in lanes from here on.
         load_group(m, c, sl, body_q_in, body_qd_in, body_q_out, body_qd_out, g, nl, body_count)
+        load_shape_reach(m, sl, g, nl)
 
         for _k in range(step_count):
-            # The step-start body data in lanes (the contact rows read it), then one world after
-            # another: the scalar stages of kernels/step.py, in its order, up to the broad phase.
+            # The step-start body data in lanes (the contact rows read it), then the broad phase
+            # in lanes: kernels/step.py's stages, in its order, each world's pair list as there.
             if stop >= STAGE_LOAD:
-                load_bodies_lanes(s, sl, body_qd_out, g, nl, body_count, stop < STAGE_STORE)
-            for i in range(nl):
-                world = g * L + i
-                if world < world_count:
-                    if stop >= STAGE_AABBS:
-                        begin_contacts(s, world)
-                        compute_aabbs(m, s, body_q_out, world, margin, dt)
-                    if wp.static(has_planes):
-                        if stop >= STAGE_PLANE_PAIRS:
-                            broad_planes(m, s, body_q_out, world)
-                            mark_plane_candidates(sl, s, g, i, world)
-                    if wp.static(has_bounded):
-                        if stop >= STAGE_BROAD:
-                            broad_all_pairs(m, s, world)
+                load_bodies_lanes(sl, body_qd_out, g, nl, body_count, stop < STAGE_STORE)
+            if stop >= STAGE_AABBS:
+                for i in range(nl):
+                    begin_contacts(s, g * L + i)
+                aabbs_lanes(m, s, sl, g, nl, margin, dt)
+            if wp.static(has_planes):
+                if stop >= STAGE_PLANE_PAIRS:
+                    broad_planes_lanes(m, s, sl, g, nl)
+            if wp.static(has_bounded):
+                if stop >= STAGE_BROAD:
+                    broad_all_pairs_lanes(m, s, sl, g, nl)
             # The plane pairs in lanes, then each world's other pairs with the scalar routines
             # (write_contact records the contacts only: Scratch.rows_in_slots), each world's
             # slots claimed, and every held slot's rows built in lanes from the step-start

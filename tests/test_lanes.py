@@ -530,10 +530,11 @@ def test_maximal_lane_requests_refused_clearly():
     # lane33, inverse mass: lane; the body stages' pose: lanex, body-frame COM, force, torque,
     # body-frame angular velocity, gyroscopic residual: lane3, body-frame inverse inertia,
     # inertia and gyroscopic Jacobian inverse: lane33) 8 x (76 + 28 + 5 x 12 + 3 x 36) B and
-    # gravity (lane3) 12 B,
+    # gravity (lane3) 12 B, the broad phase's 9 shapes (reach, margin: lane; AABB: 2 lane3) 9 x 32 B and
+    # its near tests of the 36 pairs (lane) 36 x 4 B,
     # plus the lists (world slots, slot contacts, two counts) and the bits (held per slot this
     # step and last, plane candidates of the 36 pairs) over L lanes.
-    rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * (76 + 28 + 5 * 12 + 3 * 36) + 12
+    rows_and_data = 612 * 104 + 204 * 16 + 3 * 4 + 204 * 28 + 8 * (76 + 28 + 5 * 12 + 3 * 36) + 12 + 9 * 32 + 36 * 4
     assert rows_and_data <= slot_bytes <= rows_and_data + 4 * (204 + 204 + 1 + 1) + (2 * 204 + 36) * 4 / LANES + 1
 
 

@@ -133,6 +133,12 @@ def allocate_slot_lanes(model: Model, C: int, jacobi: bool, L: int):
     sl.slot_point = z((G, NS), lane3)
     sl.slot_normal = z((G, NS), lane3)
     sl.slot_sep = z((G, NS), lane)
+    S = int(model.arrays.shape_type.shape[0])
+    sl.shape_reach = z((G, S), lane)
+    sl.shape_margin = z((G, S), lane)
+    sl.aabb_lo = z((G, S), lane3)
+    sl.aabb_hi = z((G, S), lane3)
+    sl.pair_near = z((G, len(slot0)), lane)
     return sl, NS, G
 
 
@@ -153,6 +159,7 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
     NS = len(slot_table(model)[0])
     P = len(model.arrays.pair_a.numpy())
     B = model.body_count
+    S = int(model.arrays.shape_type.shape[0])
     # Named as Solver.slot_lanes' fields (what memory.held_arrays measures).
     e = [(f"slot_lanes.{n}", "lanes", 3 * NS * 3 * F) for n in SLOT_ROW_LANE3]
     e += [(f"slot_lanes.{n}", "lanes", 3 * NS * F) for n in SLOT_ROW_LANE]
@@ -171,7 +178,10 @@ def slot_lane_entries(model: Model, solver: SolverType, C: int, L: int) -> list:
           ("slot_lanes.w_body", "lanes", B * 3 * F), ("slot_lanes.jac_inv", "lanes", B * 9 * F),
           ("slot_lanes.gyro_residual", "lanes", B * 3 * F),
           ("slot_lanes.slot_point", "lanes", NS * 3 * F), ("slot_lanes.slot_normal", "lanes", NS * 3 * F),
-          ("slot_lanes.slot_sep", "lanes", NS * F)]
+          ("slot_lanes.slot_sep", "lanes", NS * F),
+          ("slot_lanes.shape_reach", "lanes", S * F), ("slot_lanes.shape_margin", "lanes", S * F),
+          ("slot_lanes.aabb_lo", "lanes", S * 3 * F), ("slot_lanes.aabb_hi", "lanes", S * 3 * F),
+          ("slot_lanes.pair_near", "lanes", max(1, P) * F)]
     if solver == SolverType.JACOBI:
         e += [("slot_lanes.dv", "lanes", B * 3 * F), ("slot_lanes.dw", "lanes", B * 3 * F),
               ("slot_lanes.load", "lanes", B * F)]
