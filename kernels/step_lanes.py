@@ -69,7 +69,9 @@ gathers 0.6; warm start 0.2; sweeps 2.25); now 7.3-7.6 (narrow phase 4.2-4.4, sw
 bench/RESULTS.md "Maximal lane kernel: sweep calls, contact slot layout, inert rows"). With the
 body stages in lanes, the whole step 6.75-6.93 -> 6.08-6.13 (main's box-box narrow phase of
 8c19e2d in both), and at optimization level 3 5.56 -> 5.41 on average (body stages 1.03-1.11 ->
-0.55; bench/RESULTS.md "Maximal lane kernel: the body stages in lanes").
+0.55; bench/RESULTS.md "Maximal lane kernel: the body stages in lanes"). With the AABBs and the
+broad phase in lanes, those three stages 0.59 / 0.60 -> 0.15 / 0.17 and the whole step 5.35 /
+5.66 -> 4.94 / 4.98 (two rounds against fa4bb14; mixed pile 0.54 -> 0.15, box stack 0.77 -> 0.20).
 integrate_velocity_lanes runs velocity_update's two halves in two loops over the bodies: in one
 loop LLVM left the Jacobian inverse and the Newton step scalar (1104 vmulss against 138
 vmulps; at O3 the residual's cross product feeding the Newton step did too: it is computed in

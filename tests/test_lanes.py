@@ -328,16 +328,17 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 # masking of absent slots is exercised.
 
 def maximal_run(scene, worlds, lanes, steps, solver=SolverType.PGS, first=0, hold_until=None, relax=0,
-                capacity=None, check=True, poison=None):
-    """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene``, stepped ``steps``:
-    (solver, state). ``hold_until``: step that many with the scalar kernel, then in lanes;
-    ``relax``: SolverConfig.relax_iterations; ``capacity``: SolverConfig.contact_capacity;
-    ``check``: Solver.check() at the end; ``poison``: a world whose first body starts with a NaN
-    velocity."""
+                capacity=None, check=True, poison=None, pairs=None):
+    """Worlds first .. first + worlds - 1 of the perturbed drop of ``scene`` (a scenes/ file, or
+    an absolute path), stepped ``steps``: (solver, state). ``hold_until``: step that many with the
+    scalar kernel, then in lanes; ``relax``: SolverConfig.relax_iterations; ``capacity``:
+    SolverConfig.contact_capacity; ``pairs``: SolverConfig.pair_capacity; ``check``:
+    Solver.check() at the end; ``poison``: a world whose first body starts with a NaN velocity."""
     from .conftest import scene_path
 
     model, _ = wpp.load_mjcf(scene_path(scene), worlds, "cpu")
-    s = Solver(model, SolverConfig(solver=solver, lanes=lanes, relax_iterations=relax, contact_capacity=capacity))
+    s = Solver(model, SolverConfig(solver=solver, lanes=lanes, relax_iterations=relax, contact_capacity=capacity,
+                                   pair_capacity=pairs))
     state, control = model.state(), model.control()
     q, qd = state.body_q.numpy(), state.body_qd.numpy()
     mu = model.arrays.pair_mu.numpy()  # (W, P): per-world friction (Model.set_pair_friction)
@@ -447,6 +448,56 @@ def test_maximal_contact_overflow_in_lanes_bitwise():
     for s in (lane, scalar):
         with pytest.raises(SimulationError, match="contacts"):
             s.check()
+
+
+def test_maximal_pair_overflow_in_lanes_bitwise():
+    """A broad-phase list too small for the pile (4 pairs per world; after 200 steps of the drop
+    the worlds ask for 5 to 13, the plane pairs first) keeps the same pairs in lanes as one world per thread: the lane broad
+    phase pushes each pair to its lanes' lists in the scalar order and flags the overflow alike,
+    and the lane narrow phase sees only the stored plane pairs, so the trajectories, the pair
+    demand and the lists are bitwise the same, and both solvers refuse in check()."""
+    lane, ls = maximal_run("box_pile.xml", 20, LANES, 200, pairs=4, check=False)
+    scalar, ss = maximal_run("box_pile.xml", 20, 1, 200, pairs=4, check=False)
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    demand = scalar.scratch.pair_demand.numpy()
+    assert demand.min() > 4
+    assert np.array_equal(lane.scratch.pair_demand.numpy(), demand)
+    for w in (0, 19):
+        assert np.array_equal(lane.broad_pairs(w), scalar.broad_pairs(w))
+    for s in (lane, scalar):
+        with pytest.raises(SimulationError, match="broad-phase pairs"):
+            s.check()
+
+
+TWO_PLANES = """<mujoco model="two_planes">
+  <option timestep="0.002"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1"/>
+    <geom name="wall" type="plane" pos="0.25 0 0" zaxis="-1 0 0.3" size="5 5 0.1"/>
+    <body pos="0.1 0 0.3"><freejoint/><geom type="box" size="0.1 0.08 0.06"/></body>
+    <body pos="0.05 0.1 0.6"><freejoint/><geom type="sphere" size="0.08"/></body>
+    <body pos="0.1 -0.1 0.9" euler="0 60 0"><freejoint/><geom type="capsule" size="0.05 0.1"/></body>
+    <body pos="-0.1 0 1.2" euler="30 0 0"><freejoint/><geom type="box" size="0.06 0.06 0.06"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_maximal_two_planes_in_lanes_bitwise(tmp_path):
+    """A floor and a tilted wall (each plane's frame in lanes once for its run of plane pairs,
+    broad_planes_lanes): boxes, a sphere and a capsule against both, PGS in lanes bitwise one
+    world per thread's (17 worlds: a padded group), with plane pairs of both planes near."""
+    path = tmp_path / "two_planes.xml"
+    path.write_text(TWO_PLANES)
+    lane, ls = maximal_run(str(path), 17, LANES, 300)
+    scalar, ss = maximal_run(str(path), 17, 1, 300)
+    assert lane.lanes_active
+    assert_same_run(lane, ls, scalar, ss)
+    near = {tuple(p) for w in range(17) for p in scalar.broad_pairs(w)}
+    assert {0, 1} <= {a for a, _ in near}  # pairs of both planes were candidates
+    for w in (0, 16):
+        assert np.array_equal(lane.broad_pairs(w), scalar.broad_pairs(w))
 
 
 def test_maximal_nonfinite_world_flagged_alone():
