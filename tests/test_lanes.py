@@ -322,7 +322,8 @@ def test_batched_environments_in_lanes_bitwise(env_id):
 
 # ---------------------------------------------------------------- maximal solvers (kernels/step_lanes.py)
 # PGS and Jacobi on free bodies with contacts: the contact rows and solve in lanes over fixed contact
-# slots, the plane pairs' narrow phase in lanes, the other pairs' one world after another. Each
+# slots, the broad phase and the plane and box-box pairs' narrow phase in lanes, the other pairs'
+# scalar routine for each world. Each
 # world starts from its own perturbed drop (its own index's random offsets and velocities) with its
 # own pair friction, so the worlds of a lane group hold different contacts and coefficients and the
 # masking of absent slots is exercised.

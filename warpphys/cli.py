@@ -293,9 +293,9 @@ def inspect(args) -> str:
         else:
             lines.append(f"  lanes (pgs, jacobi): {LANES} worlds per CPU thread in SIMD lanes from {LANES} worlds on:"
                          f" the contact rows and solve over {len(slot_table(model)[0])} fixed contact slots, the"
-                         " plane-sphere / capsule / box narrow phase in lanes, the other pairs' one world after"
-                         " another (kernels/step_lanes.py; bitwise the same as one world per thread; colored-gs"
-                         " stays one world per thread)")
+                         " AABBs, broad phase and plane-sphere / capsule / box and box-box narrow phase in lanes,"
+                         " the other pairs' scalar routine for each world (kernels/step_lanes.py; bitwise the same"
+                         " as one world per thread; colored-gs stays one world per thread)")
     tree = model.tree
     if tree is not None:
         from .kernels.lanes import LANES
