@@ -29,7 +29,7 @@ from .contacts import write_contact
 from .convex import (closest_on_segment, collide_convex, collide_convex_curved, collide_plane_convex,
                      ellipsoid_support_local, manifold_start, manifold_take, manifold_write)
 from .heightfield import HFIELD_PAIR_FUNCS, HFIELD_PAIR_SLOTS
-from .lanes import (abs_, bc, bc3, both, col3, col3_at, comp_at, cross3, div3, dot3, e33, eq, fdiv, fmul, gt, le,
+from .lanes import (abs_, any_, bc, bc3, both, col3, col3_at, comp_at, cross3, div3, dot3, e33, eq, fdiv, fmul, gt, le,
                     len3, lt, mk3, mk33, mm33, mv33, ne, next3, norm3, pick, pick3, rt, smul3, tr33, xpoint, xpos, xvec,
                     zero4)
 
@@ -383,7 +383,9 @@ def box_face_pick(rr: Any, ri: Any, cr: Any, ci: Any, ref_half: Any, inc_half: A
     pk = manifold_start(like)
     for c in range(24):
         found, u, v, sep = box_face_vertex(c, cu, cv, cs, hu, hv, g0, g1, g2, det)
-        pk = manifold_take(pk, fc + smul3(u, fu) + smul3(v, fv) + smul3(sep, nr), sep, u, v, found)
+        # Skipped where no world has the vertex (the take is masked: the same pick).
+        if any_(found):
+            pk = manifold_take(pk, fc + smul3(u, fu) + smul3(v, fv) + smul3(sep, nr), sep, u, v, found)
     return pk
 
 

@@ -36,3 +36,22 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+# The maximal solvers' lane kernel (kernels/step_lanes.py) builds for each scene's set of pair
+# types, about 2 minutes from an empty cache on this 2-core machine since its box-box routine went
+# into lanes (bench/RESULTS.md "Box-box and the broad phase in lanes"), in a background thread
+# after the first step. Outside the modules that test the lanes and their memory, the maximal
+# solvers step one world per thread unless a test asks for lanes (SolverConfig.lanes): every
+# world's result is bitwise the same either way (tests/test_lanes.py checks it), and the suite
+# does not build a lane kernel per test scene.
+_LANE_MODULES = ("test_lanes.py", "test_memory.py")
+
+
+@pytest.fixture(autouse=True)
+def _maximal_lanes_where_tested(request, monkeypatch):
+    if os.path.basename(str(request.node.fspath)) not in _LANE_MODULES:
+        import warpphys.solver
+
+        monkeypatch.setattr(warpphys.solver, "maximal_lane_min_worlds", lambda *args: 1 << 30)
+    yield

@@ -402,11 +402,14 @@ def test_maximal_pgs_lanes_equal_scalar_bitwise(scene, worlds, steps):
 
 
 # A static box turned 45 degrees about x (its top an edge along x) and a free box, no gravity:
-# the free box's pose per world (test_maximal_box_box_face_and_edge_in_one_group_bitwise).
+# the free box's pose per world (test_maximal_box_box_face_and_edge_in_one_group_bitwise). The
+# floor, far below, gives the scene the box pile's pair types, so the test reuses its lane kernel
+# (built once per run: about 2 minutes from an empty cache).
 BOX_EDGE_XML = """
 <mujoco model="box_edge">
   <option timestep="0.002" gravity="0 0 0"/>
   <worldbody>
+    <geom name="floor" type="plane" pos="0 0 -5" size="5 5 0.1"/>
     <geom name="base" type="box" size="0.1 0.1 0.1" euler="45 0 0"/>
     <body name="top" pos="0 0 1"><freejoint/><geom type="box" size="0.1 0.1 0.1" density="500"/></body>
   </worldbody>
