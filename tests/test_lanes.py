@@ -467,6 +467,7 @@ def test_maximal_box_box_face_and_edge_in_one_group_bitwise():
             assert np.array_equal(cl[key], cs[key]), (w, key)
 
 
+@pytest.mark.slow  # its own lane kernel (the Jacobi sweep): about 2 minutes to build on a cold cache
 def test_maximal_jacobi_lanes_equal_scalar_bitwise():
     """The Jacobi sweep in lanes (per-lane weights 1 / max(load_a, load_b), accumulated in slot
     order) is bitwise one world per thread's on the box pile, 20 worlds, 300 steps."""
@@ -551,6 +552,7 @@ TWO_PLANES = """<mujoco model="two_planes">
 """
 
 
+@pytest.mark.slow  # its own lane kernel (its pair types): about 2 minutes to build on a cold cache
 def test_maximal_two_planes_in_lanes_bitwise(tmp_path):
     """A floor and a tilted wall (each plane's frame in lanes once for its run of plane pairs,
     broad_planes_lanes): boxes, a sphere and a capsule against both, PGS in lanes bitwise one
